@@ -1,0 +1,127 @@
+//! `backlash bench`: solver speed on one core, with the accuracy of the
+//! reductions at the tolerance benchmarked (against a 1000× tighter solve).
+
+use std::time::Instant;
+
+use clap::Args;
+
+use super::{Outcome, SimArgs};
+use crate::gun::{spec, Gun};
+use crate::reductions::{simulate, Reductions};
+use crate::solve::Simulation;
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    #[command(flatten)]
+    pub sim: SimArgs,
+    /// Timed passes over the case set; the median pass is reported.
+    #[arg(long, default_value_t = 7)]
+    pub repeat: usize,
+}
+
+/// The benchmark's case set: the default gun and a spread of variants over
+/// the options and the paper's swept parameters.
+pub fn variants() -> Vec<(String, Gun)> {
+    let mut out = Vec::new();
+    let sets: &[&[(&str, &str)]] = &[
+        &[],
+        &[("bore_moment", "gas_momentum")],
+        &[("projectile_inertia", "rigid_body")],
+        &[("projectile_inertia", "none")],
+        &[("recoil.model", "locked")],
+        &[("recoil.model", "locked"), ("projectile_inertia", "none"), ("bore_moment", "gas_momentum")],
+        &[("k", "1.2e7")],
+        &[("k", "2.4e7")],
+        &[("zeta", "0.02")],
+        &[("zeta", "0.3")],
+        &[("e", "-0.1")],
+        &[("e", "0.1"), ("d", "-0.6")],
+        &[("d", "0.6")],
+        &[("d", "-0.3"), ("e", "-0.06"), ("bore_moment", "gas_momentum")],
+        &[("recoil.K_b", "1500")],
+        &[("phi", "0.2")],
+    ];
+    for set in sets {
+        let mut v = spec::paper();
+        let mut name = String::new();
+        for (k, val) in set.iter() {
+            let parsed = spec::parse_value(k, val).expect("bench values are valid");
+            spec::set_field(&mut v, k, parsed).expect("bench fields exist");
+            name.push_str(&format!("{k}={val} "));
+        }
+        let gun = Gun::from_json(&v).expect("bench variants are valid");
+        out.push((if name.is_empty() { "paper".into() } else { name.trim_end().into() }, gun));
+    }
+    out
+}
+
+/// Largest relative difference between two sets of reductions, and where.
+pub fn max_rel_diff(a: &Reductions, b: &Reductions) -> (&'static str, f64) {
+    let mut worst = ("", 0.0);
+    for ((name, x), (_, y)) in a.values().iter().zip(b.values().iter()) {
+        let d = if x.is_nan() && y.is_nan() {
+            0.0
+        } else if *y == 0.0 {
+            (x - y).abs()
+        } else {
+            ((x - y) / y).abs()
+        };
+        if !(d <= worst.1) {
+            worst = (name, d);
+        }
+    }
+    worst
+}
+
+pub fn run(args: &BenchArgs) -> anyhow::Result<Outcome> {
+    let sim = args.sim.simulation();
+    let cases = variants();
+    for (_, g) in &cases {
+        sim.validate(g.t_g)?;
+    }
+    let reference_sim = Simulation { rtol: sim.rtol * 1e-3, atol: sim.atol * 1e-3, ..sim };
+    println!("backlash bench: {} cases, rtol = {:e}, atol = {:e}, t_end = {} s, one thread", cases.len(), sim.rtol, sim.atol, sim.t_end);
+    println!("{:<58} {:>8} {:>8} {:>10} {:>12}", "case", "steps", "rejects", "f evals", "max rel err");
+    let mut worst = ("", 0.0, String::new());
+    let mut total_steps = 0u64;
+    let mut total_evals = 0u64;
+    for (name, gun) in &cases {
+        let r = simulate(gun, &sim, &mut [])?;
+        let reference = simulate(gun, &reference_sim, &mut [])?;
+        let (col, err) = max_rel_diff(&r.reductions, &reference.reductions);
+        if err > worst.1 {
+            worst = (col, err, name.clone());
+        }
+        total_steps += r.run.stats.accepted;
+        total_evals += r.run.stats.evaluations;
+        println!(
+            "{:<58} {:>8} {:>8} {:>10} {:>9.1e} {}",
+            name, r.run.stats.accepted, r.run.stats.rejected, r.run.stats.evaluations, err, col
+        );
+    }
+    let mut per_case_us = Vec::with_capacity(args.repeat);
+    for _ in 0..args.repeat.max(1) {
+        let start = Instant::now();
+        let mut sink = 0.0;
+        for (_, gun) in &cases {
+            sink += simulate(gun, &sim, &mut [])?.reductions.gamma_max;
+        }
+        std::hint::black_box(sink);
+        per_case_us.push(start.elapsed().as_secs_f64() * 1e6 / cases.len() as f64);
+    }
+    per_case_us.sort_by(f64::total_cmp);
+    let median = per_case_us[per_case_us.len() / 2];
+    let n = cases.len() as f64;
+    println!(
+        "median {:.1} µs per case (passes: min {:.1}, max {:.1}); {:.1} steps and {:.0} f evals per case; worst reduction error {:.1e} ({} in `{}`)",
+        median,
+        per_case_us[0],
+        per_case_us[per_case_us.len() - 1],
+        total_steps as f64 / n,
+        total_evals as f64 / n,
+        worst.1,
+        worst.0,
+        worst.2
+    );
+    Ok(Outcome::Ok)
+}

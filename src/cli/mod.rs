@@ -1,0 +1,106 @@
+//! The `backlash` command line: argument parsing, dispatch and exit codes.
+//! Each subcommand lives in its own file.
+
+mod bench;
+mod simulate;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+
+use crate::gun::GunError;
+use crate::solve::{Simulation, SimulationError};
+
+/// Exit code for bad input (gun, settings, usage).
+pub const EXIT_INPUT: u8 = 2;
+/// Exit code when a case ran but failed (tolerance not met, J ≤ 0).
+pub const EXIT_CASE_FAILED: u8 = 3;
+
+#[derive(Parser, Debug)]
+#[command(name = "backlash", version, about = "Backlash-angle vibration of a gun's elevating part during firing")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Solve one firing case and print its reductions.
+    Simulate(simulate::SimulateArgs),
+    /// Print the resolved gun description as JSON (preset + file + --set).
+    Gun(GunArgs),
+    /// Time the solver on the default case and a spread of variants.
+    Bench(bench::BenchArgs),
+}
+
+/// Which gun: the `paper` preset, a file of overrides, then `--set`s.
+#[derive(Args, Debug, Clone)]
+pub struct GunArgs {
+    /// JSON file of gun fields overriding the `paper` preset.
+    #[arg(long, value_name = "FILE")]
+    pub gun: Option<PathBuf>,
+    /// Override one field, e.g. `k=2e7`, `recoil.K_b=1500`, `recoil.model=locked`,
+    /// `bore_moment=gas_momentum`. VALUE is JSON or a bare string. Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_key_value)]
+    pub sets: Vec<(String, String)>,
+}
+
+/// Integration settings shared by the commands that solve cases.
+#[derive(Args, Debug, Clone)]
+pub struct SimArgs {
+    /// End of the simulated interval, s.
+    #[arg(long, value_name = "SECONDS", default_value_t = Simulation::default().t_end)]
+    pub t_end: f64,
+    /// Relative tolerance of the integrator.
+    #[arg(long, default_value_t = Simulation::default().rtol)]
+    pub rtol: f64,
+    /// Absolute tolerance of the integrator.
+    #[arg(long, default_value_t = Simulation::default().atol)]
+    pub atol: f64,
+}
+
+impl SimArgs {
+    pub fn simulation(&self) -> Simulation {
+        Simulation { t_end: self.t_end, rtol: self.rtol, atol: self.atol, ..Simulation::default() }
+    }
+}
+
+fn parse_key_value(s: &str) -> Result<(String, String), String> {
+    match s.split_once('=') {
+        Some((k, v)) if !k.trim().is_empty() => Ok((k.trim().to_string(), v.to_string())),
+        _ => Err(format!("expected KEY=VALUE (e.g. k=2e7), got `{s}`")),
+    }
+}
+
+/// What a command achieved, mapped to the exit code.
+pub enum Outcome {
+    Ok,
+    CaseFailed,
+}
+
+fn run() -> anyhow::Result<Outcome> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Simulate(args) => simulate::run(&args),
+        Command::Gun(args) => {
+            let (value, _) = crate::gun::resolve(args.gun.as_deref(), &args.sets)?;
+            println!("{}", serde_json::to_string_pretty(&value)?);
+            Ok(Outcome::Ok)
+        }
+        Command::Bench(args) => bench::run(&args),
+    }
+}
+
+/// Runs the command line and returns the process exit code.
+pub fn main() -> ExitCode {
+    match run() {
+        Ok(Outcome::Ok) => ExitCode::SUCCESS,
+        Ok(Outcome::CaseFailed) => ExitCode::from(EXIT_CASE_FAILED),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            let input = e.downcast_ref::<GunError>().is_some() || e.downcast_ref::<SimulationError>().is_some();
+            ExitCode::from(if input { EXIT_INPUT } else { 1 })
+        }
+    }
+}

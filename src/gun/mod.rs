@@ -1,0 +1,265 @@
+//! The gun: input (`spec`) and its validated form ([`Gun`]).
+//!
+//! Input is read in two stages: JSON is merged onto a preset and deserialized
+//! into [`spec::GunSpec`], which mirrors the file; [`Gun::from_spec`] then
+//! checks the physics and resolves the options. Code past a [`Gun`] never
+//! re-checks input.
+
+pub mod spec;
+
+use std::path::Path;
+
+use serde_json::Value;
+use thiserror::Error;
+
+pub use spec::{BoreMoment, GunSpec, ProjectileInertia, RecoilSpec};
+
+/// A bad gun description. Every message names the field, the value and the fix.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum GunError {
+    #[error("gun field `{path}`: {msg}")]
+    Field { path: String, msg: String },
+    #[error("gun file `{file}`: {msg}")]
+    File { file: String, msg: String },
+}
+
+/// Damping as given: the initial damping ratio or the friction coefficient.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Damping {
+    Zeta(f64),
+    C(f64),
+}
+
+/// A validated recoil-resistance law.
+#[allow(non_snake_case)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum Recoil {
+    Hydraulic { F_f0: f64, k_f: f64, F_T: f64, K_b: f64, K_cb: f64 },
+    Locked,
+    Table { t: Vec<f64>, F_R: Vec<f64> },
+}
+
+/// A validated gun: every number finite, every positivity requirement met.
+#[allow(non_snake_case)]
+#[derive(Debug, Clone, PartialEq)]
+pub struct Gun {
+    pub m: f64,
+    pub M: f64,
+    pub omega: f64,
+    pub A: f64,
+    pub J_k0: f64,
+    pub rho: f64,
+    pub phi: f64,
+    pub phi1: f64,
+    pub b: f64,
+    pub k: f64,
+    pub e: f64,
+    pub d: f64,
+    pub pressure: [f64; 6],
+    pub t_g: f64,
+    pub damping: Damping,
+    pub delta_M: f64,
+    pub x_R0: f64,
+    pub x_p0: f64,
+    pub gamma0: f64,
+    pub gamma_dot0: f64,
+    pub g: f64,
+    pub bore_moment: BoreMoment,
+    pub projectile_inertia: ProjectileInertia,
+    pub recoil: Recoil,
+}
+
+fn field(path: &str, msg: String) -> GunError {
+    GunError::Field { path: path.to_string(), msg }
+}
+
+fn finite(path: &str, x: f64) -> Result<f64, GunError> {
+    if x.is_finite() {
+        Ok(x)
+    } else {
+        Err(field(path, format!("must be a finite number, got {x}")))
+    }
+}
+
+fn positive(path: &str, x: f64, what: &str) -> Result<f64, GunError> {
+    finite(path, x)?;
+    if x > 0.0 {
+        Ok(x)
+    } else {
+        Err(field(path, format!("{what} must be > 0, got {x}; give a positive value in SI units")))
+    }
+}
+
+fn non_negative(path: &str, x: f64, what: &str) -> Result<f64, GunError> {
+    finite(path, x)?;
+    if x >= 0.0 {
+        Ok(x)
+    } else {
+        Err(field(path, format!("{what} must be ≥ 0, got {x}")))
+    }
+}
+
+impl Gun {
+    /// The `paper` preset, validated.
+    pub fn paper() -> Gun {
+        Gun::from_json(&spec::paper()).expect("the paper preset is valid")
+    }
+
+    /// Validates a full gun JSON object (preset already merged).
+    pub fn from_json(value: &Value) -> Result<Gun, GunError> {
+        Gun::from_spec(&spec::parse(value)?)
+    }
+
+    /// Checks the physics of a deserialized gun and resolves its options.
+    pub fn from_spec(s: &GunSpec) -> Result<Gun, GunError> {
+        let damping = match (s.zeta, s.c) {
+            (Some(_), Some(_)) => {
+                return Err(field(
+                    "zeta",
+                    "both `zeta` and `c` are given; give exactly one (the initial damping ratio ζ0 or the friction coefficient c in N·m·s/rad)".into(),
+                ))
+            }
+            (None, None) => {
+                return Err(field(
+                    "zeta",
+                    "neither `zeta` nor `c` is given; give exactly one (the initial damping ratio ζ0 or the friction coefficient c in N·m·s/rad)".into(),
+                ))
+            }
+            (Some(z), None) => Damping::Zeta(non_negative("zeta", z, "the damping ratio")?),
+            (None, Some(c)) => Damping::C(non_negative("c", c, "the friction coefficient (N·m·s/rad)")?),
+        };
+        for (i, a) in s.pressure.iter().enumerate() {
+            finite(&format!("pressure.{i}"), *a)?;
+        }
+        let recoil = match &s.recoil {
+            RecoilSpec::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => Recoil::Hydraulic {
+                F_f0: non_negative("recoil.F_f0", *F_f0, "the recuperator preload (N)")?,
+                k_f: non_negative("recoil.k_f", *k_f, "the recuperator stiffness (N/m)")?,
+                F_T: non_negative("recoil.F_T", *F_T, "the friction force (N)")?,
+                K_b: non_negative("recoil.K_b", *K_b, "the brake coefficient (N·s²/m²)")?,
+                K_cb: non_negative("recoil.K_cb", *K_cb, "the counter-recoil buffer coefficient (N·s²/m²)")?,
+            },
+            RecoilSpec::Locked => Recoil::Locked,
+            RecoilSpec::Table { t, F_R } => {
+                if t.len() < 2 {
+                    return Err(field("recoil.t", format!("needs at least 2 times, got {}", t.len())));
+                }
+                if t.len() != F_R.len() {
+                    return Err(field(
+                        "recoil.F_R",
+                        format!("has {} values but recoil.t has {}; give one F_R (N) per time", F_R.len(), t.len()),
+                    ));
+                }
+                for (i, x) in t.iter().enumerate() {
+                    finite(&format!("recoil.t.{i}"), *x)?;
+                    if i > 0 && *x <= t[i - 1] {
+                        return Err(field(
+                            &format!("recoil.t.{i}"),
+                            format!("times must increase strictly, got {} after {}", x, t[i - 1]),
+                        ));
+                    }
+                }
+                for (i, x) in F_R.iter().enumerate() {
+                    finite(&format!("recoil.F_R.{i}"), *x)?;
+                }
+                Recoil::Table { t: t.clone(), F_R: F_R.clone() }
+            }
+        };
+        let gun = Gun {
+            m: positive("m", s.m, "the projectile mass (kg)")?,
+            M: positive("M", s.M, "the recoiling mass (kg)")?,
+            omega: positive("omega", s.omega, "the charge mass (kg)")?,
+            A: positive("A", s.A, "the bore area (m²)")?,
+            J_k0: positive("J_k0", s.J_k0, "the inertia about the trunnion (kg·m²)")?,
+            rho: positive("rho", s.rho, "the bore curvature radius (m)")?,
+            phi: finite("phi", s.phi)?,
+            phi1: positive("phi1", s.phi1, "the secondary-work coefficient")?,
+            b: positive("b", s.b, "the after-effect time constant (s)")?,
+            k: positive("k", s.k, "the elevating-gear stiffness (N·m/rad)")?,
+            e: finite("e", s.e)?,
+            d: finite("d", s.d)?,
+            pressure: s.pressure,
+            t_g: positive("t_g", s.t_g, "the projectile exit time (s)")?,
+            damping,
+            delta_M: finite("delta_M", s.delta_M)?,
+            x_R0: finite("x_R0", s.x_R0)?,
+            x_p0: finite("x_p0", s.x_p0)?,
+            gamma0: finite("gamma0", s.gamma0)?,
+            gamma_dot0: finite("gamma_dot0", s.gamma_dot0)?,
+            g: non_negative("g", s.g, "the gravitational acceleration (m/s²)")?,
+            bore_moment: s.bore_moment,
+            projectile_inertia: s.projectile_inertia,
+            recoil,
+        };
+        if gun.phi.abs() > std::f64::consts::FRAC_PI_2 {
+            return Err(field("phi", format!("the elevation must lie in [−π/2, π/2] rad, got {}", gun.phi)));
+        }
+        let p_g = gun.pressure_at(gun.t_g);
+        if !(p_g > 0.0) {
+            return Err(field(
+                "pressure",
+                format!(
+                    "p(t_g) = {p_g:e} Pa at t_g = {} s; the after-effect law needs a positive pressure at exit: check the coefficients or t_g",
+                    gun.t_g
+                ),
+            ));
+        }
+        Ok(gun)
+    }
+
+    /// The pressure polynomial p(t), Pa.
+    pub fn pressure_at(&self, t: f64) -> f64 {
+        self.pressure.iter().rev().fold(0.0, |acc, a| acc * t + a)
+    }
+
+    /// Trunnion friction coefficient c, N·m·s/rad (derived from ζ0 if given).
+    pub fn c(&self) -> f64 {
+        match self.damping {
+            Damping::C(c) => c,
+            Damping::Zeta(z) => 2.0 * z * (self.k * self.J_k0).sqrt(),
+        }
+    }
+
+    /// Initial damping ratio ζ0 = c / (2√(k J_k0)).
+    pub fn zeta0(&self) -> f64 {
+        match self.damping {
+            Damping::Zeta(z) => z,
+            Damping::C(c) => c / (2.0 * (self.k * self.J_k0).sqrt()),
+        }
+    }
+
+    /// Undamped natural frequency at t = 0, Hz.
+    pub fn f_n0(&self) -> f64 {
+        (self.k / self.J_k0).sqrt() / (2.0 * std::f64::consts::PI)
+    }
+
+    /// Damped natural frequency at t = 0, Hz (NaN when ζ0 > 1).
+    pub fn f_d0(&self) -> f64 {
+        let z = self.zeta0();
+        if z > 1.0 {
+            f64::NAN
+        } else {
+            self.f_n0() * (1.0 - z * z).sqrt()
+        }
+    }
+}
+
+/// Builds a gun the way the command line does: the `paper` preset, then an
+/// optional gun file of overrides, then `KEY=VALUE` settings in order.
+pub fn resolve(file: Option<&Path>, sets: &[(String, String)]) -> Result<(Value, Gun), GunError> {
+    let mut value = spec::paper();
+    if let Some(path) = file {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| GunError::File { file: shown.clone(), msg: format!("cannot read it: {e}") })?;
+        let over: Value = serde_json::from_str(&text)
+            .map_err(|e| GunError::File { file: shown.clone(), msg: format!("not valid JSON: {e}") })?;
+        spec::apply_overrides(&mut value, &over, &shown)?;
+    }
+    for (key, raw) in sets {
+        let v = spec::parse_value(key, raw)?;
+        spec::set_field(&mut value, key, v)?;
+    }
+    let gun = Gun::from_json(&value)?;
+    Ok((value, gun))
+}

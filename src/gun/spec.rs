@@ -1,0 +1,300 @@
+//! The gun description as it is written in JSON: the serde mirror of the
+//! input, the built-in `paper` preset and the override rules (`--set`, gun
+//! files). Nothing here checks physics; [`super::Gun::from_spec`] does.
+
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Map, Value};
+
+use super::GunError;
+
+/// `bore_moment`: how much of the bore force's moment acts on the cradle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BoreMoment {
+    /// κ = 1/(1 + ω/2m) in the bore and 0 after exit (the paper's eqs. 8, 15).
+    Paper,
+    /// κ = 1 at all times: adds the propellant gas's angular momentum.
+    GasMomentum,
+}
+
+/// `projectile_inertia`: sign σ of the projectile's term in J(t).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProjectileInertia {
+    /// σ = −1, as the paper's eq. (14) subtracts it.
+    Paper,
+    /// σ = +1: the projectile adds m·x_p² like any rigid mass.
+    RigidBody,
+    /// σ = 0: ignored (used for the eq. 19 check).
+    None,
+}
+
+impl BoreMoment {
+    pub fn name(self) -> &'static str {
+        match self {
+            BoreMoment::Paper => "paper",
+            BoreMoment::GasMomentum => "gas_momentum",
+        }
+    }
+}
+
+impl ProjectileInertia {
+    pub fn name(self) -> &'static str {
+        match self {
+            ProjectileInertia::Paper => "paper",
+            ProjectileInertia::RigidBody => "rigid_body",
+            ProjectileInertia::None => "none",
+        }
+    }
+}
+
+/// `recoil`: the recoil-resistance law F_R.
+#[allow(non_snake_case)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "model", rename_all = "lowercase", deny_unknown_fields)]
+pub enum RecoilSpec {
+    /// Hydraulic brake + recuperator + friction (spec section 3).
+    Hydraulic { F_f0: f64, k_f: f64, F_T: f64, K_b: f64, K_cb: f64 },
+    /// No recoil: X = V = 0 always.
+    Locked,
+    /// Measured F_R(t), interpolated linearly in time.
+    Table { t: Vec<f64>, F_R: Vec<f64> },
+}
+
+impl RecoilSpec {
+    pub fn model_name(&self) -> &'static str {
+        match self {
+            RecoilSpec::Hydraulic { .. } => "hydraulic",
+            RecoilSpec::Locked => "locked",
+            RecoilSpec::Table { .. } => "table",
+        }
+    }
+}
+
+/// Every field of the gun JSON, SI units, symbol names as in the paper.
+#[allow(non_snake_case)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GunSpec {
+    /// Projectile mass m, kg.
+    pub m: f64,
+    /// Recoiling-part mass M, kg.
+    pub M: f64,
+    /// Propellant charge mass ω, kg.
+    pub omega: f64,
+    /// Bore cross-section A, m².
+    pub A: f64,
+    /// Inertia of the elevating part about the trunnion at t = 0, kg·m².
+    pub J_k0: f64,
+    /// Radius of curvature of the bore ρ, m.
+    pub rho: f64,
+    /// Elevation (firing) angle φ, rad.
+    pub phi: f64,
+    /// Secondary-work coefficient φ1 (cancels in the paper's relation).
+    pub phi1: f64,
+    /// After-effect time constant b, s.
+    pub b: f64,
+    /// Elevating-gear stiffness k, N·m/rad.
+    pub k: f64,
+    /// Bore axis above the recoiling part's CG, m.
+    pub e: f64,
+    /// Recoiling part's CG above the trunnion axis, m.
+    pub d: f64,
+    /// Bore pressure polynomial a0..a5 (Pa, Pa/s, …, Pa/s⁵).
+    pub pressure: [f64; 6],
+    /// Projectile exit time t_g, s.
+    pub t_g: f64,
+    /// Initial damping ratio ζ0 (exclusive with `c`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zeta: Option<f64>,
+    /// Trunnion friction coefficient c, N·m·s/rad (exclusive with `zeta`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub c: Option<f64>,
+    /// Balancer moment ΔM, N·m.
+    pub delta_M: f64,
+    /// Axial position of the recoiling part's CG at t = 0, m.
+    pub x_R0: f64,
+    /// Axial position of the projectile at t = 0, m.
+    pub x_p0: f64,
+    /// Initial backlash angle γ0, rad.
+    pub gamma0: f64,
+    /// Initial angular velocity γ̇0, rad/s.
+    pub gamma_dot0: f64,
+    /// Gravitational acceleration g, m/s².
+    pub g: f64,
+    pub bore_moment: BoreMoment,
+    pub projectile_inertia: ProjectileInertia,
+    pub recoil: RecoilSpec,
+}
+
+/// Names of the built-in presets.
+pub const PRESETS: &[&str] = &["paper"];
+
+/// The `paper` preset: Table 1 of the paper plus the spec's stated
+/// assumptions (spec section 4).
+pub fn paper() -> Value {
+    json!({
+        "m": 15.6,
+        "M": 1550.0,
+        "omega": 5.5,
+        "A": 0.00785,
+        "J_k0": 2155.0,
+        "rho": 1000.0,
+        "phi": std::f64::consts::FRAC_PI_4,
+        "phi1": 1.02,
+        "b": 0.01,
+        "k": 1.8e7,
+        "e": 0.03,
+        "d": 0.03,
+        "pressure": [5.55e7, -8.56e10, 1.68e14, -5.54e16, 6.79e18, -2.88e20],
+        "t_g": 9.0e-3,
+        "zeta": 0.1,
+        "delta_M": 0.0,
+        "x_R0": 0.0,
+        "x_p0": 0.0,
+        "gamma0": 0.0,
+        "gamma_dot0": 0.0,
+        "g": 9.80665,
+        "bore_moment": "paper",
+        "projectile_inertia": "paper",
+        "recoil": paper_hydraulic(),
+    })
+}
+
+fn paper_hydraulic() -> Value {
+    json!({"model": "hydraulic", "F_f0": 20000.0, "k_f": 40000.0, "F_T": 3000.0, "K_b": 2000.0, "K_cb": 20000.0})
+}
+
+/// A preset by name, as a JSON object.
+pub fn preset(name: &str) -> Option<Value> {
+    match name {
+        "paper" => Some(paper()),
+        _ => None,
+    }
+}
+
+/// Applies an object of overrides onto a full gun JSON object.
+///
+/// Rules: setting `zeta` drops `c` and vice versa (both in one override is
+/// kept, so validation can say so); a `recoil` object with a different
+/// `model` replaces the recoil law, keeping only fields the new model has
+/// (switching to `hydraulic` fills its parameters from the `paper` preset);
+/// everything else replaces the value of the same key.
+pub fn apply_overrides(gun: &mut Value, over: &Value, origin: &str) -> Result<(), GunError> {
+    let over = over.as_object().ok_or_else(|| GunError::Field {
+        path: origin.to_string(),
+        msg: format!("expected a JSON object of gun fields, got {over}"),
+    })?;
+    let obj = gun.as_object_mut().expect("a gun is a JSON object");
+    for (key, value) in over {
+        match key.as_str() {
+            "zeta" if !over.contains_key("c") => {
+                obj.remove("c");
+            }
+            "c" if !over.contains_key("zeta") => {
+                obj.remove("zeta");
+            }
+            _ => {}
+        }
+        if key == "recoil" {
+            merge_recoil(obj, value)?;
+        } else if value.is_null() {
+            obj.remove(key);
+        } else {
+            obj.insert(key.clone(), value.clone());
+        }
+    }
+    Ok(())
+}
+
+fn merge_recoil(obj: &mut Map<String, Value>, over: &Value) -> Result<(), GunError> {
+    let over = over.as_object().ok_or_else(|| GunError::Field {
+        path: "recoil".into(),
+        msg: format!(
+            "expected an object such as {{\"model\": \"locked\"}}, got {over}; the models are hydraulic, locked, table"
+        ),
+    })?;
+    let current = obj.get("recoil").and_then(Value::as_object).cloned().unwrap_or_default();
+    let current_model = current.get("model").cloned().unwrap_or(Value::Null);
+    let new_model = over.get("model").cloned().unwrap_or_else(|| current_model.clone());
+    let mut merged = if new_model == current_model {
+        current
+    } else {
+        let mut base = Map::new();
+        if new_model == json!("hydraulic") {
+            base = paper_hydraulic().as_object().cloned().unwrap_or_default();
+        }
+        base
+    };
+    for (k, v) in over {
+        merged.insert(k.clone(), v.clone());
+    }
+    merged.insert("model".into(), new_model);
+    obj.insert("recoil".into(), Value::Object(merged));
+    Ok(())
+}
+
+/// Parses the VALUE of `--set KEY=VALUE`: a JSON value, or else a bare string.
+pub fn parse_value(path: &str, raw: &str) -> Result<Value, GunError> {
+    if let Ok(v) = serde_json::from_str::<Value>(raw) {
+        return Ok(v);
+    }
+    if let Ok(x) = raw.trim().parse::<f64>() {
+        if !x.is_finite() {
+            return Err(GunError::Field {
+                path: path.to_string(),
+                msg: format!("non-finite number `{raw}`; give a finite value in SI units"),
+            });
+        }
+    }
+    Ok(Value::String(raw.to_string()))
+}
+
+/// Sets one field by dotted path (`k`, `recoil.K_b`, `pressure.2`).
+pub fn set_field(gun: &mut Value, path: &str, value: Value) -> Result<(), GunError> {
+    let parts: Vec<&str> = path.split('.').collect();
+    match parts.as_slice() {
+        [key] if !key.is_empty() => {
+            check_known(gun, key, path)?;
+            apply_overrides(gun, &json!({ *key: value }), path)
+        }
+        ["recoil", field] if !field.is_empty() => apply_overrides(gun, &json!({ "recoil": { *field: value } }), path),
+        ["pressure", index] => {
+            let i: usize = index.parse().ok().filter(|i| *i < 6).ok_or_else(|| GunError::Field {
+                path: path.to_string(),
+                msg: format!("`pressure` has the six coefficients a0..a5; use pressure.0 .. pressure.5, not `{index}`"),
+            })?;
+            gun["pressure"][i] = value;
+            Ok(())
+        }
+        _ => Err(GunError::Field {
+            path: path.to_string(),
+            msg: format!("no such gun field; the nested fields are recoil.<field> and pressure.<0-5>; known fields: {}", known_fields()),
+        }),
+    }
+}
+
+fn check_known(gun: &Value, key: &str, path: &str) -> Result<(), GunError> {
+    let known = gun.get(key).is_some() || key == "zeta" || key == "c";
+    if known {
+        Ok(())
+    } else {
+        Err(GunError::Field { path: path.to_string(), msg: format!("no such gun field; known fields: {}", known_fields()) })
+    }
+}
+
+/// The top-level gun fields, in documentation order.
+pub fn known_fields() -> String {
+    let mut names: Vec<String> = paper().as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
+    names.push("c".into());
+    names.join(", ")
+}
+
+/// Deserializes a full gun JSON object, naming the path of any bad field.
+pub fn parse(gun: &Value) -> Result<GunSpec, GunError> {
+    serde_path_to_error::deserialize(gun).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner().to_string();
+        GunError::Field { path: if path == "." { "gun".into() } else { path }, msg: inner }
+    })
+}

@@ -1,0 +1,93 @@
+//! Root location on a bracket, for events and extrema on dense output.
+
+/// Brent's method on `[a, b]` with `fa = g(a)`, `fb = g(b)` of opposite signs
+/// (or one of them zero). Returns `t` with a sign change of `g` within
+/// `[t - tol, t + tol]`; `tol` is absolute, in the units of `t`.
+pub fn brent(mut g: impl FnMut(f64) -> f64, a: f64, fa: f64, b: f64, fb: f64, tol: f64) -> f64 {
+    if fa == 0.0 {
+        return a;
+    }
+    if fb == 0.0 {
+        return b;
+    }
+    debug_assert!(fa.signum() != fb.signum(), "brent needs a bracket");
+    let (mut a, mut fa, mut b, mut fb) = (a, fa, b, fb);
+    let (mut c, mut fc) = (a, fa);
+    let mut d = b - a;
+    let mut e = d;
+    for _ in 0..200 {
+        if fb.signum() == fc.signum() {
+            c = a;
+            fc = fa;
+            d = b - a;
+            e = d;
+        }
+        if fc.abs() < fb.abs() {
+            a = b;
+            b = c;
+            c = a;
+            fa = fb;
+            fb = fc;
+            fc = fa;
+        }
+        let tol1 = 2.0 * f64::EPSILON * b.abs() + 0.5 * tol;
+        let xm = 0.5 * (c - b);
+        if xm.abs() <= tol1 || fb == 0.0 {
+            return b;
+        }
+        if e.abs() >= tol1 && fa.abs() > fb.abs() {
+            // Inverse quadratic (or secant) interpolation.
+            let s = fb / fa;
+            let (mut p, mut q);
+            if a == c {
+                p = 2.0 * xm * s;
+                q = 1.0 - s;
+            } else {
+                let qa = fa / fc;
+                let r = fb / fc;
+                p = s * (2.0 * xm * qa * (qa - r) - (b - a) * (r - 1.0));
+                q = (qa - 1.0) * (r - 1.0) * (s - 1.0);
+            }
+            if p > 0.0 {
+                q = -q;
+            }
+            p = p.abs();
+            let min1 = 3.0 * xm * q - (tol1 * q).abs();
+            let min2 = (e * q).abs();
+            if 2.0 * p < min1.min(min2) {
+                e = d;
+                d = p / q;
+            } else {
+                d = xm;
+                e = d;
+            }
+        } else {
+            d = xm;
+            e = d;
+        }
+        a = b;
+        fa = fb;
+        b += if d.abs() > tol1 { d } else { tol1.copysign(xm) };
+        fb = g(b);
+    }
+    b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::brent;
+
+    #[test]
+    fn finds_cosine_root_to_tolerance() {
+        let r = brent(f64::cos, 1.0, 1f64.cos(), 2.0, 2f64.cos(), 1e-13);
+        assert!((r - std::f64::consts::FRAC_PI_2).abs() < 1e-12, "{r}");
+    }
+
+    #[test]
+    fn handles_a_zero_at_an_end_and_a_flat_polynomial() {
+        assert_eq!(brent(|t| t - 1.0, 1.0, 0.0, 2.0, 1.0, 1e-12), 1.0);
+        let g = |t: f64| (t - 0.3).powi(3);
+        let r = brent(g, 0.0, g(0.0), 1.0, g(1.0), 1e-12);
+        assert!((r - 0.3).abs() < 1e-10, "{r}");
+    }
+}

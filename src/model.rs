@@ -1,0 +1,337 @@
+//! The physics of the elevating part (spec `model.md`, sections 2-3): bore
+//! force, projectile and recoil motion, inertia J(t), the moment Mo(t), the
+//! rotation equation, and the phase logic with its event functions.
+//!
+//! This module knows nothing of the integrator: it offers a right-hand side
+//! per phase, event functions that are positive inside a phase, and the
+//! transitions. The case driver (`solve`) combines the two.
+
+use nalgebra::SVector;
+
+use crate::gun::{BoreMoment, Gun, ProjectileInertia, Recoil};
+
+/// State `[γ, γ̇, s, v, X, V]`.
+pub type State = SVector<f64, 6>;
+
+pub const GAMMA: usize = 0;
+pub const GAMMA_DOT: usize = 1;
+pub const S: usize = 2;
+pub const V_P: usize = 3;
+pub const X: usize = 4;
+pub const V: usize = 5;
+
+/// Whether the projectile is still in the bore.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Bore {
+    In,
+    Out,
+}
+
+/// Motion of the recoiling part.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Motion {
+    /// At rest (V = 0) and held by friction: before first motion, or stopped
+    /// away from battery.
+    Held,
+    /// Moving rearward, V > 0.
+    Recoil,
+    /// Returning, V < 0.
+    CounterRecoil,
+    /// Returned to battery: X = V = 0 from then on (inelastic return).
+    Battery,
+    /// Recoil model `locked`.
+    Locked,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Phase {
+    pub bore: Bore,
+    pub motion: Motion,
+}
+
+/// Events that end a phase. Each has a function that is positive inside the
+/// phase it ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Event {
+    /// Recoil: V falls to 0 (end of recoil, recoil length reached).
+    RecoilStops,
+    /// Counter-recoil: X returns to 0.
+    ReachesBattery,
+    /// Counter-recoil: V rises to 0 before battery.
+    CounterRecoilStops,
+    /// Held: the bore force overcomes the resistance at rest.
+    StartsRecoil,
+    /// Held away from battery: the recuperator overcomes the bore force.
+    StartsCounterRecoil,
+}
+
+const RECOIL_EVENTS: &[Event] = &[Event::RecoilStops];
+const COUNTER_EVENTS: &[Event] = &[Event::ReachesBattery, Event::CounterRecoilStops];
+const HELD_EVENTS: &[Event] = &[Event::StartsRecoil, Event::StartsCounterRecoil];
+
+/// The model of one case: the gun plus every constant derived from it.
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub gun: Gun,
+    /// Effective projectile mass m(1 + ω/2m), kg.
+    m_eff: f64,
+    kappa_in: f64,
+    kappa_out: f64,
+    sigma: f64,
+    c: f64,
+    /// Bore force at exit, N.
+    f_exit: f64,
+    sin_phi: f64,
+    cos_phi: f64,
+    /// σ·m·(x_p0² + (d+e)²): projectile term of J after exit.
+    j_out_term: f64,
+}
+
+impl Model {
+    pub fn new(gun: &Gun) -> Model {
+        let g = gun.clone();
+        let kappa_in = match g.bore_moment {
+            BoreMoment::Paper => 1.0 / (1.0 + g.omega / (2.0 * g.m)),
+            BoreMoment::GasMomentum => 1.0,
+        };
+        let kappa_out = match g.bore_moment {
+            BoreMoment::Paper => 0.0,
+            BoreMoment::GasMomentum => 1.0,
+        };
+        let sigma = match g.projectile_inertia {
+            ProjectileInertia::Paper => -1.0,
+            ProjectileInertia::RigidBody => 1.0,
+            ProjectileInertia::None => 0.0,
+        };
+        let de = g.d + g.e;
+        Model {
+            m_eff: g.m * (1.0 + g.omega / (2.0 * g.m)),
+            kappa_in,
+            kappa_out,
+            sigma,
+            c: g.c(),
+            f_exit: g.A * g.pressure_at(g.t_g),
+            sin_phi: g.phi.sin(),
+            cos_phi: g.phi.cos(),
+            j_out_term: sigma * g.m * (g.x_p0 * g.x_p0 + de * de),
+            gun: g,
+        }
+    }
+
+    /// Trunnion friction coefficient c, N·m·s/rad.
+    pub fn c(&self) -> f64 {
+        self.c
+    }
+
+    pub fn initial_state(&self) -> State {
+        State::from([self.gun.gamma0, self.gun.gamma_dot0, 0.0, 0.0, 0.0, 0.0])
+    }
+
+    pub fn initial_phase(&self) -> Phase {
+        let motion = match self.gun.recoil {
+            Recoil::Locked => Motion::Locked,
+            _ => self.at_rest(Bore::In, 0.0, 0.0),
+        };
+        Phase { bore: Bore::In, motion }
+    }
+
+    /// Times where the right-hand side changes form and the integration must
+    /// stop: projectile exit t_g, and the nodes of a tabulated F_R(t).
+    pub fn breakpoints(&self) -> Vec<f64> {
+        let mut b = vec![self.gun.t_g];
+        if let Recoil::Table { t, .. } = &self.gun.recoil {
+            b.extend(t.iter().copied().filter(|&x| x > 0.0));
+        }
+        b.sort_by(f64::total_cmp);
+        b.dedup();
+        b
+    }
+
+    /// Bore resultant force F(t), N (eqs. 20, 21).
+    #[inline]
+    pub fn force(&self, bore: Bore, t: f64) -> f64 {
+        match bore {
+            Bore::In => self.gun.A * self.gun.pressure_at(t),
+            Bore::Out => self.f_exit * (-(t - self.gun.t_g) / self.gun.b).exp(),
+        }
+    }
+
+    fn table_force(t_nodes: &[f64], f_nodes: &[f64], t: f64) -> f64 {
+        // Constant beyond the ends of the table.
+        if t <= t_nodes[0] {
+            return f_nodes[0];
+        }
+        let n = t_nodes.len();
+        if t >= t_nodes[n - 1] {
+            return f_nodes[n - 1];
+        }
+        let i = t_nodes.partition_point(|&x| x <= t) - 1;
+        let w = (t - t_nodes[i]) / (t_nodes[i + 1] - t_nodes[i]);
+        f_nodes[i] + w * (f_nodes[i + 1] - f_nodes[i])
+    }
+
+    /// Recoil resistance F_R while moving rearward (and at rest, V = 0+), N.
+    #[inline]
+    fn resist_recoil(&self, t: f64, x: f64, v: f64) -> f64 {
+        match &self.gun.recoil {
+            Recoil::Hydraulic { F_f0, k_f, F_T, K_b, .. } => {
+                F_f0 + k_f * x + K_b * v * v + F_T - self.gun.M * self.gun.g * self.sin_phi
+            }
+            Recoil::Table { t: tn, F_R } => Self::table_force(tn, F_R, t),
+            Recoil::Locked => 0.0,
+        }
+    }
+
+    /// Recoil resistance F_R while returning (and at rest, V = 0−), N.
+    #[inline]
+    fn resist_counter(&self, t: f64, x: f64, v: f64) -> f64 {
+        match &self.gun.recoil {
+            Recoil::Hydraulic { F_f0, k_f, F_T, K_cb, .. } => {
+                F_f0 + k_f * x - K_cb * v * v - F_T - self.gun.M * self.gun.g * self.sin_phi
+            }
+            Recoil::Table { t: tn, F_R } => Self::table_force(tn, F_R, t),
+            Recoil::Locked => 0.0,
+        }
+    }
+
+    /// Recoil resistance F_R(X, V) in a phase, N (0 when not moving).
+    pub fn resistance(&self, phase: Phase, t: f64, y: &State) -> f64 {
+        match phase.motion {
+            Motion::Recoil => self.resist_recoil(t, y[X], y[V]),
+            Motion::CounterRecoil => self.resist_counter(t, y[X], y[V]),
+            _ => 0.0,
+        }
+    }
+
+    /// M·V̇ of the recoiling part, N.
+    #[inline]
+    fn recoil_force(&self, phase: Phase, f: f64, t: f64, y: &State) -> f64 {
+        match phase.motion {
+            Motion::Recoil => f - self.resist_recoil(t, y[X], y[V]),
+            Motion::CounterRecoil => f - self.resist_counter(t, y[X], y[V]),
+            Motion::Held | Motion::Battery | Motion::Locked => 0.0,
+        }
+    }
+
+    /// Inertia J(t) about the trunnion and its rate J̇, kg·m² and kg·m²/s.
+    #[inline]
+    pub fn inertia(&self, bore: Bore, y: &State) -> (f64, f64) {
+        let g = &self.gun;
+        let arm = g.x_R0 - y[X];
+        let dj_r = g.M * (arm * arm - g.x_R0 * g.x_R0);
+        let jdot_r = -2.0 * g.M * arm * y[V];
+        match bore {
+            Bore::In => {
+                let xp = g.x_p0 + y[S];
+                let j = g.J_k0 + dj_r + self.sigma * g.m * (xp * xp - g.x_p0 * g.x_p0);
+                (j, jdot_r + self.sigma * 2.0 * g.m * xp * y[V_P])
+            }
+            Bore::Out => (g.J_k0 + dj_r - self.j_out_term, jdot_r),
+        }
+    }
+
+    /// The moment Mo(t) about the trunnion, N·m, given M·V̇ and F.
+    #[inline]
+    fn moment_from(&self, bore: Bore, f: f64, m_vdot: f64, y: &State) -> f64 {
+        let g = &self.gun;
+        let de = g.d + g.e;
+        let common = -m_vdot * g.d + g.delta_M + g.M * g.g * y[X] * self.cos_phi;
+        match bore {
+            Bore::In => {
+                let xp = g.x_p0 + y[S];
+                let v = y[V_P];
+                common + self.kappa_in * f * de + g.m * v * v * xp / g.rho - g.m * g.g * xp * self.cos_phi
+            }
+            Bore::Out => common + self.kappa_out * f * de,
+        }
+    }
+
+    /// The moment Mo(t) about the trunnion, N·m.
+    pub fn moment(&self, phase: Phase, t: f64, y: &State) -> f64 {
+        let f = self.force(phase.bore, t);
+        let m_vdot = self.recoil_force(phase, f, t, y);
+        self.moment_from(phase.bore, f, m_vdot, y)
+    }
+
+    /// The right-hand side dy/dt in a phase.
+    #[inline]
+    pub fn rhs(&self, phase: Phase, t: f64, y: &State) -> State {
+        let g = &self.gun;
+        let f = self.force(phase.bore, t);
+        let m_vdot = self.recoil_force(phase, f, t, y);
+        let mo = self.moment_from(phase.bore, f, m_vdot, y);
+        let (j, jdot) = self.inertia(phase.bore, y);
+        let gamma_ddot = (mo - (jdot + self.c) * y[GAMMA_DOT] - g.k * y[GAMMA]) / j;
+        let (s_dot, v_dot) = match phase.bore {
+            Bore::In => (y[V_P], f / self.m_eff),
+            Bore::Out => (0.0, 0.0),
+        };
+        State::from([y[GAMMA_DOT], gamma_ddot, s_dot, v_dot, y[V], m_vdot / g.M])
+    }
+
+    /// The events that can end `phase`.
+    pub fn events(&self, phase: Phase) -> &'static [Event] {
+        match phase.motion {
+            Motion::Recoil => RECOIL_EVENTS,
+            Motion::CounterRecoil => COUNTER_EVENTS,
+            Motion::Held => HELD_EVENTS,
+            Motion::Battery | Motion::Locked => &[],
+        }
+    }
+
+    /// The event function: positive while the phase it ends goes on.
+    #[inline]
+    pub fn event_value(&self, event: Event, bore: Bore, t: f64, y: &State) -> f64 {
+        match event {
+            Event::RecoilStops => y[V],
+            Event::ReachesBattery => y[X],
+            Event::CounterRecoilStops => -y[V],
+            Event::StartsRecoil => self.resist_recoil(t, y[X], 0.0) - self.force(bore, t),
+            Event::StartsCounterRecoil => {
+                if y[X] > 0.0 {
+                    self.force(bore, t) - self.resist_counter(t, y[X], 0.0)
+                } else {
+                    // In battery the recuperator cannot pull further forward.
+                    1.0
+                }
+            }
+        }
+    }
+
+    /// What a recoiling part at rest at `x` does next at time `t`.
+    fn at_rest(&self, bore: Bore, t: f64, x: f64) -> Motion {
+        let f = self.force(bore, t);
+        if f - self.resist_recoil(t, x, 0.0) > 0.0 {
+            Motion::Recoil
+        } else if x > 0.0 && self.resist_counter(t, x, 0.0) - f > 0.0 {
+            Motion::CounterRecoil
+        } else {
+            Motion::Held
+        }
+    }
+
+    /// The phase and (snapped) state after `event` at `(t, y)`.
+    pub fn after_event(&self, phase: Phase, event: Event, t: f64, y: &State) -> (Phase, State) {
+        let mut y = *y;
+        let motion = match event {
+            Event::RecoilStops | Event::CounterRecoilStops => {
+                y[V] = 0.0;
+                y[X] = y[X].max(0.0);
+                self.at_rest(phase.bore, t, y[X])
+            }
+            Event::ReachesBattery => {
+                y[X] = 0.0;
+                y[V] = 0.0;
+                Motion::Battery
+            }
+            Event::StartsRecoil => Motion::Recoil,
+            Event::StartsCounterRecoil => Motion::CounterRecoil,
+        };
+        (Phase { bore: phase.bore, motion }, y)
+    }
+
+    /// The phase after the projectile leaves the muzzle at t_g.
+    pub fn after_exit(&self, phase: Phase) -> Phase {
+        Phase { bore: Bore::Out, motion: phase.motion }
+    }
+}

@@ -1,0 +1,255 @@
+//! Per-case results (spec section 5), reduced while integrating: extrema are
+//! roots of γ̇ located on the dense output, never maxima of a sampled curve.
+
+use serde::{Deserialize, Serialize};
+
+use crate::gun::Gun;
+use crate::integrator::roots;
+use crate::model::{Event, Model, Phase, State, GAMMA, GAMMA_DOT, V_P, X};
+use crate::solve::{self, CaseError, Observer, Run, Segment, Simulation};
+
+/// The reduction columns of one case, SI units, named as in spec section 5.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Reductions {
+    pub gamma_max: f64,
+    pub t_gamma_max: f64,
+    pub gamma_min: f64,
+    pub t_gamma_min: f64,
+    pub peak_to_peak: f64,
+    pub abs_max: f64,
+    pub initial_direction: i32,
+    pub gamma_exit: f64,
+    pub gamma_dot_exit: f64,
+    pub frequency_hz: f64,
+    pub f_n0_hz: f64,
+    pub f_d0_hz: f64,
+    pub zeta0: f64,
+    pub c: f64,
+    pub muzzle_velocity: f64,
+    pub recoil_length: f64,
+    pub t_recoil: f64,
+}
+
+impl Reductions {
+    /// The column names, in table order.
+    pub const COLUMNS: [&'static str; 17] = [
+        "gamma_max",
+        "t_gamma_max",
+        "gamma_min",
+        "t_gamma_min",
+        "peak_to_peak",
+        "abs_max",
+        "initial_direction",
+        "gamma_exit",
+        "gamma_dot_exit",
+        "frequency_hz",
+        "f_n0_hz",
+        "f_d0_hz",
+        "zeta0",
+        "c",
+        "muzzle_velocity",
+        "recoil_length",
+        "t_recoil",
+    ];
+
+    /// The floating-point columns as (name, value), for comparisons.
+    pub fn values(&self) -> [(&'static str, f64); 17] {
+        let v = [
+            self.gamma_max,
+            self.t_gamma_max,
+            self.gamma_min,
+            self.t_gamma_min,
+            self.peak_to_peak,
+            self.abs_max,
+            self.initial_direction as f64,
+            self.gamma_exit,
+            self.gamma_dot_exit,
+            self.frequency_hz,
+            self.f_n0_hz,
+            self.f_d0_hz,
+            self.zeta0,
+            self.c,
+            self.muzzle_velocity,
+            self.recoil_length,
+            self.t_recoil,
+        ];
+        std::array::from_fn(|i| (Self::COLUMNS[i], v[i]))
+    }
+}
+
+/// The observer that computes [`Reductions`] in constant memory.
+#[derive(Debug, Clone)]
+pub struct Reducer {
+    max: (f64, f64),
+    min: (f64, f64),
+    first_extremum: Option<f64>,
+    maxima: u64,
+    t_first_max: f64,
+    t_last_max: f64,
+    /// Sign of γ̇ at the last point where it was non-zero (0 before any).
+    last_sign: f64,
+    exit: Option<(f64, f64, f64)>,
+    recoil_stop: Option<(f64, f64)>,
+    locked: bool,
+}
+
+impl Default for Reducer {
+    fn default() -> Self {
+        Reducer {
+            max: (f64::NEG_INFINITY, f64::NAN),
+            min: (f64::INFINITY, f64::NAN),
+            first_extremum: None,
+            maxima: 0,
+            t_first_max: f64::NAN,
+            t_last_max: f64::NAN,
+            last_sign: 0.0,
+            exit: None,
+            recoil_stop: None,
+            locked: false,
+        }
+    }
+}
+
+impl Reducer {
+    fn candidate(&mut self, t: f64, gamma: f64) {
+        if gamma > self.max.0 {
+            self.max = (gamma, t);
+        }
+        if gamma < self.min.0 {
+            self.min = (gamma, t);
+        }
+    }
+
+    fn extremum(&mut self, t: f64, gamma: f64, is_max: bool) {
+        self.candidate(t, gamma);
+        if self.first_extremum.is_none() {
+            self.first_extremum = Some(gamma);
+        }
+        if is_max {
+            if self.maxima == 0 {
+                self.t_first_max = t;
+            }
+            self.maxima += 1;
+            self.t_last_max = t;
+        }
+    }
+
+    /// The reductions, given the gun they were computed for.
+    pub fn finish_for(&self, gun: &Gun, model: &Model) -> Reductions {
+        let (gamma_exit, gamma_dot_exit, muzzle_velocity) = self.exit.unwrap_or((f64::NAN, f64::NAN, f64::NAN));
+        let (t_recoil, recoil_length) = match (self.recoil_stop, self.locked) {
+            (Some((t, x)), _) => (t, x),
+            (None, true) => (f64::NAN, 0.0),
+            (None, false) => (f64::NAN, f64::NAN),
+        };
+        let frequency_hz = if self.maxima >= 2 {
+            (self.maxima - 1) as f64 / (self.t_last_max - self.t_first_max)
+        } else {
+            f64::NAN
+        };
+        let initial_direction = match self.first_extremum {
+            Some(g) if g > 0.0 => 1,
+            Some(g) if g < 0.0 => -1,
+            _ => 0,
+        };
+        Reductions {
+            gamma_max: self.max.0,
+            t_gamma_max: self.max.1,
+            gamma_min: self.min.0,
+            t_gamma_min: self.min.1,
+            peak_to_peak: self.max.0 - self.min.0,
+            abs_max: self.max.0.abs().max(self.min.0.abs()),
+            initial_direction,
+            gamma_exit,
+            gamma_dot_exit,
+            frequency_hz,
+            f_n0_hz: gun.f_n0(),
+            f_d0_hz: gun.f_d0(),
+            zeta0: gun.zeta0(),
+            c: model.c(),
+            muzzle_velocity,
+            recoil_length,
+            t_recoil,
+        }
+    }
+}
+
+impl Observer for Reducer {
+    fn start(&mut self, model: &Model, phase: Phase, t: f64, y: &State) {
+        self.locked = phase.motion == crate::model::Motion::Locked;
+        let _ = model;
+        self.candidate(t, y[GAMMA]);
+        self.last_sign = sign(y[GAMMA_DOT]);
+    }
+
+    fn segment(&mut self, seg: &Segment) {
+        let mut t_prev = seg.ta;
+        let mut g_prev = seg.ya[GAMMA_DOT];
+        for t in seg.sample_times().skip(1) {
+            let g = seg.gamma_dot_at(t);
+            let s = sign(g);
+            if s != 0.0 && s != self.last_sign && self.last_sign != 0.0 {
+                // γ̇ changed sign in [t_prev, t]: an extremum of γ.
+                let root = if g_prev == 0.0 {
+                    t_prev
+                } else {
+                    roots::brent(|t| seg.dense.component(GAMMA_DOT, t), t_prev, g_prev, t, g, solve::ROOT_TOL)
+                };
+                let gamma = seg.dense.component(GAMMA, root);
+                self.extremum(root, gamma, self.last_sign > 0.0);
+            }
+            if s != 0.0 {
+                self.last_sign = s;
+            }
+            t_prev = t;
+            g_prev = g;
+        }
+    }
+
+    fn event(&mut self, event: Event, t: f64, y: &State) {
+        if event == Event::RecoilStops && self.recoil_stop.is_none() {
+            self.recoil_stop = Some((t, y[X]));
+        }
+    }
+
+    fn exit(&mut self, _t: f64, y: &State) {
+        self.exit = Some((y[GAMMA], y[GAMMA_DOT], y[V_P]));
+    }
+
+    fn finish(&mut self, t: f64, y: &State) {
+        self.candidate(t, y[GAMMA]);
+    }
+}
+
+fn sign(x: f64) -> f64 {
+    if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// The result of one solved case.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CaseResult {
+    pub reductions: Reductions,
+    pub run: Run,
+}
+
+/// Solves one case and reduces it; `extra` observers (a series sampler, say)
+/// see the same solution.
+pub fn simulate(gun: &Gun, sim: &Simulation, extra: &mut [&mut dyn Observer]) -> Result<CaseResult, CaseError> {
+    let model = Model::new(gun);
+    let mut reducer = Reducer::default();
+    let run = {
+        let mut observers: Vec<&mut dyn Observer> = Vec::with_capacity(1 + extra.len());
+        observers.push(&mut reducer);
+        for o in extra.iter_mut() {
+            observers.push(&mut **o);
+        }
+        solve::run_case(&model, sim, &mut observers)?
+    };
+    Ok(CaseResult { reductions: reducer.finish_for(gun, &model), run })
+}

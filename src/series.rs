@@ -1,0 +1,55 @@
+//! Time series sampled every `dt` from the dense output (for plots and the
+//! `--series` file), streamed to a sink as the solution is produced.
+
+use crate::model::{Model, Phase, State};
+use crate::solve::{Observer, Segment};
+
+/// One sampled point: time, state and the moment Mo about the trunnion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Point {
+    pub t: f64,
+    pub y: State,
+    pub moment: f64,
+}
+
+/// Samples t = 0, dt, 2dt, … ≤ t_end. A sample on a phase boundary belongs to
+/// the phase that ends there (so the sample at t_g is still in the bore).
+pub struct Sampler<F: FnMut(&Point)> {
+    dt: f64,
+    next: u64,
+    sink: F,
+}
+
+impl<F: FnMut(&Point)> Sampler<F> {
+    pub fn new(dt: f64, sink: F) -> Self {
+        assert!(dt > 0.0, "the sampling interval must be positive");
+        Sampler { dt, next: 0, sink }
+    }
+
+    fn time(&self, k: u64) -> f64 {
+        k as f64 * self.dt
+    }
+}
+
+impl<F: FnMut(&Point)> Observer for Sampler<F> {
+    fn start(&mut self, model: &Model, phase: Phase, t: f64, y: &State) {
+        if self.time(self.next) <= t {
+            (self.sink)(&Point { t, y: *y, moment: model.moment(phase, t, y) });
+            self.next += 1;
+        }
+    }
+
+    fn segment(&mut self, seg: &Segment) {
+        loop {
+            let t = self.time(self.next);
+            // Times are multiples of dt; allow a rounding slack at the end.
+            if t > seg.tb * (1.0 + 4.0 * f64::EPSILON) {
+                break;
+            }
+            let t = t.min(seg.tb);
+            let y = if t == seg.tb { *seg.yb } else { seg.dense.eval(t) };
+            (self.sink)(&Point { t, y, moment: seg.model.moment(seg.phase, t, &y) });
+            self.next += 1;
+        }
+    }
+}

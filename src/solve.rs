@@ -1,0 +1,265 @@
+//! The case driver: integrates one case phase by phase, locating phase events
+//! on the dense output, stopping hard at breakpoints (t_g, table nodes), and
+//! handing every piece of the solution to observers as it is produced.
+//!
+//! Nothing is stored: observers reduce or stream what they need, so memory per
+//! case is constant whatever the horizon.
+
+use thiserror::Error;
+
+use crate::integrator::{roots, Dense, IntegratorError, Rk, Settings, Stats, DOP853};
+use crate::model::{Bore, Event, Model, Phase, State, GAMMA_DOT};
+
+/// Samples per step used to bracket sign changes on the dense output, before
+/// each bracket is narrowed by Brent's method.
+pub const BRACKET_SAMPLES: usize = 8;
+/// Absolute tolerance of located events and extrema, s (spec: ≤ 1e-10 s).
+pub const ROOT_TOL: f64 = 1e-12;
+
+/// How a case is integrated: horizon and tolerances, with defaults.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Simulation {
+    /// End of the simulated interval, s (default 0.5).
+    pub t_end: f64,
+    /// Relative tolerance (default 1e-10).
+    pub rtol: f64,
+    /// Absolute tolerance, same for all states (default 1e-13).
+    pub atol: f64,
+    /// Largest step, s (default: unbounded).
+    pub h_max: f64,
+    /// Most steps per case (default 1e6).
+    pub max_steps: u64,
+}
+
+impl Default for Simulation {
+    fn default() -> Self {
+        Simulation { t_end: 0.5, rtol: 1e-10, atol: 1e-13, h_max: f64::INFINITY, max_steps: 1_000_000 }
+    }
+}
+
+/// A bad simulation setting (names the setting and the fix).
+#[derive(Debug, Error, Clone, PartialEq)]
+#[error("simulation setting `{name}`: {msg}")]
+pub struct SimulationError {
+    pub name: &'static str,
+    pub msg: String,
+}
+
+impl Simulation {
+    /// Checks the settings against the gun they will run (t_end ≥ t_g).
+    pub fn validate(&self, t_g: f64) -> Result<(), SimulationError> {
+        let err = |name, msg: String| Err(SimulationError { name, msg });
+        if !(self.t_end.is_finite() && self.t_end >= t_g) {
+            return err("t_end", format!("must be finite and ≥ t_g = {t_g} s, got {}", self.t_end));
+        }
+        if !(self.rtol > 0.0 && self.rtol < 1.0) {
+            return err("rtol", format!("must lie in (0, 1), got {}; 1e-10 is the default", self.rtol));
+        }
+        if !(self.rtol >= 1e-15) {
+            return err("rtol", format!("{} is below what double precision resolves; use ≥ 1e-15", self.rtol));
+        }
+        if !(self.atol > 0.0 && self.atol.is_finite()) {
+            return err("atol", format!("must be > 0, got {}; 1e-13 is the default", self.atol));
+        }
+        if !(self.h_max > 0.0) {
+            return err("h_max", format!("must be > 0, got {}", self.h_max));
+        }
+        if self.max_steps == 0 {
+            return err("max_steps", "must be ≥ 1".into());
+        }
+        Ok(())
+    }
+
+    fn settings(&self) -> Settings {
+        Settings { rtol: self.rtol, atol: self.atol, h_max: self.h_max, max_steps: self.max_steps, ..Settings::default() }
+    }
+}
+
+/// Why one case ended without results; the case is reported as failed.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum CaseError {
+    #[error("J(t) = {j:e} kg·m² ≤ 0 at t = {t:e} s: the elevating part's inertia must stay positive (check J_k0, x_R0, x_p0 and projectile_inertia)")]
+    InertiaNotPositive { t: f64, j: f64 },
+    #[error("{source} (J = {j:e} kg·m² there)")]
+    Integrator { source: IntegratorError, j: f64 },
+}
+
+/// A piece of the solution handed to observers: dense output valid on
+/// `[ta, tb]` within one phase.
+pub struct Segment<'a> {
+    pub model: &'a Model,
+    pub phase: Phase,
+    pub dense: &'a Dense<6>,
+    pub ta: f64,
+    pub tb: f64,
+    pub ya: &'a State,
+    pub yb: &'a State,
+}
+
+impl Segment<'_> {
+    pub fn gamma_dot_at(&self, t: f64) -> f64 {
+        if t == self.ta {
+            self.ya[GAMMA_DOT]
+        } else if t == self.tb {
+            self.yb[GAMMA_DOT]
+        } else {
+            self.dense.component(GAMMA_DOT, t)
+        }
+    }
+
+    /// The `BRACKET_SAMPLES + 1` bracketing times from `ta` to `tb`.
+    pub fn sample_times(&self) -> impl Iterator<Item = f64> + '_ {
+        let (ta, tb) = (self.ta, self.tb);
+        (0..=BRACKET_SAMPLES).map(move |i| {
+            if i == BRACKET_SAMPLES {
+                tb
+            } else {
+                ta + (tb - ta) * (i as f64 / BRACKET_SAMPLES as f64)
+            }
+        })
+    }
+}
+
+/// Something that consumes a solution as it is produced.
+pub trait Observer {
+    /// The initial point.
+    fn start(&mut self, _model: &Model, _phase: Phase, _t: f64, _y: &State) {}
+    /// A new piece of the solution; consecutive segments share end points.
+    fn segment(&mut self, seg: &Segment);
+    /// A phase event took place at `(t, y)` (state before snapping).
+    fn event(&mut self, _event: Event, _t: f64, _y: &State) {}
+    /// The projectile leaves the muzzle at `(t_g, y)`.
+    fn exit(&mut self, _t: f64, _y: &State) {}
+    /// The end of the horizon.
+    fn finish(&mut self, _t: f64, _y: &State) {}
+}
+
+/// What the driver reports besides what observers collected.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Run {
+    pub stats: Stats,
+    /// Phase events located (recoil end, battery, …).
+    pub events: u32,
+}
+
+/// Earliest event of `phase` in `(ta, tb]` on the dense output, if any.
+fn first_event(model: &Model, phase: Phase, dense: &Dense<6>, ta: f64, ya: &State, tb: f64, yb: &State) -> Option<(Event, f64)> {
+    let mut best: Option<(Event, f64)> = None;
+    for &ev in model.events(phase) {
+        let g = |t: f64| {
+            let y = if t == tb { *yb } else { dense.eval(t) };
+            model.event_value(ev, phase.bore, t, &y)
+        };
+        let mut t_prev = ta;
+        let mut g_prev = model.event_value(ev, phase.bore, ta, ya);
+        for i in 1..=BRACKET_SAMPLES {
+            let t = if i == BRACKET_SAMPLES { tb } else { ta + (tb - ta) * (i as f64 / BRACKET_SAMPLES as f64) };
+            if let Some((_, tbest)) = best {
+                if t_prev >= tbest {
+                    break;
+                }
+            }
+            let gt = g(t);
+            // Positive means "inside the phase"; a zero at the start of a
+            // phase is where it began, not where it ends.
+            if (g_prev > 0.0 && gt <= 0.0) || (g_prev == 0.0 && gt < 0.0) {
+                let root = roots::brent(g, t_prev, g_prev, t, gt, ROOT_TOL);
+                if best.is_none_or(|(_, tb_)| root < tb_) {
+                    best = Some((ev, root));
+                }
+                break;
+            }
+            t_prev = t;
+            g_prev = gt;
+        }
+    }
+    best
+}
+
+/// Integrates one case from t = 0 to `sim.t_end`, feeding `observers`.
+/// `sim` must have been validated against the gun.
+pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Observer]) -> Result<Run, CaseError> {
+    let mut rk: Rk<6> = Rk::new(&DOP853, sim.settings());
+    let mut phase = model.initial_phase();
+    let mut y = model.initial_state();
+    let mut t = 0.0;
+    let mut stops: Vec<f64> = model.breakpoints().into_iter().filter(|&b| b > 0.0 && b < sim.t_end).collect();
+    stops.push(sim.t_end);
+    let mut stop_idx = 0;
+    let mut events = 0u32;
+    let t_g = model.gun.t_g;
+    let fail = |e: IntegratorError, phase: Phase, y: &State| CaseError::Integrator { source: e, j: model.inertia(phase.bore, y).0 };
+
+    for o in observers.iter_mut() {
+        o.start(model, phase, t, &y);
+    }
+    rk.restart(&mut |t, y| model.rhs(phase, t, y), t, y, sim.t_end).map_err(|e| fail(e, phase, &y))?;
+
+    while t < sim.t_end {
+        let t_stop = stops[stop_idx];
+        let ph = phase;
+        let mut f = |t: f64, y: &State| model.rhs(ph, t, y);
+        rk.step(&mut f, t_stop).map_err(|e| fail(e, phase, rk.y()))?;
+        let (ta, ya) = (rk.t_old(), *rk.y_old());
+        let mut tb = rk.t();
+        let mut yb = *rk.y();
+        let mut hit = {
+            let dense = rk.dense(&mut f);
+            first_event(model, phase, dense, ta, &ya, tb, &yb)
+        };
+        if let Some((_, te)) = hit {
+            if te < tb {
+                // Re-take the step to end at the event, at the method's order.
+                rk.redo_to(&mut f, te).map_err(|e| fail(e, phase, &ya))?;
+                tb = te;
+                yb = *rk.y();
+            }
+        }
+        let (j, _) = model.inertia(phase.bore, &yb);
+        if !(j > 0.0) {
+            return Err(CaseError::InertiaNotPositive { t: tb, j });
+        }
+        {
+            let dense = rk.dense(&mut f);
+            let seg = Segment { model, phase, dense, ta, tb, ya: &ya, yb: &yb };
+            for o in observers.iter_mut() {
+                o.segment(&seg);
+            }
+        }
+        t = tb;
+        y = yb;
+        let mut restart = false;
+        if let Some((ev, _)) = hit.take() {
+            events += 1;
+            for o in observers.iter_mut() {
+                o.event(ev, t, &y);
+            }
+            let (p, y_new) = model.after_event(phase, ev, t, &y);
+            phase = p;
+            y = y_new;
+            restart = true;
+        }
+        if t == t_stop {
+            stop_idx += 1;
+            if t == t_g && phase.bore == Bore::In {
+                for o in observers.iter_mut() {
+                    o.exit(t, &y);
+                }
+                phase = model.after_exit(phase);
+                let (j, _) = model.inertia(phase.bore, &y);
+                if !(j > 0.0) {
+                    return Err(CaseError::InertiaNotPositive { t, j });
+                }
+            }
+            restart = true;
+        }
+        if restart && t < sim.t_end {
+            let ph = phase;
+            rk.restart(&mut |t, y| model.rhs(ph, t, y), t, y, sim.t_end).map_err(|e| fail(e, phase, &y))?;
+        }
+    }
+    for o in observers.iter_mut() {
+        o.finish(t, &y);
+    }
+    Ok(Run { stats: rk.stats(), events })
+}
