@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::gun::Gun;
 use crate::integrator::roots;
 use crate::model::{Event, Model, Phase, State, GAMMA, GAMMA_DOT, V_P, X};
-use crate::solve::{self, CaseError, Observer, Run, Segment, Simulation};
+use crate::solve::{self, CaseError, Ends, Observer, Run, Segment, Simulation};
 
 /// The reduction columns of one case, SI units, named as in spec section 5.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -182,20 +182,54 @@ impl Observer for Reducer {
         self.last_sign = sign(y[GAMMA_DOT]);
     }
 
+    /// Dense output is needed where γ̇ may vanish inside the step: a sign
+    /// change between the ends, or a cubic Hermite model of γ̇ from the end
+    /// values and slopes coming within a quarter of the end magnitudes of
+    /// zero (an extremum pair inside one step).
+    fn wants_dense(&self, e: &Ends) -> bool {
+        let (a, b) = (e.ya[GAMMA_DOT], e.yb[GAMMA_DOT]);
+        if sign(a) != sign(b) || a == 0.0 {
+            return true;
+        }
+        let h = e.tb - e.ta;
+        let (da, db) = (h * e.fa[GAMMA_DOT], h * e.fb[GAMMA_DOT]);
+        let s = sign(a);
+        let margin = 0.25 * a.abs().min(b.abs());
+        (1..8).any(|i| {
+            let x = i as f64 / 8.0;
+            let (x2, x3) = (x * x, x * x * x);
+            let p = (2.0 * x3 - 3.0 * x2 + 1.0) * a + (x3 - 2.0 * x2 + x) * da + (-2.0 * x3 + 3.0 * x2) * b + (x3 - x2) * db;
+            s * p < margin
+        })
+    }
+
     fn segment(&mut self, seg: &Segment) {
-        let mut t_prev = seg.ta;
-        let mut g_prev = seg.ya[GAMMA_DOT];
-        for t in seg.sample_times().skip(1) {
-            let g = seg.gamma_dot_at(t);
+        let e = &seg.ends;
+        let dense = match seg.dense {
+            // Search only where this observer asked, so results do not depend
+            // on which other observers are attached.
+            Some(d) if self.wants_dense(e) => d,
+            _ => {
+                let s = sign(e.yb[GAMMA_DOT]);
+                if s != 0.0 {
+                    self.last_sign = s;
+                }
+                return;
+            }
+        };
+        let mut t_prev = e.ta;
+        let mut g_prev = e.ya[GAMMA_DOT];
+        for t in solve::sample_times(e.ta, e.tb).skip(1) {
+            let g = if t == e.tb { e.yb[GAMMA_DOT] } else { dense.component(GAMMA_DOT, t) };
             let s = sign(g);
             if s != 0.0 && s != self.last_sign && self.last_sign != 0.0 {
                 // γ̇ changed sign in [t_prev, t]: an extremum of γ.
                 let root = if g_prev == 0.0 {
                     t_prev
                 } else {
-                    roots::brent(|t| seg.dense.component(GAMMA_DOT, t), t_prev, g_prev, t, g, solve::ROOT_TOL)
+                    roots::brent(|t| dense.component(GAMMA_DOT, t), t_prev, g_prev, t, g, solve::ROOT_TOL)
                 };
-                let gamma = seg.dense.component(GAMMA, root);
+                let gamma = dense.component(GAMMA, root);
                 self.extremum(root, gamma, self.last_sign > 0.0);
             }
             if s != 0.0 {

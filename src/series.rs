@@ -2,7 +2,7 @@
 //! `--series` file), streamed to a sink as the solution is produced.
 
 use crate::model::{Model, Phase, State};
-use crate::solve::{Observer, Segment};
+use crate::solve::{Ends, Observer, Segment};
 
 /// One sampled point: time, state and the moment Mo about the trunnion.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,15 +39,21 @@ impl<F: FnMut(&Point)> Observer for Sampler<F> {
         }
     }
 
+    fn wants_dense(&self, _ends: &Ends) -> bool {
+        true
+    }
+
     fn segment(&mut self, seg: &Segment) {
+        let dense = seg.dense.expect("the sampler asked for dense output");
+        let (tb, yb) = (seg.ends.tb, seg.ends.yb);
         loop {
             let t = self.time(self.next);
             // Times are multiples of dt; allow a rounding slack at the end.
-            if t > seg.tb * (1.0 + 4.0 * f64::EPSILON) {
+            if t > tb * (1.0 + 4.0 * f64::EPSILON) {
                 break;
             }
-            let t = t.min(seg.tb);
-            let y = if t == seg.tb { *seg.yb } else { seg.dense.eval(t) };
+            let t = t.min(tb);
+            let y = if t == tb { *yb } else { dense.eval(t) };
             (self.sink)(&Point { t, y, moment: seg.model.moment(seg.phase, t, &y) });
             self.next += 1;
         }

@@ -8,7 +8,7 @@
 use thiserror::Error;
 
 use crate::integrator::{roots, Dense, IntegratorError, Rk, Settings, Stats, DOP853};
-use crate::model::{Bore, Event, Model, Phase, State, GAMMA_DOT};
+use crate::model::{Bore, Event, Model, Motion, Phase, State};
 
 /// Samples per step used to bracket sign changes on the dense output, before
 /// each bracket is narrowed by Brent's method.
@@ -84,46 +84,43 @@ pub enum CaseError {
     Integrator { source: IntegratorError, j: f64 },
 }
 
-/// A piece of the solution handed to observers: dense output valid on
-/// `[ta, tb]` within one phase.
-pub struct Segment<'a> {
-    pub model: &'a Model,
-    pub phase: Phase,
-    pub dense: &'a Dense<6>,
+/// The two ends of a piece of the solution: times, states and derivatives.
+pub struct Ends<'a> {
     pub ta: f64,
     pub tb: f64,
     pub ya: &'a State,
     pub yb: &'a State,
+    pub fa: &'a State,
+    pub fb: &'a State,
 }
 
-impl Segment<'_> {
-    pub fn gamma_dot_at(&self, t: f64) -> f64 {
-        if t == self.ta {
-            self.ya[GAMMA_DOT]
-        } else if t == self.tb {
-            self.yb[GAMMA_DOT]
-        } else {
-            self.dense.component(GAMMA_DOT, t)
-        }
-    }
+/// A piece of the solution handed to observers, within one phase. The dense
+/// output is present when some observer asked for it ([`Observer::wants_dense`]).
+pub struct Segment<'a> {
+    pub model: &'a Model,
+    pub phase: Phase,
+    pub ends: Ends<'a>,
+    pub dense: Option<&'a Dense<6>>,
+}
 
-    /// The `BRACKET_SAMPLES + 1` bracketing times from `ta` to `tb`.
-    pub fn sample_times(&self) -> impl Iterator<Item = f64> + '_ {
-        let (ta, tb) = (self.ta, self.tb);
-        (0..=BRACKET_SAMPLES).map(move |i| {
-            if i == BRACKET_SAMPLES {
-                tb
-            } else {
-                ta + (tb - ta) * (i as f64 / BRACKET_SAMPLES as f64)
-            }
-        })
-    }
+/// The `BRACKET_SAMPLES + 1` bracketing times from `ta` to `tb`.
+pub fn sample_times(ta: f64, tb: f64) -> impl Iterator<Item = f64> {
+    (0..=BRACKET_SAMPLES).map(move |i| {
+        if i == BRACKET_SAMPLES {
+            tb
+        } else {
+            ta + (tb - ta) * (i as f64 / BRACKET_SAMPLES as f64)
+        }
+    })
 }
 
 /// Something that consumes a solution as it is produced.
 pub trait Observer {
     /// The initial point.
     fn start(&mut self, _model: &Model, _phase: Phase, _t: f64, _y: &State) {}
+    /// Whether this observer needs the dense output over a piece of the
+    /// solution (computing it costs extra stages, so it is done on demand).
+    fn wants_dense(&self, ends: &Ends) -> bool;
     /// A new piece of the solution; consecutive segments share end points.
     fn segment(&mut self, seg: &Segment);
     /// A phase event took place at `(t, y)` (state before snapping).
@@ -142,29 +139,38 @@ pub struct Run {
     pub events: u32,
 }
 
+/// Whether an event of `phase` may lie in `(ta, tb]`. Outside `Held`, the
+/// event functions (V, X, −V) cannot return to their phase's side within a
+/// step once they reach zero, so the end value decides; `Held` events involve
+/// the bore force and are always searched.
+fn event_possible(model: &Model, phase: Phase, ends: &Ends) -> bool {
+    if phase.motion == Motion::Held {
+        return !model.events(phase).is_empty();
+    }
+    model.events(phase).iter().any(|&ev| model.event_value(ev, phase.bore, ends.tb, ends.yb) <= 0.0)
+}
+
 /// Earliest event of `phase` in `(ta, tb]` on the dense output, if any.
-fn first_event(model: &Model, phase: Phase, dense: &Dense<6>, ta: f64, ya: &State, tb: f64, yb: &State) -> Option<(Event, f64)> {
+fn first_event(model: &Model, phase: Phase, dense: &Dense<6>, ends: &Ends) -> Option<(Event, f64)> {
+    let (ta, tb) = (ends.ta, ends.tb);
     let mut best: Option<(Event, f64)> = None;
     for &ev in model.events(phase) {
         let g = |t: f64| {
-            let y = if t == tb { *yb } else { dense.eval(t) };
+            let y = if t == tb { *ends.yb } else { dense.eval(t) };
             model.event_value(ev, phase.bore, t, &y)
         };
         let mut t_prev = ta;
-        let mut g_prev = model.event_value(ev, phase.bore, ta, ya);
-        for i in 1..=BRACKET_SAMPLES {
-            let t = if i == BRACKET_SAMPLES { tb } else { ta + (tb - ta) * (i as f64 / BRACKET_SAMPLES as f64) };
-            if let Some((_, tbest)) = best {
-                if t_prev >= tbest {
-                    break;
-                }
+        let mut g_prev = model.event_value(ev, phase.bore, ta, ends.ya);
+        for t in sample_times(ta, tb).skip(1) {
+            if best.is_some_and(|(_, t_best)| t_prev >= t_best) {
+                break;
             }
             let gt = g(t);
             // Positive means "inside the phase"; a zero at the start of a
             // phase is where it began, not where it ends.
             if (g_prev > 0.0 && gt <= 0.0) || (g_prev == 0.0 && gt < 0.0) {
                 let root = roots::brent(g, t_prev, g_prev, t, gt, ROOT_TOL);
-                if best.is_none_or(|(_, tb_)| root < tb_) {
+                if best.is_none_or(|(_, t_best)| root < t_best) {
                     best = Some((ev, root));
                 }
                 break;
@@ -200,19 +206,20 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
         let ph = phase;
         let mut f = |t: f64, y: &State| model.rhs(ph, t, y);
         rk.step(&mut f, t_stop).map_err(|e| fail(e, phase, rk.y()))?;
-        let (ta, ya) = (rk.t_old(), *rk.y_old());
-        let mut tb = rk.t();
-        let mut yb = *rk.y();
-        let mut hit = {
+        let (ta, ya, fa) = (rk.t_old(), *rk.y_old(), *rk.f_old());
+        let (mut tb, mut yb) = (rk.t(), *rk.y());
+        let mut hit = None;
+        if event_possible(model, phase, &Ends { ta, tb, ya: &ya, yb: &yb, fa: &fa, fb: rk.f() }) {
+            let fb = *rk.f();
             let dense = rk.dense(&mut f);
-            first_event(model, phase, dense, ta, &ya, tb, &yb)
-        };
-        if let Some((_, te)) = hit {
-            if te < tb {
-                // Re-take the step to end at the event, at the method's order.
-                rk.redo_to(&mut f, te).map_err(|e| fail(e, phase, &ya))?;
-                tb = te;
-                yb = *rk.y();
+            hit = first_event(model, phase, dense, &Ends { ta, tb, ya: &ya, yb: &yb, fa: &fa, fb: &fb });
+            if let Some((_, te)) = hit {
+                if te < tb {
+                    // Re-take the step to end at the event, at the method's order.
+                    rk.redo_to(&mut f, te).map_err(|e| fail(e, phase, &ya))?;
+                    tb = te;
+                    yb = *rk.y();
+                }
             }
         }
         let (j, _) = model.inertia(phase.bore, &yb);
@@ -220,8 +227,10 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
             return Err(CaseError::InertiaNotPositive { t: tb, j });
         }
         {
-            let dense = rk.dense(&mut f);
-            let seg = Segment { model, phase, dense, ta, tb, ya: &ya, yb: &yb };
+            let fb = *rk.f();
+            let ends = Ends { ta, tb, ya: &ya, yb: &yb, fa: &fa, fb: &fb };
+            let dense = if observers.iter().any(|o| o.wants_dense(&ends)) { Some(&*rk.dense(&mut f)) } else { None };
+            let seg = Segment { model, phase, ends, dense };
             for o in observers.iter_mut() {
                 o.segment(&seg);
             }
