@@ -132,7 +132,10 @@ impl Model {
             Recoil::Locked => Motion::Locked,
             _ => self.at_rest(Bore::In, 0.0, 0.0),
         };
-        Phase { bore: Bore::In, motion }
+        Phase {
+            bore: Bore::In,
+            motion,
+        }
     }
 
     /// Times where the right-hand side changes form and the integration must
@@ -174,9 +177,13 @@ impl Model {
     #[inline]
     fn resist_recoil(&self, t: f64, x: f64, v: f64) -> f64 {
         match &self.gun.recoil {
-            Recoil::Hydraulic { F_f0, k_f, F_T, K_b, .. } => {
-                F_f0 + k_f * x + K_b * v * v + F_T - self.gun.M * self.gun.g * self.sin_phi
-            }
+            Recoil::Hydraulic {
+                F_f0,
+                k_f,
+                F_T,
+                K_b,
+                ..
+            } => F_f0 + k_f * x + K_b * v * v + F_T - self.gun.M * self.gun.g * self.sin_phi,
             Recoil::Table { t: tn, F_R } => Self::table_force(tn, F_R, t),
             Recoil::Locked => 0.0,
         }
@@ -186,9 +193,13 @@ impl Model {
     #[inline]
     fn resist_counter(&self, t: f64, x: f64, v: f64) -> f64 {
         match &self.gun.recoil {
-            Recoil::Hydraulic { F_f0, k_f, F_T, K_cb, .. } => {
-                F_f0 + k_f * x - K_cb * v * v - F_T - self.gun.M * self.gun.g * self.sin_phi
-            }
+            Recoil::Hydraulic {
+                F_f0,
+                k_f,
+                F_T,
+                K_cb,
+                ..
+            } => F_f0 + k_f * x - K_cb * v * v - F_T - self.gun.M * self.gun.g * self.sin_phi,
             Recoil::Table { t: tn, F_R } => Self::table_force(tn, F_R, t),
             Recoil::Locked => 0.0,
         }
@@ -240,7 +251,8 @@ impl Model {
             Bore::In => {
                 let xp = g.x_p0 + y[S];
                 let v = y[V_P];
-                common + self.kappa_in * f * de + g.m * v * v * xp / g.rho - g.m * g.g * xp * self.cos_phi
+                common + self.kappa_in * f * de + g.m * v * v * xp / g.rho
+                    - g.m * g.g * xp * self.cos_phi
             }
             Bore::Out => common + self.kappa_out * f * de,
         }
@@ -327,11 +339,20 @@ impl Model {
             Event::StartsRecoil => Motion::Recoil,
             Event::StartsCounterRecoil => Motion::CounterRecoil,
         };
-        (Phase { bore: phase.bore, motion }, y)
+        (
+            Phase {
+                bore: phase.bore,
+                motion,
+            },
+            y,
+        )
     }
 
     /// The phase after the projectile leaves the muzzle at t_g.
     pub fn after_exit(&self, phase: Phase) -> Phase {
-        Phase { bore: Bore::Out, motion: phase.motion }
+        Phase {
+            bore: Bore::Out,
+            motion: phase.motion,
+        }
     }
 }

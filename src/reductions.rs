@@ -136,7 +136,8 @@ impl Reducer {
 
     /// The reductions, given the gun they were computed for.
     pub fn finish_for(&self, gun: &Gun, model: &Model) -> Reductions {
-        let (gamma_exit, gamma_dot_exit, muzzle_velocity) = self.exit.unwrap_or((f64::NAN, f64::NAN, f64::NAN));
+        let (gamma_exit, gamma_dot_exit, muzzle_velocity) =
+            self.exit.unwrap_or((f64::NAN, f64::NAN, f64::NAN));
         let (t_recoil, recoil_length) = match (self.recoil_stop, self.locked) {
             (Some((t, x)), _) => (t, x),
             (None, true) => (f64::NAN, 0.0),
@@ -198,7 +199,10 @@ impl Observer for Reducer {
         (1..8).any(|i| {
             let x = i as f64 / 8.0;
             let (x2, x3) = (x * x, x * x * x);
-            let p = (2.0 * x3 - 3.0 * x2 + 1.0) * a + (x3 - 2.0 * x2 + x) * da + (-2.0 * x3 + 3.0 * x2) * b + (x3 - x2) * db;
+            let p = (2.0 * x3 - 3.0 * x2 + 1.0) * a
+                + (x3 - 2.0 * x2 + x) * da
+                + (-2.0 * x3 + 3.0 * x2) * b
+                + (x3 - x2) * db;
             s * p < margin
         })
     }
@@ -220,14 +224,25 @@ impl Observer for Reducer {
         let mut t_prev = e.ta;
         let mut g_prev = e.ya[GAMMA_DOT];
         for t in solve::sample_times(e.ta, e.tb).skip(1) {
-            let g = if t == e.tb { e.yb[GAMMA_DOT] } else { dense.component(GAMMA_DOT, t) };
+            let g = if t == e.tb {
+                e.yb[GAMMA_DOT]
+            } else {
+                dense.component(GAMMA_DOT, t)
+            };
             let s = sign(g);
             if s != 0.0 && s != self.last_sign && self.last_sign != 0.0 {
                 // γ̇ changed sign in [t_prev, t]: an extremum of γ.
                 let root = if g_prev == 0.0 {
                     t_prev
                 } else {
-                    roots::brent(|t| dense.component(GAMMA_DOT, t), t_prev, g_prev, t, g, solve::ROOT_TOL)
+                    roots::brent(
+                        |t| dense.component(GAMMA_DOT, t),
+                        t_prev,
+                        g_prev,
+                        t,
+                        g,
+                        solve::ROOT_TOL,
+                    )
                 };
                 let gamma = dense.component(GAMMA, root);
                 self.extremum(root, gamma, self.last_sign > 0.0);
@@ -274,7 +289,11 @@ pub struct CaseResult {
 
 /// Solves one case and reduces it; `extra` observers (a series sampler, say)
 /// see the same solution.
-pub fn simulate(gun: &Gun, sim: &Simulation, extra: &mut [&mut dyn Observer]) -> Result<CaseResult, CaseError> {
+pub fn simulate(
+    gun: &Gun,
+    sim: &Simulation,
+    extra: &mut [&mut dyn Observer],
+) -> Result<CaseResult, CaseError> {
     let model = Model::new(gun);
     let mut reducer = Reducer::default();
     let run = {
@@ -285,5 +304,8 @@ pub fn simulate(gun: &Gun, sim: &Simulation, extra: &mut [&mut dyn Observer]) ->
         }
         solve::run_case(&model, sim, &mut observers)?
     };
-    Ok(CaseResult { reductions: reducer.finish_for(gun, &model), run })
+    Ok(CaseResult {
+        reductions: reducer.finish_for(gun, &model),
+        run,
+    })
 }

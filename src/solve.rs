@@ -21,9 +21,11 @@ pub const ROOT_TOL: f64 = 1e-12;
 pub struct Simulation {
     /// End of the simulated interval, s (default 0.5).
     pub t_end: f64,
-    /// Relative tolerance (default 1e-10).
+    /// Relative tolerance (default 1e-8: reductions then agree with a 100×
+    /// tighter solve to about 1e-8; see BENCHMARKS.md).
     pub rtol: f64,
-    /// Absolute tolerance, same for all states (default 1e-13).
+    /// Absolute tolerance, same for all states (default 1e-12; the smallest
+    /// state, γ, is of order 1e-3 rad).
     pub atol: f64,
     /// Largest step, s (default: unbounded).
     pub h_max: f64,
@@ -33,7 +35,13 @@ pub struct Simulation {
 
 impl Default for Simulation {
     fn default() -> Self {
-        Simulation { t_end: 0.5, rtol: 1e-10, atol: 1e-13, h_max: f64::INFINITY, max_steps: 1_000_000 }
+        Simulation {
+            t_end: 0.5,
+            rtol: 1e-8,
+            atol: 1e-12,
+            h_max: f64::INFINITY,
+            max_steps: 1_000_000,
+        }
     }
 }
 
@@ -50,16 +58,31 @@ impl Simulation {
     pub fn validate(&self, t_g: f64) -> Result<(), SimulationError> {
         let err = |name, msg: String| Err(SimulationError { name, msg });
         if !(self.t_end.is_finite() && self.t_end >= t_g) {
-            return err("t_end", format!("must be finite and ≥ t_g = {t_g} s, got {}", self.t_end));
+            return err(
+                "t_end",
+                format!("must be finite and ≥ t_g = {t_g} s, got {}", self.t_end),
+            );
         }
         if !(self.rtol > 0.0 && self.rtol < 1.0) {
-            return err("rtol", format!("must lie in (0, 1), got {}; 1e-10 is the default", self.rtol));
+            return err(
+                "rtol",
+                format!("must lie in (0, 1), got {}; 1e-8 is the default", self.rtol),
+            );
         }
         if !(self.rtol >= 1e-15) {
-            return err("rtol", format!("{} is below what double precision resolves; use ≥ 1e-15", self.rtol));
+            return err(
+                "rtol",
+                format!(
+                    "{} is below what double precision resolves; use ≥ 1e-15",
+                    self.rtol
+                ),
+            );
         }
         if !(self.atol > 0.0 && self.atol.is_finite()) {
-            return err("atol", format!("must be > 0, got {}; 1e-13 is the default", self.atol));
+            return err(
+                "atol",
+                format!("must be > 0, got {}; 1e-12 is the default", self.atol),
+            );
         }
         if !(self.h_max > 0.0) {
             return err("h_max", format!("must be > 0, got {}", self.h_max));
@@ -71,14 +94,20 @@ impl Simulation {
     }
 
     fn settings(&self) -> Settings {
-        Settings { rtol: self.rtol, atol: self.atol, h_max: self.h_max, max_steps: self.max_steps, ..Settings::default() }
+        Settings {
+            rtol: self.rtol,
+            atol: self.atol,
+            h_max: self.h_max,
+            max_steps: self.max_steps,
+            ..Settings::default()
+        }
     }
 }
 
 /// Why one case ended without results; the case is reported as failed.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum CaseError {
-    #[error("J(t) = {j:e} kg·m² ≤ 0 at t = {t:e} s: the elevating part's inertia must stay positive (check J_k0, x_R0, x_p0 and projectile_inertia)")]
+    #[error("J(t) = {j:e} kg·m² at t = {t:e} s: the elevating part's inertia reached zero; it must stay positive (check J_k0, x_R0, x_p0 and projectile_inertia)")]
     InertiaNotPositive { t: f64, j: f64 },
     #[error("{source} (J = {j:e} kg·m² there)")]
     Integrator { source: IntegratorError, j: f64 },
@@ -147,7 +176,10 @@ fn event_possible(model: &Model, phase: Phase, ends: &Ends) -> bool {
     if phase.motion == Motion::Held {
         return !model.events(phase).is_empty();
     }
-    model.events(phase).iter().any(|&ev| model.event_value(ev, phase.bore, ends.tb, ends.yb) <= 0.0)
+    model
+        .events(phase)
+        .iter()
+        .any(|&ev| model.event_value(ev, phase.bore, ends.tb, ends.yb) <= 0.0)
 }
 
 /// Earliest event of `phase` in `(ta, tb]` on the dense output, if any.
@@ -184,39 +216,82 @@ fn first_event(model: &Model, phase: Phase, dense: &Dense<6>, ends: &Ends) -> Op
 
 /// Integrates one case from t = 0 to `sim.t_end`, feeding `observers`.
 /// `sim` must have been validated against the gun.
-pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Observer]) -> Result<Run, CaseError> {
+pub fn run_case(
+    model: &Model,
+    sim: &Simulation,
+    observers: &mut [&mut dyn Observer],
+) -> Result<Run, CaseError> {
     let mut rk: Rk<6> = Rk::new(&DOP853, sim.settings());
     let mut phase = model.initial_phase();
     let mut y = model.initial_state();
     let mut t = 0.0;
-    let mut stops: Vec<f64> = model.breakpoints().into_iter().filter(|&b| b > 0.0 && b < sim.t_end).collect();
+    let mut stops: Vec<f64> = model
+        .breakpoints()
+        .into_iter()
+        .filter(|&b| b > 0.0 && b < sim.t_end)
+        .collect();
     stops.push(sim.t_end);
     let mut stop_idx = 0;
     let mut events = 0u32;
     let t_g = model.gun.t_g;
-    let fail = |e: IntegratorError, phase: Phase, y: &State| CaseError::Integrator { source: e, j: model.inertia(phase.bore, y).0 };
+    let fail = |e: IntegratorError, phase: Phase, t: f64, y: &State| {
+        let j = model.inertia(phase.bore, y).0;
+        // An integrator that stalls where J is zero to working precision
+        // stalled because of it.
+        if j <= 1e-9 * model.gun.J_k0 {
+            CaseError::InertiaNotPositive { t, j }
+        } else {
+            CaseError::Integrator { source: e, j }
+        }
+    };
 
     for o in observers.iter_mut() {
         o.start(model, phase, t, &y);
     }
-    rk.restart(&mut |t, y| model.rhs(phase, t, y), t, y, sim.t_end).map_err(|e| fail(e, phase, &y))?;
+    rk.restart(&mut |t, y| model.rhs(phase, t, y), t, y, sim.t_end)
+        .map_err(|e| fail(e, phase, t, &y))?;
 
     while t < sim.t_end {
         let t_stop = stops[stop_idx];
         let ph = phase;
         let mut f = |t: f64, y: &State| model.rhs(ph, t, y);
-        rk.step(&mut f, t_stop).map_err(|e| fail(e, phase, rk.y()))?;
+        rk.step(&mut f, t_stop)
+            .map_err(|e| fail(e, phase, rk.t(), rk.y()))?;
         let (ta, ya, fa) = (rk.t_old(), *rk.y_old(), *rk.f_old());
         let (mut tb, mut yb) = (rk.t(), *rk.y());
         let mut hit = None;
-        if event_possible(model, phase, &Ends { ta, tb, ya: &ya, yb: &yb, fa: &fa, fb: rk.f() }) {
+        if event_possible(
+            model,
+            phase,
+            &Ends {
+                ta,
+                tb,
+                ya: &ya,
+                yb: &yb,
+                fa: &fa,
+                fb: rk.f(),
+            },
+        ) {
             let fb = *rk.f();
             let dense = rk.dense(&mut f);
-            hit = first_event(model, phase, dense, &Ends { ta, tb, ya: &ya, yb: &yb, fa: &fa, fb: &fb });
+            hit = first_event(
+                model,
+                phase,
+                dense,
+                &Ends {
+                    ta,
+                    tb,
+                    ya: &ya,
+                    yb: &yb,
+                    fa: &fa,
+                    fb: &fb,
+                },
+            );
             if let Some((_, te)) = hit {
                 if te < tb {
                     // Re-take the step to end at the event, at the method's order.
-                    rk.redo_to(&mut f, te).map_err(|e| fail(e, phase, &ya))?;
+                    rk.redo_to(&mut f, te)
+                        .map_err(|e| fail(e, phase, ta, &ya))?;
                     tb = te;
                     yb = *rk.y();
                 }
@@ -228,9 +303,25 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
         }
         {
             let fb = *rk.f();
-            let ends = Ends { ta, tb, ya: &ya, yb: &yb, fa: &fa, fb: &fb };
-            let dense = if observers.iter().any(|o| o.wants_dense(&ends)) { Some(&*rk.dense(&mut f)) } else { None };
-            let seg = Segment { model, phase, ends, dense };
+            let ends = Ends {
+                ta,
+                tb,
+                ya: &ya,
+                yb: &yb,
+                fa: &fa,
+                fb: &fb,
+            };
+            let dense = if observers.iter().any(|o| o.wants_dense(&ends)) {
+                Some(&*rk.dense(&mut f))
+            } else {
+                None
+            };
+            let seg = Segment {
+                model,
+                phase,
+                ends,
+                dense,
+            };
             for o in observers.iter_mut() {
                 o.segment(&seg);
             }
@@ -264,11 +355,15 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
         }
         if restart && t < sim.t_end {
             let ph = phase;
-            rk.restart(&mut |t, y| model.rhs(ph, t, y), t, y, sim.t_end).map_err(|e| fail(e, phase, &y))?;
+            rk.restart(&mut |t, y| model.rhs(ph, t, y), t, y, sim.t_end)
+                .map_err(|e| fail(e, phase, t, &y))?;
         }
     }
     for o in observers.iter_mut() {
         o.finish(t, &y);
     }
-    Ok(Run { stats: rk.stats(), events })
+    Ok(Run {
+        stats: rk.stats(),
+        events,
+    })
 }

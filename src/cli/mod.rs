@@ -18,7 +18,11 @@ pub const EXIT_INPUT: u8 = 2;
 pub const EXIT_CASE_FAILED: u8 = 3;
 
 #[derive(Parser, Debug)]
-#[command(name = "backlash", version, about = "Backlash-angle vibration of a gun's elevating part during firing")]
+#[command(
+    name = "backlash",
+    version,
+    about = "Backlash-angle vibration of a gun's elevating part during firing"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -62,7 +66,12 @@ pub struct SimArgs {
 
 impl SimArgs {
     pub fn simulation(&self) -> Simulation {
-        Simulation { t_end: self.t_end, rtol: self.rtol, atol: self.atol, ..Simulation::default() }
+        Simulation {
+            t_end: self.t_end,
+            rtol: self.rtol,
+            atol: self.atol,
+            ..Simulation::default()
+        }
     }
 }
 
@@ -99,7 +108,8 @@ pub fn main() -> ExitCode {
         Ok(Outcome::CaseFailed) => ExitCode::from(EXIT_CASE_FAILED),
         Err(e) => {
             eprintln!("error: {e:#}");
-            let input = e.downcast_ref::<GunError>().is_some() || e.downcast_ref::<SimulationError>().is_some();
+            let input = e.downcast_ref::<GunError>().is_some()
+                || e.downcast_ref::<SimulationError>().is_some();
             ExitCode::from(if input { EXIT_INPUT } else { 1 })
         }
     }

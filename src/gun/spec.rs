@@ -54,7 +54,13 @@ impl ProjectileInertia {
 #[serde(tag = "model", rename_all = "lowercase", deny_unknown_fields)]
 pub enum RecoilSpec {
     /// Hydraulic brake + recuperator + friction (spec section 3).
-    Hydraulic { F_f0: f64, k_f: f64, F_T: f64, K_b: f64, K_cb: f64 },
+    Hydraulic {
+        F_f0: f64,
+        k_f: f64,
+        F_T: f64,
+        K_b: f64,
+        K_cb: f64,
+    },
     /// No recoil: X = V = 0 always.
     Locked,
     /// Measured F_R(t), interpolated linearly in time.
@@ -214,9 +220,16 @@ fn merge_recoil(obj: &mut Map<String, Value>, over: &Value) -> Result<(), GunErr
             "expected an object such as {{\"model\": \"locked\"}}, got {over}; the models are hydraulic, locked, table"
         ),
     })?;
-    let current = obj.get("recoil").and_then(Value::as_object).cloned().unwrap_or_default();
+    let current = obj
+        .get("recoil")
+        .and_then(Value::as_object)
+        .cloned()
+        .unwrap_or_default();
     let current_model = current.get("model").cloned().unwrap_or(Value::Null);
-    let new_model = over.get("model").cloned().unwrap_or_else(|| current_model.clone());
+    let new_model = over
+        .get("model")
+        .cloned()
+        .unwrap_or_else(|| current_model.clone());
     let mut merged = if new_model == current_model {
         current
     } else {
@@ -279,13 +292,19 @@ fn check_known(gun: &Value, key: &str, path: &str) -> Result<(), GunError> {
     if known {
         Ok(())
     } else {
-        Err(GunError::Field { path: path.to_string(), msg: format!("no such gun field; known fields: {}", known_fields()) })
+        Err(GunError::Field {
+            path: path.to_string(),
+            msg: format!("no such gun field; known fields: {}", known_fields()),
+        })
     }
 }
 
 /// The top-level gun fields, in documentation order.
 pub fn known_fields() -> String {
-    let mut names: Vec<String> = paper().as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
+    let mut names: Vec<String> = paper()
+        .as_object()
+        .map(|o| o.keys().cloned().collect())
+        .unwrap_or_default();
     names.push("c".into());
     names.join(", ")
 }
@@ -294,7 +313,12 @@ pub fn known_fields() -> String {
 pub fn parse(gun: &Value) -> Result<GunSpec, GunError> {
     serde_path_to_error::deserialize(gun).map_err(|e| {
         let path = e.path().to_string();
-        let inner = e.into_inner().to_string();
-        GunError::Field { path: if path == "." { "gun".into() } else { path }, msg: inner }
+        let inner = e.into_inner().to_string().replace("expected f64", "expected a number in SI units");
+        let hint = if path.starts_with("recoil") {
+            "the recoil models are {\"model\": \"hydraulic\", \"F_f0\", \"k_f\", \"F_T\", \"K_b\", \"K_cb\"}, {\"model\": \"locked\"} and {\"model\": \"table\", \"t\": [s], \"F_R\": [N]}"
+        } else {
+            "`backlash gun` prints every field with its current value"
+        };
+        GunError::Field { path: if path == "." { "gun".into() } else { path }, msg: format!("{inner}; {hint}") }
     })
 }

@@ -198,7 +198,13 @@ impl<const N: usize> Rk<N> {
     /// change. The last step size is kept as the first guess; on the first
     /// start the initial step is chosen by Hairer's `hinit`, bounded by the
     /// distance to `t_bound`.
-    pub fn restart<F>(&mut self, f: &mut F, t: f64, y: SVector<f64, N>, t_bound: f64) -> Result<(), IntegratorError>
+    pub fn restart<F>(
+        &mut self,
+        f: &mut F,
+        t: f64,
+        y: SVector<f64, N>,
+        t_bound: f64,
+    ) -> Result<(), IntegratorError>
     where
         F: FnMut(f64, &SVector<f64, N>) -> SVector<f64, N>,
     {
@@ -234,7 +240,11 @@ impl<const N: usize> Rk<N> {
         let n = N as f64;
         let dnf = (f0.component_div(&sk).norm_squared() / n).sqrt();
         let dny = (self.y.component_div(&sk).norm_squared() / n).sqrt();
-        let mut h = if dnf <= 1e-10 || dny <= 1e-10 { 1e-6 } else { 0.01 * dny / dnf };
+        let mut h = if dnf <= 1e-10 || dny <= 1e-10 {
+            1e-6
+        } else {
+            0.01 * dny / dnf
+        };
         h = h.min(self.settings.h_max).min(span);
         let y1 = self.y + f0 * h;
         let f1 = self.eval(f, self.t + h, &y1);
@@ -317,7 +327,10 @@ impl<const N: usize> Rk<N> {
         let mut nonfinite = false;
         loop {
             if self.stats.accepted + self.stats.rejected >= st.max_steps {
-                return Err(IntegratorError::TooManySteps { t: self.t, max_steps: st.max_steps });
+                return Err(IntegratorError::TooManySteps {
+                    t: self.t,
+                    max_steps: st.max_steps,
+                });
             }
             let remaining = t_stop - self.t;
             // Land on t_stop rather than leave a sliver of a step before it.
@@ -354,7 +367,11 @@ impl<const N: usize> Rk<N> {
                 self.y = y_new;
                 self.h_last = h;
                 // Never plan a step that grows right after a rejection.
-                self.h_next = if rejected_before { h * fac.min(1.0) } else { h * fac };
+                self.h_next = if rejected_before {
+                    h * fac.min(1.0)
+                } else {
+                    h * fac
+                };
                 self.fsal_pending = true;
                 self.dense = None;
                 return Ok(self.t);
@@ -422,14 +439,27 @@ impl<const N: usize> Rk<N> {
                 coef[3 + i] = acc * h;
             }
             let n_coef = 3 + tab.dense.d.len();
-            self.dense = Some(Dense { t0: self.t_old, h, y0: self.y_old, coef, n_coef });
+            self.dense = Some(Dense {
+                t0: self.t_old,
+                h,
+                y0: self.y_old,
+                coef,
+                n_coef,
+            });
         }
         self.dense.as_ref().expect("dense output was just computed")
     }
 
     /// Integrates with a fixed step `h` from `(t0, y0)` to `t1`, without error
     /// control: for convergence-order studies of the tableau itself.
-    pub fn fixed_steps<F>(&mut self, f: &mut F, t0: f64, y0: SVector<f64, N>, t1: f64, n: usize) -> SVector<f64, N>
+    pub fn fixed_steps<F>(
+        &mut self,
+        f: &mut F,
+        t0: f64,
+        y0: SVector<f64, N>,
+        t1: f64,
+        n: usize,
+    ) -> SVector<f64, N>
     where
         F: FnMut(f64, &SVector<f64, N>) -> SVector<f64, N>,
     {

@@ -23,10 +23,18 @@ pub struct AtomicFile {
 
 impl AtomicFile {
     pub fn create(dest: &Path) -> anyhow::Result<AtomicFile> {
-        let name = dest.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+        let name = dest
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "out".into());
         let tmp = dest.with_file_name(format!(".{name}.partial-{}", std::process::id()));
-        let file = File::create(&tmp).with_context(|| format!("cannot create `{}`", tmp.display()))?;
-        Ok(AtomicFile { tmp, dest: dest.to_path_buf(), writer: Some(BufWriter::new(file)) })
+        let file =
+            File::create(&tmp).with_context(|| format!("cannot create `{}`", tmp.display()))?;
+        Ok(AtomicFile {
+            tmp,
+            dest: dest.to_path_buf(),
+            writer: Some(BufWriter::new(file)),
+        })
     }
 
     pub fn writer(&mut self) -> &mut BufWriter<File> {
@@ -36,10 +44,18 @@ impl AtomicFile {
     /// Flushes, syncs and renames the file to its final name.
     pub fn commit(mut self) -> anyhow::Result<()> {
         let w = self.writer.take().expect("file is open until commit");
-        let file = w.into_inner().map_err(|e| e.into_error()).with_context(|| format!("cannot write `{}`", self.tmp.display()))?;
+        let file = w
+            .into_inner()
+            .map_err(|e| e.into_error())
+            .with_context(|| format!("cannot write `{}`", self.tmp.display()))?;
         file.sync_all().ok();
-        std::fs::rename(&self.tmp, &self.dest)
-            .with_context(|| format!("cannot rename `{}` to `{}`", self.tmp.display(), self.dest.display()))
+        std::fs::rename(&self.tmp, &self.dest).with_context(|| {
+            format!(
+                "cannot rename `{}` to `{}`",
+                self.tmp.display(),
+                self.dest.display()
+            )
+        })
     }
 }
 

@@ -78,7 +78,12 @@ pub struct Kinematics {
 
 impl Kinematics {
     pub fn of(g: &Gun) -> Kinematics {
-        Kinematics { a: g.pressure, area: g.A, t_g: g.t_g, b: g.b }
+        Kinematics {
+            a: g.pressure,
+            area: g.A,
+            t_g: g.t_g,
+            b: g.b,
+        }
     }
 
     pub fn force(&self, t: f64) -> f64 {

@@ -1,0 +1,267 @@
+//! The real `backlash` binary: output formats, the series file, and every
+//! class of bad input (non-zero exit, a message naming the field, nothing
+//! written).
+
+use std::path::Path;
+
+use assert_cmd::Command;
+use backlash::reductions::Reductions;
+
+fn backlash() -> Command {
+    Command::cargo_bin("backlash").unwrap()
+}
+
+fn simulate(args: &[&str]) -> std::process::Output {
+    backlash().arg("simulate").args(args).output().unwrap()
+}
+
+fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn json_output_has_exactly_the_spec_columns() {
+    let o = simulate(&["--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+    assert_eq!(keys, Reductions::COLUMNS);
+    let r: Reductions = serde_json::from_value(v).unwrap();
+    assert!((r.gamma_max - 1.5015066e-3).abs() < 1e-8);
+}
+
+#[test]
+fn table_output_shows_angles_in_mrad() {
+    let o = simulate(&[]);
+    assert!(o.status.success());
+    let out = String::from_utf8(o.stdout).unwrap();
+    let line = out.lines().find(|l| l.starts_with("gamma_max")).unwrap();
+    assert!(
+        line.contains("1.501506") && line.ends_with("mrad"),
+        "{line}"
+    );
+}
+
+#[test]
+fn set_overrides_fields_models_and_damping() {
+    let base: serde_json::Value = serde_json::from_slice(&simulate(&["--json"]).stdout).unwrap();
+    let o = simulate(&[
+        "--json",
+        "--set",
+        "k=2e7",
+        "--set",
+        "bore_moment=gas_momentum",
+        "--set",
+        "recoil.K_b=1500",
+        "--set",
+        "c=6e4",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["c"], 6e4);
+    assert!((v["zeta0"].as_f64().unwrap() - 6e4 / (2.0 * (2e7f64 * 2155.0).sqrt())).abs() < 1e-15);
+    assert!(
+        v["recoil_length"].as_f64().unwrap() > base["recoil_length"].as_f64().unwrap(),
+        "a weaker brake recoils further"
+    );
+    // Switching to the locked model drops the hydraulic fields.
+    let o = simulate(&["--json", "--set", "recoil.model=locked"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["recoil_length"], 0.0);
+    let o = backlash()
+        .args(["gun", "--set", "recoil.model=locked"])
+        .output()
+        .unwrap();
+    let g: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(g["recoil"], serde_json::json!({"model": "locked"}));
+}
+
+#[test]
+fn gun_file_overrides_the_preset() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("gun.json");
+    std::fs::write(
+        &file,
+        r#"{"e": -0.03, "recoil": {"K_b": 2500}, "c": 50000}"#,
+    )
+    .unwrap();
+    let o = simulate(&["--json", "--gun", file.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["c"], 5e4);
+    assert_eq!(
+        v["initial_direction"], -1,
+        "the bore axis below the CG turns the muzzle down first"
+    );
+}
+
+#[test]
+fn series_file_samples_the_dense_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("s.csv");
+    let o = simulate(&["--json", "--series", file.to_str().unwrap(), "--dt", "1e-3"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: Reductions = serde_json::from_slice(&o.stdout).unwrap();
+    let text = std::fs::read_to_string(&file).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("t,gamma,gamma_dot,s,v,X,V,Mo"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 501);
+    assert_eq!(rows[0][0], 0.0);
+    assert!((rows[500][0] - 0.5).abs() < 1e-12);
+    let exit = rows
+        .iter()
+        .min_by(|a, b| (a[0] - 0.009).abs().total_cmp(&(b[0] - 0.009).abs()))
+        .unwrap();
+    assert!(
+        (exit[1] - r.gamma_exit).abs() < 1e-9 * r.gamma_exit.abs().max(1e-3),
+        "{exit:?} vs {}",
+        r.gamma_exit
+    );
+    assert!((exit[4] - r.muzzle_velocity).abs() < 1e-6, "v at exit");
+    // No sample exceeds the located extrema.
+    assert!(rows
+        .iter()
+        .all(|r_| r_[1] <= r.gamma_max * (1.0 + 1e-12) && r_[1] >= r.gamma_min * (1.0 + 1e-12)));
+    // The moment at t = 0 is κF(d+e) − (F − F_R)d − m g x_p cos φ with x_p = 0.
+    let f0 = 0.00785 * 5.55e7;
+    let kappa = 1.0 / (1.0 + 5.5 / (2.0 * 15.6));
+    let fr0 = 20e3 + 3e3 - 1550.0 * 9.80665 * std::f64::consts::FRAC_PI_4.sin();
+    let mo0 = kappa * f0 * 0.06 - (f0 - fr0) * 0.03;
+    assert!(
+        (rows[0][7] - mo0).abs() < 1e-9 * mo0.abs(),
+        "{} vs {mo0}",
+        rows[0][7]
+    );
+}
+
+fn assert_bad(args: &[&str], field: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let series = dir.path().join("series.csv");
+    let mut all: Vec<&str> = args.to_vec();
+    let s = series.to_str().unwrap().to_string();
+    all.extend(["--series", &s]);
+    let o = simulate(&all);
+    let err = stderr(&o);
+    assert!(!o.status.success(), "{args:?} must fail");
+    assert!(
+        err.contains(field),
+        "{args:?}: message must name `{field}`: {err}"
+    );
+    assert!(!series.exists(), "{args:?}: nothing written");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "{args:?}: no partial files left"
+    );
+}
+
+#[test]
+fn unknown_fields_are_named() {
+    assert_bad(&["--set", "kk=1"], "kk");
+    assert_bad(&["--set", "recoil.Kb=1"], "Kb");
+    assert_bad(&["--set", "pressure.6=1"], "pressure.6");
+}
+
+#[test]
+fn wrong_types_are_named() {
+    assert_bad(&["--set", "k=stiff"], "k");
+    assert_bad(&["--set", "bore_moment=gas"], "bore_moment");
+    assert_bad(&["--set", "recoil.model=spring"], "recoil");
+    assert_bad(&["--set", "pressure=[1,2]"], "pressure");
+}
+
+#[test]
+fn non_finite_numbers_are_named() {
+    for v in ["inf", "NaN", "1e999", "-inf"] {
+        assert_bad(&["--set", &format!("e={v}")], "e");
+    }
+}
+
+#[test]
+fn non_positive_physical_quantities_are_named() {
+    for field in ["m", "M", "omega", "A", "J_k0", "k", "t_g", "b", "rho"] {
+        for v in ["0", "-1"] {
+            assert_bad(&["--set", &format!("{field}={v}")], &format!("`{field}`"));
+        }
+    }
+}
+
+#[test]
+fn both_or_neither_zeta_and_c_are_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let both = dir.path().join("both.json");
+    std::fs::write(&both, r#"{"zeta": 0.1, "c": 1000}"#).unwrap();
+    let o = simulate(&["--gun", both.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("zeta") && stderr(&o).contains("both"),
+        "{}",
+        stderr(&o)
+    );
+    let neither = dir.path().join("neither.json");
+    std::fs::write(&neither, r#"{"zeta": null}"#).unwrap();
+    let o = simulate(&["--gun", neither.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("neither"), "{}", stderr(&o));
+}
+
+#[test]
+fn bad_gun_files_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, r#"{"k": 1e7,, }"#).unwrap();
+    let o = simulate(&["--gun", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("bad.json") && stderr(&o).contains("line 1"),
+        "{}",
+        stderr(&o)
+    );
+    let unknown = dir.path().join("unknown.json");
+    std::fs::write(&unknown, r#"{"stiffness": 1e7}"#).unwrap();
+    let o = simulate(&["--gun", unknown.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("stiffness"), "{}", stderr(&o));
+    let o = simulate(&["--gun", dir.path().join("missing.json").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("missing.json"), "{}", stderr(&o));
+}
+
+#[test]
+fn bad_recoil_tables_are_named() {
+    assert_bad(
+        &["--set", r#"recoil={"model":"table","t":[0,1],"F_R":[1]}"#],
+        "recoil.F_R",
+    );
+    assert_bad(
+        &["--set", r#"recoil={"model":"table","t":[0,0],"F_R":[1,1]}"#],
+        "recoil.t.1",
+    );
+    assert_bad(&["--set", "recoil.model=table"], "recoil");
+}
+
+#[test]
+fn bad_settings_are_named() {
+    assert_bad(&["--rtol", "0"], "rtol");
+    assert_bad(&["--atol=-1"], "atol");
+    assert_bad(&["--t-end", "0.001"], "t_end");
+    assert_bad(&["--dt", "0"], "dt");
+}
+
+#[test]
+fn inertia_reaching_zero_fails_the_case_with_exit_3_and_names_t_and_j() {
+    let dir = tempfile::tempdir().unwrap();
+    let series = dir.path().join("series.csv");
+    let o = simulate(&["--set", "J_k0=20", "--series", series.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("J") && err.contains("t = "), "{err}");
+    assert!(
+        !Path::new(&series).exists(),
+        "a failed case leaves no series file"
+    );
+}
