@@ -17,5 +17,7 @@ pub mod integrator;
 pub mod model;
 pub mod output;
 pub mod reductions;
+pub mod runner;
 pub mod series;
 pub mod solve;
+pub mod study;

@@ -2,6 +2,7 @@
 //! Each subcommand lives in its own file.
 
 mod bench;
+mod run;
 mod simulate;
 
 use std::path::PathBuf;
@@ -34,6 +35,10 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// Print the resolved gun description as JSON (preset + file + --set).
     Gun(GunArgs),
+    /// Run a study file: every case in parallel, results as Parquet tables.
+    Run(run::RunArgs),
+    /// Print the JSON Schema of study files.
+    Schema,
     /// Time the solver on the default case and a spread of variants.
     Bench(bench::BenchArgs),
 }
@@ -95,6 +100,14 @@ fn run() -> anyhow::Result<Outcome> {
         Command::Gun(args) => {
             let (value, _) = crate::gun::resolve(args.gun.as_deref(), &args.sets)?;
             println!("{}", serde_json::to_string_pretty(&value)?);
+            Ok(Outcome::Ok)
+        }
+        Command::Run(args) => run::run(&args),
+        Command::Schema => {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&crate::study::spec::json_schema())?
+            );
             Ok(Outcome::Ok)
         }
         Command::Bench(args) => bench::run(&args),

@@ -5,6 +5,7 @@
 //! checks the physics and resolves the options. Code past a [`Gun`] never
 //! re-checks input.
 
+pub mod field;
 pub mod spec;
 
 use std::path::Path;

@@ -2,13 +2,14 @@
 //! input, the built-in `paper` preset and the override rules (`--set`, gun
 //! files). Nothing here checks physics; [`super::Gun::from_spec`] does.
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
 
 use super::GunError;
 
 /// `bore_moment`: how much of the bore force's moment acts on the cradle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum BoreMoment {
     /// κ = 1/(1 + ω/2m) in the bore and 0 after exit (the paper's eqs. 8, 15).
@@ -18,7 +19,7 @@ pub enum BoreMoment {
 }
 
 /// `projectile_inertia`: sign σ of the projectile's term in J(t).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ProjectileInertia {
     /// σ = −1, as the paper's eq. (14) subtracts it.
@@ -50,7 +51,7 @@ impl ProjectileInertia {
 
 /// `recoil`: the recoil-resistance law F_R.
 #[allow(non_snake_case)]
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "model", rename_all = "lowercase", deny_unknown_fields)]
 pub enum RecoilSpec {
     /// Hydraulic brake + recuperator + friction (spec section 3).
@@ -79,7 +80,7 @@ impl RecoilSpec {
 
 /// Every field of the gun JSON, SI units, symbol names as in the paper.
 #[allow(non_snake_case)]
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GunSpec {
     /// Projectile mass m, kg.

@@ -4,6 +4,7 @@
 //! name.
 
 pub mod csv;
+pub mod parquet;
 pub mod text;
 
 use std::fs::File;
@@ -12,67 +13,96 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-/// A file being written; it appears under its final name on [`commit`].
-///
-/// [`commit`]: AtomicFile::commit
-pub struct AtomicFile {
-    tmp: PathBuf,
-    dest: PathBuf,
-    writer: Option<BufWriter<File>>,
+/// A temporary path beside `dest`, removed on drop unless committed.
+pub struct Staged {
+    pub tmp: PathBuf,
+    pub dest: PathBuf,
+    committed: bool,
 }
 
-impl AtomicFile {
-    pub fn create(dest: &Path) -> anyhow::Result<AtomicFile> {
+impl Staged {
+    pub fn new(dest: &Path) -> Staged {
         let name = dest
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| "out".into());
         let tmp = dest.with_file_name(format!(".{name}.partial-{}", std::process::id()));
-        let file =
-            File::create(&tmp).with_context(|| format!("cannot create `{}`", tmp.display()))?;
-        Ok(AtomicFile {
+        Staged {
             tmp,
             dest: dest.to_path_buf(),
-            writer: Some(BufWriter::new(file)),
-        })
+            committed: false,
+        }
     }
 
-    pub fn writer(&mut self) -> &mut BufWriter<File> {
-        self.writer.as_mut().expect("file is open until commit")
-    }
-
-    /// Flushes, syncs and renames the file to its final name.
+    /// Renames the finished temporary file to its final name.
     pub fn commit(mut self) -> anyhow::Result<()> {
-        let w = self.writer.take().expect("file is open until commit");
-        let file = w
-            .into_inner()
-            .map_err(|e| e.into_error())
-            .with_context(|| format!("cannot write `{}`", self.tmp.display()))?;
-        file.sync_all().ok();
         std::fs::rename(&self.tmp, &self.dest).with_context(|| {
             format!(
                 "cannot rename `{}` to `{}`",
                 self.tmp.display(),
                 self.dest.display()
             )
-        })
+        })?;
+        self.committed = true;
+        Ok(())
     }
 }
 
-impl Drop for AtomicFile {
+impl Drop for Staged {
     fn drop(&mut self) {
-        // Not committed: remove the partial file.
-        if self.writer.take().is_some() {
+        if !self.committed {
             let _ = std::fs::remove_file(&self.tmp);
         }
     }
 }
 
+/// A buffered file being written; it appears under its final name on
+/// [`AtomicFile::commit`] and is removed if dropped before.
+pub struct AtomicFile {
+    staged: Staged,
+    writer: BufWriter<File>,
+}
+
+impl AtomicFile {
+    pub fn create(dest: &Path) -> anyhow::Result<AtomicFile> {
+        let staged = Staged::new(dest);
+        let file = File::create(&staged.tmp)
+            .with_context(|| format!("cannot create `{}`", staged.tmp.display()))?;
+        Ok(AtomicFile {
+            staged,
+            writer: BufWriter::new(file),
+        })
+    }
+
+    pub fn writer(&mut self) -> &mut BufWriter<File> {
+        &mut self.writer
+    }
+
+    /// Flushes, syncs and renames the file to its final name.
+    pub fn commit(self) -> anyhow::Result<()> {
+        let AtomicFile { staged, writer } = self;
+        let file = writer
+            .into_inner()
+            .map_err(|e| e.into_error())
+            .with_context(|| format!("cannot write `{}`", staged.tmp.display()))?;
+        file.sync_all().ok();
+        staged.commit()
+    }
+}
+
 impl Write for AtomicFile {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        self.writer().write(buf)
+        self.writer.write(buf)
     }
     fn flush(&mut self) -> std::io::Result<()> {
-        self.writer().flush()
+        self.writer.flush()
     }
+}
+
+/// Writes a whole small file (JSON, Markdown) atomically.
+pub fn write_atomic(dest: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let mut f = AtomicFile::create(dest)?;
+    f.write_all(bytes)
+        .with_context(|| format!("cannot write `{}`", dest.display()))?;
+    f.commit()
 }

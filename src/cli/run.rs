@@ -1,0 +1,96 @@
+//! `backlash run`: expand a study, solve its cases in parallel, write the tables.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use super::Outcome;
+use crate::runner::{self, RunOptions};
+use crate::study::Plan;
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// The study file (JSON).
+    pub study: PathBuf,
+    /// Parent directory of the results; they go to DIR/<study name>/.
+    #[arg(
+        short = 'o',
+        long = "out",
+        value_name = "DIR",
+        default_value = "results"
+    )]
+    pub out: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_name = "N")]
+    pub jobs: Option<usize>,
+    /// Print the number of cases and an estimate of the time, then stop.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// A one-line description of the axes, e.g. `grid e × 4, sign e × 2`.
+pub fn describe_axes(plan: &Plan) -> String {
+    if plan.axes.is_empty() {
+        return "no axes".into();
+    }
+    plan.axes
+        .iter()
+        .map(|a| {
+            let names: Vec<&str> = a.fields.iter().map(|f| f.path.as_str()).collect();
+            format!("{} {} × {}", a.kind.name(), names.join(","), a.len())
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
+    let plan = Plan::from_file(&args.study)?;
+    let jobs = match args.jobs {
+        Some(0) => anyhow::bail!(crate::study::StudyError {
+            file: args.study.display().to_string(),
+            path: String::new(),
+            at: None,
+            msg: "--jobs must be ≥ 1".into()
+        }),
+        Some(n) => n,
+        None => std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
+    };
+    println!(
+        "study {}: {} cases ({})",
+        plan.name,
+        plan.n_cases,
+        describe_axes(&plan)
+    );
+    if args.dry_run {
+        let (seconds, sample) = runner::estimate(&plan, jobs);
+        println!("estimated {seconds:.2} s on {jobs} thread(s), from {sample} sampled cases; nothing written (dry run)");
+        return Ok(Outcome::Ok);
+    }
+    let opts = RunOptions {
+        out_dir: args.out.clone(),
+        jobs,
+        progress: !args.quiet,
+    };
+    let s = runner::run(&plan, &opts)?;
+    println!(
+        "ok {}, failed {}, wall {:.3} s, {:.0} cases/s on {jobs} thread(s) -> {}",
+        s.ok,
+        s.failed,
+        s.wall_seconds,
+        s.cases_per_second(),
+        s.dir.display()
+    );
+    if s.failed > 0 {
+        eprintln!(
+            "{} case(s) failed; their reasons are in the `error` column of cases.parquet",
+            s.failed
+        );
+        return Ok(Outcome::CaseFailed);
+    }
+    Ok(Outcome::Ok)
+}

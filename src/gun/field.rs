@@ -1,0 +1,226 @@
+//! Typed access to one gun field by its dotted path (`k`, `recoil.K_b`,
+//! `pressure.2`), resolved once so a study can set millions of cases without
+//! going through JSON.
+
+use serde::{Deserialize, Serialize};
+
+use super::spec::{BoreMoment, GunSpec, ProjectileInertia, RecoilSpec};
+
+/// A value a study puts into a field: a number, or a name for the option
+/// fields (`bore_moment`, `projectile_inertia`, `recoil.model`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum FieldValue {
+    Num(f64),
+    Str(String),
+}
+
+impl std::fmt::Display for FieldValue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FieldValue::Num(x) => write!(f, "{x}"),
+            FieldValue::Str(s) => write!(f, "\"{s}\""),
+        }
+    }
+}
+
+type Top = fn(&mut GunSpec) -> &mut f64;
+
+#[derive(Debug, Clone, Copy)]
+enum Access {
+    Top(Top),
+    Zeta,
+    C,
+    Pressure(usize),
+    Hydraulic(usize),
+    BoreMoment,
+    ProjectileInertia,
+    RecoilModel,
+}
+
+/// A resolved gun field (equal when the paths are).
+#[derive(Debug, Clone)]
+pub struct Field {
+    pub path: String,
+    access: Access,
+}
+
+impl PartialEq for Field {
+    fn eq(&self, other: &Self) -> bool {
+        self.path == other.path
+    }
+}
+
+const HYDRAULIC: [&str; 5] = ["F_f0", "k_f", "F_T", "K_b", "K_cb"];
+
+fn top(name: &str) -> Option<Top> {
+    Some(match name {
+        "m" => |g| &mut g.m,
+        "M" => |g| &mut g.M,
+        "omega" => |g| &mut g.omega,
+        "A" => |g| &mut g.A,
+        "J_k0" => |g| &mut g.J_k0,
+        "rho" => |g| &mut g.rho,
+        "phi" => |g| &mut g.phi,
+        "phi1" => |g| &mut g.phi1,
+        "b" => |g| &mut g.b,
+        "k" => |g| &mut g.k,
+        "e" => |g| &mut g.e,
+        "d" => |g| &mut g.d,
+        "t_g" => |g| &mut g.t_g,
+        "delta_M" => |g| &mut g.delta_M,
+        "x_R0" => |g| &mut g.x_R0,
+        "x_p0" => |g| &mut g.x_p0,
+        "gamma0" => |g| &mut g.gamma0,
+        "gamma_dot0" => |g| &mut g.gamma_dot0,
+        "g" => |g| &mut g.g,
+        _ => return None,
+    })
+}
+
+impl Field {
+    /// Resolves a dotted path; `None` if the gun has no such field.
+    pub fn resolve(path: &str) -> Option<Field> {
+        let access = match path.split('.').collect::<Vec<_>>().as_slice() {
+            ["zeta"] => Access::Zeta,
+            ["c"] => Access::C,
+            ["bore_moment"] => Access::BoreMoment,
+            ["projectile_inertia"] => Access::ProjectileInertia,
+            ["recoil", "model"] => Access::RecoilModel,
+            ["recoil", f] => Access::Hydraulic(HYDRAULIC.iter().position(|h| h == f)?),
+            ["pressure", i] => Access::Pressure(i.parse().ok().filter(|i: &usize| *i < 6)?),
+            [name] => Access::Top(top(name)?),
+            _ => return None,
+        };
+        Some(Field {
+            path: path.to_string(),
+            access,
+        })
+    }
+
+    /// Whether the field holds a number (and so can take a sign).
+    pub fn is_numeric(&self) -> bool {
+        !matches!(
+            self.access,
+            Access::BoreMoment | Access::ProjectileInertia | Access::RecoilModel
+        )
+    }
+
+    /// The allowed names of an option field, for messages.
+    pub fn choices(&self) -> &'static [&'static str] {
+        match self.access {
+            Access::BoreMoment => &["paper", "gas_momentum"],
+            Access::ProjectileInertia => &["paper", "rigid_body", "none"],
+            Access::RecoilModel => &["hydraulic", "locked"],
+            _ => &[],
+        }
+    }
+
+    pub fn is_zeta_or_c(&self) -> bool {
+        matches!(self.access, Access::Zeta | Access::C)
+    }
+
+    pub fn is_recoil_parameter(&self) -> bool {
+        matches!(self.access, Access::Hydraulic(_))
+    }
+
+    pub fn is_recoil_model(&self) -> bool {
+        matches!(self.access, Access::RecoilModel)
+    }
+
+    /// The field's current value in `gun`, if it has one.
+    pub fn get(&self, gun: &GunSpec) -> Option<FieldValue> {
+        let mut g = gun.clone();
+        Some(match self.access {
+            Access::Top(f) => FieldValue::Num(*f(&mut g)),
+            Access::Zeta => FieldValue::Num(gun.zeta?),
+            Access::C => FieldValue::Num(gun.c?),
+            Access::Pressure(i) => FieldValue::Num(gun.pressure[i]),
+            Access::Hydraulic(i) => match &gun.recoil {
+                RecoilSpec::Hydraulic {
+                    F_f0,
+                    k_f,
+                    F_T,
+                    K_b,
+                    K_cb,
+                } => FieldValue::Num([*F_f0, *k_f, *F_T, *K_b, *K_cb][i]),
+                _ => return None,
+            },
+            Access::BoreMoment => FieldValue::Str(gun.bore_moment.name().into()),
+            Access::ProjectileInertia => FieldValue::Str(gun.projectile_inertia.name().into()),
+            Access::RecoilModel => FieldValue::Str(gun.recoil.model_name().into()),
+        })
+    }
+
+    /// Checks that `value` has the right kind for this field; the message
+    /// says what the field takes.
+    pub fn check(&self, value: &FieldValue) -> Result<(), String> {
+        match (value, self.is_numeric()) {
+            (FieldValue::Num(x), true) if x.is_finite() => Ok(()),
+            (FieldValue::Num(x), true) => Err(format!("non-finite value {x}")),
+            (FieldValue::Str(s), true) => Err(format!(
+                "`{}` takes a number in SI units, got \"{s}\"",
+                self.path
+            )),
+            (FieldValue::Str(s), false) if self.choices().contains(&s.as_str()) => Ok(()),
+            (v, false) => Err(format!(
+                "`{}` takes one of {}, got {v}",
+                self.path,
+                self.choices()
+                    .iter()
+                    .map(|c| format!("\"{c}\""))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )),
+        }
+    }
+
+    /// Sets the field; `value` must have passed [`Field::check`]. Setting
+    /// `zeta` clears `c` and vice versa; a hydraulic parameter on a gun
+    /// whose recoil is not hydraulic is an error.
+    pub fn set(&self, gun: &mut GunSpec, value: &FieldValue) -> Result<(), String> {
+        match (self.access, value) {
+            (Access::Top(f), FieldValue::Num(x)) => *f(gun) = *x,
+            (Access::Zeta, FieldValue::Num(x)) => {
+                gun.zeta = Some(*x);
+                gun.c = None;
+            }
+            (Access::C, FieldValue::Num(x)) => {
+                gun.c = Some(*x);
+                gun.zeta = None;
+            }
+            (Access::Pressure(i), FieldValue::Num(x)) => gun.pressure[i] = *x,
+            (Access::Hydraulic(i), FieldValue::Num(x)) => match &mut gun.recoil {
+                RecoilSpec::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => *[F_f0, k_f, F_T, K_b, K_cb][i] = *x,
+                other => {
+                    return Err(format!(
+                        "`{}` is a parameter of the hydraulic recoil model, but the gun's recoil model is {}",
+                        self.path,
+                        other.model_name()
+                    ))
+                }
+            },
+            (Access::BoreMoment, FieldValue::Str(s)) => {
+                gun.bore_moment = if s == "gas_momentum" { BoreMoment::GasMomentum } else { BoreMoment::Paper }
+            }
+            (Access::ProjectileInertia, FieldValue::Str(s)) => {
+                gun.projectile_inertia = match s.as_str() {
+                    "rigid_body" => ProjectileInertia::RigidBody,
+                    "none" => ProjectileInertia::None,
+                    _ => ProjectileInertia::Paper,
+                }
+            }
+            (Access::RecoilModel, FieldValue::Str(s)) => {
+                if s != gun.recoil.model_name() {
+                    gun.recoil = if s == "locked" {
+                        RecoilSpec::Locked
+                    } else {
+                        serde_json::from_value(super::spec::paper()["recoil"].clone()).expect("the preset's recoil is valid")
+                    };
+                }
+            }
+            (_, v) => return self.check(v),
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,285 @@
+//! The Parquet tables of a study run: `cases.parquet` (one row per case) and
+//! `series.parquet` (long format), written in row groups as results arrive,
+//! with the resolved study in the file-level key-value metadata.
+
+use std::fs::File;
+use std::path::Path;
+
+use anyhow::Context as _;
+use polars::prelude::{
+    BatchedWriter, Column, DataFrame, KeyValueMetadata, ParquetCompression, ParquetReader,
+    ParquetWriter, SerReader,
+};
+
+use super::Staged;
+use crate::gun::field::FieldValue;
+use crate::reductions::Reductions;
+use crate::study::ColumnDef;
+
+/// Key-value metadata keys written on every table.
+pub const META_STUDY: &str = "backlash.study";
+pub const META_VERSION: &str = "backlash.version";
+pub const META_VARIANTS: &str = "backlash.variants";
+pub const META_TABLE: &str = "backlash.table";
+
+/// One row of `cases.parquet`.
+#[derive(Debug, Clone)]
+pub struct CaseRow {
+    pub id: u64,
+    /// Values of the plan's axis columns.
+    pub values: Vec<FieldValue>,
+    /// The reductions, or why the case failed.
+    pub outcome: Result<Reductions, String>,
+}
+
+/// Sampled series of a batch of cases, long format.
+#[derive(Debug, Clone, Default)]
+pub struct SeriesRows {
+    pub case_id: Vec<u64>,
+    pub t: Vec<f64>,
+    pub gamma: Vec<f64>,
+    pub gamma_dot: Vec<f64>,
+}
+
+impl SeriesRows {
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    pub fn append(&mut self, other: &mut SeriesRows) {
+        self.case_id.append(&mut other.case_id);
+        self.t.append(&mut other.t);
+        self.gamma.append(&mut other.gamma);
+        self.gamma_dot.append(&mut other.gamma_dot);
+    }
+}
+
+/// File-level metadata common to a run's tables.
+#[derive(Debug, Clone)]
+pub struct Metadata {
+    pub study_json: String,
+    pub variants_json: String,
+}
+
+impl Metadata {
+    fn pairs(&self, table: &str) -> Vec<(String, String)> {
+        vec![
+            (META_STUDY.into(), self.study_json.clone()),
+            (
+                META_VERSION.into(),
+                format!("backlash {}", env!("CARGO_PKG_VERSION")),
+            ),
+            (META_VARIANTS.into(), self.variants_json.clone()),
+            (META_TABLE.into(), table.into()),
+        ]
+    }
+}
+
+/// A Parquet table written batch by batch under a temporary name.
+pub struct TableWriter {
+    staged: Staged,
+    writer: Option<BatchedWriter<File>>,
+    meta: Vec<(String, String)>,
+    rows: u64,
+}
+
+impl TableWriter {
+    fn create(dest: &Path, meta: Vec<(String, String)>) -> anyhow::Result<TableWriter> {
+        let staged = Staged::new(dest);
+        File::create(&staged.tmp)
+            .with_context(|| format!("cannot create `{}`", staged.tmp.display()))?;
+        Ok(TableWriter {
+            staged,
+            writer: None,
+            meta,
+            rows: 0,
+        })
+    }
+
+    fn write(&mut self, df: &DataFrame) -> anyhow::Result<()> {
+        if self.writer.is_none() {
+            let file = File::create(&self.staged.tmp)
+                .with_context(|| format!("cannot create `{}`", self.staged.tmp.display()))?;
+            let w = ParquetWriter::new(file)
+                .with_compression(ParquetCompression::Zstd(None))
+                .with_key_value_metadata(Some(KeyValueMetadata::from_static(self.meta.clone())))
+                .set_parallel(false)
+                .batched(df.schema())
+                .context("cannot start the Parquet writer")?;
+            self.writer = Some(w);
+        }
+        let w = self.writer.as_mut().expect("writer started");
+        w.write_batch(df)
+            .with_context(|| format!("cannot write `{}`", self.staged.tmp.display()))?;
+        self.rows += df.height() as u64;
+        Ok(())
+    }
+
+    /// Writes the footer and moves the table to its final name. A table that
+    /// received no batch is written with `empty` as its only (empty) batch.
+    fn finish(mut self, empty: DataFrame) -> anyhow::Result<u64> {
+        if self.writer.is_none() {
+            self.write(&empty)?;
+        }
+        let w = self.writer.take().expect("writer started");
+        w.finish()
+            .with_context(|| format!("cannot finish `{}`", self.staged.tmp.display()))?;
+        drop(w);
+        self.staged.commit()?;
+        Ok(self.rows)
+    }
+}
+
+/// Writes `cases.parquet`.
+pub struct CasesWriter {
+    table: TableWriter,
+    columns: Vec<ColumnDef>,
+}
+
+impl CasesWriter {
+    pub fn create(
+        dest: &Path,
+        columns: &[ColumnDef],
+        meta: &Metadata,
+    ) -> anyhow::Result<CasesWriter> {
+        Ok(CasesWriter {
+            table: TableWriter::create(dest, meta.pairs("cases"))?,
+            columns: columns.to_vec(),
+        })
+    }
+
+    pub fn write(&mut self, rows: &[CaseRow]) -> anyhow::Result<()> {
+        let df = cases_frame(&self.columns, rows)?;
+        self.table.write(&df)
+    }
+
+    pub fn finish(self) -> anyhow::Result<u64> {
+        let empty = cases_frame(&self.columns, &[])?;
+        self.table.finish(empty)
+    }
+}
+
+/// Writes `series.parquet`.
+pub struct SeriesWriter {
+    table: TableWriter,
+}
+
+impl SeriesWriter {
+    pub fn create(dest: &Path, meta: &Metadata) -> anyhow::Result<SeriesWriter> {
+        Ok(SeriesWriter {
+            table: TableWriter::create(dest, meta.pairs("series"))?,
+        })
+    }
+
+    pub fn write(&mut self, rows: &SeriesRows) -> anyhow::Result<()> {
+        if rows.is_empty() {
+            return Ok(());
+        }
+        self.table.write(&series_frame(rows)?)
+    }
+
+    pub fn finish(self) -> anyhow::Result<u64> {
+        self.table.finish(series_frame(&SeriesRows::default())?)
+    }
+}
+
+fn series_frame(r: &SeriesRows) -> anyhow::Result<DataFrame> {
+    let cols = vec![
+        Column::new("case_id".into(), &r.case_id),
+        Column::new("t".into(), &r.t),
+        Column::new("gamma".into(), &r.gamma),
+        Column::new("gamma_dot".into(), &r.gamma_dot),
+    ];
+    Ok(DataFrame::new(r.len(), cols)?)
+}
+
+/// The cases table of a batch: `case_id`, the axis columns, `status`,
+/// `error`, then every reduction (null for failed cases).
+pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Result<DataFrame> {
+    let n = rows.len();
+    let mut cols = Vec::with_capacity(3 + axis_columns.len() + Reductions::COLUMNS.len());
+    cols.push(Column::new(
+        "case_id".into(),
+        rows.iter().map(|r| r.id).collect::<Vec<u64>>(),
+    ));
+    for (j, c) in axis_columns.iter().enumerate() {
+        let col = if c.numeric {
+            let v: Vec<f64> = rows
+                .iter()
+                .map(|r| match &r.values[j] {
+                    FieldValue::Num(x) => *x,
+                    FieldValue::Str(_) => f64::NAN,
+                })
+                .collect();
+            Column::new(c.name.as_str().into(), v)
+        } else {
+            let v: Vec<String> = rows
+                .iter()
+                .map(|r| match &r.values[j] {
+                    FieldValue::Str(s) => s.clone(),
+                    FieldValue::Num(x) => x.to_string(),
+                })
+                .collect();
+            Column::new(c.name.as_str().into(), v)
+        };
+        cols.push(col);
+    }
+    cols.push(Column::new(
+        "status".into(),
+        rows.iter()
+            .map(|r| if r.outcome.is_ok() { "ok" } else { "failed" })
+            .collect::<Vec<&str>>(),
+    ));
+    cols.push(Column::new(
+        "error".into(),
+        rows.iter()
+            .map(|r| r.outcome.as_ref().err().map(String::as_str))
+            .collect::<Vec<Option<&str>>>(),
+    ));
+    for (k, name) in Reductions::COLUMNS.iter().enumerate() {
+        if *name == "initial_direction" {
+            let v: Vec<Option<i32>> = rows
+                .iter()
+                .map(|r| r.outcome.as_ref().ok().map(|x| x.initial_direction))
+                .collect();
+            cols.push(Column::new((*name).into(), v));
+        } else {
+            let v: Vec<Option<f64>> = rows
+                .iter()
+                .map(|r| r.outcome.as_ref().ok().map(|x| x.values()[k].1))
+                .collect();
+            cols.push(Column::new((*name).into(), v));
+        }
+    }
+    Ok(DataFrame::new(n, cols)?)
+}
+
+/// Reads a Parquet table whole.
+pub fn read(path: &Path) -> anyhow::Result<DataFrame> {
+    let file = File::open(path).with_context(|| format!("cannot open `{}`", path.display()))?;
+    ParquetReader::new(file)
+        .finish()
+        .with_context(|| format!("cannot read `{}` as Parquet", path.display()))
+}
+
+/// The file-level key-value metadata of a Parquet table.
+pub fn read_metadata(path: &Path) -> anyhow::Result<Vec<(String, String)>> {
+    let file = File::open(path).with_context(|| format!("cannot open `{}`", path.display()))?;
+    let mut reader = ParquetReader::new(file);
+    let md = reader
+        .get_metadata()
+        .with_context(|| format!("cannot read `{}` as Parquet", path.display()))?;
+    Ok(md
+        .key_value_metadata()
+        .as_ref()
+        .map(|kv| {
+            kv.iter()
+                .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
+                .collect()
+        })
+        .unwrap_or_default())
+}

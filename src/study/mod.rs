@@ -1,0 +1,9 @@
+//! Study planning: a study file is read in two stages, deserialized into
+//! [`spec::StudySpec`] (mirroring the JSON), then resolved into a validated
+//! [`plan::Plan`] of concrete cases. Nothing past the plan re-checks input.
+
+pub mod locate;
+pub mod plan;
+pub mod spec;
+
+pub use plan::{Axis, AxisKind, Case, ColumnDef, Plan, StudyError};

@@ -1,0 +1,709 @@
+//! Resolving a study into a plan: the base gun, the axes in expansion order,
+//! the output columns, and the mapping from `case_id` to a concrete gun.
+//!
+//! Expansion order: grid axes in file order, then zip groups, then sign axes;
+//! the last varies fastest, and `case_id` is the row-major index.
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde_json::{json, Map, Value};
+use thiserror::Error;
+
+use super::locate::{locate, KeyPath};
+use super::spec::StudySpec;
+use crate::gun::field::{Field, FieldValue};
+use crate::gun::{spec as gunspec, Gun, GunError, GunSpec};
+use crate::solve::Simulation;
+
+/// Most cases one study may expand to.
+pub const MAX_CASES: u64 = 10_000_000_000;
+
+/// A bad study: names the file, the key path (with line and column when it
+/// can be found) and the fix.
+#[derive(Debug, Error, Clone, PartialEq)]
+#[error("study `{file}`: {}{msg}", location(.path, .at))]
+pub struct StudyError {
+    pub file: String,
+    pub path: String,
+    pub at: Option<(usize, usize)>,
+    pub msg: String,
+}
+
+fn location(path: &str, at: &Option<(usize, usize)>) -> String {
+    match (path.is_empty(), at) {
+        (true, None) => String::new(),
+        (true, Some((l, c))) => format!("line {l}, column {c}: "),
+        (false, None) => format!("`{path}`: "),
+        (false, Some((l, c))) => format!("`{path}` (line {l}, column {c}): "),
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AxisKind {
+    Grid,
+    Zip,
+    Sign,
+}
+
+impl AxisKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            AxisKind::Grid => "grid",
+            AxisKind::Zip => "zip",
+            AxisKind::Sign => "sign",
+        }
+    }
+}
+
+/// One axis of the expansion. `values[i][f]` is the value of field `f` at
+/// position `i`; a sign axis has one field and the values +1, −1.
+#[derive(Debug, Clone)]
+pub struct Axis {
+    pub kind: AxisKind,
+    pub fields: Vec<Field>,
+    pub values: Vec<Vec<FieldValue>>,
+}
+
+impl Axis {
+    pub fn len(&self) -> usize {
+        self.values.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.values.is_empty()
+    }
+}
+
+/// An output column describing a case: a swept (or signed) field holding the
+/// value actually used, or a sign axis (`<field>_sign`, ±1).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ColumnDef {
+    pub name: String,
+    pub numeric: bool,
+    source: ColumnSource,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum ColumnSource {
+    Field(Field),
+    Sign(usize),
+}
+
+/// One concrete case.
+#[derive(Debug, Clone)]
+pub struct Case {
+    pub id: u64,
+    /// Values of the plan's columns, in column order.
+    pub values: Vec<FieldValue>,
+    /// The validated gun, or why this case's gun is invalid.
+    pub gun: Result<Gun, GunError>,
+}
+
+/// A validated study, ready to run.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    pub name: String,
+    pub title: Option<String>,
+    pub base: GunSpec,
+    pub axes: Vec<Axis>,
+    pub columns: Vec<ColumnDef>,
+    pub sim: Simulation,
+    /// Sampling interval of `series.parquet`, if asked for.
+    pub series_dt: Option<f64>,
+    pub n_cases: u64,
+    /// The study as resolved (what `study.json` and the Parquet metadata hold).
+    pub resolved: Value,
+}
+
+struct Ctx<'a> {
+    file: String,
+    text: &'a str,
+}
+
+impl Ctx<'_> {
+    fn err(&self, path: &KeyPath, msg: impl Into<String>) -> StudyError {
+        StudyError {
+            file: self.file.clone(),
+            path: path.to_string(),
+            at: locate(self.text, path),
+            msg: msg.into(),
+        }
+    }
+}
+
+fn root() -> KeyPath {
+    KeyPath::default()
+}
+
+/// Parses an axis: a list of numbers or names, or `{"linspace"|"logspace": [start, stop, n]}`.
+fn axis_values(ctx: &Ctx, path: &KeyPath, v: &Value) -> Result<Vec<FieldValue>, StudyError> {
+    const FORMS: &str = "an axis is a list of values, {\"linspace\": [start, stop, n]} or {\"logspace\": [start, stop, n]}";
+    match v {
+        Value::Array(items) => {
+            if items.is_empty() {
+                return Err(ctx.err(path, "empty axis; give at least one value"));
+            }
+            items
+                .iter()
+                .enumerate()
+                .map(|(i, item)| match item {
+                    Value::Number(n) => Ok(FieldValue::Num(n.as_f64().unwrap_or(f64::NAN))),
+                    Value::String(s) => Ok(FieldValue::Str(s.clone())),
+                    other => Err(ctx.err(
+                        &path.clone().index(i),
+                        format!("expected a number or a name, got {other}"),
+                    )),
+                })
+                .collect()
+        }
+        Value::Object(o)
+            if o.len() == 1 && (o.contains_key("linspace") || o.contains_key("logspace")) =>
+        {
+            let (kind, spec) = o.iter().next().expect("one entry");
+            let p = path.clone().key(kind);
+            let arr = spec
+                .as_array()
+                .filter(|a| a.len() == 3)
+                .ok_or_else(|| ctx.err(&p, format!("expected [start, stop, n], got {spec}")))?;
+            let start = arr[0]
+                .as_f64()
+                .ok_or_else(|| ctx.err(&p.clone().index(0), "start must be a number"))?;
+            let stop = arr[1]
+                .as_f64()
+                .ok_or_else(|| ctx.err(&p.clone().index(1), "stop must be a number"))?;
+            let n = arr[2].as_u64().ok_or_else(|| {
+                ctx.err(
+                    &p.clone().index(2),
+                    format!("n must be a whole number ≥ 1, got {}", arr[2]),
+                )
+            })?;
+            if n == 0 {
+                return Err(ctx.err(&p.clone().index(2), format!("{kind} needs n ≥ 1, got 0")));
+            }
+            if n > 100_000_000 {
+                return Err(ctx.err(
+                    &p.clone().index(2),
+                    format!("n = {n} is more values than one axis may have (10⁸)"),
+                ));
+            }
+            let log = kind == "logspace";
+            if log && !(start > 0.0 && stop > 0.0) {
+                return Err(ctx.err(&p, format!("logspace needs start and stop > 0 (they are the end values, not exponents), got {start}, {stop}")));
+            }
+            let (a, b) = if log {
+                (start.ln(), stop.ln())
+            } else {
+                (start, stop)
+            };
+            Ok((0..n)
+                .map(|i| {
+                    // Exact end points, whatever the rounding in between.
+                    let x = if i == 0 {
+                        a
+                    } else if i == n - 1 {
+                        b
+                    } else {
+                        a + (b - a) * (i as f64 / (n - 1) as f64)
+                    };
+                    let x = if log {
+                        if i == 0 {
+                            start
+                        } else if i == n - 1 {
+                            stop
+                        } else {
+                            x.exp()
+                        }
+                    } else {
+                        x
+                    };
+                    FieldValue::Num(x)
+                })
+                .collect())
+        }
+        other => Err(ctx.err(path, format!("{FORMS}; got {other}"))),
+    }
+}
+
+fn resolve_field(ctx: &Ctx, path: &KeyPath, name: &str) -> Result<Field, StudyError> {
+    Field::resolve(name).ok_or_else(|| {
+        ctx.err(
+            path,
+            format!(
+                "unknown gun field `{name}`; fields are {} and the nested recoil.<F_f0|k_f|F_T|K_b|K_cb|model>, pressure.<0-5>",
+                gunspec::known_fields()
+            ),
+        )
+    })
+}
+
+fn checked_values(
+    ctx: &Ctx,
+    path: &KeyPath,
+    field: &Field,
+    v: &Value,
+) -> Result<Vec<FieldValue>, StudyError> {
+    let values = axis_values(ctx, path, v)?;
+    for (i, x) in values.iter().enumerate() {
+        field
+            .check(x)
+            .map_err(|m| ctx.err(&path.clone().index(i), m))?;
+    }
+    Ok(values)
+}
+
+fn load_base_gun(ctx: &Ctx, spec: &StudySpec, dir: &Path) -> Result<Value, StudyError> {
+    let gun_path = root().key("gun");
+    let mut gun = gunspec::paper();
+    match &spec.gun {
+        Value::String(name) => {
+            if let Some(preset) = gunspec::preset(name) {
+                gun = preset;
+            } else {
+                let file: PathBuf = dir.join(name);
+                let text = std::fs::read_to_string(&file).map_err(|e| {
+                    ctx.err(
+                        &gun_path,
+                        format!(
+                            "`{name}` is neither a preset ({}) nor a readable gun file ({}: {e})",
+                            gunspec::PRESETS.join(", "),
+                            file.display()
+                        ),
+                    )
+                })?;
+                let over: Value = serde_json::from_str(&text).map_err(|e| {
+                    ctx.err(
+                        &gun_path,
+                        format!("gun file {}: not valid JSON: {e}", file.display()),
+                    )
+                })?;
+                gunspec::apply_overrides(&mut gun, &over, name)
+                    .map_err(|e| ctx.err(&gun_path, e.to_string()))?;
+            }
+        }
+        Value::Object(_) => {
+            gunspec::apply_overrides(&mut gun, &spec.gun, "gun")
+                .map_err(|e| ctx.err(&gun_path, e.to_string()))?;
+        }
+        other => return Err(ctx.err(
+            &gun_path,
+            format!(
+                "expected a preset name, a gun file path or an object of gun fields, got {other}"
+            ),
+        )),
+    }
+    for (key, value) in &spec.set {
+        gunspec::set_field(&mut gun, key, value.clone())
+            .map_err(|e| ctx.err(&root().key("set").key(key), e.to_string()))?;
+    }
+    Ok(gun)
+}
+
+impl Plan {
+    /// Reads and resolves a study file.
+    pub fn from_file(path: &Path) -> Result<Plan, StudyError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| StudyError {
+            file: file.clone(),
+            path: String::new(),
+            at: None,
+            msg: format!("cannot read it: {e}"),
+        })?;
+        Plan::from_text(&text, &file, path.parent().unwrap_or(Path::new(".")))
+    }
+
+    /// Resolves a study given as text; `dir` is where relative gun paths start.
+    pub fn from_text(text: &str, file: &str, dir: &Path) -> Result<Plan, StudyError> {
+        let ctx = Ctx {
+            file: file.to_string(),
+            text,
+        };
+        let de = &mut serde_json::Deserializer::from_str(text);
+        let spec: StudySpec = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            let at = (inner.line() > 0).then(|| (inner.line(), inner.column()));
+            let msg = inner.to_string();
+            // serde_json appends the position itself; keep the message short.
+            let msg = msg.split(" at line ").next().unwrap_or(&msg).to_string();
+            StudyError {
+                file: file.to_string(),
+                path: if path == "." { String::new() } else { path },
+                at,
+                msg,
+            }
+        })?;
+        Plan::from_spec(&ctx, &spec, dir)
+    }
+
+    fn from_spec(ctx: &Ctx, spec: &StudySpec, dir: &Path) -> Result<Plan, StudyError> {
+        let name_ok = !spec.name.is_empty()
+            && !spec.name.starts_with('.')
+            && spec
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c));
+        if !name_ok {
+            return Err(ctx.err(&root().key("name"), format!("`{}` cannot name a results folder; use letters, digits, `_`, `-`, `.` (not first)", spec.name)));
+        }
+        let base_json = load_base_gun(ctx, spec, dir)?;
+        let base: GunSpec =
+            gunspec::parse(&base_json).map_err(|e| ctx.err(&root().key("set"), e.to_string()))?;
+
+        // Axes in expansion order: grid, zip groups, signs.
+        let mut axes = Vec::new();
+        let mut swept: Vec<(Field, KeyPath)> = Vec::new();
+        for (key, v) in &spec.grid {
+            let path = root().key("grid").key(key);
+            let field = resolve_field(ctx, &path, key)?;
+            let values = checked_values(ctx, &path, &field, v)?;
+            swept.push((field.clone(), path));
+            axes.push(Axis {
+                kind: AxisKind::Grid,
+                fields: vec![field],
+                values: values.into_iter().map(|x| vec![x]).collect(),
+            });
+        }
+        for (gi, group) in spec.zip.iter().enumerate() {
+            let gpath = root().key("zip").index(gi);
+            if group.is_empty() {
+                return Err(ctx.err(&gpath, "empty zip group; give lists that advance together, e.g. {\"k\": [1.6e7, 2e7], \"zeta\": [0.05, 0.2]}"));
+            }
+            let mut fields = Vec::new();
+            let mut lists: Vec<Vec<FieldValue>> = Vec::new();
+            let mut first: Option<(String, usize)> = None;
+            for (key, v) in group {
+                let path = gpath.clone().key(key);
+                let field = resolve_field(ctx, &path, key)?;
+                let values = checked_values(ctx, &path, &field, v)?;
+                match &first {
+                    None => first = Some((key.clone(), values.len())),
+                    Some((k0, n0)) if *n0 != values.len() => {
+                        return Err(ctx.err(
+                            &path,
+                            format!("has {} values but `{}` has {n0}; zip lists advance together and must be equally long", values.len(), gpath.clone().key(k0)),
+                        ))
+                    }
+                    _ => {}
+                }
+                swept.push((field.clone(), path));
+                fields.push(field);
+                lists.push(values);
+            }
+            let n = lists[0].len();
+            let values = (0..n)
+                .map(|i| lists.iter().map(|l| l[i].clone()).collect())
+                .collect();
+            axes.push(Axis {
+                kind: AxisKind::Zip,
+                fields,
+                values,
+            });
+        }
+        let mut signed: Vec<Field> = Vec::new();
+        for (i, key) in spec.signs.iter().enumerate() {
+            let path = root().key("signs").index(i);
+            let field = resolve_field(ctx, &path, key)?;
+            if !field.is_numeric() {
+                return Err(ctx.err(
+                    &path,
+                    format!("`{key}` is not a number and cannot take a sign"),
+                ));
+            }
+            if signed.contains(&field) {
+                return Err(ctx.err(&path, format!("`{key}` is listed twice")));
+            }
+            signed.push(field.clone());
+            axes.push(Axis {
+                kind: AxisKind::Sign,
+                fields: vec![field],
+                values: vec![vec![FieldValue::Num(1.0)], vec![FieldValue::Num(-1.0)]],
+            });
+        }
+
+        // Conflicts between set, axes and the option fields.
+        for (i, (f, path)) in swept.iter().enumerate() {
+            if let Some((_, earlier)) = swept[..i].iter().find(|(g, _)| g == f) {
+                return Err(ctx.err(
+                    path,
+                    format!(
+                        "`{}` is already swept at `{earlier}`; a field may be on one axis only",
+                        f.path
+                    ),
+                ));
+            }
+            if spec.set.contains_key(&f.path) {
+                return Err(ctx.err(
+                    path,
+                    format!("`{}` is both in `set` and on an axis; remove one", f.path),
+                ));
+            }
+            if f.is_recoil_parameter()
+                && !matches!(base.recoil, gunspec::RecoilSpec::Hydraulic { .. })
+            {
+                return Err(ctx.err(
+                    path,
+                    format!(
+                        "`{}` is a hydraulic recoil parameter, but the gun's recoil model is {}",
+                        f.path,
+                        base.recoil.model_name()
+                    ),
+                ));
+            }
+        }
+        let sweeps = |name: &str| {
+            swept
+                .iter()
+                .find(|(f, _)| f.path == name)
+                .map(|(_, p)| p.clone())
+        };
+        if let (Some(pz), Some(pc)) = (sweeps("zeta"), sweeps("c")) {
+            return Err(ctx.err(&pc, format!("`zeta` (at `{pz}`) and `c` are both swept; sweep one: zeta derives c per case from k and J_k0")));
+        }
+        for (axis, other) in [("zeta", "c"), ("c", "zeta")] {
+            if let (Some(p), true) = (sweeps(axis), spec.set.contains_key(other)) {
+                return Err(ctx.err(
+                    &p,
+                    format!(
+                        "`{axis}` is swept while `set` gives `{other}`; give the damping one way"
+                    ),
+                ));
+            }
+        }
+        if let Some(pm) = sweeps("recoil.model") {
+            if let Some((f, _)) = swept.iter().find(|(f, _)| f.is_recoil_parameter()) {
+                return Err(ctx.err(
+                    &pm,
+                    format!("`recoil.model` and `{}` cannot both be swept", f.path),
+                ));
+            }
+        }
+
+        let mut n_cases: u64 = 1;
+        for a in &axes {
+            n_cases = n_cases
+                .checked_mul(a.len() as u64)
+                .filter(|n| *n <= MAX_CASES)
+                .ok_or_else(|| {
+                    ctx.err(
+                        &root(),
+                        format!("the axes expand to more than {MAX_CASES} cases; split the study"),
+                    )
+                })?;
+        }
+
+        let d = Simulation::default();
+        let sim = Simulation {
+            t_end: spec.simulation.t_end.unwrap_or(d.t_end),
+            rtol: spec.simulation.rtol.unwrap_or(d.rtol),
+            atol: spec.simulation.atol.unwrap_or(d.atol),
+            ..d
+        };
+        sim.validate(0.0)
+            .map_err(|e| ctx.err(&root().key("simulation").key(e.name), e.msg))?;
+        let series_dt = spec.series.as_ref().map(|s| s.dt);
+        if let Some(dt) = series_dt {
+            if !(dt > 0.0 && dt.is_finite() && dt <= sim.t_end) {
+                return Err(ctx.err(
+                    &root().key("series").key("dt"),
+                    format!("must be > 0 s and ≤ t_end = {} s, got {dt}", sim.t_end),
+                ));
+            }
+        }
+
+        // Output columns: every swept or signed field once, then sign axes.
+        let mut columns: Vec<ColumnDef> = Vec::new();
+        for a in &axes {
+            for f in &a.fields {
+                if !columns.iter().any(|c| c.name == f.path) {
+                    columns.push(ColumnDef {
+                        name: f.path.clone(),
+                        numeric: f.is_numeric(),
+                        source: ColumnSource::Field(f.clone()),
+                    });
+                }
+            }
+        }
+        for (i, f) in signed.iter().enumerate() {
+            columns.push(ColumnDef {
+                name: format!("{}_sign", f.path),
+                numeric: true,
+                source: ColumnSource::Sign(i),
+            });
+        }
+
+        let mut plan = Plan {
+            name: spec.name.clone(),
+            title: spec.title.clone(),
+            base,
+            axes,
+            columns,
+            sim,
+            series_dt,
+            n_cases,
+            resolved: Value::Null,
+        };
+        plan.resolved = plan.resolve_json(spec, base_json);
+        plan.validate_cases(ctx)?;
+        Ok(plan)
+    }
+
+    fn resolve_json(&self, spec: &StudySpec, base_json: Value) -> Value {
+        let axes: Vec<Value> = self
+            .axes
+            .iter()
+            .map(|a| {
+                let mut values = Map::new();
+                for (f, field) in a.fields.iter().enumerate() {
+                    values.insert(field.path.clone(), serde_json::to_value(a.values.iter().map(|v| v[f].clone()).collect::<Vec<_>>()).unwrap_or(Value::Null));
+                }
+                json!({"kind": a.kind.name(), "fields": a.fields.iter().map(|f| f.path.clone()).collect::<Vec<_>>(), "values": values})
+            })
+            .collect();
+        json!({
+            "name": self.name,
+            "title": self.title,
+            "description": spec.description,
+            "engine": {"name": "backlash", "version": env!("CARGO_PKG_VERSION")},
+            "gun": base_json,
+            "axes": axes,
+            "columns": self.columns.iter().map(|c| c.name.clone()).collect::<Vec<_>>(),
+            "n_cases": self.n_cases,
+            "simulation": {"t_end": self.sim.t_end, "rtol": self.sim.rtol, "atol": self.sim.atol, "method": "DOP853"},
+            "series": self.series_dt.map(|dt| json!({"dt": dt})),
+            "variants": self.variants(),
+        })
+    }
+
+    /// The spec variants present: every value of `bore_moment`,
+    /// `projectile_inertia` and `recoil.model` some case uses.
+    pub fn variants(&self) -> Value {
+        let mut out = Map::new();
+        for name in ["bore_moment", "projectile_inertia", "recoil.model"] {
+            let field = Field::resolve(name).expect("option fields resolve");
+            let mut used: Vec<String> = Vec::new();
+            let swept = self
+                .axes
+                .iter()
+                .flat_map(|a| a.fields.iter().enumerate().map(move |(i, f)| (a, i, f)))
+                .find(|(_, _, f)| **f == field);
+            match swept {
+                Some((a, i, _)) => {
+                    for v in &a.values {
+                        if let FieldValue::Str(s) = &v[i] {
+                            if !used.contains(s) {
+                                used.push(s.clone());
+                            }
+                        }
+                    }
+                }
+                None => {
+                    if let Some(FieldValue::Str(s)) = field.get(&self.base) {
+                        used.push(s);
+                    }
+                }
+            }
+            out.insert(name.to_string(), json!(used));
+        }
+        Value::Object(out)
+    }
+
+    /// Position along each axis of case `id` (row-major, last axis fastest).
+    pub fn indices(&self, id: u64) -> Vec<usize> {
+        let mut rest = id;
+        let mut idx = vec![0; self.axes.len()];
+        for (k, a) in self.axes.iter().enumerate().rev() {
+            let n = a.len() as u64;
+            idx[k] = (rest % n) as usize;
+            rest /= n;
+        }
+        idx
+    }
+
+    /// The concrete case `id`.
+    pub fn case(&self, id: u64) -> Case {
+        let idx = self.indices(id);
+        let mut g = self.base.clone();
+        let mut set_error = None;
+        for (a, &i) in self.axes.iter().zip(&idx) {
+            for (f, field) in a.fields.iter().enumerate() {
+                let r = match a.kind {
+                    AxisKind::Sign => {
+                        let sign = match a.values[i][0] {
+                            FieldValue::Num(s) => s,
+                            FieldValue::Str(_) => 1.0,
+                        };
+                        match field.get(&g) {
+                            Some(FieldValue::Num(x)) => {
+                                field.set(&mut g, &FieldValue::Num(sign * x))
+                            }
+                            _ => Err(format!("`{}` has no numeric value to sign", field.path)),
+                        }
+                    }
+                    _ => field.set(&mut g, &a.values[i][f]),
+                };
+                if let Err(m) = r {
+                    set_error.get_or_insert(GunError::Field {
+                        path: field.path.clone(),
+                        msg: m,
+                    });
+                }
+            }
+        }
+        let values = self
+            .columns
+            .iter()
+            .map(|c| match &c.source {
+                ColumnSource::Field(f) => f.get(&g).unwrap_or(FieldValue::Num(f64::NAN)),
+                ColumnSource::Sign(s) => {
+                    let axis = self
+                        .axes
+                        .iter()
+                        .zip(&idx)
+                        .filter(|(a, _)| a.kind == AxisKind::Sign)
+                        .nth(*s)
+                        .expect("sign axis");
+                    axis.0.values[*axis.1][0].clone()
+                }
+            })
+            .collect();
+        let gun = match set_error {
+            Some(e) => Err(e),
+            None => Gun::from_spec(&g).and_then(|gun| {
+                self.sim.validate(gun.t_g).map_err(|e| GunError::Field {
+                    path: e.name.to_string(),
+                    msg: e.msg,
+                })?;
+                Ok(gun)
+            }),
+        };
+        Case { id, values, gun }
+    }
+
+    /// `name = value` pairs of a case's columns, for messages.
+    pub fn describe(&self, case: &Case) -> String {
+        self.columns
+            .iter()
+            .zip(&case.values)
+            .map(|(c, v)| format!("{} = {v}", c.name))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    fn validate_cases(&self, ctx: &Ctx) -> Result<(), StudyError> {
+        let bad = (0..self.n_cases)
+            .into_par_iter()
+            .find_first(|&id| self.case(id).gun.is_err());
+        if let Some(id) = bad {
+            let case = self.case(id);
+            let e = case.gun.as_ref().err().expect("found invalid");
+            let at = if self.columns.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", self.describe(&case))
+            };
+            return Err(ctx.err(&root(), format!("case {id}{at} is invalid: {e}")));
+        }
+        Ok(())
+    }
+}

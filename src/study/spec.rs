@@ -1,0 +1,127 @@
+//! The study file as written: the serde mirror of the JSON, and its JSON
+//! Schema (`backlash schema`). Nothing here checks meaning; `plan` does.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+
+/// A study: a base gun, fields set for every case, and the axes swept.
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct StudySpec {
+    /// Editor hint; ignored.
+    #[serde(rename = "$schema", default, skip_serializing_if = "Option::is_none")]
+    pub schema: Option<String>,
+    /// Name of the study; results go to `DIR/<name>/`. Letters, digits, `_`, `-`, `.`.
+    pub name: String,
+    /// One-line title (plots and reports use it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub title: Option<String>,
+    /// Free text.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+    /// The base gun: a preset name (`"paper"`), a gun file path relative to
+    /// the study file, or an inline object of fields overriding `paper`.
+    #[serde(default = "default_gun")]
+    #[schemars(with = "GunRefSchema")]
+    pub gun: Value,
+    /// Fields set for every case, by dotted path (`"recoil.K_b"`).
+    #[serde(default)]
+    pub set: Map<String, Value>,
+    /// Full-factorial axes, in file order: field path → values.
+    #[serde(default)]
+    #[schemars(with = "std::collections::BTreeMap<String, AxisSchema>")]
+    pub grid: Map<String, Value>,
+    /// Fields that also take their negative: each adds an axis (+1, −1).
+    #[serde(default)]
+    pub signs: Vec<String>,
+    /// Groups of equally long value lists that advance together.
+    #[serde(default)]
+    #[schemars(with = "Vec<std::collections::BTreeMap<String, AxisSchema>>")]
+    pub zip: Vec<Map<String, Value>>,
+    /// Integration settings.
+    #[serde(default)]
+    pub simulation: SimulationSpec,
+    /// Ask for the sampled γ(t), γ̇(t) of every case in `series.parquet`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub series: Option<SeriesSpec>,
+}
+
+fn default_gun() -> Value {
+    Value::String("paper".into())
+}
+
+/// Horizon and tolerances; unset fields take the engine defaults.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSpec {
+    /// End of the simulated interval, s (default 0.5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t_end: Option<f64>,
+    /// Relative tolerance (default 1e-8).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rtol: Option<f64>,
+    /// Absolute tolerance (default 1e-12).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub atol: Option<f64>,
+}
+
+/// Sampling of the time series.
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SeriesSpec {
+    /// Sampling interval, s (default 1e-4).
+    #[serde(default = "default_dt")]
+    pub dt: f64,
+}
+
+fn default_dt() -> f64 {
+    1e-4
+}
+
+/// Schema only: the forms an axis takes.
+#[allow(dead_code)]
+#[derive(JsonSchema)]
+#[serde(untagged)]
+enum AxisSchema {
+    /// Explicit values: numbers, or names for `bore_moment`,
+    /// `projectile_inertia`, `recoil.model`.
+    List(Vec<NumOrName>),
+    /// `[start, stop, n]`: n values evenly spaced, both ends included.
+    Linspace { linspace: (f64, f64, u64) },
+    /// `[start, stop, n]`: n values evenly spaced in log, both ends included
+    /// (start and stop are the end values, not exponents).
+    Logspace { logspace: (f64, f64, u64) },
+}
+
+#[allow(dead_code)]
+#[derive(JsonSchema)]
+#[serde(untagged)]
+enum NumOrName {
+    Num(f64),
+    Name(String),
+}
+
+/// Schema only: a preset name, a file path, or inline gun fields.
+#[allow(dead_code)]
+#[derive(JsonSchema)]
+#[serde(untagged)]
+enum GunRefSchema {
+    /// `"paper"` or a gun file path relative to the study file.
+    Name(String),
+    /// Gun fields overriding `paper`.
+    Inline(crate::gun::GunSpec),
+}
+
+/// The JSON Schema of study files. Gun fields are all optional there,
+/// since a study gives only what it changes.
+pub fn json_schema() -> Value {
+    let schema = schemars::schema_for!(StudySpec);
+    let mut v = serde_json::to_value(&schema).expect("a schema is JSON");
+    if let Some(defs) = v.get_mut("$defs").and_then(Value::as_object_mut) {
+        if let Some(gun) = defs.get_mut("GunSpec").and_then(Value::as_object_mut) {
+            gun.remove("required");
+        }
+    }
+    v
+}
