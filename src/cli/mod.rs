@@ -122,7 +122,8 @@ pub fn main() -> ExitCode {
         Err(e) => {
             eprintln!("error: {e:#}");
             let input = e.downcast_ref::<GunError>().is_some()
-                || e.downcast_ref::<SimulationError>().is_some();
+                || e.downcast_ref::<SimulationError>().is_some()
+                || e.downcast_ref::<crate::study::StudyError>().is_some();
             ExitCode::from(if input { EXIT_INPUT } else { 1 })
         }
     }

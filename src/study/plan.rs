@@ -126,7 +126,11 @@ impl Ctx<'_> {
         StudyError {
             file: self.file.clone(),
             path: path.to_string(),
-            at: locate(self.text, path),
+            at: if path.0.is_empty() {
+                None
+            } else {
+                locate(self.text, path)
+            },
             msg: msg.into(),
         }
     }
@@ -285,12 +289,14 @@ fn load_base_gun(ctx: &Ctx, spec: &StudySpec, dir: &Path) -> Result<Value, Study
             gunspec::apply_overrides(&mut gun, &spec.gun, "gun")
                 .map_err(|e| ctx.err(&gun_path, e.to_string()))?;
         }
-        other => return Err(ctx.err(
-            &gun_path,
-            format!(
+        other => {
+            return Err(ctx.err(
+                &gun_path,
+                format!(
                 "expected a preset name, a gun file path or an object of gun fields, got {other}"
             ),
-        )),
+            ))
+        }
     }
     for (key, value) in &spec.set {
         gunspec::set_field(&mut gun, key, value.clone())

@@ -153,3 +153,37 @@ pub fn bisect(mut f: impl FnMut(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
 pub fn rel(a: f64, b: f64) -> f64 {
     ((a - b) / b).abs()
 }
+
+/// A Float64 column of a table read back.
+pub fn col_f64(df: &polars::prelude::DataFrame, name: &str) -> Vec<Option<f64>> {
+    df.column(name)
+        .unwrap()
+        .as_materialized_series()
+        .f64()
+        .unwrap()
+        .iter()
+        .collect()
+}
+
+/// A String column of a table read back.
+pub fn col_str(df: &polars::prelude::DataFrame, name: &str) -> Vec<Option<String>> {
+    df.column(name)
+        .unwrap()
+        .as_materialized_series()
+        .str()
+        .unwrap()
+        .iter()
+        .map(|s| s.map(str::to_string))
+        .collect()
+}
+
+/// An integer column (any width) of a table read back, as i64.
+pub fn col_i64(df: &polars::prelude::DataFrame, name: &str) -> Vec<Option<i64>> {
+    let s = df
+        .column(name)
+        .unwrap()
+        .as_materialized_series()
+        .cast(&polars::prelude::DataType::Int64)
+        .unwrap();
+    s.i64().unwrap().iter().collect()
+}

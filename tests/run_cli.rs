@@ -1,0 +1,318 @@
+//! `backlash run` end to end with the real binary: the tables it writes, read
+//! back, against `backlash simulate --json` for the same parameters.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use assert_cmd::Command;
+use backlash::output::parquet::{read, read_metadata};
+use backlash::reductions::Reductions;
+use common::{col_f64, col_i64, col_str};
+
+fn backlash() -> Command {
+    Command::cargo_bin("backlash").unwrap()
+}
+
+fn write_study(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(format!("{name}.json"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+const SMALL: &str = r#"{
+  "name": "small",
+  "grid": { "e": [0.015, -0.1], "bore_moment": ["paper", "gas_momentum"] },
+  "zip": [ { "k": [1.6e7, 2.0e7], "zeta": [0.05, 0.2] } ],
+  "signs": ["d"],
+  "simulation": { "t_end": 0.3, "rtol": 1e-9, "atol": 1e-13 },
+  "series": { "dt": 1e-3 }
+}"#;
+
+fn run(study: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    backlash()
+        .arg("run")
+        .arg(study)
+        .arg("-o")
+        .arg(out)
+        .arg("--quiet")
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn cases_table_matches_simulate_for_every_row() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(dir.path(), "small", SMALL);
+    let out = dir.path().join("out");
+    let o = run(&study, &out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("16 cases") && stdout.contains("ok 16, failed 0"),
+        "{stdout}"
+    );
+
+    let df = read(&out.join("small/cases.parquet")).unwrap();
+    assert_eq!(df.height(), 16);
+    let names: Vec<String> = df
+        .get_column_names()
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let mut expected = vec![
+        "case_id",
+        "e",
+        "bore_moment",
+        "k",
+        "zeta",
+        "d",
+        "d_sign",
+        "status",
+        "error",
+    ];
+    expected.extend(Reductions::COLUMNS);
+    assert_eq!(names, expected);
+    assert_eq!(
+        col_i64(&df, "case_id"),
+        (0..16).map(Some).collect::<Vec<_>>()
+    );
+    assert!(col_str(&df, "status")
+        .iter()
+        .all(|s| s.as_deref() == Some("ok")));
+    assert!(col_str(&df, "error").iter().all(Option::is_none));
+    let (e, bm, k, z, d) = (
+        col_f64(&df, "e"),
+        col_str(&df, "bore_moment"),
+        col_f64(&df, "k"),
+        col_f64(&df, "zeta"),
+        col_f64(&df, "d"),
+    );
+    assert_eq!(
+        d[0..2],
+        [Some(0.03), Some(-0.03)],
+        "the sign axis is the fastest"
+    );
+    for i in 0..16 {
+        let sets = [
+            format!("e={}", e[i].unwrap()),
+            format!("bore_moment={}", bm[i].as_ref().unwrap()),
+            format!("k={}", k[i].unwrap()),
+            format!("zeta={}", z[i].unwrap()),
+            format!("d={}", d[i].unwrap()),
+        ];
+        let mut cmd = backlash();
+        cmd.args([
+            "simulate", "--json", "--t-end", "0.3", "--rtol", "1e-9", "--atol", "1e-13",
+        ]);
+        for s in &sets {
+            cmd.args(["--set", s]);
+        }
+        let o = cmd.output().unwrap();
+        assert!(o.status.success());
+        let r: Reductions = serde_json::from_slice(&o.stdout).unwrap();
+        for (name, want) in r.values() {
+            let got = if name == "initial_direction" {
+                col_i64(&df, name)[i].map(|v| v as f64)
+            } else {
+                col_f64(&df, name)[i]
+            };
+            match got {
+                Some(g) if want.is_nan() => assert!(g.is_nan(), "row {i} {name}"),
+                Some(g) => assert!(
+                    (g - want).abs() <= 1e-12 * want.abs(),
+                    "row {i} {name}: run {g}, simulate {want}"
+                ),
+                None => panic!("row {i} {name} is null"),
+            }
+        }
+    }
+
+    // Each table says how it was made.
+    for table in ["cases", "series"] {
+        let meta = read_metadata(&out.join(format!("small/{table}.parquet"))).unwrap();
+        let get = |k: &str| {
+            meta.iter()
+                .find(|(key, _)| key == k)
+                .map(|(_, v)| v.clone())
+                .unwrap_or_else(|| panic!("{table}: no {k}"))
+        };
+        let study: serde_json::Value = serde_json::from_str(&get("backlash.study")).unwrap();
+        assert_eq!(study["name"], "small");
+        assert_eq!(study["n_cases"], 16);
+        assert!(get("backlash.version").starts_with("backlash "));
+        let variants: serde_json::Value = serde_json::from_str(&get("backlash.variants")).unwrap();
+        assert_eq!(
+            variants["bore_moment"],
+            serde_json::json!(["paper", "gas_momentum"])
+        );
+        assert_eq!(get("backlash.table"), table);
+    }
+    let resolved: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("small/study.json")).unwrap())
+            .unwrap();
+    assert_eq!(resolved["gun"]["J_k0"], 2155.0);
+    assert_eq!(resolved["axes"].as_array().unwrap().len(), 4);
+
+    let s = read(&out.join("small/series.parquet")).unwrap();
+    let names: Vec<String> = s.get_column_names().iter().map(|s| s.to_string()).collect();
+    assert_eq!(names, ["case_id", "t", "gamma", "gamma_dot"]);
+    assert_eq!(s.height(), 16 * 301);
+    let (ids, t, g) = (
+        col_i64(&s, "case_id"),
+        col_f64(&s, "t"),
+        col_f64(&s, "gamma"),
+    );
+    assert_eq!(
+        (ids[0], ids[301], t[0], t[300]),
+        (Some(0), Some(1), Some(0.0), Some(0.3))
+    );
+    let gmax = col_f64(&df, "gamma_max")[0].unwrap();
+    assert!(
+        g[..301].iter().all(|x| x.unwrap() <= gmax * (1.0 + 1e-12)),
+        "samples never exceed the located maximum"
+    );
+    // Nothing partial is left behind.
+    let leftovers: Vec<_> = std::fs::read_dir(out.join("small"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .filter(|n| n.to_string_lossy().starts_with('.'))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn one_and_two_jobs_give_identical_tables() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(dir.path(), "small", SMALL);
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    assert!(run(&study, &a, &["--jobs", "1"]).status.success());
+    assert!(run(&study, &b, &["--jobs", "2"]).status.success());
+    for table in ["cases.parquet", "series.parquet"] {
+        let (x, y) = (
+            read(&a.join("small").join(table)).unwrap(),
+            read(&b.join("small").join(table)).unwrap(),
+        );
+        assert!(
+            x.equals_missing(&y),
+            "{table} differs between --jobs 1 and --jobs 2"
+        );
+    }
+}
+
+#[test]
+fn a_failed_case_is_a_row_and_the_study_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(
+        dir.path(),
+        "f",
+        r#"{"name": "f", "grid": {"J_k0": [2155, 20, 3000]}}"#,
+    );
+    let out = dir.path().join("out");
+    let o = run(&study, &out, &[]);
+    assert_eq!(
+        o.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stdout).contains("ok 2, failed 1"));
+    let df = read(&out.join("f/cases.parquet")).unwrap();
+    assert_eq!(
+        col_str(&df, "status"),
+        [Some("ok".into()), Some("failed".into()), Some("ok".into())]
+    );
+    let err = col_str(&df, "error");
+    assert!(
+        err[0].is_none() && err[1].as_ref().unwrap().contains("J(t)"),
+        "{err:?}"
+    );
+    let gmax = col_f64(&df, "gamma_max");
+    assert!(gmax[0].is_some() && gmax[1].is_none() && gmax[2].is_some());
+}
+
+fn assert_bad_study(text: &str, key: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(dir.path(), "bad", text);
+    let out = dir.path().join("out");
+    let o = run(&study, &out, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{text}: {err}");
+    assert!(
+        err.contains(key),
+        "{text}: message must name `{key}`: {err}"
+    );
+    assert!(
+        !out.exists(),
+        "{text}: a bad study creates no output directory"
+    );
+}
+
+#[test]
+fn bad_studies_exit_2_and_write_nothing() {
+    assert_bad_study(r#"{"name": "x", "gird": {}}"#, "gird");
+    assert_bad_study(r#"{"name": "x", "grid": {"k": 5}}"#, "grid.k");
+    assert_bad_study(r#"{"name": "x", "grid": {"e": []}}"#, "grid.e");
+    assert_bad_study(
+        r#"{"name": "x", "grid": {"k": {"linspace": [1, 2, 0]}}}"#,
+        "grid.k.linspace[2]",
+    );
+    assert_bad_study(r#"{"name": "x", "grid": {"e": [1e999]}}"#, "grid.e");
+    assert_bad_study(r#"{"name": "x", "set": {"stiffness": 1}}"#, "set.stiffness");
+    assert_bad_study(
+        r#"{"name": "x", "set": {"k": 1e7}, "grid": {"k": [2e7]}}"#,
+        "grid.k",
+    );
+    assert_bad_study(
+        r#"{"name": "x", "zip": [{"k": [1e7], "d": [1, 2]}]}"#,
+        "zip[0].d",
+    );
+    assert_bad_study(
+        r#"{"name": "x", "zip": [{"zeta": [0.1], "c": [1e4]}]}"#,
+        "zip[0].c",
+    );
+    assert_bad_study(r#"{"name": "x", "grid": {"m": [15.6, 0]}}"#, "m = 0");
+    assert_bad_study(r#"{"name": "x", "grid": {"e": [0.1]"#, "line 1");
+}
+
+#[test]
+fn dry_run_estimates_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(dir.path(), "small", SMALL);
+    let out = dir.path().join("out");
+    let o = run(&study, &out, &["--dry-run"]);
+    assert!(o.status.success());
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("16 cases") && stdout.contains("estimated"),
+        "{stdout}"
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn schema_describes_study_files() {
+    let o = backlash().arg("schema").output().unwrap();
+    assert!(o.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let props = v["properties"].as_object().unwrap();
+    for key in [
+        "name",
+        "gun",
+        "set",
+        "grid",
+        "signs",
+        "zip",
+        "simulation",
+        "series",
+        "$schema",
+    ] {
+        assert!(props.contains_key(key), "schema lacks {key}");
+    }
+    let gun = &v["$defs"]["GunSpec"];
+    assert!(
+        gun["properties"]["J_k0"].is_object() && gun.get("required").is_none(),
+        "gun fields are optional overrides"
+    );
+}
