@@ -73,18 +73,23 @@ const HELD_EVENTS: &[Event] = &[Event::StartsRecoil, Event::StartsCounterRecoil]
 #[derive(Debug, Clone)]
 pub struct Model {
     pub gun: Gun,
-    /// Effective projectile mass m(1 + ω/2m), kg.
-    m_eff: f64,
     kappa_in: f64,
     kappa_out: f64,
     sigma: f64,
     c: f64,
     /// Bore force at exit, N.
     f_exit: f64,
-    sin_phi: f64,
-    cos_phi: f64,
     /// σ·m·(x_p0² + (d+e)²): projectile term of J after exit.
     j_out_term: f64,
+    /// Constants of the right-hand side, computed once per case.
+    /// 1 / (m(1 + ω/2m)): inverse effective projectile mass, 1/kg.
+    inv_m_eff: f64,
+    inv_big_m: f64,
+    m_over_rho: f64,
+    m_g_cos: f64,
+    big_m_g_cos: f64,
+    big_m_g_sin: f64,
+    d_plus_e: f64,
 }
 
 impl Model {
@@ -105,15 +110,19 @@ impl Model {
         };
         let de = g.d + g.e;
         Model {
-            m_eff: g.m * (1.0 + g.omega / (2.0 * g.m)),
             kappa_in,
             kappa_out,
             sigma,
             c: g.c(),
             f_exit: g.A * g.pressure_at(g.t_g),
-            sin_phi: g.phi.sin(),
-            cos_phi: g.phi.cos(),
             j_out_term: sigma * g.m * (g.x_p0 * g.x_p0 + de * de),
+            inv_m_eff: 1.0 / (g.m * (1.0 + g.omega / (2.0 * g.m))),
+            inv_big_m: 1.0 / g.M,
+            m_over_rho: g.m / g.rho,
+            m_g_cos: g.m * g.g * g.phi.cos(),
+            big_m_g_cos: g.M * g.g * g.phi.cos(),
+            big_m_g_sin: g.M * g.g * g.phi.sin(),
+            d_plus_e: de,
             gun: g,
         }
     }
@@ -132,10 +141,7 @@ impl Model {
             Recoil::Locked => Motion::Locked,
             _ => self.at_rest(Bore::In, 0.0, 0.0),
         };
-        Phase {
-            bore: Bore::In,
-            motion,
-        }
+        Phase { bore: Bore::In, motion }
     }
 
     /// Times where the right-hand side changes form and the integration must
@@ -178,12 +184,8 @@ impl Model {
     fn resist_recoil(&self, t: f64, x: f64, v: f64) -> f64 {
         match &self.gun.recoil {
             Recoil::Hydraulic {
-                F_f0,
-                k_f,
-                F_T,
-                K_b,
-                ..
-            } => F_f0 + k_f * x + K_b * v * v + F_T - self.gun.M * self.gun.g * self.sin_phi,
+                F_f0, k_f, F_T, K_b, ..
+            } => F_f0 + k_f * x + K_b * v * v + F_T - self.big_m_g_sin,
             Recoil::Table { t: tn, F_R } => Self::table_force(tn, F_R, t),
             Recoil::Locked => 0.0,
         }
@@ -194,12 +196,8 @@ impl Model {
     fn resist_counter(&self, t: f64, x: f64, v: f64) -> f64 {
         match &self.gun.recoil {
             Recoil::Hydraulic {
-                F_f0,
-                k_f,
-                F_T,
-                K_cb,
-                ..
-            } => F_f0 + k_f * x - K_cb * v * v - F_T - self.gun.M * self.gun.g * self.sin_phi,
+                F_f0, k_f, F_T, K_cb, ..
+            } => F_f0 + k_f * x - K_cb * v * v - F_T - self.big_m_g_sin,
             Recoil::Table { t: tn, F_R } => Self::table_force(tn, F_R, t),
             Recoil::Locked => 0.0,
         }
@@ -245,16 +243,14 @@ impl Model {
     #[inline]
     fn moment_from(&self, bore: Bore, f: f64, m_vdot: f64, y: &State) -> f64 {
         let g = &self.gun;
-        let de = g.d + g.e;
-        let common = -m_vdot * g.d + g.delta_M + g.M * g.g * y[X] * self.cos_phi;
+        let common = -m_vdot * g.d + g.delta_M + self.big_m_g_cos * y[X];
         match bore {
             Bore::In => {
                 let xp = g.x_p0 + y[S];
                 let v = y[V_P];
-                common + self.kappa_in * f * de + g.m * v * v * xp / g.rho
-                    - g.m * g.g * xp * self.cos_phi
+                common + self.kappa_in * f * self.d_plus_e + self.m_over_rho * v * v * xp - self.m_g_cos * xp
             }
-            Bore::Out => common + self.kappa_out * f * de,
+            Bore::Out => common + self.kappa_out * f * self.d_plus_e,
         }
     }
 
@@ -268,17 +264,16 @@ impl Model {
     /// The right-hand side dy/dt in a phase.
     #[inline]
     pub fn rhs(&self, phase: Phase, t: f64, y: &State) -> State {
-        let g = &self.gun;
         let f = self.force(phase.bore, t);
         let m_vdot = self.recoil_force(phase, f, t, y);
         let mo = self.moment_from(phase.bore, f, m_vdot, y);
         let (j, jdot) = self.inertia(phase.bore, y);
-        let gamma_ddot = (mo - (jdot + self.c) * y[GAMMA_DOT] - g.k * y[GAMMA]) / j;
+        let gamma_ddot = (mo - (jdot + self.c) * y[GAMMA_DOT] - self.gun.k * y[GAMMA]) / j;
         let (s_dot, v_dot) = match phase.bore {
-            Bore::In => (y[V_P], f / self.m_eff),
+            Bore::In => (y[V_P], f * self.inv_m_eff),
             Bore::Out => (0.0, 0.0),
         };
-        State::from([y[GAMMA_DOT], gamma_ddot, s_dot, v_dot, y[V], m_vdot / g.M])
+        State::from([y[GAMMA_DOT], gamma_ddot, s_dot, v_dot, y[V], m_vdot * self.inv_big_m])
     }
 
     /// The events that can end `phase`.

@@ -91,6 +91,8 @@ pub struct Reducer {
     exit: Option<(f64, f64, f64)>,
     recoil_stop: Option<(f64, f64)>,
     locked: bool,
+    /// Whether the current piece may hold an extremum (see `wants_dense`).
+    search: bool,
 }
 
 impl Default for Reducer {
@@ -106,6 +108,7 @@ impl Default for Reducer {
             exit: None,
             recoil_stop: None,
             locked: false,
+            search: false,
         }
     }
 }
@@ -136,8 +139,7 @@ impl Reducer {
 
     /// The reductions, given the gun they were computed for.
     pub fn finish_for(&self, gun: &Gun, model: &Model) -> Reductions {
-        let (gamma_exit, gamma_dot_exit, muzzle_velocity) =
-            self.exit.unwrap_or((f64::NAN, f64::NAN, f64::NAN));
+        let (gamma_exit, gamma_dot_exit, muzzle_velocity) = self.exit.unwrap_or((f64::NAN, f64::NAN, f64::NAN));
         let (t_recoil, recoil_length) = match (self.recoil_stop, self.locked) {
             (Some((t, x)), _) => (t, x),
             (None, true) => (f64::NAN, 0.0),
@@ -187,24 +189,9 @@ impl Observer for Reducer {
     /// change between the ends, or a cubic Hermite model of γ̇ from the end
     /// values and slopes coming within a quarter of the end magnitudes of
     /// zero (an extremum pair inside one step).
-    fn wants_dense(&self, e: &Ends) -> bool {
-        let (a, b) = (e.ya[GAMMA_DOT], e.yb[GAMMA_DOT]);
-        if sign(a) != sign(b) || a == 0.0 {
-            return true;
-        }
-        let h = e.tb - e.ta;
-        let (da, db) = (h * e.fa[GAMMA_DOT], h * e.fb[GAMMA_DOT]);
-        let s = sign(a);
-        let margin = 0.25 * a.abs().min(b.abs());
-        (1..8).any(|i| {
-            let x = i as f64 / 8.0;
-            let (x2, x3) = (x * x, x * x * x);
-            let p = (2.0 * x3 - 3.0 * x2 + 1.0) * a
-                + (x3 - 2.0 * x2 + x) * da
-                + (-2.0 * x3 + 3.0 * x2) * b
-                + (x3 - x2) * db;
-            s * p < margin
-        })
+    fn wants_dense(&mut self, e: &Ends) -> bool {
+        self.search = self.may_have_extremum(e);
+        self.search
     }
 
     fn segment(&mut self, seg: &Segment) {
@@ -212,7 +199,7 @@ impl Observer for Reducer {
         let dense = match seg.dense {
             // Search only where this observer asked, so results do not depend
             // on which other observers are attached.
-            Some(d) if self.wants_dense(e) => d,
+            Some(d) if self.search => d,
             _ => {
                 let s = sign(e.yb[GAMMA_DOT]);
                 if s != 0.0 {
@@ -235,14 +222,7 @@ impl Observer for Reducer {
                 let root = if g_prev == 0.0 {
                     t_prev
                 } else {
-                    roots::brent(
-                        |t| dense.component(GAMMA_DOT, t),
-                        t_prev,
-                        g_prev,
-                        t,
-                        g,
-                        solve::ROOT_TOL,
-                    )
+                    roots::brent(|t| dense.component(GAMMA_DOT, t), t_prev, g_prev, t, g, solve::ROOT_TOL)
                 };
                 let gamma = dense.component(GAMMA, root);
                 self.extremum(root, gamma, self.last_sign > 0.0);
@@ -270,6 +250,28 @@ impl Observer for Reducer {
     }
 }
 
+impl Reducer {
+    fn may_have_extremum(&self, e: &Ends) -> bool {
+        let (a, b) = (e.ya[GAMMA_DOT], e.yb[GAMMA_DOT]);
+        if sign(a) != sign(b) || a == 0.0 {
+            return true;
+        }
+        let h = e.tb - e.ta;
+        let (da, db) = (h * e.fa[GAMMA_DOT], h * e.fb[GAMMA_DOT]);
+        let s = sign(a);
+        let margin = 0.25 * a.abs().min(b.abs());
+        (1..8).any(|i| {
+            let x = i as f64 / 8.0;
+            let (x2, x3) = (x * x, x * x * x);
+            let p = (2.0 * x3 - 3.0 * x2 + 1.0) * a
+                + (x3 - 2.0 * x2 + x) * da
+                + (-2.0 * x3 + 3.0 * x2) * b
+                + (x3 - x2) * db;
+            s * p < margin
+        })
+    }
+}
+
 fn sign(x: f64) -> f64 {
     if x > 0.0 {
         1.0
@@ -289,11 +291,7 @@ pub struct CaseResult {
 
 /// Solves one case and reduces it; `extra` observers (a series sampler, say)
 /// see the same solution.
-pub fn simulate(
-    gun: &Gun,
-    sim: &Simulation,
-    extra: &mut [&mut dyn Observer],
-) -> Result<CaseResult, CaseError> {
+pub fn simulate(gun: &Gun, sim: &Simulation, extra: &mut [&mut dyn Observer]) -> Result<CaseResult, CaseError> {
     let model = Model::new(gun);
     let mut reducer = Reducer::default();
     let run = {

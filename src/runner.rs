@@ -104,11 +104,7 @@ pub fn estimate(plan: &Plan, jobs: usize) -> (f64, u64) {
     let sample = n.min(64);
     let start = Instant::now();
     for i in 0..sample {
-        let id = if sample <= 1 {
-            0
-        } else {
-            i * (n - 1) / (sample - 1)
-        };
+        let id = if sample <= 1 { 0 } else { i * (n - 1) / (sample - 1) };
         std::hint::black_box(solve_case(plan, id, plan.series_dt));
     }
     let per_case = start.elapsed().as_secs_f64() / sample.max(1) as f64;
@@ -120,9 +116,9 @@ fn progress_bar(n: u64, show: bool) -> ProgressBar {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::with_draw_target(Some(n), ProgressDrawTarget::stderr());
-    if let Ok(style) = ProgressStyle::with_template(
-        "{elapsed_precise} {wide_bar} {human_pos}/{human_len} cases {per_sec} ETA {eta}",
-    ) {
+    if let Ok(style) =
+        ProgressStyle::with_template("{elapsed_precise} {wide_bar} {human_pos}/{human_len} cases {per_sec} ETA {eta}")
+    {
         bar.set_style(style);
     }
     bar

@@ -43,7 +43,7 @@ impl<F: FnMut(&Point)> Observer for Sampler<F> {
         }
     }
 
-    fn wants_dense(&self, _ends: &Ends) -> bool {
+    fn wants_dense(&mut self, _ends: &Ends) -> bool {
         true
     }
 

@@ -72,17 +72,11 @@ impl Simulation {
         if !(self.rtol >= 1e-15) {
             return err(
                 "rtol",
-                format!(
-                    "{} is below what double precision resolves; use ≥ 1e-15",
-                    self.rtol
-                ),
+                format!("{} is below what double precision resolves; use ≥ 1e-15", self.rtol),
             );
         }
         if !(self.atol > 0.0 && self.atol.is_finite()) {
-            return err(
-                "atol",
-                format!("must be > 0, got {}; 1e-12 is the default", self.atol),
-            );
+            return err("atol", format!("must be > 0, got {}; 1e-12 is the default", self.atol));
         }
         if !(self.h_max > 0.0) {
             return err("h_max", format!("must be > 0, got {}", self.h_max));
@@ -149,7 +143,9 @@ pub trait Observer {
     fn start(&mut self, _model: &Model, _phase: Phase, _t: f64, _y: &State) {}
     /// Whether this observer needs the dense output over a piece of the
     /// solution (computing it costs extra stages, so it is done on demand).
-    fn wants_dense(&self, ends: &Ends) -> bool;
+    /// Called once per piece, before [`Observer::segment`]; every observer
+    /// is asked, so it may remember its answer.
+    fn wants_dense(&mut self, ends: &Ends) -> bool;
     /// A new piece of the solution; consecutive segments share end points.
     fn segment(&mut self, seg: &Segment);
     /// A phase event took place at `(t, y)` (state before snapping).
@@ -216,11 +212,7 @@ fn first_event(model: &Model, phase: Phase, dense: &Dense<6>, ends: &Ends) -> Op
 
 /// Integrates one case from t = 0 to `sim.t_end`, feeding `observers`.
 /// `sim` must have been validated against the gun.
-pub fn run_case(
-    model: &Model,
-    sim: &Simulation,
-    observers: &mut [&mut dyn Observer],
-) -> Result<Run, CaseError> {
+pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Observer]) -> Result<Run, CaseError> {
     let mut rk: Rk<6> = Rk::new(&DOP853, sim.settings());
     let mut phase = model.initial_phase();
     let mut y = model.initial_state();
@@ -255,8 +247,7 @@ pub fn run_case(
         let t_stop = stops[stop_idx];
         let ph = phase;
         let mut f = |t: f64, y: &State| model.rhs(ph, t, y);
-        rk.step(&mut f, t_stop)
-            .map_err(|e| fail(e, phase, rk.t(), rk.y()))?;
+        rk.step(&mut f, t_stop).map_err(|e| fail(e, phase, rk.t(), rk.y()))?;
         let (ta, ya, fa) = (rk.t_old(), *rk.y_old(), *rk.f_old());
         let (mut tb, mut yb) = (rk.t(), *rk.y());
         let mut hit = None;
@@ -290,8 +281,7 @@ pub fn run_case(
             if let Some((_, te)) = hit {
                 if te < tb {
                     // Re-take the step to end at the event, at the method's order.
-                    rk.redo_to(&mut f, te)
-                        .map_err(|e| fail(e, phase, ta, &ya))?;
+                    rk.redo_to(&mut f, te).map_err(|e| fail(e, phase, ta, &ya))?;
                     tb = te;
                     yb = *rk.y();
                 }
@@ -311,11 +301,11 @@ pub fn run_case(
                 fa: &fa,
                 fb: &fb,
             };
-            let dense = if observers.iter().any(|o| o.wants_dense(&ends)) {
-                Some(&*rk.dense(&mut f))
-            } else {
-                None
-            };
+            let mut want = false;
+            for o in observers.iter_mut() {
+                want |= o.wants_dense(&ends);
+            }
+            let dense = if want { Some(&*rk.dense(&mut f)) } else { None };
             let seg = Segment {
                 model,
                 phase,

@@ -36,10 +36,7 @@ fn table_output_shows_angles_in_mrad() {
     assert!(o.status.success());
     let out = String::from_utf8(o.stdout).unwrap();
     let line = out.lines().find(|l| l.starts_with("gamma_max")).unwrap();
-    assert!(
-        line.contains("1.501506") && line.ends_with("mrad"),
-        "{line}"
-    );
+    assert!(line.contains("1.501506") && line.ends_with("mrad"), "{line}");
 }
 
 #[test]
@@ -81,11 +78,7 @@ fn set_overrides_fields_models_and_damping() {
 fn gun_file_overrides_the_preset() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("gun.json");
-    std::fs::write(
-        &file,
-        r#"{"e": -0.03, "recoil": {"K_b": 2500}, "c": 50000}"#,
-    )
-    .unwrap();
+    std::fs::write(&file, r#"{"e": -0.03, "recoil": {"K_b": 2500}, "c": 50000}"#).unwrap();
     let o = simulate(&["--json", "--gun", file.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -131,11 +124,7 @@ fn series_file_samples_the_dense_output() {
     let kappa = 1.0 / (1.0 + 5.5 / (2.0 * 15.6));
     let fr0 = 20e3 + 3e3 - 1550.0 * 9.80665 * std::f64::consts::FRAC_PI_4.sin();
     let mo0 = kappa * f0 * 0.06 - (f0 - fr0) * 0.03;
-    assert!(
-        (rows[0][7] - mo0).abs() < 1e-9 * mo0.abs(),
-        "{} vs {mo0}",
-        rows[0][7]
-    );
+    assert!((rows[0][7] - mo0).abs() < 1e-9 * mo0.abs(), "{} vs {mo0}", rows[0][7]);
 }
 
 fn assert_bad(args: &[&str], field: &str) {
@@ -147,10 +136,7 @@ fn assert_bad(args: &[&str], field: &str) {
     let o = simulate(&all);
     let err = stderr(&o);
     assert!(!o.status.success(), "{args:?} must fail");
-    assert!(
-        err.contains(field),
-        "{args:?}: message must name `{field}`: {err}"
-    );
+    assert!(err.contains(field), "{args:?}: message must name `{field}`: {err}");
     assert!(!series.exists(), "{args:?}: nothing written");
     assert_eq!(
         std::fs::read_dir(dir.path()).unwrap().count(),
@@ -260,8 +246,5 @@ fn inertia_reaching_zero_fails_the_case_with_exit_3_and_names_t_and_j() {
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
     let err = stderr(&o);
     assert!(err.contains("J") && err.contains("t = "), "{err}");
-    assert!(
-        !Path::new(&series).exists(),
-        "a failed case leaves no series file"
-    );
+    assert!(!Path::new(&series).exists(), "a failed case leaves no series file");
 }

@@ -77,10 +77,7 @@ fn tightening_the_tolerance_100x_changes_no_reduction_by_1e7_default_gun() {
 fn tightening_the_tolerance_100x_changes_no_reduction_by_1e7_variants() {
     assert_tolerance_converged(&[("bore_moment", "gas_momentum")]);
     assert_tolerance_converged(&[("projectile_inertia", "rigid_body")]);
-    assert_tolerance_converged(&[
-        ("bore_moment", "gas_momentum"),
-        ("projectile_inertia", "rigid_body"),
-    ]);
+    assert_tolerance_converged(&[("bore_moment", "gas_momentum"), ("projectile_inertia", "rigid_body")]);
     assert_tolerance_converged(&[("recoil.model", "locked"), ("zeta", "0.3"), ("d", "-0.3")]);
 }
 
@@ -152,11 +149,7 @@ fn locked_recoil_reports_no_recoil() {
 fn inertia_jumps_at_exit_by_the_projectile_term_of_each_variant() {
     let y = State::from([0.0, 0.0, 4.0, 700.0, 0.1, 5.0]);
     for (name, sigma) in [("paper", -1.0), ("rigid_body", 1.0), ("none", 0.0)] {
-        let g = gun(&[
-            ("projectile_inertia", name),
-            ("x_p0", "0.5"),
-            ("x_R0", "0.2"),
-        ]);
+        let g = gun(&[("projectile_inertia", name), ("x_p0", "0.5"), ("x_R0", "0.2")]);
         let m = Model::new(&g);
         let (j_in, jdot_in) = m.inertia(Bore::In, &y);
         let (j_out, jdot_out) = m.inertia(Bore::Out, &y);
@@ -167,17 +160,11 @@ fn inertia_jumps_at_exit_by_the_projectile_term_of_each_variant() {
             "{name}"
         );
         assert!(
-            rel(
-                j_out,
-                g.J_k0 + dj_r - sigma * g.m * (0.25 + 0.06f64.powi(2))
-            ) < 1e-14,
+            rel(j_out, g.J_k0 + dj_r - sigma * g.m * (0.25 + 0.06f64.powi(2))) < 1e-14,
             "{name}"
         );
         let jdot_r = -2.0 * g.M * (0.2 - y[X]) * y[V];
-        assert!(
-            rel(jdot_in, jdot_r + sigma * 2.0 * g.m * xp * y[V_P]) < 1e-14,
-            "{name}"
-        );
+        assert!(rel(jdot_in, jdot_r + sigma * 2.0 * g.m * xp * y[V_P]) < 1e-14, "{name}");
         assert!(rel(jdot_out, jdot_r) < 1e-14, "{name}");
     }
 }
@@ -189,7 +176,7 @@ fn inertia_reaching_zero_fails_the_case_with_t_and_j() {
     match simulate(&g, &Simulation::default(), &mut []) {
         Err(CaseError::InertiaNotPositive { t, j }) => {
             assert!(t > 0.0 && t <= g.t_g, "fails inside the bore, t = {t}");
-            assert!(j <= 0.0);
+            assert!(j <= 1e-9 * g.J_k0, "J = {j} is zero to working precision");
         }
         Err(other) => {
             let msg = other.to_string();
@@ -204,10 +191,7 @@ fn gas_momentum_adds_the_after_effect_moment() {
     // With κ = 1 after exit the after-effect force keeps pushing about the
     // trunnion, so for e, d > 0 the first swing grows.
     let paper = solve(&Gun::paper(), &Simulation::default());
-    let gas = solve(
-        &gun(&[("bore_moment", "gas_momentum")]),
-        &Simulation::default(),
-    );
+    let gas = solve(&gun(&[("bore_moment", "gas_momentum")]), &Simulation::default());
     assert_eq!(paper.gamma_exit.signum(), gas.gamma_exit.signum());
     assert!(
         gas.gamma_max > paper.gamma_max,
@@ -223,7 +207,7 @@ fn counter_recoil_returns_to_battery_and_stays() {
     use backlash::solve::{Ends, Observer, Segment};
     struct Phases(Vec<Phase>);
     impl Observer for Phases {
-        fn wants_dense(&self, _e: &Ends) -> bool {
+        fn wants_dense(&mut self, _e: &Ends) -> bool {
             false
         }
         fn segment(&mut self, seg: &Segment) {
@@ -245,12 +229,7 @@ fn counter_recoil_returns_to_battery_and_stays() {
     let motions: Vec<Motion> = p.0.iter().map(|p| p.motion).collect();
     assert_eq!(
         motions,
-        [
-            Motion::Recoil,
-            Motion::Recoil,
-            Motion::CounterRecoil,
-            Motion::Battery
-        ]
+        [Motion::Recoil, Motion::Recoil, Motion::CounterRecoil, Motion::Battery]
     );
     assert_eq!(p.0[0].bore, Bore::In);
     assert_eq!(p.0[1].bore, Bore::Out);

@@ -24,7 +24,7 @@ impl Observer for Probe {
             self.values.push((t, y[GAMMA]));
         }
     }
-    fn wants_dense(&self, e: &Ends) -> bool {
+    fn wants_dense(&mut self, e: &Ends) -> bool {
         self.times.iter().any(|&t| t > e.ta && t <= e.tb)
     }
     fn segment(&mut self, seg: &Segment) {
@@ -69,8 +69,7 @@ fn duhamel(g: &Gun, t: f64) -> f64 {
     let mut kernel = |tau: f64| mo(tau) * (-zeta * wn * (t - tau)).exp() * (wd * (t - tau)).sin();
     // Mo jumps at t_g (κ and the projectile terms), so integrate each side.
     let scale = 1e-16 * (kin.force(0.0) * de.abs().max(0.01) + g.delta_M.abs() + 1.0);
-    let forced = integrate(&mut kernel, 0.0, t.min(g.t_g), scale)
-        + integrate(&mut kernel, g.t_g.min(t), t, scale);
+    let forced = integrate(&mut kernel, 0.0, t.min(g.t_g), scale) + integrate(&mut kernel, g.t_g.min(t), t, scale);
     free + forced / (j * wd)
 }
 
@@ -100,16 +99,8 @@ fn check(sets: &[(&str, &str)]) {
         values: Vec::new(),
     };
     simulate(&gun, &sim, &mut [&mut probe]).unwrap();
-    assert_eq!(
-        probe.values.len(),
-        times.len(),
-        "every probe time was visited"
-    );
-    let exact: Vec<(f64, f64, f64)> = probe
-        .values
-        .iter()
-        .map(|&(t, g)| (t, g, duhamel(&gun, t)))
-        .collect();
+    assert_eq!(probe.values.len(), times.len(), "every probe time was visited");
+    let exact: Vec<(f64, f64, f64)> = probe.values.iter().map(|&(t, g)| (t, g, duhamel(&gun, t))).collect();
     let peak = exact.iter().map(|e| e.2.abs()).fold(0.0, f64::max);
     let mut pointwise = 0;
     for &(t, got, want) in &exact {

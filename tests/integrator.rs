@@ -27,20 +27,12 @@ fn slope(points: &[(f64, f64)]) -> f64 {
         .iter()
         .fold((0.0, 0.0), |(a, b), (h, e)| (a + h.ln(), b + e.ln()));
     let (mx, my) = (sx / n, sy / n);
-    let num: f64 = points
-        .iter()
-        .map(|(h, e)| (h.ln() - mx) * (e.ln() - my))
-        .sum();
+    let num: f64 = points.iter().map(|(h, e)| (h.ln() - mx) * (e.ln() - my)).sum();
     let den: f64 = points.iter().map(|(h, _)| (h.ln() - mx).powi(2)).sum();
     num / den
 }
 
-fn observed_order<F: FnMut(f64, &S2) -> S2>(
-    mut f: F,
-    exact: impl Fn(f64) -> S2,
-    t1: f64,
-    ns: &[usize],
-) -> f64 {
+fn observed_order<F: FnMut(f64, &S2) -> S2>(mut f: F, exact: impl Fn(f64) -> S2, t1: f64, ns: &[usize]) -> f64 {
     let mut pts = Vec::new();
     for &n in ns {
         let mut rk: Rk<2> = Rk::new(&DOP853, Settings::default());
@@ -132,16 +124,10 @@ fn adaptive_error_scales_with_the_tolerance_and_work_is_bounded() {
         let ex = exact(t1);
         let scaled = ((y - ex).component_div(&ex.map(|v| v.abs()))).abs().max() / rtol;
         eprintln!("rtol {rtol:e}: error/rtol = {scaled:.3}, {evals} evaluations");
-        assert!(
-            scaled < 20.0,
-            "rtol {rtol:e}: global error is {scaled} × rtol"
-        );
+        assert!(scaled < 20.0, "rtol {rtol:e}: global error is {scaled} × rtol");
         // An 8th-order method: 100× tighter costs about 100^(1/8) ≈ 1.8× the work.
         assert!(evals < 2000, "rtol {rtol:e}: {evals} evaluations");
-        assert!(
-            evals >= last_evals,
-            "tighter tolerance never costs less work"
-        );
+        assert!(evals >= last_evals, "tighter tolerance never costs less work");
         last_evals = evals;
     }
 }
@@ -151,8 +137,7 @@ fn step_size_underflow_is_an_error_not_a_panic() {
     // y' = y², y(0) = 1 blows up at t = 1.
     let mut f = |_t: f64, y: &SVector<f64, 1>| SVector::<f64, 1>::new(y[0] * y[0]);
     let mut rk: Rk<1> = Rk::new(&DOP853, Settings::default());
-    rk.restart(&mut f, 0.0, SVector::<f64, 1>::new(1.0), 2.0)
-        .unwrap();
+    rk.restart(&mut f, 0.0, SVector::<f64, 1>::new(1.0), 2.0).unwrap();
     let mut err = None;
     while rk.t() < 2.0 {
         if let Err(e) = rk.step(&mut f, 2.0) {

@@ -56,11 +56,7 @@ fn cases_table_matches_simulate_for_every_row() {
 
     let df = read(&out.join("small/cases.parquet")).unwrap();
     assert_eq!(df.height(), 16);
-    let names: Vec<String> = df
-        .get_column_names()
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let names: Vec<String> = df.get_column_names().iter().map(|s| s.to_string()).collect();
     let mut expected = vec![
         "case_id",
         "e",
@@ -74,13 +70,8 @@ fn cases_table_matches_simulate_for_every_row() {
     ];
     expected.extend(Reductions::COLUMNS);
     assert_eq!(names, expected);
-    assert_eq!(
-        col_i64(&df, "case_id"),
-        (0..16).map(Some).collect::<Vec<_>>()
-    );
-    assert!(col_str(&df, "status")
-        .iter()
-        .all(|s| s.as_deref() == Some("ok")));
+    assert_eq!(col_i64(&df, "case_id"), (0..16).map(Some).collect::<Vec<_>>());
+    assert!(col_str(&df, "status").iter().all(|s| s.as_deref() == Some("ok")));
     assert!(col_str(&df, "error").iter().all(Option::is_none));
     let (e, bm, k, z, d) = (
         col_f64(&df, "e"),
@@ -89,11 +80,7 @@ fn cases_table_matches_simulate_for_every_row() {
         col_f64(&df, "zeta"),
         col_f64(&df, "d"),
     );
-    assert_eq!(
-        d[0..2],
-        [Some(0.03), Some(-0.03)],
-        "the sign axis is the fastest"
-    );
+    assert_eq!(d[0..2], [Some(0.03), Some(-0.03)], "the sign axis is the fastest");
     for i in 0..16 {
         let sets = [
             format!("e={}", e[i].unwrap()),
@@ -143,15 +130,11 @@ fn cases_table_matches_simulate_for_every_row() {
         assert_eq!(study["n_cases"], 16);
         assert!(get("backlash.version").starts_with("backlash "));
         let variants: serde_json::Value = serde_json::from_str(&get("backlash.variants")).unwrap();
-        assert_eq!(
-            variants["bore_moment"],
-            serde_json::json!(["paper", "gas_momentum"])
-        );
+        assert_eq!(variants["bore_moment"], serde_json::json!(["paper", "gas_momentum"]));
         assert_eq!(get("backlash.table"), table);
     }
     let resolved: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("small/study.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(out.join("small/study.json")).unwrap()).unwrap();
     assert_eq!(resolved["gun"]["J_k0"], 2155.0);
     assert_eq!(resolved["axes"].as_array().unwrap().len(), 4);
 
@@ -159,11 +142,7 @@ fn cases_table_matches_simulate_for_every_row() {
     let names: Vec<String> = s.get_column_names().iter().map(|s| s.to_string()).collect();
     assert_eq!(names, ["case_id", "t", "gamma", "gamma_dot"]);
     assert_eq!(s.height(), 16 * 301);
-    let (ids, t, g) = (
-        col_i64(&s, "case_id"),
-        col_f64(&s, "t"),
-        col_f64(&s, "gamma"),
-    );
+    let (ids, t, g) = (col_i64(&s, "case_id"), col_f64(&s, "t"), col_f64(&s, "gamma"));
     assert_eq!(
         (ids[0], ids[301], t[0], t[300]),
         (Some(0), Some(1), Some(0.0), Some(0.3))
@@ -194,29 +173,17 @@ fn one_and_two_jobs_give_identical_tables() {
             read(&a.join("small").join(table)).unwrap(),
             read(&b.join("small").join(table)).unwrap(),
         );
-        assert!(
-            x.equals_missing(&y),
-            "{table} differs between --jobs 1 and --jobs 2"
-        );
+        assert!(x.equals_missing(&y), "{table} differs between --jobs 1 and --jobs 2");
     }
 }
 
 #[test]
 fn a_failed_case_is_a_row_and_the_study_goes_on() {
     let dir = tempfile::tempdir().unwrap();
-    let study = write_study(
-        dir.path(),
-        "f",
-        r#"{"name": "f", "grid": {"J_k0": [2155, 20, 3000]}}"#,
-    );
+    let study = write_study(dir.path(), "f", r#"{"name": "f", "grid": {"J_k0": [2155, 20, 3000]}}"#);
     let out = dir.path().join("out");
     let o = run(&study, &out, &[]);
-    assert_eq!(
-        o.status.code(),
-        Some(3),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("ok 2, failed 1"));
     let df = read(&out.join("f/cases.parquet")).unwrap();
     assert_eq!(
@@ -224,10 +191,7 @@ fn a_failed_case_is_a_row_and_the_study_goes_on() {
         [Some("ok".into()), Some("failed".into()), Some("ok".into())]
     );
     let err = col_str(&df, "error");
-    assert!(
-        err[0].is_none() && err[1].as_ref().unwrap().contains("J(t)"),
-        "{err:?}"
-    );
+    assert!(err[0].is_none() && err[1].as_ref().unwrap().contains("J(t)"), "{err:?}");
     let gmax = col_f64(&df, "gamma_max");
     assert!(gmax[0].is_some() && gmax[1].is_none() && gmax[2].is_some());
 }
@@ -239,14 +203,8 @@ fn assert_bad_study(text: &str, key: &str) {
     let o = run(&study, &out, &[]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{text}: {err}");
-    assert!(
-        err.contains(key),
-        "{text}: message must name `{key}`: {err}"
-    );
-    assert!(
-        !out.exists(),
-        "{text}: a bad study creates no output directory"
-    );
+    assert!(err.contains(key), "{text}: message must name `{key}`: {err}");
+    assert!(!out.exists(), "{text}: a bad study creates no output directory");
 }
 
 #[test]
@@ -260,18 +218,9 @@ fn bad_studies_exit_2_and_write_nothing() {
     );
     assert_bad_study(r#"{"name": "x", "grid": {"e": [1e999]}}"#, "grid.e");
     assert_bad_study(r#"{"name": "x", "set": {"stiffness": 1}}"#, "set.stiffness");
-    assert_bad_study(
-        r#"{"name": "x", "set": {"k": 1e7}, "grid": {"k": [2e7]}}"#,
-        "grid.k",
-    );
-    assert_bad_study(
-        r#"{"name": "x", "zip": [{"k": [1e7], "d": [1, 2]}]}"#,
-        "zip[0].d",
-    );
-    assert_bad_study(
-        r#"{"name": "x", "zip": [{"zeta": [0.1], "c": [1e4]}]}"#,
-        "zip[0].c",
-    );
+    assert_bad_study(r#"{"name": "x", "set": {"k": 1e7}, "grid": {"k": [2e7]}}"#, "grid.k");
+    assert_bad_study(r#"{"name": "x", "zip": [{"k": [1e7], "d": [1, 2]}]}"#, "zip[0].d");
+    assert_bad_study(r#"{"name": "x", "zip": [{"zeta": [0.1], "c": [1e4]}]}"#, "zip[0].c");
     assert_bad_study(r#"{"name": "x", "grid": {"m": [15.6, 0]}}"#, "m = 0");
     assert_bad_study(r#"{"name": "x", "grid": {"e": [0.1]"#, "line 1");
 }
@@ -284,10 +233,7 @@ fn dry_run_estimates_and_writes_nothing() {
     let o = run(&study, &out, &["--dry-run"]);
     assert!(o.status.success());
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        stdout.contains("16 cases") && stdout.contains("estimated"),
-        "{stdout}"
-    );
+    assert!(stdout.contains("16 cases") && stdout.contains("estimated"), "{stdout}");
     assert!(!out.exists());
 }
 

@@ -25,15 +25,7 @@ fn expansion_is_row_major_grid_then_zip_then_signs() {
     );
     assert_eq!(p.n_cases, 3 * 2 * 2 * 2);
     let kinds: Vec<AxisKind> = p.axes.iter().map(|a| a.kind).collect();
-    assert_eq!(
-        kinds,
-        [
-            AxisKind::Grid,
-            AxisKind::Grid,
-            AxisKind::Zip,
-            AxisKind::Sign
-        ]
-    );
+    assert_eq!(kinds, [AxisKind::Grid, AxisKind::Grid, AxisKind::Zip, AxisKind::Sign]);
     let names: Vec<&str> = p.columns.iter().map(|c| c.name.as_str()).collect();
     assert_eq!(names, ["e", "d", "k", "zeta", "e_sign"]);
     let mut id = 0;
@@ -63,9 +55,7 @@ fn a_sign_on_a_field_not_swept_signs_its_base_value() {
     assert_eq!(p.n_cases, 4);
     let names: Vec<&str> = p.columns.iter().map(|c| c.name.as_str()).collect();
     assert_eq!(names, ["e", "d", "e_sign", "d_sign"]);
-    let rows: Vec<Vec<f64>> = (0..4)
-        .map(|i| p.case(i).values.iter().map(num).collect())
-        .collect();
+    let rows: Vec<Vec<f64>> = (0..4).map(|i| p.case(i).values.iter().map(num).collect()).collect();
     assert_eq!(
         rows,
         [
@@ -79,9 +69,8 @@ fn a_sign_on_a_field_not_swept_signs_its_base_value() {
 
 #[test]
 fn linspace_and_logspace_hit_their_end_points_exactly() {
-    let p = plan(
-        r#"{"name": "t", "grid": {"k": {"linspace": [1.2e7, 2.4e7, 10]}, "zeta": {"logspace": [0.02, 0.3, 7]}}}"#,
-    );
+    let p =
+        plan(r#"{"name": "t", "grid": {"k": {"linspace": [1.2e7, 2.4e7, 10]}, "zeta": {"logspace": [0.02, 0.3, 7]}}}"#);
     let k: Vec<f64> = p.axes[0].values.iter().map(|v| num(&v[0])).collect();
     let z: Vec<f64> = p.axes[1].values.iter().map(|v| num(&v[0])).collect();
     assert_eq!(k.len(), 10);
@@ -107,20 +96,14 @@ fn string_axes_set_the_options() {
     let c = p.case(2);
     assert_eq!(
         c.values,
-        [
-            FieldValue::Str("gas_momentum".into()),
-            FieldValue::Str("none".into())
-        ]
+        [FieldValue::Str("gas_momentum".into()), FieldValue::Str("none".into())]
     );
     assert_eq!(c.gun.unwrap().bore_moment, BoreMoment::GasMomentum);
     assert_eq!(
         p.variants()["bore_moment"],
         serde_json::json!(["paper", "gas_momentum"])
     );
-    assert_eq!(
-        p.variants()["recoil.model"],
-        serde_json::json!(["hydraulic"])
-    );
+    assert_eq!(p.variants()["recoil.model"], serde_json::json!(["hydraulic"]));
 }
 
 #[test]
@@ -140,10 +123,7 @@ fn recoil_fields_and_presets_resolve() {
         ref other => panic!("{other:?}"),
     }
     let locked = plan(r#"{"name": "t", "grid": {"recoil.model": ["hydraulic", "locked"]}}"#);
-    assert_eq!(
-        locked.case(1).gun.unwrap().recoil,
-        backlash::gun::Recoil::Locked
-    );
+    assert_eq!(locked.case(1).gun.unwrap().recoil, backlash::gun::Recoil::Locked);
 }
 
 #[test]
@@ -156,10 +136,7 @@ fn case_ids_are_stable_and_the_resolved_study_lists_the_axes() {
     let r = &a.resolved;
     assert_eq!(r["n_cases"], 6);
     assert_eq!(r["axes"][1]["kind"], "zip");
-    assert_eq!(
-        r["axes"][1]["values"]["k"],
-        serde_json::json!([1e7, 2e7, 3e7])
-    );
+    assert_eq!(r["axes"][1]["values"]["k"], serde_json::json!([1e7, 2e7, 3e7]));
     assert_eq!(r["gun"]["k"], 1.8e7, "the preset is expanded");
     assert_eq!(r["simulation"]["rtol"], 1e-8, "defaults are filled in");
 }
@@ -170,10 +147,7 @@ fn bad(text: &str, needles: &[&str]) {
         Err(e) => {
             let msg = e.to_string();
             for n in needles {
-                assert!(
-                    msg.contains(n),
-                    "message for {text} must contain {n:?}: {msg}"
-                );
+                assert!(msg.contains(n), "message for {text} must contain {n:?}: {msg}");
             }
         }
     }
@@ -187,10 +161,7 @@ fn bad_studies_name_the_key_and_position() {
         &["simulation", "tol"],
     );
     bad(r#"{"name": 5}"#, &["name", "invalid type"]);
-    bad(
-        r#"{"name": "t", "grid": {"e": "x"}}"#,
-        &["grid.e", "line 1"],
-    );
+    bad(r#"{"name": "t", "grid": {"e": "x"}}"#, &["grid.e", "line 1"]);
     bad(
         "{\"name\": \"t\",\n \"grid\": {\"e\": []}}",
         &["grid.e", "line 2", "empty"],
@@ -207,10 +178,7 @@ fn bad_studies_name_the_key_and_position() {
         r#"{"name": "t", "grid": {"k": {"logspace": [0, 2e7, 3]}}}"#,
         &["grid.k.logspace", "> 0"],
     );
-    bad(
-        r#"{"name": "t", "grid": {"e": [1e999]}}"#,
-        &["grid.e", "line 1"],
-    );
+    bad(r#"{"name": "t", "grid": {"e": [1e999]}}"#, &["grid.e", "line 1"]);
     bad(r#"{"name": "t", "set": {"kk": 1}}"#, &["set.kk"]);
     bad(
         r#"{"name": "t", "grid": {"kk": [1]}}"#,
@@ -240,14 +208,8 @@ fn bad_studies_name_the_key_and_position() {
         r#"{"name": "t", "grid": {"bore_moment": ["paper", "gas"]}}"#,
         &["grid.bore_moment[1]", "gas_momentum"],
     );
-    bad(
-        r#"{"name": "t", "grid": {"k": ["stiff"]}}"#,
-        &["grid.k[0]", "number"],
-    );
-    bad(
-        r#"{"name": "t", "signs": ["bore_moment"]}"#,
-        &["signs[0]", "sign"],
-    );
+    bad(r#"{"name": "t", "grid": {"k": ["stiff"]}}"#, &["grid.k[0]", "number"]);
+    bad(r#"{"name": "t", "signs": ["bore_moment"]}"#, &["signs[0]", "sign"]);
     bad(r#"{"name": "../x"}"#, &["name"]);
     bad(r#"{"name": "t", "gun": "nosuchgun"}"#, &["gun", "preset"]);
     bad(
@@ -255,10 +217,7 @@ fn bad_studies_name_the_key_and_position() {
         &["grid.recoil.K_b", "locked"],
     );
     bad(r#"{"name": "t", "series": {"dt": 0}}"#, &["series.dt"]);
-    bad(
-        r#"{"name": "t", "simulation": {"rtol": 0}}"#,
-        &["simulation.rtol"],
-    );
+    bad(r#"{"name": "t", "simulation": {"rtol": 0}}"#, &["simulation.rtol"]);
     // A case that fails the gun validation: the first one is reported with its values.
     bad(
         r#"{"name": "t", "grid": {"k": [1e7, -1e7, -2e7], "e": [0.1, 0.2]}}"#,

@@ -41,11 +41,7 @@ pub fn variants() -> Vec<(String, Gun)> {
         &[("e", "-0.1")],
         &[("e", "0.1"), ("d", "-0.6")],
         &[("d", "0.6")],
-        &[
-            ("d", "-0.3"),
-            ("e", "-0.06"),
-            ("bore_moment", "gas_momentum"),
-        ],
+        &[("d", "-0.3"), ("e", "-0.06"), ("bore_moment", "gas_momentum")],
         &[("recoil.K_b", "1500")],
         &[("phi", "0.2")],
     ];

@@ -104,10 +104,7 @@ fn run() -> anyhow::Result<Outcome> {
         }
         Command::Run(args) => run::run(&args),
         Command::Schema => {
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&crate::study::spec::json_schema())?
-            );
+            println!("{}", serde_json::to_string_pretty(&crate::study::spec::json_schema())?);
             Ok(Outcome::Ok)
         }
         Command::Bench(args) => bench::run(&args),

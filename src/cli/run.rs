@@ -13,12 +13,7 @@ pub struct RunArgs {
     /// The study file (JSON).
     pub study: PathBuf,
     /// Parent directory of the results; they go to DIR/<study name>/.
-    #[arg(
-        short = 'o',
-        long = "out",
-        value_name = "DIR",
-        default_value = "results"
-    )]
+    #[arg(short = 'o', long = "out", value_name = "DIR", default_value = "results")]
     pub out: PathBuf,
     /// Worker threads (default: all cores).
     #[arg(long, value_name = "N")]
@@ -56,19 +51,14 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
             msg: "--jobs must be ≥ 1".into()
         }),
         Some(n) => n,
-        None => std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1),
+        None => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
     };
-    println!(
-        "study {}: {} cases ({})",
-        plan.name,
-        plan.n_cases,
-        describe_axes(&plan)
-    );
+    println!("study {}: {} cases ({})", plan.name, plan.n_cases, describe_axes(&plan));
     if args.dry_run {
         let (seconds, sample) = runner::estimate(&plan, jobs);
-        println!("estimated {seconds:.2} s on {jobs} thread(s), from {sample} sampled cases; nothing written (dry run)");
+        println!(
+            "estimated {seconds:.2} s on {jobs} thread(s), from {sample} sampled cases; nothing written (dry run)"
+        );
         return Ok(Outcome::Ok);
     }
     let opts = RunOptions {

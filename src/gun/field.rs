@@ -158,10 +158,7 @@ impl Field {
         match (value, self.is_numeric()) {
             (FieldValue::Num(x), true) if x.is_finite() => Ok(()),
             (FieldValue::Num(x), true) => Err(format!("non-finite value {x}")),
-            (FieldValue::Str(s), true) => Err(format!(
-                "`{}` takes a number in SI units, got \"{s}\"",
-                self.path
-            )),
+            (FieldValue::Str(s), true) => Err(format!("`{}` takes a number in SI units, got \"{s}\"", self.path)),
             (FieldValue::Str(s), false) if self.choices().contains(&s.as_str()) => Ok(()),
             (v, false) => Err(format!(
                 "`{}` takes one of {}, got {v}",
@@ -191,7 +188,13 @@ impl Field {
             }
             (Access::Pressure(i), FieldValue::Num(x)) => gun.pressure[i] = *x,
             (Access::Hydraulic(i), FieldValue::Num(x)) => match &mut gun.recoil {
-                RecoilSpec::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => *[F_f0, k_f, F_T, K_b, K_cb][i] = *x,
+                RecoilSpec::Hydraulic {
+                    F_f0,
+                    k_f,
+                    F_T,
+                    K_b,
+                    K_cb,
+                } => *[F_f0, k_f, F_T, K_b, K_cb][i] = *x,
                 other => {
                     return Err(format!(
                         "`{}` is a parameter of the hydraulic recoil model, but the gun's recoil model is {}",
@@ -201,7 +204,11 @@ impl Field {
                 }
             },
             (Access::BoreMoment, FieldValue::Str(s)) => {
-                gun.bore_moment = if s == "gas_momentum" { BoreMoment::GasMomentum } else { BoreMoment::Paper }
+                gun.bore_moment = if s == "gas_momentum" {
+                    BoreMoment::GasMomentum
+                } else {
+                    BoreMoment::Paper
+                }
             }
             (Access::ProjectileInertia, FieldValue::Str(s)) => {
                 gun.projectile_inertia = match s.as_str() {
@@ -215,7 +222,8 @@ impl Field {
                     gun.recoil = if s == "locked" {
                         RecoilSpec::Locked
                     } else {
-                        serde_json::from_value(super::spec::paper()["recoil"].clone()).expect("the preset's recoil is valid")
+                        serde_json::from_value(super::spec::paper()["recoil"].clone())
+                            .expect("the preset's recoil is valid")
                     };
                 }
             }

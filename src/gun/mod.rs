@@ -159,19 +159,12 @@ impl Gun {
                 k_f: non_negative("recoil.k_f", *k_f, "the recuperator stiffness (N/m)")?,
                 F_T: non_negative("recoil.F_T", *F_T, "the friction force (N)")?,
                 K_b: non_negative("recoil.K_b", *K_b, "the brake coefficient (N·s²/m²)")?,
-                K_cb: non_negative(
-                    "recoil.K_cb",
-                    *K_cb,
-                    "the counter-recoil buffer coefficient (N·s²/m²)",
-                )?,
+                K_cb: non_negative("recoil.K_cb", *K_cb, "the counter-recoil buffer coefficient (N·s²/m²)")?,
             },
             RecoilSpec::Locked => Recoil::Locked,
             RecoilSpec::Table { t, F_R } => {
                 if t.len() < 2 {
-                    return Err(field(
-                        "recoil.t",
-                        format!("needs at least 2 times, got {}", t.len()),
-                    ));
+                    return Err(field("recoil.t", format!("needs at least 2 times, got {}", t.len())));
                 }
                 if t.len() != F_R.len() {
                     return Err(field(

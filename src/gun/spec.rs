@@ -227,10 +227,7 @@ fn merge_recoil(obj: &mut Map<String, Value>, over: &Value) -> Result<(), GunErr
         .cloned()
         .unwrap_or_default();
     let current_model = current.get("model").cloned().unwrap_or(Value::Null);
-    let new_model = over
-        .get("model")
-        .cloned()
-        .unwrap_or_else(|| current_model.clone());
+    let new_model = over.get("model").cloned().unwrap_or_else(|| current_model.clone());
     let mut merged = if new_model == current_model {
         current
     } else {
@@ -283,7 +280,10 @@ pub fn set_field(gun: &mut Value, path: &str, value: Value) -> Result<(), GunErr
         }
         _ => Err(GunError::Field {
             path: path.to_string(),
-            msg: format!("no such gun field; the nested fields are recoil.<field> and pressure.<0-5>; known fields: {}", known_fields()),
+            msg: format!(
+                "no such gun field; the nested fields are recoil.<field> and pressure.<0-5>; known fields: {}",
+                known_fields()
+            ),
         }),
     }
 }

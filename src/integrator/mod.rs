@@ -198,13 +198,7 @@ impl<const N: usize> Rk<N> {
     /// change. The last step size is kept as the first guess; on the first
     /// start the initial step is chosen by Hairer's `hinit`, bounded by the
     /// distance to `t_bound`.
-    pub fn restart<F>(
-        &mut self,
-        f: &mut F,
-        t: f64,
-        y: SVector<f64, N>,
-        t_bound: f64,
-    ) -> Result<(), IntegratorError>
+    pub fn restart<F>(&mut self, f: &mut F, t: f64, y: SVector<f64, N>, t_bound: f64) -> Result<(), IntegratorError>
     where
         F: FnMut(f64, &SVector<f64, N>) -> SVector<f64, N>,
     {
@@ -269,32 +263,35 @@ impl<const N: usize> Rk<N> {
         let (t, y) = (self.t, self.y);
         let mut yi = y;
         for i in 1..tab.stages() {
-            let mut acc = SVector::<f64, N>::zeros();
-            for (j, &a) in tab.a[i].iter().enumerate() {
-                if a != 0.0 {
-                    acc.axpy(a, &self.k[j], 1.0);
-                }
-            }
-            yi = y + acc * h;
+            yi = self.combine(&y, tab.a[i], h);
             self.k[i] = self.eval(f, t + tab.c[i] * h, &yi);
         }
         yi
+    }
+
+    /// `base + scale · Σ w_j k_j`, skipping zero weights: the inner loop of
+    /// every stage, error estimate and interpolant.
+    #[inline]
+    fn combine(&self, base: &SVector<f64, N>, weights: &[f64], scale: f64) -> SVector<f64, N> {
+        let mut out = *base;
+        for (kj, &w) in self.k.iter().zip(weights) {
+            if w != 0.0 {
+                let ws = w * scale;
+                for c in 0..N {
+                    out[c] += ws * kj[c];
+                }
+            }
+        }
+        out
     }
 
     fn error_norm(&self, h: f64, y_new: &SVector<f64, N>) -> f64 {
         let sk = self.scale(&self.y, y_new);
         match self.tab.error {
             tableau::ErrorEstimate::Dop853 { e5, e3 } => {
-                let mut r5 = SVector::<f64, N>::zeros();
-                let mut r3 = SVector::<f64, N>::zeros();
-                for (j, (&w5, &w3)) in e5.iter().zip(e3).enumerate() {
-                    if w5 != 0.0 {
-                        r5.axpy(w5, &self.k[j], 1.0);
-                    }
-                    if w3 != 0.0 {
-                        r3.axpy(w3, &self.k[j], 1.0);
-                    }
-                }
+                let zero = SVector::<f64, N>::zeros();
+                let r5 = self.combine(&zero, e5, 1.0);
+                let r3 = self.combine(&zero, e3, 1.0);
                 let err5 = r5.component_div(&sk).norm_squared();
                 let err3 = r3.component_div(&sk).norm_squared();
                 let mut deno = err5 + 0.01 * err3;
@@ -321,7 +318,7 @@ impl<const N: usize> Rk<N> {
     {
         self.take_fsal();
         let st = self.settings;
-        let expo = 1.0 / (self.tab.error_order as f64 + 1.0);
+        let expo_inv = self.tab.error_order + 1;
         let mut h = self.h_next.min(st.h_max);
         let mut rejected_before = false;
         let mut nonfinite = false;
@@ -357,7 +354,7 @@ impl<const N: usize> Rk<N> {
             let fac = if err == 0.0 {
                 st.fac_max
             } else {
-                (st.safety * err.powf(-expo)).clamp(st.fac_min, st.fac_max)
+                (st.safety / root(err, expo_inv)).clamp(st.fac_min, st.fac_max)
             };
             if err <= 1.0 {
                 self.stats.accepted += 1;
@@ -367,11 +364,7 @@ impl<const N: usize> Rk<N> {
                 self.y = y_new;
                 self.h_last = h;
                 // Never plan a step that grows right after a rejection.
-                self.h_next = if rejected_before {
-                    h * fac.min(1.0)
-                } else {
-                    h * fac
-                };
+                self.h_next = if rejected_before { h * fac.min(1.0) } else { h * fac };
                 self.fsal_pending = true;
                 self.dense = None;
                 return Ok(self.t);
@@ -415,13 +408,7 @@ impl<const N: usize> Rk<N> {
             let s = tab.stages();
             let h = self.h_last;
             for (e, (&c, row)) in tab.dense.extra_c.iter().zip(tab.dense.extra_a).enumerate() {
-                let mut acc = SVector::<f64, N>::zeros();
-                for (j, &a) in row.iter().enumerate() {
-                    if a != 0.0 {
-                        acc.axpy(a, &self.k[j], 1.0);
-                    }
-                }
-                let yi = self.y_old + acc * h;
+                let yi = self.combine(&self.y_old, row, h);
                 self.k[s + e] = self.eval(f, self.t_old + c * h, &yi);
             }
             let dy = self.y - self.y_old;
@@ -429,14 +416,9 @@ impl<const N: usize> Rk<N> {
             coef[0] = dy;
             coef[1] = self.k[0] * h - dy;
             coef[2] = dy * 2.0 - (self.k[0] + self.k[s - 1]) * h;
+            let zero = SVector::<f64, N>::zeros();
             for (i, row) in tab.dense.d.iter().enumerate() {
-                let mut acc = SVector::<f64, N>::zeros();
-                for (j, &d) in row.iter().enumerate() {
-                    if d != 0.0 {
-                        acc.axpy(d, &self.k[j], 1.0);
-                    }
-                }
-                coef[3 + i] = acc * h;
+                coef[3 + i] = self.combine(&zero, row, h);
             }
             let n_coef = 3 + tab.dense.d.len();
             self.dense = Some(Dense {
@@ -452,14 +434,7 @@ impl<const N: usize> Rk<N> {
 
     /// Integrates with a fixed step `h` from `(t0, y0)` to `t1`, without error
     /// control: for convergence-order studies of the tableau itself.
-    pub fn fixed_steps<F>(
-        &mut self,
-        f: &mut F,
-        t0: f64,
-        y0: SVector<f64, N>,
-        t1: f64,
-        n: usize,
-    ) -> SVector<f64, N>
+    pub fn fixed_steps<F>(&mut self, f: &mut F, t0: f64, y0: SVector<f64, N>, t1: f64, n: usize) -> SVector<f64, N>
     where
         F: FnMut(f64, &SVector<f64, N>) -> SVector<f64, N>,
     {
@@ -480,6 +455,20 @@ impl<const N: usize> Rk<N> {
             self.dense = None;
         }
         self.y
+    }
+}
+
+/// `x^(1/n)`; by square roots when n is a power of two (8 for DOP853),
+/// which is several times cheaper than `powf` on every step.
+fn root(x: f64, n: u32) -> f64 {
+    if n.is_power_of_two() {
+        let mut r = x;
+        for _ in 0..n.trailing_zeros() {
+            r = r.sqrt();
+        }
+        r
+    } else {
+        x.powf(1.0 / n as f64)
     }
 }
 

@@ -11,10 +11,7 @@
 pub enum ErrorEstimate {
     /// Hairer's DOP853 norm: `|h| e5² / sqrt(n (e5² + 0.01 e3²))`, where
     /// `e5`, `e3` are the scaled stage combinations with weights `e5`, `e3`.
-    Dop853 {
-        e5: &'static [f64],
-        e3: &'static [f64],
-    },
+    Dop853 { e5: &'static [f64], e3: &'static [f64] },
 }
 
 /// A continuous extension of the form used by Hairer's `contd8`:
@@ -95,10 +92,7 @@ pub static DOP853: Tableau = Tableau {
     a: &[
         &[],
         &[5.26001519587677318785587544488e-2],
-        &[
-            1.97250569845378994544595329183e-2,
-            5.91751709536136983633785987549e-2,
-        ],
+        &[1.97250569845378994544595329183e-2, 5.91751709536136983633785987549e-2],
         &[
             2.95875854768068491816892993775e-2,
             0.0,

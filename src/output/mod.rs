@@ -36,13 +36,8 @@ impl Staged {
 
     /// Renames the finished temporary file to its final name.
     pub fn commit(mut self) -> anyhow::Result<()> {
-        std::fs::rename(&self.tmp, &self.dest).with_context(|| {
-            format!(
-                "cannot rename `{}` to `{}`",
-                self.tmp.display(),
-                self.dest.display()
-            )
-        })?;
+        std::fs::rename(&self.tmp, &self.dest)
+            .with_context(|| format!("cannot rename `{}` to `{}`", self.tmp.display(), self.dest.display()))?;
         self.committed = true;
         Ok(())
     }
@@ -66,8 +61,7 @@ pub struct AtomicFile {
 impl AtomicFile {
     pub fn create(dest: &Path) -> anyhow::Result<AtomicFile> {
         let staged = Staged::new(dest);
-        let file = File::create(&staged.tmp)
-            .with_context(|| format!("cannot create `{}`", staged.tmp.display()))?;
+        let file = File::create(&staged.tmp).with_context(|| format!("cannot create `{}`", staged.tmp.display()))?;
         Ok(AtomicFile {
             staged,
             writer: BufWriter::new(file),

@@ -7,8 +7,7 @@ use std::path::Path;
 
 use anyhow::Context as _;
 use polars::prelude::{
-    BatchedWriter, Column, DataFrame, KeyValueMetadata, ParquetCompression, ParquetReader,
-    ParquetWriter, SerReader,
+    BatchedWriter, Column, DataFrame, KeyValueMetadata, ParquetCompression, ParquetReader, ParquetWriter, SerReader,
 };
 
 use super::Staged;
@@ -69,10 +68,7 @@ impl Metadata {
     fn pairs(&self, table: &str) -> Vec<(String, String)> {
         vec![
             (META_STUDY.into(), self.study_json.clone()),
-            (
-                META_VERSION.into(),
-                format!("backlash {}", env!("CARGO_PKG_VERSION")),
-            ),
+            (META_VERSION.into(), format!("backlash {}", env!("CARGO_PKG_VERSION"))),
             (META_VARIANTS.into(), self.variants_json.clone()),
             (META_TABLE.into(), table.into()),
         ]
@@ -90,8 +86,7 @@ pub struct TableWriter {
 impl TableWriter {
     fn create(dest: &Path, meta: Vec<(String, String)>) -> anyhow::Result<TableWriter> {
         let staged = Staged::new(dest);
-        File::create(&staged.tmp)
-            .with_context(|| format!("cannot create `{}`", staged.tmp.display()))?;
+        File::create(&staged.tmp).with_context(|| format!("cannot create `{}`", staged.tmp.display()))?;
         Ok(TableWriter {
             staged,
             writer: None,
@@ -141,11 +136,7 @@ pub struct CasesWriter {
 }
 
 impl CasesWriter {
-    pub fn create(
-        dest: &Path,
-        columns: &[ColumnDef],
-        meta: &Metadata,
-    ) -> anyhow::Result<CasesWriter> {
+    pub fn create(dest: &Path, columns: &[ColumnDef], meta: &Metadata) -> anyhow::Result<CasesWriter> {
         Ok(CasesWriter {
             table: TableWriter::create(dest, meta.pairs("cases"))?,
             columns: columns.to_vec(),

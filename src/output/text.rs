@@ -10,12 +10,7 @@ const ROWS: &[(&str, &str, f64, &str)] = &[
     ("t_gamma_min", "  at", 1.0, "s"),
     ("peak_to_peak", "peak to peak", 1e3, "mrad"),
     ("abs_max", "largest |angle|", 1e3, "mrad"),
-    (
-        "initial_direction",
-        "initial direction (+1 muzzle up)",
-        1.0,
-        "",
-    ),
+    ("initial_direction", "initial direction (+1 muzzle up)", 1.0, ""),
     ("gamma_exit", "angle at muzzle exit", 1e3, "mrad"),
     ("gamma_dot_exit", "angular velocity at exit", 1e3, "mrad/s"),
     ("frequency_hz", "vibration frequency", 1.0, "Hz"),

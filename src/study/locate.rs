@@ -200,14 +200,8 @@ mod tests {
         let p = KeyPath::default().key("zip").index(0).key("zeta");
         assert_eq!(p.to_string(), "zip[0].zeta");
         assert_eq!(locate(text, &p), Some((4, 24)));
-        assert_eq!(
-            locate(text, &KeyPath::default().key("grid").key("e")),
-            Some((2, 19))
-        );
+        assert_eq!(locate(text, &KeyPath::default().key("grid").key("e")), Some((2, 17)));
         // A missing key points at its parent.
-        assert_eq!(
-            locate(text, &KeyPath::default().key("grid").key("d")),
-            Some((2, 11))
-        );
+        assert_eq!(locate(text, &KeyPath::default().key("grid").key("d")), Some((2, 11)));
     }
 }

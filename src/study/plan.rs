@@ -142,7 +142,8 @@ fn root() -> KeyPath {
 
 /// Parses an axis: a list of numbers or names, or `{"linspace"|"logspace": [start, stop, n]}`.
 fn axis_values(ctx: &Ctx, path: &KeyPath, v: &Value) -> Result<Vec<FieldValue>, StudyError> {
-    const FORMS: &str = "an axis is a list of values, {\"linspace\": [start, stop, n]} or {\"logspace\": [start, stop, n]}";
+    const FORMS: &str =
+        "an axis is a list of values, {\"linspace\": [start, stop, n]} or {\"logspace\": [start, stop, n]}";
     match v {
         Value::Array(items) => {
             if items.is_empty() {
@@ -161,9 +162,7 @@ fn axis_values(ctx: &Ctx, path: &KeyPath, v: &Value) -> Result<Vec<FieldValue>, 
                 })
                 .collect()
         }
-        Value::Object(o)
-            if o.len() == 1 && (o.contains_key("linspace") || o.contains_key("logspace")) =>
-        {
+        Value::Object(o) if o.len() == 1 && (o.contains_key("linspace") || o.contains_key("logspace")) => {
             let (kind, spec) = o.iter().next().expect("one entry");
             let p = path.clone().key(kind);
             let arr = spec
@@ -195,11 +194,7 @@ fn axis_values(ctx: &Ctx, path: &KeyPath, v: &Value) -> Result<Vec<FieldValue>, 
             if log && !(start > 0.0 && stop > 0.0) {
                 return Err(ctx.err(&p, format!("logspace needs start and stop > 0 (they are the end values, not exponents), got {start}, {stop}")));
             }
-            let (a, b) = if log {
-                (start.ln(), stop.ln())
-            } else {
-                (start, stop)
-            };
+            let (a, b) = if log { (start.ln(), stop.ln()) } else { (start, stop) };
             Ok((0..n)
                 .map(|i| {
                     // Exact end points, whatever the rounding in between.
@@ -241,17 +236,10 @@ fn resolve_field(ctx: &Ctx, path: &KeyPath, name: &str) -> Result<Field, StudyEr
     })
 }
 
-fn checked_values(
-    ctx: &Ctx,
-    path: &KeyPath,
-    field: &Field,
-    v: &Value,
-) -> Result<Vec<FieldValue>, StudyError> {
+fn checked_values(ctx: &Ctx, path: &KeyPath, field: &Field, v: &Value) -> Result<Vec<FieldValue>, StudyError> {
     let values = axis_values(ctx, path, v)?;
     for (i, x) in values.iter().enumerate() {
-        field
-            .check(x)
-            .map_err(|m| ctx.err(&path.clone().index(i), m))?;
+        field.check(x).map_err(|m| ctx.err(&path.clone().index(i), m))?;
     }
     Ok(values)
 }
@@ -275,26 +263,18 @@ fn load_base_gun(ctx: &Ctx, spec: &StudySpec, dir: &Path) -> Result<Value, Study
                         ),
                     )
                 })?;
-                let over: Value = serde_json::from_str(&text).map_err(|e| {
-                    ctx.err(
-                        &gun_path,
-                        format!("gun file {}: not valid JSON: {e}", file.display()),
-                    )
-                })?;
-                gunspec::apply_overrides(&mut gun, &over, name)
-                    .map_err(|e| ctx.err(&gun_path, e.to_string()))?;
+                let over: Value = serde_json::from_str(&text)
+                    .map_err(|e| ctx.err(&gun_path, format!("gun file {}: not valid JSON: {e}", file.display())))?;
+                gunspec::apply_overrides(&mut gun, &over, name).map_err(|e| ctx.err(&gun_path, e.to_string()))?;
             }
         }
         Value::Object(_) => {
-            gunspec::apply_overrides(&mut gun, &spec.gun, "gun")
-                .map_err(|e| ctx.err(&gun_path, e.to_string()))?;
+            gunspec::apply_overrides(&mut gun, &spec.gun, "gun").map_err(|e| ctx.err(&gun_path, e.to_string()))?;
         }
         other => {
             return Err(ctx.err(
                 &gun_path,
-                format!(
-                "expected a preset name, a gun file path or an object of gun fields, got {other}"
-            ),
+                format!("expected a preset name, a gun file path or an object of gun fields, got {other}"),
             ))
         }
     }
@@ -350,11 +330,16 @@ impl Plan {
                 .chars()
                 .all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c));
         if !name_ok {
-            return Err(ctx.err(&root().key("name"), format!("`{}` cannot name a results folder; use letters, digits, `_`, `-`, `.` (not first)", spec.name)));
+            return Err(ctx.err(
+                &root().key("name"),
+                format!(
+                    "`{}` cannot name a results folder; use letters, digits, `_`, `-`, `.` (not first)",
+                    spec.name
+                ),
+            ));
         }
         let base_json = load_base_gun(ctx, spec, dir)?;
-        let base: GunSpec =
-            gunspec::parse(&base_json).map_err(|e| ctx.err(&root().key("set"), e.to_string()))?;
+        let base: GunSpec = gunspec::parse(&base_json).map_err(|e| ctx.err(&root().key("set"), e.to_string()))?;
 
         // Axes in expansion order: grid, zip groups, signs.
         let mut axes = Vec::new();
@@ -387,7 +372,11 @@ impl Plan {
                     Some((k0, n0)) if *n0 != values.len() => {
                         return Err(ctx.err(
                             &path,
-                            format!("has {} values but `{}` has {n0}; zip lists advance together and must be equally long", values.len(), gpath.clone().key(k0)),
+                            format!(
+                                "has {} values but `{}` has {n0}; zip lists advance together and must be equally long",
+                                values.len(),
+                                gpath.clone().key(k0)
+                            ),
                         ))
                     }
                     _ => {}
@@ -397,9 +386,7 @@ impl Plan {
                 lists.push(values);
             }
             let n = lists[0].len();
-            let values = (0..n)
-                .map(|i| lists.iter().map(|l| l[i].clone()).collect())
-                .collect();
+            let values = (0..n).map(|i| lists.iter().map(|l| l[i].clone()).collect()).collect();
             axes.push(Axis {
                 kind: AxisKind::Zip,
                 fields,
@@ -411,10 +398,7 @@ impl Plan {
             let path = root().key("signs").index(i);
             let field = resolve_field(ctx, &path, key)?;
             if !field.is_numeric() {
-                return Err(ctx.err(
-                    &path,
-                    format!("`{key}` is not a number and cannot take a sign"),
-                ));
+                return Err(ctx.err(&path, format!("`{key}` is not a number and cannot take a sign")));
             }
             if signed.contains(&field) {
                 return Err(ctx.err(&path, format!("`{key}` is listed twice")));
@@ -444,9 +428,7 @@ impl Plan {
                     format!("`{}` is both in `set` and on an axis; remove one", f.path),
                 ));
             }
-            if f.is_recoil_parameter()
-                && !matches!(base.recoil, gunspec::RecoilSpec::Hydraulic { .. })
-            {
+            if f.is_recoil_parameter() && !matches!(base.recoil, gunspec::RecoilSpec::Hydraulic { .. }) {
                 return Err(ctx.err(
                     path,
                     format!(
@@ -457,31 +439,26 @@ impl Plan {
                 ));
             }
         }
-        let sweeps = |name: &str| {
-            swept
-                .iter()
-                .find(|(f, _)| f.path == name)
-                .map(|(_, p)| p.clone())
-        };
+        let sweeps = |name: &str| swept.iter().find(|(f, _)| f.path == name).map(|(_, p)| p.clone());
         if let (Some(pz), Some(pc)) = (sweeps("zeta"), sweeps("c")) {
-            return Err(ctx.err(&pc, format!("`zeta` (at `{pz}`) and `c` are both swept; sweep one: zeta derives c per case from k and J_k0")));
+            return Err(ctx.err(
+                &pc,
+                format!(
+                    "`zeta` (at `{pz}`) and `c` are both swept; sweep one: zeta derives c per case from k and J_k0"
+                ),
+            ));
         }
         for (axis, other) in [("zeta", "c"), ("c", "zeta")] {
             if let (Some(p), true) = (sweeps(axis), spec.set.contains_key(other)) {
                 return Err(ctx.err(
                     &p,
-                    format!(
-                        "`{axis}` is swept while `set` gives `{other}`; give the damping one way"
-                    ),
+                    format!("`{axis}` is swept while `set` gives `{other}`; give the damping one way"),
                 ));
             }
         }
         if let Some(pm) = sweeps("recoil.model") {
             if let Some((f, _)) = swept.iter().find(|(f, _)| f.is_recoil_parameter()) {
-                return Err(ctx.err(
-                    &pm,
-                    format!("`recoil.model` and `{}` cannot both be swept", f.path),
-                ));
+                return Err(ctx.err(&pm, format!("`recoil.model` and `{}` cannot both be swept", f.path)));
             }
         }
 
@@ -640,9 +617,7 @@ impl Plan {
                             FieldValue::Str(_) => 1.0,
                         };
                         match field.get(&g) {
-                            Some(FieldValue::Num(x)) => {
-                                field.set(&mut g, &FieldValue::Num(sign * x))
-                            }
+                            Some(FieldValue::Num(x)) => field.set(&mut g, &FieldValue::Num(sign * x)),
                             _ => Err(format!("`{}` has no numeric value to sign", field.path)),
                         }
                     }
