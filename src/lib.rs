@@ -12,11 +12,15 @@
 //! - [`cli`]: the `backlash` command line.
 
 pub mod cli;
+pub mod expect;
 pub mod gun;
 pub mod integrator;
 pub mod model;
 pub mod output;
+pub mod plot;
 pub mod reductions;
+pub mod report;
+pub mod reproduce;
 pub mod runner;
 pub mod series;
 pub mod solve;

@@ -31,6 +31,30 @@ pub struct Reductions {
 }
 
 impl Reductions {
+    /// Every value NaN and no initial direction: a row before any result.
+    pub fn nan() -> Reductions {
+        let n = f64::NAN;
+        Reductions {
+            gamma_max: n,
+            t_gamma_max: n,
+            gamma_min: n,
+            t_gamma_min: n,
+            peak_to_peak: n,
+            abs_max: n,
+            initial_direction: 0,
+            gamma_exit: n,
+            gamma_dot_exit: n,
+            frequency_hz: n,
+            f_n0_hz: n,
+            f_d0_hz: n,
+            zeta0: n,
+            c: n,
+            muzzle_velocity: n,
+            recoil_length: n,
+            t_recoil: n,
+        }
+    }
+
     /// The column names, in table order.
     pub const COLUMNS: [&'static str; 17] = [
         "gamma_max",

@@ -15,8 +15,9 @@ use anyhow::Context;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 
+use crate::expect::{evaluate, Table, Verdict};
 use crate::model::{GAMMA, GAMMA_DOT};
-use crate::output::parquet::{CaseRow, CasesWriter, Metadata, SeriesRows, SeriesWriter};
+use crate::output::parquet::{read, write_expectations, CaseRow, CasesWriter, Metadata, SeriesRows, SeriesWriter};
 use crate::output::write_atomic;
 use crate::reductions::simulate;
 use crate::series::Sampler;
@@ -44,6 +45,8 @@ pub struct Summary {
     pub ok: u64,
     pub failed: u64,
     pub wall_seconds: f64,
+    /// Verdicts of the study's expectations (empty without `expect`).
+    pub verdicts: Vec<Verdict>,
 }
 
 impl Summary {
@@ -215,10 +218,26 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
         Ok(counts)
     })?;
     bar.finish_and_clear();
-    if plan.series_dt.is_none() && series_path.exists() {
-        // A table from an earlier run with series would not match this one.
-        std::fs::remove_file(&series_path)
-            .with_context(|| format!("cannot remove stale `{}`", series_path.display()))?;
+    let wall_seconds = start.elapsed().as_secs_f64();
+    let expectations_path = dir.join("expectations.parquet");
+    let verdicts = if plan.claims.is_empty() {
+        Vec::new()
+    } else {
+        // Claims are judged from the table as written, like any reader would.
+        let table = Table::from_frame(&read(&dir.join("cases.parquet"))?, &plan.axis_names())?;
+        let verdicts = evaluate(&plan.claims, &table);
+        write_expectations(&expectations_path, &verdicts, &plan.columns, &meta)?;
+        verdicts
+    };
+    // Tables from an earlier run of the same study that this run did not
+    // write would not match it.
+    for (stale, written) in [
+        (&series_path, plan.series_dt.is_some()),
+        (&expectations_path, !plan.claims.is_empty()),
+    ] {
+        if !written && stale.exists() {
+            std::fs::remove_file(stale).with_context(|| format!("cannot remove stale `{}`", stale.display()))?;
+        }
     }
     write_atomic(
         &dir.join("study.json"),
@@ -228,11 +247,24 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
         dir,
         ok,
         failed,
-        wall_seconds: start.elapsed().as_secs_f64(),
+        wall_seconds,
+        verdicts,
     })
 }
 
 /// Where a study's results go.
 pub fn results_dir(out_dir: &Path, plan: &Plan) -> PathBuf {
     out_dir.join(&plan.name)
+}
+
+/// Solves every case of a small plan in memory (no files, no series) and
+/// returns the rows in case order: for quick what-if evaluations of claims.
+pub fn run_in_memory(plan: &Plan, jobs: usize) -> anyhow::Result<Vec<CaseRow>> {
+    let workers = pool(jobs)?;
+    Ok(workers.install(|| {
+        (0..plan.n_cases)
+            .into_par_iter()
+            .map(|id| solve_case(plan, id, None).0)
+            .collect()
+    }))
 }

@@ -221,7 +221,7 @@ fn bad_studies_name_the_key_and_position() {
     // A case that fails the gun validation: the first one is reported with its values.
     bad(
         r#"{"name": "t", "grid": {"k": [1e7, -1e7, -2e7], "e": [0.1, 0.2]}}"#,
-        &["case 2", "k = -10000000", "e = 0.1", "`k`", "> 0"],
+        &["case 2", "k = -1e7", "e = 0.1", "`k`", "> 0"],
     );
     bad(
         r#"{"name": "t", "simulation": {"t_end": 0.005}, "grid": {"t_g": [0.004, 0.009]}}"#,

@@ -2,6 +2,8 @@
 //! Each subcommand lives in its own file.
 
 mod bench;
+mod plot;
+mod reproduce;
 mod run;
 mod simulate;
 
@@ -39,6 +41,10 @@ enum Command {
     Run(run::RunArgs),
     /// Print the JSON Schema of study files.
     Schema,
+    /// Reproduce the paper's Figures 2-6, check its claims, write REPORT.md.
+    Reproduce(reproduce::ReproduceArgs),
+    /// Plot γ(t) of a study's results (needs `series` in the study).
+    Plot(plot::PlotArgs),
     /// Time the solver on the default case and a spread of variants.
     Bench(bench::BenchArgs),
 }
@@ -107,6 +113,8 @@ fn run() -> anyhow::Result<Outcome> {
             println!("{}", serde_json::to_string_pretty(&crate::study::spec::json_schema())?);
             Ok(Outcome::Ok)
         }
+        Command::Reproduce(args) => reproduce::run(&args),
+        Command::Plot(args) => plot::run(&args),
         Command::Bench(args) => bench::run(&args),
     }
 }

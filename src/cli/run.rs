@@ -41,6 +41,33 @@ pub fn describe_axes(plan: &Plan) -> String {
         .join(", ")
 }
 
+/// The verdicts as printed by `run`: one line each.
+pub fn verdict_lines(verdicts: &[crate::expect::Verdict]) -> String {
+    let mut out = String::new();
+    for v in verdicts {
+        let per = v
+            .per
+            .iter()
+            .map(|(a, x)| format!("{a} = {x}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let per = if per.is_empty() {
+            String::new()
+        } else {
+            format!(" [{per}]")
+        };
+        out.push_str(&format!(
+            "{} {}{}: {}\n    {}\n",
+            if v.holds { "HOLDS   " } else { "FAILS   " },
+            v.id,
+            per,
+            v.claim,
+            v.detail
+        ));
+    }
+    out
+}
+
 pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
     let plan = Plan::from_file(&args.study)?;
     let jobs = match args.jobs {
@@ -75,6 +102,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
         s.cases_per_second(),
         s.dir.display()
     );
+    print!("{}", verdict_lines(&s.verdicts));
     if s.failed > 0 {
         eprintln!(
             "{} case(s) failed; their reasons are in the `error` column of cases.parquet",

@@ -16,8 +16,11 @@ pub enum FieldValue {
 }
 
 impl std::fmt::Display for FieldValue {
+    /// Shortest exact form; scientific for very large or small magnitudes
+    /// (`1.6e7`, not `16000000`).
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
+            FieldValue::Num(x) if *x != 0.0 && (x.abs() >= 1e5 || x.abs() < 1e-3) => write!(f, "{x:e}"),
             FieldValue::Num(x) => write!(f, "{x}"),
             FieldValue::Str(s) => write!(f, "\"{s}\""),
         }

@@ -22,11 +22,16 @@ pub struct Staged {
 
 impl Staged {
     pub fn new(dest: &Path) -> Staged {
-        let name = dest
-            .file_name()
+        // Keep the extension last: some writers (PNG) choose the format by it.
+        let stem = dest
+            .file_stem()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| "out".into());
-        let tmp = dest.with_file_name(format!(".{name}.partial-{}", std::process::id()));
+        let ext = dest
+            .extension()
+            .map(|e| format!(".{}", e.to_string_lossy()))
+            .unwrap_or_default();
+        let tmp = dest.with_file_name(format!(".{stem}.partial-{}{ext}", std::process::id()));
         Staged {
             tmp,
             dest: dest.to_path_buf(),

@@ -274,3 +274,61 @@ pub fn read_metadata(path: &Path) -> anyhow::Result<Vec<(String, String)>> {
         })
         .unwrap_or_default())
 }
+
+/// Writes `expectations.parquet`: `id`, `claim`, one column per axis that
+/// splits some claim's verdicts (null where a claim does not split by it),
+/// `holds`, `detail`.
+pub fn write_expectations(
+    dest: &Path,
+    verdicts: &[crate::expect::Verdict],
+    axes: &[ColumnDef],
+    meta: &Metadata,
+) -> anyhow::Result<()> {
+    let used: Vec<&ColumnDef> = axes
+        .iter()
+        .filter(|c| verdicts.iter().any(|v| v.per.iter().any(|(a, _)| *a == c.name)))
+        .collect();
+    let mut cols = vec![
+        Column::new("id".into(), verdicts.iter().map(|v| v.id.as_str()).collect::<Vec<_>>()),
+        Column::new(
+            "claim".into(),
+            verdicts.iter().map(|v| v.claim.as_str()).collect::<Vec<_>>(),
+        ),
+    ];
+    for c in used {
+        let get = |v: &crate::expect::Verdict| v.per.iter().find(|(a, _)| *a == c.name).map(|(_, x)| x.clone());
+        let col = if c.numeric {
+            let xs: Vec<Option<f64>> = verdicts
+                .iter()
+                .map(|v| match get(v) {
+                    Some(FieldValue::Num(x)) => Some(x),
+                    _ => None,
+                })
+                .collect();
+            Column::new(c.name.as_str().into(), xs)
+        } else {
+            let xs: Vec<Option<String>> = verdicts
+                .iter()
+                .map(|v| match get(v) {
+                    Some(FieldValue::Str(s)) => Some(s),
+                    _ => None,
+                })
+                .collect();
+            Column::new(c.name.as_str().into(), xs)
+        };
+        cols.push(col);
+    }
+    cols.push(Column::new(
+        "holds".into(),
+        verdicts.iter().map(|v| v.holds).collect::<Vec<bool>>(),
+    ));
+    cols.push(Column::new(
+        "detail".into(),
+        verdicts.iter().map(|v| v.detail.as_str()).collect::<Vec<_>>(),
+    ));
+    let df = DataFrame::new(verdicts.len(), cols)?;
+    let mut t = TableWriter::create(dest, meta.pairs("expectations"))?;
+    t.write(&df)?;
+    t.finish(df)?;
+    Ok(())
+}

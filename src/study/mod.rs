@@ -2,6 +2,7 @@
 //! [`spec::StudySpec`] (mirroring the JSON), then resolved into a validated
 //! [`plan::Plan`] of concrete cases. Nothing past the plan re-checks input.
 
+pub mod claims;
 pub mod locate;
 pub mod plan;
 pub mod spec;

@@ -112,6 +112,8 @@ pub struct Plan {
     /// Sampling interval of `series.parquet`, if asked for.
     pub series_dt: Option<f64>,
     pub n_cases: u64,
+    /// Expectations checked after the run.
+    pub claims: Vec<super::claims::Claim>,
     /// The study as resolved (what `study.json` and the Parquet metadata hold).
     pub resolved: Value,
 }
@@ -515,6 +517,13 @@ impl Plan {
             });
         }
 
+        let axis_names: Vec<String> = columns
+            .iter()
+            .filter(|c| matches!(c.source, ColumnSource::Field(_)))
+            .map(|c| c.name.clone())
+            .collect();
+        let claims = super::claims::resolve(&spec.expect, &axis_names).map_err(|(p, m)| ctx.err(&p, m))?;
+
         let mut plan = Plan {
             name: spec.name.clone(),
             title: spec.title.clone(),
@@ -524,6 +533,7 @@ impl Plan {
             sim,
             series_dt,
             n_cases,
+            claims,
             resolved: Value::Null,
         };
         plan.resolved = plan.resolve_json(spec, base_json);
@@ -555,6 +565,7 @@ impl Plan {
             "simulation": {"t_end": self.sim.t_end, "rtol": self.sim.rtol, "atol": self.sim.atol, "method": "DOP853"},
             "series": self.series_dt.map(|dt| json!({"dt": dt})),
             "variants": self.variants(),
+            "expect": spec.expect,
         })
     }
 
@@ -659,6 +670,16 @@ impl Plan {
             }),
         };
         Case { id, values, gun }
+    }
+
+    /// The axes claims and plots group by: the swept and signed fields (not
+    /// the `_sign` columns), in column order.
+    pub fn axis_names(&self) -> Vec<String> {
+        self.columns
+            .iter()
+            .filter(|c| matches!(c.source, ColumnSource::Field(_)))
+            .map(|c| c.name.clone())
+            .collect()
     }
 
     /// `name = value` pairs of a case's columns, for messages.

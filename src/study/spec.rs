@@ -45,6 +45,82 @@ pub struct StudySpec {
     /// Ask for the sampled γ(t), γ̇(t) of every case in `series.parquet`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub series: Option<SeriesSpec>,
+    /// Testable statements about the results, checked after every run.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub expect: Vec<ExpectSpec>,
+}
+
+/// One claim: an id, the sentence it tests, and the check that judges it.
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ExpectSpec {
+    /// Short identifier, unique in the study (e.g. `F2a`).
+    pub id: String,
+    /// The statement being checked, in words (e.g. the paper's sentence).
+    pub claim: String,
+    /// One relation, or a list of relations that must all hold.
+    pub check: OneOrMany<RelationSpec>,
+    /// Axes to give a separate verdict for; by default every axis the check
+    /// does not involve. Axes neither here nor involved are pooled: the
+    /// check must hold for all their values.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub per: Option<Vec<String>>,
+}
+
+/// A single value or a list of them.
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+#[serde(untagged)]
+pub enum OneOrMany<T> {
+    One(T),
+    Many(Vec<T>),
+}
+
+impl<T> OneOrMany<T> {
+    pub fn as_slice(&self) -> &[T] {
+        match self {
+            OneOrMany::One(x) => std::slice::from_ref(x),
+            OneOrMany::Many(v) => v,
+        }
+    }
+}
+
+/// A relation between a result column and the study's axes.
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "relation", rename_all = "snake_case", deny_unknown_fields)]
+pub enum RelationSpec {
+    /// `metric` strictly increases along `axis`, every other axis fixed.
+    Increasing { metric: String, axis: String },
+    /// `metric` strictly decreases along `axis`, every other axis fixed.
+    Decreasing { metric: String, axis: String },
+    /// The sign of `metric` equals the sign of the value of `axis`, in every case.
+    SignEquals { metric: String, axis: String },
+    /// `metric` has opposite, non-zero signs at the smallest and the largest
+    /// value of `axis`, every other axis fixed.
+    OppositeAtEnds { metric: String, axis: String },
+    /// An aggregate over one subset of cases exceeds one over another.
+    Greater { left: AggSpec, right: AggSpec },
+}
+
+/// A metric aggregated over the cases that pass a filter.
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AggSpec {
+    pub metric: String,
+    pub agg: Agg,
+    /// Filter: axis → a value, or `{"gt"|"ge"|"lt"|"le"|"eq"|"ne": x}`;
+    /// also `"same_sign": [a, b]` and `"opposite_sign": [a, b]`.
+    #[serde(default, rename = "where", skip_serializing_if = "Map::is_empty")]
+    pub filter: Map<String, Value>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Agg {
+    Min,
+    Max,
+    /// max − min
+    Spread,
+    Mean,
 }
 
 fn default_gun() -> Value {

@@ -1,0 +1,44 @@
+//! `backlash reproduce`: the paper's Figures 2-6, their claims and REPORT.md.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use super::Outcome;
+use crate::reproduce::{self, Options};
+
+#[derive(Args, Debug)]
+pub struct ReproduceArgs {
+    /// Where the studies' results, the figures and REPORT.md go.
+    #[arg(short = 'o', long = "out", value_name = "DIR", default_value = "results")]
+    pub out: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_name = "N")]
+    pub jobs: Option<usize>,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1))
+        .max(1);
+    let opts = Options {
+        out_dir: args.out.clone(),
+        jobs,
+        progress: !args.quiet,
+    };
+    let r = reproduce::reproduce(&opts, &[])?;
+    for (study, verdicts) in &r.verdicts {
+        println!("{study}");
+        print!("{}", super::run::verdict_lines(verdicts));
+    }
+    println!(
+        "wrote {} and fig2-fig6 (.svg, .png) in {}",
+        r.report.display(),
+        args.out.display()
+    );
+    Ok(Outcome::Ok)
+}

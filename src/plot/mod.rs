@@ -1,0 +1,56 @@
+//! Plots drawn from a study's result tables (`study.json`, `cases.parquet`,
+//! `series.parquet`), never from the engine: a figure anyone can redraw from
+//! the files alone.
+//!
+//! `series` builds the figure model of γ(t) curves; `render` draws a figure
+//! with plotters to SVG or PNG.
+
+pub mod render;
+pub mod series;
+
+/// One curve: a case's γ(t) in mrad against t in s.
+#[derive(Debug, Clone)]
+pub struct Curve {
+    pub label: String,
+    /// Index into the palette; curves with the same value share a color.
+    pub color: usize,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// One panel of a figure (one value of the panel axis).
+#[derive(Debug, Clone)]
+pub struct Panel {
+    pub title: String,
+    pub curves: Vec<Curve>,
+}
+
+/// A figure: a title over side-by-side panels.
+#[derive(Debug, Clone)]
+pub struct Figure {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub panels: Vec<Panel>,
+}
+
+/// Output formats, chosen by file extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Svg,
+    Png,
+}
+
+impl Format {
+    pub fn from_path(path: &std::path::Path) -> Option<Format> {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .as_deref()
+        {
+            Some("svg") => Some(Format::Svg),
+            Some("png") => Some(Format::Png),
+            _ => None,
+        }
+    }
+}

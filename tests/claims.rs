@@ -1,0 +1,192 @@
+//! Expectations judged on hand-made tables whose verdicts are known.
+
+use std::path::Path;
+
+use backlash::expect::{evaluate, Table};
+use backlash::gun::field::FieldValue;
+use backlash::output::parquet::{cases_frame, CaseRow};
+use backlash::reductions::Reductions;
+use backlash::study::Plan;
+
+fn reductions(abs_max: f64, dir: i32) -> Reductions {
+    let g = Reductions::nan();
+    Reductions {
+        abs_max,
+        gamma_max: abs_max,
+        gamma_min: -abs_max / 2.0,
+        initial_direction: dir,
+        ..g
+    }
+}
+
+/// A plan over `grid`, and a table whose metric values come from `f(values)`.
+fn judge(
+    study: &str,
+    f: impl Fn(&[FieldValue]) -> Option<Reductions>,
+) -> Vec<(String, Vec<(String, FieldValue)>, bool, String)> {
+    let plan = Plan::from_text(study, "claims.json", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let rows: Vec<CaseRow> = (0..plan.n_cases)
+        .map(|id| {
+            let case = plan.case(id);
+            let outcome = f(&case.values).ok_or_else(|| "failed on purpose".to_string());
+            CaseRow {
+                id,
+                values: case.values,
+                outcome,
+            }
+        })
+        .collect();
+    let df = cases_frame(&plan.columns, &rows).unwrap();
+    let table = Table::from_frame(&df, &plan.axis_names()).unwrap();
+    evaluate(&plan.claims, &table)
+        .into_iter()
+        .map(|v| (v.id, v.per, v.holds, v.detail))
+        .collect()
+}
+
+fn num(v: &FieldValue) -> f64 {
+    match v {
+        FieldValue::Num(x) => *x,
+        FieldValue::Str(_) => f64::NAN,
+    }
+}
+
+const MONO: &str = r#"{"name": "c", "grid": {"bore_moment": ["paper", "gas_momentum"], "k": [1, 2, 3]},
+  "expect": [
+    {"id": "inc", "claim": "abs_max grows with k", "check": {"relation": "increasing", "metric": "abs_max", "axis": "k"}},
+    {"id": "dec", "claim": "abs_max falls with k", "check": {"relation": "decreasing", "metric": "abs_max", "axis": "k"}}
+  ]}"#;
+
+#[test]
+fn monotone_relations_are_strict_and_split_per_other_axis() {
+    // paper: 1, 2, 3 (increasing); gas_momentum: 5, 5, 4 (a tie, then down).
+    let v = judge(MONO, |x| {
+        let k = num(&x[1]);
+        Some(reductions(
+            if x[0] == FieldValue::Str("paper".into()) {
+                k
+            } else {
+                [5.0, 5.0, 4.0][k as usize - 1]
+            },
+            1,
+        ))
+    });
+    let verdict = |id: &str, bm: &str| {
+        v.iter()
+            .find(|r| r.0 == id && r.1 == [("bore_moment".to_string(), FieldValue::Str(bm.into()))])
+            .unwrap()
+    };
+    assert_eq!(v.len(), 4, "one verdict per claim and bore_moment: {v:?}");
+    assert!(verdict("inc", "paper").2);
+    assert!(!verdict("dec", "paper").2);
+    assert!(!verdict("inc", "gas_momentum").2);
+    assert!(!verdict("dec", "gas_momentum").2, "a tie is not strictly decreasing");
+    assert!(verdict("dec", "gas_momentum").3.contains("not strictly monotone"));
+}
+
+#[test]
+fn sign_opposite_and_greater_relations() {
+    let study = r#"{"name": "c", "set": {"e": 0.03, "d": 0.03}, "signs": ["e", "d"],
+      "expect": [
+        {"id": "sgn", "claim": "direction follows e", "check": {"relation": "sign_equals", "metric": "initial_direction", "axis": "e"}, "per": []},
+        {"id": "ends", "claim": "direction reverses along d", "check": {"relation": "opposite_at_ends", "metric": "initial_direction", "axis": "d"}},
+        {"id": "gt", "claim": "opposite signs are worse", "check": {"relation": "greater",
+            "left": {"metric": "abs_max", "agg": "min", "where": {"opposite_sign": ["e", "d"]}},
+            "right": {"metric": "abs_max", "agg": "max", "where": {"same_sign": ["e", "d"]}}}},
+        {"id": "flt", "claim": "e > 0 and d < 0 beats e > 0 and d > 0", "check": [
+            {"relation": "greater", "left": {"metric": "abs_max", "agg": "max", "where": {"e": {"gt": 0}, "d": {"lt": 0}}},
+             "right": {"metric": "abs_max", "agg": "mean", "where": {"e": {"gt": 0}, "d": {"gt": 0}}}},
+            {"relation": "greater", "left": {"metric": "abs_max", "agg": "spread"}, "right": {"metric": "abs_max", "agg": "min"}}
+        ]}
+      ]}"#;
+    // abs_max: same sign 1, opposite sign 3; direction = sign(e) · sign(d).
+    let v = judge(study, |x| {
+        let (e, d) = (num(&x[0]), num(&x[1]));
+        let same = e.signum() == d.signum();
+        Some(reductions(
+            if same { 1.0 } else { 3.0 },
+            (e.signum() * d.signum()) as i32,
+        ))
+    });
+    let get = |id: &str| v.iter().filter(|r| r.0 == id).collect::<Vec<_>>();
+    // direction = sign(e)·sign(d) ≠ sign(e) when d < 0.
+    assert_eq!(get("sgn").len(), 1);
+    assert!(
+        !get("sgn")[0].2 && get("sgn")[0].3.contains("in 2 of 4 cases"),
+        "{:?}",
+        get("sgn")
+    );
+    // Along d (with e fixed): +1 → −1 for e > 0 and −1 → +1 for e < 0; `per` defaults to e.
+    assert_eq!(get("ends").len(), 2);
+    assert!(get("ends").iter().all(|r| r.2));
+    assert!(get("gt")[0].2, "{:?}", get("gt"));
+    assert!(
+        get("gt")[0].3.contains("= 3 >") && get("gt")[0].3.contains("= 1"),
+        "{}",
+        get("gt")[0].3
+    );
+    // 3 > mean(1); spread 2 > min 1.
+    assert!(get("flt")[0].2, "{:?}", get("flt"));
+}
+
+#[test]
+fn failed_cases_make_a_verdict_unjudgeable() {
+    let v = judge(MONO, |x| {
+        if num(&x[1]) == 2.0 && x[0] == FieldValue::Str("paper".into()) {
+            None
+        } else {
+            Some(reductions(num(&x[1]), 1))
+        }
+    });
+    let paper: Vec<_> = v
+        .iter()
+        .filter(|r| r.1[0].1 == FieldValue::Str("paper".into()))
+        .collect();
+    assert!(
+        paper
+            .iter()
+            .all(|r| !r.2 && r.3.contains("cannot judge: 1 of 3 cases failed")),
+        "{paper:?}"
+    );
+    let gas: Vec<_> = v
+        .iter()
+        .filter(|r| r.1[0].1 == FieldValue::Str("gas_momentum".into()))
+        .collect();
+    assert!(gas.iter().any(|r| r.0 == "inc" && r.2));
+}
+
+#[test]
+fn bad_expectations_are_named() {
+    let bad = |expect: &str, needle: &str| {
+        let text = format!(r#"{{"name": "c", "grid": {{"k": [1e7, 2e7]}}, "expect": [{expect}]}}"#);
+        let e = Plan::from_text(&text, "claims.json", Path::new("."))
+            .expect_err("must be rejected")
+            .to_string();
+        assert!(e.contains(needle), "{expect}: {e}");
+    };
+    bad(
+        r#"{"id": "a", "claim": "x", "check": {"relation": "increasing", "metric": "amplitude", "axis": "k"}}"#,
+        "expect[0].check.metric",
+    );
+    bad(
+        r#"{"id": "a", "claim": "x", "check": {"relation": "increasing", "metric": "abs_max", "axis": "e"}}"#,
+        "expect[0].check.axis",
+    );
+    bad(
+        r#"{"id": "a", "claim": "x", "check": {"relation": "rising", "metric": "abs_max", "axis": "k"}}"#,
+        "expect[0].check",
+    );
+    bad(r#"{"id": "a", "claim": "x", "check": []}"#, "expect[0].check");
+    bad(
+        r#"{"id": "a", "claim": "x", "check": {"relation": "greater", "left": {"metric": "abs_max", "agg": "max", "where": {"d": 1}}, "right": {"metric": "abs_max", "agg": "min"}}}"#,
+        "expect[0].check.left.where.d",
+    );
+    bad(
+        r#"{"id": "a", "claim": "x", "check": {"relation": "increasing", "metric": "abs_max", "axis": "k"}, "per": ["k"]}"#,
+        "expect[0].per[0]",
+    );
+    bad(
+        r#"{"id": "a", "claim": "x", "check": {"relation": "increasing", "metric": "abs_max", "axis": "k"}}, {"id": "a", "claim": "y", "check": {"relation": "decreasing", "metric": "abs_max", "axis": "k"}}"#,
+        "expect[1].id",
+    );
+}
