@@ -18,6 +18,7 @@ pub mod integrator;
 pub mod model;
 pub mod output;
 pub mod plot;
+pub mod rank;
 pub mod reductions;
 pub mod report;
 pub mod reproduce;

@@ -8,9 +8,11 @@ use anyhow::Context;
 use serde_json::{json, Value};
 
 use crate::expect::{evaluate, Table, Verdict};
+use crate::gun::field::FieldValue;
 use crate::output::parquet::{cases_frame, read};
 use crate::output::write_atomic;
 use crate::plot;
+use crate::rank::{rank_dir, Agg, Objective, Ranked, Spec};
 use crate::report::{self, FigureSection, Sensitivity};
 use crate::runner::{self, RunOptions};
 use crate::study::Plan;
@@ -50,6 +52,9 @@ pub const FIGURES: [FigureStudy; 5] = [
         text: include_str!("../studies/fig6_signs.json"),
     },
 ];
+
+/// The layout study ranked in the report.
+pub const LAYOUTS: &str = include_str!("../studies/layouts.json");
 
 /// Assumptions and interpretations of the spec the paper leaves open, each
 /// changed alone: (label, field, value).
@@ -136,6 +141,120 @@ Model: `shared/spec/model.md` with the `paper` preset (the paper's Table 1 and t
         plan.sim.atol,
         plan.sim.t_end
     )
+}
+
+fn same_side(r: &Ranked) -> bool {
+    let sign = |name: &str| {
+        r.layout.iter().find(|(a, _)| a == name).map(|(_, v)| match v {
+            FieldValue::Num(x) => x.signum(),
+            FieldValue::Str(_) => 0.0,
+        })
+    };
+    sign("e").is_some() && sign("e") == sign("d")
+}
+
+fn layout_text(r: &Ranked) -> String {
+    r.layout
+        .iter()
+        .map(|(a, v)| format!("{a} = {v}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Runs the layout study, ranks it per formulation (worst-case abs_max, and
+/// the Pareto set of worst-case abs_max against worst-case |gamma_exit|) and
+/// returns the report section.
+pub fn layouts_section(opts: &Options) -> anyhow::Result<String> {
+    use std::fmt::Write as _;
+    let plan = Plan::from_text(LAYOUTS, "studies/layouts.json", Path::new("studies"))?;
+    let summary = runner::run(
+        &plan,
+        &RunOptions {
+            out_dir: opts.out_dir.clone(),
+            jobs: opts.jobs,
+            progress: opts.progress,
+        },
+    )?;
+    anyhow::ensure!(summary.failed == 0, "layouts: {} case(s) failed", summary.failed);
+    let dir = opts.out_dir.join(&plan.name);
+    let spec = Spec {
+        group: vec!["e".into(), "d".into()],
+        per: vec!["bore_moment".into()],
+        by: vec![Objective::parse("abs_max")?, Objective::parse("gamma_exit")?],
+        agg: Agg::Worst,
+    };
+    let ranked = rank_dir(&dir, &spec)?;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "## Ranking trunnion and CG layouts
+"
+    );
+    let _ = writeln!(
+        out,
+        "{}
+
+Study `studies/layouts.json` ({} cases); tables in `layouts/`, ranking in `layouts/ranking.parquet`, as `backlash rank results/layouts --per bore_moment --by abs_max,gamma_exit`. Each layout's objectives are its worst case over k ∈ {{1.6e7, 1.8e7, 2.0e7}} N·m/rad and ζ0 ∈ {{0.05, 0.1, 0.2}}. \"Same side\" means e and d of the same sign: trunnion and recoiling-part CG on the same side of the bore axis.
+",
+        plan.resolved["description"].as_str().unwrap_or(""),
+        plan.n_cases
+    );
+    let mut formulations: Vec<FieldValue> = Vec::new();
+    for r in &ranked {
+        if !formulations.contains(&r.per[0].1) {
+            formulations.push(r.per[0].1.clone());
+        }
+    }
+    for f in &formulations {
+        let rows: Vec<&Ranked> = ranked.iter().filter(|r| r.per[0].1 == *f).collect();
+        let top: Vec<&Ranked> = rows.iter().take(10).copied().collect();
+        let pareto: Vec<&Ranked> = rows.iter().filter(|r| r.pareto).copied().collect();
+        let name = f.to_string().trim_matches('"').to_string();
+        let _ = writeln!(
+            out,
+            "### `bore_moment = \"{name}\"`
+"
+        );
+        let _ = writeln!(
+            out,
+            "| rank | e (m) | d (m) | same side | worst abs_max (mrad) | worst \\|gamma_exit\\| (mrad) | Pareto |"
+        );
+        let _ = writeln!(out, "|---|---|---|---|---|---|---|");
+        for r in &top {
+            let cell = |k: usize| {
+                r.objectives[k]
+                    .map(|x| format!("{:.4}", x * 1e3))
+                    .unwrap_or_else(|| "—".into())
+            };
+            let _ = writeln!(
+                out,
+                "| {} | {} | {} | {} | {} | {} | {} |",
+                r.rank,
+                r.layout[0].1,
+                r.layout[1].1,
+                if same_side(r) { "yes" } else { "no" },
+                cell(0),
+                cell(1),
+                if r.pareto { "yes" } else { "" }
+            );
+        }
+        let top5 = rows.iter().take(5).filter(|r| same_side(r)).count();
+        let best = rows[0];
+        let pareto_same = pareto.iter().filter(|r| same_side(r)).count();
+        let _ = writeln!(
+            out,
+            "\nThe best layout in the worst case ({}) {} trunnion and CG on the same side of the bore axis; {} of the 5 best do. The Pareto set of worst-case abs_max against worst-case |gamma_exit| has {} layout{}: {}; {} of {} on the same side.\n",
+            layout_text(best),
+            if same_side(best) { "keeps" } else { "does not keep" },
+            top5,
+            pareto.len(),
+            if pareto.len() == 1 { "" } else { "s" },
+            pareto.iter().map(|r| format!("({})", layout_text(r))).collect::<Vec<_>>().join(", "),
+            pareto_same,
+            pareto.len()
+        );
+    }
+    Ok(out)
 }
 
 /// Runs the five studies into `out_dir`, draws `figN.svg`/`.png`, writes

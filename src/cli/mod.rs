@@ -3,6 +3,7 @@
 
 mod bench;
 mod plot;
+mod rank;
 mod reproduce;
 mod run;
 mod simulate;
@@ -45,6 +46,8 @@ enum Command {
     Reproduce(reproduce::ReproduceArgs),
     /// Plot γ(t) of a study's results (needs `series` in the study).
     Plot(plot::PlotArgs),
+    /// Rank layouts (default e, d) of a study's results, worst case over the rest.
+    Rank(rank::RankArgs),
     /// Time the solver on the default case and a spread of variants.
     Bench(bench::BenchArgs),
 }
@@ -93,6 +96,11 @@ fn parse_key_value(s: &str) -> Result<(String, String), String> {
     }
 }
 
+/// Bad command-line input found after parsing (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct InputError(pub String);
+
 /// What a command achieved, mapped to the exit code.
 pub enum Outcome {
     Ok,
@@ -115,6 +123,7 @@ fn run() -> anyhow::Result<Outcome> {
         }
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Plot(args) => plot::run(&args),
+        Command::Rank(args) => rank::run(&args),
         Command::Bench(args) => bench::run(&args),
     }
 }
@@ -128,7 +137,8 @@ pub fn main() -> ExitCode {
             eprintln!("error: {e:#}");
             let input = e.downcast_ref::<GunError>().is_some()
                 || e.downcast_ref::<SimulationError>().is_some()
-                || e.downcast_ref::<crate::study::StudyError>().is_some();
+                || e.downcast_ref::<crate::study::StudyError>().is_some()
+                || e.downcast_ref::<InputError>().is_some();
             ExitCode::from(if input { EXIT_INPUT } else { 1 })
         }
     }

@@ -30,7 +30,8 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
         jobs,
         progress: !args.quiet,
     };
-    let r = reproduce::reproduce(&opts, &[])?;
+    let layouts = reproduce::layouts_section(&opts)?;
+    let r = reproduce::reproduce(&opts, &[layouts])?;
     for (study, verdicts) in &r.verdicts {
         println!("{study}");
         print!("{}", super::run::verdict_lines(verdicts));

@@ -71,12 +71,7 @@ pub fn verdict_lines(verdicts: &[crate::expect::Verdict]) -> String {
 pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
     let plan = Plan::from_file(&args.study)?;
     let jobs = match args.jobs {
-        Some(0) => anyhow::bail!(crate::study::StudyError {
-            file: args.study.display().to_string(),
-            path: String::new(),
-            at: None,
-            msg: "--jobs must be ≥ 1".into()
-        }),
+        Some(0) => return Err(super::InputError("--jobs must be ≥ 1".into()).into()),
         Some(n) => n,
         None => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
     };
