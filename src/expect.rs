@@ -3,9 +3,11 @@
 
 use std::collections::BTreeMap;
 
-use polars::prelude::{DataFrame, DataType};
+use polars::prelude::DataFrame;
 
 use crate::gun::field::FieldValue;
+use crate::output::parquet::{axis_column, f64_column, ids_and_status};
+use crate::reductions::sign;
 use crate::study::claims::{Aggregate, Check, Claim, Cond, Op};
 use crate::study::spec::Agg;
 
@@ -52,67 +54,24 @@ fn cases(n: usize) -> String {
     format!("{n} case{}", if n == 1 { "" } else { "s" })
 }
 
-fn sign(x: f64) -> f64 {
-    if x > 0.0 {
-        1.0
-    } else if x < 0.0 {
-        -1.0
-    } else {
-        0.0
-    }
-}
-
 impl Table {
     /// Reads the axis columns, every reduction column and `status`.
     pub fn from_frame(df: &DataFrame, axes: &[String]) -> anyhow::Result<Table> {
-        let n = df.height();
         let mut axis_cols = Vec::new();
         for a in axes {
-            let s = df.column(a)?.as_materialized_series();
-            let values: Vec<FieldValue> = if s.dtype() == &DataType::String {
-                s.str()?
-                    .iter()
-                    .map(|v| FieldValue::Str(v.unwrap_or("").to_string()))
-                    .collect()
-            } else {
-                s.cast(&DataType::Float64)?
-                    .f64()?
-                    .iter()
-                    .map(|v| FieldValue::Num(v.unwrap_or(f64::NAN)))
-                    .collect()
-            };
-            axis_cols.push((a.clone(), values));
+            axis_cols.push((a.clone(), axis_column(df, a)?));
         }
         let mut metrics = BTreeMap::new();
         for name in crate::reductions::Reductions::COLUMNS {
-            let s = df.column(name)?.as_materialized_series().cast(&DataType::Float64)?;
-            metrics.insert(
-                name.to_string(),
-                s.f64()?.iter().map(|v| v.unwrap_or(f64::NAN)).collect(),
-            );
+            metrics
+                .insert(name.to_string(), f64_column(df, name)?.into_iter().map(|v| v.unwrap_or(f64::NAN)).collect());
         }
-        let ok = df
-            .column("status")?
-            .as_materialized_series()
-            .str()?
-            .iter()
-            .map(|s| s == Some("ok"))
-            .collect();
-        Ok(Table {
-            n,
-            axes: axis_cols,
-            metrics,
-            ok,
-        })
+        let (_, ok) = ids_and_status(df)?;
+        Ok(Table { n: df.height(), axes: axis_cols, metrics, ok })
     }
 
     fn axis(&self, name: &str) -> &[FieldValue] {
-        &self
-            .axes
-            .iter()
-            .find(|(a, _)| a == name)
-            .expect("claims name study axes")
-            .1
+        &self.axes.iter().find(|(a, _)| a == name).expect("claims name study axes").1
     }
 
     fn metric(&self, name: &str) -> &[f64] {
@@ -161,71 +120,51 @@ impl Table {
     }
 
     fn others(&self, not: &[&str]) -> Vec<String> {
-        self.axes
-            .iter()
-            .map(|(a, _)| a.clone())
-            .filter(|a| !not.contains(&a.as_str()))
-            .collect()
+        self.axes.iter().map(|(a, _)| a.clone()).filter(|a| !not.contains(&a.as_str())).collect()
     }
 }
 
 fn describe_key(keys: &[String], values: &[FieldValue]) -> String {
-    keys.iter()
-        .zip(values)
-        .map(|(k, v)| format!("{k} = {v}"))
-        .collect::<Vec<_>>()
-        .join(", ")
+    keys.iter().zip(values).map(|(k, v)| format!("{k} = {v}")).collect::<Vec<_>>().join(", ")
 }
 
 /// (holds, detail) of one check over `rows`.
 fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, String) {
     // Axes fixed by the verdict's own group need not be repeated in its detail.
     let shown = |fixed: &[String], key: &[FieldValue]| {
-        let pairs: Vec<(String, FieldValue)> = fixed
-            .iter()
-            .cloned()
-            .zip(key.iter().cloned())
-            .filter(|(a, _)| !per.contains(a))
-            .collect();
+        let pairs: Vec<(String, FieldValue)> =
+            fixed.iter().cloned().zip(key.iter().cloned()).filter(|(a, _)| !per.contains(a)).collect();
         let names: Vec<String> = pairs.iter().map(|p| p.0.clone()).collect();
         let values: Vec<FieldValue> = pairs.into_iter().map(|p| p.1).collect();
         describe_key(&names, &values)
     };
+    let prefix = |fixed: &[String], key: &[FieldValue]| {
+        let text = shown(fixed, key);
+        if text.is_empty() {
+            text
+        } else {
+            format!("[{text}] ")
+        }
+    };
     match check {
-        Check::Monotone {
-            metric,
-            axis,
-            increasing,
-        } => {
+        Check::Monotone { metric, axis, increasing } => {
             let fixed = t.others(&[axis]);
             let mut all = true;
             let mut parts = Vec::new();
             for (key, g) in t.group(rows, &fixed) {
-                let mut pts: Vec<(f64, f64)> = g
-                    .iter()
-                    .map(|&r| (num(&t.axis(axis)[r]), t.metric(metric)[r]))
-                    .collect();
+                let mut pts: Vec<(f64, f64)> =
+                    g.iter().map(|&r| (num(&t.axis(axis)[r]), t.metric(metric)[r])).collect();
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));
                 let ok = pts.len() >= 2
-                    && pts
-                        .windows(2)
-                        .all(|w| if *increasing { w[1].1 > w[0].1 } else { w[1].1 < w[0].1 });
+                    && pts.windows(2).all(|w| if *increasing { w[1].1 > w[0].1 } else { w[1].1 < w[0].1 });
                 all &= ok;
                 let seq = pts
                     .iter()
                     .map(|(x, m)| format!("{axis} = {}: {}", FieldValue::Num(*x), sig(*m)))
                     .collect::<Vec<_>>()
                     .join(", ");
-                let fixed_txt = shown(&fixed, &key);
-                let prefix = if fixed_txt.is_empty() {
-                    String::new()
-                } else {
-                    format!("[{fixed_txt}] ")
-                };
-                parts.push(format!(
-                    "{prefix}{metric} {seq}{}",
-                    if ok { "" } else { " (not strictly monotone)" }
-                ));
+                let prefix = prefix(&fixed, &key);
+                parts.push(format!("{prefix}{metric} {seq}{}", if ok { "" } else { " (not strictly monotone)" }));
             }
             let word = if *increasing { "increasing" } else { "decreasing" };
             (all, format!("{word}? {}", parts.join("; ")))
@@ -235,24 +174,13 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
             let mut all = true;
             let mut parts = Vec::new();
             for (key, g) in t.group(rows, &fixed) {
-                let lo = g
-                    .iter()
-                    .copied()
-                    .min_by(|&a, &b| num(&t.axis(axis)[a]).total_cmp(&num(&t.axis(axis)[b])));
-                let hi = g
-                    .iter()
-                    .copied()
-                    .max_by(|&a, &b| num(&t.axis(axis)[a]).total_cmp(&num(&t.axis(axis)[b])));
+                let lo = g.iter().copied().min_by(|&a, &b| num(&t.axis(axis)[a]).total_cmp(&num(&t.axis(axis)[b])));
+                let hi = g.iter().copied().max_by(|&a, &b| num(&t.axis(axis)[a]).total_cmp(&num(&t.axis(axis)[b])));
                 let (Some(lo), Some(hi)) = (lo, hi) else { continue };
                 let (ml, mh) = (t.metric(metric)[lo], t.metric(metric)[hi]);
                 let ok = lo != hi && sign(ml) != 0.0 && sign(ml) == -sign(mh);
                 all &= ok;
-                let fixed_txt = shown(&fixed, &key);
-                let prefix = if fixed_txt.is_empty() {
-                    String::new()
-                } else {
-                    format!("[{fixed_txt}] ")
-                };
+                let prefix = prefix(&fixed, &key);
                 parts.push(format!(
                     "{prefix}{metric} = {} at {axis} = {}, {} at {axis} = {}",
                     sig(ml),
@@ -264,25 +192,17 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
             (all, format!("opposite at the ends? {}", parts.join("; ")))
         }
         Check::SignEquals { metric, axis } => {
-            let bad: Vec<usize> = rows
-                .iter()
-                .copied()
-                .filter(|&r| sign(t.metric(metric)[r]) != sign(num(&t.axis(axis)[r])))
-                .collect();
-            let mut detail = format!(
-                "sign({metric}) = sign({axis}) in {} of {} cases",
-                rows.len() - bad.len(),
-                rows.len()
-            );
+            let bad: Vec<usize> =
+                rows.iter().copied().filter(|&r| sign(t.metric(metric)[r]) != sign(num(&t.axis(axis)[r]))).collect();
+            let mut detail =
+                format!("sign({metric}) = sign({axis}) in {} of {} cases", rows.len() - bad.len(), rows.len());
             if !bad.is_empty() {
                 let shown: Vec<String> = bad
                     .iter()
                     .take(4)
                     .map(|&r| {
-                        let key = describe_key(
-                            &t.others(&[]),
-                            &t.axes.iter().map(|(_, v)| v[r].clone()).collect::<Vec<_>>(),
-                        );
+                        let key =
+                            describe_key(&t.others(&[]), &t.axes.iter().map(|(_, v)| v[r].clone()).collect::<Vec<_>>());
                         format!("[{key}] {metric} = {}", sig(t.metric(metric)[r]))
                     })
                     .collect();
@@ -294,32 +214,18 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
             let (l, ld) = aggregate(t, left, rows);
             let (r, rd) = aggregate(t, right, rows);
             let ok = l.is_finite() && r.is_finite() && l > r;
-            (
-                ok,
-                format!(
-                    "{ld} = {} {} {rd} = {}",
-                    sig(l),
-                    if ok { ">" } else { "is not >" },
-                    sig(r)
-                ),
-            )
+            (ok, format!("{ld} = {} {} {rd} = {}", sig(l), if ok { ">" } else { "is not >" }, sig(r)))
         }
     }
 }
 
 fn aggregate(t: &Table, a: &Aggregate, rows: &[usize]) -> (f64, String) {
-    let vals: Vec<f64> = rows
-        .iter()
-        .copied()
-        .filter(|&r| t.passes(r, &a.filter))
-        .map(|r| t.metric(&a.metric)[r])
-        .collect();
+    let vals: Vec<f64> =
+        rows.iter().copied().filter(|&r| t.passes(r, &a.filter)).map(|r| t.metric(&a.metric)[r]).collect();
     let v = if vals.is_empty() {
         f64::NAN
     } else {
-        let (mn, mx) = vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
-            (lo.min(x), hi.max(x))
-        });
+        let (mn, mx) = vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| (lo.min(x), hi.max(x)));
         match a.agg {
             Agg::Min => mn,
             Agg::Max => mx,
@@ -336,10 +242,7 @@ fn aggregate(t: &Table, a: &Aggregate, rows: &[usize]) -> (f64, String) {
     let filter = if a.filter.is_empty() {
         String::new()
     } else {
-        format!(
-            " [{}]",
-            a.filter.iter().map(ToString::to_string).collect::<Vec<_>>().join(", ")
-        )
+        format!(" [{}]", a.filter.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "))
     };
     (v, format!("{agg} {}{filter} over {}", a.metric, cases(vals.len())))
 }
@@ -355,10 +258,7 @@ pub fn evaluate(claims: &[Claim], t: &Table) -> Vec<Verdict> {
                 (false, format!("cannot judge: {failed} of {} cases failed", rows.len()))
             } else {
                 let judged: Vec<(bool, String)> = c.checks.iter().map(|ch| judge(t, ch, &rows, &c.per)).collect();
-                (
-                    judged.iter().all(|j| j.0),
-                    judged.into_iter().map(|j| j.1).collect::<Vec<_>>().join(" AND "),
-                )
+                (judged.iter().all(|j| j.0), judged.into_iter().map(|j| j.1).collect::<Vec<_>>().join(" AND "))
             };
             out.push(Verdict {
                 id: c.id.clone(),

@@ -183,9 +183,7 @@ impl Model {
     #[inline]
     fn resist_recoil(&self, t: f64, x: f64, v: f64) -> f64 {
         match &self.gun.recoil {
-            Recoil::Hydraulic {
-                F_f0, k_f, F_T, K_b, ..
-            } => F_f0 + k_f * x + K_b * v * v + F_T - self.big_m_g_sin,
+            Recoil::Hydraulic { F_f0, k_f, F_T, K_b, .. } => F_f0 + k_f * x + K_b * v * v + F_T - self.big_m_g_sin,
             Recoil::Table { t: tn, F_R } => Self::table_force(tn, F_R, t),
             Recoil::Locked => 0.0,
         }
@@ -195,9 +193,7 @@ impl Model {
     #[inline]
     fn resist_counter(&self, t: f64, x: f64, v: f64) -> f64 {
         match &self.gun.recoil {
-            Recoil::Hydraulic {
-                F_f0, k_f, F_T, K_cb, ..
-            } => F_f0 + k_f * x - K_cb * v * v - F_T - self.big_m_g_sin,
+            Recoil::Hydraulic { F_f0, k_f, F_T, K_cb, .. } => F_f0 + k_f * x - K_cb * v * v - F_T - self.big_m_g_sin,
             Recoil::Table { t: tn, F_R } => Self::table_force(tn, F_R, t),
             Recoil::Locked => 0.0,
         }
@@ -334,20 +330,11 @@ impl Model {
             Event::StartsRecoil => Motion::Recoil,
             Event::StartsCounterRecoil => Motion::CounterRecoil,
         };
-        (
-            Phase {
-                bore: phase.bore,
-                motion,
-            },
-            y,
-        )
+        (Phase { bore: phase.bore, motion }, y)
     }
 
     /// The phase after the projectile leaves the muzzle at t_g.
     pub fn after_exit(&self, phase: Phase) -> Phase {
-        Phase {
-            bore: Bore::Out,
-            motion: phase.motion,
-        }
+        Phase { bore: Bore::Out, motion: phase.motion }
     }
 }

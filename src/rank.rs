@@ -9,11 +9,11 @@ use std::fmt;
 use std::path::Path;
 
 use anyhow::{bail, Context};
-use polars::prelude::{DataFrame, DataType};
+use polars::prelude::DataFrame;
 use serde_json::{json, Map, Value};
 
 use crate::gun::field::FieldValue;
-use crate::output::parquet::{read, read_metadata, write_ranking, META_TABLE};
+use crate::output::parquet::{axis_column, f64_column, ids_and_status, read, read_metadata, write_ranking, META_TABLE};
 use crate::reductions::Reductions;
 
 /// How a layout's values over its cases are combined.
@@ -59,14 +59,7 @@ pub struct Objective {
     pub maximise: bool,
 }
 
-const BY_MAGNITUDE: [&str; 6] = [
-    "gamma_max",
-    "gamma_min",
-    "gamma_exit",
-    "gamma_dot_exit",
-    "abs_max",
-    "peak_to_peak",
-];
+const BY_MAGNITUDE: [&str; 6] = ["gamma_max", "gamma_min", "gamma_exit", "gamma_dot_exit", "abs_max", "peak_to_peak"];
 
 impl Objective {
     pub fn parse(s: &str) -> anyhow::Result<Objective> {
@@ -90,11 +83,7 @@ impl Objective {
                     .join(", ")
             );
         }
-        Ok(Objective {
-            metric: name.to_string(),
-            magnitude: bars || BY_MAGNITUDE.contains(&name),
-            maximise,
-        })
+        Ok(Objective { metric: name.to_string(), magnitude: bars || BY_MAGNITUDE.contains(&name), maximise })
     }
 
     /// The value to minimise.
@@ -184,61 +173,16 @@ pub struct CasesTable {
 impl CasesTable {
     /// Reads the axis columns named, the metrics needed and `status`.
     pub fn from_frame(df: &DataFrame, axes: &[String], metrics: &[String]) -> anyhow::Result<CasesTable> {
-        let case_id = df
-            .column("case_id")
-            .context("not a cases table: no `case_id`")?
-            .as_materialized_series()
-            .cast(&DataType::UInt64)?
-            .u64()?
-            .iter()
-            .map(|v| v.unwrap_or(0))
-            .collect();
-        let ok = df
-            .column("status")?
-            .as_materialized_series()
-            .str()?
-            .iter()
-            .map(|s| s == Some("ok"))
-            .collect();
+        let (case_id, ok) = ids_and_status(df)?;
         let mut axis_cols = Vec::new();
         for a in axes {
-            let col = df
-                .column(a)
-                .with_context(|| format!("the cases table has no axis column `{a}`"))?;
-            let s = col.as_materialized_series();
-            let v = if s.dtype() == &DataType::String {
-                s.str()?
-                    .iter()
-                    .map(|x| FieldValue::Str(x.unwrap_or("").into()))
-                    .collect()
-            } else {
-                s.cast(&DataType::Float64)?
-                    .f64()?
-                    .iter()
-                    .map(|x| FieldValue::Num(x.unwrap_or(f64::NAN)))
-                    .collect()
-            };
-            axis_cols.push((a.clone(), v));
+            axis_cols.push((a.clone(), axis_column(df, a)?));
         }
         let mut metric_cols = Vec::new();
         for m in metrics {
-            let s = df
-                .column(m)
-                .with_context(|| format!("the cases table has no column `{m}`"))?;
-            let v = s
-                .as_materialized_series()
-                .cast(&DataType::Float64)?
-                .f64()?
-                .iter()
-                .collect();
-            metric_cols.push((m.clone(), v));
+            metric_cols.push((m.clone(), f64_column(df, m)?));
         }
-        Ok(CasesTable {
-            case_id,
-            ok,
-            axes: axis_cols,
-            metrics: metric_cols,
-        })
+        Ok(CasesTable { case_id, ok, axes: axis_cols, metrics: metric_cols })
     }
 
     fn axis(&self, name: &str) -> &[FieldValue] {
@@ -321,11 +265,8 @@ pub fn rank(t: &CasesTable, spec: &Spec) -> Vec<Ranked> {
             .iter()
             .filter(|l| l.per == g)
             .map(|l| {
-                let s: Option<Vec<f64>> = if l.failed > 0 {
-                    None
-                } else {
-                    l.scores.iter().map(|s| aggregate(s)).collect()
-                };
+                let s: Option<Vec<f64>> =
+                    if l.failed > 0 { None } else { l.scores.iter().map(|s| aggregate(s)).collect() };
                 (s, l)
             })
             .collect();
@@ -372,12 +313,7 @@ pub fn study_axes(dir: &Path) -> anyhow::Result<Vec<String>> {
     let v: Value = serde_json::from_str(&text)?;
     Ok(v["columns"]
         .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|c| c.as_str().map(String::from))
-                .filter(|c| !c.ends_with("_sign"))
-                .collect()
-        })
+        .map(|a| a.iter().filter_map(|c| c.as_str().map(String::from)).filter(|c| !c.ends_with("_sign")).collect())
         .unwrap_or_default())
 }
 
@@ -424,12 +360,7 @@ pub fn to_table(ranked: &[Ranked], spec: &Spec) -> String {
     let mut rows = vec![header];
     for r in ranked {
         let mut row = vec![r.rank.to_string()];
-        row.extend(
-            r.per
-                .iter()
-                .chain(&r.layout)
-                .map(|(_, v)| v.to_string().trim_matches('"').to_string()),
-        );
+        row.extend(r.per.iter().chain(&r.layout).map(|(_, v)| v.to_string().trim_matches('"').to_string()));
         for (o, v) in spec.by.iter().zip(&r.objectives) {
             let (f, _) = o.display();
             row.push(v.map(|x| format!("{:.4}", x * f)).unwrap_or_else(|| "null".into()));
@@ -439,9 +370,8 @@ pub fn to_table(ranked: &[Ranked], spec: &Spec) -> String {
         row.push(if r.pareto { "yes".into() } else { "".into() });
         rows.push(row);
     }
-    let widths: Vec<usize> = (0..rows[0].len())
-        .map(|c| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0))
-        .collect();
+    let widths: Vec<usize> =
+        (0..rows[0].len()).map(|c| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0)).collect();
     let mut out = String::new();
     for r in &rows {
         let line: Vec<String> = r.iter().zip(&widths).map(|(s, w)| format!("{s:>w$}")).collect();

@@ -169,11 +169,8 @@ impl Reducer {
             (None, true) => (f64::NAN, 0.0),
             (None, false) => (f64::NAN, f64::NAN),
         };
-        let frequency_hz = if self.maxima >= 2 {
-            (self.maxima - 1) as f64 / (self.t_last_max - self.t_first_max)
-        } else {
-            f64::NAN
-        };
+        let frequency_hz =
+            if self.maxima >= 2 { (self.maxima - 1) as f64 / (self.t_last_max - self.t_first_max) } else { f64::NAN };
         let initial_direction = match self.first_extremum {
             Some(g) if g > 0.0 => 1,
             Some(g) if g < 0.0 => -1,
@@ -235,11 +232,7 @@ impl Observer for Reducer {
         let mut t_prev = e.ta;
         let mut g_prev = e.ya[GAMMA_DOT];
         for t in solve::sample_times(e.ta, e.tb).skip(1) {
-            let g = if t == e.tb {
-                e.yb[GAMMA_DOT]
-            } else {
-                dense.component(GAMMA_DOT, t)
-            };
+            let g = if t == e.tb { e.yb[GAMMA_DOT] } else { dense.component(GAMMA_DOT, t) };
             let s = sign(g);
             if s != 0.0 && s != self.last_sign && self.last_sign != 0.0 {
                 // γ̇ changed sign in [t_prev, t]: an extremum of γ.
@@ -296,7 +289,8 @@ impl Reducer {
     }
 }
 
-fn sign(x: f64) -> f64 {
+/// −1, 0 or +1 (unlike `f64::signum`, zero has sign 0).
+pub fn sign(x: f64) -> f64 {
     if x > 0.0 {
         1.0
     } else if x < 0.0 {
@@ -326,8 +320,5 @@ pub fn simulate(gun: &Gun, sim: &Simulation, extra: &mut [&mut dyn Observer]) ->
         }
         solve::run_case(&model, sim, &mut observers)?
     };
-    Ok(CaseResult {
-        reductions: reducer.finish_for(gun, &model),
-        run,
-    })
+    Ok(CaseResult { reductions: reducer.finish_for(gun, &model), run })
 }

@@ -3,10 +3,11 @@
 
 use std::fmt::Write as _;
 
-use polars::prelude::{DataFrame, DataType};
+use polars::prelude::DataFrame;
 
 use crate::expect::Verdict;
 use crate::gun::field::FieldValue;
+use crate::output::parquet::{axis_column, f64_column};
 
 /// A figure's section: what was run, the picture, the reductions, verdicts.
 pub struct FigureSection {
@@ -52,32 +53,15 @@ fn verdict_word(holds: bool) -> &'static str {
     }
 }
 
-fn column(df: &DataFrame, name: &str) -> Vec<Option<String>> {
-    let Ok(c) = df.column(name) else {
-        return vec![None; df.height()];
-    };
-    let s = c.as_materialized_series();
-    if s.dtype() == &DataType::String {
-        s.str()
-            .map(|a| a.iter().map(|v| v.map(|x| format!("`{x}`"))).collect())
-            .unwrap_or_default()
-    } else {
-        let f = s.cast(&DataType::Float64).ok();
-        f.and_then(|f| {
-            f.f64()
-                .ok()
-                .map(|a| a.iter().map(|v| v.map(|x| value_text(&FieldValue::Num(x)))).collect())
-        })
-        .unwrap_or_default()
-    }
+/// An axis column as report cells (names in code style).
+fn column(df: &DataFrame, name: &str) -> Vec<String> {
+    axis_column(df, name)
+        .map(|v| v.iter().map(value_text).collect())
+        .unwrap_or_else(|_| vec![String::new(); df.height()])
 }
 
 fn floats(df: &DataFrame, name: &str) -> Vec<Option<f64>> {
-    df.column(name)
-        .ok()
-        .and_then(|c| c.as_materialized_series().cast(&DataType::Float64).ok())
-        .and_then(|s| s.f64().ok().map(|a| a.iter().collect()))
-        .unwrap_or_else(|| vec![None; df.height()])
+    f64_column(df, name).unwrap_or_else(|_| vec![None; df.height()])
 }
 
 /// Whether a claim's verdict for one formulation flips under any variant.
@@ -111,11 +95,7 @@ pub fn render(
     let mut depends_formulation = Vec::new();
     let mut depends_assumption = Vec::new();
     for f in figures {
-        let sens = sensitivity
-            .iter()
-            .find(|(s, _)| *s == f.study)
-            .map(|(_, v)| v.as_slice())
-            .unwrap_or(&[]);
+        let sens = sensitivity.iter().find(|(s, _)| *s == f.study).map(|(_, v)| v.as_slice()).unwrap_or(&[]);
         let mut ids: Vec<&str> = f.verdicts.iter().map(|v| v.id.as_str()).collect();
         ids.dedup();
         for id in ids {
@@ -134,11 +114,7 @@ pub fn render(
                     v.claim,
                     formulation(v),
                     verdict_word(v.holds),
-                    if fl.is_empty() {
-                        "—".to_string()
-                    } else {
-                        fl.join("; ")
-                    }
+                    if fl.is_empty() { "—".to_string() } else { fl.join("; ") }
                 );
             }
         }
@@ -154,10 +130,7 @@ pub fn render(
         );
     }
     if depends_assumption.is_empty() {
-        let _ = writeln!(
-            out,
-            "No verdict changes under the altered assumptions of the sensitivity section.\n"
-        );
+        let _ = writeln!(out, "No verdict changes under the altered assumptions of the sensitivity section.\n");
     } else {
         let _ = writeln!(
             out,
@@ -172,18 +145,10 @@ pub fn render(
         let _ = writeln!(out, "Study `studies/{}.json`; tables in `{}/`.\n", f.study, f.study);
         let _ = writeln!(out, "![Figure {}]({})\n", f.number, f.image);
         let mut header = f.axes.clone();
-        header.extend(
-            [
-                "abs_max (mrad)",
-                "gamma_exit (mrad)",
-                "frequency (Hz)",
-                "initial direction",
-            ]
-            .map(String::from),
-        );
+        header.extend(["abs_max (mrad)", "gamma_exit (mrad)", "frequency (Hz)", "initial direction"].map(String::from));
         let _ = writeln!(out, "| {} |", header.join(" | "));
         let _ = writeln!(out, "|{}", "---|".repeat(header.len()));
-        let axis_cols: Vec<Vec<Option<String>>> = f.axes.iter().map(|a| column(&f.cases, a)).collect();
+        let axis_cols: Vec<Vec<String>> = f.axes.iter().map(|a| column(&f.cases, a)).collect();
         let (am, ge, fr, dir) = (
             floats(&f.cases, "abs_max"),
             floats(&f.cases, "gamma_exit"),
@@ -191,7 +156,7 @@ pub fn render(
             floats(&f.cases, "initial_direction"),
         );
         for r in 0..f.cases.height() {
-            let mut cells: Vec<String> = axis_cols.iter().map(|c| c[r].clone().unwrap_or_default()).collect();
+            let mut cells: Vec<String> = axis_cols.iter().map(|c| c[r].clone()).collect();
             cells.push(mrad(am[r]));
             cells.push(mrad(ge[r]));
             cells.push(fr[r].map(|x| format!("{x:.4}")).unwrap_or_else(|| "—".into()));
@@ -220,10 +185,8 @@ pub fn render(
             out,
             "The paper does not give the damping ratio, the recoil-resistance law or the recuperator preload, and its eq. (14) leaves the sign of the projectile term in J(t) open; the spec assumes values and a reading for them. Each claim is judged again with one assumption changed at a time (every other field as above):\n"
         );
-        let variants: Vec<String> = sensitivity
-            .iter()
-            .flat_map(|(_, v)| v.iter().map(|s| s.variant.clone()))
-            .fold(Vec::new(), |mut acc, v| {
+        let variants: Vec<String> =
+            sensitivity.iter().flat_map(|(_, v)| v.iter().map(|s| s.variant.clone())).fold(Vec::new(), |mut acc, v| {
                 if !acc.contains(&v) {
                     acc.push(v);
                 }
@@ -232,11 +195,7 @@ pub fn render(
         let _ = writeln!(out, "| claim | formulation | as assumed | {} |", variants.join(" | "));
         let _ = writeln!(out, "|---|---|---|{}", "---|".repeat(variants.len()));
         for f in figures {
-            let sens = sensitivity
-                .iter()
-                .find(|(s, _)| *s == f.study)
-                .map(|(_, v)| v.as_slice())
-                .unwrap_or(&[]);
+            let sens = sensitivity.iter().find(|(s, _)| *s == f.study).map(|(_, v)| v.as_slice()).unwrap_or(&[]);
             for v in &f.verdicts {
                 let cells: Vec<String> = variants
                     .iter()
@@ -244,13 +203,7 @@ pub fn render(
                         sens.iter()
                             .find(|s| s.variant == *name)
                             .and_then(|s| s.verdicts.iter().find(|x| x.id == v.id && x.per == v.per))
-                            .map(|x| {
-                                if x.holds {
-                                    "holds".to_string()
-                                } else {
-                                    "fails".to_string()
-                                }
-                            })
+                            .map(|x| if x.holds { "holds".to_string() } else { "fails".to_string() })
                             .unwrap_or_else(|| "(swept)".into())
                     })
                     .collect();

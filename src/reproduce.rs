@@ -26,31 +26,11 @@ pub struct FigureStudy {
 
 /// The five studies, compiled in so `reproduce` works from any directory.
 pub const FIGURES: [FigureStudy; 5] = [
-    FigureStudy {
-        number: 2,
-        name: "fig2_stiffness",
-        text: include_str!("../studies/fig2_stiffness.json"),
-    },
-    FigureStudy {
-        number: 3,
-        name: "fig3_damping",
-        text: include_str!("../studies/fig3_damping.json"),
-    },
-    FigureStudy {
-        number: 4,
-        name: "fig4_e",
-        text: include_str!("../studies/fig4_e.json"),
-    },
-    FigureStudy {
-        number: 5,
-        name: "fig5_d",
-        text: include_str!("../studies/fig5_d.json"),
-    },
-    FigureStudy {
-        number: 6,
-        name: "fig6_signs",
-        text: include_str!("../studies/fig6_signs.json"),
-    },
+    FigureStudy { number: 2, name: "fig2_stiffness", text: include_str!("../studies/fig2_stiffness.json") },
+    FigureStudy { number: 3, name: "fig3_damping", text: include_str!("../studies/fig3_damping.json") },
+    FigureStudy { number: 4, name: "fig4_e", text: include_str!("../studies/fig4_e.json") },
+    FigureStudy { number: 5, name: "fig5_d", text: include_str!("../studies/fig5_d.json") },
+    FigureStudy { number: 6, name: "fig6_signs", text: include_str!("../studies/fig6_signs.json") },
 ];
 
 /// The layout study ranked in the report.
@@ -83,11 +63,7 @@ pub struct Reproduction {
 }
 
 fn plan_of(f: &FigureStudy) -> anyhow::Result<Plan> {
-    Ok(Plan::from_text(
-        f.text,
-        &format!("studies/{}.json", f.name),
-        Path::new("studies"),
-    )?)
+    Ok(Plan::from_text(f.text, &format!("studies/{}.json", f.name), Path::new("studies"))?)
 }
 
 /// The study with one assumption changed, or `None` when the study sweeps
@@ -96,9 +72,7 @@ fn variant(f: &FigureStudy, field: &str, value: &Value) -> anyhow::Result<Option
     let mut v: Value = serde_json::from_str(f.text)?;
     let swept = v["grid"].get(field).is_some()
         || v["set"].get(field).is_some()
-        || v["zip"]
-            .as_array()
-            .is_some_and(|z| z.iter().any(|g| g.get(field).is_some()));
+        || v["zip"].as_array().is_some_and(|z| z.iter().any(|g| g.get(field).is_some()));
     if swept {
         return Ok(None);
     }
@@ -107,11 +81,7 @@ fn variant(f: &FigureStudy, field: &str, value: &Value) -> anyhow::Result<Option
         o.remove("series");
     }
     let text = serde_json::to_string(&v)?;
-    Ok(Some(Plan::from_text(
-        &text,
-        &format!("studies/{}.json with {field} = {value}", f.name),
-        Path::new("studies"),
-    )?))
+    Ok(Some(Plan::from_text(&text, &format!("studies/{}.json with {field} = {value}", f.name), Path::new("studies"))?))
 }
 
 fn sensitivity(f: &FigureStudy, jobs: usize) -> anyhow::Result<Vec<Sensitivity>> {
@@ -123,10 +93,7 @@ fn sensitivity(f: &FigureStudy, jobs: usize) -> anyhow::Result<Vec<Sensitivity>>
         let rows = runner::run_in_memory(&plan, jobs)?;
         let df = cases_frame(&plan.columns, &rows)?;
         let table = Table::from_frame(&df, &plan.axis_names())?;
-        out.push(Sensitivity {
-            variant: label.to_string(),
-            verdicts: evaluate(&plan.claims, &table),
-        });
+        out.push(Sensitivity { variant: label.to_string(), verdicts: evaluate(&plan.claims, &table) });
     }
     Ok(out)
 }
@@ -154,11 +121,7 @@ fn same_side(r: &Ranked) -> bool {
 }
 
 fn layout_text(r: &Ranked) -> String {
-    r.layout
-        .iter()
-        .map(|(a, v)| format!("{a} = {v}"))
-        .collect::<Vec<_>>()
-        .join(", ")
+    r.layout.iter().map(|(a, v)| format!("{a} = {v}")).collect::<Vec<_>>().join(", ")
 }
 
 /// Runs the layout study, ranks it per formulation (worst-case abs_max, and
@@ -167,14 +130,8 @@ fn layout_text(r: &Ranked) -> String {
 pub fn layouts_section(opts: &Options) -> anyhow::Result<String> {
     use std::fmt::Write as _;
     let plan = Plan::from_text(LAYOUTS, "studies/layouts.json", Path::new("studies"))?;
-    let summary = runner::run(
-        &plan,
-        &RunOptions {
-            out_dir: opts.out_dir.clone(),
-            jobs: opts.jobs,
-            progress: opts.progress,
-        },
-    )?;
+    let summary =
+        runner::run(&plan, &RunOptions { out_dir: opts.out_dir.clone(), jobs: opts.jobs, progress: opts.progress })?;
     anyhow::ensure!(summary.failed == 0, "layouts: {} case(s) failed", summary.failed);
     let dir = opts.out_dir.join(&plan.name);
     let spec = Spec {
@@ -221,11 +178,7 @@ Study `studies/layouts.json` ({} cases); tables in `layouts/`, ranking in `layou
         );
         let _ = writeln!(out, "|---|---|---|---|---|---|---|");
         for r in &top {
-            let cell = |k: usize| {
-                r.objectives[k]
-                    .map(|x| format!("{:.4}", x * 1e3))
-                    .unwrap_or_else(|| "—".into())
-            };
+            let cell = |k: usize| r.objectives[k].map(|x| format!("{:.4}", x * 1e3)).unwrap_or_else(|| "—".into());
             let _ = writeln!(
                 out,
                 "| {} | {} | {} | {} | {} | {} | {} |",
@@ -269,11 +222,7 @@ pub fn reproduce(opts: &Options, extra: &[String]) -> anyhow::Result<Reproductio
         let plan = plan_of(f)?;
         let summary = runner::run(
             &plan,
-            &RunOptions {
-                out_dir: opts.out_dir.clone(),
-                jobs: opts.jobs,
-                progress: opts.progress,
-            },
+            &RunOptions { out_dir: opts.out_dir.clone(), jobs: opts.jobs, progress: opts.progress },
         )?;
         anyhow::ensure!(summary.failed == 0, "{}: {} case(s) failed", f.name, summary.failed);
         let dir = opts.out_dir.join(&plan.name);

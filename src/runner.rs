@@ -83,21 +83,11 @@ pub fn solve_case(plan: &Plan, id: u64, dt: Option<f64>) -> (CaseRow, SeriesRows
         // A failed case's partial series would only mislead.
         series = SeriesRows::default();
     }
-    (
-        CaseRow {
-            id,
-            values: case.values,
-            outcome,
-        },
-        series,
-    )
+    (CaseRow { id, values: case.values, outcome }, series)
 }
 
 fn pool(jobs: usize) -> anyhow::Result<rayon::ThreadPool> {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.max(1))
-        .build()
-        .context("cannot start the worker threads")
+    rayon::ThreadPoolBuilder::new().num_threads(jobs.max(1)).build().context("cannot start the worker threads")
 }
 
 /// Estimated wall time of the whole study, s, from a sample of up to 64
@@ -211,9 +201,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             first = last;
         }
         drop(tx);
-        let counts = writer
-            .join()
-            .map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
+        let counts = writer.join().map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
         anyhow::ensure!(!send_failed, "the writer stopped early");
         Ok(counts)
     })?;
@@ -231,25 +219,13 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
     };
     // Tables from an earlier run of the same study that this run did not
     // write would not match it.
-    for (stale, written) in [
-        (&series_path, plan.series_dt.is_some()),
-        (&expectations_path, !plan.claims.is_empty()),
-    ] {
+    for (stale, written) in [(&series_path, plan.series_dt.is_some()), (&expectations_path, !plan.claims.is_empty())] {
         if !written && stale.exists() {
             std::fs::remove_file(stale).with_context(|| format!("cannot remove stale `{}`", stale.display()))?;
         }
     }
-    write_atomic(
-        &dir.join("study.json"),
-        serde_json::to_string_pretty(&plan.resolved)?.as_bytes(),
-    )?;
-    Ok(Summary {
-        dir,
-        ok,
-        failed,
-        wall_seconds,
-        verdicts,
-    })
+    write_atomic(&dir.join("study.json"), serde_json::to_string_pretty(&plan.resolved)?.as_bytes())?;
+    Ok(Summary { dir, ok, failed, wall_seconds, verdicts })
 }
 
 /// Where a study's results go.
@@ -261,10 +237,5 @@ pub fn results_dir(out_dir: &Path, plan: &Plan) -> PathBuf {
 /// returns the rows in case order: for quick what-if evaluations of claims.
 pub fn run_in_memory(plan: &Plan, jobs: usize) -> anyhow::Result<Vec<CaseRow>> {
     let workers = pool(jobs)?;
-    Ok(workers.install(|| {
-        (0..plan.n_cases)
-            .into_par_iter()
-            .map(|id| solve_case(plan, id, None).0)
-            .collect()
-    }))
+    Ok(workers.install(|| (0..plan.n_cases).into_par_iter().map(|id| solve_case(plan, id, None).0).collect()))
 }

@@ -34,11 +34,7 @@ impl<F: FnMut(&Point)> Sampler<F> {
 impl<F: FnMut(&Point)> Observer for Sampler<F> {
     fn start(&mut self, model: &Model, phase: Phase, t: f64, y: &State) {
         if self.time(self.next) <= t {
-            (self.sink)(&Point {
-                t,
-                y: *y,
-                moment: model.moment(phase, t, y),
-            });
+            (self.sink)(&Point { t, y: *y, moment: model.moment(phase, t, y) });
             self.next += 1;
         }
     }
@@ -58,11 +54,7 @@ impl<F: FnMut(&Point)> Observer for Sampler<F> {
             }
             let t = t.min(tb);
             let y = if t == tb { *yb } else { dense.eval(t) };
-            (self.sink)(&Point {
-                t,
-                y,
-                moment: seg.model.moment(seg.phase, t, &y),
-            });
+            (self.sink)(&Point { t, y, moment: seg.model.moment(seg.phase, t, &y) });
             self.next += 1;
         }
     }

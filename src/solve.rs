@@ -35,13 +35,7 @@ pub struct Simulation {
 
 impl Default for Simulation {
     fn default() -> Self {
-        Simulation {
-            t_end: 0.5,
-            rtol: 1e-8,
-            atol: 1e-12,
-            h_max: f64::INFINITY,
-            max_steps: 1_000_000,
-        }
+        Simulation { t_end: 0.5, rtol: 1e-8, atol: 1e-12, h_max: f64::INFINITY, max_steps: 1_000_000 }
     }
 }
 
@@ -58,22 +52,13 @@ impl Simulation {
     pub fn validate(&self, t_g: f64) -> Result<(), SimulationError> {
         let err = |name, msg: String| Err(SimulationError { name, msg });
         if !(self.t_end.is_finite() && self.t_end >= t_g) {
-            return err(
-                "t_end",
-                format!("must be finite and ≥ t_g = {t_g} s, got {}", self.t_end),
-            );
+            return err("t_end", format!("must be finite and ≥ t_g = {t_g} s, got {}", self.t_end));
         }
         if !(self.rtol > 0.0 && self.rtol < 1.0) {
-            return err(
-                "rtol",
-                format!("must lie in (0, 1), got {}; 1e-8 is the default", self.rtol),
-            );
+            return err("rtol", format!("must lie in (0, 1), got {}; 1e-8 is the default", self.rtol));
         }
         if !(self.rtol >= 1e-15) {
-            return err(
-                "rtol",
-                format!("{} is below what double precision resolves; use ≥ 1e-15", self.rtol),
-            );
+            return err("rtol", format!("{} is below what double precision resolves; use ≥ 1e-15", self.rtol));
         }
         if !(self.atol > 0.0 && self.atol.is_finite()) {
             return err("atol", format!("must be > 0, got {}; 1e-12 is the default", self.atol));
@@ -172,10 +157,7 @@ fn event_possible(model: &Model, phase: Phase, ends: &Ends) -> bool {
     if phase.motion == Motion::Held {
         return !model.events(phase).is_empty();
     }
-    model
-        .events(phase)
-        .iter()
-        .any(|&ev| model.event_value(ev, phase.bore, ends.tb, ends.yb) <= 0.0)
+    model.events(phase).iter().any(|&ev| model.event_value(ev, phase.bore, ends.tb, ends.yb) <= 0.0)
 }
 
 /// Earliest event of `phase` in `(ta, tb]` on the dense output, if any.
@@ -217,11 +199,7 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
     let mut phase = model.initial_phase();
     let mut y = model.initial_state();
     let mut t = 0.0;
-    let mut stops: Vec<f64> = model
-        .breakpoints()
-        .into_iter()
-        .filter(|&b| b > 0.0 && b < sim.t_end)
-        .collect();
+    let mut stops: Vec<f64> = model.breakpoints().into_iter().filter(|&b| b > 0.0 && b < sim.t_end).collect();
     stops.push(sim.t_end);
     let mut stop_idx = 0;
     let mut events = 0u32;
@@ -240,8 +218,7 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
     for o in observers.iter_mut() {
         o.start(model, phase, t, &y);
     }
-    rk.restart(&mut |t, y| model.rhs(phase, t, y), t, y, sim.t_end)
-        .map_err(|e| fail(e, phase, t, &y))?;
+    rk.restart(&mut |t, y| model.rhs(phase, t, y), t, y, sim.t_end).map_err(|e| fail(e, phase, t, &y))?;
 
     while t < sim.t_end {
         let t_stop = stops[stop_idx];
@@ -250,41 +227,21 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
         rk.step(&mut f, t_stop).map_err(|e| fail(e, phase, rk.t(), rk.y()))?;
         let (ta, ya, fa) = (rk.t_old(), *rk.y_old(), *rk.f_old());
         let (mut tb, mut yb) = (rk.t(), *rk.y());
-        let mut hit = None;
-        if event_possible(
-            model,
-            phase,
-            &Ends {
-                ta,
-                tb,
-                ya: &ya,
-                yb: &yb,
-                fa: &fa,
-                fb: rk.f(),
-            },
-        ) {
+        let hit = {
             let fb = *rk.f();
-            let dense = rk.dense(&mut f);
-            hit = first_event(
-                model,
-                phase,
-                dense,
-                &Ends {
-                    ta,
-                    tb,
-                    ya: &ya,
-                    yb: &yb,
-                    fa: &fa,
-                    fb: &fb,
-                },
-            );
-            if let Some((_, te)) = hit {
-                if te < tb {
-                    // Re-take the step to end at the event, at the method's order.
-                    rk.redo_to(&mut f, te).map_err(|e| fail(e, phase, ta, &ya))?;
-                    tb = te;
-                    yb = *rk.y();
-                }
+            let step = Ends { ta, tb, ya: &ya, yb: &yb, fa: &fa, fb: &fb };
+            if event_possible(model, phase, &step) {
+                first_event(model, phase, rk.dense(&mut f), &step)
+            } else {
+                None
+            }
+        };
+        if let Some((_, te)) = hit {
+            if te < tb {
+                // Re-take the step to end at the event, at the method's order.
+                rk.redo_to(&mut f, te).map_err(|e| fail(e, phase, ta, &ya))?;
+                tb = te;
+                yb = *rk.y();
             }
         }
         let (j, _) = model.inertia(phase.bore, &yb);
@@ -293,25 +250,13 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
         }
         {
             let fb = *rk.f();
-            let ends = Ends {
-                ta,
-                tb,
-                ya: &ya,
-                yb: &yb,
-                fa: &fa,
-                fb: &fb,
-            };
+            let ends = Ends { ta, tb, ya: &ya, yb: &yb, fa: &fa, fb: &fb };
             let mut want = false;
             for o in observers.iter_mut() {
                 want |= o.wants_dense(&ends);
             }
             let dense = if want { Some(&*rk.dense(&mut f)) } else { None };
-            let seg = Segment {
-                model,
-                phase,
-                ends,
-                dense,
-            };
+            let seg = Segment { model, phase, ends, dense };
             for o in observers.iter_mut() {
                 o.segment(&seg);
             }
@@ -319,7 +264,7 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
         t = tb;
         y = yb;
         let mut restart = false;
-        if let Some((ev, _)) = hit.take() {
+        if let Some((ev, _)) = hit {
             events += 1;
             for o in observers.iter_mut() {
                 o.event(ev, t, &y);
@@ -345,15 +290,11 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
         }
         if restart && t < sim.t_end {
             let ph = phase;
-            rk.restart(&mut |t, y| model.rhs(ph, t, y), t, y, sim.t_end)
-                .map_err(|e| fail(e, phase, t, &y))?;
+            rk.restart(&mut |t, y| model.rhs(ph, t, y), t, y, sim.t_end).map_err(|e| fail(e, phase, t, &y))?;
         }
     }
     for o in observers.iter_mut() {
         o.finish(t, &y);
     }
-    Ok(Run {
-        stats: rk.stats(),
-        events,
-    })
+    Ok(Run { stats: rk.stats(), events })
 }

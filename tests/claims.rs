@@ -10,13 +10,7 @@ use backlash::study::Plan;
 
 fn reductions(abs_max: f64, dir: i32) -> Reductions {
     let g = Reductions::nan();
-    Reductions {
-        abs_max,
-        gamma_max: abs_max,
-        gamma_min: -abs_max / 2.0,
-        initial_direction: dir,
-        ..g
-    }
+    Reductions { abs_max, gamma_max: abs_max, gamma_min: -abs_max / 2.0, initial_direction: dir, ..g }
 }
 
 /// A plan over `grid`, and a table whose metric values come from `f(values)`.
@@ -29,19 +23,12 @@ fn judge(
         .map(|id| {
             let case = plan.case(id);
             let outcome = f(&case.values).ok_or_else(|| "failed on purpose".to_string());
-            CaseRow {
-                id,
-                values: case.values,
-                outcome,
-            }
+            CaseRow { id, values: case.values, outcome }
         })
         .collect();
     let df = cases_frame(&plan.columns, &rows).unwrap();
     let table = Table::from_frame(&df, &plan.axis_names()).unwrap();
-    evaluate(&plan.claims, &table)
-        .into_iter()
-        .map(|v| (v.id, v.per, v.holds, v.detail))
-        .collect()
+    evaluate(&plan.claims, &table).into_iter().map(|v| (v.id, v.per, v.holds, v.detail)).collect()
 }
 
 fn num(v: &FieldValue) -> f64 {
@@ -62,19 +49,10 @@ fn monotone_relations_are_strict_and_split_per_other_axis() {
     // paper: 1, 2, 3 (increasing); gas_momentum: 5, 5, 4 (a tie, then down).
     let v = judge(MONO, |x| {
         let k = num(&x[1]);
-        Some(reductions(
-            if x[0] == FieldValue::Str("paper".into()) {
-                k
-            } else {
-                [5.0, 5.0, 4.0][k as usize - 1]
-            },
-            1,
-        ))
+        Some(reductions(if x[0] == FieldValue::Str("paper".into()) { k } else { [5.0, 5.0, 4.0][k as usize - 1] }, 1))
     });
     let verdict = |id: &str, bm: &str| {
-        v.iter()
-            .find(|r| r.0 == id && r.1 == [("bore_moment".to_string(), FieldValue::Str(bm.into()))])
-            .unwrap()
+        v.iter().find(|r| r.0 == id && r.1 == [("bore_moment".to_string(), FieldValue::Str(bm.into()))]).unwrap()
     };
     assert_eq!(v.len(), 4, "one verdict per claim and bore_moment: {v:?}");
     assert!(verdict("inc", "paper").2);
@@ -103,28 +81,17 @@ fn sign_opposite_and_greater_relations() {
     let v = judge(study, |x| {
         let (e, d) = (num(&x[0]), num(&x[1]));
         let same = e.signum() == d.signum();
-        Some(reductions(
-            if same { 1.0 } else { 3.0 },
-            (e.signum() * d.signum()) as i32,
-        ))
+        Some(reductions(if same { 1.0 } else { 3.0 }, (e.signum() * d.signum()) as i32))
     });
     let get = |id: &str| v.iter().filter(|r| r.0 == id).collect::<Vec<_>>();
     // direction = sign(e)·sign(d) ≠ sign(e) when d < 0.
     assert_eq!(get("sgn").len(), 1);
-    assert!(
-        !get("sgn")[0].2 && get("sgn")[0].3.contains("in 2 of 4 cases"),
-        "{:?}",
-        get("sgn")
-    );
+    assert!(!get("sgn")[0].2 && get("sgn")[0].3.contains("in 2 of 4 cases"), "{:?}", get("sgn"));
     // Along d (with e fixed): +1 → −1 for e > 0 and −1 → +1 for e < 0; `per` defaults to e.
     assert_eq!(get("ends").len(), 2);
     assert!(get("ends").iter().all(|r| r.2));
     assert!(get("gt")[0].2, "{:?}", get("gt"));
-    assert!(
-        get("gt")[0].3.contains("= 3 >") && get("gt")[0].3.contains("= 1"),
-        "{}",
-        get("gt")[0].3
-    );
+    assert!(get("gt")[0].3.contains("= 3 >") && get("gt")[0].3.contains("= 1"), "{}", get("gt")[0].3);
     // 3 > mean(1); spread 2 > min 1.
     assert!(get("flt")[0].2, "{:?}", get("flt"));
 }
@@ -138,20 +105,9 @@ fn failed_cases_make_a_verdict_unjudgeable() {
             Some(reductions(num(&x[1]), 1))
         }
     });
-    let paper: Vec<_> = v
-        .iter()
-        .filter(|r| r.1[0].1 == FieldValue::Str("paper".into()))
-        .collect();
-    assert!(
-        paper
-            .iter()
-            .all(|r| !r.2 && r.3.contains("cannot judge: 1 of 3 cases failed")),
-        "{paper:?}"
-    );
-    let gas: Vec<_> = v
-        .iter()
-        .filter(|r| r.1[0].1 == FieldValue::Str("gas_momentum".into()))
-        .collect();
+    let paper: Vec<_> = v.iter().filter(|r| r.1[0].1 == FieldValue::Str("paper".into())).collect();
+    assert!(paper.iter().all(|r| !r.2 && r.3.contains("cannot judge: 1 of 3 cases failed")), "{paper:?}");
+    let gas: Vec<_> = v.iter().filter(|r| r.1[0].1 == FieldValue::Str("gas_momentum".into())).collect();
     assert!(gas.iter().any(|r| r.0 == "inc" && r.2));
 }
 
@@ -159,9 +115,7 @@ fn failed_cases_make_a_verdict_unjudgeable() {
 fn bad_expectations_are_named() {
     let bad = |expect: &str, needle: &str| {
         let text = format!(r#"{{"name": "c", "grid": {{"k": [1e7, 2e7]}}, "expect": [{expect}]}}"#);
-        let e = Plan::from_text(&text, "claims.json", Path::new("."))
-            .expect_err("must be rejected")
-            .to_string();
+        let e = Plan::from_text(&text, "claims.json", Path::new(".")).expect_err("must be rejected").to_string();
         assert!(e.contains(needle), "{expect}: {e}");
     };
     bad(

@@ -66,10 +66,7 @@ fn set_overrides_fields_models_and_damping() {
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["recoil_length"], 0.0);
-    let o = backlash()
-        .args(["gun", "--set", "recoil.model=locked"])
-        .output()
-        .unwrap();
+    let o = backlash().args(["gun", "--set", "recoil.model=locked"]).output().unwrap();
     let g: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(g["recoil"], serde_json::json!({"model": "locked"}));
 }
@@ -83,10 +80,7 @@ fn gun_file_overrides_the_preset() {
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["c"], 5e4);
-    assert_eq!(
-        v["initial_direction"], -1,
-        "the bore axis below the CG turns the muzzle down first"
-    );
+    assert_eq!(v["initial_direction"], -1, "the bore axis below the CG turns the muzzle down first");
 }
 
 #[test]
@@ -99,26 +93,15 @@ fn series_file_samples_the_dense_output() {
     let text = std::fs::read_to_string(&file).unwrap();
     let mut lines = text.lines();
     assert_eq!(lines.next(), Some("t,gamma,gamma_dot,s,v,X,V,Mo"));
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
-        .collect();
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
     assert_eq!(rows.len(), 501);
     assert_eq!(rows[0][0], 0.0);
     assert!((rows[500][0] - 0.5).abs() < 1e-12);
-    let exit = rows
-        .iter()
-        .min_by(|a, b| (a[0] - 0.009).abs().total_cmp(&(b[0] - 0.009).abs()))
-        .unwrap();
-    assert!(
-        (exit[1] - r.gamma_exit).abs() < 1e-9 * r.gamma_exit.abs().max(1e-3),
-        "{exit:?} vs {}",
-        r.gamma_exit
-    );
+    let exit = rows.iter().min_by(|a, b| (a[0] - 0.009).abs().total_cmp(&(b[0] - 0.009).abs())).unwrap();
+    assert!((exit[1] - r.gamma_exit).abs() < 1e-9 * r.gamma_exit.abs().max(1e-3), "{exit:?} vs {}", r.gamma_exit);
     assert!((exit[4] - r.muzzle_velocity).abs() < 1e-6, "v at exit");
     // No sample exceeds the located extrema.
-    assert!(rows
-        .iter()
-        .all(|r_| r_[1] <= r.gamma_max * (1.0 + 1e-12) && r_[1] >= r.gamma_min * (1.0 + 1e-12)));
+    assert!(rows.iter().all(|r_| r_[1] <= r.gamma_max * (1.0 + 1e-12) && r_[1] >= r.gamma_min * (1.0 + 1e-12)));
     // The moment at t = 0 is κF(d+e) − (F − F_R)d − m g x_p cos φ with x_p = 0.
     let f0 = 0.00785 * 5.55e7;
     let kappa = 1.0 / (1.0 + 5.5 / (2.0 * 15.6));
@@ -138,11 +121,7 @@ fn assert_bad(args: &[&str], field: &str) {
     assert!(!o.status.success(), "{args:?} must fail");
     assert!(err.contains(field), "{args:?}: message must name `{field}`: {err}");
     assert!(!series.exists(), "{args:?}: nothing written");
-    assert_eq!(
-        std::fs::read_dir(dir.path()).unwrap().count(),
-        0,
-        "{args:?}: no partial files left"
-    );
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "{args:?}: no partial files left");
 }
 
 #[test]
@@ -183,11 +162,7 @@ fn both_or_neither_zeta_and_c_are_errors() {
     std::fs::write(&both, r#"{"zeta": 0.1, "c": 1000}"#).unwrap();
     let o = simulate(&["--gun", both.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(
-        stderr(&o).contains("zeta") && stderr(&o).contains("both"),
-        "{}",
-        stderr(&o)
-    );
+    assert!(stderr(&o).contains("zeta") && stderr(&o).contains("both"), "{}", stderr(&o));
     let neither = dir.path().join("neither.json");
     std::fs::write(&neither, r#"{"zeta": null}"#).unwrap();
     let o = simulate(&["--gun", neither.to_str().unwrap()]);
@@ -202,11 +177,7 @@ fn bad_gun_files_are_named() {
     std::fs::write(&bad, r#"{"k": 1e7,, }"#).unwrap();
     let o = simulate(&["--gun", bad.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(
-        stderr(&o).contains("bad.json") && stderr(&o).contains("line 1"),
-        "{}",
-        stderr(&o)
-    );
+    assert!(stderr(&o).contains("bad.json") && stderr(&o).contains("line 1"), "{}", stderr(&o));
     let unknown = dir.path().join("unknown.json");
     std::fs::write(&unknown, r#"{"stiffness": 1e7}"#).unwrap();
     let o = simulate(&["--gun", unknown.to_str().unwrap()]);
@@ -219,14 +190,8 @@ fn bad_gun_files_are_named() {
 
 #[test]
 fn bad_recoil_tables_are_named() {
-    assert_bad(
-        &["--set", r#"recoil={"model":"table","t":[0,1],"F_R":[1]}"#],
-        "recoil.F_R",
-    );
-    assert_bad(
-        &["--set", r#"recoil={"model":"table","t":[0,0],"F_R":[1,1]}"#],
-        "recoil.t.1",
-    );
+    assert_bad(&["--set", r#"recoil={"model":"table","t":[0,1],"F_R":[1]}"#], "recoil.F_R");
+    assert_bad(&["--set", r#"recoil={"model":"table","t":[0,0],"F_R":[1,1]}"#], "recoil.t.1");
     assert_bad(&["--set", "recoil.model=table"], "recoil");
 }
 

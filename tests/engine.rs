@@ -50,21 +50,14 @@ fn default_gun_reproduces_the_spec_sanity_values() {
 fn assert_tolerance_converged(sets: &[(&str, &str)]) {
     let g = gun(sets);
     let base = Simulation::default();
-    let tight = Simulation {
-        rtol: base.rtol / 100.0,
-        atol: base.atol / 100.0,
-        ..base
-    };
+    let tight = Simulation { rtol: base.rtol / 100.0, atol: base.atol / 100.0, ..base };
     let (a, b) = (solve(&g, &base), solve(&g, &tight));
     for ((name, x), (_, y)) in a.values().iter().zip(b.values().iter()) {
         if x.is_nan() || y.is_nan() {
             assert!(x.is_nan() && y.is_nan(), "{sets:?} {name}: {x} vs {y}");
             continue;
         }
-        assert!(
-            rel(*x, *y) <= 1e-7 || x == y,
-            "{sets:?} {name}: default {x}, 100× tighter {y}"
-        );
+        assert!(rel(*x, *y) <= 1e-7 || x == y, "{sets:?} {name}: default {x}, 100× tighter {y}");
     }
 }
 
@@ -83,26 +76,11 @@ fn tightening_the_tolerance_100x_changes_no_reduction_by_1e7_variants() {
 
 #[test]
 fn muzzle_velocity_is_the_closed_form_integral_of_the_pressure() {
-    for sets in [
-        &[][..],
-        &[("recoil.model", "locked")][..],
-        &[("omega", "8.0"), ("t_g", "0.008")][..],
-    ] {
+    for sets in [&[][..], &[("recoil.model", "locked")][..], &[("omega", "8.0"), ("t_g", "0.008")][..]] {
         let g = gun(sets);
-        let r = solve(
-            &g,
-            &Simulation {
-                rtol: 1e-12,
-                atol: 1e-16,
-                ..Simulation::default()
-            },
-        );
+        let r = solve(&g, &Simulation { rtol: 1e-12, atol: 1e-16, ..Simulation::default() });
         let v_g = Kinematics::of(&g).i1(g.t_g) / (g.m + g.omega / 2.0);
-        assert!(
-            rel(r.muzzle_velocity, v_g) < 1e-11,
-            "{sets:?}: {} vs {v_g}",
-            r.muzzle_velocity
-        );
+        assert!(rel(r.muzzle_velocity, v_g) < 1e-11, "{sets:?}: {} vs {v_g}", r.muzzle_velocity);
     }
 }
 
@@ -111,31 +89,15 @@ fn recoil_with_a_tabulated_constant_resistance_matches_the_closed_form() {
     // With F_R(t) = F0, M V = ∫F − F0 t and M X = ∫∫F − F0 t²/2 in closed
     // form, so the end of recoil (V = 0) and the recoil length are exact.
     let f0 = 6.0e4;
-    let g = gun(&[(
-        "recoil",
-        &format!("{{\"model\": \"table\", \"t\": [0, 1], \"F_R\": [{f0}, {f0}]}}"),
-    )]);
+    let g = gun(&[("recoil", &format!("{{\"model\": \"table\", \"t\": [0, 1], \"F_R\": [{f0}, {f0}]}}"))]);
     let kin = Kinematics::of(&g);
     let vel = |t: f64| (kin.i1(t) - f0 * t) / g.M;
     let t_stop = bisect(vel, 0.02, 2.0);
     let length = (kin.i2(t_stop) - f0 * t_stop * t_stop / 2.0) / g.M;
-    let sim = Simulation {
-        t_end: 1.0,
-        rtol: 1e-12,
-        atol: 1e-16,
-        ..Simulation::default()
-    };
+    let sim = Simulation { t_end: 1.0, rtol: 1e-12, atol: 1e-16, ..Simulation::default() };
     let r = solve(&g, &sim);
-    assert!(
-        (r.t_recoil - t_stop).abs() < 1e-10,
-        "t_recoil {} vs closed form {t_stop}",
-        r.t_recoil
-    );
-    assert!(
-        rel(r.recoil_length, length) < 1e-10,
-        "recoil length {} vs closed form {length}",
-        r.recoil_length
-    );
+    assert!((r.t_recoil - t_stop).abs() < 1e-10, "t_recoil {} vs closed form {t_stop}", r.t_recoil);
+    assert!(rel(r.recoil_length, length) < 1e-10, "recoil length {} vs closed form {length}", r.recoil_length);
 }
 
 #[test]
@@ -155,14 +117,8 @@ fn inertia_jumps_at_exit_by_the_projectile_term_of_each_variant() {
         let (j_out, jdot_out) = m.inertia(Bore::Out, &y);
         let xp = 0.5 + y[S];
         let dj_r = g.M * ((0.2 - y[X]).powi(2) - 0.04);
-        assert!(
-            rel(j_in, g.J_k0 + dj_r + sigma * g.m * (xp * xp - 0.25)) < 1e-14,
-            "{name}"
-        );
-        assert!(
-            rel(j_out, g.J_k0 + dj_r - sigma * g.m * (0.25 + 0.06f64.powi(2))) < 1e-14,
-            "{name}"
-        );
+        assert!(rel(j_in, g.J_k0 + dj_r + sigma * g.m * (xp * xp - 0.25)) < 1e-14, "{name}");
+        assert!(rel(j_out, g.J_k0 + dj_r - sigma * g.m * (0.25 + 0.06f64.powi(2))) < 1e-14, "{name}");
         let jdot_r = -2.0 * g.M * (0.2 - y[X]) * y[V];
         assert!(rel(jdot_in, jdot_r + sigma * 2.0 * g.m * xp * y[V_P]) < 1e-14, "{name}");
         assert!(rel(jdot_out, jdot_r) < 1e-14, "{name}");
@@ -193,12 +149,7 @@ fn gas_momentum_adds_the_after_effect_moment() {
     let paper = solve(&Gun::paper(), &Simulation::default());
     let gas = solve(&gun(&[("bore_moment", "gas_momentum")]), &Simulation::default());
     assert_eq!(paper.gamma_exit.signum(), gas.gamma_exit.signum());
-    assert!(
-        gas.gamma_max > paper.gamma_max,
-        "{} vs {}",
-        gas.gamma_max,
-        paper.gamma_max
-    );
+    assert!(gas.gamma_max > paper.gamma_max, "{} vs {}", gas.gamma_max, paper.gamma_max);
 }
 
 #[test]
@@ -217,20 +168,9 @@ fn counter_recoil_returns_to_battery_and_stays() {
         }
     }
     let mut p = Phases(Vec::new());
-    simulate(
-        &Gun::paper(),
-        &Simulation {
-            t_end: 2.0,
-            ..Simulation::default()
-        },
-        &mut [&mut p],
-    )
-    .unwrap();
+    simulate(&Gun::paper(), &Simulation { t_end: 2.0, ..Simulation::default() }, &mut [&mut p]).unwrap();
     let motions: Vec<Motion> = p.0.iter().map(|p| p.motion).collect();
-    assert_eq!(
-        motions,
-        [Motion::Recoil, Motion::Recoil, Motion::CounterRecoil, Motion::Battery]
-    );
+    assert_eq!(motions, [Motion::Recoil, Motion::Recoil, Motion::CounterRecoil, Motion::Battery]);
     assert_eq!(p.0[0].bore, Bore::In);
     assert_eq!(p.0[1].bore, Bore::Out);
 }

@@ -30,11 +30,7 @@ impl Observer for Probe {
     fn segment(&mut self, seg: &Segment) {
         for &t in &self.times {
             if t > seg.ends.ta && t <= seg.ends.tb {
-                let g = if t == seg.ends.tb {
-                    seg.ends.yb[GAMMA]
-                } else {
-                    seg.dense.unwrap().component(GAMMA, t)
-                };
+                let g = if t == seg.ends.tb { seg.ends.yb[GAMMA] } else { seg.dense.unwrap().component(GAMMA, t) };
                 self.values.push((t, g));
             }
         }
@@ -75,29 +71,16 @@ fn duhamel(g: &Gun, t: f64) -> f64 {
 
 fn check(sets: &[(&str, &str)]) {
     let mut v = spec::paper();
-    for (k, val) in [("recoil.model", "locked"), ("projectile_inertia", "none")]
-        .iter()
-        .chain(sets)
-    {
+    for (k, val) in [("recoil.model", "locked"), ("projectile_inertia", "none")].iter().chain(sets) {
         spec::set_field(&mut v, k, spec::parse_value(k, val).unwrap()).unwrap();
     }
     let gun = Gun::from_json(&v).unwrap();
-    let sim = Simulation {
-        rtol: 1e-13,
-        atol: 1e-17,
-        ..Simulation::default()
-    };
+    let sim = Simulation { rtol: 1e-13, atol: 1e-17, ..Simulation::default() };
     // Times spanning the in-bore phase, exit, and the free vibration.
-    let times: Vec<f64> = (1..=50)
-        .map(|i| i as f64 * 0.01)
-        .chain([0.001, 0.003, 0.006, 0.009])
-        .collect();
+    let times: Vec<f64> = (1..=50).map(|i| i as f64 * 0.01).chain([0.001, 0.003, 0.006, 0.009]).collect();
     let mut sorted = times.clone();
     sorted.sort_by(f64::total_cmp);
-    let mut probe = Probe {
-        times: sorted,
-        values: Vec::new(),
-    };
+    let mut probe = Probe { times: sorted, values: Vec::new() };
     simulate(&gun, &sim, &mut [&mut probe]).unwrap();
     assert_eq!(probe.values.len(), times.len(), "every probe time was visited");
     let exact: Vec<(f64, f64, f64)> = probe.values.iter().map(|&(t, g)| (t, g, duhamel(&gun, t))).collect();
@@ -106,27 +89,15 @@ fn check(sets: &[(&str, &str)]) {
     for &(t, got, want) in &exact {
         // Against the amplitude everywhere, pointwise wherever γ is not near
         // one of its zero crossings.
-        assert!(
-            (got - want).abs() <= 1e-9 * peak,
-            "{sets:?} t = {t}: engine {got:e}, eq. 19 {want:e}, peak {peak:e}"
-        );
+        assert!((got - want).abs() <= 1e-9 * peak, "{sets:?} t = {t}: engine {got:e}, eq. 19 {want:e}, peak {peak:e}");
         if want.abs() >= 1e-3 * peak {
             pointwise += 1;
-            assert!(
-                ((got - want) / want).abs() <= 1e-9,
-                "{sets:?} t = {t}: engine {got:e}, eq. 19 {want:e}"
-            );
+            assert!(((got - want) / want).abs() <= 1e-9, "{sets:?} t = {t}: engine {got:e}, eq. 19 {want:e}");
         }
     }
-    assert!(
-        pointwise >= 40,
-        "{sets:?}: only {pointwise} probe times away from zero crossings"
-    );
-    let worst = exact
-        .iter()
-        .filter(|e| e.2.abs() >= 1e-3 * peak)
-        .map(|e| ((e.1 - e.2) / e.2).abs())
-        .fold(0.0, f64::max);
+    assert!(pointwise >= 40, "{sets:?}: only {pointwise} probe times away from zero crossings");
+    let worst =
+        exact.iter().filter(|e| e.2.abs() >= 1e-3 * peak).map(|e| ((e.1 - e.2) / e.2).abs()).fold(0.0, f64::max);
     eprintln!("{sets:?}: worst pointwise relative error {worst:.2e} over {pointwise} times, peak {peak:.4e} rad");
 }
 

@@ -23,9 +23,7 @@ fn max_err(a: &S2, b: &S2) -> f64 {
 /// Least-squares slope of log(err) against log(h).
 fn slope(points: &[(f64, f64)]) -> f64 {
     let n = points.len() as f64;
-    let (sx, sy) = points
-        .iter()
-        .fold((0.0, 0.0), |(a, b), (h, e)| (a + h.ln(), b + e.ln()));
+    let (sx, sy) = points.iter().fold((0.0, 0.0), |(a, b), (h, e)| (a + h.ln(), b + e.ln()));
     let (mx, my) = (sx / n, sy / n);
     let num: f64 = points.iter().map(|(h, e)| (h.ln() - mx) * (e.ln() - my)).sum();
     let den: f64 = points.iter().map(|(h, _)| (h.ln() - mx).powi(2)).sum();
@@ -39,10 +37,7 @@ fn observed_order<F: FnMut(f64, &S2) -> S2>(mut f: F, exact: impl Fn(f64) -> S2,
         let y = rk.fixed_steps(&mut f, 0.0, exact(0.0), t1, n);
         pts.push((t1 / n as f64, max_err(&y, &exact(t1))));
     }
-    assert!(
-        pts.iter().all(|p| p.1 > 1e-12),
-        "errors stay well above round-off: {pts:?}"
-    );
+    assert!(pts.iter().all(|p| p.1 > 1e-12), "errors stay well above round-off: {pts:?}");
     let p = slope(&pts);
     eprintln!("DOP853 observed order {p:.3} from {pts:?}");
     p
@@ -61,10 +56,7 @@ fn propagated_solution_converges_at_order_8() {
         20.0 * std::f64::consts::PI,
         &[100, 120, 140, 160, 200],
     );
-    assert!(
-        (osc - nominal).abs() <= 0.3,
-        "oscillator: observed order {osc} vs nominal {nominal}"
-    );
+    assert!((osc - nominal).abs() <= 0.3, "oscillator: observed order {osc} vs nominal {nominal}");
 }
 
 #[test]
@@ -101,11 +93,7 @@ fn dense_output_matches_the_step_ends() {
 
 /// Adaptive solve to `t1`, returning the end state and the work done.
 fn adaptive(rtol: f64, t1: f64) -> (S2, u64) {
-    let settings = Settings {
-        rtol,
-        atol: rtol * 1e-3,
-        ..Settings::default()
-    };
+    let settings = Settings { rtol, atol: rtol * 1e-3, ..Settings::default() };
     let mut rk: Rk<2> = Rk::new(&DOP853, settings);
     rk.restart(&mut rhs, 0.0, exact(0.0), t1).unwrap();
     while rk.t() < t1 {
@@ -146,10 +134,6 @@ fn step_size_underflow_is_an_error_not_a_panic() {
         }
     }
     let e = err.expect("the blow-up cannot be integrated through");
-    assert!(
-        rk.t() < 1.0 + 1e-6 && rk.t() > 0.99,
-        "stops at the singularity, t = {}",
-        rk.t()
-    );
+    assert!(rk.t() < 1.0 + 1e-6 && rk.t() > 0.99, "stops at the singularity, t = {}", rk.t());
     eprintln!("{e}");
 }

@@ -36,11 +36,7 @@ fn table() -> CasesTable {
                     ..Reductions::nan()
                 })
             };
-            CaseRow {
-                id: id as u64,
-                values: plan.case(id as u64).values,
-                outcome,
-            }
+            CaseRow { id: id as u64, values: plan.case(id as u64).values, outcome }
         })
         .collect();
     let df = cases_frame(&plan.columns, &rows).unwrap();
@@ -96,20 +92,12 @@ fn worst_case_ranking_breaks_ties_by_case_order_and_puts_failures_last() {
 fn mean_and_best_aggregates() {
     let t = table();
     let mean = order(&t, &spec(&["abs_max"], Agg::Mean));
-    assert_eq!(
-        mean.iter().map(|r| (r.0, r.1)).collect::<Vec<_>>(),
-        [(2.0, 1.0), (1.0, 1.0), (1.0, 2.0), (2.0, 2.0)]
-    );
+    assert_eq!(mean.iter().map(|r| (r.0, r.1)).collect::<Vec<_>>(), [(2.0, 1.0), (1.0, 1.0), (1.0, 2.0), (2.0, 2.0)]);
     assert!((mean[1].2.unwrap() - 8.0 / 3.0).abs() < 1e-15);
     let best = order(&t, &spec(&["abs_max"], Agg::Best));
     assert_eq!(
         best.iter().map(|r| (r.0, r.1, r.2)).collect::<Vec<_>>(),
-        [
-            (1.0, 1.0, Some(1.0)),
-            (2.0, 1.0, Some(1.0)),
-            (1.0, 2.0, Some(3.0)),
-            (2.0, 2.0, None)
-        ]
+        [(1.0, 1.0, Some(1.0)), (2.0, 1.0, Some(1.0)), (1.0, 2.0, Some(3.0)), (2.0, 2.0, None)]
     );
 }
 
@@ -191,26 +179,12 @@ fn rank_command_end_to_end() {
     let keys: Vec<&str> = rows[0].as_object().unwrap().keys().map(String::as_str).collect();
     assert_eq!(
         keys,
-        [
-            "rank",
-            "bore_moment",
-            "e",
-            "d",
-            "worst_abs_max",
-            "worst_gamma_exit",
-            "n_cases",
-            "n_failed",
-            "pareto"
-        ]
+        ["rank", "bore_moment", "e", "d", "worst_abs_max", "worst_gamma_exit", "n_cases", "n_failed", "pareto"]
     );
     // Check every worst case against the cases table directly.
     let cases = read(&res.join("cases.parquet")).unwrap();
-    let (bm, e, d, am) = (
-        col_str(&cases, "bore_moment"),
-        col_f64(&cases, "e"),
-        col_f64(&cases, "d"),
-        col_f64(&cases, "abs_max"),
-    );
+    let (bm, e, d, am) =
+        (col_str(&cases, "bore_moment"), col_f64(&cases, "e"), col_f64(&cases, "d"), col_f64(&cases, "abs_max"));
     for r in rows {
         let want = (0..cases.height())
             .filter(|&i| {
@@ -222,11 +196,8 @@ fn rank_command_end_to_end() {
         assert_eq!(r["n_cases"], 2);
     }
     for bm_name in ["paper", "gas_momentum"] {
-        let ranks: Vec<f64> = rows
-            .iter()
-            .filter(|r| r["bore_moment"] == bm_name)
-            .map(|r| r["worst_abs_max"].as_f64().unwrap())
-            .collect();
+        let ranks: Vec<f64> =
+            rows.iter().filter(|r| r["bore_moment"] == bm_name).map(|r| r["worst_abs_max"].as_f64().unwrap()).collect();
         assert!(ranks.windows(2).all(|w| w[0] <= w[1]), "best first within {bm_name}");
     }
     let ranking = read(&res.join("ranking.parquet")).unwrap();
@@ -240,10 +211,7 @@ fn rank_command_end_to_end() {
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        text.contains("worst |abs_max| (mrad)") && text.lines().count() == 5,
-        "{text}"
-    );
+    assert!(text.contains("worst |abs_max| (mrad)") && text.lines().count() == 5, "{text}");
     // Bad options name themselves.
     for (args, needle) in [
         (vec!["--group", "x"], "--group"),
@@ -251,13 +219,7 @@ fn rank_command_end_to_end() {
         (vec!["--agg", "median"], "--agg"),
         (vec!["--by", "amplitude"], "amplitude"),
     ] {
-        let o = Command::cargo_bin("backlash")
-            .unwrap()
-            .arg("rank")
-            .arg(&res)
-            .args(&args)
-            .output()
-            .unwrap();
+        let o = Command::cargo_bin("backlash").unwrap().arg("rank").arg(&res).args(&args).output().unwrap();
         assert_eq!(o.status.code(), Some(2), "{args:?}");
         assert!(
             String::from_utf8_lossy(&o.stderr).contains(needle),

@@ -30,11 +30,7 @@ fn first_difference(a: &str, b: &str) -> String {
 fn committed_report_is_what_the_engine_produces_now() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("results");
-    let o = backlash()
-        .args(["reproduce", "--quiet", "-o"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = backlash().args(["reproduce", "--quiet", "-o"]).arg(&out).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let now = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
     let committed = std::fs::read_to_string(repo("results/REPORT.md")).expect("results/REPORT.md is committed");
@@ -48,10 +44,7 @@ fn committed_report_is_what_the_engine_produces_now() {
         let png = std::fs::read(out.join(format!("fig{n}.png"))).unwrap();
         assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "fig{n}.png is a PNG");
         let svg = std::fs::read_to_string(out.join(format!("fig{n}.svg"))).unwrap();
-        assert!(
-            svg.contains("<svg") && svg.contains(&format!("Figure {n}")),
-            "fig{n}.svg names the paper's figure"
-        );
+        assert!(svg.contains("<svg") && svg.contains(&format!("Figure {n}")), "fig{n}.svg names the paper's figure");
         assert!(
             svg.contains("bore_moment = paper") && svg.contains("bore_moment = gas_momentum"),
             "fig{n}: one panel per formulation"
@@ -77,53 +70,21 @@ fn plot_draws_any_study_with_series() {
     )
     .unwrap();
     let out = dir.path().join("out");
-    assert!(backlash()
-        .arg("run")
-        .arg(&study)
-        .arg("-o")
-        .arg(&out)
-        .arg("--quiet")
-        .output()
-        .unwrap()
-        .status
-        .success());
+    assert!(backlash().arg("run").arg(&study).arg("-o").arg(&out).arg("--quiet").output().unwrap().status.success());
     let png = dir.path().join("p.png");
-    let o = backlash()
-        .arg("plot")
-        .arg(out.join("s"))
-        .args(["--color", "zeta", "-o"])
-        .arg(&png)
-        .output()
-        .unwrap();
+    let o = backlash().arg("plot").arg(out.join("s")).args(["--color", "zeta", "-o"]).arg(&png).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
     let o = backlash().arg("plot").arg(out.join("s")).output().unwrap();
     assert!(o.status.success());
     let svg = std::fs::read_to_string(out.join("s/plot.svg")).unwrap();
-    assert!(
-        svg.contains("zeta = 0.05, k = 1.6e7"),
-        "the legend names the swept values"
-    );
+    assert!(svg.contains("zeta = 0.05, k = 1.6e7"), "the legend names the swept values");
     // An unknown axis or a study without series is a clear error.
-    let o = backlash()
-        .arg("plot")
-        .arg(out.join("s"))
-        .args(["--color", "e"])
-        .output()
-        .unwrap();
+    let o = backlash().arg("plot").arg(out.join("s")).args(["--color", "e"]).output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("not an axis"));
     let bare = dir.path().join("b.json");
     std::fs::write(&bare, r#"{"name": "b", "grid": {"k": [1.6e7]}}"#).unwrap();
-    assert!(backlash()
-        .arg("run")
-        .arg(&bare)
-        .arg("-o")
-        .arg(&out)
-        .arg("--quiet")
-        .output()
-        .unwrap()
-        .status
-        .success());
+    assert!(backlash().arg("run").arg(&bare).arg("-o").arg(&out).arg("--quiet").output().unwrap().status.success());
     let o = backlash().arg("plot").arg(out.join("b")).output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("series"));
 }
@@ -132,9 +93,5 @@ fn plot_draws_any_study_with_series() {
 fn committed_schema_is_current() {
     let o = backlash().arg("schema").output().unwrap();
     let committed = std::fs::read_to_string(repo("studies/study.schema.json")).unwrap();
-    assert_eq!(
-        String::from_utf8_lossy(&o.stdout),
-        committed,
-        "run `backlash schema > studies/study.schema.json`"
-    );
+    assert_eq!(String::from_utf8_lossy(&o.stdout), committed, "run `backlash schema > studies/study.schema.json`");
 }

@@ -30,15 +30,7 @@ const SMALL: &str = r#"{
 }"#;
 
 fn run(study: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
-    backlash()
-        .arg("run")
-        .arg(study)
-        .arg("-o")
-        .arg(out)
-        .arg("--quiet")
-        .args(extra)
-        .output()
-        .unwrap()
+    backlash().arg("run").arg(study).arg("-o").arg(out).arg("--quiet").args(extra).output().unwrap()
 }
 
 #[test]
@@ -49,37 +41,19 @@ fn cases_table_matches_simulate_for_every_row() {
     let o = run(&study, &out, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        stdout.contains("16 cases") && stdout.contains("ok 16, failed 0"),
-        "{stdout}"
-    );
+    assert!(stdout.contains("16 cases") && stdout.contains("ok 16, failed 0"), "{stdout}");
 
     let df = read(&out.join("small/cases.parquet")).unwrap();
     assert_eq!(df.height(), 16);
     let names: Vec<String> = df.get_column_names().iter().map(|s| s.to_string()).collect();
-    let mut expected = vec![
-        "case_id",
-        "e",
-        "bore_moment",
-        "k",
-        "zeta",
-        "d",
-        "d_sign",
-        "status",
-        "error",
-    ];
+    let mut expected = vec!["case_id", "e", "bore_moment", "k", "zeta", "d", "d_sign", "status", "error"];
     expected.extend(Reductions::COLUMNS);
     assert_eq!(names, expected);
     assert_eq!(col_i64(&df, "case_id"), (0..16).map(Some).collect::<Vec<_>>());
     assert!(col_str(&df, "status").iter().all(|s| s.as_deref() == Some("ok")));
     assert!(col_str(&df, "error").iter().all(Option::is_none));
-    let (e, bm, k, z, d) = (
-        col_f64(&df, "e"),
-        col_str(&df, "bore_moment"),
-        col_f64(&df, "k"),
-        col_f64(&df, "zeta"),
-        col_f64(&df, "d"),
-    );
+    let (e, bm, k, z, d) =
+        (col_f64(&df, "e"), col_str(&df, "bore_moment"), col_f64(&df, "k"), col_f64(&df, "zeta"), col_f64(&df, "d"));
     assert_eq!(d[0..2], [Some(0.03), Some(-0.03)], "the sign axis is the fastest");
     for i in 0..16 {
         let sets = [
@@ -90,9 +64,7 @@ fn cases_table_matches_simulate_for_every_row() {
             format!("d={}", d[i].unwrap()),
         ];
         let mut cmd = backlash();
-        cmd.args([
-            "simulate", "--json", "--t-end", "0.3", "--rtol", "1e-9", "--atol", "1e-13",
-        ]);
+        cmd.args(["simulate", "--json", "--t-end", "0.3", "--rtol", "1e-9", "--atol", "1e-13"]);
         for s in &sets {
             cmd.args(["--set", s]);
         }
@@ -107,10 +79,7 @@ fn cases_table_matches_simulate_for_every_row() {
             };
             match got {
                 Some(g) if want.is_nan() => assert!(g.is_nan(), "row {i} {name}"),
-                Some(g) => assert!(
-                    (g - want).abs() <= 1e-12 * want.abs(),
-                    "row {i} {name}: run {g}, simulate {want}"
-                ),
+                Some(g) => assert!((g - want).abs() <= 1e-12 * want.abs(), "row {i} {name}: run {g}, simulate {want}"),
                 None => panic!("row {i} {name} is null"),
             }
         }
@@ -120,10 +89,7 @@ fn cases_table_matches_simulate_for_every_row() {
     for table in ["cases", "series"] {
         let meta = read_metadata(&out.join(format!("small/{table}.parquet"))).unwrap();
         let get = |k: &str| {
-            meta.iter()
-                .find(|(key, _)| key == k)
-                .map(|(_, v)| v.clone())
-                .unwrap_or_else(|| panic!("{table}: no {k}"))
+            meta.iter().find(|(key, _)| key == k).map(|(_, v)| v.clone()).unwrap_or_else(|| panic!("{table}: no {k}"))
         };
         let study: serde_json::Value = serde_json::from_str(&get("backlash.study")).unwrap();
         assert_eq!(study["name"], "small");
@@ -143,15 +109,9 @@ fn cases_table_matches_simulate_for_every_row() {
     assert_eq!(names, ["case_id", "t", "gamma", "gamma_dot"]);
     assert_eq!(s.height(), 16 * 301);
     let (ids, t, g) = (col_i64(&s, "case_id"), col_f64(&s, "t"), col_f64(&s, "gamma"));
-    assert_eq!(
-        (ids[0], ids[301], t[0], t[300]),
-        (Some(0), Some(1), Some(0.0), Some(0.3))
-    );
+    assert_eq!((ids[0], ids[301], t[0], t[300]), (Some(0), Some(1), Some(0.0), Some(0.3)));
     let gmax = col_f64(&df, "gamma_max")[0].unwrap();
-    assert!(
-        g[..301].iter().all(|x| x.unwrap() <= gmax * (1.0 + 1e-12)),
-        "samples never exceed the located maximum"
-    );
+    assert!(g[..301].iter().all(|x| x.unwrap() <= gmax * (1.0 + 1e-12)), "samples never exceed the located maximum");
     // Nothing partial is left behind.
     let leftovers: Vec<_> = std::fs::read_dir(out.join("small"))
         .unwrap()
@@ -169,10 +129,7 @@ fn one_and_two_jobs_give_identical_tables() {
     assert!(run(&study, &a, &["--jobs", "1"]).status.success());
     assert!(run(&study, &b, &["--jobs", "2"]).status.success());
     for table in ["cases.parquet", "series.parquet"] {
-        let (x, y) = (
-            read(&a.join("small").join(table)).unwrap(),
-            read(&b.join("small").join(table)).unwrap(),
-        );
+        let (x, y) = (read(&a.join("small").join(table)).unwrap(), read(&b.join("small").join(table)).unwrap());
         assert!(x.equals_missing(&y), "{table} differs between --jobs 1 and --jobs 2");
     }
 }
@@ -186,10 +143,7 @@ fn a_failed_case_is_a_row_and_the_study_goes_on() {
     assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("ok 2, failed 1"));
     let df = read(&out.join("f/cases.parquet")).unwrap();
-    assert_eq!(
-        col_str(&df, "status"),
-        [Some("ok".into()), Some("failed".into()), Some("ok".into())]
-    );
+    assert_eq!(col_str(&df, "status"), [Some("ok".into()), Some("failed".into()), Some("ok".into())]);
     let err = col_str(&df, "error");
     assert!(err[0].is_none() && err[1].as_ref().unwrap().contains("J(t)"), "{err:?}");
     let gmax = col_f64(&df, "gamma_max");
@@ -212,10 +166,7 @@ fn bad_studies_exit_2_and_write_nothing() {
     assert_bad_study(r#"{"name": "x", "gird": {}}"#, "gird");
     assert_bad_study(r#"{"name": "x", "grid": {"k": 5}}"#, "grid.k");
     assert_bad_study(r#"{"name": "x", "grid": {"e": []}}"#, "grid.e");
-    assert_bad_study(
-        r#"{"name": "x", "grid": {"k": {"linspace": [1, 2, 0]}}}"#,
-        "grid.k.linspace[2]",
-    );
+    assert_bad_study(r#"{"name": "x", "grid": {"k": {"linspace": [1, 2, 0]}}}"#, "grid.k.linspace[2]");
     assert_bad_study(r#"{"name": "x", "grid": {"e": [1e999]}}"#, "grid.e");
     assert_bad_study(r#"{"name": "x", "set": {"stiffness": 1}}"#, "set.stiffness");
     assert_bad_study(r#"{"name": "x", "set": {"k": 1e7}, "grid": {"k": [2e7]}}"#, "grid.k");
@@ -243,17 +194,7 @@ fn schema_describes_study_files() {
     assert!(o.status.success());
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let props = v["properties"].as_object().unwrap();
-    for key in [
-        "name",
-        "gun",
-        "set",
-        "grid",
-        "signs",
-        "zip",
-        "simulation",
-        "series",
-        "$schema",
-    ] {
+    for key in ["name", "gun", "set", "grid", "signs", "zip", "simulation", "series", "$schema"] {
         assert!(props.contains_key(key), "schema lacks {key}");
     }
     let gun = &v["$defs"]["GunSpec"];

@@ -58,12 +58,7 @@ fn a_sign_on_a_field_not_swept_signs_its_base_value() {
     let rows: Vec<Vec<f64>> = (0..4).map(|i| p.case(i).values.iter().map(num).collect()).collect();
     assert_eq!(
         rows,
-        [
-            [0.03, 0.3, 1.0, 1.0],
-            [0.03, -0.3, 1.0, -1.0],
-            [-0.03, 0.3, -1.0, 1.0],
-            [-0.03, -0.3, -1.0, -1.0]
-        ]
+        [[0.03, 0.3, 1.0, 1.0], [0.03, -0.3, 1.0, -1.0], [-0.03, 0.3, -1.0, 1.0], [-0.03, -0.3, -1.0, -1.0]]
     );
 }
 
@@ -94,15 +89,9 @@ fn string_axes_set_the_options() {
     );
     assert!(!p.columns[0].numeric);
     let c = p.case(2);
-    assert_eq!(
-        c.values,
-        [FieldValue::Str("gas_momentum".into()), FieldValue::Str("none".into())]
-    );
+    assert_eq!(c.values, [FieldValue::Str("gas_momentum".into()), FieldValue::Str("none".into())]);
     assert_eq!(c.gun.unwrap().bore_moment, BoreMoment::GasMomentum);
-    assert_eq!(
-        p.variants()["bore_moment"],
-        serde_json::json!(["paper", "gas_momentum"])
-    );
+    assert_eq!(p.variants()["bore_moment"], serde_json::json!(["paper", "gas_momentum"]));
     assert_eq!(p.variants()["recoil.model"], serde_json::json!(["hydraulic"]));
 }
 
@@ -156,58 +145,22 @@ fn bad(text: &str, needles: &[&str]) {
 #[test]
 fn bad_studies_name_the_key_and_position() {
     bad(r#"{"name": "t", "grdi": {}}"#, &["grdi", "line 1"]);
-    bad(
-        r#"{"name": "t", "simulation": {"rtol": 1e-9, "tol": 1}}"#,
-        &["simulation", "tol"],
-    );
+    bad(r#"{"name": "t", "simulation": {"rtol": 1e-9, "tol": 1}}"#, &["simulation", "tol"]);
     bad(r#"{"name": 5}"#, &["name", "invalid type"]);
     bad(r#"{"name": "t", "grid": {"e": "x"}}"#, &["grid.e", "line 1"]);
-    bad(
-        "{\"name\": \"t\",\n \"grid\": {\"e\": []}}",
-        &["grid.e", "line 2", "empty"],
-    );
-    bad(
-        r#"{"name": "t", "grid": {"k": {"linspace": [1e7, 2e7, 0]}}}"#,
-        &["grid.k.linspace[2]", "n ≥ 1"],
-    );
-    bad(
-        r#"{"name": "t", "grid": {"k": {"linspace": [1e7, 2e7, 2.5]}}}"#,
-        &["grid.k.linspace[2]", "whole number"],
-    );
-    bad(
-        r#"{"name": "t", "grid": {"k": {"logspace": [0, 2e7, 3]}}}"#,
-        &["grid.k.logspace", "> 0"],
-    );
+    bad("{\"name\": \"t\",\n \"grid\": {\"e\": []}}", &["grid.e", "line 2", "empty"]);
+    bad(r#"{"name": "t", "grid": {"k": {"linspace": [1e7, 2e7, 0]}}}"#, &["grid.k.linspace[2]", "n ≥ 1"]);
+    bad(r#"{"name": "t", "grid": {"k": {"linspace": [1e7, 2e7, 2.5]}}}"#, &["grid.k.linspace[2]", "whole number"]);
+    bad(r#"{"name": "t", "grid": {"k": {"logspace": [0, 2e7, 3]}}}"#, &["grid.k.logspace", "> 0"]);
     bad(r#"{"name": "t", "grid": {"e": [1e999]}}"#, &["grid.e", "line 1"]);
     bad(r#"{"name": "t", "set": {"kk": 1}}"#, &["set.kk"]);
-    bad(
-        r#"{"name": "t", "grid": {"kk": [1]}}"#,
-        &["grid.kk", "unknown gun field"],
-    );
-    bad(
-        r#"{"name": "t", "zip": [{"k": [1e7], "kk": [1]}]}"#,
-        &["zip[0].kk", "unknown gun field"],
-    );
-    bad(
-        r#"{"name": "t", "set": {"e": 0.1}, "grid": {"e": [0.2]}}"#,
-        &["grid.e", "both in `set` and on an axis"],
-    );
-    bad(
-        r#"{"name": "t", "zip": [{"k": [1e7, 2e7], "zeta": [0.1]}]}"#,
-        &["zip[0].zeta", "zip[0].k", "equally long"],
-    );
-    bad(
-        r#"{"name": "t", "grid": {"zeta": [0.1]}, "zip": [{"c": [1e4]}]}"#,
-        &["zip[0].c", "both swept"],
-    );
-    bad(
-        r#"{"name": "t", "grid": {"e": [0.1]}, "zip": [{"e": [0.2]}]}"#,
-        &["zip[0].e", "already swept"],
-    );
-    bad(
-        r#"{"name": "t", "grid": {"bore_moment": ["paper", "gas"]}}"#,
-        &["grid.bore_moment[1]", "gas_momentum"],
-    );
+    bad(r#"{"name": "t", "grid": {"kk": [1]}}"#, &["grid.kk", "unknown gun field"]);
+    bad(r#"{"name": "t", "zip": [{"k": [1e7], "kk": [1]}]}"#, &["zip[0].kk", "unknown gun field"]);
+    bad(r#"{"name": "t", "set": {"e": 0.1}, "grid": {"e": [0.2]}}"#, &["grid.e", "both in `set` and on an axis"]);
+    bad(r#"{"name": "t", "zip": [{"k": [1e7, 2e7], "zeta": [0.1]}]}"#, &["zip[0].zeta", "zip[0].k", "equally long"]);
+    bad(r#"{"name": "t", "grid": {"zeta": [0.1]}, "zip": [{"c": [1e4]}]}"#, &["zip[0].c", "both swept"]);
+    bad(r#"{"name": "t", "grid": {"e": [0.1]}, "zip": [{"e": [0.2]}]}"#, &["zip[0].e", "already swept"]);
+    bad(r#"{"name": "t", "grid": {"bore_moment": ["paper", "gas"]}}"#, &["grid.bore_moment[1]", "gas_momentum"]);
     bad(r#"{"name": "t", "grid": {"k": ["stiff"]}}"#, &["grid.k[0]", "number"]);
     bad(r#"{"name": "t", "signs": ["bore_moment"]}"#, &["signs[0]", "sign"]);
     bad(r#"{"name": "../x"}"#, &["name"]);

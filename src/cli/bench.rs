@@ -29,11 +29,7 @@ pub fn variants() -> Vec<(String, Gun)> {
         &[("projectile_inertia", "rigid_body")],
         &[("projectile_inertia", "none")],
         &[("recoil.model", "locked")],
-        &[
-            ("recoil.model", "locked"),
-            ("projectile_inertia", "none"),
-            ("bore_moment", "gas_momentum"),
-        ],
+        &[("recoil.model", "locked"), ("projectile_inertia", "none"), ("bore_moment", "gas_momentum")],
         &[("k", "1.2e7")],
         &[("k", "2.4e7")],
         &[("zeta", "0.02")],
@@ -54,14 +50,7 @@ pub fn variants() -> Vec<(String, Gun)> {
             name.push_str(&format!("{k}={val} "));
         }
         let gun = Gun::from_json(&v).expect("bench variants are valid");
-        out.push((
-            if name.is_empty() {
-                "paper".into()
-            } else {
-                name.trim_end().into()
-            },
-            gun,
-        ));
+        out.push((if name.is_empty() { "paper".into() } else { name.trim_end().into() }, gun));
     }
     out
 }
@@ -90,11 +79,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<Outcome> {
     for (_, g) in &cases {
         sim.validate(g.t_g)?;
     }
-    let reference_sim = Simulation {
-        rtol: sim.rtol * 1e-3,
-        atol: sim.atol * 1e-3,
-        ..sim
-    };
+    let reference_sim = Simulation { rtol: sim.rtol * 1e-3, atol: sim.atol * 1e-3, ..sim };
     println!(
         "backlash bench: {} cases, rtol = {:e}, atol = {:e}, t_end = {} s, one thread",
         cases.len(),
@@ -102,10 +87,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<Outcome> {
         sim.atol,
         sim.t_end
     );
-    println!(
-        "{:<58} {:>8} {:>8} {:>10} {:>12}",
-        "case", "steps", "rejects", "f evals", "max rel err"
-    );
+    println!("{:<58} {:>8} {:>8} {:>10} {:>12}", "case", "steps", "rejects", "f evals", "max rel err");
     let mut worst = ("", 0.0, String::new());
     let mut total_steps = 0u64;
     let mut total_evals = 0u64;

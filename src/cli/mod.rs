@@ -22,11 +22,7 @@ pub const EXIT_INPUT: u8 = 2;
 pub const EXIT_CASE_FAILED: u8 = 3;
 
 #[derive(Parser, Debug)]
-#[command(
-    name = "backlash",
-    version,
-    about = "Backlash-angle vibration of a gun's elevating part during firing"
-)]
+#[command(name = "backlash", version, about = "Backlash-angle vibration of a gun's elevating part during firing")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -80,12 +76,7 @@ pub struct SimArgs {
 
 impl SimArgs {
     pub fn simulation(&self) -> Simulation {
-        Simulation {
-            t_end: self.t_end,
-            rtol: self.rtol,
-            atol: self.atol,
-            ..Simulation::default()
-        }
+        Simulation { t_end: self.t_end, rtol: self.rtol, atol: self.atol, ..Simulation::default() }
     }
 }
 

@@ -27,11 +27,7 @@ pub fn run(args: &PlotArgs) -> anyhow::Result<Outcome> {
     if plot::Format::from_path(&out).is_none() {
         anyhow::bail!("`{}`: choose the format by the extension, .svg or .png", out.display());
     }
-    let opts = plot::series::Options {
-        color: args.color.clone(),
-        panel: args.panel.clone(),
-        title: None,
-    };
+    let opts = plot::series::Options { color: args.color.clone(), panel: args.panel.clone(), title: None };
     let fig = plot::series::figure(&args.results_dir, &opts)?;
     plot::render::write(&fig, &out)?;
     println!("wrote {}", out.display());

@@ -33,10 +33,7 @@ pub struct RankArgs {
 }
 
 fn split(s: &str) -> Vec<String> {
-    s.split(',')
-        .map(|x| x.trim().to_string())
-        .filter(|x| !x.is_empty())
-        .collect()
+    s.split(',').map(|x| x.trim().to_string()).filter(|x| !x.is_empty()).collect()
 }
 
 /// Parses and checks the options against the study's axes.
@@ -65,10 +62,7 @@ pub fn spec(args: &RankArgs, axes: &[String]) -> anyhow::Result<Spec> {
         return Err(InputError("--group needs at least one layout axis".into()).into());
     }
     if let Some(a) = group.iter().find(|a| per.contains(a)) {
-        return Err(InputError(format!(
-            "`{a}` is both a layout axis (--group) and ranked separately (--per)"
-        ))
-        .into());
+        return Err(InputError(format!("`{a}` is both a layout axis (--group) and ranked separately (--per)")).into());
     }
     let agg = Agg::parse(&args.agg).map_err(|e| InputError(e.to_string()))?;
     Ok(Spec { group, per, by, agg })
@@ -79,11 +73,7 @@ pub fn run(args: &RankArgs) -> anyhow::Result<Outcome> {
     let spec = spec(args, &axes)?;
     let ranked = rank_dir(&args.results_dir, &spec)?;
     // With --per, --top applies within each group.
-    let shown: Vec<Ranked> = ranked
-        .iter()
-        .filter(|r| args.top.is_none_or(|n| r.rank <= n))
-        .cloned()
-        .collect();
+    let shown: Vec<Ranked> = ranked.iter().filter(|r| args.top.is_none_or(|n| r.rank <= n)).cloned().collect();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&to_json(&shown, &spec))?);
     } else {

@@ -21,25 +21,14 @@ pub struct ReproduceArgs {
 }
 
 pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
-    let jobs = args
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1))
-        .max(1);
-    let opts = Options {
-        out_dir: args.out.clone(),
-        jobs,
-        progress: !args.quiet,
-    };
+    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
+    let opts = Options { out_dir: args.out.clone(), jobs, progress: !args.quiet };
     let layouts = reproduce::layouts_section(&opts)?;
     let r = reproduce::reproduce(&opts, &[layouts])?;
     for (study, verdicts) in &r.verdicts {
         println!("{study}");
         print!("{}", super::run::verdict_lines(verdicts));
     }
-    println!(
-        "wrote {} and fig2-fig6 (.svg, .png) in {}",
-        r.report.display(),
-        args.out.display()
-    );
+    println!("wrote {} and fig2-fig6 (.svg, .png) in {}", r.report.display(), args.out.display());
     Ok(Outcome::Ok)
 }

@@ -45,17 +45,8 @@ pub fn describe_axes(plan: &Plan) -> String {
 pub fn verdict_lines(verdicts: &[crate::expect::Verdict]) -> String {
     let mut out = String::new();
     for v in verdicts {
-        let per = v
-            .per
-            .iter()
-            .map(|(a, x)| format!("{a} = {x}"))
-            .collect::<Vec<_>>()
-            .join(", ");
-        let per = if per.is_empty() {
-            String::new()
-        } else {
-            format!(" [{per}]")
-        };
+        let per = v.per.iter().map(|(a, x)| format!("{a} = {x}")).collect::<Vec<_>>().join(", ");
+        let per = if per.is_empty() { String::new() } else { format!(" [{per}]") };
         out.push_str(&format!(
             "{} {}{}: {}\n    {}\n",
             if v.holds { "HOLDS   " } else { "FAILS   " },
@@ -83,11 +74,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
         );
         return Ok(Outcome::Ok);
     }
-    let opts = RunOptions {
-        out_dir: args.out.clone(),
-        jobs,
-        progress: !args.quiet,
-    };
+    let opts = RunOptions { out_dir: args.out.clone(), jobs, progress: !args.quiet };
     let s = runner::run(&plan, &opts)?;
     println!(
         "ok {}, failed {}, wall {:.3} s, {:.0} cases/s on {jobs} thread(s) -> {}",
@@ -99,10 +86,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
     );
     print!("{}", verdict_lines(&s.verdicts));
     if s.failed > 0 {
-        eprintln!(
-            "{} case(s) failed; their reasons are in the `error` column of cases.parquet",
-            s.failed
-        );
+        eprintln!("{} case(s) failed; their reasons are in the `error` column of cases.parquet", s.failed);
         return Ok(Outcome::CaseFailed);
     }
     Ok(Outcome::Ok)

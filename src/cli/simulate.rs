@@ -34,11 +34,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Outcome> {
     let sim = args.sim.simulation();
     sim.validate(gun.t_g)?;
     if !(args.dt > 0.0 && args.dt.is_finite()) {
-        return Err(crate::solve::SimulationError {
-            name: "dt",
-            msg: format!("must be > 0 s, got {}", args.dt),
-        }
-        .into());
+        return Err(crate::solve::SimulationError { name: "dt", msg: format!("must be > 0 s, got {}", args.dt) }.into());
     }
 
     let mut file = match &args.series {

@@ -95,18 +95,12 @@ impl Field {
             [name] => Access::Top(top(name)?),
             _ => return None,
         };
-        Some(Field {
-            path: path.to_string(),
-            access,
-        })
+        Some(Field { path: path.to_string(), access })
     }
 
     /// Whether the field holds a number (and so can take a sign).
     pub fn is_numeric(&self) -> bool {
-        !matches!(
-            self.access,
-            Access::BoreMoment | Access::ProjectileInertia | Access::RecoilModel
-        )
+        !matches!(self.access, Access::BoreMoment | Access::ProjectileInertia | Access::RecoilModel)
     }
 
     /// The allowed names of an option field, for messages.
@@ -140,13 +134,9 @@ impl Field {
             Access::C => FieldValue::Num(gun.c?),
             Access::Pressure(i) => FieldValue::Num(gun.pressure[i]),
             Access::Hydraulic(i) => match &gun.recoil {
-                RecoilSpec::Hydraulic {
-                    F_f0,
-                    k_f,
-                    F_T,
-                    K_b,
-                    K_cb,
-                } => FieldValue::Num([*F_f0, *k_f, *F_T, *K_b, *K_cb][i]),
+                RecoilSpec::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => {
+                    FieldValue::Num([*F_f0, *k_f, *F_T, *K_b, *K_cb][i])
+                }
                 _ => return None,
             },
             Access::BoreMoment => FieldValue::Str(gun.bore_moment.name().into()),
@@ -166,11 +156,7 @@ impl Field {
             (v, false) => Err(format!(
                 "`{}` takes one of {}, got {v}",
                 self.path,
-                self.choices()
-                    .iter()
-                    .map(|c| format!("\"{c}\""))
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                self.choices().iter().map(|c| format!("\"{c}\"")).collect::<Vec<_>>().join(", ")
             )),
         }
     }
@@ -191,13 +177,7 @@ impl Field {
             }
             (Access::Pressure(i), FieldValue::Num(x)) => gun.pressure[i] = *x,
             (Access::Hydraulic(i), FieldValue::Num(x)) => match &mut gun.recoil {
-                RecoilSpec::Hydraulic {
-                    F_f0,
-                    k_f,
-                    F_T,
-                    K_b,
-                    K_cb,
-                } => *[F_f0, k_f, F_T, K_b, K_cb][i] = *x,
+                RecoilSpec::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => *[F_f0, k_f, F_T, K_b, K_cb][i] = *x,
                 other => {
                     return Err(format!(
                         "`{}` is a parameter of the hydraulic recoil model, but the gun's recoil model is {}",
@@ -207,11 +187,7 @@ impl Field {
                 }
             },
             (Access::BoreMoment, FieldValue::Str(s)) => {
-                gun.bore_moment = if s == "gas_momentum" {
-                    BoreMoment::GasMomentum
-                } else {
-                    BoreMoment::Paper
-                }
+                gun.bore_moment = if s == "gas_momentum" { BoreMoment::GasMomentum } else { BoreMoment::Paper }
             }
             (Access::ProjectileInertia, FieldValue::Str(s)) => {
                 gun.projectile_inertia = match s.as_str() {

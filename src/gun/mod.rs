@@ -35,18 +35,9 @@ pub enum Damping {
 #[allow(non_snake_case)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Recoil {
-    Hydraulic {
-        F_f0: f64,
-        k_f: f64,
-        F_T: f64,
-        K_b: f64,
-        K_cb: f64,
-    },
+    Hydraulic { F_f0: f64, k_f: f64, F_T: f64, K_b: f64, K_cb: f64 },
     Locked,
-    Table {
-        t: Vec<f64>,
-        F_R: Vec<f64>,
-    },
+    Table { t: Vec<f64>, F_R: Vec<f64> },
 }
 
 /// A validated gun: every number finite, every positivity requirement met.
@@ -80,10 +71,7 @@ pub struct Gun {
 }
 
 fn field(path: &str, msg: String) -> GunError {
-    GunError::Field {
-        path: path.to_string(),
-        msg,
-    }
+    GunError::Field { path: path.to_string(), msg }
 }
 
 fn finite(path: &str, x: f64) -> Result<f64, GunError> {
@@ -99,10 +87,7 @@ fn positive(path: &str, x: f64, what: &str) -> Result<f64, GunError> {
     if x > 0.0 {
         Ok(x)
     } else {
-        Err(field(
-            path,
-            format!("{what} must be > 0, got {x}; give a positive value in SI units"),
-        ))
+        Err(field(path, format!("{what} must be > 0, got {x}; give a positive value in SI units")))
     }
 }
 
@@ -148,13 +133,7 @@ impl Gun {
             finite(&format!("pressure.{i}"), *a)?;
         }
         let recoil = match &s.recoil {
-            RecoilSpec::Hydraulic {
-                F_f0,
-                k_f,
-                F_T,
-                K_b,
-                K_cb,
-            } => Recoil::Hydraulic {
+            RecoilSpec::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => Recoil::Hydraulic {
                 F_f0: non_negative("recoil.F_f0", *F_f0, "the recuperator preload (N)")?,
                 k_f: non_negative("recoil.k_f", *k_f, "the recuperator stiffness (N/m)")?,
                 F_T: non_negative("recoil.F_T", *F_T, "the friction force (N)")?,
@@ -169,11 +148,7 @@ impl Gun {
                 if t.len() != F_R.len() {
                     return Err(field(
                         "recoil.F_R",
-                        format!(
-                            "has {} values but recoil.t has {}; give one F_R (N) per time",
-                            F_R.len(),
-                            t.len()
-                        ),
+                        format!("has {} values but recoil.t has {}; give one F_R (N) per time", F_R.len(), t.len()),
                     ));
                 }
                 for (i, x) in t.iter().enumerate() {
@@ -188,10 +163,7 @@ impl Gun {
                 for (i, x) in F_R.iter().enumerate() {
                     finite(&format!("recoil.F_R.{i}"), *x)?;
                 }
-                Recoil::Table {
-                    t: t.clone(),
-                    F_R: F_R.clone(),
-                }
+                Recoil::Table { t: t.clone(), F_R: F_R.clone() }
             }
         };
         let gun = Gun {
@@ -221,10 +193,7 @@ impl Gun {
             recoil,
         };
         if gun.phi.abs() > std::f64::consts::FRAC_PI_2 {
-            return Err(field(
-                "phi",
-                format!("the elevation must lie in [−π/2, π/2] rad, got {}", gun.phi),
-            ));
+            return Err(field("phi", format!("the elevation must lie in [−π/2, π/2] rad, got {}", gun.phi)));
         }
         let p_g = gun.pressure_at(gun.t_g);
         if !(p_g > 0.0) {
@@ -282,14 +251,10 @@ pub fn resolve(file: Option<&Path>, sets: &[(String, String)]) -> Result<(Value,
     let mut value = spec::paper();
     if let Some(path) = file {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| GunError::File {
-            file: shown.clone(),
-            msg: format!("cannot read it: {e}"),
-        })?;
-        let over: Value = serde_json::from_str(&text).map_err(|e| GunError::File {
-            file: shown.clone(),
-            msg: format!("not valid JSON: {e}"),
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| GunError::File { file: shown.clone(), msg: format!("cannot read it: {e}") })?;
+        let over: Value = serde_json::from_str(&text)
+            .map_err(|e| GunError::File { file: shown.clone(), msg: format!("not valid JSON: {e}") })?;
         spec::apply_overrides(&mut value, &over, &shown)?;
     }
     for (key, raw) in sets {

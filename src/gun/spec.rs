@@ -55,13 +55,7 @@ impl ProjectileInertia {
 #[serde(tag = "model", rename_all = "lowercase", deny_unknown_fields)]
 pub enum RecoilSpec {
     /// Hydraulic brake + recuperator + friction (spec section 3).
-    Hydraulic {
-        F_f0: f64,
-        k_f: f64,
-        F_T: f64,
-        K_b: f64,
-        K_cb: f64,
-    },
+    Hydraulic { F_f0: f64, k_f: f64, F_T: f64, K_b: f64, K_cb: f64 },
     /// No recoil: X = V = 0 always.
     Locked,
     /// Measured F_R(t), interpolated linearly in time.
@@ -221,11 +215,7 @@ fn merge_recoil(obj: &mut Map<String, Value>, over: &Value) -> Result<(), GunErr
             "expected an object such as {{\"model\": \"locked\"}}, got {over}; the models are hydraulic, locked, table"
         ),
     })?;
-    let current = obj
-        .get("recoil")
-        .and_then(Value::as_object)
-        .cloned()
-        .unwrap_or_default();
+    let current = obj.get("recoil").and_then(Value::as_object).cloned().unwrap_or_default();
     let current_model = current.get("model").cloned().unwrap_or(Value::Null);
     let new_model = over.get("model").cloned().unwrap_or_else(|| current_model.clone());
     let mut merged = if new_model == current_model {
@@ -302,10 +292,7 @@ fn check_known(gun: &Value, key: &str, path: &str) -> Result<(), GunError> {
 
 /// The top-level gun fields, in documentation order.
 pub fn known_fields() -> String {
-    let mut names: Vec<String> = paper()
-        .as_object()
-        .map(|o| o.keys().cloned().collect())
-        .unwrap_or_default();
+    let mut names: Vec<String> = paper().as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
     names.push("c".into());
     names.join(", ")
 }

@@ -234,21 +234,13 @@ impl<const N: usize> Rk<N> {
         let n = N as f64;
         let dnf = (f0.component_div(&sk).norm_squared() / n).sqrt();
         let dny = (self.y.component_div(&sk).norm_squared() / n).sqrt();
-        let mut h = if dnf <= 1e-10 || dny <= 1e-10 {
-            1e-6
-        } else {
-            0.01 * dny / dnf
-        };
+        let mut h = if dnf <= 1e-10 || dny <= 1e-10 { 1e-6 } else { 0.01 * dny / dnf };
         h = h.min(self.settings.h_max).min(span);
         let y1 = self.y + f0 * h;
         let f1 = self.eval(f, self.t + h, &y1);
         let der2 = ((f1 - f0).component_div(&sk).norm_squared() / n).sqrt() / h;
         let der12 = der2.abs().max(dnf);
-        let h1 = if der12 <= 1e-15 {
-            (h * 1e-3).max(1e-6)
-        } else {
-            (0.01 / der12).powf(1.0 / self.tab.order as f64)
-        };
+        let h1 = if der12 <= 1e-15 { (h * 1e-3).max(1e-6) } else { (0.01 / der12).powf(1.0 / self.tab.order as f64) };
         (100.0 * h).min(h1).min(self.settings.h_max).min(span)
     }
 
@@ -324,10 +316,7 @@ impl<const N: usize> Rk<N> {
         let mut nonfinite = false;
         loop {
             if self.stats.accepted + self.stats.rejected >= st.max_steps {
-                return Err(IntegratorError::TooManySteps {
-                    t: self.t,
-                    max_steps: st.max_steps,
-                });
+                return Err(IntegratorError::TooManySteps { t: self.t, max_steps: st.max_steps });
             }
             let remaining = t_stop - self.t;
             // Land on t_stop rather than leave a sliver of a step before it.
@@ -351,11 +340,8 @@ impl<const N: usize> Rk<N> {
                 h *= 0.25;
                 continue;
             }
-            let fac = if err == 0.0 {
-                st.fac_max
-            } else {
-                (st.safety / root(err, expo_inv)).clamp(st.fac_min, st.fac_max)
-            };
+            let fac =
+                if err == 0.0 { st.fac_max } else { (st.safety / root(err, expo_inv)).clamp(st.fac_min, st.fac_max) };
             if err <= 1.0 {
                 self.stats.accepted += 1;
                 self.t_old = self.t;
@@ -421,13 +407,7 @@ impl<const N: usize> Rk<N> {
                 coef[3 + i] = self.combine(&zero, row, h);
             }
             let n_coef = 3 + tab.dense.d.len();
-            self.dense = Some(Dense {
-                t0: self.t_old,
-                h,
-                y0: self.y_old,
-                coef,
-                n_coef,
-            });
+            self.dense = Some(Dense { t0: self.t_old, h, y0: self.y_old, coef, n_coef });
         }
         self.dense.as_ref().expect("dense output was just computed")
     }

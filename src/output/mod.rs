@@ -23,20 +23,10 @@ pub struct Staged {
 impl Staged {
     pub fn new(dest: &Path) -> Staged {
         // Keep the extension last: some writers (PNG) choose the format by it.
-        let stem = dest
-            .file_stem()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "out".into());
-        let ext = dest
-            .extension()
-            .map(|e| format!(".{}", e.to_string_lossy()))
-            .unwrap_or_default();
+        let stem = dest.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+        let ext = dest.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default();
         let tmp = dest.with_file_name(format!(".{stem}.partial-{}{ext}", std::process::id()));
-        Staged {
-            tmp,
-            dest: dest.to_path_buf(),
-            committed: false,
-        }
+        Staged { tmp, dest: dest.to_path_buf(), committed: false }
     }
 
     /// Renames the finished temporary file to its final name.
@@ -67,10 +57,7 @@ impl AtomicFile {
     pub fn create(dest: &Path) -> anyhow::Result<AtomicFile> {
         let staged = Staged::new(dest);
         let file = File::create(&staged.tmp).with_context(|| format!("cannot create `{}`", staged.tmp.display()))?;
-        Ok(AtomicFile {
-            staged,
-            writer: BufWriter::new(file),
-        })
+        Ok(AtomicFile { staged, writer: BufWriter::new(file) })
     }
 
     pub fn writer(&mut self) -> &mut BufWriter<File> {
@@ -101,7 +88,6 @@ impl Write for AtomicFile {
 /// Writes a whole small file (JSON, Markdown) atomically.
 pub fn write_atomic(dest: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     let mut f = AtomicFile::create(dest)?;
-    f.write_all(bytes)
-        .with_context(|| format!("cannot write `{}`", dest.display()))?;
+    f.write_all(bytes).with_context(|| format!("cannot write `{}`", dest.display()))?;
     f.commit()
 }

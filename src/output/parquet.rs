@@ -7,7 +7,8 @@ use std::path::Path;
 
 use anyhow::Context as _;
 use polars::prelude::{
-    BatchedWriter, Column, DataFrame, KeyValueMetadata, ParquetCompression, ParquetReader, ParquetWriter, SerReader,
+    BatchedWriter, Column, DataFrame, DataType, KeyValueMetadata, ParquetCompression, ParquetReader, ParquetWriter,
+    SerReader,
 };
 
 use super::Staged;
@@ -87,12 +88,7 @@ impl TableWriter {
     fn create(dest: &Path, meta: Vec<(String, String)>) -> anyhow::Result<TableWriter> {
         let staged = Staged::new(dest);
         File::create(&staged.tmp).with_context(|| format!("cannot create `{}`", staged.tmp.display()))?;
-        Ok(TableWriter {
-            staged,
-            writer: None,
-            meta,
-            rows: 0,
-        })
+        Ok(TableWriter { staged, writer: None, meta, rows: 0 })
     }
 
     fn write(&mut self, df: &DataFrame) -> anyhow::Result<()> {
@@ -108,8 +104,7 @@ impl TableWriter {
             self.writer = Some(w);
         }
         let w = self.writer.as_mut().expect("writer started");
-        w.write_batch(df)
-            .with_context(|| format!("cannot write `{}`", self.staged.tmp.display()))?;
+        w.write_batch(df).with_context(|| format!("cannot write `{}`", self.staged.tmp.display()))?;
         self.rows += df.height() as u64;
         Ok(())
     }
@@ -121,8 +116,7 @@ impl TableWriter {
             self.write(&empty)?;
         }
         let w = self.writer.take().expect("writer started");
-        w.finish()
-            .with_context(|| format!("cannot finish `{}`", self.staged.tmp.display()))?;
+        w.finish().with_context(|| format!("cannot finish `{}`", self.staged.tmp.display()))?;
         drop(w);
         self.staged.commit()?;
         Ok(self.rows)
@@ -137,10 +131,7 @@ pub struct CasesWriter {
 
 impl CasesWriter {
     pub fn create(dest: &Path, columns: &[ColumnDef], meta: &Metadata) -> anyhow::Result<CasesWriter> {
-        Ok(CasesWriter {
-            table: TableWriter::create(dest, meta.pairs("cases"))?,
-            columns: columns.to_vec(),
-        })
+        Ok(CasesWriter { table: TableWriter::create(dest, meta.pairs("cases"))?, columns: columns.to_vec() })
     }
 
     pub fn write(&mut self, rows: &[CaseRow]) -> anyhow::Result<()> {
@@ -161,9 +152,7 @@ pub struct SeriesWriter {
 
 impl SeriesWriter {
     pub fn create(dest: &Path, meta: &Metadata) -> anyhow::Result<SeriesWriter> {
-        Ok(SeriesWriter {
-            table: TableWriter::create(dest, meta.pairs("series"))?,
-        })
+        Ok(SeriesWriter { table: TableWriter::create(dest, meta.pairs("series"))? })
     }
 
     pub fn write(&mut self, rows: &SeriesRows) -> anyhow::Result<()> {
@@ -193,10 +182,7 @@ fn series_frame(r: &SeriesRows) -> anyhow::Result<DataFrame> {
 pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Result<DataFrame> {
     let n = rows.len();
     let mut cols = Vec::with_capacity(3 + axis_columns.len() + Reductions::COLUMNS.len());
-    cols.push(Column::new(
-        "case_id".into(),
-        rows.iter().map(|r| r.id).collect::<Vec<u64>>(),
-    ));
+    cols.push(Column::new("case_id".into(), rows.iter().map(|r| r.id).collect::<Vec<u64>>()));
     for (j, c) in axis_columns.iter().enumerate() {
         let col = if c.numeric {
             let v: Vec<f64> = rows
@@ -221,57 +207,68 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
     }
     cols.push(Column::new(
         "status".into(),
-        rows.iter()
-            .map(|r| if r.outcome.is_ok() { "ok" } else { "failed" })
-            .collect::<Vec<&str>>(),
+        rows.iter().map(|r| if r.outcome.is_ok() { "ok" } else { "failed" }).collect::<Vec<&str>>(),
     ));
     cols.push(Column::new(
         "error".into(),
-        rows.iter()
-            .map(|r| r.outcome.as_ref().err().map(String::as_str))
-            .collect::<Vec<Option<&str>>>(),
+        rows.iter().map(|r| r.outcome.as_ref().err().map(String::as_str)).collect::<Vec<Option<&str>>>(),
     ));
     for (k, name) in Reductions::COLUMNS.iter().enumerate() {
         if *name == "initial_direction" {
-            let v: Vec<Option<i32>> = rows
-                .iter()
-                .map(|r| r.outcome.as_ref().ok().map(|x| x.initial_direction))
-                .collect();
+            let v: Vec<Option<i32>> =
+                rows.iter().map(|r| r.outcome.as_ref().ok().map(|x| x.initial_direction)).collect();
             cols.push(Column::new((*name).into(), v));
         } else {
-            let v: Vec<Option<f64>> = rows
-                .iter()
-                .map(|r| r.outcome.as_ref().ok().map(|x| x.values()[k].1))
-                .collect();
+            let v: Vec<Option<f64>> = rows.iter().map(|r| r.outcome.as_ref().ok().map(|x| x.values()[k].1)).collect();
             cols.push(Column::new((*name).into(), v));
         }
     }
     Ok(DataFrame::new(n, cols)?)
 }
 
+/// An axis column read back: names for string columns, numbers otherwise.
+pub fn axis_column(df: &DataFrame, name: &str) -> anyhow::Result<Vec<FieldValue>> {
+    let s = df.column(name).with_context(|| format!("the table has no column `{name}`"))?.as_materialized_series();
+    Ok(if s.dtype() == &DataType::String {
+        s.str()?.iter().map(|v| FieldValue::Str(v.unwrap_or("").to_string())).collect()
+    } else {
+        s.cast(&DataType::Float64)?.f64()?.iter().map(|v| FieldValue::Num(v.unwrap_or(f64::NAN))).collect()
+    })
+}
+
+/// A numeric column read back as f64 (nulls as `None`).
+pub fn f64_column(df: &DataFrame, name: &str) -> anyhow::Result<Vec<Option<f64>>> {
+    let s = df.column(name).with_context(|| format!("the table has no column `{name}`"))?;
+    Ok(s.as_materialized_series().cast(&DataType::Float64)?.f64()?.iter().collect())
+}
+
+/// An integer column read back as u64 (`case_id`).
+pub fn u64_column(df: &DataFrame, name: &str) -> anyhow::Result<Vec<u64>> {
+    let s = df.column(name).with_context(|| format!("the table has no column `{name}`"))?;
+    Ok(s.as_materialized_series().cast(&DataType::UInt64)?.u64()?.iter().map(|v| v.unwrap_or(0)).collect())
+}
+
+/// `case_id` and whether each case's `status` is ok.
+pub fn ids_and_status(df: &DataFrame) -> anyhow::Result<(Vec<u64>, Vec<bool>)> {
+    let ok = df.column("status")?.as_materialized_series().str()?.iter().map(|s| s == Some("ok")).collect();
+    Ok((u64_column(df, "case_id")?, ok))
+}
+
 /// Reads a Parquet table whole.
 pub fn read(path: &Path) -> anyhow::Result<DataFrame> {
     let file = File::open(path).with_context(|| format!("cannot open `{}`", path.display()))?;
-    ParquetReader::new(file)
-        .finish()
-        .with_context(|| format!("cannot read `{}` as Parquet", path.display()))
+    ParquetReader::new(file).finish().with_context(|| format!("cannot read `{}` as Parquet", path.display()))
 }
 
 /// The file-level key-value metadata of a Parquet table.
 pub fn read_metadata(path: &Path) -> anyhow::Result<Vec<(String, String)>> {
     let file = File::open(path).with_context(|| format!("cannot open `{}`", path.display()))?;
     let mut reader = ParquetReader::new(file);
-    let md = reader
-        .get_metadata()
-        .with_context(|| format!("cannot read `{}` as Parquet", path.display()))?;
+    let md = reader.get_metadata().with_context(|| format!("cannot read `{}` as Parquet", path.display()))?;
     Ok(md
         .key_value_metadata()
         .as_ref()
-        .map(|kv| {
-            kv.iter()
-                .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
-                .collect()
-        })
+        .map(|kv| kv.iter().map(|k| (k.key.clone(), k.value.clone().unwrap_or_default())).collect())
         .unwrap_or_default())
 }
 
@@ -284,16 +281,11 @@ pub fn write_expectations(
     axes: &[ColumnDef],
     meta: &Metadata,
 ) -> anyhow::Result<()> {
-    let used: Vec<&ColumnDef> = axes
-        .iter()
-        .filter(|c| verdicts.iter().any(|v| v.per.iter().any(|(a, _)| *a == c.name)))
-        .collect();
+    let used: Vec<&ColumnDef> =
+        axes.iter().filter(|c| verdicts.iter().any(|v| v.per.iter().any(|(a, _)| *a == c.name))).collect();
     let mut cols = vec![
         Column::new("id".into(), verdicts.iter().map(|v| v.id.as_str()).collect::<Vec<_>>()),
-        Column::new(
-            "claim".into(),
-            verdicts.iter().map(|v| v.claim.as_str()).collect::<Vec<_>>(),
-        ),
+        Column::new("claim".into(), verdicts.iter().map(|v| v.claim.as_str()).collect::<Vec<_>>()),
     ];
     for c in used {
         let get = |v: &crate::expect::Verdict| v.per.iter().find(|(a, _)| *a == c.name).map(|(_, x)| x.clone());
@@ -318,14 +310,8 @@ pub fn write_expectations(
         };
         cols.push(col);
     }
-    cols.push(Column::new(
-        "holds".into(),
-        verdicts.iter().map(|v| v.holds).collect::<Vec<bool>>(),
-    ));
-    cols.push(Column::new(
-        "detail".into(),
-        verdicts.iter().map(|v| v.detail.as_str()).collect::<Vec<_>>(),
-    ));
+    cols.push(Column::new("holds".into(), verdicts.iter().map(|v| v.holds).collect::<Vec<bool>>()));
+    cols.push(Column::new("detail".into(), verdicts.iter().map(|v| v.detail.as_str()).collect::<Vec<_>>()));
     let df = DataFrame::new(verdicts.len(), cols)?;
     let mut t = TableWriter::create(dest, meta.pairs("expectations"))?;
     t.write(&df)?;
@@ -355,10 +341,7 @@ pub fn write_ranking(
         } else {
             Column::new(
                 name.into(),
-                values
-                    .iter()
-                    .map(|v| v.to_string().trim_matches('"').to_string())
-                    .collect::<Vec<_>>(),
+                values.iter().map(|v| v.to_string().trim_matches('"').to_string()).collect::<Vec<_>>(),
             )
         }
     }
@@ -367,10 +350,7 @@ pub fn write_ranking(
     for (i, (name, _)) in first.map(|r| r.per.as_slice()).unwrap_or(&[]).iter().enumerate() {
         cols.push(axis_column(name, ranked.iter().map(|r| &r.per[i].1).collect()));
     }
-    cols.push(Column::new(
-        "rank".into(),
-        ranked.iter().map(|r| r.rank as u32).collect::<Vec<u32>>(),
-    ));
+    cols.push(Column::new("rank".into(), ranked.iter().map(|r| r.rank as u32).collect::<Vec<u32>>()));
     for (i, (name, _)) in first.map(|r| r.layout.as_slice()).unwrap_or(&[]).iter().enumerate() {
         cols.push(axis_column(name, ranked.iter().map(|r| &r.layout[i].1).collect()));
     }
@@ -380,18 +360,9 @@ pub fn write_ranking(
             ranked.iter().map(|r| r.objectives[k]).collect::<Vec<Option<f64>>>(),
         ));
     }
-    cols.push(Column::new(
-        "n_cases".into(),
-        ranked.iter().map(|r| r.n_cases as u64).collect::<Vec<u64>>(),
-    ));
-    cols.push(Column::new(
-        "n_failed".into(),
-        ranked.iter().map(|r| r.n_failed as u64).collect::<Vec<u64>>(),
-    ));
-    cols.push(Column::new(
-        "pareto".into(),
-        ranked.iter().map(|r| r.pareto).collect::<Vec<bool>>(),
-    ));
+    cols.push(Column::new("n_cases".into(), ranked.iter().map(|r| r.n_cases as u64).collect::<Vec<u64>>()));
+    cols.push(Column::new("n_failed".into(), ranked.iter().map(|r| r.n_failed as u64).collect::<Vec<u64>>()));
+    cols.push(Column::new("pareto".into(), ranked.iter().map(|r| r.pareto).collect::<Vec<bool>>()));
     let df = DataFrame::new(ranked.len(), cols)?;
     let mut t = TableWriter::create(dest, meta)?;
     t.write(&df)?;

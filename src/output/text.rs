@@ -28,11 +28,7 @@ pub fn reductions_table(r: &Reductions) -> String {
     let values = r.values();
     let mut out = String::new();
     for (name, label, factor, unit) in ROWS {
-        let v = values
-            .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, v)| *v)
-            .unwrap_or(f64::NAN);
+        let v = values.iter().find(|(n, _)| n == name).map(|(_, v)| *v).unwrap_or(f64::NAN);
         let shown = if *name == "initial_direction" {
             format!("{:+}", v as i32)
         } else if v.is_nan() {

@@ -42,12 +42,7 @@ pub enum Format {
 
 impl Format {
     pub fn from_path(path: &std::path::Path) -> Option<Format> {
-        match path
-            .extension()
-            .and_then(|e| e.to_str())
-            .map(str::to_ascii_lowercase)
-            .as_deref()
-        {
+        match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
             Some("svg") => Some(Format::Svg),
             Some("png") => Some(Format::Png),
             _ => None,

@@ -48,12 +48,7 @@ where
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing failed: {e:?}");
     root.fill(&WHITE).map_err(err)?;
     let (top, body) = root.split_vertically(44);
-    top.draw(&Text::new(
-        fig.title.clone(),
-        (20, 14),
-        (FAMILY, 20).into_font().color(&BLACK),
-    ))
-    .map_err(err)?;
+    top.draw(&Text::new(fig.title.clone(), (20, 14), (FAMILY, 20).into_font().color(&BLACK))).map_err(err)?;
     let (mut ymin, mut ymax, mut xmax) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
     for p in &fig.panels {
         for c in &p.curves {
@@ -86,17 +81,11 @@ where
             .light_line_style(RGBColor(246, 246, 246))
             .draw()
             .map_err(err)?;
-        chart
-            .draw_series(LineSeries::new(
-                [(0.0, 0.0), (xmax, 0.0)],
-                BLACK.mix(0.35).stroke_width(1),
-            ))
-            .map_err(err)?;
+        chart.draw_series(LineSeries::new([(0.0, 0.0), (xmax, 0.0)], BLACK.mix(0.35).stroke_width(1))).map_err(err)?;
         for c in &panel.curves {
             let color = PALETTE[c.color % PALETTE.len()];
-            let series = chart
-                .draw_series(LineSeries::new(c.points.iter().copied(), color.stroke_width(2)))
-                .map_err(err)?;
+            let series =
+                chart.draw_series(LineSeries::new(c.points.iter().copied(), color.stroke_width(2))).map_err(err)?;
             if !c.label.is_empty() {
                 series
                     .label(c.label.clone())
@@ -137,9 +126,6 @@ pub fn write(fig: &Figure, path: &Path) -> anyhow::Result<()> {
             }
             staged.commit()
         }
-        None => Err(anyhow!(
-            "`{}`: the plot format is chosen by the extension, .svg or .png",
-            path.display()
-        )),
+        None => Err(anyhow!("`{}`: the plot format is chosen by the extension, .svg or .png", path.display())),
     }
 }

@@ -4,11 +4,11 @@
 use std::path::Path;
 
 use anyhow::{bail, Context};
-use polars::prelude::DataType;
 use serde_json::Value;
 
 use super::{Curve, Figure, Panel};
-use crate::output::parquet::read;
+use crate::gun::field::FieldValue;
+use crate::output::parquet::{axis_column, f64_column, ids_and_status, read, u64_column};
 
 /// How to build the figure.
 #[derive(Debug, Clone, Default)]
@@ -23,36 +23,12 @@ pub struct Options {
 
 /// A short, exact label for a value: scientific for very large or small;
 /// with an explicit `+` on axes that take both signs.
-pub fn fmt_value(v: &Value, signed: bool) -> String {
+pub fn fmt_value(v: &FieldValue, signed: bool) -> String {
     match v {
-        Value::Number(n) => {
-            let x = n.as_f64().unwrap_or(f64::NAN);
-            let plus = if signed && x > 0.0 { "+" } else { "" };
-            if x != 0.0 && (x.abs() >= 1e5 || x.abs() < 1e-3) {
-                format!("{plus}{x:e}")
-            } else {
-                format!("{plus}{x}")
-            }
-        }
-        Value::String(s) => s.clone(),
-        other => other.to_string(),
+        FieldValue::Num(x) if signed && *x > 0.0 => format!("+{v}"),
+        FieldValue::Num(_) => v.to_string(),
+        FieldValue::Str(s) => s.clone(),
     }
-}
-
-fn column_values(df: &polars::prelude::DataFrame, name: &str) -> anyhow::Result<Vec<Value>> {
-    let s = df
-        .column(name)
-        .with_context(|| format!("cases.parquet has no column `{name}`"))?
-        .as_materialized_series();
-    Ok(if s.dtype() == &DataType::String {
-        s.str()?.iter().map(|v| Value::String(v.unwrap_or("").into())).collect()
-    } else {
-        s.cast(&DataType::Float64)?
-            .f64()?
-            .iter()
-            .map(|v| serde_json::json!(v.unwrap_or(f64::NAN)))
-            .collect()
-    })
 }
 
 /// Builds the figure from a results directory (`DIR/<study name>/`).
@@ -73,82 +49,35 @@ pub fn figure(dir: &Path, opts: &Options) -> anyhow::Result<Figure> {
     let series = read(&series_path)?;
     let axes: Vec<String> = study["columns"]
         .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|c| c.as_str().map(String::from))
-                .filter(|c| !c.ends_with("_sign"))
-                .collect()
-        })
+        .map(|a| a.iter().filter_map(|c| c.as_str().map(String::from)).filter(|c| !c.ends_with("_sign")).collect())
         .unwrap_or_default();
     for a in opts.color.iter().chain(opts.panel.iter()) {
         if !axes.contains(a) {
             bail!("`{a}` is not an axis of this study; its axes are {}", axes.join(", "));
         }
     }
-    let panel_axis = opts
-        .panel
-        .clone()
-        .or_else(|| axes.iter().find(|a| *a == "bore_moment").cloned());
+    let panel_axis = opts.panel.clone().or_else(|| axes.iter().find(|a| *a == "bore_moment").cloned());
     let label_axes: Vec<String> = match &opts.color {
         Some(c) => vec![c.clone()],
-        None => axes
-            .iter()
-            .filter(|a| Some(*a) != panel_axis.as_ref())
-            .cloned()
-            .collect(),
+        None => axes.iter().filter(|a| Some(*a) != panel_axis.as_ref()).cloned().collect(),
     };
 
-    let ids: Vec<u64> = cases
-        .column("case_id")?
-        .as_materialized_series()
-        .cast(&DataType::UInt64)?
-        .u64()?
-        .iter()
-        .map(|v| v.unwrap_or(0))
-        .collect();
-    let status: Vec<String> = cases
-        .column("status")?
-        .as_materialized_series()
-        .str()?
-        .iter()
-        .map(|s| s.unwrap_or("").to_string())
-        .collect();
+    let (ids, ok) = ids_and_status(&cases)?;
     let mut axis_values = Vec::new();
     for a in &axes {
-        axis_values.push((a.clone(), column_values(&cases, a)?));
+        axis_values.push((a.clone(), axis_column(&cases, a)?));
     }
     let get = |name: &str, row: usize| axis_values.iter().find(|(a, _)| a == name).map(|(_, v)| v[row].clone());
     let signed = |name: &str| {
-        axis_values
-            .iter()
-            .any(|(a, v)| a == name && v.iter().any(|x| x.as_f64().is_some_and(|x| x < 0.0)))
+        axis_values.iter().any(|(a, v)| a == name && v.iter().any(|x| matches!(x, FieldValue::Num(x) if *x < 0.0)))
     };
 
     // Series rows are grouped by case in case order.
-    let s_id: Vec<u64> = series
-        .column("case_id")?
-        .as_materialized_series()
-        .cast(&DataType::UInt64)?
-        .u64()?
-        .iter()
-        .map(|v| v.unwrap_or(0))
-        .collect();
-    let s_t: Vec<f64> = series
-        .column("t")?
-        .as_materialized_series()
-        .f64()?
-        .iter()
-        .map(|v| v.unwrap_or(f64::NAN))
-        .collect();
-    let s_g: Vec<f64> = series
-        .column("gamma")?
-        .as_materialized_series()
-        .f64()?
-        .iter()
-        .map(|v| v.unwrap_or(f64::NAN))
-        .collect();
+    let s_id = u64_column(&series, "case_id")?;
+    let s_t = f64_column(&series, "t")?;
+    let s_g = f64_column(&series, "gamma")?;
 
-    let mut panels: Vec<(Value, Panel)> = Vec::new();
+    let mut panels: Vec<(Option<FieldValue>, Panel)> = Vec::new();
     let mut color_keys: Vec<String> = Vec::new();
     let mut start = 0;
     for (row, &id) in ids.iter().enumerate() {
@@ -156,19 +85,15 @@ pub fn figure(dir: &Path, opts: &Options) -> anyhow::Result<Figure> {
         while end < s_id.len() && s_id[end] == id {
             end += 1;
         }
-        let points: Vec<(f64, f64)> = (start..end).map(|i| (s_t[i], s_g[i] * 1e3)).collect();
+        let points: Vec<(f64, f64)> =
+            (start..end).map(|i| (s_t[i].unwrap_or(f64::NAN), s_g[i].unwrap_or(f64::NAN) * 1e3)).collect();
         start = end;
-        if status[row] != "ok" || points.is_empty() {
+        if !ok[row] || points.is_empty() {
             continue;
         }
         let label = label_axes
             .iter()
-            .map(|a| {
-                format!(
-                    "{a} = {}",
-                    get(a, row).map(|v| fmt_value(&v, signed(a))).unwrap_or_default()
-                )
-            })
+            .map(|a| format!("{a} = {}", get(a, row).map(|v| fmt_value(&v, signed(a))).unwrap_or_default()))
             .collect::<Vec<_>>()
             .join(", ");
         let label = if label.is_empty() { format!("case {id}") } else { label };
@@ -179,31 +104,21 @@ pub fn figure(dir: &Path, opts: &Options) -> anyhow::Result<Figure> {
                 color_keys.len() - 1
             }
         };
-        let pkey = panel_axis.as_ref().and_then(|a| get(a, row)).unwrap_or(Value::Null);
+        let pkey = panel_axis.as_ref().and_then(|a| get(a, row));
         let idx = match panels.iter().position(|(k, _)| *k == pkey) {
             Some(i) => i,
             None => {
                 let title = match (&panel_axis, &pkey) {
-                    (Some(a), v) if !v.is_null() => format!("{a} = {}", fmt_value(v, signed(a))),
+                    (Some(a), Some(v)) => format!("{a} = {}", fmt_value(v, signed(a))),
                     _ => String::new(),
                 };
-                panels.push((
-                    pkey.clone(),
-                    Panel {
-                        title,
-                        curves: Vec::new(),
-                    },
-                ));
+                panels.push((pkey.clone(), Panel { title, curves: Vec::new() }));
                 panels.len() - 1
             }
         };
         // One legend entry per label and panel when coloring by one axis.
         let dup = opts.color.is_some() && panels[idx].1.curves.iter().any(|c| c.label == label);
-        panels[idx].1.curves.push(Curve {
-            label: if dup { String::new() } else { label },
-            color,
-            points,
-        });
+        panels[idx].1.curves.push(Curve { label: if dup { String::new() } else { label }, color, points });
     }
     if panels.is_empty() {
         bail!("`{}` holds no successful case with a series to plot", dir.display());

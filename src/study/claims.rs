@@ -58,23 +58,10 @@ pub struct Aggregate {
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Check {
-    Monotone {
-        metric: String,
-        axis: String,
-        increasing: bool,
-    },
-    SignEquals {
-        metric: String,
-        axis: String,
-    },
-    OppositeAtEnds {
-        metric: String,
-        axis: String,
-    },
-    Greater {
-        left: Aggregate,
-        right: Aggregate,
-    },
+    Monotone { metric: String, axis: String, increasing: bool },
+    SignEquals { metric: String, axis: String },
+    OppositeAtEnds { metric: String, axis: String },
+    Greater { left: Aggregate, right: Aggregate },
 }
 
 impl Check {
@@ -117,13 +104,7 @@ fn metric(path: &KeyPath, m: &str) -> Result<String, Err> {
     if Reductions::COLUMNS.contains(&m) {
         Ok(m.to_string())
     } else {
-        Err((
-            path.clone(),
-            format!(
-                "unknown metric `{m}`; the result columns are {}",
-                Reductions::COLUMNS.join(", ")
-            ),
-        ))
+        Err((path.clone(), format!("unknown metric `{m}`; the result columns are {}", Reductions::COLUMNS.join(", "))))
     }
 }
 
@@ -131,10 +112,7 @@ fn axis(path: &KeyPath, a: &str, axes: &[String]) -> Result<String, Err> {
     if axes.iter().any(|x| x == a) {
         Ok(a.to_string())
     } else {
-        Err((
-            path.clone(),
-            format!("`{a}` is not an axis of this study; its axes are {}", list(axes)),
-        ))
+        Err((path.clone(), format!("`{a}` is not an axis of this study; its axes are {}", list(axes))))
     }
 }
 
@@ -161,10 +139,7 @@ fn aggregate(path: &KeyPath, a: &AggSpec, axes: &[String]) -> Result<Aggregate, 
         let pair = |v: &Value| -> Result<(String, String), Err> {
             match v.as_array().map(Vec::as_slice) {
                 Some([Value::String(x), Value::String(y)]) => Ok((axis(&p, x, axes)?, axis(&p, y, axes)?)),
-                _ => Err((
-                    p.clone(),
-                    format!("expected two axis names, e.g. [\"e\", \"d\"], got {v}"),
-                )),
+                _ => Err((p.clone(), format!("expected two axis names, e.g. [\"e\", \"d\"], got {v}"))),
             }
         };
         match key.as_str() {
@@ -195,51 +170,29 @@ fn aggregate(path: &KeyPath, a: &AggSpec, axes: &[String]) -> Result<Aggregate, 
                                     ))
                                 }
                             };
-                            filter.push(Cond::Cmp {
-                                axis: ax.clone(),
-                                op,
-                                value: value(&p.clone().key(opname), x)?,
-                            });
+                            filter.push(Cond::Cmp { axis: ax.clone(), op, value: value(&p.clone().key(opname), x)? });
                         }
                     }
-                    other => filter.push(Cond::Cmp {
-                        axis: ax,
-                        op: Op::Eq,
-                        value: value(&p, other)?,
-                    }),
+                    other => filter.push(Cond::Cmp { axis: ax, op: Op::Eq, value: value(&p, other)? }),
                 }
             }
         }
     }
-    Ok(Aggregate {
-        metric: metric(&path.clone().key("metric"), &a.metric)?,
-        agg: a.agg,
-        filter,
-    })
+    Ok(Aggregate { metric: metric(&path.clone().key("metric"), &a.metric)?, agg: a.agg, filter })
 }
 
 fn check(path: &KeyPath, r: &RelationSpec, axes: &[String]) -> Result<Check, Err> {
     let m = |x: &str| metric(&path.clone().key("metric"), x);
     let a = |x: &str| axis(&path.clone().key("axis"), x, axes);
     Ok(match r {
-        RelationSpec::Increasing { metric, axis } => Check::Monotone {
-            metric: m(metric)?,
-            axis: a(axis)?,
-            increasing: true,
-        },
-        RelationSpec::Decreasing { metric, axis } => Check::Monotone {
-            metric: m(metric)?,
-            axis: a(axis)?,
-            increasing: false,
-        },
-        RelationSpec::SignEquals { metric, axis } => Check::SignEquals {
-            metric: m(metric)?,
-            axis: a(axis)?,
-        },
-        RelationSpec::OppositeAtEnds { metric, axis } => Check::OppositeAtEnds {
-            metric: m(metric)?,
-            axis: a(axis)?,
-        },
+        RelationSpec::Increasing { metric, axis } => {
+            Check::Monotone { metric: m(metric)?, axis: a(axis)?, increasing: true }
+        }
+        RelationSpec::Decreasing { metric, axis } => {
+            Check::Monotone { metric: m(metric)?, axis: a(axis)?, increasing: false }
+        }
+        RelationSpec::SignEquals { metric, axis } => Check::SignEquals { metric: m(metric)?, axis: a(axis)? },
+        RelationSpec::OppositeAtEnds { metric, axis } => Check::OppositeAtEnds { metric: m(metric)?, axis: a(axis)? },
         RelationSpec::Greater { left, right } => Check::Greater {
             left: aggregate(&path.clone().key("left"), left, axes)?,
             right: aggregate(&path.clone().key("right"), right, axes)?,
@@ -290,12 +243,7 @@ pub fn resolve(specs: &[ExpectSpec], axes: &[String]) -> Result<Vec<Claim>, Err>
             }
             None => axes.iter().filter(|a| !involved.contains(a)).cloned().collect(),
         };
-        out.push(Claim {
-            id: e.id.clone(),
-            claim: e.claim.clone(),
-            checks,
-            per,
-        });
+        out.push(Claim { id: e.id.clone(), claim: e.claim.clone(), checks, per });
     }
     Ok(out)
 }

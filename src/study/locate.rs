@@ -173,10 +173,7 @@ impl Scanner<'_> {
 pub fn locate(text: &str, path: &KeyPath) -> Option<(usize, usize)> {
     let mut best = None;
     for n in (0..=path.0.len()).rev() {
-        let mut sc = Scanner {
-            s: text.as_bytes(),
-            pos: 0,
-        };
+        let mut sc = Scanner { s: text.as_bytes(), pos: 0 };
         if sc.descend(&path.0[..n]).is_some() {
             sc.ws();
             best = Some(sc.pos);

@@ -128,11 +128,7 @@ impl Ctx<'_> {
         StudyError {
             file: self.file.clone(),
             path: path.to_string(),
-            at: if path.0.is_empty() {
-                None
-            } else {
-                locate(self.text, path)
-            },
+            at: if path.0.is_empty() { None } else { locate(self.text, path) },
             msg: msg.into(),
         }
     }
@@ -157,10 +153,7 @@ fn axis_values(ctx: &Ctx, path: &KeyPath, v: &Value) -> Result<Vec<FieldValue>, 
                 .map(|(i, item)| match item {
                     Value::Number(n) => Ok(FieldValue::Num(n.as_f64().unwrap_or(f64::NAN))),
                     Value::String(s) => Ok(FieldValue::Str(s.clone())),
-                    other => Err(ctx.err(
-                        &path.clone().index(i),
-                        format!("expected a number or a name, got {other}"),
-                    )),
+                    other => Err(ctx.err(&path.clone().index(i), format!("expected a number or a name, got {other}"))),
                 })
                 .collect()
         }
@@ -171,26 +164,18 @@ fn axis_values(ctx: &Ctx, path: &KeyPath, v: &Value) -> Result<Vec<FieldValue>, 
                 .as_array()
                 .filter(|a| a.len() == 3)
                 .ok_or_else(|| ctx.err(&p, format!("expected [start, stop, n], got {spec}")))?;
-            let start = arr[0]
-                .as_f64()
-                .ok_or_else(|| ctx.err(&p.clone().index(0), "start must be a number"))?;
-            let stop = arr[1]
-                .as_f64()
-                .ok_or_else(|| ctx.err(&p.clone().index(1), "stop must be a number"))?;
-            let n = arr[2].as_u64().ok_or_else(|| {
-                ctx.err(
-                    &p.clone().index(2),
-                    format!("n must be a whole number ≥ 1, got {}", arr[2]),
-                )
-            })?;
+            let start = arr[0].as_f64().ok_or_else(|| ctx.err(&p.clone().index(0), "start must be a number"))?;
+            let stop = arr[1].as_f64().ok_or_else(|| ctx.err(&p.clone().index(1), "stop must be a number"))?;
+            let n = arr[2]
+                .as_u64()
+                .ok_or_else(|| ctx.err(&p.clone().index(2), format!("n must be a whole number ≥ 1, got {}", arr[2])))?;
             if n == 0 {
                 return Err(ctx.err(&p.clone().index(2), format!("{kind} needs n ≥ 1, got 0")));
             }
             if n > 100_000_000 {
-                return Err(ctx.err(
-                    &p.clone().index(2),
-                    format!("n = {n} is more values than one axis may have (10⁸)"),
-                ));
+                return Err(
+                    ctx.err(&p.clone().index(2), format!("n = {n} is more values than one axis may have (10⁸)"))
+                );
             }
             let log = kind == "logspace";
             if log && !(start > 0.0 && stop > 0.0) {
@@ -302,10 +287,7 @@ impl Plan {
 
     /// Resolves a study given as text; `dir` is where relative gun paths start.
     pub fn from_text(text: &str, file: &str, dir: &Path) -> Result<Plan, StudyError> {
-        let ctx = Ctx {
-            file: file.to_string(),
-            text,
-        };
+        let ctx = Ctx { file: file.to_string(), text };
         let de = &mut serde_json::Deserializer::from_str(text);
         let spec: StudySpec = serde_path_to_error::deserialize(de).map_err(|e| {
             let path = e.path().to_string();
@@ -314,12 +296,7 @@ impl Plan {
             let msg = inner.to_string();
             // serde_json appends the position itself; keep the message short.
             let msg = msg.split(" at line ").next().unwrap_or(&msg).to_string();
-            StudyError {
-                file: file.to_string(),
-                path: if path == "." { String::new() } else { path },
-                at,
-                msg,
-            }
+            StudyError { file: file.to_string(), path: if path == "." { String::new() } else { path }, at, msg }
         })?;
         Plan::from_spec(&ctx, &spec, dir)
     }
@@ -327,17 +304,11 @@ impl Plan {
     fn from_spec(ctx: &Ctx, spec: &StudySpec, dir: &Path) -> Result<Plan, StudyError> {
         let name_ok = !spec.name.is_empty()
             && !spec.name.starts_with('.')
-            && spec
-                .name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c));
+            && spec.name.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c));
         if !name_ok {
             return Err(ctx.err(
                 &root().key("name"),
-                format!(
-                    "`{}` cannot name a results folder; use letters, digits, `_`, `-`, `.` (not first)",
-                    spec.name
-                ),
+                format!("`{}` cannot name a results folder; use letters, digits, `_`, `-`, `.` (not first)", spec.name),
             ));
         }
         let base_json = load_base_gun(ctx, spec, dir)?;
@@ -389,11 +360,7 @@ impl Plan {
             }
             let n = lists[0].len();
             let values = (0..n).map(|i| lists.iter().map(|l| l[i].clone()).collect()).collect();
-            axes.push(Axis {
-                kind: AxisKind::Zip,
-                fields,
-                values,
-            });
+            axes.push(Axis { kind: AxisKind::Zip, fields, values });
         }
         let mut signed: Vec<Field> = Vec::new();
         for (i, key) in spec.signs.iter().enumerate() {
@@ -418,17 +385,11 @@ impl Plan {
             if let Some((_, earlier)) = swept[..i].iter().find(|(g, _)| g == f) {
                 return Err(ctx.err(
                     path,
-                    format!(
-                        "`{}` is already swept at `{earlier}`; a field may be on one axis only",
-                        f.path
-                    ),
+                    format!("`{}` is already swept at `{earlier}`; a field may be on one axis only", f.path),
                 ));
             }
             if spec.set.contains_key(&f.path) {
-                return Err(ctx.err(
-                    path,
-                    format!("`{}` is both in `set` and on an axis; remove one", f.path),
-                ));
+                return Err(ctx.err(path, format!("`{}` is both in `set` and on an axis; remove one", f.path)));
             }
             if f.is_recoil_parameter() && !matches!(base.recoil, gunspec::RecoilSpec::Hydraulic { .. }) {
                 return Err(ctx.err(
@@ -452,10 +413,9 @@ impl Plan {
         }
         for (axis, other) in [("zeta", "c"), ("c", "zeta")] {
             if let (Some(p), true) = (sweeps(axis), spec.set.contains_key(other)) {
-                return Err(ctx.err(
-                    &p,
-                    format!("`{axis}` is swept while `set` gives `{other}`; give the damping one way"),
-                ));
+                return Err(
+                    ctx.err(&p, format!("`{axis}` is swept while `set` gives `{other}`; give the damping one way"))
+                );
             }
         }
         if let Some(pm) = sweeps("recoil.model") {
@@ -466,15 +426,9 @@ impl Plan {
 
         let mut n_cases: u64 = 1;
         for a in &axes {
-            n_cases = n_cases
-                .checked_mul(a.len() as u64)
-                .filter(|n| *n <= MAX_CASES)
-                .ok_or_else(|| {
-                    ctx.err(
-                        &root(),
-                        format!("the axes expand to more than {MAX_CASES} cases; split the study"),
-                    )
-                })?;
+            n_cases = n_cases.checked_mul(a.len() as u64).filter(|n| *n <= MAX_CASES).ok_or_else(|| {
+                ctx.err(&root(), format!("the axes expand to more than {MAX_CASES} cases; split the study"))
+            })?;
         }
 
         let d = Simulation::default();
@@ -484,8 +438,7 @@ impl Plan {
             atol: spec.simulation.atol.unwrap_or(d.atol),
             ..d
         };
-        sim.validate(0.0)
-            .map_err(|e| ctx.err(&root().key("simulation").key(e.name), e.msg))?;
+        sim.validate(0.0).map_err(|e| ctx.err(&root().key("simulation").key(e.name), e.msg))?;
         let series_dt = spec.series.as_ref().map(|s| s.dt);
         if let Some(dt) = series_dt {
             if !(dt > 0.0 && dt.is_finite() && dt <= sim.t_end) {
@@ -510,18 +463,11 @@ impl Plan {
             }
         }
         for (i, f) in signed.iter().enumerate() {
-            columns.push(ColumnDef {
-                name: format!("{}_sign", f.path),
-                numeric: true,
-                source: ColumnSource::Sign(i),
-            });
+            columns.push(ColumnDef { name: format!("{}_sign", f.path), numeric: true, source: ColumnSource::Sign(i) });
         }
 
-        let axis_names: Vec<String> = columns
-            .iter()
-            .filter(|c| matches!(c.source, ColumnSource::Field(_)))
-            .map(|c| c.name.clone())
-            .collect();
+        let axis_names: Vec<String> =
+            columns.iter().filter(|c| matches!(c.source, ColumnSource::Field(_))).map(|c| c.name.clone()).collect();
         let claims = super::claims::resolve(&spec.expect, &axis_names).map_err(|(p, m)| ctx.err(&p, m))?;
 
         let mut plan = Plan {
@@ -635,10 +581,7 @@ impl Plan {
                     _ => field.set(&mut g, &a.values[i][f]),
                 };
                 if let Err(m) = r {
-                    set_error.get_or_insert(GunError::Field {
-                        path: field.path.clone(),
-                        msg: m,
-                    });
+                    set_error.get_or_insert(GunError::Field { path: field.path.clone(), msg: m });
                 }
             }
         }
@@ -662,10 +605,7 @@ impl Plan {
         let gun = match set_error {
             Some(e) => Err(e),
             None => Gun::from_spec(&g).and_then(|gun| {
-                self.sim.validate(gun.t_g).map_err(|e| GunError::Field {
-                    path: e.name.to_string(),
-                    msg: e.msg,
-                })?;
+                self.sim.validate(gun.t_g).map_err(|e| GunError::Field { path: e.name.to_string(), msg: e.msg })?;
                 Ok(gun)
             }),
         };
@@ -675,35 +615,20 @@ impl Plan {
     /// The axes claims and plots group by: the swept and signed fields (not
     /// the `_sign` columns), in column order.
     pub fn axis_names(&self) -> Vec<String> {
-        self.columns
-            .iter()
-            .filter(|c| matches!(c.source, ColumnSource::Field(_)))
-            .map(|c| c.name.clone())
-            .collect()
+        self.columns.iter().filter(|c| matches!(c.source, ColumnSource::Field(_))).map(|c| c.name.clone()).collect()
     }
 
     /// `name = value` pairs of a case's columns, for messages.
     pub fn describe(&self, case: &Case) -> String {
-        self.columns
-            .iter()
-            .zip(&case.values)
-            .map(|(c, v)| format!("{} = {v}", c.name))
-            .collect::<Vec<_>>()
-            .join(", ")
+        self.columns.iter().zip(&case.values).map(|(c, v)| format!("{} = {v}", c.name)).collect::<Vec<_>>().join(", ")
     }
 
     fn validate_cases(&self, ctx: &Ctx) -> Result<(), StudyError> {
-        let bad = (0..self.n_cases)
-            .into_par_iter()
-            .find_first(|&id| self.case(id).gun.is_err());
+        let bad = (0..self.n_cases).into_par_iter().find_first(|&id| self.case(id).gun.is_err());
         if let Some(id) = bad {
             let case = self.case(id);
             let e = case.gun.as_ref().err().expect("found invalid");
-            let at = if self.columns.is_empty() {
-                String::new()
-            } else {
-                format!(" ({})", self.describe(&case))
-            };
+            let at = if self.columns.is_empty() { String::new() } else { format!(" ({})", self.describe(&case)) };
             return Err(ctx.err(&root(), format!("case {id}{at} is invalid: {e}")));
         }
         Ok(())

@@ -78,12 +78,7 @@ pub struct Kinematics {
 
 impl Kinematics {
     pub fn of(g: &Gun) -> Kinematics {
-        Kinematics {
-            a: g.pressure,
-            area: g.A,
-            t_g: g.t_g,
-            b: g.b,
-        }
+        Kinematics { a: g.pressure, area: g.A, t_g: g.t_g, b: g.b }
     }
 
     pub fn force(&self, t: f64) -> f64 {
@@ -156,34 +151,16 @@ pub fn rel(a: f64, b: f64) -> f64 {
 
 /// A Float64 column of a table read back.
 pub fn col_f64(df: &polars::prelude::DataFrame, name: &str) -> Vec<Option<f64>> {
-    df.column(name)
-        .unwrap()
-        .as_materialized_series()
-        .f64()
-        .unwrap()
-        .iter()
-        .collect()
+    df.column(name).unwrap().as_materialized_series().f64().unwrap().iter().collect()
 }
 
 /// A String column of a table read back.
 pub fn col_str(df: &polars::prelude::DataFrame, name: &str) -> Vec<Option<String>> {
-    df.column(name)
-        .unwrap()
-        .as_materialized_series()
-        .str()
-        .unwrap()
-        .iter()
-        .map(|s| s.map(str::to_string))
-        .collect()
+    df.column(name).unwrap().as_materialized_series().str().unwrap().iter().map(|s| s.map(str::to_string)).collect()
 }
 
 /// An integer column (any width) of a table read back, as i64.
 pub fn col_i64(df: &polars::prelude::DataFrame, name: &str) -> Vec<Option<i64>> {
-    let s = df
-        .column(name)
-        .unwrap()
-        .as_materialized_series()
-        .cast(&polars::prelude::DataType::Int64)
-        .unwrap();
+    let s = df.column(name).unwrap().as_materialized_series().cast(&polars::prelude::DataType::Int64).unwrap();
     s.i64().unwrap().iter().collect()
 }
