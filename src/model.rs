@@ -199,15 +199,6 @@ impl Model {
         }
     }
 
-    /// Recoil resistance F_R(X, V) in a phase, N (0 when not moving).
-    pub fn resistance(&self, phase: Phase, t: f64, y: &State) -> f64 {
-        match phase.motion {
-            Motion::Recoil => self.resist_recoil(t, y[X], y[V]),
-            Motion::CounterRecoil => self.resist_counter(t, y[X], y[V]),
-            _ => 0.0,
-        }
-    }
-
     /// M·V̇ of the recoiling part, N.
     #[inline]
     fn recoil_force(&self, phase: Phase, f: f64, t: f64, y: &State) -> f64 {

@@ -7,7 +7,7 @@
 //! independently and chunks are written in case order.
 
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::mpsc;
 use std::time::Instant;
 
@@ -226,11 +226,6 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
     }
     write_atomic(&dir.join("study.json"), serde_json::to_string_pretty(&plan.resolved)?.as_bytes())?;
     Ok(Summary { dir, ok, failed, wall_seconds, verdicts })
-}
-
-/// Where a study's results go.
-pub fn results_dir(out_dir: &Path, plan: &Plan) -> PathBuf {
-    out_dir.join(&plan.name)
 }
 
 /// Solves every case of a small plan in memory (no files, no series) and

@@ -113,16 +113,8 @@ impl Field {
         }
     }
 
-    pub fn is_zeta_or_c(&self) -> bool {
-        matches!(self.access, Access::Zeta | Access::C)
-    }
-
     pub fn is_recoil_parameter(&self) -> bool {
         matches!(self.access, Access::Hydraulic(_))
-    }
-
-    pub fn is_recoil_model(&self) -> bool {
-        matches!(self.access, Access::RecoilModel)
     }
 
     /// The field's current value in `gun`, if it has one.

@@ -78,10 +78,6 @@ pub struct Dense<const N: usize> {
 }
 
 impl<const N: usize> Dense<N> {
-    pub fn t1(&self) -> f64 {
-        self.t0 + self.h
-    }
-
     /// The whole state at `t` (meant for `t` inside the step).
     pub fn eval(&self, t: f64) -> SVector<f64, N> {
         let x = (t - self.t0) / self.h;
@@ -146,10 +142,6 @@ impl<const N: usize> Rk<N> {
             dense: None,
             stats: Stats::default(),
         }
-    }
-
-    pub fn tableau(&self) -> &'static Tableau {
-        self.tab
     }
 
     pub fn t(&self) -> f64 {

@@ -466,10 +466,6 @@ impl Plan {
             columns.push(ColumnDef { name: format!("{}_sign", f.path), numeric: true, source: ColumnSource::Sign(i) });
         }
 
-        let axis_names: Vec<String> =
-            columns.iter().filter(|c| matches!(c.source, ColumnSource::Field(_))).map(|c| c.name.clone()).collect();
-        let claims = super::claims::resolve(&spec.expect, &axis_names).map_err(|(p, m)| ctx.err(&p, m))?;
-
         let mut plan = Plan {
             name: spec.name.clone(),
             title: spec.title.clone(),
@@ -479,9 +475,10 @@ impl Plan {
             sim,
             series_dt,
             n_cases,
-            claims,
+            claims: Vec::new(),
             resolved: Value::Null,
         };
+        plan.claims = super::claims::resolve(&spec.expect, &plan.axis_names()).map_err(|(p, m)| ctx.err(&p, m))?;
         plan.resolved = plan.resolve_json(spec, base_json);
         plan.validate_cases(ctx)?;
         Ok(plan)
