@@ -119,8 +119,20 @@ fn run() -> anyhow::Result<Outcome> {
     }
 }
 
+/// Restores the default SIGPIPE action, so `backlash … | head` ends quietly
+/// like any Unix tool instead of panicking on a closed pipe.
+fn reset_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: setting a signal disposition to its default before any thread
+    // is started has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 /// Runs the command line and returns the process exit code.
 pub fn main() -> ExitCode {
+    reset_sigpipe();
     match run() {
         Ok(Outcome::Ok) => ExitCode::SUCCESS,
         Ok(Outcome::CaseFailed) => ExitCode::from(EXIT_CASE_FAILED),
