@@ -3,13 +3,16 @@
 
 use std::collections::BTreeMap;
 
-use polars::prelude::DataFrame;
+use std::path::Path;
+
+use polars::prelude::{Column, DataFrame};
 
 use crate::gun::field::FieldValue;
-use crate::output::parquet::{axis_column, f64_column, ids_and_status};
+use crate::output::parquet::{axis_column, f64_column, ids_and_status, Metadata, TableWriter};
 use crate::reductions::sign;
 use crate::study::claims::{Aggregate, Check, Claim, Cond, Op};
 use crate::study::spec::Agg;
+use crate::study::ColumnDef;
 
 /// The columns of a cases table that claims read.
 #[derive(Debug, Clone)]
@@ -270,4 +273,51 @@ pub fn evaluate(claims: &[Claim], t: &Table) -> Vec<Verdict> {
         }
     }
     out
+}
+
+/// Writes `expectations.parquet`: `id`, `claim`, one column per axis that
+/// splits some claim's verdicts (null where a claim does not split by it),
+/// `holds`, `detail`.
+pub fn write_expectations(
+    dest: &Path,
+    verdicts: &[Verdict],
+    axes: &[ColumnDef],
+    meta: &Metadata,
+) -> anyhow::Result<()> {
+    let used: Vec<&ColumnDef> =
+        axes.iter().filter(|c| verdicts.iter().any(|v| v.per.iter().any(|(a, _)| *a == c.name))).collect();
+    let mut cols = vec![
+        Column::new("id".into(), verdicts.iter().map(|v| v.id.as_str()).collect::<Vec<_>>()),
+        Column::new("claim".into(), verdicts.iter().map(|v| v.claim.as_str()).collect::<Vec<_>>()),
+    ];
+    for c in used {
+        let get = |v: &Verdict| v.per.iter().find(|(a, _)| *a == c.name).map(|(_, x)| x.clone());
+        let col = if c.numeric {
+            let xs: Vec<Option<f64>> = verdicts
+                .iter()
+                .map(|v| match get(v) {
+                    Some(FieldValue::Num(x)) => Some(x),
+                    _ => None,
+                })
+                .collect();
+            Column::new(c.name.as_str().into(), xs)
+        } else {
+            let xs: Vec<Option<String>> = verdicts
+                .iter()
+                .map(|v| match get(v) {
+                    Some(FieldValue::Str(s)) => Some(s),
+                    _ => None,
+                })
+                .collect();
+            Column::new(c.name.as_str().into(), xs)
+        };
+        cols.push(col);
+    }
+    cols.push(Column::new("holds".into(), verdicts.iter().map(|v| v.holds).collect::<Vec<bool>>()));
+    cols.push(Column::new("detail".into(), verdicts.iter().map(|v| v.detail.as_str()).collect::<Vec<_>>()));
+    let df = DataFrame::new(verdicts.len(), cols)?;
+    let mut t = TableWriter::create(dest, meta.pairs("expectations"))?;
+    t.write(&df)?;
+    t.finish(df)?;
+    Ok(())
 }

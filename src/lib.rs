@@ -4,12 +4,22 @@
 //! Modules, in dependency order (each uses only those above it):
 //! - [`integrator`]: embedded Runge-Kutta with dense output and root finding;
 //!   knows nothing of guns.
-//! - [`gun`]: the gun description: JSON input, presets, validation.
+//! - [`gun`]: the gun description: JSON input, presets, typed fields, validation.
 //! - [`model`]: the physics of spec `model.md`; knows nothing of integrators.
 //! - [`solve`]: drives the integrator through the model's phases and events.
-//! - [`reductions`]: per-case results computed while integrating.
-//! - [`series`]: sampled time series from the dense output.
+//! - [`reductions`], [`series`]: per-case results and sampled time series,
+//!   computed while integrating.
+//! - [`study`]: study files resolved into a validated plan of cases and claims.
+//! - [`output`]: result files (Parquet, CSV, all written atomically) and tables.
+//! - [`expect`], [`rank`]: claims and layout rankings judged from the tables.
+//! - [`runner`]: runs a plan in parallel, streaming rows to the tables, and
+//!   judges its claims.
+//! - [`plot`], [`report`]: figures and `REPORT.md` drawn from the tables.
+//! - [`reproduce`]: the paper's Figures 2-6.
 //! - [`cli`]: the `backlash` command line.
+
+// `!(x > 0.0)` is how this crate rejects NaN along with the non-positive.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod cli;
 pub mod expect;

@@ -9,11 +9,11 @@ use std::fmt;
 use std::path::Path;
 
 use anyhow::{bail, Context};
-use polars::prelude::DataFrame;
+use polars::prelude::{Column, DataFrame};
 use serde_json::{json, Map, Value};
 
 use crate::gun::field::FieldValue;
-use crate::output::parquet::{axis_column, f64_column, ids_and_status, read, read_metadata, write_ranking, META_TABLE};
+use crate::output::parquet::{axis_column, f64_column, ids_and_status, read, read_metadata, TableWriter, META_TABLE};
 use crate::reductions::Reductions;
 
 /// How a layout's values over its cases are combined.
@@ -403,4 +403,55 @@ pub fn rank_dir(dir: &Path, spec: &Spec) -> anyhow::Result<Vec<Ranked>> {
     let columns: Vec<String> = spec.by.iter().map(|o| o.column(spec.agg)).collect();
     write_ranking(&dir.join("ranking.parquet"), &ranked, &columns, meta)?;
     Ok(ranked)
+}
+
+/// Writes `ranking.parquet`: the `per` axes, `rank`, the layout axes, one
+/// column per objective (`<agg>_<metric>`, SI, null when a layout has failed
+/// cases), `n_cases`, `n_failed`, `pareto`.
+pub fn write_ranking(
+    dest: &Path,
+    ranked: &[Ranked],
+    objective_columns: &[String],
+    meta: Vec<(String, String)>,
+) -> anyhow::Result<()> {
+    fn axis_column(name: &str, values: Vec<&FieldValue>) -> Column {
+        if values.iter().all(|v| matches!(v, FieldValue::Num(_))) {
+            let xs: Vec<f64> = values
+                .iter()
+                .map(|v| match v {
+                    FieldValue::Num(x) => *x,
+                    FieldValue::Str(_) => f64::NAN,
+                })
+                .collect();
+            Column::new(name.into(), xs)
+        } else {
+            Column::new(
+                name.into(),
+                values.iter().map(|v| v.to_string().trim_matches('"').to_string()).collect::<Vec<_>>(),
+            )
+        }
+    }
+    let mut cols = Vec::new();
+    let first = ranked.first();
+    for (i, (name, _)) in first.map(|r| r.per.as_slice()).unwrap_or(&[]).iter().enumerate() {
+        cols.push(axis_column(name, ranked.iter().map(|r| &r.per[i].1).collect()));
+    }
+    cols.push(Column::new("rank".into(), ranked.iter().map(|r| r.rank as u32).collect::<Vec<u32>>()));
+    for (i, (name, _)) in first.map(|r| r.layout.as_slice()).unwrap_or(&[]).iter().enumerate() {
+        cols.push(axis_column(name, ranked.iter().map(|r| &r.layout[i].1).collect()));
+    }
+    for (k, name) in objective_columns.iter().enumerate() {
+        cols.push(Column::new(
+            name.as_str().into(),
+            ranked.iter().map(|r| r.objectives[k]).collect::<Vec<Option<f64>>>(),
+        ));
+    }
+    cols.push(Column::new("n_cases".into(), ranked.iter().map(|r| r.n_cases as u64).collect::<Vec<u64>>()));
+    cols.push(Column::new("n_failed".into(), ranked.iter().map(|r| r.n_failed as u64).collect::<Vec<u64>>()));
+    cols.push(Column::new("pareto".into(), ranked.iter().map(|r| r.pareto).collect::<Vec<bool>>()));
+    let df = DataFrame::new(ranked.len(), cols)?;
+    let mut t = TableWriter::create(dest, meta)?;
+    t.write(&df)?;
+    t.finish(df)?;
+    Ok(())
 }

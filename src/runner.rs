@@ -15,9 +15,9 @@ use anyhow::Context;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 
-use crate::expect::{evaluate, Table, Verdict};
+use crate::expect::{evaluate, write_expectations, Table, Verdict};
 use crate::model::{GAMMA, GAMMA_DOT};
-use crate::output::parquet::{read, write_expectations, CaseRow, CasesWriter, Metadata, SeriesRows, SeriesWriter};
+use crate::output::parquet::{read, CaseRow, CasesWriter, Metadata, SeriesRows, SeriesWriter};
 use crate::output::write_atomic;
 use crate::reductions::simulate;
 use crate::series::Sampler;

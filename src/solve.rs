@@ -255,7 +255,7 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
             for o in observers.iter_mut() {
                 want |= o.wants_dense(&ends);
             }
-            let dense = if want { Some(&*rk.dense(&mut f)) } else { None };
+            let dense = if want { Some(rk.dense(&mut f)) } else { None };
             let seg = Segment { model, phase, ends, dense };
             for o in observers.iter_mut() {
                 o.segment(&seg);

@@ -13,11 +13,10 @@ fn reductions(abs_max: f64, dir: i32) -> Reductions {
     Reductions { abs_max, gamma_max: abs_max, gamma_min: -abs_max / 2.0, initial_direction: dir, ..g }
 }
 
+type Row = (String, Vec<(String, FieldValue)>, bool, String);
+
 /// A plan over `grid`, and a table whose metric values come from `f(values)`.
-fn judge(
-    study: &str,
-    f: impl Fn(&[FieldValue]) -> Option<Reductions>,
-) -> Vec<(String, Vec<(String, FieldValue)>, bool, String)> {
+fn judge(study: &str, f: impl Fn(&[FieldValue]) -> Option<Reductions>) -> Vec<Row> {
     let plan = Plan::from_text(study, "claims.json", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
     let rows: Vec<CaseRow> = (0..plan.n_cases)
         .map(|id| {

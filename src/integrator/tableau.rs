@@ -5,6 +5,9 @@
 //! *Solving ODEs I*, 2nd ed., and the authors' `dop853.f`): an 8th-order
 //! propagated solution, a combined 5th/3rd-order error estimate and a
 //! 7th-order continuous extension built from three extra stages.
+//!
+//! The coefficients are kept with every digit published, beyond f64.
+#![allow(clippy::excessive_precision)]
 
 /// How the local error estimate is formed from the stage combinations.
 #[derive(Debug)]

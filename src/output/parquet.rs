@@ -66,7 +66,7 @@ pub struct Metadata {
 }
 
 impl Metadata {
-    fn pairs(&self, table: &str) -> Vec<(String, String)> {
+    pub fn pairs(&self, table: &str) -> Vec<(String, String)> {
         vec![
             (META_STUDY.into(), self.study_json.clone()),
             (META_VERSION.into(), format!("backlash {}", env!("CARGO_PKG_VERSION"))),
@@ -85,13 +85,13 @@ pub struct TableWriter {
 }
 
 impl TableWriter {
-    fn create(dest: &Path, meta: Vec<(String, String)>) -> anyhow::Result<TableWriter> {
+    pub fn create(dest: &Path, meta: Vec<(String, String)>) -> anyhow::Result<TableWriter> {
         let staged = Staged::new(dest);
         File::create(&staged.tmp).with_context(|| format!("cannot create `{}`", staged.tmp.display()))?;
         Ok(TableWriter { staged, writer: None, meta, rows: 0 })
     }
 
-    fn write(&mut self, df: &DataFrame) -> anyhow::Result<()> {
+    pub fn write(&mut self, df: &DataFrame) -> anyhow::Result<()> {
         if self.writer.is_none() {
             let file = File::create(&self.staged.tmp)
                 .with_context(|| format!("cannot create `{}`", self.staged.tmp.display()))?;
@@ -111,7 +111,7 @@ impl TableWriter {
 
     /// Writes the footer and moves the table to its final name. A table that
     /// received no batch is written with `empty` as its only (empty) batch.
-    fn finish(mut self, empty: DataFrame) -> anyhow::Result<u64> {
+    pub fn finish(mut self, empty: DataFrame) -> anyhow::Result<u64> {
         if self.writer.is_none() {
             self.write(&empty)?;
         }
@@ -270,102 +270,4 @@ pub fn read_metadata(path: &Path) -> anyhow::Result<Vec<(String, String)>> {
         .as_ref()
         .map(|kv| kv.iter().map(|k| (k.key.clone(), k.value.clone().unwrap_or_default())).collect())
         .unwrap_or_default())
-}
-
-/// Writes `expectations.parquet`: `id`, `claim`, one column per axis that
-/// splits some claim's verdicts (null where a claim does not split by it),
-/// `holds`, `detail`.
-pub fn write_expectations(
-    dest: &Path,
-    verdicts: &[crate::expect::Verdict],
-    axes: &[ColumnDef],
-    meta: &Metadata,
-) -> anyhow::Result<()> {
-    let used: Vec<&ColumnDef> =
-        axes.iter().filter(|c| verdicts.iter().any(|v| v.per.iter().any(|(a, _)| *a == c.name))).collect();
-    let mut cols = vec![
-        Column::new("id".into(), verdicts.iter().map(|v| v.id.as_str()).collect::<Vec<_>>()),
-        Column::new("claim".into(), verdicts.iter().map(|v| v.claim.as_str()).collect::<Vec<_>>()),
-    ];
-    for c in used {
-        let get = |v: &crate::expect::Verdict| v.per.iter().find(|(a, _)| *a == c.name).map(|(_, x)| x.clone());
-        let col = if c.numeric {
-            let xs: Vec<Option<f64>> = verdicts
-                .iter()
-                .map(|v| match get(v) {
-                    Some(FieldValue::Num(x)) => Some(x),
-                    _ => None,
-                })
-                .collect();
-            Column::new(c.name.as_str().into(), xs)
-        } else {
-            let xs: Vec<Option<String>> = verdicts
-                .iter()
-                .map(|v| match get(v) {
-                    Some(FieldValue::Str(s)) => Some(s),
-                    _ => None,
-                })
-                .collect();
-            Column::new(c.name.as_str().into(), xs)
-        };
-        cols.push(col);
-    }
-    cols.push(Column::new("holds".into(), verdicts.iter().map(|v| v.holds).collect::<Vec<bool>>()));
-    cols.push(Column::new("detail".into(), verdicts.iter().map(|v| v.detail.as_str()).collect::<Vec<_>>()));
-    let df = DataFrame::new(verdicts.len(), cols)?;
-    let mut t = TableWriter::create(dest, meta.pairs("expectations"))?;
-    t.write(&df)?;
-    t.finish(df)?;
-    Ok(())
-}
-
-/// Writes `ranking.parquet`: the `per` axes, `rank`, the layout axes, one
-/// column per objective (`<agg>_<metric>`, SI, null when a layout has failed
-/// cases), `n_cases`, `n_failed`, `pareto`.
-pub fn write_ranking(
-    dest: &Path,
-    ranked: &[crate::rank::Ranked],
-    objective_columns: &[String],
-    meta: Vec<(String, String)>,
-) -> anyhow::Result<()> {
-    fn axis_column(name: &str, values: Vec<&FieldValue>) -> Column {
-        if values.iter().all(|v| matches!(v, FieldValue::Num(_))) {
-            let xs: Vec<f64> = values
-                .iter()
-                .map(|v| match v {
-                    FieldValue::Num(x) => *x,
-                    FieldValue::Str(_) => f64::NAN,
-                })
-                .collect();
-            Column::new(name.into(), xs)
-        } else {
-            Column::new(
-                name.into(),
-                values.iter().map(|v| v.to_string().trim_matches('"').to_string()).collect::<Vec<_>>(),
-            )
-        }
-    }
-    let mut cols = Vec::new();
-    let first = ranked.first();
-    for (i, (name, _)) in first.map(|r| r.per.as_slice()).unwrap_or(&[]).iter().enumerate() {
-        cols.push(axis_column(name, ranked.iter().map(|r| &r.per[i].1).collect()));
-    }
-    cols.push(Column::new("rank".into(), ranked.iter().map(|r| r.rank as u32).collect::<Vec<u32>>()));
-    for (i, (name, _)) in first.map(|r| r.layout.as_slice()).unwrap_or(&[]).iter().enumerate() {
-        cols.push(axis_column(name, ranked.iter().map(|r| &r.layout[i].1).collect()));
-    }
-    for (k, name) in objective_columns.iter().enumerate() {
-        cols.push(Column::new(
-            name.as_str().into(),
-            ranked.iter().map(|r| r.objectives[k]).collect::<Vec<Option<f64>>>(),
-        ));
-    }
-    cols.push(Column::new("n_cases".into(), ranked.iter().map(|r| r.n_cases as u64).collect::<Vec<u64>>()));
-    cols.push(Column::new("n_failed".into(), ranked.iter().map(|r| r.n_failed as u64).collect::<Vec<u64>>()));
-    cols.push(Column::new("pareto".into(), ranked.iter().map(|r| r.pareto).collect::<Vec<bool>>()));
-    let df = DataFrame::new(ranked.len(), cols)?;
-    let mut t = TableWriter::create(dest, meta)?;
-    t.write(&df)?;
-    t.finish(df)?;
-    Ok(())
 }

@@ -624,9 +624,10 @@ impl Plan {
         let bad = (0..self.n_cases).into_par_iter().find_first(|&id| self.case(id).gun.is_err());
         if let Some(id) = bad {
             let case = self.case(id);
-            let e = case.gun.as_ref().err().expect("found invalid");
-            let at = if self.columns.is_empty() { String::new() } else { format!(" ({})", self.describe(&case)) };
-            return Err(ctx.err(&root(), format!("case {id}{at} is invalid: {e}")));
+            if let Err(e) = &case.gun {
+                let at = if self.columns.is_empty() { String::new() } else { format!(" ({})", self.describe(&case)) };
+                return Err(ctx.err(&root(), format!("case {id}{at} is invalid: {e}")));
+            }
         }
         Ok(())
     }

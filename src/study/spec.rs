@@ -179,7 +179,7 @@ enum NumOrName {
 }
 
 /// Schema only: a preset name, a file path, or inline gun fields.
-#[allow(dead_code)]
+#[allow(dead_code, clippy::large_enum_variant)]
 #[derive(JsonSchema)]
 #[serde(untagged)]
 enum GunRefSchema {

@@ -1,7 +1,7 @@
 //! Independent reference solutions for the tests: adaptive Gauss-Kronrod
 //! quadrature and the closed-form in-bore kinematics of the pressure
 //! polynomial. Nothing here calls the engine's model or integrator.
-#![allow(dead_code)]
+#![allow(dead_code, clippy::excessive_precision)]
 
 use backlash::gun::Gun;
 
