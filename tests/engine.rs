@@ -174,3 +174,43 @@ fn counter_recoil_returns_to_battery_and_stays() {
     assert_eq!(p.0[0].bore, Bore::In);
     assert_eq!(p.0[1].bore, Bore::Out);
 }
+
+#[test]
+fn recoil_held_in_battery_starts_when_the_bore_force_exceeds_a_tabulated_resistance() {
+    // F_R(t) = 2 MN until 2 ms, falling linearly to 60 kN at 3 ms: the
+    // recoiling part stays in battery until F(t) = F_R(t), inside (2, 3) ms.
+    // After that M V = ∫(F − F_R) from the start, in closed form.
+    let g = gun(&[("recoil", r#"{"model": "table", "t": [0, 0.002, 0.003, 1.0], "F_R": [2e6, 2e6, 6e4, 6e4]}"#)]);
+    let kin = Kinematics::of(&g);
+    let fr = |t: f64| {
+        if t <= 0.002 {
+            2e6
+        } else if t <= 0.003 {
+            2e6 + (6e4 - 2e6) * (t - 0.002) / 0.001
+        } else {
+            6e4
+        }
+    };
+    // ∫0^t F_R, piecewise.
+    let gfr = |t: f64| {
+        if t <= 0.002 {
+            2e6 * t
+        } else if t <= 0.003 {
+            let u = t - 0.002;
+            2e6 * 0.002 + 2e6 * u + (6e4 - 2e6) * u * u / (2.0 * 0.001)
+        } else {
+            2e6 * 0.002 + (2e6 + 6e4) / 2.0 * 0.001 + 6e4 * (t - 0.003)
+        }
+    };
+    let t0 = bisect(|t| kin.force(t) - fr(t), 0.002, 0.003);
+    let vel = |t: f64| (kin.i1(t) - kin.i1(t0) - (gfr(t) - gfr(t0))) / g.M;
+    let t_stop = bisect(vel, 0.01, 2.0);
+    let length = common::integrate(&mut |t| vel(t), t0, 0.003, 1e-15)
+        + common::integrate(&mut |t| vel(t), 0.003, g.t_g, 1e-15)
+        + common::integrate(&mut |t| vel(t), g.t_g, t_stop, 1e-15);
+    let sim = Simulation { t_end: 1.0, rtol: 1e-12, atol: 1e-16, ..Simulation::default() };
+    let r = solve(&g, &sim);
+    assert!(t0 > 0.002 && t0 < 0.003);
+    assert!((r.t_recoil - t_stop).abs() < 1e-10, "t_recoil {} vs closed form {t_stop}", r.t_recoil);
+    assert!(rel(r.recoil_length, length) < 1e-9, "recoil length {} vs {length}", r.recoil_length);
+}
