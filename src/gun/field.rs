@@ -27,7 +27,8 @@ impl std::fmt::Display for FieldValue {
     }
 }
 
-type Top = fn(&mut GunSpec) -> &mut f64;
+/// A top-level numeric field: read and write access.
+type Top = (fn(&GunSpec) -> f64, fn(&mut GunSpec) -> &mut f64);
 
 #[derive(Debug, Clone, Copy)]
 enum Access {
@@ -56,30 +57,18 @@ impl PartialEq for Field {
 
 const HYDRAULIC: [&str; 5] = ["F_f0", "k_f", "F_T", "K_b", "K_cb"];
 
-fn top(name: &str) -> Option<Top> {
-    Some(match name {
-        "m" => |g| &mut g.m,
-        "M" => |g| &mut g.M,
-        "omega" => |g| &mut g.omega,
-        "A" => |g| &mut g.A,
-        "J_k0" => |g| &mut g.J_k0,
-        "rho" => |g| &mut g.rho,
-        "phi" => |g| &mut g.phi,
-        "phi1" => |g| &mut g.phi1,
-        "b" => |g| &mut g.b,
-        "k" => |g| &mut g.k,
-        "e" => |g| &mut g.e,
-        "d" => |g| &mut g.d,
-        "t_g" => |g| &mut g.t_g,
-        "delta_M" => |g| &mut g.delta_M,
-        "x_R0" => |g| &mut g.x_R0,
-        "x_p0" => |g| &mut g.x_p0,
-        "gamma0" => |g| &mut g.gamma0,
-        "gamma_dot0" => |g| &mut g.gamma_dot0,
-        "g" => |g| &mut g.g,
-        _ => return None,
-    })
+macro_rules! top_fields {
+    ($($name:ident),*) => {
+        fn top(name: &str) -> Option<Top> {
+            Some(match name {
+                $(stringify!($name) => (|g| g.$name, |g| &mut g.$name),)*
+                _ => return None,
+            })
+        }
+    };
 }
+
+top_fields!(m, M, omega, A, J_k0, rho, phi, phi1, b, k, e, d, t_g, delta_M, x_R0, x_p0, gamma0, gamma_dot0, g);
 
 impl Field {
     /// Resolves a dotted path; `None` if the gun has no such field.
@@ -119,9 +108,8 @@ impl Field {
 
     /// The field's current value in `gun`, if it has one.
     pub fn get(&self, gun: &GunSpec) -> Option<FieldValue> {
-        let mut g = gun.clone();
         Some(match self.access {
-            Access::Top(f) => FieldValue::Num(*f(&mut g)),
+            Access::Top((read, _)) => FieldValue::Num(read(gun)),
             Access::Zeta => FieldValue::Num(gun.zeta?),
             Access::C => FieldValue::Num(gun.c?),
             Access::Pressure(i) => FieldValue::Num(gun.pressure[i]),
@@ -158,7 +146,7 @@ impl Field {
     /// whose recoil is not hydraulic is an error.
     pub fn set(&self, gun: &mut GunSpec, value: &FieldValue) -> Result<(), String> {
         match (self.access, value) {
-            (Access::Top(f), FieldValue::Num(x)) => *f(gun) = *x,
+            (Access::Top((_, write)), FieldValue::Num(x)) => *write(gun) = *x,
             (Access::Zeta, FieldValue::Num(x)) => {
                 gun.zeta = Some(*x);
                 gun.c = None;
