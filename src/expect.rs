@@ -7,7 +7,7 @@ use std::path::Path;
 
 use polars::prelude::{Column, DataFrame};
 
-use crate::gun::field::FieldValue;
+use crate::gun::field::{group_rows, FieldValue};
 use crate::output::parquet::{axis_column, f64_column, ids_and_status, Metadata, TableWriter};
 use crate::reductions::sign;
 use crate::study::claims::{Aggregate, Check, Claim, Cond, Op};
@@ -83,15 +83,11 @@ impl Table {
 
     /// Rows grouped by the values of `keys`, groups in order of first row.
     fn group(&self, rows: &[usize], keys: &[String]) -> Vec<(Vec<FieldValue>, Vec<usize>)> {
-        let mut groups: Vec<(Vec<FieldValue>, Vec<usize>)> = Vec::new();
-        for &r in rows {
-            let key: Vec<FieldValue> = keys.iter().map(|k| self.axis(k)[r].clone()).collect();
-            match groups.iter_mut().find(|(k, _)| *k == key) {
-                Some((_, v)) => v.push(r),
-                None => groups.push((key, vec![r])),
-            }
-        }
-        groups
+        let values = |r: usize| -> Vec<FieldValue> { keys.iter().map(|k| self.axis(k)[r].clone()).collect() };
+        group_rows(rows.iter().copied(), |r| values(r).iter().map(FieldValue::key).collect::<Vec<_>>())
+            .into_iter()
+            .map(|g| (values(g[0]), g))
+            .collect()
     }
 
     fn passes(&self, r: usize, filter: &[Cond]) -> bool {

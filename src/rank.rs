@@ -12,7 +12,7 @@ use anyhow::{bail, Context};
 use polars::prelude::{Column, DataFrame};
 use serde_json::{json, Map, Value};
 
-use crate::gun::field::FieldValue;
+use crate::gun::field::{group_rows, FieldKey, FieldValue};
 use crate::output::parquet::{axis_column, f64_column, ids_and_status, read, read_metadata, TableWriter, META_TABLE};
 use crate::reductions::Reductions;
 
@@ -210,38 +210,34 @@ pub fn rank(t: &CasesTable, spec: &Spec) -> Vec<Ranked> {
         n: usize,
         failed: usize,
     }
-    let mut layouts: Vec<Acc> = Vec::new();
-    for r in 0..t.case_id.len() {
-        let per: Vec<FieldValue> = spec.per.iter().map(|a| t.axis(a)[r].clone()).collect();
-        let layout: Vec<FieldValue> = spec.group.iter().map(|a| t.axis(a)[r].clone()).collect();
-        let idx = match layouts.iter().position(|l| l.per == per && l.layout == layout) {
-            Some(i) => i,
-            None => {
-                layouts.push(Acc {
-                    per,
-                    layout,
-                    first: t.case_id[r],
-                    scores: vec![Vec::new(); spec.by.len()],
-                    n: 0,
-                    failed: 0,
-                });
-                layouts.len() - 1
+    let values = |axes: &[String], r: usize| -> Vec<FieldValue> { axes.iter().map(|a| t.axis(a)[r].clone()).collect() };
+    let key = |r: usize| -> Vec<FieldKey> { spec.per.iter().chain(&spec.group).map(|a| t.axis(a)[r].key()).collect() };
+    let layouts: Vec<Acc> = group_rows(0..t.case_id.len(), key)
+        .into_iter()
+        .map(|rows| {
+            let mut l = Acc {
+                per: values(&spec.per, rows[0]),
+                layout: values(&spec.group, rows[0]),
+                first: rows.iter().map(|&r| t.case_id[r]).min().unwrap_or(0),
+                scores: vec![Vec::new(); spec.by.len()],
+                n: rows.len(),
+                failed: 0,
+            };
+            for r in rows {
+                if !t.ok[r] {
+                    l.failed += 1;
+                    continue;
+                }
+                // A NaN reduction of a solved case (no frequency with fewer
+                // than two maxima) makes the aggregate null without counting
+                // as a failure.
+                for (k, o) in spec.by.iter().enumerate() {
+                    l.scores[k].push(o.score(t.metric(&o.metric)[r].unwrap_or(f64::NAN)));
+                }
             }
-        };
-        let l = &mut layouts[idx];
-        l.n += 1;
-        l.first = l.first.min(t.case_id[r]);
-        let values: Vec<Option<f64>> = spec.by.iter().map(|o| t.metric(&o.metric)[r]).collect();
-        if !t.ok[r] {
-            l.failed += 1;
-            continue;
-        }
-        // A NaN reduction of a solved case (no frequency with fewer than two
-        // maxima) makes the aggregate null without counting as a failure.
-        for (k, (o, v)) in spec.by.iter().zip(values).enumerate() {
-            l.scores[k].push(o.score(v.unwrap_or(f64::NAN)));
-        }
-    }
+            l
+        })
+        .collect();
     let aggregate = |scores: &[f64]| -> Option<f64> {
         if scores.is_empty() || scores.iter().any(|x| x.is_nan()) {
             return None;

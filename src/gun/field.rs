@@ -27,6 +27,41 @@ impl std::fmt::Display for FieldValue {
     }
 }
 
+/// A hashable identity of a value: numbers by their bits (−0 as 0), so rows
+/// can be grouped in one pass.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub enum FieldKey {
+    Num(u64),
+    Str(String),
+}
+
+impl FieldValue {
+    pub fn key(&self) -> FieldKey {
+        match self {
+            FieldValue::Num(x) => FieldKey::Num(if *x == 0.0 { 0 } else { x.to_bits() }),
+            FieldValue::Str(s) => FieldKey::Str(s.clone()),
+        }
+    }
+}
+
+/// Rows grouped by `key(row)`, groups in order of their first row and rows
+/// in the order given.
+pub fn group_rows<K: std::hash::Hash + Eq>(
+    rows: impl IntoIterator<Item = usize>,
+    key: impl Fn(usize) -> K,
+) -> Vec<Vec<usize>> {
+    let mut index: std::collections::HashMap<K, usize> = std::collections::HashMap::new();
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    for r in rows {
+        let g = *index.entry(key(r)).or_insert_with(|| {
+            groups.push(Vec::new());
+            groups.len() - 1
+        });
+        groups[g].push(r);
+    }
+    groups
+}
+
 /// A top-level numeric field: read and write access.
 type Top = (fn(&GunSpec) -> f64, fn(&mut GunSpec) -> &mut f64);
 
