@@ -15,6 +15,7 @@ use serde_json::{json, Map, Value};
 use crate::gun::field::{group_rows, FieldKey, FieldValue};
 use crate::output::parquet::{axis_column, f64_column, ids_and_status, read, read_metadata, TableWriter, META_TABLE};
 use crate::reductions::Reductions;
+use crate::study::plan::recorded_axes;
 
 /// How a layout's values over its cases are combined.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -306,11 +307,8 @@ pub fn study_axes(dir: &Path) -> anyhow::Result<Vec<String>> {
     let path = dir.join("study.json");
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("cannot read `{}`: give a study's results folder", path.display()))?;
-    let v: Value = serde_json::from_str(&text)?;
-    Ok(v["columns"]
-        .as_array()
-        .map(|a| a.iter().filter_map(|c| c.as_str().map(String::from)).filter(|c| !c.ends_with("_sign")).collect())
-        .unwrap_or_default())
+    let v: Value = serde_json::from_str(&text).with_context(|| format!("`{}` is not JSON", path.display()))?;
+    Ok(recorded_axes(&v))
 }
 
 fn value_json(v: &FieldValue) -> Value {

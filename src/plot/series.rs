@@ -9,6 +9,7 @@ use serde_json::Value;
 use super::{Curve, Figure, Panel};
 use crate::gun::field::FieldValue;
 use crate::output::parquet::{axis_column, f64_column, ids_and_status, read, u64_column};
+use crate::study::plan::recorded_axes;
 
 /// How to build the figure.
 #[derive(Debug, Clone, Default)]
@@ -47,10 +48,7 @@ pub fn figure(dir: &Path, opts: &Options) -> anyhow::Result<Figure> {
     }
     let cases = read(&dir.join("cases.parquet"))?;
     let series = read(&series_path)?;
-    let axes: Vec<String> = study["columns"]
-        .as_array()
-        .map(|a| a.iter().filter_map(|c| c.as_str().map(String::from)).filter(|c| !c.ends_with("_sign")).collect())
-        .unwrap_or_default();
+    let axes = recorded_axes(&study);
     for a in opts.color.iter().chain(opts.panel.iter()) {
         if !axes.contains(a) {
             bail!("`{a}` is not an axis of this study; its axes are {}", axes.join(", "));

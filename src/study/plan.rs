@@ -19,6 +19,15 @@ use crate::solve::Simulation;
 /// Most cases one study may expand to.
 pub const MAX_CASES: u64 = 10_000_000_000;
 
+/// The axes a resolved study (`study.json`) records, as [`Plan::axis_names`]
+/// gave them: what readers of the result tables group and plot by.
+pub fn recorded_axes(resolved: &Value) -> Vec<String> {
+    resolved["axis_names"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|c| c.as_str().map(String::from)).collect())
+        .unwrap_or_default()
+}
+
 /// A bad study: names the file, the key path (with line and column when it
 /// can be found) and the fix.
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -504,6 +513,7 @@ impl Plan {
             "gun": base_json,
             "axes": axes,
             "columns": self.columns.iter().map(|c| c.name.clone()).collect::<Vec<_>>(),
+            "axis_names": self.axis_names(),
             "n_cases": self.n_cases,
             "simulation": {"t_end": self.sim.t_end, "rtol": self.sim.rtol, "atol": self.sim.atol, "method": "DOP853"},
             "series": self.series_dt.map(|dt| json!({"dt": dt})),
