@@ -199,9 +199,8 @@ impl Reducer {
 }
 
 impl Observer for Reducer {
-    fn start(&mut self, model: &Model, phase: Phase, t: f64, y: &State) {
+    fn start(&mut self, _model: &Model, phase: Phase, t: f64, y: &State) {
         self.locked = phase.motion == crate::model::Motion::Locked;
-        let _ = model;
         self.candidate(t, y[GAMMA]);
         self.last_sign = sign(y[GAMMA_DOT]);
     }

@@ -117,9 +117,8 @@ fn progress_bar(n: u64, show: bool) -> ProgressBar {
     bar
 }
 
-enum Batch {
-    Rows(Vec<CaseRow>, SeriesRows),
-}
+/// One chunk of results on its way to the writer thread.
+type Batch = (Vec<CaseRow>, SeriesRows);
 
 /// Runs every case of `plan`, writing `cases.parquet`, `series.parquet`
 /// (when asked) and `study.json` into `out_dir/<name>/`.
@@ -128,7 +127,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create `{}`", dir.display()))?;
     let meta = Metadata {
         study_json: serde_json::to_string(&plan.resolved)?,
-        variants_json: serde_json::to_string(&plan.variants())?,
+        variants_json: serde_json::to_string(&plan.resolved["variants"])?,
     };
     let series_path = dir.join("series.parquet");
     let cases = CasesWriter::create(&dir.join("cases.parquet"), &plan.columns, &meta)?;
@@ -152,7 +151,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
         let writer = scope.spawn(move || -> anyhow::Result<(u64, u64)> {
             let (mut cases, mut series) = (cases, series);
             let (mut ok, mut failed) = (0u64, 0u64);
-            for Batch::Rows(rows, mut srows) in rx {
+            for (rows, mut srows) in rx {
                 for r in &rows {
                     if r.outcome.is_ok() {
                         ok += 1;
@@ -193,7 +192,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                     row
                 })
                 .collect();
-            if tx.send(Batch::Rows(rows, srows)).is_err() {
+            if tx.send((rows, srows)).is_err() {
                 // The writer stopped on an error; it is reported below.
                 send_failed = true;
                 break;
