@@ -10,6 +10,8 @@ use nalgebra::SVector;
 
 use crate::gun::{BoreMoment, Gun, ProjectileInertia, Recoil};
 
+pub mod group;
+
 /// State `[γ, γ̇, s, v, X, V]`.
 pub type State = SVector<f64, 6>;
 
@@ -202,9 +204,15 @@ impl Model {
     /// M·V̇ of the recoiling part, N.
     #[inline]
     fn recoil_force(&self, phase: Phase, f: f64, t: f64, y: &State) -> f64 {
+        self.recoil_force_at(phase, f, t, y[X], y[V])
+    }
+
+    /// M·V̇ of the recoiling part at recoil travel `x` and velocity `v`, N.
+    #[inline]
+    pub(crate) fn recoil_force_at(&self, phase: Phase, f: f64, t: f64, x: f64, v: f64) -> f64 {
         match phase.motion {
-            Motion::Recoil => f - self.resist_recoil(t, y[X], y[V]),
-            Motion::CounterRecoil => f - self.resist_counter(t, y[X], y[V]),
+            Motion::Recoil => f - self.resist_recoil(t, x, v),
+            Motion::CounterRecoil => f - self.resist_counter(t, x, v),
             Motion::Held | Motion::Battery | Motion::Locked => 0.0,
         }
     }

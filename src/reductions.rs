@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod group;
+
 use crate::gun::Gun;
 use crate::integrator::roots;
 use crate::model::{Event, Model, Phase, State, GAMMA, GAMMA_DOT, V_P, X};
@@ -268,24 +270,31 @@ impl Observer for Reducer {
 
 impl Reducer {
     fn may_have_extremum(&self, e: &Ends) -> bool {
-        let (a, b) = (e.ya[GAMMA_DOT], e.yb[GAMMA_DOT]);
-        if sign(a) != sign(b) || a == 0.0 {
-            return true;
-        }
-        let h = e.tb - e.ta;
-        let (da, db) = (h * e.fa[GAMMA_DOT], h * e.fb[GAMMA_DOT]);
-        let s = sign(a);
-        let margin = 0.25 * a.abs().min(b.abs());
-        (1..8).any(|i| {
-            let x = i as f64 / 8.0;
-            let (x2, x3) = (x * x, x * x * x);
-            let p = (2.0 * x3 - 3.0 * x2 + 1.0) * a
-                + (x3 - 2.0 * x2 + x) * da
-                + (-2.0 * x3 + 3.0 * x2) * b
-                + (x3 - x2) * db;
-            s * p < margin
-        })
+        may_have_extremum(e.ya[GAMMA_DOT], e.yb[GAMMA_DOT], e.fa[GAMMA_DOT], e.fb[GAMMA_DOT], e.tb - e.ta)
     }
+}
+
+/// Whether γ̇ may vanish inside a step of length `h` with end values `a`,
+/// `b` and end slopes `fa`, `fb`: a sign change between the ends, or a cubic
+/// Hermite model of γ̇ coming within a quarter of the end magnitudes of zero
+/// (an extremum pair inside one step). One rule for one case and a group.
+#[inline]
+pub(crate) fn may_have_extremum(a: f64, b: f64, fa: f64, fb: f64, h: f64) -> bool {
+    if sign(a) != sign(b) || a == 0.0 {
+        return true;
+    }
+    let (da, db) = (h * fa, h * fb);
+    let s = sign(a);
+    let margin = 0.25 * a.abs().min(b.abs());
+    (1..8).any(|i| {
+        let x = i as f64 / 8.0;
+        let (x2, x3) = (x * x, x * x * x);
+        let p = (2.0 * x3 - 3.0 * x2 + 1.0) * a
+            + (x3 - 2.0 * x2 + x) * da
+            + (-2.0 * x3 + 3.0 * x2) * b
+            + (x3 - x2) * db;
+        s * p < margin
+    })
 }
 
 /// −1, 0 or +1 (unlike `f64::signum`, zero has sign 0).

@@ -7,6 +7,8 @@
 
 use thiserror::Error;
 
+pub mod group;
+
 use crate::integrator::{roots, Dense, IntegratorError, Rk, Settings, Stats, DOP853};
 use crate::model::{Bore, Event, Model, Motion, Phase, State};
 
@@ -72,7 +74,7 @@ impl Simulation {
         Ok(())
     }
 
-    fn settings(&self) -> Settings {
+    pub(crate) fn settings(&self) -> Settings {
         Settings {
             rtol: self.rtol,
             atol: self.atol,
@@ -218,7 +220,7 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
     for o in observers.iter_mut() {
         o.start(model, phase, t, &y);
     }
-    rk.restart(&mut |t, y| model.rhs(phase, t, y), t, y, sim.t_end).map_err(|e| fail(e, phase, t, &y))?;
+    rk.restart(&mut |t: f64, y: &State| model.rhs(phase, t, y), t, y, sim.t_end).map_err(|e| fail(e, phase, t, &y))?;
 
     while t < sim.t_end {
         let t_stop = stops[stop_idx];
@@ -290,7 +292,7 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
         }
         if restart && t < sim.t_end {
             let ph = phase;
-            rk.restart(&mut |t, y| model.rhs(ph, t, y), t, y, sim.t_end).map_err(|e| fail(e, phase, t, &y))?;
+            rk.restart(&mut |t: f64, y: &State| model.rhs(ph, t, y), t, y, sim.t_end).map_err(|e| fail(e, phase, t, &y))?;
         }
     }
     for o in observers.iter_mut() {

@@ -3,15 +3,24 @@
 //!
 //! This module owns states, stages, tolerances and interpolants, and nothing
 //! else: it never sees the gun model, its phases or its events. The caller
-//! hands it a right-hand side `f(t, y)` for every call, so a phase change is a
-//! [`Rk::restart`] with a different function.
+//! hands it a right-hand side ([`System`]) for every call, so a phase change
+//! is a [`Stepper::restart`] with a different function.
+//!
+//! The stepping loop is written once, over any [`StateVec`]: a fixed-size
+//! vector for one case ([`Rk`]), or [`Lanes`] for a group of cases that share
+//! some components and step together. A state holds one or more *cases*;
+//! the error test is made per case, over that case's own components, and a
+//! step is accepted only when every case passes it, so no case of a group is
+//! solved less accurately than it would be alone.
 
+pub mod lanes;
 pub mod roots;
 pub mod tableau;
 
 use nalgebra::SVector;
 use thiserror::Error;
 
+pub use lanes::Lanes;
 pub use tableau::{Tableau, DOP853};
 
 /// Tolerances and step limits. Every field has a documented default
@@ -67,37 +76,110 @@ pub struct Stats {
     pub evaluations: u64,
 }
 
+/// A state the stepper can advance: a flat array of components grouped into
+/// one or more cases, each with its own error test.
+pub trait StateVec: Clone {
+    fn as_slice(&self) -> &[f64];
+    fn as_mut_slice(&mut self) -> &mut [f64];
+    /// For every case: `f(Σ (a_i/s_i)², Σ (b_i/s_i)², n)` over the case's own
+    /// `n` components, summed in the case's canonical component order; returns
+    /// the largest result (NaN as soon as one is NaN).
+    fn max_over_cases(a: &Self, b: &Self, s: &Self, f: impl FnMut(f64, f64, usize) -> f64) -> f64;
+}
+
+impl<const N: usize> StateVec for SVector<f64, N> {
+    #[inline]
+    fn as_slice(&self) -> &[f64] {
+        self.as_slice()
+    }
+
+    #[inline]
+    fn as_mut_slice(&mut self) -> &mut [f64] {
+        self.as_mut_slice()
+    }
+
+    /// One case: every component, in index order.
+    #[inline]
+    fn max_over_cases(a: &Self, b: &Self, s: &Self, mut f: impl FnMut(f64, f64, usize) -> f64) -> f64 {
+        let (mut sa, mut sb) = (0.0, 0.0);
+        for i in 0..N {
+            let x = a[i] / s[i];
+            let y = b[i] / s[i];
+            sa += x * x;
+            sb += y * y;
+        }
+        f(sa, sb, N)
+    }
+}
+
+/// A right-hand side `dy/dt = f(t, y)`, written into `dy`.
+pub trait System<V> {
+    fn rhs(&mut self, t: f64, y: &V, dy: &mut V);
+}
+
+/// Any closure returning the derivative of a fixed-size state is a system.
+impl<const N: usize, F> System<SVector<f64, N>> for F
+where
+    F: FnMut(f64, &SVector<f64, N>) -> SVector<f64, N>,
+{
+    #[inline]
+    fn rhs(&mut self, t: f64, y: &SVector<f64, N>, dy: &mut SVector<f64, N>) {
+        *dy = self(t, y);
+    }
+}
+
 /// The continuous extension over one accepted step `[t0, t0 + h]`.
 #[derive(Debug, Clone, Copy)]
-pub struct Dense<const N: usize> {
+pub struct Interpolant<V> {
     pub t0: f64,
     pub h: f64,
-    y0: SVector<f64, N>,
-    coef: [SVector<f64, N>; 7],
+    y0: V,
+    coef: [V; 7],
     n_coef: usize,
 }
 
-impl<const N: usize> Dense<N> {
+/// The interpolant of a fixed-size state.
+pub type Dense<const N: usize> = Interpolant<SVector<f64, N>>;
+
+impl<V: StateVec> Interpolant<V> {
+    fn new(template: &V) -> Self {
+        Interpolant { t0: 0.0, h: 0.0, y0: template.clone(), coef: std::array::from_fn(|_| template.clone()), n_coef: 0 }
+    }
+
     /// The whole state at `t` (meant for `t` inside the step).
-    pub fn eval(&self, t: f64) -> SVector<f64, N> {
+    pub fn eval(&self, t: f64) -> V {
+        let mut out = self.y0.clone();
+        self.eval_into(t, 0..out.as_slice().len(), out.as_mut_slice());
+        out
+    }
+
+    /// Components `range` at `t`, into `out` (of the range's length).
+    #[inline]
+    pub fn eval_into(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]) {
         let x = (t - self.t0) / self.h;
-        let mut y = SVector::<f64, N>::zeros();
-        for (i, f) in self.coef[..self.n_coef].iter().rev().enumerate() {
-            y += f;
-            y *= if i % 2 == 0 { x } else { 1.0 - x };
+        let xm = 1.0 - x;
+        out.fill(0.0);
+        for (j, f) in self.coef[..self.n_coef].iter().rev().enumerate() {
+            let w = if j % 2 == 0 { x } else { xm };
+            for (o, c) in out.iter_mut().zip(&f.as_slice()[range.clone()]) {
+                *o = (*o + c) * w;
+            }
         }
-        y + self.y0
+        for (o, y) in out.iter_mut().zip(&self.y0.as_slice()[range]) {
+            *o += y;
+        }
     }
 
     /// One component at `t`: what root finders call, a few flops.
+    #[inline]
     pub fn component(&self, i: usize, t: f64) -> f64 {
         let x = (t - self.t0) / self.h;
         let mut y = 0.0;
         for (j, f) in self.coef[..self.n_coef].iter().rev().enumerate() {
-            y += f[i];
+            y += f.as_slice()[i];
             y *= if j % 2 == 0 { x } else { 1.0 - x };
         }
-        y + self.y0[i]
+        y + self.y0.as_slice()[i]
     }
 }
 
@@ -106,40 +188,95 @@ const MAX_STAGES: usize = 16;
 /// An adaptive explicit Runge-Kutta integrator driven one step at a time.
 ///
 /// `k` holds the stages of the last accepted step until the next step starts,
-/// because dense output and [`Rk::redo_to`] need them; the FSAL derivative at
-/// the new point moves into `k[0]` only when the next step begins.
-pub struct Rk<const N: usize> {
+/// because dense output and [`Stepper::redo_to`] need them; the FSAL
+/// derivative at the new point moves into `k[0]` only when the next step
+/// begins.
+pub struct Stepper<V: StateVec> {
     tab: &'static Tableau,
     settings: Settings,
     t: f64,
-    y: SVector<f64, N>,
+    y: V,
     t_old: f64,
-    y_old: SVector<f64, N>,
+    y_old: V,
     h_last: f64,
     /// Step size proposed for the next step (0 until the first start).
     h_next: f64,
-    k: [SVector<f64, N>; MAX_STAGES],
+    k: [V; MAX_STAGES],
+    /// Scratch: stage arguments, then the new state of a step.
+    yi: V,
+    /// Scratch: tolerance scales and the two error combinations.
+    sk: V,
+    r5: V,
+    r3: V,
     /// `k[s-1]` is `f(t, y)` and must become `k[0]` before the next step.
     fsal_pending: bool,
-    dense: Option<Dense<N>>,
+    dense: Interpolant<V>,
+    dense_valid: bool,
     stats: Stats,
 }
 
-impl<const N: usize> Rk<N> {
+/// The stepper of one case with an `N`-component state.
+pub type Rk<const N: usize> = Stepper<SVector<f64, N>>;
+
+impl<const N: usize> Stepper<SVector<f64, N>> {
     pub fn new(tab: &'static Tableau, settings: Settings) -> Self {
+        Stepper::with_template(tab, settings, &SVector::zeros())
+    }
+}
+
+/// `out = base + scale · Σ w_j k_j`, skipping zero weights: the inner loop of
+/// every stage, error estimate and interpolant. Each component sums its
+/// terms in stage order, whatever the state's layout.
+#[inline]
+fn combine<V: StateVec>(out: &mut V, base: &[f64], ks: &[V], weights: &[f64], scale: f64) {
+    let o = out.as_mut_slice();
+    o.copy_from_slice(base);
+    for (kj, &w) in ks.iter().zip(weights) {
+        if w != 0.0 {
+            let ws = w * scale;
+            for (x, k) in o.iter_mut().zip(kj.as_slice()) {
+                *x += ws * k;
+            }
+        }
+    }
+}
+
+/// Like [`combine`] from a zero base.
+#[inline]
+fn combine0<V: StateVec>(out: &mut V, ks: &[V], weights: &[f64], scale: f64) {
+    out.as_mut_slice().fill(0.0);
+    let o = out.as_mut_slice();
+    for (kj, &w) in ks.iter().zip(weights) {
+        if w != 0.0 {
+            let ws = w * scale;
+            for (x, k) in o.iter_mut().zip(kj.as_slice()) {
+                *x += ws * k;
+            }
+        }
+    }
+}
+
+impl<V: StateVec> Stepper<V> {
+    /// A stepper for states shaped like `template` (its values are unused).
+    pub fn with_template(tab: &'static Tableau, settings: Settings, template: &V) -> Self {
         assert!(tab.stages() + tab.dense.extra_c.len() <= MAX_STAGES);
-        Rk {
+        Stepper {
             tab,
             settings,
             t: 0.0,
-            y: SVector::zeros(),
+            y: template.clone(),
             t_old: 0.0,
-            y_old: SVector::zeros(),
+            y_old: template.clone(),
             h_last: 0.0,
             h_next: 0.0,
-            k: [SVector::zeros(); MAX_STAGES],
+            k: std::array::from_fn(|_| template.clone()),
+            yi: template.clone(),
+            sk: template.clone(),
+            r5: template.clone(),
+            r3: template.clone(),
             fsal_pending: false,
-            dense: None,
+            dense: Interpolant::new(template),
+            dense_valid: false,
             stats: Stats::default(),
         }
     }
@@ -148,12 +285,12 @@ impl<const N: usize> Rk<N> {
         self.t
     }
 
-    pub fn y(&self) -> &SVector<f64, N> {
+    pub fn y(&self) -> &V {
         &self.y
     }
 
     /// `f(t, y)` at the current point.
-    pub fn f(&self) -> &SVector<f64, N> {
+    pub fn f(&self) -> &V {
         if self.fsal_pending {
             &self.k[self.tab.stages() - 1]
         } else {
@@ -166,11 +303,11 @@ impl<const N: usize> Rk<N> {
         self.t_old
     }
 
-    pub fn y_old(&self) -> &SVector<f64, N> {
+    pub fn y_old(&self) -> &V {
         &self.y_old
     }
 
-    pub fn f_old(&self) -> &SVector<f64, N> {
+    pub fn f_old(&self) -> &V {
         &self.k[0]
     }
 
@@ -178,30 +315,20 @@ impl<const N: usize> Rk<N> {
         self.stats
     }
 
-    fn eval<F>(&mut self, f: &mut F, t: f64, y: &SVector<f64, N>) -> SVector<f64, N>
-    where
-        F: FnMut(f64, &SVector<f64, N>) -> SVector<f64, N>,
-    {
-        self.stats.evaluations += 1;
-        f(t, y)
-    }
-
     /// (Re)starts at `(t, y)` with right-hand side `f`, as after a phase
     /// change. The last step size is kept as the first guess; on the first
     /// start the initial step is chosen by Hairer's `hinit`, bounded by the
     /// distance to `t_bound`.
-    pub fn restart<F>(&mut self, f: &mut F, t: f64, y: SVector<f64, N>, t_bound: f64) -> Result<(), IntegratorError>
-    where
-        F: FnMut(f64, &SVector<f64, N>) -> SVector<f64, N>,
-    {
+    pub fn restart<F: System<V>>(&mut self, f: &mut F, t: f64, y: V, t_bound: f64) -> Result<(), IntegratorError> {
         self.t = t;
         self.y = y;
         self.t_old = t;
-        self.y_old = y;
-        self.dense = None;
+        self.y_old.clone_from(&self.y);
+        self.dense_valid = false;
         self.fsal_pending = false;
-        self.k[0] = self.eval(f, t, &y);
-        if !finite(&self.k[0]) || !finite(&y) {
+        f.rhs(t, &self.y, &mut self.k[0]);
+        self.stats.evaluations += 1;
+        if !finite(self.k[0].as_slice()) || !finite(self.y.as_slice()) {
             return Err(IntegratorError::NonFinite { t });
         }
         if self.h_next <= 0.0 {
@@ -210,96 +337,90 @@ impl<const N: usize> Rk<N> {
         Ok(())
     }
 
-    fn scale(&self, a: &SVector<f64, N>, b: &SVector<f64, N>) -> SVector<f64, N> {
-        let (atol, rtol) = (self.settings.atol, self.settings.rtol);
-        a.zip_map(b, |p, q| atol + rtol * p.abs().max(q.abs()))
+    /// `sk = atol + rtol · max(|a|, |b|)`, componentwise.
+    fn scale_into(sk: &mut V, a: &[f64], b: &[f64], atol: f64, rtol: f64) {
+        for ((s, p), q) in sk.as_mut_slice().iter_mut().zip(a).zip(b) {
+            *s = atol + rtol * p.abs().max(q.abs());
+        }
     }
 
-    /// Hairer's starting-step heuristic (`hinit` in `dop853.f`).
-    fn initial_step<F>(&mut self, f: &mut F, t_bound: f64) -> f64
-    where
-        F: FnMut(f64, &SVector<f64, N>) -> SVector<f64, N>,
-    {
+    /// Hairer's starting-step heuristic (`hinit` in `dop853.f`), per case; a
+    /// state of several cases starts with the smallest.
+    fn initial_step<F: System<V>>(&mut self, f: &mut F, t_bound: f64) -> f64 {
+        let st = self.settings;
         let span = (t_bound - self.t).abs();
-        let sk = self.scale(&self.y, &self.y);
-        let f0 = self.k[0];
-        let n = N as f64;
-        let dnf = (f0.component_div(&sk).norm_squared() / n).sqrt();
-        let dny = (self.y.component_div(&sk).norm_squared() / n).sqrt();
-        let mut h = if dnf <= 1e-10 || dny <= 1e-10 { 1e-6 } else { 0.01 * dny / dnf };
-        h = h.min(self.settings.h_max).min(span);
-        let y1 = self.y + f0 * h;
-        let f1 = self.eval(f, self.t + h, &y1);
-        let der2 = ((f1 - f0).component_div(&sk).norm_squared() / n).sqrt() / h;
-        let der12 = der2.abs().max(dnf);
-        let h1 = if der12 <= 1e-15 { (h * 1e-3).max(1e-6) } else { (0.01 / der12).powf(1.0 / self.tab.order as f64) };
-        (100.0 * h).min(h1).min(self.settings.h_max).min(span)
+        Self::scale_into(&mut self.sk, self.y.as_slice(), self.y.as_slice(), st.atol, st.rtol);
+        let first = |sf: f64, sy: f64, n: usize| {
+            let n = n as f64;
+            let dnf = (sf / n).sqrt();
+            let dny = (sy / n).sqrt();
+            let h = if dnf <= 1e-10 || dny <= 1e-10 { 1e-6 } else { 0.01 * dny / dnf };
+            -h.min(st.h_max).min(span)
+        };
+        let h = -V::max_over_cases(&self.k[0], &self.y, &self.sk, first);
+        let (k0, rest) = self.k.split_at_mut(1);
+        combine(&mut self.yi, self.y.as_slice(), k0, &[1.0], h);
+        f.rhs(self.t + h, &self.yi, &mut rest[0]);
+        self.stats.evaluations += 1;
+        for ((d, a), b) in self.r5.as_mut_slice().iter_mut().zip(rest[0].as_slice()).zip(k0[0].as_slice()) {
+            *d = a - b;
+        }
+        let order = self.tab.order as f64;
+        let second = |sd: f64, sf: f64, n: usize| {
+            let n = n as f64;
+            let dnf = (sf / n).sqrt();
+            let der2 = (sd / n).sqrt() / h;
+            let der12 = der2.abs().max(dnf);
+            let h1 = if der12 <= 1e-15 { (h * 1e-3).max(1e-6) } else { (0.01 / der12).powf(1.0 / order) };
+            -(100.0 * h).min(h1).min(st.h_max).min(span)
+        };
+        -V::max_over_cases(&self.r5, &self.k[0], &self.sk, second)
     }
 
-    /// Computes the stages of a step of size `h` from `(t, y)` into `k` and
-    /// returns the new state. `k[0]` must hold `f(t, y)`. The last (FSAL)
-    /// stage is evaluated at the new state, so `k[s-1] = f(t + h, y_new)`.
-    fn stages<F>(&mut self, f: &mut F, h: f64) -> SVector<f64, N>
-    where
-        F: FnMut(f64, &SVector<f64, N>) -> SVector<f64, N>,
-    {
+    /// Computes the stages of a step of size `h` from `(t, y)` into `k`,
+    /// leaving the new state in `yi`. `k[0]` must hold `f(t, y)`. The last
+    /// (FSAL) stage is evaluated at the new state, so `k[s-1] = f(t + h, y_new)`.
+    fn stages<F: System<V>>(&mut self, f: &mut F, h: f64) {
         let tab = self.tab;
-        let (t, y) = (self.t, self.y);
-        let mut yi = y;
         for i in 1..tab.stages() {
-            yi = self.combine(&y, tab.a[i], h);
-            self.k[i] = self.eval(f, t + tab.c[i] * h, &yi);
+            let (done, rest) = self.k.split_at_mut(i);
+            combine(&mut self.yi, self.y.as_slice(), done, tab.a[i], h);
+            f.rhs(self.t + tab.c[i] * h, &self.yi, &mut rest[0]);
         }
-        yi
+        self.stats.evaluations += tab.stages() as u64 - 1;
     }
 
-    /// `base + scale · Σ w_j k_j`, skipping zero weights: the inner loop of
-    /// every stage, error estimate and interpolant.
-    #[inline]
-    fn combine(&self, base: &SVector<f64, N>, weights: &[f64], scale: f64) -> SVector<f64, N> {
-        let mut out = *base;
-        for (kj, &w) in self.k.iter().zip(weights) {
-            if w != 0.0 {
-                let ws = w * scale;
-                for c in 0..N {
-                    out[c] += ws * kj[c];
-                }
-            }
-        }
-        out
-    }
-
-    fn error_norm(&self, h: f64, y_new: &SVector<f64, N>) -> f64 {
-        let sk = self.scale(&self.y, y_new);
+    /// The error norm of the step just computed (new state in `yi`): the
+    /// largest over the cases of the state.
+    fn error_norm(&mut self, h: f64) -> f64 {
+        let st = self.settings;
+        Self::scale_into(&mut self.sk, self.y.as_slice(), self.yi.as_slice(), st.atol, st.rtol);
         match self.tab.error {
             tableau::ErrorEstimate::Dop853 { e5, e3 } => {
-                let zero = SVector::<f64, N>::zeros();
-                let r5 = self.combine(&zero, e5, 1.0);
-                let r3 = self.combine(&zero, e3, 1.0);
-                let err5 = r5.component_div(&sk).norm_squared();
-                let err3 = r3.component_div(&sk).norm_squared();
-                let mut deno = err5 + 0.01 * err3;
-                if deno <= 0.0 {
-                    deno = 1.0;
-                }
-                h.abs() * err5 * (1.0 / (N as f64 * deno)).sqrt()
+                combine0(&mut self.r5, &self.k, e5, 1.0);
+                combine0(&mut self.r3, &self.k, e3, 1.0);
+                V::max_over_cases(&self.r5, &self.r3, &self.sk, |err5, err3, n| {
+                    let mut deno = err5 + 0.01 * err3;
+                    if deno <= 0.0 {
+                        deno = 1.0;
+                    }
+                    h.abs() * err5 * (1.0 / (n as f64 * deno)).sqrt()
+                })
             }
         }
     }
 
     fn take_fsal(&mut self) {
         if self.fsal_pending {
-            self.k[0] = self.k[self.tab.stages() - 1];
+            // k[s-1] is overwritten by the next step before it is read.
+            self.k.swap(0, self.tab.stages() - 1);
             self.fsal_pending = false;
         }
     }
 
     /// Takes one accepted step, never past `t_stop` (landing on it exactly
     /// when it is within reach). Returns the new time.
-    pub fn step<F>(&mut self, f: &mut F, t_stop: f64) -> Result<f64, IntegratorError>
-    where
-        F: FnMut(f64, &SVector<f64, N>) -> SVector<f64, N>,
-    {
+    pub fn step<F: System<V>>(&mut self, f: &mut F, t_stop: f64) -> Result<f64, IntegratorError> {
         self.take_fsal();
         let st = self.settings;
         let expo_inv = self.tab.error_order + 1;
@@ -323,9 +444,9 @@ impl<const N: usize> Rk<N> {
                     IntegratorError::StepSizeUnderflow { t: self.t, h }
                 });
             }
-            let y_new = self.stages(f, h);
-            let err = self.error_norm(h, &y_new);
-            if !err.is_finite() || !finite(&y_new) {
+            self.stages(f, h);
+            let err = self.error_norm(h);
+            if !err.is_finite() || !finite(self.yi.as_slice()) {
                 self.stats.rejected += 1;
                 rejected_before = true;
                 nonfinite = true;
@@ -337,14 +458,14 @@ impl<const N: usize> Rk<N> {
             if err <= 1.0 {
                 self.stats.accepted += 1;
                 self.t_old = self.t;
-                self.y_old = self.y;
+                std::mem::swap(&mut self.y_old, &mut self.y);
+                std::mem::swap(&mut self.y, &mut self.yi);
                 self.t = if landing { t_stop } else { self.t + h };
-                self.y = y_new;
                 self.h_last = h;
                 // Never plan a step that grows right after a rejection.
                 self.h_next = if rejected_before { h * fac.min(1.0) } else { h * fac };
                 self.fsal_pending = true;
-                self.dense = None;
+                self.dense_valid = false;
                 return Ok(self.t);
             }
             self.stats.rejected += 1;
@@ -356,77 +477,93 @@ impl<const N: usize> Rk<N> {
     /// Redoes the last accepted step from its start so that it ends exactly at
     /// `t_new` inside it, e.g. at a located event, so the state there has the
     /// full order of the method rather than that of the interpolant.
-    pub fn redo_to<F>(&mut self, f: &mut F, t_new: f64) -> Result<(), IntegratorError>
-    where
-        F: FnMut(f64, &SVector<f64, N>) -> SVector<f64, N>,
-    {
+    pub fn redo_to<F: System<V>>(&mut self, f: &mut F, t_new: f64) -> Result<(), IntegratorError> {
         debug_assert!(self.fsal_pending, "redo_to must follow an accepted step");
         let h = t_new - self.t_old;
         self.t = self.t_old;
-        self.y = self.y_old;
-        let y_new = self.stages(f, h);
-        if !finite(&y_new) {
+        self.y.clone_from(&self.y_old);
+        self.stages(f, h);
+        if !finite(self.yi.as_slice()) {
             return Err(IntegratorError::NonFinite { t: self.t });
         }
         self.t = t_new;
-        self.y = y_new;
+        std::mem::swap(&mut self.y, &mut self.yi);
         self.h_last = h;
-        self.dense = None;
+        self.dense_valid = false;
         Ok(())
     }
 
     /// Dense output over the last accepted step, computing the extra stages on
     /// first use.
-    pub fn dense<F>(&mut self, f: &mut F) -> &Dense<N>
-    where
-        F: FnMut(f64, &SVector<f64, N>) -> SVector<f64, N>,
-    {
-        if self.dense.is_none() {
+    pub fn dense<F: System<V>>(&mut self, f: &mut F) -> &Interpolant<V> {
+        self.prepare_dense(f);
+        &self.dense
+    }
+
+    /// The dense output prepared by [`Stepper::prepare_dense`] (or
+    /// [`Stepper::dense`]) for the last accepted step; borrowing it leaves
+    /// the step's ends readable at the same time.
+    pub fn interpolant(&self) -> &Interpolant<V> {
+        debug_assert!(self.dense_valid, "prepare_dense must come first");
+        &self.dense
+    }
+
+    /// Computes the dense output of the last accepted step, if not done yet.
+    pub fn prepare_dense<F: System<V>>(&mut self, f: &mut F) {
+        if !self.dense_valid {
             let tab = self.tab;
             let s = tab.stages();
             let h = self.h_last;
             for (e, (&c, row)) in tab.dense.extra_c.iter().zip(tab.dense.extra_a).enumerate() {
-                let yi = self.combine(&self.y_old, row, h);
-                self.k[s + e] = self.eval(f, self.t_old + c * h, &yi);
+                let (done, rest) = self.k.split_at_mut(s + e);
+                combine(&mut self.yi, self.y_old.as_slice(), done, row, h);
+                f.rhs(self.t_old + c * h, &self.yi, &mut rest[0]);
+                self.stats.evaluations += 1;
             }
-            let dy = self.y - self.y_old;
-            let mut coef = [SVector::<f64, N>::zeros(); 7];
-            coef[0] = dy;
-            coef[1] = self.k[0] * h - dy;
-            coef[2] = dy * 2.0 - (self.k[0] + self.k[s - 1]) * h;
-            let zero = SVector::<f64, N>::zeros();
+            let d = &mut self.dense;
+            let (y, y_old, k0, ks) = (self.y.as_slice(), self.y_old.as_slice(), self.k[0].as_slice(), self.k[s - 1].as_slice());
+            {
+                let [c0, c1, c2, ..] = &mut d.coef;
+                let (c0, c1, c2) = (c0.as_mut_slice(), c1.as_mut_slice(), c2.as_mut_slice());
+                for i in 0..y.len() {
+                    let dy = y[i] - y_old[i];
+                    c0[i] = dy;
+                    c1[i] = k0[i] * h - dy;
+                    c2[i] = dy * 2.0 - (k0[i] + ks[i]) * h;
+                }
+            }
             for (i, row) in tab.dense.d.iter().enumerate() {
-                coef[3 + i] = self.combine(&zero, row, h);
+                combine0(&mut d.coef[3 + i], &self.k, row, h);
             }
-            let n_coef = 3 + tab.dense.d.len();
-            self.dense = Some(Dense { t0: self.t_old, h, y0: self.y_old, coef, n_coef });
+            d.n_coef = 3 + tab.dense.d.len();
+            d.t0 = self.t_old;
+            d.h = h;
+            d.y0.clone_from(&self.y_old);
+            self.dense_valid = true;
         }
-        self.dense.as_ref().expect("dense output was just computed")
     }
 
     /// Integrates with a fixed step `h` from `(t0, y0)` to `t1`, without error
     /// control: for convergence-order studies of the tableau itself.
-    pub fn fixed_steps<F>(&mut self, f: &mut F, t0: f64, y0: SVector<f64, N>, t1: f64, n: usize) -> SVector<f64, N>
-    where
-        F: FnMut(f64, &SVector<f64, N>) -> SVector<f64, N>,
-    {
+    pub fn fixed_steps<F: System<V>>(&mut self, f: &mut F, t0: f64, y0: V, t1: f64, n: usize) -> V {
         let h = (t1 - t0) / n as f64;
         self.t = t0;
         self.y = y0;
         self.fsal_pending = false;
-        self.k[0] = self.eval(f, t0, &y0);
+        f.rhs(t0, &self.y, &mut self.k[0]);
+        self.stats.evaluations += 1;
         for i in 0..n {
             self.take_fsal();
-            let y_new = self.stages(f, h);
+            self.stages(f, h);
             self.t_old = self.t;
-            self.y_old = self.y;
+            std::mem::swap(&mut self.y_old, &mut self.y);
+            std::mem::swap(&mut self.y, &mut self.yi);
             self.t = t0 + (i + 1) as f64 * h;
-            self.y = y_new;
             self.h_last = h;
             self.fsal_pending = true;
-            self.dense = None;
+            self.dense_valid = false;
         }
-        self.y
+        self.y.clone()
     }
 }
 
@@ -444,6 +581,6 @@ fn root(x: f64, n: u32) -> f64 {
     }
 }
 
-fn finite<const N: usize>(v: &SVector<f64, N>) -> bool {
+fn finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())
 }
