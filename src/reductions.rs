@@ -286,18 +286,53 @@ pub(crate) fn may_have_extremum(a: f64, b: f64, fa: f64, fb: f64, h: f64) -> boo
     let (da, db) = (h * fa, h * fb);
     let s = sign(a);
     let margin = 0.25 * a.abs().min(b.abs());
-    (1..8).any(|i| {
-        let x = i as f64 / 8.0;
+    (0..7).any(|i| s * hermite(i, a, da, b, db) < margin)
+}
+
+/// The cubic Hermite basis at x = 1/8 … 7/8 (exact in binary).
+const HERMITE: [[f64; 4]; 7] = {
+    let mut h = [[0.0; 4]; 7];
+    let mut i = 0;
+    while i < 7 {
+        let x = (i + 1) as f64 / 8.0;
         let (x2, x3) = (x * x, x * x * x);
-        let p = (2.0 * x3 - 3.0 * x2 + 1.0) * a
-            + (x3 - 2.0 * x2 + x) * da
-            + (-2.0 * x3 + 3.0 * x2) * b
-            + (x3 - x2) * db;
-        s * p < margin
-    })
+        h[i] = [2.0 * x3 - 3.0 * x2 + 1.0, x3 - 2.0 * x2 + x, -2.0 * x3 + 3.0 * x2, x3 - x2];
+        i += 1;
+    }
+    h
+};
+
+/// The Hermite model of γ̇ at x = (i + 1)/8 of a step.
+#[inline(always)]
+fn hermite(i: usize, a: f64, da: f64, b: f64, db: f64) -> f64 {
+    let [h00, h10, h01, h11] = HERMITE[i];
+    h00 * a + h10 * da + h01 * b + h11 * db
+}
+
+/// [`may_have_extremum`] for arrays of lanes, branch-free so it vectorises;
+/// writes each lane's answer and returns whether any lane said yes.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+pub(crate) fn may_have_extremum_lanes(a: &[f64], b: &[f64], fa: &[f64], fb: &[f64], h: f64, out: &mut [bool]) -> bool {
+    let n = out.len();
+    let (a, b, fa, fb) = (&a[..n], &b[..n], &fa[..n], &fb[..n]);
+    let mut any = false;
+    for l in 0..n {
+        let (a, b) = (a[l], b[l]);
+        let s = sign(a);
+        let mut m = s != sign(b) || a == 0.0;
+        let (da, db) = (h * fa[l], h * fb[l]);
+        let margin = 0.25 * a.abs().min(b.abs());
+        for i in 0..7 {
+            m |= s * hermite(i, a, da, b, db) < margin;
+        }
+        out[l] = m;
+        any |= m;
+    }
+    any
 }
 
 /// −1, 0 or +1 (unlike `f64::signum`, zero has sign 0).
+#[inline(always)]
 pub fn sign(x: f64) -> f64 {
     if x > 0.0 {
         1.0

@@ -19,10 +19,15 @@ use crate::expect::{evaluate, write_expectations, Table, Verdict};
 use crate::model::{GAMMA, GAMMA_DOT};
 use crate::output::parquet::{read, CaseRow, CasesWriter, Metadata, SeriesRows, SeriesWriter};
 use crate::output::write_atomic;
+use crate::gun::field::group_rows;
+use crate::gun::Gun;
+use crate::model::group::{kinematic_key, Group};
+use crate::reductions::group::simulate_group;
 use crate::reductions::simulate;
-use crate::series::Sampler;
-use crate::solve::Observer;
-use crate::study::Plan;
+use crate::series::{GroupSampler, Sampler};
+use crate::solve::group::GroupObserver;
+use crate::solve::{Observer, Simulation};
+use crate::study::{Case, Plan};
 
 /// Cases per chunk (one Parquet row group) without series.
 const CHUNK: u64 = 8192;
@@ -55,7 +60,8 @@ impl Summary {
     }
 }
 
-/// Solves one case: its row, and its sampled series when `dt` is given.
+/// Solves one case alone: its row, and its sampled series when `dt` is
+/// given. (Studies run by [`solve_cases`]; this is the single-case path.)
 pub fn solve_case(plan: &Plan, id: u64, dt: Option<f64>) -> (CaseRow, SeriesRows) {
     let case = plan.case(id);
     let mut series = SeriesRows::default();
@@ -86,20 +92,107 @@ pub fn solve_case(plan: &Plan, id: u64, dt: Option<f64>) -> (CaseRow, SeriesRows
     (CaseRow { id, values: case.values, outcome }, series)
 }
 
+/// Most cases integrated as one group. A group's stages, interpolant and
+/// reducer state take about 420 bytes a case, so 64 cases (27 kB) stay in
+/// the L1 data cache; measured fastest of 16-256 (BENCHMARKS.md).
+pub const GROUP_LANES: usize = 64;
+
+/// Solves one group of cases that share their kinematics, in case order:
+/// each case's outcome and sampled series. If the group cannot be solved as
+/// a whole (one case's J reaches zero, say), each case is solved alone, so a
+/// failed case is reported with its own reason and never takes others down.
+fn solve_group(
+    guns: &[&Gun],
+    sim: &Simulation,
+    dt: Option<f64>,
+) -> Vec<(Result<crate::reductions::Reductions, String>, SeriesRows)> {
+    let group = Group::new(guns);
+    let mut series: Vec<SeriesRows> = vec![SeriesRows::default(); guns.len()];
+    let result = match dt {
+        Some(dt) => {
+            let mut sampler = GroupSampler::new(dt, |l, t, g, gd| {
+                let s = &mut series[l];
+                s.t.push(t);
+                s.gamma.push(g);
+                s.gamma_dot.push(gd);
+            });
+            let mut extra: [&mut dyn GroupObserver; 1] = [&mut sampler];
+            simulate_group(&group, sim, &mut extra)
+        }
+        None => simulate_group(&group, sim, &mut []),
+    };
+    match result {
+        Ok((reductions, _)) => reductions.into_iter().map(Ok).zip(series).collect(),
+        Err(e) if guns.len() == 1 => vec![(Err(e.error.to_string()), SeriesRows::default())],
+        Err(_) => guns.iter().flat_map(|g| solve_group(&[g], sim, dt)).collect(),
+    }
+}
+
+/// Solves cases `ids` of `plan` (on the current rayon pool) and returns their
+/// rows and series in the order given. Cases that share their kinematics
+/// ([`kinematic_key`]) are solved together in groups of at most
+/// [`GROUP_LANES`]; `progress` is told of each group as it finishes.
+pub fn solve_cases(
+    plan: &Plan,
+    ids: std::ops::Range<u64>,
+    dt: Option<f64>,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<(CaseRow, SeriesRows)> {
+    let cases: Vec<Case> = ids.into_par_iter().map(|id| plan.case(id)).collect();
+    let valid = (0..cases.len()).filter(|&i| cases[i].gun.is_ok());
+    let groups = group_rows(valid, |i| kinematic_key(cases[i].gun.as_ref().expect("valid case")));
+    let pieces: Vec<&[usize]> = groups.iter().flat_map(|g| g.chunks(GROUP_LANES)).collect();
+    let solved: Vec<Vec<(Result<crate::reductions::Reductions, String>, SeriesRows)>> = pieces
+        .par_iter()
+        .map(|piece| {
+            let guns: Vec<&Gun> = piece.iter().map(|&i| cases[i].gun.as_ref().expect("valid case")).collect();
+            let out = solve_group(&guns, &plan.sim, dt);
+            progress(piece.len() as u64);
+            out
+        })
+        .collect();
+    let mut outcomes: Vec<Option<(Result<crate::reductions::Reductions, String>, SeriesRows)>> =
+        (0..cases.len()).map(|_| None).collect();
+    for (piece, results) in pieces.iter().zip(solved) {
+        for (&i, r) in piece.iter().zip(results) {
+            outcomes[i] = Some(r);
+        }
+    }
+    cases
+        .into_iter()
+        .zip(outcomes)
+        .map(|(case, solved)| {
+            let (outcome, mut series) = match (solved, &case.gun) {
+                (Some(r), _) => r,
+                // The plan validated every case; this is defensive.
+                (None, Err(e)) => {
+                    progress(1);
+                    (Err(e.to_string()), SeriesRows::default())
+                }
+                (None, Ok(_)) => unreachable!("every valid case is in a group"),
+            };
+            if outcome.is_err() {
+                // A failed case's partial series would only mislead.
+                series = SeriesRows::default();
+            }
+            series.case_id = vec![case.id; series.t.len()];
+            (CaseRow { id: case.id, values: case.values, outcome }, series)
+        })
+        .collect()
+}
+
 fn pool(jobs: usize) -> anyhow::Result<rayon::ThreadPool> {
     rayon::ThreadPoolBuilder::new().num_threads(jobs.max(1)).build().context("cannot start the worker threads")
 }
 
-/// Estimated wall time of the whole study, s, from a sample of up to 64
-/// cases spread over the plan, solved on one thread.
+/// Estimated wall time of the whole study, s, from the first cases of the
+/// plan (up to one group's worth), solved the way the run solves them, on
+/// one thread, scaled by `jobs`.
 pub fn estimate(plan: &Plan, jobs: usize) -> (f64, u64) {
     let n = plan.n_cases;
-    let sample = n.min(64);
+    let sample = n.min(GROUP_LANES as u64);
     let start = Instant::now();
-    for i in 0..sample {
-        let id = if sample <= 1 { 0 } else { i * (n - 1) / (sample - 1) };
-        std::hint::black_box(solve_case(plan, id, plan.series_dt));
-    }
+    std::hint::black_box(solve_cases(plan, 0..sample, plan.series_dt, &|_| {}));
     let per_case = start.elapsed().as_secs_f64() / sample.max(1) as f64;
     (per_case * n as f64 / jobs.max(1) as f64, sample)
 }
@@ -174,16 +267,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
         let mut send_failed = false;
         while first < plan.n_cases {
             let last = (first + chunk).min(plan.n_cases);
-            let results: Vec<(CaseRow, SeriesRows)> = workers.install(|| {
-                (first..last)
-                    .into_par_iter()
-                    .map(|id| {
-                        let r = solve_case(plan, id, plan.series_dt);
-                        bar.inc(1);
-                        r
-                    })
-                    .collect()
-            });
+            let results = workers.install(|| solve_cases(plan, first..last, plan.series_dt, &|n| bar.inc(n)));
             let mut srows = SeriesRows::default();
             let rows = results
                 .into_iter()
@@ -231,5 +315,12 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
 /// returns the rows in case order: for quick what-if evaluations of claims.
 pub fn run_in_memory(plan: &Plan, jobs: usize) -> anyhow::Result<Vec<CaseRow>> {
     let workers = pool(jobs)?;
-    Ok(workers.install(|| (0..plan.n_cases).into_par_iter().map(|id| solve_case(plan, id, None).0).collect()))
+    let mut rows = Vec::with_capacity(plan.n_cases as usize);
+    let mut first = 0;
+    while first < plan.n_cases {
+        let last = (first + CHUNK).min(plan.n_cases);
+        rows.extend(workers.install(|| solve_cases(plan, first..last, None, &|_| {})).into_iter().map(|(r, _)| r));
+        first = last;
+    }
+    Ok(rows)
 }

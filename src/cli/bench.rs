@@ -7,6 +7,8 @@ use clap::Args;
 
 use super::{Outcome, SimArgs};
 use crate::gun::{spec, Gun};
+use crate::model::group::Group;
+use crate::reductions::group::simulate_group;
 use crate::reductions::{simulate, Reductions};
 use crate::solve::Simulation;
 
@@ -17,6 +19,14 @@ pub struct BenchArgs {
     /// Timed passes over the case set; the median pass is reported.
     #[arg(long, default_value_t = 7)]
     pub repeat: usize,
+    /// Time the batched solver instead: one group of the default gun's
+    /// k × ζ × e × d variants (4 × 4 × 4 × 4 = 256 cases), in groups of at
+    /// most `--lanes` cases.
+    #[arg(long)]
+    pub batched: bool,
+    /// Group size of `--batched` (default: the runner's).
+    #[arg(long, value_name = "N", requires = "batched")]
+    pub lanes: Option<usize>,
 }
 
 /// The benchmark's case set: the default gun and a spread of variants over
@@ -73,8 +83,87 @@ pub fn max_rel_diff(a: &Reductions, b: &Reductions) -> (&'static str, f64) {
     worst
 }
 
+/// The batched benchmark's cases: the default gun over k × ζ × e × d.
+pub fn group_variants() -> Vec<Gun> {
+    let mut out = Vec::new();
+    for k in [1.6e7, 1.8e7, 2.0e7, 2.2e7] {
+        for zeta in [0.05, 0.1, 0.2, 0.3] {
+            for e in [-0.06, -0.03, 0.03, 0.06] {
+                for d in [-0.3, -0.03, 0.03, 0.3] {
+                    let mut v = spec::paper();
+                    for (key, x) in [("k", k), ("zeta", zeta), ("e", e), ("d", d)] {
+                        spec::set_field(&mut v, key, serde_json::json!(x)).expect("bench fields exist");
+                    }
+                    out.push(Gun::from_json(&v).expect("bench variants are valid"));
+                }
+            }
+        }
+    }
+    out
+}
+
+fn run_batched(args: &BenchArgs, sim: &Simulation) -> anyhow::Result<Outcome> {
+    let guns = group_variants();
+    let lanes = args.lanes.unwrap_or(crate::runner::GROUP_LANES).max(1);
+    let refs: Vec<&Gun> = guns.iter().collect();
+    let groups: Vec<Group> = refs.chunks(lanes).map(Group::new).collect();
+    println!(
+        "backlash bench --batched: {} cases (k × ζ × e × d) in groups of ≤ {lanes}, rtol = {:e}, atol = {:e}, t_end = {} s, one thread",
+        guns.len(),
+        sim.rtol,
+        sim.atol,
+        sim.t_end
+    );
+    // Accuracy against the single-case path, and the work per group.
+    let mut worst = ("", 0.0, 0usize);
+    let (mut steps, mut evals) = (0u64, 0u64);
+    let mut i = 0;
+    for g in &groups {
+        let (red, run) = simulate_group(g, sim, &mut []).map_err(|e| anyhow::anyhow!("{}", e.error))?;
+        steps += run.stats.accepted;
+        evals += run.stats.evaluations;
+        for r in &red {
+            let single = simulate(&guns[i], sim, &mut [])?.reductions;
+            let (col, err) = max_rel_diff(r, &single);
+            if err > worst.1 {
+                worst = (col, err, i);
+            }
+            i += 1;
+        }
+    }
+    let mut per_case_us = Vec::with_capacity(args.repeat);
+    for _ in 0..args.repeat.max(1) {
+        let start = Instant::now();
+        let mut sink = 0.0;
+        for g in &groups {
+            let (red, _) = simulate_group(g, sim, &mut []).map_err(|e| anyhow::anyhow!("{}", e.error))?;
+            sink += red[0].gamma_max;
+        }
+        std::hint::black_box(sink);
+        per_case_us.push(start.elapsed().as_secs_f64() * 1e6 / guns.len() as f64);
+    }
+    per_case_us.sort_by(f64::total_cmp);
+    let median = per_case_us[per_case_us.len() / 2];
+    println!(
+        "median {:.2} µs per case (passes: min {:.2}, max {:.2}); {:.1} steps and {:.0} f evals per group of {}; largest difference from the single-case path {:.1e} ({} of case {})",
+        median,
+        per_case_us[0],
+        per_case_us[per_case_us.len() - 1],
+        steps as f64 / groups.len() as f64,
+        evals as f64 / groups.len() as f64,
+        lanes.min(guns.len()),
+        worst.1,
+        worst.0,
+        worst.2
+    );
+    Ok(Outcome::Ok)
+}
+
 pub fn run(args: &BenchArgs) -> anyhow::Result<Outcome> {
     let sim = args.sim.simulation();
+    if args.batched {
+        return run_batched(args, &sim);
+    }
     let cases = variants();
     for (_, g) in &cases {
         sim.validate(g.t_g)?;

@@ -107,27 +107,49 @@ impl StateVec for Lanes {
         }
         let n = sh + a.width;
         let mut best = f64::NEG_INFINITY;
-        for l in 0..a.lanes {
-            let (mut sa, mut sb) = (0.0, 0.0);
+        // Lanes in blocks: the sums vectorise, the fold `f` does not need to.
+        const BLOCK: usize = 64;
+        let (mut sa, mut sb) = ([0.0; BLOCK], [0.0; BLOCK]);
+        let mut first = 0;
+        while first < a.lanes {
+            let m = BLOCK.min(a.lanes - first);
+            let (sa, sb) = (&mut sa[..m], &mut sb[..m]);
+            sa.fill(0.0);
+            sb.fill(0.0);
             for j in 0..a.width {
-                let i = a.index(j, l);
-                let x = a.data[i] / s.data[i];
-                let y = b.data[i] / s.data[i];
-                sa += x * x;
-                sb += y * y;
+                let r = a.index(j, first)..a.index(j, first) + m;
+                sum_squares(sa, sb, &a.data[r.clone()], &b.data[r.clone()], &s.data[r]);
             }
             for i in 0..sh {
-                sa += ta[i];
-                sb += tb[i];
+                for (x, y) in sa.iter_mut().zip(sb.iter_mut()) {
+                    *x += ta[i];
+                    *y += tb[i];
+                }
             }
-            let v = f(sa, sb, n);
-            if v.is_nan() {
-                return v;
+            for (&x, &y) in sa.iter().zip(sb.iter()) {
+                let v = f(x, y, n);
+                if v.is_nan() {
+                    return v;
+                }
+                if v > best {
+                    best = v;
+                }
             }
-            if v > best {
-                best = v;
-            }
+            first += m;
         }
         best
+    }
+}
+
+/// `sa += (a/s)²`, `sb += (b/s)²`, elementwise.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn sum_squares(sa: &mut [f64], sb: &mut [f64], a: &[f64], b: &[f64], s: &[f64]) {
+    let n = sa.len();
+    let (sb, a, b, s) = (&mut sb[..n], &a[..n], &b[..n], &s[..n]);
+    for i in 0..n {
+        let x = a[i] / s[i];
+        let y = b[i] / s[i];
+        sa[i] += x * x;
+        sb[i] += y * y;
     }
 }

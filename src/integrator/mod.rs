@@ -153,21 +153,32 @@ impl<V: StateVec> Interpolant<V> {
         out
     }
 
-    /// Components `range` at `t`, into `out` (of the range's length).
+    /// Components `range` at `t`, into `out` (of the range's length), with
+    /// exactly [`Interpolant::component`]'s arithmetic.
     #[inline]
     pub fn eval_into(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]) {
         let x = (t - self.t0) / self.h;
-        let xm = 1.0 - x;
-        out.fill(0.0);
+        let mut coefs: [&[f64]; 7] = [&[]; 7];
         for (j, f) in self.coef[..self.n_coef].iter().rev().enumerate() {
-            let w = if j % 2 == 0 { x } else { xm };
-            for (o, c) in out.iter_mut().zip(&f.as_slice()[range.clone()]) {
-                *o = (*o + c) * w;
-            }
+            coefs[j] = &f.as_slice()[range.clone()];
         }
-        for (o, y) in out.iter_mut().zip(&self.y0.as_slice()[range]) {
-            *o += y;
+        let y0 = &self.y0.as_slice()[range];
+        if out.len() < 16 {
+            eval_short(x, &coefs[..self.n_coef], y0, out);
+        } else {
+            eval_kernel(x, &coefs[..self.n_coef], y0, out);
         }
+    }
+
+    /// Component `i` as a polynomial of its own, for repeated evaluation
+    /// (root finding); gives exactly [`Interpolant::component`]'s values.
+    #[inline]
+    pub fn poly(&self, i: usize) -> Poly {
+        let mut c = [0.0; 7];
+        for (j, f) in self.coef[..self.n_coef].iter().rev().enumerate() {
+            c[j] = f.as_slice()[i];
+        }
+        Poly { t0: self.t0, h: self.h, y0: self.y0.as_slice()[i], c, n: self.n_coef }
     }
 
     /// One component at `t`: what root finders call, a few flops.
@@ -180,6 +191,62 @@ impl<V: StateVec> Interpolant<V> {
             y *= if j % 2 == 0 { x } else { 1.0 - x };
         }
         y + self.y0.as_slice()[i]
+    }
+}
+
+/// One component of an [`Interpolant`] (see [`Interpolant::poly`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Poly {
+    t0: f64,
+    h: f64,
+    y0: f64,
+    /// Coefficients from the highest down.
+    c: [f64; 7],
+    n: usize,
+}
+
+impl Poly {
+    #[inline]
+    pub fn eval(&self, t: f64) -> f64 {
+        let x = (t - self.t0) / self.h;
+        let mut y = 0.0;
+        for (j, c) in self.c[..self.n].iter().enumerate() {
+            y += c;
+            y *= if j % 2 == 0 { x } else { 1.0 - x };
+        }
+        y + self.y0
+    }
+}
+
+#[inline]
+fn eval_short(x: f64, coefs: &[&[f64]], y0: &[f64], out: &mut [f64]) {
+    let xm = 1.0 - x;
+    for (i, o) in out.iter_mut().enumerate() {
+        let mut y = 0.0;
+        for (j, c) in coefs.iter().enumerate() {
+            y += c[i];
+            y *= if j % 2 == 0 { x } else { xm };
+        }
+        *o = y + y0[i];
+    }
+}
+
+/// The vector kernel of [`Interpolant::eval_into`] (see [`combine_kernel`]).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn eval_kernel(x: f64, coefs: &[&[f64]], y0: &[f64], out: &mut [f64]) {
+    let n = out.len();
+    let xm = 1.0 - x;
+    let y0 = &y0[..n];
+    out.fill(0.0);
+    for (j, c) in coefs.iter().enumerate() {
+        let w = if j % 2 == 0 { x } else { xm };
+        let c = &c[..n];
+        for i in 0..n {
+            out[i] = (out[i] + c[i]) * w;
+        }
+    }
+    for i in 0..n {
+        out[i] += y0[i];
     }
 }
 
@@ -226,34 +293,73 @@ impl<const N: usize> Stepper<SVector<f64, N>> {
 
 /// `out = base + scale · Σ w_j k_j`, skipping zero weights: the inner loop of
 /// every stage, error estimate and interpolant. Each component sums its
-/// terms in stage order, whatever the state's layout.
+/// terms in stage order, whatever the state's layout; blocks of components
+/// are accumulated in registers, one pass over each stage.
 #[inline]
-fn combine<V: StateVec>(out: &mut V, base: &[f64], ks: &[V], weights: &[f64], scale: f64) {
-    let o = out.as_mut_slice();
-    o.copy_from_slice(base);
+fn combine<V: StateVec>(out: &mut V, base: Option<&[f64]>, ks: &[V], weights: &[f64], scale: f64) {
+    let mut terms: [(f64, &[f64]); MAX_STAGES] = [(0.0, &[]); MAX_STAGES];
+    let mut n = 0;
     for (kj, &w) in ks.iter().zip(weights) {
         if w != 0.0 {
-            let ws = w * scale;
-            for (x, k) in o.iter_mut().zip(kj.as_slice()) {
-                *x += ws * k;
+            terms[n] = (w * scale, kj.as_slice());
+            n += 1;
+        }
+    }
+    let o = out.as_mut_slice();
+    if o.len() < 16 {
+        // One case: too short for vectors to pay for the dispatch.
+        combine_short(o, base, &terms[..n]);
+    } else {
+        combine_kernel(o, base, &terms[..n]);
+    }
+}
+
+#[inline]
+fn combine_short(o: &mut [f64], base: Option<&[f64]>, terms: &[(f64, &[f64])]) {
+    for (c, x) in o.iter_mut().enumerate() {
+        let mut acc = base.map_or(0.0, |b| b[c]);
+        for &(w, k) in terms {
+            acc += w * k[c];
+        }
+        *x = acc;
+    }
+}
+
+/// The vector kernel of [`combine`], compiled for AVX-512 and AVX2 besides
+/// the baseline and chosen at run time. No floating-point contraction is
+/// allowed in Rust, so every version gives the same bits.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn combine_kernel(o: &mut [f64], base: Option<&[f64]>, terms: &[(f64, &[f64])]) {
+    const B: usize = 16;
+    let len = o.len();
+    let mut i = 0;
+    while i + B <= len {
+        let mut acc = [0.0; B];
+        if let Some(b) = base {
+            acc.copy_from_slice(&b[i..i + B]);
+        }
+        for &(w, k) in terms {
+            let k = &k[i..i + B];
+            for j in 0..B {
+                acc[j] += w * k[j];
             }
         }
+        o[i..i + B].copy_from_slice(&acc);
+        i += B;
+    }
+    for c in i..len {
+        let mut acc = base.map_or(0.0, |b| b[c]);
+        for &(w, k) in terms {
+            acc += w * k[c];
+        }
+        o[c] = acc;
     }
 }
 
 /// Like [`combine`] from a zero base.
 #[inline]
 fn combine0<V: StateVec>(out: &mut V, ks: &[V], weights: &[f64], scale: f64) {
-    out.as_mut_slice().fill(0.0);
-    let o = out.as_mut_slice();
-    for (kj, &w) in ks.iter().zip(weights) {
-        if w != 0.0 {
-            let ws = w * scale;
-            for (x, k) in o.iter_mut().zip(kj.as_slice()) {
-                *x += ws * k;
-            }
-        }
-    }
+    combine(out, None, ks, weights, scale)
 }
 
 impl<V: StateVec> Stepper<V> {
@@ -359,7 +465,7 @@ impl<V: StateVec> Stepper<V> {
         };
         let h = -V::max_over_cases(&self.k[0], &self.y, &self.sk, first);
         let (k0, rest) = self.k.split_at_mut(1);
-        combine(&mut self.yi, self.y.as_slice(), k0, &[1.0], h);
+        combine(&mut self.yi, Some(self.y.as_slice()), k0, &[1.0], h);
         f.rhs(self.t + h, &self.yi, &mut rest[0]);
         self.stats.evaluations += 1;
         for ((d, a), b) in self.r5.as_mut_slice().iter_mut().zip(rest[0].as_slice()).zip(k0[0].as_slice()) {
@@ -384,7 +490,7 @@ impl<V: StateVec> Stepper<V> {
         let tab = self.tab;
         for i in 1..tab.stages() {
             let (done, rest) = self.k.split_at_mut(i);
-            combine(&mut self.yi, self.y.as_slice(), done, tab.a[i], h);
+            combine(&mut self.yi, Some(self.y.as_slice()), done, tab.a[i], h);
             f.rhs(self.t + tab.c[i] * h, &self.yi, &mut rest[0]);
         }
         self.stats.evaluations += tab.stages() as u64 - 1;
@@ -516,7 +622,7 @@ impl<V: StateVec> Stepper<V> {
             let h = self.h_last;
             for (e, (&c, row)) in tab.dense.extra_c.iter().zip(tab.dense.extra_a).enumerate() {
                 let (done, rest) = self.k.split_at_mut(s + e);
-                combine(&mut self.yi, self.y_old.as_slice(), done, row, h);
+                combine(&mut self.yi, Some(self.y_old.as_slice()), done, row, h);
                 f.rhs(self.t_old + c * h, &self.yi, &mut rest[0]);
                 self.stats.evaluations += 1;
             }

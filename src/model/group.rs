@@ -181,11 +181,12 @@ impl Group {
 
     /// The smallest J(t) over the lanes and where, to catch J ≤ 0.
     pub fn min_inertia(&self, bore: Bore, y: &Lanes) -> (usize, f64) {
+        let mut j = Vec::with_capacity(self.len());
+        self.inertias(bore, y, &mut j);
         let mut worst = (0, f64::INFINITY);
-        for l in 0..self.len() {
-            let j = self.inertia(bore, y, l);
-            if !(j >= worst.1) {
-                worst = (l, j);
+        for (l, &x) in j.iter().enumerate() {
+            if !(x >= worst.1) {
+                worst = (l, x);
             }
         }
         worst
@@ -219,32 +220,39 @@ impl Group {
         let gamma = y.comp(L_GAMMA);
         let gamma_dot = y.comp(L_GAMMA_DOT);
         dgamma.copy_from_slice(gamma_dot);
-        let c = &self.lanes;
-        let n = self.len();
+        let shared = Shared { f, minus_m_vdot, weight_x, big_m, minus_2m_v, s, v, x, vr, m_g_cos: m.m_g_cos };
         match phase.bore {
+            Bore::In => gamma_ddot_in(&self.lanes, &shared, gamma, gamma_dot, dgamma_dot),
+            Bore::Out => gamma_ddot_out(&self.lanes, &shared, gamma, gamma_dot, dgamma_dot),
+        }
+    }
+
+    /// J(t) of every lane, as [`Model::inertia`] gives it, into `out`.
+    pub fn inertias(&self, bore: Bore, y: &Lanes, out: &mut Vec<f64>) {
+        let sh = y.shared();
+        let (s, x) = (sh[G_S], sh[G_X]);
+        let c = &self.lanes;
+        let big_m = self.lead.gun.M;
+        let n = self.len();
+        out.clear();
+        out.resize(n, 0.0);
+        let (jk0, xr0, xr0sq) = (&c.j_k0[..n], &c.x_r0[..n], &c.x_r0_sq[..n]);
+        match bore {
             Bore::In => {
-                let m_g_cos = m.m_g_cos;
+                let (xp0, xp0sq, sm) = (&c.x_p0[..n], &c.x_p0_sq[..n], &c.sigma_m[..n]);
                 for i in 0..n {
-                    let common = minus_m_vdot * c.d[i] + c.delta_m[i] + weight_x;
-                    let xp = c.x_p0[i] + s;
-                    let mo = common + c.kappa_in[i] * f * c.d_plus_e[i] + c.m_over_rho[i] * v * v * xp - m_g_cos * xp;
-                    let arm = c.x_r0[i] - x;
-                    let dj_r = big_m * (arm * arm - c.x_r0_sq[i]);
-                    let jdot_r = minus_2m_v * arm * vr;
-                    let j = c.j_k0[i] + dj_r + c.sigma_m[i] * (xp * xp - c.x_p0_sq[i]);
-                    let jdot = jdot_r + c.sigma_2m[i] * xp * v;
-                    dgamma_dot[i] = (mo - (jdot + c.c[i]) * gamma_dot[i] - c.k[i] * gamma[i]) / j;
+                    let arm = xr0[i] - x;
+                    let dj_r = big_m * (arm * arm - xr0sq[i]);
+                    let xp = xp0[i] + s;
+                    out[i] = jk0[i] + dj_r + sm[i] * (xp * xp - xp0sq[i]);
                 }
             }
             Bore::Out => {
+                let jout = &c.j_out_term[..n];
                 for i in 0..n {
-                    let common = minus_m_vdot * c.d[i] + c.delta_m[i] + weight_x;
-                    let mo = common + c.kappa_out[i] * f * c.d_plus_e[i];
-                    let arm = c.x_r0[i] - x;
-                    let dj_r = big_m * (arm * arm - c.x_r0_sq[i]);
-                    let jdot = minus_2m_v * arm * vr;
-                    let j = c.j_k0[i] + dj_r - c.j_out_term[i];
-                    dgamma_dot[i] = (mo - (jdot + c.c[i]) * gamma_dot[i] - c.k[i] * gamma[i]) / j;
+                    let arm = xr0[i] - x;
+                    let dj_r = big_m * (arm * arm - xr0sq[i]);
+                    out[i] = jk0[i] + dj_r - jout[i];
                 }
             }
         }
@@ -266,5 +274,62 @@ impl System<Lanes> for GroupSystem<'_> {
     #[inline]
     fn rhs(&mut self, t: f64, y: &Lanes, dy: &mut Lanes) {
         self.group.rhs(self.phase, t, y, dy);
+    }
+}
+
+/// The shared quantities of one right-hand-side call.
+struct Shared {
+    f: f64,
+    minus_m_vdot: f64,
+    weight_x: f64,
+    big_m: f64,
+    minus_2m_v: f64,
+    s: f64,
+    v: f64,
+    x: f64,
+    vr: f64,
+    m_g_cos: f64,
+}
+
+/// γ̈ of every lane while the projectile is in the bore: the single-case
+/// [`Model::rhs`] term by term, over arrays (vectorised; compiled for AVX-512
+/// and AVX2 besides the baseline, all giving the same bits).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn gamma_ddot_in(c: &LaneConsts, sh: &Shared, gamma: &[f64], gamma_dot: &[f64], out: &mut [f64]) {
+    let n = out.len();
+    let (k, cc, d, de, kap) = (&c.k[..n], &c.c[..n], &c.d[..n], &c.d_plus_e[..n], &c.kappa_in[..n]);
+    let (jk0, xr0, xr0sq, xp0, xp0sq) = (&c.j_k0[..n], &c.x_r0[..n], &c.x_r0_sq[..n], &c.x_p0[..n], &c.x_p0_sq[..n]);
+    let (sm, s2m, dm, mor) = (&c.sigma_m[..n], &c.sigma_2m[..n], &c.delta_m[..n], &c.m_over_rho[..n]);
+    let (gamma, gamma_dot) = (&gamma[..n], &gamma_dot[..n]);
+    let Shared { f, minus_m_vdot, weight_x, big_m, minus_2m_v, s, v, x, vr, m_g_cos } = *sh;
+    for i in 0..n {
+        let common = minus_m_vdot * d[i] + dm[i] + weight_x;
+        let xp = xp0[i] + s;
+        let mo = common + kap[i] * f * de[i] + mor[i] * v * v * xp - m_g_cos * xp;
+        let arm = xr0[i] - x;
+        let dj_r = big_m * (arm * arm - xr0sq[i]);
+        let jdot_r = minus_2m_v * arm * vr;
+        let j = jk0[i] + dj_r + sm[i] * (xp * xp - xp0sq[i]);
+        let jdot = jdot_r + s2m[i] * xp * v;
+        out[i] = (mo - (jdot + cc[i]) * gamma_dot[i] - k[i] * gamma[i]) / j;
+    }
+}
+
+/// γ̈ of every lane after projectile exit (see [`gamma_ddot_in`]).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn gamma_ddot_out(c: &LaneConsts, sh: &Shared, gamma: &[f64], gamma_dot: &[f64], out: &mut [f64]) {
+    let n = out.len();
+    let (k, cc, d, de, kap) = (&c.k[..n], &c.c[..n], &c.d[..n], &c.d_plus_e[..n], &c.kappa_out[..n]);
+    let (jk0, xr0, xr0sq, jout, dm) = (&c.j_k0[..n], &c.x_r0[..n], &c.x_r0_sq[..n], &c.j_out_term[..n], &c.delta_m[..n]);
+    let (gamma, gamma_dot) = (&gamma[..n], &gamma_dot[..n]);
+    let Shared { f, minus_m_vdot, weight_x, big_m, minus_2m_v, x, vr, .. } = *sh;
+    for i in 0..n {
+        let common = minus_m_vdot * d[i] + dm[i] + weight_x;
+        let mo = common + kap[i] * f * de[i];
+        let arm = xr0[i] - x;
+        let dj_r = big_m * (arm * arm - xr0sq[i]);
+        let jdot = minus_2m_v * arm * vr;
+        let j = jk0[i] + dj_r - jout[i];
+        out[i] = (mo - (jdot + cc[i]) * gamma_dot[i] - k[i] * gamma[i]) / j;
     }
 }

@@ -24,6 +24,9 @@ pub struct GroupReducer {
     t_last_max: Vec<f64>,
     last_sign: Vec<f64>,
     search: Vec<bool>,
+    any_search: bool,
+    /// Scratch: every lane's γ̇ at the bracketing times of a step.
+    samples: Vec<f64>,
     /// γ and γ̇ of each lane at exit; the muzzle velocity is shared.
     exit: Vec<(f64, f64)>,
     muzzle_velocity: Option<f64>,
@@ -42,6 +45,8 @@ impl GroupReducer {
             t_last_max: vec![f64::NAN; lanes],
             last_sign: vec![0.0; lanes],
             search: vec![false; lanes],
+            any_search: false,
+            samples: Vec::new(),
             exit: vec![(f64::NAN, f64::NAN); lanes],
             muzzle_velocity: None,
             recoil_stop: None,
@@ -70,6 +75,16 @@ impl GroupReducer {
             }
             self.maxima[l] += 1;
             self.t_last_max[l] = t;
+        }
+    }
+
+    /// A piece without extremum search: only the sign of γ̇ at its end.
+    fn no_search(&mut self, yb_dot: &[f64]) {
+        for (ls, &g) in self.last_sign.iter_mut().zip(yb_dot) {
+            let s = sign(g);
+            if s != 0.0 {
+                *ls = s;
+            }
         }
     }
 
@@ -127,37 +142,46 @@ impl GroupObserver for GroupReducer {
         let h = e.tb - e.ta;
         let (a, b) = (e.ya.comp(L_GAMMA_DOT), e.yb.comp(L_GAMMA_DOT));
         let (fa, fb) = (e.fa.comp(L_GAMMA_DOT), e.fb.comp(L_GAMMA_DOT));
-        let mut any = false;
-        for l in 0..a.len() {
-            let s = super::may_have_extremum(a[l], b[l], fa[l], fb[l], h);
-            self.search[l] = s;
-            any |= s;
-        }
-        any
+        self.any_search = super::may_have_extremum_lanes(a, b, fa, fb, h, &mut self.search);
+        self.any_search
     }
 
     fn segment(&mut self, seg: &GroupSegment) {
         let e = &seg.ends;
         let yb_dot = e.yb.comp(L_GAMMA_DOT);
         let ya_dot = e.ya.comp(L_GAMMA_DOT);
-        for l in 0..yb_dot.len() {
-            let dense = match seg.dense {
-                // Search only where this observer asked, so results do not
-                // depend on which other observers are attached.
-                Some(d) if self.search[l] => d,
-                _ => {
-                    let s = sign(yb_dot[l]);
-                    if s != 0.0 {
-                        self.last_sign[l] = s;
-                    }
-                    continue;
+        let n = yb_dot.len();
+        let dense = match seg.dense {
+            Some(d) if self.any_search => d,
+            _ => {
+                self.no_search(yb_dot);
+                return;
+            }
+        };
+        // γ̇ of every lane at the bracketing times, in one vectorised pass
+        // per time (the same values as evaluating each lane alone).
+        let times: Vec<f64> = solve::sample_times(e.ta, e.tb).skip(1).collect();
+        self.samples.resize(times.len() * n, 0.0);
+        for (k, &t) in times.iter().enumerate() {
+            let row = &mut self.samples[k * n..(k + 1) * n];
+            if t == e.tb {
+                row.copy_from_slice(yb_dot);
+            } else {
+                dense.eval_into(t, e.yb.range(L_GAMMA_DOT), row);
+            }
+        }
+        for l in 0..n {
+            if !self.search[l] {
+                let s = sign(yb_dot[l]);
+                if s != 0.0 {
+                    self.last_sign[l] = s;
                 }
-            };
-            let (i_dot, i_gamma) = (e.yb.index(L_GAMMA_DOT, l), e.yb.index(L_GAMMA, l));
+                continue;
+            }
             let mut t_prev = e.ta;
             let mut g_prev = ya_dot[l];
-            for t in solve::sample_times(e.ta, e.tb).skip(1) {
-                let g = if t == e.tb { yb_dot[l] } else { dense.component(i_dot, t) };
+            for (k, &t) in times.iter().enumerate() {
+                let g = self.samples[k * n + l];
                 let s = sign(g);
                 let last = self.last_sign[l];
                 if s != 0.0 && s != last && last != 0.0 {
@@ -165,9 +189,10 @@ impl GroupObserver for GroupReducer {
                     let root = if g_prev == 0.0 {
                         t_prev
                     } else {
-                        roots::brent(|t| dense.component(i_dot, t), t_prev, g_prev, t, g, solve::ROOT_TOL)
+                        let p_dot = dense.poly(e.yb.index(L_GAMMA_DOT, l));
+                        roots::brent(|t| p_dot.eval(t), t_prev, g_prev, t, g, solve::ROOT_TOL)
                     };
-                    let gamma = dense.component(i_gamma, root);
+                    let gamma = dense.component(e.yb.index(L_GAMMA, l), root);
                     self.extremum(l, root, gamma, last > 0.0);
                 }
                 if s != 0.0 {

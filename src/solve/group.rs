@@ -182,7 +182,10 @@ pub fn run_group(group: &Group, sim: &Simulation, observers: &mut [&mut dyn Grou
             }
         }
         t = tb;
-        y.clone_from(rk.y());
+        // The state is copied out only where it is snapped or restarted from.
+        if hit.is_some() || t == t_stop {
+            y.clone_from(rk.y());
+        }
         let mut restart = false;
         if let Some((ev, _)) = hit {
             events += 1;
