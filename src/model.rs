@@ -94,9 +94,21 @@ pub struct Model {
     d_plus_e: f64,
 }
 
-impl Model {
-    pub fn new(gun: &Gun) -> Model {
-        let g = gun.clone();
+/// The constants of the rotation equation that the options and a case's
+/// own fields give (what differs between the cases of a group).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Rotation {
+    pub kappa_in: f64,
+    pub kappa_out: f64,
+    pub sigma: f64,
+    pub c: f64,
+    pub j_out_term: f64,
+    pub m_over_rho: f64,
+    pub d_plus_e: f64,
+}
+
+impl Rotation {
+    pub(crate) fn of(g: &Gun) -> Rotation {
         let kappa_in = match g.bore_moment {
             BoreMoment::Paper => 1.0 / (1.0 + g.omega / (2.0 * g.m)),
             BoreMoment::GasMomentum => 1.0,
@@ -111,20 +123,36 @@ impl Model {
             ProjectileInertia::None => 0.0,
         };
         let de = g.d + g.e;
-        Model {
+        Rotation {
             kappa_in,
             kappa_out,
             sigma,
             c: g.c(),
-            f_exit: g.A * g.pressure_at(g.t_g),
             j_out_term: sigma * g.m * (g.x_p0 * g.x_p0 + de * de),
+            m_over_rho: g.m / g.rho,
+            d_plus_e: de,
+        }
+    }
+}
+
+impl Model {
+    pub fn new(gun: &Gun) -> Model {
+        let g = gun.clone();
+        let r = Rotation::of(&g);
+        Model {
+            kappa_in: r.kappa_in,
+            kappa_out: r.kappa_out,
+            sigma: r.sigma,
+            c: r.c,
+            f_exit: g.A * g.pressure_at(g.t_g),
+            j_out_term: r.j_out_term,
             inv_m_eff: 1.0 / (g.m * (1.0 + g.omega / (2.0 * g.m))),
             inv_big_m: 1.0 / g.M,
-            m_over_rho: g.m / g.rho,
+            m_over_rho: r.m_over_rho,
             m_g_cos: g.m * g.g * g.phi.cos(),
             big_m_g_cos: g.M * g.g * g.phi.cos(),
             big_m_g_sin: g.M * g.g * g.phi.sin(),
-            d_plus_e: de,
+            d_plus_e: r.d_plus_e,
             gun: g,
         }
     }

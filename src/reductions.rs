@@ -6,7 +6,6 @@ use serde::{Deserialize, Serialize};
 pub mod group;
 
 use crate::gun::Gun;
-use crate::integrator::roots;
 use crate::model::{Event, Model, Phase, State, GAMMA, GAMMA_DOT, V_P, X};
 use crate::solve::{self, CaseError, Ends, Observer, Run, Segment, Simulation};
 
@@ -240,9 +239,9 @@ impl Observer for Reducer {
                 let root = if g_prev == 0.0 {
                     t_prev
                 } else {
-                    roots::brent(|t| dense.component(GAMMA_DOT, t), t_prev, g_prev, t, g, solve::ROOT_TOL)
+                    dense.poly(GAMMA_DOT).root(t_prev, g_prev, t, g, solve::ROOT_TOL)
                 };
-                let gamma = dense.component(GAMMA, root);
+                let gamma = dense.poly(GAMMA).eval(root);
                 self.extremum(root, gamma, self.last_sign > 0.0);
             }
             if s != 0.0 {

@@ -19,11 +19,12 @@ use crate::expect::{evaluate, write_expectations, Table, Verdict};
 use crate::model::{GAMMA, GAMMA_DOT};
 use crate::output::parquet::{read, CaseRow, CasesWriter, Metadata, SeriesRows, SeriesWriter};
 use crate::output::write_atomic;
-use crate::gun::field::group_rows;
+use std::collections::HashMap;
+
 use crate::gun::Gun;
-use crate::model::group::{kinematic_key, Group};
+use crate::model::group::{kinematic_key, Group, KinematicKey};
 use crate::reductions::group::simulate_group;
-use crate::reductions::simulate;
+use crate::reductions::{simulate, Reductions};
 use crate::series::{GroupSampler, Sampler};
 use crate::solve::group::GroupObserver;
 use crate::solve::{Observer, Simulation};
@@ -64,32 +65,36 @@ impl Summary {
 /// given. (Studies run by [`solve_cases`]; this is the single-case path.)
 pub fn solve_case(plan: &Plan, id: u64, dt: Option<f64>) -> (CaseRow, SeriesRows) {
     let case = plan.case(id);
-    let mut series = SeriesRows::default();
-    let outcome = match &case.gun {
+    let (outcome, mut series) = match &case.gun {
         // The plan validated every case; this is defensive.
-        Err(e) => Err(e.to_string()),
-        Ok(gun) => {
-            let result = match dt {
-                Some(dt) => {
-                    let mut sampler = Sampler::new(dt, |p| {
-                        series.case_id.push(id);
-                        series.t.push(p.t);
-                        series.gamma.push(p.y[GAMMA]);
-                        series.gamma_dot.push(p.y[GAMMA_DOT]);
-                    });
-                    let mut extra: [&mut dyn Observer; 1] = [&mut sampler];
-                    simulate(gun, &plan.sim, &mut extra)
-                }
-                None => simulate(gun, &plan.sim, &mut []),
-            };
-            result.map(|r| r.reductions).map_err(|e| e.to_string())
-        }
+        Err(e) => (Err(e.to_string()), SeriesRows::default()),
+        Ok(gun) => solve_single(gun, &plan.sim, dt),
     };
-    if outcome.is_err() {
-        // A failed case's partial series would only mislead.
-        series = SeriesRows::default();
-    }
+    series.case_id = vec![id; series.t.len()];
     (CaseRow { id, values: case.values, outcome }, series)
+}
+
+/// One case on the single-case path (a group of one gives the same bits,
+/// slower): its outcome and series (without case ids; empty if it failed).
+fn solve_single(gun: &Gun, sim: &Simulation, dt: Option<f64>) -> (Result<Reductions, String>, SeriesRows) {
+    let mut series = SeriesRows::default();
+    let result = match dt {
+        Some(dt) => {
+            let mut sampler = Sampler::new(dt, |p| {
+                series.t.push(p.t);
+                series.gamma.push(p.y[GAMMA]);
+                series.gamma_dot.push(p.y[GAMMA_DOT]);
+            });
+            let mut extra: [&mut dyn Observer; 1] = [&mut sampler];
+            simulate(gun, sim, &mut extra)
+        }
+        None => simulate(gun, sim, &mut []),
+    };
+    match result {
+        Ok(r) => (Ok(r.reductions), series),
+        // A failed case's partial series would only mislead.
+        Err(e) => (Err(e.to_string()), SeriesRows::default()),
+    }
 }
 
 /// Most cases integrated as one group. A group's stages, interpolant and
@@ -101,11 +106,10 @@ pub const GROUP_LANES: usize = 64;
 /// each case's outcome and sampled series. If the group cannot be solved as
 /// a whole (one case's J reaches zero, say), each case is solved alone, so a
 /// failed case is reported with its own reason and never takes others down.
-fn solve_group(
-    guns: &[&Gun],
-    sim: &Simulation,
-    dt: Option<f64>,
-) -> Vec<(Result<crate::reductions::Reductions, String>, SeriesRows)> {
+fn solve_group(guns: &[&Gun], sim: &Simulation, dt: Option<f64>) -> Vec<(Result<Reductions, String>, SeriesRows)> {
+    if guns.len() == 1 {
+        return vec![solve_single(guns[0], sim, dt)];
+    }
     let group = Group::new(guns);
     let mut series: Vec<SeriesRows> = vec![SeriesRows::default(); guns.len()];
     let result = match dt {
@@ -123,9 +127,32 @@ fn solve_group(
     };
     match result {
         Ok((reductions, _)) => reductions.into_iter().map(Ok).zip(series).collect(),
-        Err(e) if guns.len() == 1 => vec![(Err(e.error.to_string()), SeriesRows::default())],
-        Err(_) => guns.iter().flat_map(|g| solve_group(&[g], sim, dt)).collect(),
+        // One case failed the group: each alone, so it fails with its own
+        // reason and the others are solved.
+        Err(_) => guns.iter().map(|g| solve_single(g, sim, dt)).collect(),
     }
+}
+
+/// The valid cases grouped by kinematic key, groups in order of their first
+/// case and cases in order. Runs of equal keys (the usual study, where no
+/// kinematic field varies fastest) cost one comparison a case, not a hash.
+fn group_by_key(cases: &[(Case, Option<KinematicKey>)]) -> Vec<Vec<usize>> {
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut index: HashMap<&KinematicKey, usize> = HashMap::new();
+    let mut last: Option<(&KinematicKey, usize)> = None;
+    for (i, (_, key)) in cases.iter().enumerate() {
+        let Some(key) = key else { continue };
+        let g = match last {
+            Some((k, g)) if k == key => g,
+            _ => *index.entry(key).or_insert_with(|| {
+                groups.push(Vec::new());
+                groups.len() - 1
+            }),
+        };
+        groups[g].push(i);
+        last = Some((key, g));
+    }
+    groups
 }
 
 /// Solves cases `ids` of `plan` (on the current rayon pool) and returns their
@@ -138,11 +165,18 @@ pub fn solve_cases(
     dt: Option<f64>,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<(CaseRow, SeriesRows)> {
-    let cases: Vec<Case> = ids.into_par_iter().map(|id| plan.case(id)).collect();
-    let valid = (0..cases.len()).filter(|&i| cases[i].gun.is_ok());
-    let groups = group_rows(valid, |i| kinematic_key(cases[i].gun.as_ref().expect("valid case")));
+    let cases: Vec<(Case, Option<KinematicKey>)> = ids
+        .into_par_iter()
+        .map(|id| {
+            let case = plan.case(id);
+            let key = case.gun.as_ref().ok().map(kinematic_key);
+            (case, key)
+        })
+        .collect();
+    let groups = group_by_key(&cases);
+    let cases: Vec<Case> = cases.into_iter().map(|(c, _)| c).collect();
     let pieces: Vec<&[usize]> = groups.iter().flat_map(|g| g.chunks(GROUP_LANES)).collect();
-    let solved: Vec<Vec<(Result<crate::reductions::Reductions, String>, SeriesRows)>> = pieces
+    let solved: Vec<Vec<(Result<Reductions, String>, SeriesRows)>> = pieces
         .par_iter()
         .map(|piece| {
             let guns: Vec<&Gun> = piece.iter().map(|&i| cases[i].gun.as_ref().expect("valid case")).collect();
@@ -151,8 +185,7 @@ pub fn solve_cases(
             out
         })
         .collect();
-    let mut outcomes: Vec<Option<(Result<crate::reductions::Reductions, String>, SeriesRows)>> =
-        (0..cases.len()).map(|_| None).collect();
+    let mut outcomes: Vec<Option<(Result<Reductions, String>, SeriesRows)>> = (0..cases.len()).map(|_| None).collect();
     for (piece, results) in pieces.iter().zip(solved) {
         for (&i, r) in piece.iter().zip(results) {
             outcomes[i] = Some(r);

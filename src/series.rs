@@ -4,7 +4,7 @@
 use crate::integrator::Lanes;
 use crate::model::group::{Group, L_GAMMA, L_GAMMA_DOT};
 use crate::model::{Model, Phase, State};
-use crate::solve::group::{GroupEnds, GroupObserver, GroupSegment};
+use crate::solve::group::{DenseNeed, GroupEnds, GroupObserver, GroupSegment};
 use crate::solve::{Ends, Observer, Segment};
 
 /// One sampled point: time, state and the moment Mo about the trunnion.
@@ -94,26 +94,31 @@ impl<F: FnMut(usize, f64, f64, f64)> GroupObserver for GroupSampler<F> {
         }
     }
 
-    fn wants_dense(&mut self, _ends: &GroupEnds) -> bool {
-        true
+    fn wants_dense(&mut self, _ends: &GroupEnds, _lanes: &mut [bool]) -> DenseNeed {
+        DenseNeed::All
     }
 
     fn segment(&mut self, seg: &GroupSegment) {
         let dense = seg.dense.expect("the sampler asked for dense output");
         let (tb, yb) = (seg.ends.tb, seg.ends.yb);
+        let n = yb.lanes();
+        let (mut g, mut gd) = (vec![0.0; n], vec![0.0; n]);
         loop {
             let t = self.time(self.next);
+            // Times are multiples of dt; allow a rounding slack at the end.
             if t > tb * (1.0 + 4.0 * f64::EPSILON) {
                 break;
             }
             let t = t.min(tb);
-            for l in 0..yb.lanes() {
-                let (g, gd) = if t == tb {
-                    (yb.comp(L_GAMMA)[l], yb.comp(L_GAMMA_DOT)[l])
-                } else {
-                    (dense.component(yb.index(L_GAMMA, l), t), dense.component(yb.index(L_GAMMA_DOT, l), t))
-                };
-                (self.sink)(l, t, g, gd);
+            if t == tb {
+                g.copy_from_slice(yb.comp(L_GAMMA));
+                gd.copy_from_slice(yb.comp(L_GAMMA_DOT));
+            } else {
+                dense.eval_comp(t, L_GAMMA, &mut g);
+                dense.eval_comp(t, L_GAMMA_DOT, &mut gd);
+            }
+            for l in 0..n {
+                (self.sink)(l, t, g[l], gd[l]);
             }
             self.next += 1;
         }

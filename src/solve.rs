@@ -292,7 +292,8 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
         }
         if restart && t < sim.t_end {
             let ph = phase;
-            rk.restart(&mut |t: f64, y: &State| model.rhs(ph, t, y), t, y, sim.t_end).map_err(|e| fail(e, phase, t, &y))?;
+            rk.restart(&mut |t: f64, y: &State| model.rhs(ph, t, y), t, y, sim.t_end)
+                .map_err(|e| fail(e, phase, t, &y))?;
         }
     }
     for o in observers.iter_mut() {

@@ -79,7 +79,14 @@ fn cases_table_matches_simulate_for_every_row() {
             };
             match got {
                 Some(g) if want.is_nan() => assert!(g.is_nan(), "row {i} {name}"),
-                Some(g) => assert!((g - want).abs() <= 1e-12 * want.abs(), "row {i} {name}: run {g}, simulate {want}"),
+                // `run` solves the cases of a study batched (one step
+                // sequence for the group, each case's error within its own
+                // tolerance), `simulate` alone: they agree to the batched
+                // solver's contract, not to the last bit.
+                Some(g) => assert!(
+                    (g - want).abs() <= 1e-7 * want.abs() || (g - want).abs() <= 1e-12,
+                    "row {i} {name}: run {g}, simulate {want}"
+                ),
                 None => panic!("row {i} {name} is null"),
             }
         }

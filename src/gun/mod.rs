@@ -129,8 +129,9 @@ impl Gun {
             (Some(z), None) => Damping::Zeta(non_negative("zeta", z, "the damping ratio")?),
             (None, Some(c)) => Damping::C(non_negative("c", c, "the friction coefficient (N·m·s/rad)")?),
         };
-        for (i, a) in s.pressure.iter().enumerate() {
-            finite(&format!("pressure.{i}"), *a)?;
+        // Paths are formatted only for an error: this runs once per case.
+        if let Some(i) = s.pressure.iter().position(|a| !a.is_finite()) {
+            finite(&format!("pressure.{i}"), s.pressure[i])?;
         }
         let recoil = match &s.recoil {
             RecoilSpec::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => Recoil::Hydraulic {
@@ -152,7 +153,9 @@ impl Gun {
                     ));
                 }
                 for (i, x) in t.iter().enumerate() {
-                    finite(&format!("recoil.t.{i}"), *x)?;
+                    if !x.is_finite() {
+                        finite(&format!("recoil.t.{i}"), *x)?;
+                    }
                     if i > 0 && *x <= t[i - 1] {
                         return Err(field(
                             &format!("recoil.t.{i}"),
@@ -160,8 +163,8 @@ impl Gun {
                         ));
                     }
                 }
-                for (i, x) in F_R.iter().enumerate() {
-                    finite(&format!("recoil.F_R.{i}"), *x)?;
+                if let Some(i) = F_R.iter().position(|x| !x.is_finite()) {
+                    finite(&format!("recoil.F_R.{i}"), F_R[i])?;
                 }
                 Recoil::Table { t: t.clone(), F_R: F_R.clone() }
             }

@@ -9,7 +9,7 @@
 //! so a group of one lane is tested exactly like a single state laid out as
 //! `[lane components, shared components]`.
 
-use super::StateVec;
+use super::{Interpolant, StateVec, Stepper, System, MAX_STAGES};
 
 /// Most shared components a group state may have.
 pub const MAX_SHARED: usize = 8;
@@ -31,6 +31,12 @@ impl Lanes {
 
     pub fn lanes(&self) -> usize {
         self.lanes
+    }
+
+    /// Changes the number of lanes, keeping the allocation (values unset).
+    pub fn reshape(&mut self, lanes: usize) {
+        self.lanes = lanes;
+        self.data.resize(self.shared + self.width * lanes, 0.0);
     }
 
     pub fn width(&self) -> usize {
@@ -126,8 +132,12 @@ impl StateVec for Lanes {
                     *y += tb[i];
                 }
             }
-            for (&x, &y) in sa.iter().zip(sb.iter()) {
-                let v = f(x, y, n);
+            // The fold as a plain loop (so it vectorises), then the largest.
+            let mut v = [0.0; BLOCK];
+            for ((v, &x), &y) in v.iter_mut().zip(sa.iter()).zip(sb.iter()) {
+                *v = f(x, y, n);
+            }
+            for &v in &v[..m] {
                 if v.is_nan() {
                     return v;
                 }
@@ -151,5 +161,95 @@ fn sum_squares(sa: &mut [f64], sb: &mut [f64], a: &[f64], b: &[f64], s: &[f64]) 
         let y = b[i] / s[i];
         sa[i] += x * x;
         sb[i] += y * y;
+    }
+}
+
+/// A right-hand side of a group that can also be evaluated for some of its
+/// lanes alone.
+pub trait LaneSystem: System<Lanes> {
+    /// `dy` for the state `y` of group lanes `lanes` (lane `i` of `y` and
+    /// `dy` is group lane `lanes[i]`; the shared components are the group's).
+    fn rhs_lanes(&mut self, t: f64, y: &Lanes, lanes: &[usize], dy: &mut Lanes);
+}
+
+/// `dst` = the shared components of `src` and its lanes `lanes`.
+fn gather(src: &Lanes, lanes: &[usize], dst: &mut Lanes) {
+    dst.reshape(lanes.len());
+    dst.shared_mut().copy_from_slice(src.shared());
+    for j in 0..src.width {
+        let s = src.comp(j);
+        for (d, &l) in dst.comp_mut(j).iter_mut().zip(lanes) {
+            *d = s[l];
+        }
+    }
+}
+
+/// Dense output of the last step for some lanes of a group only: the lanes
+/// whose observers need it. Their stages are gathered into a compact group
+/// state and the dense-output construction of the stepper runs on it, so
+/// each lane's interpolant is exactly what the whole group's would give.
+pub struct SubsetDense {
+    lanes: Vec<usize>,
+    k: Vec<Lanes>,
+    y_old: Lanes,
+    y: Lanes,
+    yi: Lanes,
+    dense: Interpolant<Lanes>,
+}
+
+impl SubsetDense {
+    /// Buffers for subsets of groups shaped like `template`.
+    pub fn new(template: &Lanes) -> SubsetDense {
+        SubsetDense {
+            lanes: Vec::new(),
+            k: (0..MAX_STAGES).map(|_| template.clone()).collect(),
+            y_old: template.clone(),
+            y: template.clone(),
+            yi: template.clone(),
+            dense: Interpolant::new(template),
+        }
+    }
+
+    /// Builds the dense output of `rk`'s last accepted step for group lanes
+    /// `lanes` (increasing); returns the right-hand-side evaluations made.
+    pub fn compute<F: LaneSystem>(&mut self, rk: &Stepper<Lanes>, f: &mut F, lanes: &[usize]) -> u64 {
+        let (step, k, y_old, y) = rk.last_step();
+        self.lanes.clear();
+        self.lanes.extend_from_slice(lanes);
+        let s = step.tab.stages();
+        for (dst, src) in self.k.iter_mut().zip(&k[..s]) {
+            gather(src, lanes, dst);
+        }
+        for dst in &mut self.k[s..] {
+            dst.reshape(lanes.len());
+        }
+        gather(y_old, lanes, &mut self.y_old);
+        gather(y, lanes, &mut self.y);
+        self.yi.reshape(lanes.len());
+        self.dense.reshape(lanes.len());
+        let mut sub = Subset { f, lanes: &self.lanes };
+        step.build_dense(&mut self.k, &self.y_old, &self.y, &mut self.yi, &mut self.dense, &mut sub);
+        step.tab.dense.extra_c.len() as u64
+    }
+
+    /// The group lanes of the interpolant, in its lane order.
+    pub fn lanes(&self) -> &[usize] {
+        &self.lanes
+    }
+
+    pub fn interpolant(&self) -> &Interpolant<Lanes> {
+        &self.dense
+    }
+}
+
+/// A [`LaneSystem`] restricted to some lanes, as a system of its own.
+struct Subset<'a, F> {
+    f: &'a mut F,
+    lanes: &'a [usize],
+}
+
+impl<F: LaneSystem> System<Lanes> for Subset<'_, F> {
+    fn rhs(&mut self, t: f64, y: &Lanes, dy: &mut Lanes) {
+        self.f.rhs_lanes(t, y, self.lanes, dy);
     }
 }

@@ -20,7 +20,7 @@ pub mod tableau;
 use nalgebra::SVector;
 use thiserror::Error;
 
-pub use lanes::Lanes;
+pub use lanes::{LaneSystem, Lanes, SubsetDense};
 pub use tableau::{Tableau, DOP853};
 
 /// Tolerances and step limits. Every field has a documented default
@@ -138,12 +138,28 @@ pub struct Interpolant<V> {
     n_coef: usize,
 }
 
+impl Interpolant<Lanes> {
+    /// Changes the number of lanes of a group interpolant (values unset).
+    pub(crate) fn reshape(&mut self, lanes: usize) {
+        self.y0.reshape(lanes);
+        for c in &mut self.coef {
+            c.reshape(lanes);
+        }
+    }
+}
+
 /// The interpolant of a fixed-size state.
 pub type Dense<const N: usize> = Interpolant<SVector<f64, N>>;
 
 impl<V: StateVec> Interpolant<V> {
-    fn new(template: &V) -> Self {
-        Interpolant { t0: 0.0, h: 0.0, y0: template.clone(), coef: std::array::from_fn(|_| template.clone()), n_coef: 0 }
+    pub(crate) fn new(template: &V) -> Self {
+        Interpolant {
+            t0: 0.0,
+            h: 0.0,
+            y0: template.clone(),
+            coef: std::array::from_fn(|_| template.clone()),
+            n_coef: 0,
+        }
     }
 
     /// The whole state at `t` (meant for `t` inside the step).
@@ -168,6 +184,11 @@ impl<V: StateVec> Interpolant<V> {
         } else {
             eval_kernel(x, &coefs[..self.n_coef], y0, out);
         }
+    }
+
+    /// A state of the interpolant's shape (its value at the step's start).
+    pub fn start(&self) -> &V {
+        &self.y0
     }
 
     /// Component `i` as a polynomial of its own, for repeated evaluation
@@ -206,6 +227,70 @@ pub struct Poly {
 }
 
 impl Poly {
+    /// The value and the derivative in the step coordinate x = (t − t0)/h.
+    #[inline]
+    fn eval_dx(&self, x: f64) -> (f64, f64) {
+        let (mut y, mut dy) = (0.0, 0.0);
+        for (j, c) in self.c[..self.n].iter().enumerate() {
+            let (w, dw) = if j % 2 == 0 { (x, 1.0) } else { (1.0 - x, -1.0) };
+            let u = y + c;
+            dy = dy * w + u * dw;
+            y = u * w;
+        }
+        (y + self.y0, dy)
+    }
+
+    /// A root in the bracket `[a, b]` (`fa = p(a)`, `fb = p(b)` of opposite
+    /// signs, or one of them zero), located to `tol` (in t) by Newton's
+    /// method on the polynomial in the step coordinate, safeguarded by
+    /// bisection of the shrinking bracket: a few steps where Brent's method
+    /// takes ten or more.
+    pub fn root(&self, a: f64, fa: f64, b: f64, fb: f64, tol: f64) -> f64 {
+        if fa == 0.0 {
+            return a;
+        }
+        if fb == 0.0 {
+            return b;
+        }
+        let to_x = |t: f64| (t - self.t0) / self.h;
+        let (xa, xb) = (to_x(a), to_x(b));
+        let xtol = tol / self.h.abs();
+        // p(neg) < 0 < p(pos) throughout.
+        let (mut neg, mut pos) = if fa < 0.0 { (xa, xb) } else { (xb, xa) };
+        let mut x = xa - fa * (xb - xa) / (fb - fa);
+        if !(x > xa.min(xb) && x < xa.max(xb)) {
+            x = 0.5 * (xa + xb);
+        }
+        for _ in 0..200 {
+            let (f, df) = self.eval_dx(x);
+            if f == 0.0 {
+                break;
+            }
+            if f < 0.0 {
+                neg = x;
+            } else {
+                pos = x;
+            }
+            let (lo, hi) = (neg.min(pos), neg.max(pos));
+            let step = f / df;
+            let newton = x - step;
+            if newton >= lo && newton <= hi {
+                x = newton;
+                if step.abs() <= xtol {
+                    break;
+                }
+            } else {
+                // Newton left the bracket: bisect it.
+                x = 0.5 * (lo + hi);
+                if hi - lo <= xtol {
+                    break;
+                }
+            }
+        }
+        // Within the step's own bracket, whatever the rounding of t0 + x h.
+        (self.t0 + x * self.h).clamp(a.min(b), a.max(b))
+    }
+
     #[inline]
     pub fn eval(&self, t: f64) -> f64 {
         let x = (t - self.t0) / self.h;
@@ -250,7 +335,7 @@ fn eval_kernel(x: f64, coefs: &[&[f64]], y0: &[f64], out: &mut [f64]) {
     }
 }
 
-const MAX_STAGES: usize = 16;
+pub(crate) const MAX_STAGES: usize = 16;
 
 /// An adaptive explicit Runge-Kutta integrator driven one step at a time.
 ///
@@ -617,36 +702,17 @@ impl<V: StateVec> Stepper<V> {
     /// Computes the dense output of the last accepted step, if not done yet.
     pub fn prepare_dense<F: System<V>>(&mut self, f: &mut F) {
         if !self.dense_valid {
-            let tab = self.tab;
-            let s = tab.stages();
-            let h = self.h_last;
-            for (e, (&c, row)) in tab.dense.extra_c.iter().zip(tab.dense.extra_a).enumerate() {
-                let (done, rest) = self.k.split_at_mut(s + e);
-                combine(&mut self.yi, Some(self.y_old.as_slice()), done, row, h);
-                f.rhs(self.t_old + c * h, &self.yi, &mut rest[0]);
-                self.stats.evaluations += 1;
-            }
-            let d = &mut self.dense;
-            let (y, y_old, k0, ks) = (self.y.as_slice(), self.y_old.as_slice(), self.k[0].as_slice(), self.k[s - 1].as_slice());
-            {
-                let [c0, c1, c2, ..] = &mut d.coef;
-                let (c0, c1, c2) = (c0.as_mut_slice(), c1.as_mut_slice(), c2.as_mut_slice());
-                for i in 0..y.len() {
-                    let dy = y[i] - y_old[i];
-                    c0[i] = dy;
-                    c1[i] = k0[i] * h - dy;
-                    c2[i] = dy * 2.0 - (k0[i] + ks[i]) * h;
-                }
-            }
-            for (i, row) in tab.dense.d.iter().enumerate() {
-                combine0(&mut d.coef[3 + i], &self.k, row, h);
-            }
-            d.n_coef = 3 + tab.dense.d.len();
-            d.t0 = self.t_old;
-            d.h = h;
-            d.y0.clone_from(&self.y_old);
+            let step = LastStep { tab: self.tab, t_old: self.t_old, h: self.h_last };
+            step.build_dense(&mut self.k, &self.y_old, &self.y, &mut self.yi, &mut self.dense, f);
+            self.stats.evaluations += self.tab.dense.extra_c.len() as u64;
             self.dense_valid = true;
         }
+    }
+
+    /// The last accepted step as the dense output needs it: its stages (the
+    /// extra dense-output stages after the main ones), start, end state.
+    pub(crate) fn last_step(&self) -> (LastStep, &[V; MAX_STAGES], &V, &V) {
+        (LastStep { tab: self.tab, t_old: self.t_old, h: self.h_last }, &self.k, &self.y_old, &self.y)
     }
 
     /// Integrates with a fixed step `h` from `(t0, y0)` to `t1`, without error
@@ -670,6 +736,56 @@ impl<V: StateVec> Stepper<V> {
             self.dense_valid = false;
         }
         self.y.clone()
+    }
+}
+
+/// Where the dense output of a step comes from.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LastStep {
+    pub tab: &'static Tableau,
+    pub t_old: f64,
+    pub h: f64,
+}
+
+impl LastStep {
+    /// Evaluates the extra stages into `k[s..]` (the main stages `k[..s]`
+    /// filled) and writes the continuous extension into `dense`: the one
+    /// construction of dense output, whatever the state.
+    pub(crate) fn build_dense<V: StateVec, F: System<V>>(
+        &self,
+        k: &mut [V],
+        y_old: &V,
+        y: &V,
+        yi: &mut V,
+        dense: &mut Interpolant<V>,
+        f: &mut F,
+    ) {
+        let tab = self.tab;
+        let s = tab.stages();
+        let h = self.h;
+        for (e, (&c, row)) in tab.dense.extra_c.iter().zip(tab.dense.extra_a).enumerate() {
+            let (done, rest) = k.split_at_mut(s + e);
+            combine(yi, Some(y_old.as_slice()), done, row, h);
+            f.rhs(self.t_old + c * h, yi, &mut rest[0]);
+        }
+        let (ys, yos, k0, ks) = (y.as_slice(), y_old.as_slice(), k[0].as_slice(), k[s - 1].as_slice());
+        {
+            let [c0, c1, c2, ..] = &mut dense.coef;
+            let (c0, c1, c2) = (c0.as_mut_slice(), c1.as_mut_slice(), c2.as_mut_slice());
+            for i in 0..ys.len() {
+                let dy = ys[i] - yos[i];
+                c0[i] = dy;
+                c1[i] = k0[i] * h - dy;
+                c2[i] = dy * 2.0 - (k0[i] + ks[i]) * h;
+            }
+        }
+        for (i, row) in tab.dense.d.iter().enumerate() {
+            combine0(&mut dense.coef[3 + i], k, row, h);
+        }
+        dense.n_coef = 3 + tab.dense.d.len();
+        dense.t0 = self.t_old;
+        dense.h = h;
+        dense.y0.clone_from(y_old);
     }
 }
 

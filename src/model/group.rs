@@ -13,9 +13,9 @@
 //! Like the rest of the model this knows nothing of the integrator beyond the
 //! state layout it is handed.
 
-use super::{Bore, Model, Phase, State, S, V, V_P, X};
+use super::{Bore, Model, Phase, Rotation, State, S, V, V_P, X};
 use crate::gun::{Gun, Recoil};
-use crate::integrator::{Lanes, System};
+use crate::integrator::{LaneSystem, Lanes, System};
 
 /// Shared components of a group state.
 pub const SHARED: usize = 4;
@@ -64,35 +64,82 @@ pub fn kinematic_key(g: &Gun) -> KinematicKey {
     KinematicKey(k)
 }
 
-/// Per-case constants of the rotation equation, as arrays over the lanes.
+/// Per-case constants of the rotation equation, as arrays over the lanes
+/// (owned, or sliced to the group's length so loops over them vectorise).
 #[derive(Debug, Clone, Default)]
-struct LaneConsts {
-    k: Vec<f64>,
-    c: Vec<f64>,
-    d: Vec<f64>,
-    d_plus_e: Vec<f64>,
-    kappa_in: Vec<f64>,
-    kappa_out: Vec<f64>,
-    j_k0: Vec<f64>,
-    x_r0: Vec<f64>,
-    x_r0_sq: Vec<f64>,
-    x_p0: Vec<f64>,
-    x_p0_sq: Vec<f64>,
+struct LaneConsts<T = Vec<f64>> {
+    k: T,
+    c: T,
+    d: T,
+    d_plus_e: T,
+    kappa_in: T,
+    kappa_out: T,
+    j_k0: T,
+    x_r0: T,
+    x_r0_sq: T,
+    x_p0: T,
+    x_p0_sq: T,
     /// σ·m and σ·2·m of J and J̇.
-    sigma_m: Vec<f64>,
-    sigma_2m: Vec<f64>,
-    j_out_term: Vec<f64>,
-    delta_m: Vec<f64>,
-    m_over_rho: Vec<f64>,
+    sigma_m: T,
+    sigma_2m: T,
+    j_out_term: T,
+    delta_m: T,
+    m_over_rho: T,
+}
+
+/// Applies `$m!(field)` to every field of [`LaneConsts`].
+macro_rules! lane_fields {
+    ($m:ident) => {
+        $m!(
+            k, c, d, d_plus_e, kappa_in, kappa_out, j_k0, x_r0, x_r0_sq, x_p0, x_p0_sq, sigma_m, sigma_2m, j_out_term,
+            delta_m, m_over_rho
+        )
+    };
+}
+
+impl<T: AsRef<[f64]>> LaneConsts<T> {
+    fn sliced(&self, n: usize) -> LaneConsts<&[f64]> {
+        macro_rules! slice {
+            ($($f:ident),*) => { LaneConsts { $($f: &self.$f.as_ref()[..n]),* } };
+        }
+        lane_fields!(slice)
+    }
+}
+
+impl LaneConsts {
+    /// `self` = the constants of lanes `lanes` of `all`, gathered.
+    fn gather_from(&mut self, all: &LaneConsts, lanes: &[usize]) {
+        macro_rules! gather {
+            ($($f:ident),*) => {{
+                $(
+                    self.$f.clear();
+                    self.$f.extend(lanes.iter().map(|&l| all.$f[l]));
+                )*
+            }};
+        }
+        lane_fields!(gather)
+    }
 }
 
 /// A group of cases with one kinematics: the lead case's model (which owns
 /// the kinematics, phases and events) and every case's own constants.
+/// What the reductions need of each case besides its solution.
+#[derive(Debug, Clone, Copy)]
+pub struct LaneInfo {
+    pub gamma0: f64,
+    pub gamma_dot0: f64,
+    pub f_n0: f64,
+    pub f_d0: f64,
+    pub zeta0: f64,
+    pub c: f64,
+    pub j_k0: f64,
+}
+
 #[derive(Debug, Clone)]
 pub struct Group {
     /// The first case's model: its kinematics are every case's.
     pub lead: Model,
-    models: Vec<Model>,
+    info: Vec<LaneInfo>,
     lanes: LaneConsts,
     /// −2M, as in J̇ of the single-case model.
     minus_2m: f64,
@@ -102,50 +149,54 @@ impl Group {
     /// The group of `guns`, which must share one [`kinematic_key`].
     pub fn new(guns: &[&Gun]) -> Group {
         assert!(!guns.is_empty(), "a group has at least one case");
+        let lead = Model::new(guns[0]);
         let key = kinematic_key(guns[0]);
-        let models: Vec<Model> = guns
-            .iter()
-            .map(|g| {
-                debug_assert!(kinematic_key(g) == key, "a group's cases share their kinematics");
-                Model::new(g)
-            })
-            .collect();
-        let mut l = LaneConsts::default();
-        for m in &models {
-            let g = &m.gun;
+        let mut l: LaneConsts = LaneConsts::default();
+        let mut info = Vec::with_capacity(guns.len());
+        for g in guns {
+            debug_assert!(kinematic_key(g) == key, "a group's cases share their kinematics");
+            let r = Rotation::of(g);
             l.k.push(g.k);
-            l.c.push(m.c);
+            l.c.push(r.c);
             l.d.push(g.d);
-            l.d_plus_e.push(m.d_plus_e);
-            l.kappa_in.push(m.kappa_in);
-            l.kappa_out.push(m.kappa_out);
+            l.d_plus_e.push(r.d_plus_e);
+            l.kappa_in.push(r.kappa_in);
+            l.kappa_out.push(r.kappa_out);
             l.j_k0.push(g.J_k0);
             l.x_r0.push(g.x_R0);
             l.x_r0_sq.push(g.x_R0 * g.x_R0);
             l.x_p0.push(g.x_p0);
             l.x_p0_sq.push(g.x_p0 * g.x_p0);
-            l.sigma_m.push(m.sigma * g.m);
-            l.sigma_2m.push(m.sigma * 2.0 * g.m);
-            l.j_out_term.push(m.j_out_term);
+            l.sigma_m.push(r.sigma * g.m);
+            l.sigma_2m.push(r.sigma * 2.0 * g.m);
+            l.j_out_term.push(r.j_out_term);
             l.delta_m.push(g.delta_M);
-            l.m_over_rho.push(m.m_over_rho);
+            l.m_over_rho.push(r.m_over_rho);
+            info.push(LaneInfo {
+                gamma0: g.gamma0,
+                gamma_dot0: g.gamma_dot0,
+                f_n0: g.f_n0(),
+                f_d0: g.f_d0(),
+                zeta0: g.zeta0(),
+                c: r.c,
+                j_k0: g.J_k0,
+            });
         }
-        let lead = models[0].clone();
         let minus_2m = -2.0 * lead.gun.M;
-        Group { lead, models, lanes: l, minus_2m }
+        Group { lead, info, lanes: l, minus_2m }
     }
 
     pub fn len(&self) -> usize {
-        self.models.len()
+        self.info.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.models.is_empty()
+        self.info.is_empty()
     }
 
-    /// Case `l`'s own model.
-    pub fn model(&self, l: usize) -> &Model {
-        &self.models[l]
+    /// Case `l`'s own constants.
+    pub fn info(&self, l: usize) -> &LaneInfo {
+        &self.info[l]
     }
 
     /// An empty group state.
@@ -155,17 +206,11 @@ impl Group {
 
     pub fn initial_state(&self) -> Lanes {
         let mut y = self.zeros();
-        for (l, m) in self.models.iter().enumerate() {
-            y.comp_mut(L_GAMMA)[l] = m.gun.gamma0;
-            y.comp_mut(L_GAMMA_DOT)[l] = m.gun.gamma_dot0;
+        for (l, i) in self.info.iter().enumerate() {
+            y.comp_mut(L_GAMMA)[l] = i.gamma0;
+            y.comp_mut(L_GAMMA_DOT)[l] = i.gamma_dot0;
         }
         y
-    }
-
-    /// The single-case state of lane `l` of a group state.
-    pub fn lane_state(&self, y: &Lanes, l: usize) -> State {
-        let sh = y.shared();
-        State::from([y.comp(L_GAMMA)[l], y.comp(L_GAMMA_DOT)[l], sh[G_S], sh[G_VP], sh[G_X], sh[G_V]])
     }
 
     /// The shared components as a single-case state (γ, γ̇ zero): what the
@@ -176,7 +221,9 @@ impl Group {
 
     /// J(t) of lane `l` at a group state, as [`Model::inertia`] gives it.
     pub fn inertia(&self, bore: Bore, y: &Lanes, l: usize) -> f64 {
-        self.models[l].inertia(bore, &self.lane_state(y, l)).0
+        let mut j = Vec::with_capacity(self.len());
+        self.inertias(bore, y, &mut j);
+        j[l]
     }
 
     /// The smallest J(t) over the lanes and where, to catch J ≤ 0.
@@ -192,18 +239,47 @@ impl Group {
         worst
     }
 
+    /// Whether J(t) > 0 in every lane (the check after every step; without
+    /// allocating, unlike [`Group::min_inertia`]).
+    pub fn inertia_positive(&self, bore: Bore, y: &Lanes) -> bool {
+        let sh = y.shared();
+        let (s, x) = (sh[G_S], sh[G_X]);
+        let c = self.lanes.sliced(self.len());
+        let big_m = self.lead.gun.M;
+        let mut ok = true;
+        match bore {
+            Bore::In => {
+                for i in 0..c.k.len() {
+                    let arm = c.x_r0[i] - x;
+                    let dj_r = big_m * (arm * arm - c.x_r0_sq[i]);
+                    let xp = c.x_p0[i] + s;
+                    ok &= c.j_k0[i] + dj_r + c.sigma_m[i] * (xp * xp - c.x_p0_sq[i]) > 0.0;
+                }
+            }
+            Bore::Out => {
+                for i in 0..c.k.len() {
+                    let arm = c.x_r0[i] - x;
+                    let dj_r = big_m * (arm * arm - c.x_r0_sq[i]);
+                    ok &= c.j_k0[i] + dj_r - c.j_out_term[i] > 0.0;
+                }
+            }
+        }
+        ok
+    }
+
     /// The right-hand side of every lane in `phase`, written into `dy`.
     pub fn rhs(&self, phase: Phase, t: f64, y: &Lanes, dy: &mut Lanes) {
+        self.rhs_with(phase, t, y, &self.lanes.sliced(self.len()), dy)
+    }
+
+    /// The right-hand side in `phase` of the lanes whose constants `c` are
+    /// (lane `i` of `y` and `dy` having constants `c[i]`).
+    fn rhs_with(&self, phase: Phase, t: f64, y: &Lanes, c: &LaneConsts<&[f64]>, dy: &mut Lanes) {
         let m = &self.lead;
         let sh = y.shared();
         let (s, v, x, vr) = (sh[G_S], sh[G_VP], sh[G_X], sh[G_V]);
         let f = m.force(phase.bore, t);
         let m_vdot = m.recoil_force_at(phase, f, t, x, vr);
-        // Shared terms of Mo and J̇, in the single-case model's order.
-        let minus_m_vdot = -m_vdot;
-        let weight_x = m.big_m_g_cos * x;
-        let big_m = m.gun.M;
-        let minus_2m_v = self.minus_2m;
         let (s_dot, v_dot) = match phase.bore {
             Bore::In => (v, f * m.inv_m_eff),
             Bore::Out => (0.0, 0.0),
@@ -220,10 +296,22 @@ impl Group {
         let gamma = y.comp(L_GAMMA);
         let gamma_dot = y.comp(L_GAMMA_DOT);
         dgamma.copy_from_slice(gamma_dot);
-        let shared = Shared { f, minus_m_vdot, weight_x, big_m, minus_2m_v, s, v, x, vr, m_g_cos: m.m_g_cos };
+        // Shared terms of Mo and J̇, in the single-case model's order.
+        let shared = Shared {
+            f,
+            minus_m_vdot: -m_vdot,
+            weight_x: m.big_m_g_cos * x,
+            big_m: m.gun.M,
+            minus_2m_v: self.minus_2m,
+            s,
+            v,
+            x,
+            vr,
+            m_g_cos: m.m_g_cos,
+        };
         match phase.bore {
-            Bore::In => gamma_ddot_in(&self.lanes, &shared, gamma, gamma_dot, dgamma_dot),
-            Bore::Out => gamma_ddot_out(&self.lanes, &shared, gamma, gamma_dot, dgamma_dot),
+            Bore::In => gamma_ddot_in(c, &shared, gamma, gamma_dot, dgamma_dot),
+            Bore::Out => gamma_ddot_out(c, &shared, gamma, gamma_dot, dgamma_dot),
         }
     }
 
@@ -260,20 +348,46 @@ impl Group {
 
     /// The group's right-hand side in `phase`, for the stepper.
     pub fn system(&self, phase: Phase) -> GroupSystem<'_> {
-        GroupSystem { group: self, phase }
+        GroupSystem { group: self, phase, subset: LaneConsts::default(), subset_ids: Vec::new() }
     }
 }
 
-/// [`Group::rhs`] in one phase.
+/// [`Group::rhs`] in one phase, also for subsets of the lanes.
 pub struct GroupSystem<'a> {
     group: &'a Group,
     phase: Phase,
+    /// Scratch: the constants of the last subset of lanes asked for.
+    subset: LaneConsts,
+    subset_ids: Vec<usize>,
+}
+
+impl GroupSystem<'_> {
+    fn subset_lanes_differ(&self, lanes: &[usize]) -> bool {
+        self.subset_ids != lanes
+    }
+
+    /// Switches to another phase (after an event or at exit).
+    pub fn set_phase(&mut self, phase: Phase) {
+        self.phase = phase;
+    }
 }
 
 impl System<Lanes> for GroupSystem<'_> {
     #[inline]
     fn rhs(&mut self, t: f64, y: &Lanes, dy: &mut Lanes) {
         self.group.rhs(self.phase, t, y, dy);
+    }
+}
+
+impl LaneSystem for GroupSystem<'_> {
+    fn rhs_lanes(&mut self, t: f64, y: &Lanes, lanes: &[usize], dy: &mut Lanes) {
+        // The dense output's extra stages ask three times for one subset.
+        if self.subset.k.len() != lanes.len() || self.subset_lanes_differ(lanes) {
+            self.subset.gather_from(&self.group.lanes, lanes);
+            self.subset_ids.clear();
+            self.subset_ids.extend_from_slice(lanes);
+        }
+        self.group.rhs_with(self.phase, t, y, &self.subset.sliced(lanes.len()), dy);
     }
 }
 
@@ -295,7 +409,7 @@ struct Shared {
 /// [`Model::rhs`] term by term, over arrays (vectorised; compiled for AVX-512
 /// and AVX2 besides the baseline, all giving the same bits).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn gamma_ddot_in(c: &LaneConsts, sh: &Shared, gamma: &[f64], gamma_dot: &[f64], out: &mut [f64]) {
+fn gamma_ddot_in(c: &LaneConsts<&[f64]>, sh: &Shared, gamma: &[f64], gamma_dot: &[f64], out: &mut [f64]) {
     let n = out.len();
     let (k, cc, d, de, kap) = (&c.k[..n], &c.c[..n], &c.d[..n], &c.d_plus_e[..n], &c.kappa_in[..n]);
     let (jk0, xr0, xr0sq, xp0, xp0sq) = (&c.j_k0[..n], &c.x_r0[..n], &c.x_r0_sq[..n], &c.x_p0[..n], &c.x_p0_sq[..n]);
@@ -317,10 +431,11 @@ fn gamma_ddot_in(c: &LaneConsts, sh: &Shared, gamma: &[f64], gamma_dot: &[f64], 
 
 /// γ̈ of every lane after projectile exit (see [`gamma_ddot_in`]).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn gamma_ddot_out(c: &LaneConsts, sh: &Shared, gamma: &[f64], gamma_dot: &[f64], out: &mut [f64]) {
+fn gamma_ddot_out(c: &LaneConsts<&[f64]>, sh: &Shared, gamma: &[f64], gamma_dot: &[f64], out: &mut [f64]) {
     let n = out.len();
     let (k, cc, d, de, kap) = (&c.k[..n], &c.c[..n], &c.d[..n], &c.d_plus_e[..n], &c.kappa_out[..n]);
-    let (jk0, xr0, xr0sq, jout, dm) = (&c.j_k0[..n], &c.x_r0[..n], &c.x_r0_sq[..n], &c.j_out_term[..n], &c.delta_m[..n]);
+    let (jk0, xr0, xr0sq, jout, dm) =
+        (&c.j_k0[..n], &c.x_r0[..n], &c.x_r0_sq[..n], &c.j_out_term[..n], &c.delta_m[..n]);
     let (gamma, gamma_dot) = (&gamma[..n], &gamma_dot[..n]);
     let Shared { f, minus_m_vdot, weight_x, big_m, minus_2m_v, x, vr, .. } = *sh;
     for i in 0..n {

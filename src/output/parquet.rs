@@ -213,13 +213,16 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
         "error".into(),
         rows.iter().map(|r| r.outcome.as_ref().err().map(String::as_str)).collect::<Vec<Option<&str>>>(),
     ));
+    // Each row's values once, not once per column.
+    let values: Vec<Option<[(&str, f64); Reductions::COLUMNS.len()]>> =
+        rows.iter().map(|r| r.outcome.as_ref().ok().map(Reductions::values)).collect();
     for (k, name) in Reductions::COLUMNS.iter().enumerate() {
         if *name == "initial_direction" {
             let v: Vec<Option<i32>> =
                 rows.iter().map(|r| r.outcome.as_ref().ok().map(|x| x.initial_direction)).collect();
             cols.push(Column::new((*name).into(), v));
         } else {
-            let v: Vec<Option<f64>> = rows.iter().map(|r| r.outcome.as_ref().ok().map(|x| x.values()[k].1)).collect();
+            let v: Vec<Option<f64>> = values.iter().map(|x| x.map(|x| x[k].1)).collect();
             cols.push(Column::new((*name).into(), v));
         }
     }

@@ -7,10 +7,10 @@
 //! to the single-case numbers bit for bit.
 
 use super::{sign, Reductions};
-use crate::integrator::{roots, Lanes};
+use crate::integrator::Lanes;
 use crate::model::group::{Group, G_VP, G_X, L_GAMMA, L_GAMMA_DOT};
 use crate::model::{Event, Motion, Phase};
-use crate::solve::group::{GroupEnds, GroupError, GroupObserver, GroupSegment};
+use crate::solve::group::{DenseNeed, GroupEnds, GroupError, GroupObserver, GroupSegment};
 use crate::solve::{self, Run};
 
 /// The group observer that computes every lane's [`Reductions`].
@@ -78,20 +78,9 @@ impl GroupReducer {
         }
     }
 
-    /// A piece without extremum search: only the sign of γ̇ at its end.
-    fn no_search(&mut self, yb_dot: &[f64]) {
-        for (ls, &g) in self.last_sign.iter_mut().zip(yb_dot) {
-            let s = sign(g);
-            if s != 0.0 {
-                *ls = s;
-            }
-        }
-    }
-
     /// The reductions of lane `l`.
     pub fn finish_lane(&self, group: &Group, l: usize) -> Reductions {
-        let model = group.model(l);
-        let gun = &model.gun;
+        let info = group.info(l);
         let (gamma_exit, gamma_dot_exit) = self.exit[l];
         let muzzle_velocity = self.muzzle_velocity.unwrap_or(f64::NAN);
         let (t_recoil, recoil_length) = match (self.recoil_stop, self.locked) {
@@ -118,10 +107,10 @@ impl GroupReducer {
             gamma_exit,
             gamma_dot_exit,
             frequency_hz,
-            f_n0_hz: gun.f_n0(),
-            f_d0_hz: gun.f_d0(),
-            zeta0: gun.zeta0(),
-            c: model.c(),
+            f_n0_hz: info.f_n0,
+            f_d0_hz: info.f_d0,
+            zeta0: info.zeta0,
+            c: info.c,
             muzzle_velocity,
             recoil_length,
             t_recoil,
@@ -138,50 +127,65 @@ impl GroupObserver for GroupReducer {
         }
     }
 
-    fn wants_dense(&mut self, e: &GroupEnds) -> bool {
+    fn wants_dense(&mut self, e: &GroupEnds, lanes: &mut [bool]) -> DenseNeed {
         let h = e.tb - e.ta;
         let (a, b) = (e.ya.comp(L_GAMMA_DOT), e.yb.comp(L_GAMMA_DOT));
         let (fa, fb) = (e.fa.comp(L_GAMMA_DOT), e.fb.comp(L_GAMMA_DOT));
         self.any_search = super::may_have_extremum_lanes(a, b, fa, fb, h, &mut self.search);
-        self.any_search
+        if !self.any_search {
+            return DenseNeed::None;
+        }
+        for (m, &s) in lanes.iter_mut().zip(&self.search) {
+            *m |= s;
+        }
+        DenseNeed::Lanes
     }
 
     fn segment(&mut self, seg: &GroupSegment) {
         let e = &seg.ends;
         let yb_dot = e.yb.comp(L_GAMMA_DOT);
         let ya_dot = e.ya.comp(L_GAMMA_DOT);
-        let n = yb_dot.len();
-        let dense = match seg.dense {
-            Some(d) if self.any_search => d,
-            _ => {
-                self.no_search(yb_dot);
-                return;
-            }
-        };
-        // γ̇ of every lane at the bracketing times, in one vectorised pass
-        // per time (the same values as evaluating each lane alone).
-        let times: Vec<f64> = solve::sample_times(e.ta, e.tb).skip(1).collect();
-        self.samples.resize(times.len() * n, 0.0);
-        for (k, &t) in times.iter().enumerate() {
-            let row = &mut self.samples[k * n..(k + 1) * n];
-            if t == e.tb {
-                row.copy_from_slice(yb_dot);
-            } else {
-                dense.eval_into(t, e.yb.range(L_GAMMA_DOT), row);
-            }
-        }
-        for l in 0..n {
-            if !self.search[l] {
+        // Lanes not searched: only the sign of γ̇ at the end.
+        for l in 0..yb_dot.len() {
+            if !(self.any_search && self.search[l]) {
                 let s = sign(yb_dot[l]);
                 if s != 0.0 {
                     self.last_sign[l] = s;
                 }
+            }
+        }
+        let dense = match seg.dense {
+            Some(d) if self.any_search => d,
+            _ => return,
+        };
+        // γ̇ of the interpolant's lanes at the bracketing times, one
+        // vectorised pass per time (the values evaluating each lane alone
+        // would give).
+        let n = dense.len();
+        let mut times = [0.0; solve::BRACKET_SAMPLES];
+        for (x, t) in times.iter_mut().zip(solve::sample_times(e.ta, e.tb).skip(1)) {
+            *x = t;
+        }
+        self.samples.resize(times.len() * n, 0.0);
+        for (k, &t) in times.iter().enumerate() {
+            let row = &mut self.samples[k * n..(k + 1) * n];
+            if t == e.tb {
+                for (i, x) in row.iter_mut().enumerate() {
+                    *x = yb_dot[dense.lane(i)];
+                }
+            } else {
+                dense.eval_comp(t, L_GAMMA_DOT, row);
+            }
+        }
+        for i in 0..n {
+            let l = dense.lane(i);
+            if !self.search[l] {
                 continue;
             }
             let mut t_prev = e.ta;
             let mut g_prev = ya_dot[l];
             for (k, &t) in times.iter().enumerate() {
-                let g = self.samples[k * n + l];
+                let g = self.samples[k * n + i];
                 let s = sign(g);
                 let last = self.last_sign[l];
                 if s != 0.0 && s != last && last != 0.0 {
@@ -189,10 +193,9 @@ impl GroupObserver for GroupReducer {
                     let root = if g_prev == 0.0 {
                         t_prev
                     } else {
-                        let p_dot = dense.poly(e.yb.index(L_GAMMA_DOT, l));
-                        roots::brent(|t| p_dot.eval(t), t_prev, g_prev, t, g, solve::ROOT_TOL)
+                        dense.poly(L_GAMMA_DOT, i).root(t_prev, g_prev, t, g, solve::ROOT_TOL)
                     };
-                    let gamma = dense.component(e.yb.index(L_GAMMA, l), root);
+                    let gamma = dense.poly(L_GAMMA, i).eval(root);
                     self.extremum(l, root, gamma, last > 0.0);
                 }
                 if s != 0.0 {

@@ -9,7 +9,7 @@
 //! every case's own error estimate is within its tolerance (see
 //! [`crate::integrator`]), so no case is solved less accurately than alone.
 
-use crate::integrator::{roots, Interpolant, IntegratorError, Lanes, Stepper, DOP853};
+use crate::integrator::{roots, IntegratorError, Interpolant, Lanes, Poly, Stepper, SubsetDense, DOP853};
 use crate::model::group::{Group, SHARED, SHARED_IN_STATE};
 use crate::model::{Bore, Event, Motion, Phase};
 
@@ -25,22 +25,71 @@ pub struct GroupEnds<'a> {
     pub fb: &'a Lanes,
 }
 
+/// The dense output over a piece, for all lanes of the group or for the
+/// lanes observers asked for.
+#[derive(Clone, Copy)]
+pub struct LaneDense<'a> {
+    interp: &'a Interpolant<Lanes>,
+    /// Group lane of each interpolant lane; `None`: every lane, in order.
+    lanes: Option<&'a [usize]>,
+}
+
+impl<'a> LaneDense<'a> {
+    /// How many lanes the interpolant holds.
+    pub fn len(&self) -> usize {
+        self.interp.start().lanes()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The group lane of interpolant lane `i`.
+    #[inline]
+    pub fn lane(&self, i: usize) -> usize {
+        self.lanes.map_or(i, |l| l[i])
+    }
+
+    /// Per-case component `comp` of interpolant lane `i` as a polynomial.
+    #[inline]
+    pub fn poly(&self, comp: usize, i: usize) -> Poly {
+        self.interp.poly(self.interp.start().index(comp, i))
+    }
+
+    /// Component `comp` of every interpolant lane at `t`, into `out`.
+    #[inline]
+    pub fn eval_comp(&self, t: f64, comp: usize, out: &mut [f64]) {
+        self.interp.eval_into(t, self.interp.start().range(comp), out)
+    }
+}
+
+/// What an observer needs of a piece's dense output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum DenseNeed {
+    None,
+    /// Only the lanes it marked.
+    Lanes,
+    /// Every lane.
+    All,
+}
+
 /// A piece of a group's solution, within one phase; the dense output is
 /// present when some observer asked for it.
 pub struct GroupSegment<'a> {
     pub group: &'a Group,
     pub phase: Phase,
     pub ends: GroupEnds<'a>,
-    pub dense: Option<&'a Interpolant<Lanes>>,
+    pub dense: Option<LaneDense<'a>>,
 }
 
 /// Something that consumes a group's solution as it is produced (the group
 /// form of [`super::Observer`], with the same calls in the same order).
 pub trait GroupObserver {
     fn start(&mut self, _group: &Group, _phase: Phase, _t: f64, _y: &Lanes) {}
-    /// Whether this observer needs the dense output over a piece; every
-    /// observer is asked once per piece, before [`GroupObserver::segment`].
-    fn wants_dense(&mut self, ends: &GroupEnds) -> bool;
+    /// Whether this observer needs the dense output over a piece: for every
+    /// lane, or for the lanes it sets in `lanes` (never clearing others').
+    /// Every observer is asked once per piece, before [`GroupObserver::segment`].
+    fn wants_dense(&mut self, ends: &GroupEnds, lanes: &mut [bool]) -> DenseNeed;
     fn segment(&mut self, seg: &GroupSegment);
     /// A phase event at `(t, y)` (state before snapping).
     fn event(&mut self, _event: Event, _t: f64, _y: &Lanes) {}
@@ -120,33 +169,36 @@ pub fn run_group(group: &Group, sim: &Simulation, observers: &mut [&mut dyn Grou
     let mut stop_idx = 0;
     let mut events = 0u32;
     let t_g = model.gun.t_g;
+    let mut mask = vec![false; group.len()];
+    let mut active: Vec<usize> = Vec::with_capacity(group.len());
+    let mut subset = SubsetDense::new(&group.zeros());
+    let mut subset_evals = 0u64;
     // As for one case: an integrator that stalls where some lane's J is zero
     // to working precision stalled because of it.
     let fail = |e: IntegratorError, phase: Phase, t: f64, y: &Lanes| {
         let (lane, j) = group.min_inertia(phase.bore, y);
-        if j <= 1e-9 * group.model(lane).gun.J_k0 {
+        if j <= 1e-9 * group.info(lane).j_k0 {
             GroupError { lane, error: CaseError::InertiaNotPositive { t, j } }
         } else {
             GroupError { lane: 0, error: CaseError::Integrator { source: e, j: group.inertia(phase.bore, y, 0) } }
         }
     };
     let not_positive = |phase: Phase, t: f64, y: &Lanes| -> Result<(), GroupError> {
-        let (lane, j) = group.min_inertia(phase.bore, y);
-        if j > 0.0 {
-            Ok(())
-        } else {
-            Err(GroupError { lane, error: CaseError::InertiaNotPositive { t, j } })
+        if group.inertia_positive(phase.bore, y) {
+            return Ok(());
         }
+        let (lane, j) = group.min_inertia(phase.bore, y);
+        Err(GroupError { lane, error: CaseError::InertiaNotPositive { t, j } })
     };
 
     for o in observers.iter_mut() {
         o.start(group, phase, t, &y);
     }
-    rk.restart(&mut group.system(phase), t, y.clone(), sim.t_end).map_err(|e| fail(e, phase, t, &y))?;
+    let mut f = group.system(phase);
+    rk.restart(&mut f, t, y.clone(), sim.t_end).map_err(|e| fail(e, phase, t, &y))?;
 
     while t < sim.t_end {
         let t_stop = stops[stop_idx];
-        let mut f = group.system(phase);
         rk.step(&mut f, t_stop).map_err(|e| fail(e, phase, rk.t(), rk.y()))?;
         let ta = rk.t_old();
         let hit = if event_possible(group, phase, rk.y(), rk.t()) {
@@ -165,18 +217,34 @@ pub fn run_group(group: &Group, sim: &Simulation, observers: &mut [&mut dyn Grou
         let tb = rk.t();
         not_positive(phase, tb, rk.y())?;
         {
-            let mut want = false;
+            let mut need = DenseNeed::None;
+            mask.fill(false);
             {
                 let ends = GroupEnds { ta, tb, ya: rk.y_old(), yb: rk.y(), fa: rk.f_old(), fb: rk.f() };
                 for o in observers.iter_mut() {
-                    want |= o.wants_dense(&ends);
+                    need = need.max(o.wants_dense(&ends, &mut mask));
                 }
             }
-            if want {
-                rk.prepare_dense(&mut f);
+            if need == DenseNeed::Lanes {
+                active.clear();
+                active.extend(mask.iter().enumerate().filter(|(_, &m)| m).map(|(l, _)| l));
+                if active.len() == mask.len() {
+                    need = DenseNeed::All;
+                }
             }
+            let dense = match need {
+                DenseNeed::None => None,
+                DenseNeed::All => {
+                    rk.prepare_dense(&mut f);
+                    Some(LaneDense { interp: rk.interpolant(), lanes: None })
+                }
+                DenseNeed::Lanes => {
+                    subset_evals += subset.compute(&rk, &mut f, &active);
+                    Some(LaneDense { interp: subset.interpolant(), lanes: Some(subset.lanes()) })
+                }
+            };
             let ends = GroupEnds { ta, tb, ya: rk.y_old(), yb: rk.y(), fa: rk.f_old(), fb: rk.f() };
-            let seg = GroupSegment { group, phase, ends, dense: if want { Some(rk.interpolant()) } else { None } };
+            let seg = GroupSegment { group, phase, ends, dense };
             for o in observers.iter_mut() {
                 o.segment(&seg);
             }
@@ -211,11 +279,14 @@ pub fn run_group(group: &Group, sim: &Simulation, observers: &mut [&mut dyn Grou
             restart = true;
         }
         if restart && t < sim.t_end {
-            rk.restart(&mut group.system(phase), t, y.clone(), sim.t_end).map_err(|e| fail(e, phase, t, &y))?;
+            f.set_phase(phase);
+            rk.restart(&mut f, t, y.clone(), sim.t_end).map_err(|e| fail(e, phase, t, &y))?;
         }
     }
     for o in observers.iter_mut() {
         o.finish(t, &y);
     }
-    Ok(Run { stats: rk.stats(), events })
+    let mut stats = rk.stats();
+    stats.evaluations += subset_evals;
+    Ok(Run { stats, events })
 }
