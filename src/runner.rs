@@ -174,7 +174,7 @@ pub fn solve_cases(
         })
         .collect();
     let groups = group_by_key(&cases);
-    let cases: Vec<Case> = cases.into_iter().map(|(c, _)| c).collect();
+    let cases: Vec<Case> = cases.into_par_iter().map(|(c, _)| c).collect();
     let pieces: Vec<&[usize]> = groups.iter().flat_map(|g| g.chunks(GROUP_LANES)).collect();
     let solved: Vec<Vec<(Result<Reductions, String>, SeriesRows)>> = pieces
         .par_iter()
@@ -191,8 +191,10 @@ pub fn solve_cases(
             outcomes[i] = Some(r);
         }
     }
+    // Assembled in parallel too: on 2 cores a sequential tail per chunk
+    // showed as one worker busier than the other.
     cases
-        .into_iter()
+        .into_par_iter()
         .zip(outcomes)
         .map(|(case, solved)| {
             let (outcome, mut series) = match (solved, &case.gun) {

@@ -41,3 +41,16 @@ fn a_group_of_one_is_the_single_case_bit_for_bit() {
         assert_eq!(single.run, run, "{set:?}: the same steps, rejections and evaluations");
     }
 }
+
+#[test]
+#[ignore]
+fn count_terms() {
+    use backlash::integrator::DOP853;
+    let t = &DOP853;
+    let nz = |r: &[f64]| r.iter().filter(|&&x| x != 0.0).count();
+    let stages: usize = (1..t.stages()).map(|i| nz(t.a[i])).sum();
+    let (e5, e3) = match t.error { backlash::integrator::tableau::ErrorEstimate::Dop853 { e5, e3 } => (nz(e5), nz(e3)) };
+    let extra: usize = t.dense.extra_a.iter().map(|r| nz(r)).sum();
+    let d: usize = t.dense.d.iter().map(|r| nz(r)).sum();
+    eprintln!("stages {stages} e5 {e5} e3 {e3} extra {extra} d {d}");
+}

@@ -391,7 +391,7 @@ fn combine<V: StateVec>(out: &mut V, base: Option<&[f64]>, ks: &[V], weights: &[
         }
     }
     let o = out.as_mut_slice();
-    if o.len() < 16 {
+    if o.len() < 8 {
         // One case: too short for vectors to pay for the dispatch.
         combine_short(o, base, &terms[..n]);
     } else {
@@ -415,9 +415,24 @@ fn combine_short(o: &mut [f64], base: Option<&[f64]>, terms: &[(f64, &[f64])]) {
 /// allowed in Rust, so every version gives the same bits.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 fn combine_kernel(o: &mut [f64], base: Option<&[f64]>, terms: &[(f64, &[f64])]) {
-    const B: usize = 16;
+    // Wide blocks for the bulk, narrow ones for the rest (small subsets of a
+    // group are mostly rest), then single components.
+    let mut i = combine_blocks::<32>(o, base, terms, 0);
+    i = combine_blocks::<8>(o, base, terms, i);
+    for c in i..o.len() {
+        let mut acc = base.map_or(0.0, |b| b[c]);
+        for &(w, k) in terms {
+            acc += w * k[c];
+        }
+        o[c] = acc;
+    }
+}
+
+/// [`combine_kernel`] over whole blocks of `B` components from `i`, each
+/// accumulated in registers; returns where the blocks end.
+#[inline(always)]
+fn combine_blocks<const B: usize>(o: &mut [f64], base: Option<&[f64]>, terms: &[(f64, &[f64])], mut i: usize) -> usize {
     let len = o.len();
-    let mut i = 0;
     while i + B <= len {
         let mut acc = [0.0; B];
         if let Some(b) = base {
@@ -432,13 +447,7 @@ fn combine_kernel(o: &mut [f64], base: Option<&[f64]>, terms: &[(f64, &[f64])]) 
         o[i..i + B].copy_from_slice(&acc);
         i += B;
     }
-    for c in i..len {
-        let mut acc = base.map_or(0.0, |b| b[c]);
-        for &(w, k) in terms {
-            acc += w * k[c];
-        }
-        o[c] = acc;
-    }
+    i
 }
 
 /// Like [`combine`] from a zero base.

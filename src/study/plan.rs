@@ -570,9 +570,38 @@ impl Plan {
     /// The concrete case `id`.
     pub fn case(&self, id: u64) -> Case {
         let idx = self.indices(id);
+        let (g, set_error) = self.spec_at(&idx);
+        let values = self
+            .columns
+            .iter()
+            .map(|c| match &c.source {
+                ColumnSource::Field(f) => f.get(&g).unwrap_or(FieldValue::Num(f64::NAN)),
+                ColumnSource::Sign(s) => {
+                    let axis = self
+                        .axes
+                        .iter()
+                        .zip(&idx)
+                        .filter(|(a, _)| a.kind == AxisKind::Sign)
+                        .nth(*s)
+                        .expect("sign axis");
+                    axis.0.values[*axis.1][0].clone()
+                }
+            })
+            .collect();
+        Case { id, values, gun: self.validated(&g, set_error) }
+    }
+
+    /// Only the validated gun of case `id` (what checking a whole plan needs).
+    pub fn gun(&self, id: u64) -> Result<Gun, GunError> {
+        let (g, set_error) = self.spec_at(&self.indices(id));
+        self.validated(&g, set_error)
+    }
+
+    /// The gun spec at axis positions `idx`, and the first error setting it.
+    fn spec_at(&self, idx: &[usize]) -> (GunSpec, Option<GunError>) {
         let mut g = self.base.clone();
         let mut set_error = None;
-        for (a, &i) in self.axes.iter().zip(&idx) {
+        for (a, &i) in self.axes.iter().zip(idx) {
             for (f, field) in a.fields.iter().enumerate() {
                 let r = match a.kind {
                     AxisKind::Sign => {
@@ -592,31 +621,17 @@ impl Plan {
                 }
             }
         }
-        let values = self
-            .columns
-            .iter()
-            .map(|c| match &c.source {
-                ColumnSource::Field(f) => f.get(&g).unwrap_or(FieldValue::Num(f64::NAN)),
-                ColumnSource::Sign(s) => {
-                    let axis = self
-                        .axes
-                        .iter()
-                        .zip(&idx)
-                        .filter(|(a, _)| a.kind == AxisKind::Sign)
-                        .nth(*s)
-                        .expect("sign axis");
-                    axis.0.values[*axis.1][0].clone()
-                }
-            })
-            .collect();
-        let gun = match set_error {
+        (g, set_error)
+    }
+
+    fn validated(&self, g: &GunSpec, set_error: Option<GunError>) -> Result<Gun, GunError> {
+        match set_error {
             Some(e) => Err(e),
-            None => Gun::from_spec(&g).and_then(|gun| {
+            None => Gun::from_spec(g).and_then(|gun| {
                 self.sim.validate(gun.t_g).map_err(|e| GunError::Field { path: e.name.to_string(), msg: e.msg })?;
                 Ok(gun)
             }),
-        };
-        Case { id, values, gun }
+        }
     }
 
     /// The axes claims and plots group by: the swept and signed fields (not
@@ -631,7 +646,7 @@ impl Plan {
     }
 
     fn validate_cases(&self, ctx: &Ctx) -> Result<(), StudyError> {
-        let bad = (0..self.n_cases).into_par_iter().find_first(|&id| self.case(id).gun.is_err());
+        let bad = (0..self.n_cases).into_par_iter().find_first(|&id| self.gun(id).is_err());
         if let Some(id) = bad {
             let case = self.case(id);
             if let Err(e) = &case.gun {
