@@ -12,7 +12,8 @@ use std::sync::mpsc;
 use std::time::Instant;
 
 use anyhow::Context;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressState, ProgressStyle};
 use rayon::prelude::*;
 
 use crate::expect::{evaluate, write_expectations, Table, Verdict};
@@ -238,11 +239,34 @@ fn progress_bar(n: u64, show: bool) -> ProgressBar {
     }
     let bar = ProgressBar::with_draw_target(Some(n), ProgressDrawTarget::stderr());
     if let Ok(style) =
-        ProgressStyle::with_template("{elapsed_precise} {wide_bar} {human_pos}/{human_len} cases {per_sec} ETA {eta}")
+        ProgressStyle::with_template("{elapsed_precise} {wide_bar} {human_pos}/{human_len} cases {rate} ETA {eta}")
     {
-        bar.set_style(style);
+        // Whole cases per second with thousands separators (indicatif's own
+        // `per_sec` prints `14,701.4485/s`).
+        bar.set_style(style.with_key("rate", |s: &ProgressState, w: &mut dyn std::fmt::Write| {
+            let _ = write!(w, "{}/s", thousands(s.per_sec()));
+        }));
     }
     bar
+}
+
+/// `x` rounded to a whole number, with `,` between thousands.
+pub fn thousands(x: f64) -> String {
+    if !x.is_finite() {
+        return "-".into();
+    }
+    let digits = format!("{:.0}", x.abs());
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    if x < -0.5 {
+        out.insert(0, '-');
+    }
+    out
 }
 
 /// One chunk of results on its way to the writer thread.

@@ -4,9 +4,12 @@
 
 use backlash::gun::{spec, Gun};
 use backlash::model::group::{kinematic_key, Group};
+use backlash::model::{State, S, V, V_P, X};
 use backlash::reductions::group::simulate_group;
 use backlash::reductions::{simulate, Reductions};
+use backlash::series::{GroupSampler, Sampler};
 use backlash::solve::Simulation;
+use backlash::solve::{Ends, Observer, Segment};
 
 fn gun(sets: &[(&str, String)]) -> Gun {
     let mut v = spec::paper();
@@ -42,15 +45,292 @@ fn a_group_of_one_is_the_single_case_bit_for_bit() {
     }
 }
 
+/// Agreement of two reductions: `rel` relative, or `abs` absolute for
+/// values near 0.
+fn agree(a: &Reductions, b: &Reductions, rel: f64, abs: f64) -> Result<(), String> {
+    for ((name, x), (_, y)) in a.values().iter().zip(b.values().iter()) {
+        if x.is_nan() && y.is_nan() {
+            continue;
+        }
+        let d = (x - y).abs();
+        if !(d <= rel * x.abs().max(y.abs()) || d <= abs) {
+            return Err(format!("{name}: batched {x:e}, single {y:e}, difference {d:e}"));
+        }
+    }
+    Ok(())
+}
+
+/// A few hundred varied cases that share the default kinematics: both
+/// `bore_moment`s, the three `projectile_inertia`s, both signs of e and d,
+/// ζ from 0.02 to 0.5, several k.
+fn varied() -> Vec<Gun> {
+    let mut out = Vec::new();
+    for bm in ["paper", "gas_momentum"] {
+        for pi in ["paper", "rigid_body", "none"] {
+            for (k, zeta) in [("1.4e7", "0.02"), ("1.8e7", "0.1"), ("2.2e7", "0.3"), ("1.6e7", "0.5")] {
+                for e in ["-0.06", "-0.015", "0.03", "0.1"] {
+                    for d in ["-0.6", "-0.03", "0.015", "0.3"] {
+                        out.push(gun(&[
+                            ("bore_moment", bm.into()),
+                            ("projectile_inertia", pi.into()),
+                            ("k", k.into()),
+                            ("zeta", zeta.into()),
+                            ("e", e.into()),
+                            ("d", d.into()),
+                        ]));
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Every case of large mixed groups against its single-case solve.
+fn batched_against_single(sim: &Simulation, rel: f64, abs: f64) -> usize {
+    let guns = varied();
+    let refs: Vec<&Gun> = guns.iter().collect();
+    let mut checked = 0;
+    let mut failures = Vec::new();
+    for chunk in refs.chunks(64) {
+        let (batched, _) = simulate_group(&Group::new(chunk), sim, &mut []).unwrap();
+        for (g, b) in chunk.iter().zip(&batched) {
+            let single = simulate(g, sim, &mut []).unwrap().reductions;
+            if let Err(m) = agree(b, &single, rel, abs) {
+                failures.push(format!(
+                    "k {} zeta {} e {} d {} {:?} {:?}: {m}",
+                    g.k,
+                    g.zeta0(),
+                    g.e,
+                    g.d,
+                    g.bore_moment,
+                    g.projectile_inertia
+                ));
+            }
+            checked += 1;
+        }
+    }
+    assert!(failures.is_empty(), "{} of {checked} cases disagree:\n{}", failures.len(), failures.join("\n"));
+    checked
+}
+
 #[test]
-#[ignore]
-fn count_terms() {
-    use backlash::integrator::DOP853;
-    let t = &DOP853;
-    let nz = |r: &[f64]| r.iter().filter(|&&x| x != 0.0).count();
-    let stages: usize = (1..t.stages()).map(|i| nz(t.a[i])).sum();
-    let (e5, e3) = match t.error { backlash::integrator::tableau::ErrorEstimate::Dop853 { e5, e3 } => (nz(e5), nz(e3)) };
-    let extra: usize = t.dense.extra_a.iter().map(|r| nz(r)).sum();
-    let d: usize = t.dense.d.iter().map(|r| nz(r)).sum();
-    eprintln!("stages {stages} e5 {e5} e3 {e3} extra {extra} d {d}");
+fn every_case_of_a_large_group_agrees_with_its_single_solve() {
+    // At the study tolerances of the figures (rtol 1e-10): the issue's bound
+    // as stated, 1e-7 relative or 1e-12 absolute, on every reduction.
+    let tight = Simulation { rtol: 1e-10, atol: 1e-14, ..Simulation::default() };
+    assert_eq!(batched_against_single(&tight, 1e-7, 1e-12), 384);
+}
+
+#[test]
+fn at_the_default_tolerance_the_paths_differ_by_the_single_path_s_own_error() {
+    // rtol 1e-8: every value within 1e-7 relative; values that pass near 0
+    // (γ̇ at exit of some layouts is 1e-4 of its scale) within 2e-10 absolute,
+    // which is rtol × the component's scale, the error either path may have.
+    assert_eq!(batched_against_single(&Simulation::default(), 1e-7, 2e-10), 384);
+}
+
+#[test]
+fn a_group_is_as_accurate_as_its_cases_alone() {
+    // Step control over the group keeps every case's local error within its
+    // own tolerance, so against a 1000× tighter single solve the batched
+    // errors are within the tolerance's reach for every value and, summed
+    // over the cases, no larger than the single solves'. (A control that
+    // watched only some lanes would fail both.)
+    let sim = Simulation::default();
+    let reference = Simulation { rtol: 1e-11, atol: 1e-15, ..sim };
+    let guns = varied();
+    let refs: Vec<&Gun> = guns.iter().step_by(3).collect();
+    let (batched, _) = simulate_group(&Group::new(&refs), &sim, &mut []).unwrap();
+    let (mut sum_b, mut sum_s, mut n) = (0.0, 0.0, 0);
+    for (g, b) in refs.iter().zip(&batched) {
+        let exact = simulate(g, &reference, &mut []).unwrap().reductions;
+        let single = simulate(g, &sim, &mut []).unwrap().reductions;
+        let scale = exact.abs_max;
+        for (((name, xb), (_, xs)), (_, xe)) in b.values().iter().zip(single.values().iter()).zip(exact.values().iter())
+        {
+            if xe.is_nan() || !name.starts_with("gamma") {
+                continue;
+            }
+            // Angles against the case's amplitude, rates against ω·amplitude.
+            let s = if name.starts_with("gamma_dot") { scale * 2.0 * std::f64::consts::PI * b.f_n0_hz } else { scale };
+            let (eb, es) = ((xb - xe).abs() / s, (xs - xe).abs() / s);
+            assert!(eb <= 10.0 * sim.rtol, "{name}: batched error {eb:e} of the scale");
+            sum_b += eb;
+            sum_s += es;
+            n += 1;
+        }
+    }
+    eprintln!("{n} values: mean scaled error batched {:.2e}, single {:.2e}", sum_b / n as f64, sum_s / n as f64);
+    assert!(n >= 500);
+    assert!(sum_b <= sum_s, "batched {sum_b:e} vs single {sum_s:e}");
+}
+
+/// s, v, X, V of a case every millisecond, from the dense output.
+fn kinematics(g: &Gun) -> Vec<f64> {
+    struct Probe(Vec<f64>, usize);
+    impl Observer for Probe {
+        fn wants_dense(&mut self, e: &Ends) -> bool {
+            (self.1 as f64) * 1e-3 <= e.tb
+        }
+        fn segment(&mut self, seg: &Segment) {
+            while (self.1 as f64) * 1e-3 <= seg.ends.tb {
+                let t = self.1 as f64 * 1e-3;
+                let y: State = if t == seg.ends.tb { *seg.ends.yb } else { seg.dense.unwrap().eval(t) };
+                self.0.extend([S, V_P, X, V].map(|i| y[i]));
+                self.1 += 1;
+            }
+        }
+    }
+    let sim = Simulation { t_end: 0.3, rtol: 1e-11, atol: 1e-15, ..Simulation::default() };
+    let mut p = Probe(Vec::new(), 1);
+    simulate(g, &sim, &mut [&mut p]).unwrap();
+    p.0
+}
+
+/// Whether two kinematic histories differ by more than integration error
+/// (the step sequence, and so the last digits, follow γ as well).
+fn differ(a: &[f64], b: &[f64]) -> bool {
+    a.len() != b.len() || a.iter().zip(b).any(|(x, y)| (x - y).abs() > 1e-8 * x.abs().max(y.abs()) + 1e-12)
+}
+
+#[test]
+fn the_kinematic_key_holds_exactly_the_fields_the_kinematics_depend_on() {
+    let base = Gun::paper();
+    let key = kinematic_key(&base);
+    // Every gun field, changed a little: in the key exactly when s, v, X, V
+    // change.
+    let fields: Vec<(&str, &str)> = vec![
+        ("m", "15.0"),
+        ("M", "1500"),
+        ("omega", "5.0"),
+        ("A", "0.008"),
+        ("J_k0", "2000"),
+        ("rho", "800"),
+        ("phi", "0.6"),
+        ("phi1", "1.05"),
+        ("b", "0.012"),
+        ("k", "1.6e7"),
+        ("e", "0.05"),
+        ("d", "-0.1"),
+        ("t_g", "0.0085"),
+        ("zeta", "0.2"),
+        ("c", "50000"),
+        ("delta_M", "100"),
+        ("x_R0", "0.2"),
+        ("x_p0", "-0.3"),
+        ("gamma0", "1e-4"),
+        ("gamma_dot0", "0.01"),
+        ("g", "9.7"),
+        ("bore_moment", "gas_momentum"),
+        ("projectile_inertia", "rigid_body"),
+        ("recoil.F_f0", "25000"),
+        ("recoil.k_f", "50000"),
+        ("recoil.F_T", "4000"),
+        ("recoil.K_b", "2500"),
+        ("recoil.K_cb", "30000"),
+        ("recoil.model", "locked"),
+        ("pressure.0", "5.5501e7"),
+        ("pressure.1", "-8.56001e10"),
+        ("pressure.2", "1.680001e14"),
+        ("pressure.3", "-5.540001e16"),
+        ("pressure.4", "6.790001e18"),
+        ("pressure.5", "-2.880001e20"),
+    ];
+    let kin = kinematics(&base);
+    for (f, v) in fields {
+        let g = gun(&[(f, v.into())]);
+        let moved = differ(&kinematics(&g), &kin);
+        let in_key = kinematic_key(&g) != key;
+        assert_eq!(moved, in_key, "`{f}`: kinematics changed {moved}, key changed {in_key}");
+    }
+    // A tabulated F_R is in the key by its values.
+    let t1 = gun(&[("recoil", r#"{"model": "table", "t": [0, 1], "F_R": [6e4, 6e4]}"#.into())]);
+    let t2 = gun(&[("recoil", r#"{"model": "table", "t": [0, 1], "F_R": [6e4, 7e4]}"#.into())]);
+    assert_ne!(kinematic_key(&t1), kinematic_key(&t2));
+    assert!(differ(&kinematics(&t1), &kinematics(&t2)));
+}
+
+#[test]
+fn a_failing_case_fails_alone_in_the_runner() {
+    use backlash::runner::{solve_case, solve_cases};
+    use backlash::study::Plan;
+    // x_R0 = 1 m with J_k0 = 900: J(t) = J_k0 + M(X² − 2 x_R0 X) reaches 0
+    // during recoil for the smallest J_k0 only. The other cases share the
+    // kinematics and are solved as a group; the bad one must not take them
+    // down, and every row must equal its case solved alone.
+    let text = r#"{
+        "name": "fails",
+        "set": { "x_R0": 1.0 },
+        "grid": { "J_k0": [900, 2155, 3000], "d": [-0.03, 0.03, 0.3] }
+    }"#;
+    let plan = Plan::from_text(text, "fails.json", std::path::Path::new(".")).unwrap();
+    let rows = solve_cases(&plan, 0..plan.n_cases, Some(1e-3), &|_| {});
+    assert_eq!(rows.len(), 9);
+    for (id, (row, series)) in rows.iter().enumerate() {
+        assert_eq!(row.id, id as u64);
+        let (alone, alone_series) = solve_case(&plan, id as u64, Some(1e-3));
+        match (&row.outcome, &alone.outcome) {
+            (Err(a), Err(b)) => {
+                assert_eq!(a, b);
+                assert!(a.contains("J(t)"), "{a}");
+                assert!(series.is_empty());
+            }
+            (Ok(a), Ok(b)) => {
+                agree(a, b, 1e-7, 2e-10).unwrap();
+                assert_eq!(series.len(), alone_series.len());
+                assert!(series.case_id.iter().all(|&c| c == id as u64));
+            }
+            (a, b) => panic!("case {id}: batched {a:?}, alone {b:?}"),
+        }
+    }
+    assert!(rows[..3].iter().all(|(r, _)| r.outcome.is_err()), "the J_k0 = 900 cases fail");
+    assert!(rows[3..].iter().all(|(r, _)| r.outcome.is_ok()));
+}
+
+#[test]
+fn group_series_match_the_single_case_series() {
+    let guns = [gun(&[("d", "0.3".into())]), gun(&[("d", "-0.03".into()), ("zeta", "0.3".into())]), Gun::paper()];
+    let refs: Vec<&Gun> = guns.iter().collect();
+    let sim = Simulation::default();
+    let dt = 2.5e-4;
+    let mut group_rows: Vec<Vec<(f64, f64, f64)>> = vec![Vec::new(); guns.len()];
+    {
+        let mut sampler = GroupSampler::new(dt, |l, t, g, gd| group_rows[l].push((t, g, gd)));
+        simulate_group(&Group::new(&refs), &sim, &mut [&mut sampler]).unwrap();
+    }
+    for (g, rows) in guns.iter().zip(&group_rows) {
+        let mut single: Vec<(f64, f64, f64)> = Vec::new();
+        let mut sampler = Sampler::new(dt, |p| single.push((p.t, p.y[0], p.y[1])));
+        simulate(g, &sim, &mut [&mut sampler]).unwrap();
+        assert_eq!(rows.len(), single.len());
+        assert_eq!(rows.len(), 2001);
+        let scale = single.iter().fold(0.0f64, |m, r| m.max(r.1.abs()));
+        for (a, b) in rows.iter().zip(&single) {
+            assert_eq!(a.0, b.0, "the same sample times");
+            assert!((a.1 - b.1).abs() <= 1e-7 * scale, "γ at t = {}: {} vs {}", a.0, a.1, b.1);
+        }
+    }
+    // A group of one samples exactly what the single case does.
+    let mut one: Vec<(f64, f64, f64)> = Vec::new();
+    {
+        let mut sampler = GroupSampler::new(dt, |_, t, g, gd| one.push((t, g, gd)));
+        simulate_group(&Group::new(&refs[..1]), &sim, &mut [&mut sampler]).unwrap();
+    }
+    let mut single: Vec<(f64, f64, f64)> = Vec::new();
+    let mut sampler = Sampler::new(dt, |p| single.push((p.t, p.y[0], p.y[1])));
+    simulate(&guns[0], &sim, &mut [&mut sampler]).unwrap();
+    assert!(one.iter().zip(&single).all(|(a, b)| a.0.to_bits() == b.0.to_bits()
+        && a.1.to_bits() == b.1.to_bits()
+        && a.2.to_bits() == b.2.to_bits()));
+}
+
+#[test]
+fn the_progress_rate_is_whole_cases_per_second() {
+    use backlash::runner::thousands;
+    assert_eq!(thousands(14_701.4485), "14,701");
+    assert_eq!(thousands(250_000.6), "250,001");
+    assert_eq!(thousands(999.4), "999");
+    assert_eq!(thousands(1_234_567.0), "1,234,567");
+    assert_eq!(thousands(0.2), "0");
 }
