@@ -137,11 +137,11 @@ fn solve_group(guns: &[&Gun], sim: &Simulation, dt: Option<f64>) -> Vec<(Result<
 /// The valid cases grouped by kinematic key, groups in order of their first
 /// case and cases in order. Runs of equal keys (the usual study, where no
 /// kinematic field varies fastest) cost one comparison a case, not a hash.
-fn group_by_key(cases: &[(Case, Option<KinematicKey>)]) -> Vec<Vec<usize>> {
+fn group_by_key(keys: &[Option<KinematicKey>]) -> Vec<Vec<usize>> {
     let mut groups: Vec<Vec<usize>> = Vec::new();
     let mut index: HashMap<&KinematicKey, usize> = HashMap::new();
     let mut last: Option<(&KinematicKey, usize)> = None;
-    for (i, (_, key)) in cases.iter().enumerate() {
+    for (i, key) in keys.iter().enumerate() {
         let Some(key) = key else { continue };
         let g = match last {
             Some((k, g)) if k == key => g,
@@ -166,16 +166,9 @@ pub fn solve_cases(
     dt: Option<f64>,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<(CaseRow, SeriesRows)> {
-    let cases: Vec<(Case, Option<KinematicKey>)> = ids
-        .into_par_iter()
-        .map(|id| {
-            let case = plan.case(id);
-            let key = case.gun.as_ref().ok().map(kinematic_key);
-            (case, key)
-        })
-        .collect();
-    let groups = group_by_key(&cases);
-    let cases: Vec<Case> = cases.into_par_iter().map(|(c, _)| c).collect();
+    let cases: Vec<Case> = ids.into_par_iter().map(|id| plan.case(id)).collect();
+    let keys: Vec<Option<KinematicKey>> = cases.par_iter().map(|c| c.gun.as_ref().ok().map(kinematic_key)).collect();
+    let groups = group_by_key(&keys);
     let pieces: Vec<&[usize]> = groups.iter().flat_map(|g| g.chunks(GROUP_LANES)).collect();
     let solved: Vec<Vec<(Result<Reductions, String>, SeriesRows)>> = pieces
         .par_iter()

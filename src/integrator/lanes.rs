@@ -100,7 +100,72 @@ impl StateVec for Lanes {
         &mut self.data
     }
 
+    fn max_over_cases_ranked(
+        a: &Self,
+        b: &Self,
+        s: &Self,
+        rank: impl Fn(f64, f64) -> f64,
+        mut f: impl FnMut(f64, f64, usize) -> f64,
+    ) -> f64 {
+        let n = a.shared + a.width;
+        let mut best: Option<(f64, f64, f64)> = None;
+        let mut nan = false;
+        a.fold_sums(b, s, |sa, sb| {
+            // The rank as a plain loop (so it vectorises), then the largest.
+            let mut r = [0.0; BLOCK];
+            for ((r, &x), &y) in r.iter_mut().zip(sa).zip(sb) {
+                *r = rank(x, y);
+            }
+            for (i, &r) in r[..sa.len()].iter().enumerate() {
+                if r.is_nan() {
+                    nan = true;
+                } else if best.is_none_or(|(b, _, _)| r > b) {
+                    best = Some((r, sa[i], sb[i]));
+                }
+            }
+        });
+        if nan {
+            return f64::NAN;
+        }
+        let (_, x, y) = best.expect("a group has at least one lane");
+        f(x, y, n)
+    }
+
     fn max_over_cases(a: &Self, b: &Self, s: &Self, mut f: impl FnMut(f64, f64, usize) -> f64) -> f64 {
+        let n = a.shared + a.width;
+        let mut best = f64::NEG_INFINITY;
+        let mut nan = false;
+        a.fold_sums(b, s, |sa, sb| {
+            // The fold as a plain loop (so it vectorises), then the largest.
+            let mut v = [0.0; BLOCK];
+            for ((v, &x), &y) in v.iter_mut().zip(sa).zip(sb) {
+                *v = f(x, y, n);
+            }
+            for &v in &v[..sa.len()] {
+                if v.is_nan() {
+                    nan = true;
+                } else if v > best {
+                    best = v;
+                }
+            }
+        });
+        if nan {
+            f64::NAN
+        } else {
+            best
+        }
+    }
+}
+
+/// Lanes per block of the error sums.
+const BLOCK: usize = 64;
+
+impl Lanes {
+    /// Each lane's `Σ (a_i/s_i)²` and `Σ (b_i/s_i)²` over its own components
+    /// then the shared ones (its canonical order), handed to `each` in
+    /// blocks of lanes.
+    fn fold_sums(&self, b: &Lanes, s: &Lanes, mut each: impl FnMut(&[f64], &[f64])) {
+        let a = self;
         let sh = a.shared;
         // The shared terms are the same for every lane: square them once.
         let mut ta = [0.0; MAX_SHARED];
@@ -111,10 +176,6 @@ impl StateVec for Lanes {
             ta[i] = x * x;
             tb[i] = y * y;
         }
-        let n = sh + a.width;
-        let mut best = f64::NEG_INFINITY;
-        // Lanes in blocks: the sums vectorise, the fold `f` does not need to.
-        const BLOCK: usize = 64;
         let (mut sa, mut sb) = ([0.0; BLOCK], [0.0; BLOCK]);
         let mut first = 0;
         while first < a.lanes {
@@ -132,22 +193,9 @@ impl StateVec for Lanes {
                     *y += tb[i];
                 }
             }
-            // The fold as a plain loop (so it vectorises), then the largest.
-            let mut v = [0.0; BLOCK];
-            for ((v, &x), &y) in v.iter_mut().zip(sa.iter()).zip(sb.iter()) {
-                *v = f(x, y, n);
-            }
-            for &v in &v[..m] {
-                if v.is_nan() {
-                    return v;
-                }
-                if v > best {
-                    best = v;
-                }
-            }
+            each(sa, sb);
             first += m;
         }
-        best
     }
 }
 

@@ -85,6 +85,19 @@ pub trait StateVec: Clone {
     /// `n` components, summed in the case's canonical component order; returns
     /// the largest result (NaN as soon as one is NaN).
     fn max_over_cases(a: &Self, b: &Self, s: &Self, f: impl FnMut(f64, f64, usize) -> f64) -> f64;
+
+    /// [`StateVec::max_over_cases`] when `rank` orders the cases as `f`
+    /// does (a cheaper monotone surrogate): `f` is then evaluated for the
+    /// highest-ranked case only.
+    fn max_over_cases_ranked(
+        a: &Self,
+        b: &Self,
+        s: &Self,
+        _rank: impl Fn(f64, f64) -> f64,
+        f: impl FnMut(f64, f64, usize) -> f64,
+    ) -> f64 {
+        Self::max_over_cases(a, b, s, f)
+    }
 }
 
 impl<const N: usize> StateVec for SVector<f64, N> {
@@ -599,12 +612,18 @@ impl<V: StateVec> Stepper<V> {
             tableau::ErrorEstimate::Dop853 { e5, e3 } => {
                 combine0(&mut self.r5, &self.k, e5, 1.0);
                 combine0(&mut self.r3, &self.k, e3, 1.0);
-                V::max_over_cases(&self.r5, &self.r3, &self.sk, |err5, err3, n| {
-                    let mut deno = err5 + 0.01 * err3;
-                    if deno <= 0.0 {
-                        deno = 1.0;
+                let deno = |err5: f64, err3: f64| {
+                    let d = err5 + 0.01 * err3;
+                    if d <= 0.0 {
+                        1.0
+                    } else {
+                        d
                     }
-                    h.abs() * err5 * (1.0 / (n as f64 * deno)).sqrt()
+                };
+                // err² ∝ err5² / deno: the same order without a root.
+                let rank = |err5: f64, err3: f64| err5 * err5 / deno(err5, err3);
+                V::max_over_cases_ranked(&self.r5, &self.r3, &self.sk, rank, |err5, err3, n| {
+                    h.abs() * err5 * (1.0 / (n as f64 * deno(err5, err3))).sqrt()
                 })
             }
         }

@@ -35,7 +35,13 @@ pub const L_GAMMA_DOT: usize = 1;
 /// pressure polynomial, t_g, b, φ, g and the recoil law with its
 /// parameters). Cases with equal keys can share one kinematics solve.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
-pub struct KinematicKey(Vec<u64>);
+pub enum KinematicKey {
+    /// Hydraulic or locked recoil: every bit in place (no allocation, as
+    /// the key is taken once per case).
+    Fixed([u64; 20]),
+    /// A tabulated F_R: the table's values too.
+    Table(Vec<u64>),
+}
 
 /// −0 and +0 are the same value.
 fn bits(x: f64) -> u64 {
@@ -47,21 +53,30 @@ fn bits(x: f64) -> u64 {
 }
 
 pub fn kinematic_key(g: &Gun) -> KinematicKey {
-    let mut k = vec![bits(g.m), bits(g.M), bits(g.omega), bits(g.A), bits(g.t_g), bits(g.b), bits(g.phi), bits(g.g)];
-    k.extend(g.pressure.iter().map(|&a| bits(a)));
+    let mut k = [0u64; 20];
+    let common = [g.m, g.M, g.omega, g.A, g.t_g, g.b, g.phi, g.g];
+    for (slot, x) in k.iter_mut().zip(common.iter().chain(&g.pressure)) {
+        *slot = bits(*x);
+    }
     match &g.recoil {
         Recoil::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => {
-            k.push(0);
-            k.extend([*F_f0, *k_f, *F_T, *K_b, *K_cb].map(bits));
+            k[14] = 1;
+            for (slot, x) in k[15..].iter_mut().zip([*F_f0, *k_f, *F_T, *K_b, *K_cb]) {
+                *slot = bits(x);
+            }
+            KinematicKey::Fixed(k)
         }
-        Recoil::Locked => k.push(1),
+        Recoil::Locked => {
+            k[14] = 2;
+            KinematicKey::Fixed(k)
+        }
         Recoil::Table { t, F_R } => {
-            k.push(2);
-            k.push(t.len() as u64);
-            k.extend(t.iter().chain(F_R).map(|&x| bits(x)));
+            let mut v = k[..14].to_vec();
+            v.push(t.len() as u64);
+            v.extend(t.iter().chain(F_R).map(|&x| bits(x)));
+            KinematicKey::Table(v)
         }
     }
-    KinematicKey(k)
 }
 
 /// Per-case constants of the rotation equation, as arrays over the lanes
