@@ -86,6 +86,13 @@ pub trait StateVec: Clone {
     /// the largest result (NaN as soon as one is NaN).
     fn max_over_cases(a: &Self, b: &Self, s: &Self, f: impl FnMut(f64, f64, usize) -> f64) -> f64;
 
+    /// `out = base + scale · Σ w_j k_j` (see [`combine`]); a state type may
+    /// supply a faster loop with the same sums.
+    #[inline]
+    fn combine(out: &mut Self, base: Option<&[f64]>, ks: &[Self], weights: &[f64], scale: f64) {
+        combine_slices(out, base, ks, weights, scale)
+    }
+
     /// [`StateVec::max_over_cases`] when `rank` orders the cases as `f`
     /// does (a cheaper monotone surrogate): `f` is then evaluated for the
     /// highest-ranked case only.
@@ -109,6 +116,24 @@ impl<const N: usize> StateVec for SVector<f64, N> {
     #[inline]
     fn as_mut_slice(&mut self) -> &mut [f64] {
         self.as_mut_slice()
+    }
+
+    /// Fixed-size loops, each component summing its terms in stage order.
+    #[inline]
+    fn combine(out: &mut Self, base: Option<&[f64]>, ks: &[Self], weights: &[f64], scale: f64) {
+        let mut acc = [0.0; N];
+        if let Some(b) = base {
+            acc.copy_from_slice(b);
+        }
+        for (kj, &w) in ks.iter().zip(weights) {
+            if w != 0.0 {
+                let ws = w * scale;
+                for c in 0..N {
+                    acc[c] += ws * kj[c];
+                }
+            }
+        }
+        out.as_mut_slice().copy_from_slice(&acc);
     }
 
     /// One case: every component, in index order.
@@ -395,6 +420,29 @@ impl<const N: usize> Stepper<SVector<f64, N>> {
 /// are accumulated in registers, one pass over each stage.
 #[inline]
 fn combine<V: StateVec>(out: &mut V, base: Option<&[f64]>, ks: &[V], weights: &[f64], scale: f64) {
+    V::combine(out, base, ks, weights, scale)
+}
+
+/// [`combine`] over the flat arrays of any state.
+#[inline]
+fn combine_slices<V: StateVec>(out: &mut V, base: Option<&[f64]>, ks: &[V], weights: &[f64], scale: f64) {
+    let o = out.as_mut_slice();
+    if o.len() < 8 {
+        // One case: a pass per stage over a few components (the same sums).
+        match base {
+            Some(b) => o.copy_from_slice(b),
+            None => o.fill(0.0),
+        }
+        for (kj, &w) in ks.iter().zip(weights) {
+            if w != 0.0 {
+                let ws = w * scale;
+                for (x, k) in o.iter_mut().zip(kj.as_slice()) {
+                    *x += ws * k;
+                }
+            }
+        }
+        return;
+    }
     let mut terms: [(f64, &[f64]); MAX_STAGES] = [(0.0, &[]); MAX_STAGES];
     let mut n = 0;
     for (kj, &w) in ks.iter().zip(weights) {
@@ -403,24 +451,7 @@ fn combine<V: StateVec>(out: &mut V, base: Option<&[f64]>, ks: &[V], weights: &[
             n += 1;
         }
     }
-    let o = out.as_mut_slice();
-    if o.len() < 8 {
-        // One case: too short for vectors to pay for the dispatch.
-        combine_short(o, base, &terms[..n]);
-    } else {
-        combine_kernel(o, base, &terms[..n]);
-    }
-}
-
-#[inline]
-fn combine_short(o: &mut [f64], base: Option<&[f64]>, terms: &[(f64, &[f64])]) {
-    for (c, x) in o.iter_mut().enumerate() {
-        let mut acc = base.map_or(0.0, |b| b[c]);
-        for &(w, k) in terms {
-            acc += w * k[c];
-        }
-        *x = acc;
-    }
+    combine_kernel(o, base, &terms[..n]);
 }
 
 /// The vector kernel of [`combine`], compiled for AVX-512 and AVX2 besides
