@@ -98,10 +98,12 @@ fn solve_single(gun: &Gun, sim: &Simulation, dt: Option<f64>) -> (Result<Reducti
     }
 }
 
-/// Most cases integrated as one group. A group's stages, interpolant and
-/// reducer state take about 420 bytes a case, so 64 cases (27 kB) stay in
-/// the L1 data cache; measured fastest of 16-256 (BENCHMARKS.md).
-pub const GROUP_LANES: usize = 64;
+/// Most cases integrated as one group. The group's stages take about 270
+/// bytes a case (110 kB for 256, inside the 2 MB L2 of this machine's cores);
+/// larger groups spread the per-step costs (kinematics, step control, the
+/// subset dense output's set-up) over more cases. Measured: 256 and 512
+/// equally fastest of 16-1024 (BENCHMARKS.md).
+pub const GROUP_LANES: usize = 256;
 
 /// Solves one group of cases that share their kinematics, in case order:
 /// each case's outcome and sampled series. If the group cannot be solved as

@@ -111,16 +111,19 @@ impl StateVec for Lanes {
         let mut best: Option<(f64, f64, f64)> = None;
         let mut nan = false;
         a.fold_sums(b, s, |sa, sb| {
-            // The rank as a plain loop (so it vectorises), then the largest.
+            // The rank, its largest value and NaN test as plain loops (so
+            // they vectorise), then the first lane with that rank.
+            let m = sa.len();
             let mut r = [0.0; BLOCK];
             for ((r, &x), &y) in r.iter_mut().zip(sa).zip(sb) {
                 *r = rank(x, y);
             }
-            for (i, &r) in r[..sa.len()].iter().enumerate() {
-                if r.is_nan() {
-                    nan = true;
-                } else if best.is_none_or(|(b, _, _)| r > b) {
-                    best = Some((r, sa[i], sb[i]));
+            let r = &r[..m];
+            nan |= r.iter().fold(false, |acc, x| acc | x.is_nan());
+            let top = r.iter().fold(f64::NEG_INFINITY, |acc, &x| if x > acc { x } else { acc });
+            if best.is_none_or(|(b, _, _)| top > b) {
+                if let Some(i) = r.iter().position(|&x| x == top) {
+                    best = Some((top, sa[i], sb[i]));
                 }
             }
         });

@@ -145,14 +145,12 @@ impl GroupObserver for GroupReducer {
         let e = &seg.ends;
         let yb_dot = e.yb.comp(L_GAMMA_DOT);
         let ya_dot = e.ya.comp(L_GAMMA_DOT);
-        // Lanes not searched: only the sign of γ̇ at the end.
-        for l in 0..yb_dot.len() {
-            if !(self.any_search && self.search[l]) {
-                let s = sign(yb_dot[l]);
-                if s != 0.0 {
-                    self.last_sign[l] = s;
-                }
-            }
+        // Lanes not searched: only the sign of γ̇ at the end (branch-free).
+        let any = self.any_search;
+        for ((last, &g), &searched) in self.last_sign.iter_mut().zip(yb_dot).zip(&self.search) {
+            let s = sign(g);
+            let keep = (any && searched) || s == 0.0;
+            *last = if keep { *last } else { s };
         }
         let dense = match seg.dense {
             Some(d) if self.any_search => d,
