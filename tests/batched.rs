@@ -328,7 +328,7 @@ fn group_series_match_the_single_case_series() {
 #[test]
 fn the_progress_rate_is_whole_cases_per_second() {
     use backlash::runner::thousands;
-    assert_eq!(thousands(14_701.4485), "14,701");
+    assert_eq!(thousands(14_701.448_5), "14,701");
     assert_eq!(thousands(250_000.6), "250,001");
     assert_eq!(thousands(999.4), "999");
     assert_eq!(thousands(1_234_567.0), "1,234,567");
