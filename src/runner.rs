@@ -216,14 +216,31 @@ fn pool(jobs: usize) -> anyhow::Result<rayon::ThreadPool> {
     rayon::ThreadPoolBuilder::new().num_threads(jobs.max(1)).build().context("cannot start the worker threads")
 }
 
-/// Estimated wall time of the whole study, s, from the first cases of the
-/// plan (up to one group's worth), solved the way the run solves them, on
-/// one thread, scaled by `jobs`.
+/// Estimated wall time of the whole study, s: four runs of consecutive cases
+/// spread over the plan (so they group as the run would group them, 256
+/// cases at most), solved the way the run solves them on one thread, scaled
+/// to the study and `jobs`.
 pub fn estimate(plan: &Plan, jobs: usize) -> (f64, u64) {
     let n = plan.n_cases;
-    let sample = n.min(GROUP_LANES as u64);
+    let block = (GROUP_LANES as u64 / 4).min(n);
+    let blocks = if block == 0 { 0 } else { (n / block).min(4) };
+    let ranges: Vec<std::ops::Range<u64>> = (0..blocks)
+        .map(|b| {
+            let first = if blocks <= 1 { 0 } else { b * (n - block) / (blocks - 1) };
+            first..first + block
+        })
+        .collect();
+    let sample: u64 = ranges.iter().map(|r| r.end - r.start).sum();
+    let one = match pool(1) {
+        Ok(p) => p,
+        Err(_) => return (f64::NAN, 0),
+    };
     let start = Instant::now();
-    std::hint::black_box(solve_cases(plan, 0..sample, plan.series_dt, &|_| {}));
+    one.install(|| {
+        for r in &ranges {
+            std::hint::black_box(solve_cases(plan, r.clone(), plan.series_dt, &|_| {}));
+        }
+    });
     let per_case = start.elapsed().as_secs_f64() / sample.max(1) as f64;
     (per_case * n as f64 / jobs.max(1) as f64, sample)
 }

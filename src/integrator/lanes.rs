@@ -39,14 +39,6 @@ impl Lanes {
         self.data.resize(self.shared + self.width * lanes, 0.0);
     }
 
-    pub fn width(&self) -> usize {
-        self.width
-    }
-
-    pub fn shared_len(&self) -> usize {
-        self.shared
-    }
-
     pub fn shared(&self) -> &[f64] {
         &self.data[..self.shared]
     }
