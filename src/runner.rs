@@ -216,14 +216,14 @@ fn pool(jobs: usize) -> anyhow::Result<rayon::ThreadPool> {
     rayon::ThreadPoolBuilder::new().num_threads(jobs.max(1)).build().context("cannot start the worker threads")
 }
 
-/// Estimated wall time of the whole study, s: four runs of consecutive cases
-/// spread over the plan (so they group as the run would group them, 256
-/// cases at most), solved the way the run solves them on one thread, scaled
-/// to the study and `jobs`.
+/// Estimated wall time of the whole study, s: up to four runs of one
+/// group's worth of consecutive cases spread over the plan (so they group as
+/// the run groups them), solved the way the run solves them on one thread,
+/// scaled to the study and `jobs`.
 pub fn estimate(plan: &Plan, jobs: usize) -> (f64, u64) {
     let n = plan.n_cases;
-    let block = (GROUP_LANES as u64 / 4).min(n);
-    let blocks = if block == 0 { 0 } else { (n / block).min(4) };
+    let block = (GROUP_LANES as u64).min(n);
+    let blocks = n.checked_div(block).unwrap_or(0).min(4);
     let ranges: Vec<std::ops::Range<u64>> = (0..blocks)
         .map(|b| {
             let first = if blocks <= 1 { 0 } else { b * (n - block) / (blocks - 1) };
