@@ -2,18 +2,22 @@
 //! during firing, solved exactly and fast enough for large design studies.
 //!
 //! Modules, in dependency order (each uses only those above it):
-//! - [`integrator`]: embedded Runge-Kutta with dense output and root finding;
-//!   knows nothing of guns.
+//! - [`integrator`]: embedded Runge-Kutta with dense output and root finding,
+//!   one stepping loop for one case or a group of cases in lockstep
+//!   (`Lanes`); knows nothing of guns.
 //! - [`gun`]: the gun description: JSON input, presets, typed fields, validation.
-//! - [`model`]: the physics of spec `model.md`; knows nothing of integrators.
-//! - [`solve`]: drives the integrator through the model's phases and events.
+//! - [`model`]: the physics of spec `model.md` for one case, and for a group
+//!   of cases sharing their kinematics (`model::group`, with the kinematic
+//!   key); knows nothing of integrators.
+//! - [`solve`]: drives the integrator through the model's phases and events,
+//!   for one case or a group (`solve::group`).
 //! - [`reductions`], [`series`]: per-case results and sampled time series,
 //!   computed while integrating.
 //! - [`study`]: study files resolved into a validated plan of cases and claims.
 //! - [`output`]: result files (Parquet, CSV, all written atomically) and tables.
 //! - [`expect`], [`rank`]: claims and layout rankings judged from the tables.
-//! - [`runner`]: runs a plan in parallel, streaming rows to the tables, and
-//!   judges its claims.
+//! - [`runner`]: runs a plan in parallel, cases grouped by kinematic key and
+//!   solved batched, streaming rows to the tables, and judges its claims.
 //! - [`plot`], [`report`]: figures and `REPORT.md` drawn from the tables.
 //! - [`reproduce`]: the paper's Figures 2-6.
 //! - [`cli`]: the `backlash` command line.

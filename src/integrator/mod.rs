@@ -86,7 +86,8 @@ pub trait StateVec: Clone {
     /// the largest result (NaN as soon as one is NaN).
     fn max_over_cases(a: &Self, b: &Self, s: &Self, f: impl FnMut(f64, f64, usize) -> f64) -> f64;
 
-    /// `out = base + scale · Σ w_j k_j` (see [`combine`]); a state type may
+    /// `out = base + scale · Σ w_j k_j`, each component summing its terms in
+    /// stage order, skipping zero weights; a state type may
     /// supply a faster loop with the same sums.
     #[inline]
     fn combine(out: &mut Self, base: Option<&[f64]>, ks: &[Self], weights: &[f64], scale: f64) {
