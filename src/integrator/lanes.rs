@@ -14,7 +14,7 @@ use super::{Interpolant, StateVec, Stepper, System, MAX_STAGES};
 /// Most shared components a group state may have.
 pub const MAX_SHARED: usize = 8;
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Lanes {
     shared: usize,
     width: usize,
@@ -33,10 +33,21 @@ impl Lanes {
         self.lanes
     }
 
-    /// Changes the number of lanes, keeping the allocation (values unset).
+    /// Changes the number of lanes, keeping the allocation (values unset:
+    /// the buffer only ever grows, so a subset that shrinks and grows from
+    /// step to step is not zero-filled each time).
     pub fn reshape(&mut self, lanes: usize) {
         self.lanes = lanes;
-        self.data.resize(self.shared + self.width * lanes, 0.0);
+        let need = self.len();
+        if self.data.len() < need {
+            self.data.resize(need, 0.0);
+        }
+    }
+
+    /// Components in use: the shared ones and `width` per lane.
+    #[inline]
+    fn len(&self) -> usize {
+        self.shared + self.width * self.lanes
     }
 
     pub fn shared(&self) -> &[f64] {
@@ -76,7 +87,8 @@ impl Lanes {
     /// writing a right-hand side.
     #[inline]
     pub fn split_mut(&mut self) -> (&mut [f64], std::slice::ChunksExactMut<'_, f64>) {
-        let (sh, rest) = self.data.split_at_mut(self.shared);
+        let n = self.len();
+        let (sh, rest) = self.data[..n].split_at_mut(self.shared);
         (sh, rest.chunks_exact_mut(self.lanes))
     }
 }
@@ -84,12 +96,13 @@ impl Lanes {
 impl StateVec for Lanes {
     #[inline]
     fn as_slice(&self) -> &[f64] {
-        &self.data
+        &self.data[..self.len()]
     }
 
     #[inline]
     fn as_mut_slice(&mut self) -> &mut [f64] {
-        &mut self.data
+        let n = self.len();
+        &mut self.data[..n]
     }
 
     fn max_over_cases_ranked(

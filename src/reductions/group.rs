@@ -164,7 +164,10 @@ impl GroupObserver for GroupReducer {
         for (x, t) in times.iter_mut().zip(solve::sample_times(e.ta, e.tb).skip(1)) {
             *x = t;
         }
-        self.samples.resize(times.len() * n, 0.0);
+        // Grown only, never refilled: every value read is written below.
+        if self.samples.len() < times.len() * n {
+            self.samples.resize(times.len() * n, 0.0);
+        }
         for (k, &t) in times.iter().enumerate() {
             let row = &mut self.samples[k * n..(k + 1) * n];
             if t == e.tb {
