@@ -117,13 +117,16 @@ fn run_batched(args: &BenchArgs, sim: &Simulation) -> anyhow::Result<Outcome> {
     // Accuracy against the single-case path, and the work per group.
     let mut worst = ("", 0.0, 0usize);
     let (mut steps, mut evals) = (0u64, 0u64);
+    let mut single_steps: Vec<u64> = Vec::with_capacity(guns.len());
     let mut i = 0;
     for g in &groups {
         let (red, run) = simulate_group(g, sim, &mut []).map_err(|e| anyhow::anyhow!("{}", e.error))?;
         steps += run.stats.accepted;
         evals += run.stats.evaluations;
         for r in &red {
-            let single = simulate(&guns[i], sim, &mut [])?.reductions;
+            let alone = simulate(&guns[i], sim, &mut [])?;
+            single_steps.push(alone.run.stats.accepted);
+            let single = alone.reductions;
             let (col, err) = max_rel_diff(r, &single);
             if err > worst.1 {
                 worst = (col, err, i);
@@ -131,6 +134,12 @@ fn run_batched(args: &BenchArgs, sim: &Simulation) -> anyhow::Result<Outcome> {
             i += 1;
         }
     }
+    single_steps.sort_unstable();
+    println!(
+        "steps of each case alone: median {}, max {} (a group takes at every step the smallest step any of its cases needs)",
+        single_steps[single_steps.len() / 2],
+        single_steps[single_steps.len() - 1]
+    );
     let mut per_case_us = Vec::with_capacity(args.repeat);
     for _ in 0..args.repeat.max(1) {
         let start = Instant::now();
