@@ -151,28 +151,37 @@ pub struct Run {
     pub events: u32,
 }
 
-/// Whether an event of `phase` may lie in `(ta, tb]`. Outside `Held`, the
-/// event functions (V, X, −V) cannot return to their phase's side within a
-/// step once they reach zero, so the end value decides; `Held` events involve
-/// the bore force and are always searched.
-fn event_possible(model: &Model, phase: Phase, ends: &Ends) -> bool {
+/// Whether an event of `phase` may lie in `(ta, tb]`, from the state `yb` at
+/// `tb`. Outside `Held`, the event functions (V, X, −V) cannot return to
+/// their phase's side within a step once they reach zero, so the end value
+/// decides; `Held` events involve the bore force and are always searched.
+/// (One rule for one case and a group: the event functions read only the
+/// kinematic components.)
+pub(crate) fn event_possible(model: &Model, phase: Phase, tb: f64, yb: &State) -> bool {
     if phase.motion == Motion::Held {
         return !model.events(phase).is_empty();
     }
-    model.events(phase).iter().any(|&ev| model.event_value(ev, phase.bore, ends.tb, ends.yb) <= 0.0)
+    model.events(phase).iter().any(|&ev| model.event_value(ev, phase.bore, tb, yb) <= 0.0)
 }
 
-/// Earliest event of `phase` in `(ta, tb]` on the dense output, if any.
-fn first_event(model: &Model, phase: Phase, dense: &Dense<6>, ends: &Ends) -> Option<(Event, f64)> {
-    let (ta, tb) = (ends.ta, ends.tb);
+/// Earliest event of `phase` in `(ta, tb]`, if any: bracketed on `state_at`
+/// (the dense output) and located by Brent's method. `ya`, `yb` are the
+/// step's end states.
+pub(crate) fn first_event(
+    model: &Model,
+    phase: Phase,
+    (ta, ya): (f64, &State),
+    (tb, yb): (f64, &State),
+    state_at: impl Fn(f64) -> State,
+) -> Option<(Event, f64)> {
     let mut best: Option<(Event, f64)> = None;
     for &ev in model.events(phase) {
         let g = |t: f64| {
-            let y = if t == tb { *ends.yb } else { dense.eval(t) };
+            let y = if t == tb { *yb } else { state_at(t) };
             model.event_value(ev, phase.bore, t, &y)
         };
         let mut t_prev = ta;
-        let mut g_prev = model.event_value(ev, phase.bore, ta, ends.ya);
+        let mut g_prev = model.event_value(ev, phase.bore, ta, ya);
         for t in sample_times(ta, tb).skip(1) {
             if best.is_some_and(|(_, t_best)| t_prev >= t_best) {
                 break;
@@ -229,14 +238,11 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
         rk.step(&mut f, t_stop).map_err(|e| fail(e, phase, rk.t(), rk.y()))?;
         let (ta, ya, fa) = (rk.t_old(), *rk.y_old(), *rk.f_old());
         let (mut tb, mut yb) = (rk.t(), *rk.y());
-        let hit = {
-            let fb = *rk.f();
-            let step = Ends { ta, tb, ya: &ya, yb: &yb, fa: &fa, fb: &fb };
-            if event_possible(model, phase, &step) {
-                first_event(model, phase, rk.dense(&mut f), &step)
-            } else {
-                None
-            }
+        let hit = if event_possible(model, phase, tb, &yb) {
+            let dense: &Dense<6> = rk.dense(&mut f);
+            first_event(model, phase, (ta, &ya), (tb, &yb), |t| dense.eval(t))
+        } else {
+            None
         };
         if let Some((_, te)) = hit {
             if te < tb {

@@ -9,11 +9,11 @@
 //! every case's own error estimate is within its tolerance (see
 //! [`crate::integrator`]), so no case is solved less accurately than alone.
 
-use crate::integrator::{roots, IntegratorError, Interpolant, Lanes, Poly, Stepper, SubsetDense, DOP853};
+use crate::integrator::{IntegratorError, Interpolant, Lanes, Poly, Stepper, SubsetDense, DOP853};
 use crate::model::group::{Group, SHARED, SHARED_IN_STATE};
-use crate::model::{Bore, Event, Motion, Phase};
+use crate::model::{Bore, Event, Phase};
 
-use super::{sample_times, CaseError, Run, Simulation, ROOT_TOL};
+use super::{event_possible, first_event, CaseError, Run, Simulation};
 
 /// The two ends of a piece of a group's solution.
 pub struct GroupEnds<'a> {
@@ -106,56 +106,6 @@ pub struct GroupError {
     pub error: CaseError,
 }
 
-/// Whether an event of `phase` may lie in `(ta, tb]` (as for one case).
-fn event_possible(group: &Group, phase: Phase, yb: &Lanes, tb: f64) -> bool {
-    let model = &group.lead;
-    if phase.motion == Motion::Held {
-        return !model.events(phase).is_empty();
-    }
-    let y = Group::shared_state(yb.shared());
-    model.events(phase).iter().any(|&ev| model.event_value(ev, phase.bore, tb, &y) <= 0.0)
-}
-
-/// Earliest event of `phase` in `(ta, tb]` on the shared components' dense
-/// output, if any.
-fn first_event(group: &Group, phase: Phase, dense: &Interpolant<Lanes>, ends: &GroupEnds) -> Option<(Event, f64)> {
-    let model = &group.lead;
-    let (ta, tb) = (ends.ta, ends.tb);
-    let mut best: Option<(Event, f64)> = None;
-    let ya = Group::shared_state(ends.ya.shared());
-    let yb = Group::shared_state(ends.yb.shared());
-    for &ev in model.events(phase) {
-        let g = |t: f64| {
-            let y = if t == tb {
-                yb
-            } else {
-                let mut sh = [0.0; SHARED];
-                dense.eval_into(t, 0..SHARED, &mut sh);
-                Group::shared_state(&sh)
-            };
-            model.event_value(ev, phase.bore, t, &y)
-        };
-        let mut t_prev = ta;
-        let mut g_prev = model.event_value(ev, phase.bore, ta, &ya);
-        for t in sample_times(ta, tb).skip(1) {
-            if best.is_some_and(|(_, t_best)| t_prev >= t_best) {
-                break;
-            }
-            let gt = g(t);
-            if (g_prev > 0.0 && gt <= 0.0) || (g_prev == 0.0 && gt < 0.0) {
-                let root = roots::brent(g, t_prev, g_prev, t, gt, ROOT_TOL);
-                if best.is_none_or(|(_, t_best)| root < t_best) {
-                    best = Some((ev, root));
-                }
-                break;
-            }
-            t_prev = t;
-            g_prev = gt;
-        }
-    }
-    best
-}
-
 /// Integrates every case of `group` from t = 0 to `sim.t_end`, feeding
 /// `observers`. `sim` must have been validated against the guns.
 pub fn run_group(group: &Group, sim: &Simulation, observers: &mut [&mut dyn GroupObserver]) -> Result<Run, GroupError> {
@@ -201,10 +151,19 @@ pub fn run_group(group: &Group, sim: &Simulation, observers: &mut [&mut dyn Grou
         let t_stop = stops[stop_idx];
         rk.step(&mut f, t_stop).map_err(|e| fail(e, phase, rk.t(), rk.y()))?;
         let ta = rk.t_old();
-        let hit = if event_possible(group, phase, rk.y(), rk.t()) {
+        let yb_kin = Group::shared_state(rk.y().shared());
+        let hit = if event_possible(model, phase, rk.t(), &yb_kin) {
             rk.prepare_dense(&mut f);
-            let ends = GroupEnds { ta, tb: rk.t(), ya: rk.y_old(), yb: rk.y(), fa: rk.f_old(), fb: rk.f() };
-            first_event(group, phase, rk.interpolant(), &ends)
+            let dense = rk.interpolant();
+            // The event functions read the kinematics alone: the shared
+            // components of the group's dense output.
+            let state_at = |t: f64| {
+                let mut sh = [0.0; SHARED];
+                dense.eval_into(t, 0..SHARED, &mut sh);
+                Group::shared_state(&sh)
+            };
+            let ya_kin = Group::shared_state(rk.y_old().shared());
+            first_event(model, phase, (ta, &ya_kin), (rk.t(), &yb_kin), state_at)
         } else {
             None
         };
