@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 pub mod group;
 
 use crate::gun::Gun;
+use crate::integrator::Poly;
 use crate::model::{Event, Model, Phase, State, GAMMA, GAMMA_DOT, V_P, X};
 use crate::solve::{self, CaseError, Ends, Observer, Run, Segment, Simulation};
 
@@ -102,44 +103,34 @@ impl Reductions {
     }
 }
 
-/// The observer that computes [`Reductions`] in constant memory.
-#[derive(Debug, Clone)]
-pub struct Reducer {
+/// The extrema of one case's γ found so far, and how they become the
+/// extremum columns: shared by the single-case and the group reducer.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Extrema {
     max: (f64, f64),
     min: (f64, f64),
     first_extremum: Option<f64>,
     maxima: u64,
     t_first_max: f64,
     t_last_max: f64,
-    /// Sign of γ̇ at the last point where it was non-zero (0 before any).
-    last_sign: f64,
-    exit: Option<(f64, f64, f64)>,
-    recoil_stop: Option<(f64, f64)>,
-    locked: bool,
-    /// Whether the current piece may hold an extremum (see `wants_dense`).
-    search: bool,
 }
 
-impl Default for Reducer {
+impl Default for Extrema {
     fn default() -> Self {
-        Reducer {
+        Extrema {
             max: (f64::NEG_INFINITY, f64::NAN),
             min: (f64::INFINITY, f64::NAN),
             first_extremum: None,
             maxima: 0,
             t_first_max: f64::NAN,
             t_last_max: f64::NAN,
-            last_sign: 0.0,
-            exit: None,
-            recoil_stop: None,
-            locked: false,
-            search: false,
         }
     }
 }
 
-impl Reducer {
-    fn candidate(&mut self, t: f64, gamma: f64) {
+impl Extrema {
+    /// A value of γ that may be the largest or smallest (start, end).
+    pub(crate) fn candidate(&mut self, t: f64, gamma: f64) {
         if gamma > self.max.0 {
             self.max = (gamma, t);
         }
@@ -162,10 +153,45 @@ impl Reducer {
         }
     }
 
-    /// The reductions, given the gun they were computed for.
-    pub fn finish_for(&self, gun: &Gun, model: &Model) -> Reductions {
-        let (gamma_exit, gamma_dot_exit, muzzle_velocity) = self.exit.unwrap_or((f64::NAN, f64::NAN, f64::NAN));
-        let (t_recoil, recoil_length) = match (self.recoil_stop, self.locked) {
+    /// Scans one piece of the solution for extrema: γ̇ at the bracketing
+    /// `samples` (time, value) after `(ta, g_a)`, each sign change located as
+    /// a root of the interpolant `dot` of γ̇ and valued on `gamma`'s. `last`
+    /// is the sign of γ̇ where it was last non-zero.
+    pub(crate) fn scan(
+        &mut self,
+        last: &mut f64,
+        (ta, g_a): (f64, f64),
+        samples: impl IntoIterator<Item = (f64, f64)>,
+        dot: impl Fn() -> Poly,
+        gamma: impl Fn() -> Poly,
+    ) {
+        let (mut t_prev, mut g_prev) = (ta, g_a);
+        for (t, g) in samples {
+            let s = sign(g);
+            if s != 0.0 && s != *last && *last != 0.0 {
+                // γ̇ changed sign in [t_prev, t]: an extremum of γ.
+                let root = if g_prev == 0.0 { t_prev } else { dot().root(t_prev, g_prev, t, g, solve::ROOT_TOL) };
+                self.extremum(root, gamma().eval(root), *last > 0.0);
+            }
+            if s != 0.0 {
+                *last = s;
+            }
+            t_prev = t;
+            g_prev = g;
+        }
+    }
+
+    /// The reductions, given the values at exit `(γ, γ̇, v)`, the recoil
+    /// stop `(t, X)` if there was one, whether the recoil was locked, and the
+    /// case's constants `(f_n0, f_d0, ζ0, c)`.
+    pub(crate) fn reductions(
+        &self,
+        (gamma_exit, gamma_dot_exit, muzzle_velocity): (f64, f64, f64),
+        recoil_stop: Option<(f64, f64)>,
+        locked: bool,
+        (f_n0_hz, f_d0_hz, zeta0, c): (f64, f64, f64, f64),
+    ) -> Reductions {
+        let (t_recoil, recoil_length) = match (recoil_stop, locked) {
             (Some((t, x)), _) => (t, x),
             (None, true) => (f64::NAN, 0.0),
             (None, false) => (f64::NAN, f64::NAN),
@@ -188,10 +214,10 @@ impl Reducer {
             gamma_exit,
             gamma_dot_exit,
             frequency_hz,
-            f_n0_hz: gun.f_n0(),
-            f_d0_hz: gun.f_d0(),
-            zeta0: gun.zeta0(),
-            c: model.c(),
+            f_n0_hz,
+            f_d0_hz,
+            zeta0,
+            c,
             muzzle_velocity,
             recoil_length,
             t_recoil,
@@ -199,10 +225,35 @@ impl Reducer {
     }
 }
 
+/// The observer that computes [`Reductions`] in constant memory.
+#[derive(Debug, Clone, Default)]
+pub struct Reducer {
+    extrema: Extrema,
+    /// Sign of γ̇ at the last point where it was non-zero (0 before any).
+    last_sign: f64,
+    exit: Option<(f64, f64, f64)>,
+    recoil_stop: Option<(f64, f64)>,
+    locked: bool,
+    /// Whether the current piece may hold an extremum (see `wants_dense`).
+    search: bool,
+}
+
+impl Reducer {
+    /// The reductions, given the gun they were computed for.
+    pub fn finish_for(&self, gun: &Gun, model: &Model) -> Reductions {
+        self.extrema.reductions(
+            self.exit.unwrap_or((f64::NAN, f64::NAN, f64::NAN)),
+            self.recoil_stop,
+            self.locked,
+            (gun.f_n0(), gun.f_d0(), gun.zeta0(), model.c()),
+        )
+    }
+}
+
 impl Observer for Reducer {
     fn start(&mut self, _model: &Model, phase: Phase, t: f64, y: &State) {
         self.locked = phase.motion == crate::model::Motion::Locked;
-        self.candidate(t, y[GAMMA]);
+        self.extrema.candidate(t, y[GAMMA]);
         self.last_sign = sign(y[GAMMA_DOT]);
     }
 
@@ -229,27 +280,16 @@ impl Observer for Reducer {
                 return;
             }
         };
-        let mut t_prev = e.ta;
-        let mut g_prev = e.ya[GAMMA_DOT];
-        for t in solve::sample_times(e.ta, e.tb).skip(1) {
-            let g = if t == e.tb { e.yb[GAMMA_DOT] } else { dense.component(GAMMA_DOT, t) };
-            let s = sign(g);
-            if s != 0.0 && s != self.last_sign && self.last_sign != 0.0 {
-                // γ̇ changed sign in [t_prev, t]: an extremum of γ.
-                let root = if g_prev == 0.0 {
-                    t_prev
-                } else {
-                    dense.poly(GAMMA_DOT).root(t_prev, g_prev, t, g, solve::ROOT_TOL)
-                };
-                let gamma = dense.poly(GAMMA).eval(root);
-                self.extremum(root, gamma, self.last_sign > 0.0);
-            }
-            if s != 0.0 {
-                self.last_sign = s;
-            }
-            t_prev = t;
-            g_prev = g;
-        }
+        let samples = solve::sample_times(e.ta, e.tb)
+            .skip(1)
+            .map(|t| (t, if t == e.tb { e.yb[GAMMA_DOT] } else { dense.component(GAMMA_DOT, t) }));
+        self.extrema.scan(
+            &mut self.last_sign,
+            (e.ta, e.ya[GAMMA_DOT]),
+            samples,
+            || dense.poly(GAMMA_DOT),
+            || dense.poly(GAMMA),
+        );
     }
 
     fn event(&mut self, event: Event, t: f64, y: &State) {
@@ -263,7 +303,7 @@ impl Observer for Reducer {
     }
 
     fn finish(&mut self, t: f64, y: &State) {
-        self.candidate(t, y[GAMMA]);
+        self.extrema.candidate(t, y[GAMMA]);
     }
 }
 

@@ -6,7 +6,7 @@
 //! single-case reducer's steps in the same order, so a group of one reduces
 //! to the single-case numbers bit for bit.
 
-use super::{sign, Reductions};
+use super::{sign, Extrema, Reductions};
 use crate::integrator::Lanes;
 use crate::model::group::{Group, G_VP, G_X, L_GAMMA, L_GAMMA_DOT};
 use crate::model::{Event, Motion, Phase};
@@ -16,12 +16,9 @@ use crate::solve::{self, Run};
 /// The group observer that computes every lane's [`Reductions`].
 #[derive(Debug, Clone)]
 pub struct GroupReducer {
-    max: Vec<(f64, f64)>,
-    min: Vec<(f64, f64)>,
-    first_extremum: Vec<Option<f64>>,
-    maxima: Vec<u64>,
-    t_first_max: Vec<f64>,
-    t_last_max: Vec<f64>,
+    extrema: Vec<Extrema>,
+    /// Per lane: the sign of γ̇ where it was last non-zero, and whether the
+    /// current piece may hold an extremum (arrays, so they vectorise).
     last_sign: Vec<f64>,
     search: Vec<bool>,
     any_search: bool,
@@ -37,12 +34,7 @@ pub struct GroupReducer {
 impl GroupReducer {
     pub fn new(lanes: usize) -> GroupReducer {
         GroupReducer {
-            max: vec![(f64::NEG_INFINITY, f64::NAN); lanes],
-            min: vec![(f64::INFINITY, f64::NAN); lanes],
-            first_extremum: vec![None; lanes],
-            maxima: vec![0; lanes],
-            t_first_max: vec![f64::NAN; lanes],
-            t_last_max: vec![f64::NAN; lanes],
+            extrema: vec![Extrema::default(); lanes],
             last_sign: vec![0.0; lanes],
             search: vec![false; lanes],
             any_search: false,
@@ -54,67 +46,16 @@ impl GroupReducer {
         }
     }
 
-    #[inline]
-    fn candidate(&mut self, l: usize, t: f64, gamma: f64) {
-        if gamma > self.max[l].0 {
-            self.max[l] = (gamma, t);
-        }
-        if gamma < self.min[l].0 {
-            self.min[l] = (gamma, t);
-        }
-    }
-
-    fn extremum(&mut self, l: usize, t: f64, gamma: f64, is_max: bool) {
-        self.candidate(l, t, gamma);
-        if self.first_extremum[l].is_none() {
-            self.first_extremum[l] = Some(gamma);
-        }
-        if is_max {
-            if self.maxima[l] == 0 {
-                self.t_first_max[l] = t;
-            }
-            self.maxima[l] += 1;
-            self.t_last_max[l] = t;
-        }
-    }
-
     /// The reductions of lane `l`.
     pub fn finish_lane(&self, group: &Group, l: usize) -> Reductions {
-        let info = group.info(l);
+        let i = group.info(l);
         let (gamma_exit, gamma_dot_exit) = self.exit[l];
-        let muzzle_velocity = self.muzzle_velocity.unwrap_or(f64::NAN);
-        let (t_recoil, recoil_length) = match (self.recoil_stop, self.locked) {
-            (Some((t, x)), _) => (t, x),
-            (None, true) => (f64::NAN, 0.0),
-            (None, false) => (f64::NAN, f64::NAN),
-        };
-        let (max, min, maxima) = (self.max[l], self.min[l], self.maxima[l]);
-        let frequency_hz =
-            if maxima >= 2 { (maxima - 1) as f64 / (self.t_last_max[l] - self.t_first_max[l]) } else { f64::NAN };
-        let initial_direction = match self.first_extremum[l] {
-            Some(g) if g > 0.0 => 1,
-            Some(g) if g < 0.0 => -1,
-            _ => 0,
-        };
-        Reductions {
-            gamma_max: max.0,
-            t_gamma_max: max.1,
-            gamma_min: min.0,
-            t_gamma_min: min.1,
-            peak_to_peak: max.0 - min.0,
-            abs_max: max.0.abs().max(min.0.abs()),
-            initial_direction,
-            gamma_exit,
-            gamma_dot_exit,
-            frequency_hz,
-            f_n0_hz: info.f_n0,
-            f_d0_hz: info.f_d0,
-            zeta0: info.zeta0,
-            c: info.c,
-            muzzle_velocity,
-            recoil_length,
-            t_recoil,
-        }
+        self.extrema[l].reductions(
+            (gamma_exit, gamma_dot_exit, self.muzzle_velocity.unwrap_or(f64::NAN)),
+            self.recoil_stop,
+            self.locked,
+            (i.f_n0, i.f_d0, i.zeta0, i.c),
+        )
     }
 }
 
@@ -122,7 +63,7 @@ impl GroupObserver for GroupReducer {
     fn start(&mut self, _group: &Group, phase: Phase, t: f64, y: &Lanes) {
         self.locked = phase.motion == Motion::Locked;
         for l in 0..y.lanes() {
-            self.candidate(l, t, y.comp(L_GAMMA)[l]);
+            self.extrema[l].candidate(t, y.comp(L_GAMMA)[l]);
             self.last_sign[l] = sign(y.comp(L_GAMMA_DOT)[l]);
         }
     }
@@ -183,28 +124,14 @@ impl GroupObserver for GroupReducer {
             if !self.search[l] {
                 continue;
             }
-            let mut t_prev = e.ta;
-            let mut g_prev = ya_dot[l];
-            for (k, &t) in times.iter().enumerate() {
-                let g = self.samples[k * n + i];
-                let s = sign(g);
-                let last = self.last_sign[l];
-                if s != 0.0 && s != last && last != 0.0 {
-                    // γ̇ changed sign in [t_prev, t]: an extremum of γ.
-                    let root = if g_prev == 0.0 {
-                        t_prev
-                    } else {
-                        dense.poly(L_GAMMA_DOT, i).root(t_prev, g_prev, t, g, solve::ROOT_TOL)
-                    };
-                    let gamma = dense.poly(L_GAMMA, i).eval(root);
-                    self.extremum(l, root, gamma, last > 0.0);
-                }
-                if s != 0.0 {
-                    self.last_sign[l] = s;
-                }
-                t_prev = t;
-                g_prev = g;
-            }
+            let samples = times.iter().enumerate().map(|(k, &t)| (t, self.samples[k * n + i]));
+            self.extrema[l].scan(
+                &mut self.last_sign[l],
+                (e.ta, ya_dot[l]),
+                samples,
+                || dense.poly(L_GAMMA_DOT, i),
+                || dense.poly(L_GAMMA, i),
+            );
         }
     }
 
@@ -223,7 +150,7 @@ impl GroupObserver for GroupReducer {
 
     fn finish(&mut self, t: f64, y: &Lanes) {
         for l in 0..y.lanes() {
-            self.candidate(l, t, y.comp(L_GAMMA)[l]);
+            self.extrema[l].candidate(t, y.comp(L_GAMMA)[l]);
         }
     }
 }
