@@ -317,15 +317,17 @@ impl Reducer {
 /// `b` and end slopes `fa`, `fb`: a sign change between the ends, or a cubic
 /// Hermite model of γ̇ coming within a quarter of the end magnitudes of zero
 /// (an extremum pair inside one step). One rule for one case and a group.
-#[inline]
+#[inline(always)]
 pub(crate) fn may_have_extremum(a: f64, b: f64, fa: f64, fb: f64, h: f64) -> bool {
-    if sign(a) != sign(b) || a == 0.0 {
-        return true;
-    }
-    let (da, db) = (h * fa, h * fb);
+    // Branch-free, so the loop over a group's lanes vectorises.
     let s = sign(a);
+    let mut m = s != sign(b) || a == 0.0;
+    let (da, db) = (h * fa, h * fb);
     let margin = 0.25 * a.abs().min(b.abs());
-    (0..7).any(|i| s * hermite(i, a, da, b, db) < margin)
+    for i in 0..7 {
+        m |= s * hermite(i, a, da, b, db) < margin;
+    }
+    m
 }
 
 /// The cubic Hermite basis at x = 1/8 … 7/8 (exact in binary).
@@ -348,7 +350,7 @@ fn hermite(i: usize, a: f64, da: f64, b: f64, db: f64) -> f64 {
     h00 * a + h10 * da + h01 * b + h11 * db
 }
 
-/// [`may_have_extremum`] for arrays of lanes, branch-free so it vectorises;
+/// [`may_have_extremum`] for arrays of lanes;
 /// writes each lane's answer and returns whether any lane said yes.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 pub(crate) fn may_have_extremum_lanes(a: &[f64], b: &[f64], fa: &[f64], fb: &[f64], h: f64, out: &mut [bool]) -> bool {
@@ -356,14 +358,7 @@ pub(crate) fn may_have_extremum_lanes(a: &[f64], b: &[f64], fa: &[f64], fb: &[f6
     let (a, b, fa, fb) = (&a[..n], &b[..n], &fa[..n], &fb[..n]);
     let mut any = false;
     for l in 0..n {
-        let (a, b) = (a[l], b[l]);
-        let s = sign(a);
-        let mut m = s != sign(b) || a == 0.0;
-        let (da, db) = (h * fa[l], h * fb[l]);
-        let margin = 0.25 * a.abs().min(b.abs());
-        for i in 0..7 {
-            m |= s * hermite(i, a, da, b, db) < margin;
-        }
+        let m = may_have_extremum(a[l], b[l], fa[l], fb[l], h);
         out[l] = m;
         any |= m;
     }

@@ -6,24 +6,22 @@
 //! Results are identical whatever the number of jobs: each case is solved
 //! independently and chunks are written in case order.
 
+use std::collections::HashMap;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::mpsc;
 use std::time::Instant;
 
 use anyhow::Context;
-
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressState, ProgressStyle};
 use rayon::prelude::*;
 
 use crate::expect::{evaluate, write_expectations, Table, Verdict};
+use crate::gun::Gun;
+use crate::model::group::{kinematic_key, Group, KinematicKey};
 use crate::model::{GAMMA, GAMMA_DOT};
 use crate::output::parquet::{read, CaseRow, CasesWriter, Metadata, SeriesRows, SeriesWriter};
 use crate::output::write_atomic;
-use std::collections::HashMap;
-
-use crate::gun::Gun;
-use crate::model::group::{kinematic_key, Group, KinematicKey};
 use crate::reductions::group::simulate_group;
 use crate::reductions::{simulate, Reductions};
 use crate::series::{GroupSampler, Sampler};
@@ -193,6 +191,7 @@ pub fn solve_cases(
         .into_par_iter()
         .zip(outcomes)
         .map(|(case, solved)| {
+            // A failed case comes with no series (`solve_single`).
             let (outcome, mut series) = match (solved, &case.gun) {
                 (Some(r), _) => r,
                 // The plan validated every case; this is defensive.
@@ -202,10 +201,6 @@ pub fn solve_cases(
                 }
                 (None, Ok(_)) => unreachable!("every valid case is in a group"),
             };
-            if outcome.is_err() {
-                // A failed case's partial series would only mislead.
-                series = SeriesRows::default();
-            }
             series.case_id = vec![case.id; series.t.len()];
             (CaseRow { id: case.id, values: case.values, outcome }, series)
         })

@@ -217,12 +217,7 @@ impl<V: StateVec> Interpolant<V> {
         for (j, f) in self.coef[..self.n_coef].iter().rev().enumerate() {
             coefs[j] = &f.as_slice()[range.clone()];
         }
-        let y0 = &self.y0.as_slice()[range];
-        if out.len() < 16 {
-            eval_short(x, &coefs[..self.n_coef], y0, out);
-        } else {
-            eval_kernel(x, &coefs[..self.n_coef], y0, out);
-        }
+        eval_kernel(x, &coefs[..self.n_coef], &self.y0.as_slice()[range], out);
     }
 
     /// A state of the interpolant's shape (its value at the step's start).
@@ -241,16 +236,11 @@ impl<V: StateVec> Interpolant<V> {
         Poly { t0: self.t0, h: self.h, y0: self.y0.as_slice()[i], c, n: self.n_coef }
     }
 
-    /// One component at `t`: what root finders call, a few flops.
+    /// One component at `t` (the same arithmetic as [`Interpolant::poly`]'s
+    /// evaluation and [`Interpolant::eval_into`]).
     #[inline]
     pub fn component(&self, i: usize, t: f64) -> f64 {
-        let x = (t - self.t0) / self.h;
-        let mut y = 0.0;
-        for (j, f) in self.coef[..self.n_coef].iter().rev().enumerate() {
-            y += f.as_slice()[i];
-            y *= if j % 2 == 0 { x } else { 1.0 - x };
-        }
-        y + self.y0.as_slice()[i]
+        self.poly(i).eval(t)
     }
 }
 
@@ -342,19 +332,6 @@ impl Poly {
     }
 }
 
-#[inline]
-fn eval_short(x: f64, coefs: &[&[f64]], y0: &[f64], out: &mut [f64]) {
-    let xm = 1.0 - x;
-    for (i, o) in out.iter_mut().enumerate() {
-        let mut y = 0.0;
-        for (j, c) in coefs.iter().enumerate() {
-            y += c[i];
-            y *= if j % 2 == 0 { x } else { xm };
-        }
-        *o = y + y0[i];
-    }
-}
-
 /// The vector kernel of [`Interpolant::eval_into`] (see [`combine_kernel`]).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 fn eval_kernel(x: f64, coefs: &[&[f64]], y0: &[f64], out: &mut [f64]) {
@@ -428,22 +405,6 @@ fn combine<V: StateVec>(out: &mut V, base: Option<&[f64]>, ks: &[V], weights: &[
 #[inline]
 fn combine_slices<V: StateVec>(out: &mut V, base: Option<&[f64]>, ks: &[V], weights: &[f64], scale: f64) {
     let o = out.as_mut_slice();
-    if o.len() < 8 {
-        // One case: a pass per stage over a few components (the same sums).
-        match base {
-            Some(b) => o.copy_from_slice(b),
-            None => o.fill(0.0),
-        }
-        for (kj, &w) in ks.iter().zip(weights) {
-            if w != 0.0 {
-                let ws = w * scale;
-                for (x, k) in o.iter_mut().zip(kj.as_slice()) {
-                    *x += ws * k;
-                }
-            }
-        }
-        return;
-    }
     let mut terms: [(f64, &[f64]); MAX_STAGES] = [(0.0, &[]); MAX_STAGES];
     let mut n = 0;
     for (kj, &w) in ks.iter().zip(weights) {
