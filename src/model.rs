@@ -75,23 +75,17 @@ const HELD_EVENTS: &[Event] = &[Event::StartsRecoil, Event::StartsCounterRecoil]
 #[derive(Debug, Clone)]
 pub struct Model {
     pub gun: Gun,
-    kappa_in: f64,
-    kappa_out: f64,
-    sigma: f64,
-    c: f64,
+    /// The rotation equation's own constants (κ, σ, c, …).
+    rot: Rotation,
     /// Bore force at exit, N.
     f_exit: f64,
-    /// σ·m·(x_p0² + (d+e)²): projectile term of J after exit.
-    j_out_term: f64,
     /// Constants of the right-hand side, computed once per case.
     /// 1 / (m(1 + ω/2m)): inverse effective projectile mass, 1/kg.
     inv_m_eff: f64,
     inv_big_m: f64,
-    m_over_rho: f64,
     m_g_cos: f64,
     big_m_g_cos: f64,
     big_m_g_sin: f64,
-    d_plus_e: f64,
 }
 
 /// The constants of the rotation equation that the options and a case's
@@ -138,28 +132,21 @@ impl Rotation {
 impl Model {
     pub fn new(gun: &Gun) -> Model {
         let g = gun.clone();
-        let r = Rotation::of(&g);
         Model {
-            kappa_in: r.kappa_in,
-            kappa_out: r.kappa_out,
-            sigma: r.sigma,
-            c: r.c,
+            rot: Rotation::of(&g),
             f_exit: g.A * g.pressure_at(g.t_g),
-            j_out_term: r.j_out_term,
             inv_m_eff: 1.0 / (g.m * (1.0 + g.omega / (2.0 * g.m))),
             inv_big_m: 1.0 / g.M,
-            m_over_rho: r.m_over_rho,
             m_g_cos: g.m * g.g * g.phi.cos(),
             big_m_g_cos: g.M * g.g * g.phi.cos(),
             big_m_g_sin: g.M * g.g * g.phi.sin(),
-            d_plus_e: r.d_plus_e,
             gun: g,
         }
     }
 
     /// Trunnion friction coefficient c, N·m·s/rad.
     pub fn c(&self) -> f64 {
-        self.c
+        self.rot.c
     }
 
     pub fn initial_state(&self) -> State {
@@ -255,10 +242,10 @@ impl Model {
         match bore {
             Bore::In => {
                 let xp = g.x_p0 + y[S];
-                let j = g.J_k0 + dj_r + self.sigma * g.m * (xp * xp - g.x_p0 * g.x_p0);
-                (j, jdot_r + self.sigma * 2.0 * g.m * xp * y[V_P])
+                let j = g.J_k0 + dj_r + self.rot.sigma * g.m * (xp * xp - g.x_p0 * g.x_p0);
+                (j, jdot_r + self.rot.sigma * 2.0 * g.m * xp * y[V_P])
             }
-            Bore::Out => (g.J_k0 + dj_r - self.j_out_term, jdot_r),
+            Bore::Out => (g.J_k0 + dj_r - self.rot.j_out_term, jdot_r),
         }
     }
 
@@ -271,9 +258,10 @@ impl Model {
             Bore::In => {
                 let xp = g.x_p0 + y[S];
                 let v = y[V_P];
-                common + self.kappa_in * f * self.d_plus_e + self.m_over_rho * v * v * xp - self.m_g_cos * xp
+                common + self.rot.kappa_in * f * self.rot.d_plus_e + self.rot.m_over_rho * v * v * xp
+                    - self.m_g_cos * xp
             }
-            Bore::Out => common + self.kappa_out * f * self.d_plus_e,
+            Bore::Out => common + self.rot.kappa_out * f * self.rot.d_plus_e,
         }
     }
 
@@ -291,7 +279,7 @@ impl Model {
         let m_vdot = self.recoil_force(phase, f, t, y);
         let mo = self.moment_from(phase.bore, f, m_vdot, y);
         let (j, jdot) = self.inertia(phase.bore, y);
-        let gamma_ddot = (mo - (jdot + self.c) * y[GAMMA_DOT] - self.gun.k * y[GAMMA]) / j;
+        let gamma_ddot = (mo - (jdot + self.rot.c) * y[GAMMA_DOT] - self.gun.k * y[GAMMA]) / j;
         let (s_dot, v_dot) = match phase.bore {
             Bore::In => (y[V_P], f * self.inv_m_eff),
             Bore::Out => (0.0, 0.0),
