@@ -2,6 +2,9 @@
 //! during firing, solved exactly and fast enough for large design studies.
 //!
 //! Modules, in dependency order (each uses only those above it):
+//! - [`design`], [`analysis`]: sampling designs and the laws of sampled
+//!   parameters; Sobol'/Morris estimators and sample statistics. Both know
+//!   nothing of guns.
 //! - [`integrator`]: embedded Runge-Kutta with dense output and root finding,
 //!   one stepping loop for one case or a group of cases in lockstep
 //!   (`Lanes`); knows nothing of guns.
@@ -25,7 +28,9 @@
 // `!(x > 0.0)` is how this crate rejects NaN along with the non-positive.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod analysis;
 pub mod cli;
+pub mod design;
 pub mod expect;
 pub mod gun;
 pub mod integrator;

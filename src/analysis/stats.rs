@@ -1,0 +1,88 @@
+//! Summary statistics of a sample: moments, quantiles by linear
+//! interpolation between order statistics (Hyndman and Fan's type 7,
+//! NumPy's default), and the fraction breaking a limit with its Wilson
+//! score interval.
+
+use super::{mean, sd};
+
+/// Moments and extremes of a sample.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    pub n: usize,
+    pub mean: f64,
+    /// n − 1 in the denominator.
+    pub sd: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+pub fn summary(xs: &[f64]) -> Summary {
+    Summary {
+        n: xs.len(),
+        mean: if xs.is_empty() { f64::NAN } else { mean(xs) },
+        sd: sd(xs),
+        min: xs.iter().copied().fold(f64::NAN, f64::min),
+        max: xs.iter().copied().fold(f64::NAN, f64::max),
+    }
+}
+
+/// The q-quantile (q ∈ [0, 1]) of an ascending sample: h = (n − 1)q,
+/// x⌊h⌋ + (h − ⌊h⌋)(x⌊h⌋+1 − x⌊h⌋).
+pub fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
+    let n = sorted.len();
+    if n == 0 {
+        return f64::NAN;
+    }
+    let h = (n - 1) as f64 * q;
+    let lo = h.floor() as usize;
+    let hi = (lo + 1).min(n - 1);
+    sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo])
+}
+
+/// The Wilson score interval of a proportion k/n at normal quantile z.
+pub fn wilson(k: usize, n: usize, z: f64) -> (f64, f64) {
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let (k, n) = (k as f64, n as f64);
+    let p = k / n;
+    let z2 = z * z;
+    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+    let half = z / (1.0 + z2 / n) * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+    ((centre - half).max(0.0), (centre + half).min(1.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_match_numpy() {
+        // numpy.quantile([1, 2, 4, 8, 16], [0, .1, .5, .95, 1]) =
+        // [1, 1.4, 4, 14.4, 16].
+        let xs = [1.0, 2.0, 4.0, 8.0, 16.0];
+        let got: Vec<f64> = [0.0, 0.1, 0.5, 0.95, 1.0].iter().map(|&q| quantile_sorted(&xs, q)).collect();
+        for (g, w) in got.iter().zip([1.0, 1.4, 4.0, 14.4, 16.0]) {
+            assert!((g - w).abs() < 1e-12, "{got:?}");
+        }
+        assert_eq!(quantile_sorted(&[3.0], 0.7), 3.0);
+    }
+
+    #[test]
+    fn summary_uses_n_minus_one() {
+        let s = summary(&[1.0, 2.0, 3.0, 4.0]);
+        assert_eq!((s.n, s.mean, s.min, s.max), (4, 2.5, 1.0, 4.0));
+        assert!((s.sd - (5.0f64 / 3.0).sqrt()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn wilson_interval() {
+        // statsmodels proportion_confint(3, 20, method="wilson"):
+        // (0.05236, 0.36041).
+        let (lo, hi) = wilson(3, 20, 1.959963984540054);
+        assert!((lo - 0.05236).abs() < 1e-4 && (hi - 0.36041).abs() < 1e-4, "{lo} {hi}");
+        let (lo, hi) = wilson(0, 50, 1.96);
+        assert_eq!(lo, 0.0);
+        assert!(hi > 0.0 && hi < 0.1);
+    }
+}
