@@ -31,6 +31,7 @@
 pub mod analysis;
 pub mod cli;
 pub mod design;
+pub mod error;
 pub mod expect;
 pub mod gun;
 pub mod integrator;
@@ -41,6 +42,9 @@ pub mod rank;
 pub mod reductions;
 pub mod report;
 pub mod reproduce;
+pub mod results;
+pub mod sensitivity;
+pub mod statistics;
 pub mod runner;
 pub mod series;
 pub mod solve;

@@ -13,7 +13,9 @@ use polars::prelude::{Column, DataFrame};
 use serde_json::{json, Map, Value};
 
 use crate::gun::field::{group_rows, FieldKey, FieldValue};
-use crate::output::parquet::{axis_column, f64_column, ids_and_status, read, read_metadata, TableWriter, META_TABLE};
+use crate::output::parquet::{
+    axis_column, derived_metadata, f64_column, ids_and_status, read, value_column, TableWriter,
+};
 use crate::reductions::Reductions;
 use crate::study::plan::recorded_axes;
 
@@ -113,16 +115,7 @@ impl Objective {
 
     /// Display factor and unit: angles in mrad.
     pub fn display(&self) -> (f64, &'static str) {
-        match self.metric.as_str() {
-            "gamma_dot_exit" => (1e3, "mrad/s"),
-            m if BY_MAGNITUDE.contains(&m) => (1e3, "mrad"),
-            "frequency_hz" | "f_n0_hz" | "f_d0_hz" => (1.0, "Hz"),
-            "muzzle_velocity" => (1.0, "m/s"),
-            "recoil_length" => (1.0, "m"),
-            "c" => (1.0, "N·m·s/rad"),
-            m if m.starts_with("t_") => (1.0, "s"),
-            _ => (1.0, ""),
-        }
+        crate::results::display(&self.metric)
     }
 }
 
@@ -364,15 +357,7 @@ pub fn to_table(ranked: &[Ranked], spec: &Spec) -> String {
         row.push(if r.pareto { "yes".into() } else { "".into() });
         rows.push(row);
     }
-    let widths: Vec<usize> =
-        (0..rows[0].len()).map(|c| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0)).collect();
-    let mut out = String::new();
-    for r in &rows {
-        let line: Vec<String> = r.iter().zip(&widths).map(|(s, w)| format!("{s:>w$}")).collect();
-        out.push_str(line.join("  ").trim_end());
-        out.push('\n');
-    }
-    out
+    crate::results::aligned(&rows)
 }
 
 /// Ranks a results folder and writes `ranking.parquet` beside its cases.
@@ -384,16 +369,11 @@ pub fn rank_dir(dir: &Path, spec: &Spec) -> anyhow::Result<Vec<Ranked>> {
     let metrics: Vec<String> = spec.by.iter().map(|o| o.metric.clone()).collect();
     let table = CasesTable::from_frame(&df, &axes, &metrics)?;
     let ranked = rank(&table, spec);
-    let mut meta: Vec<(String, String)> = read_metadata(&cases_path)?
-        .into_iter()
-        .filter(|(k, _)| k.starts_with("backlash.") && k != META_TABLE)
-        .collect();
-    meta.push((META_TABLE.into(), "ranking".into()));
     let how = json!({
         "group": spec.group, "per": spec.per, "agg": spec.agg.name(),
         "by": spec.by.iter().map(|o| o.to_string()).collect::<Vec<_>>(),
     });
-    meta.push(("backlash.ranking".into(), how.to_string()));
+    let meta = derived_metadata(&cases_path, "ranking", vec![("backlash.ranking".into(), how.to_string())])?;
     let columns: Vec<String> = spec.by.iter().map(|o| o.column(spec.agg)).collect();
     write_ranking(&dir.join("ranking.parquet"), &ranked, &columns, meta)?;
     Ok(ranked)
@@ -408,31 +388,14 @@ pub fn write_ranking(
     objective_columns: &[String],
     meta: Vec<(String, String)>,
 ) -> anyhow::Result<()> {
-    fn axis_column(name: &str, values: Vec<&FieldValue>) -> Column {
-        if values.iter().all(|v| matches!(v, FieldValue::Num(_))) {
-            let xs: Vec<f64> = values
-                .iter()
-                .map(|v| match v {
-                    FieldValue::Num(x) => *x,
-                    FieldValue::Str(_) => f64::NAN,
-                })
-                .collect();
-            Column::new(name.into(), xs)
-        } else {
-            Column::new(
-                name.into(),
-                values.iter().map(|v| v.to_string().trim_matches('"').to_string()).collect::<Vec<_>>(),
-            )
-        }
-    }
     let mut cols = Vec::new();
     let first = ranked.first();
     for (i, (name, _)) in first.map(|r| r.per.as_slice()).unwrap_or(&[]).iter().enumerate() {
-        cols.push(axis_column(name, ranked.iter().map(|r| &r.per[i].1).collect()));
+        cols.push(value_column(name, ranked.iter().map(|r| &r.per[i].1).collect()));
     }
     cols.push(Column::new("rank".into(), ranked.iter().map(|r| r.rank as u32).collect::<Vec<u32>>()));
     for (i, (name, _)) in first.map(|r| r.layout.as_slice()).unwrap_or(&[]).iter().enumerate() {
-        cols.push(axis_column(name, ranked.iter().map(|r| &r.layout[i].1).collect()));
+        cols.push(value_column(name, ranked.iter().map(|r| &r.layout[i].1).collect()));
     }
     for (k, name) in objective_columns.iter().enumerate() {
         cols.push(Column::new(

@@ -6,7 +6,9 @@ mod plot;
 mod rank;
 mod reproduce;
 mod run;
+mod sensitivity;
 mod simulate;
+mod stats;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -44,6 +46,10 @@ enum Command {
     Plot(plot::PlotArgs),
     /// Rank layouts (default e, d) of a study's results, worst case over the rest.
     Rank(rank::RankArgs),
+    /// Sobol' indices (saltelli sample) or Morris effects (morris sample) of a study's results.
+    Sensitivity(sensitivity::SensitivityArgs),
+    /// Spread of a study's results: moments, quantiles, share breaking a limit.
+    Stats(stats::StatsArgs),
     /// Time the solver on the default case and a spread of variants.
     Bench(bench::BenchArgs),
 }
@@ -87,10 +93,7 @@ fn parse_key_value(s: &str) -> Result<(String, String), String> {
     }
 }
 
-/// Bad command-line input found after parsing (exit code 2).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct InputError(pub String);
+pub use crate::error::InputError;
 
 /// What a command achieved, mapped to the exit code.
 pub enum Outcome {
@@ -115,6 +118,8 @@ fn run() -> anyhow::Result<Outcome> {
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Plot(args) => plot::run(&args),
         Command::Rank(args) => rank::run(&args),
+        Command::Sensitivity(args) => sensitivity::run(&args),
+        Command::Stats(args) => stats::run(&args),
         Command::Bench(args) => bench::run(&args),
     }
 }

@@ -184,7 +184,16 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
     let mut cols = Vec::with_capacity(3 + axis_columns.len() + Reductions::COLUMNS.len());
     cols.push(Column::new("case_id".into(), rows.iter().map(|r| r.id).collect::<Vec<u64>>()));
     for (j, c) in axis_columns.iter().enumerate() {
-        let col = if c.numeric {
+        let col = if c.index {
+            let v: Vec<u32> = rows
+                .iter()
+                .map(|r| match &r.values[j] {
+                    FieldValue::Num(x) => *x as u32,
+                    FieldValue::Str(_) => u32::MAX,
+                })
+                .collect();
+            Column::new(c.name.as_str().into(), v)
+        } else if c.numeric {
             let v: Vec<f64> = rows
                 .iter()
                 .map(|r| match &r.values[j] {
@@ -227,6 +236,32 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
         }
     }
     Ok(DataFrame::new(n, cols)?)
+}
+
+/// A column of axis values: f64 when all are numbers, else names.
+pub fn value_column(name: &str, values: Vec<&FieldValue>) -> Column {
+    if values.iter().all(|v| matches!(v, FieldValue::Num(_))) {
+        let xs: Vec<f64> = values
+            .iter()
+            .map(|v| match v {
+                FieldValue::Num(x) => *x,
+                FieldValue::Str(_) => f64::NAN,
+            })
+            .collect();
+        Column::new(name.into(), xs)
+    } else {
+        Column::new(name.into(), values.iter().map(|v| v.to_string().trim_matches('"').to_string()).collect::<Vec<_>>())
+    }
+}
+
+/// The file-level metadata of `cases.parquet` for a table derived from it
+/// (`table` names it), plus `extra` pairs.
+pub fn derived_metadata(cases: &Path, table: &str, extra: Vec<(String, String)>) -> anyhow::Result<Vec<(String, String)>> {
+    let mut meta: Vec<(String, String)> =
+        read_metadata(cases)?.into_iter().filter(|(k, _)| k.starts_with("backlash.") && k != META_TABLE).collect();
+    meta.push((META_TABLE.into(), table.into()));
+    meta.extend(extra);
+    Ok(meta)
 }
 
 /// An axis column read back: names for string columns, numbers otherwise.

@@ -3,10 +3,13 @@
 //! the files alone.
 //!
 //! `series` builds the figure model of γ(t) curves; `render` draws a figure
-//! with plotters to SVG or PNG.
+//! with plotters to SVG or PNG; `charts` draws bars, scatter and histograms,
+//! which `summary` builds from a sensitivity analysis or a sample's spread.
 
+pub mod charts;
 pub mod render;
 pub mod series;
+pub mod summary;
 
 /// One curve: a case's γ(t) in mrad against t in s.
 #[derive(Debug, Clone)]

@@ -12,10 +12,10 @@ use super::{Figure, Format};
 use crate::output::{write_atomic, Staged};
 
 const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
-const FAMILY: &str = "sans-serif";
+pub(super) const FAMILY: &str = "sans-serif";
 
 /// Tableau-10: distinct on screen and in print.
-const PALETTE: [RGBColor; 10] = [
+pub(super) const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -28,7 +28,7 @@ const PALETTE: [RGBColor; 10] = [
     RGBColor(23, 190, 207),
 ];
 
-fn register_font() {
+pub(super) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The bundled font is valid; a failure would show as missing text.
@@ -105,27 +105,37 @@ where
     Ok(())
 }
 
-/// Writes the figure to `path` (SVG or PNG by extension), atomically.
-pub fn write(fig: &Figure, path: &Path) -> anyhow::Result<()> {
-    register_font();
-    let dims = size(fig.panels.len());
+/// Writes a drawing of `dims` px to `path`, SVG or PNG by its extension,
+/// atomically: `svg` and `png` draw on the two backends.
+pub(super) fn output(
+    path: &Path,
+    dims: (u32, u32),
+    svg: impl FnOnce(&DrawingArea<SVGBackend, Shift>) -> anyhow::Result<()>,
+    png: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
     match Format::from_path(path) {
         Some(Format::Svg) => {
-            let mut svg = String::new();
+            let mut text = String::new();
             {
-                let root = SVGBackend::with_string(&mut svg, dims).into_drawing_area();
-                draw(fig, &root)?;
+                let root = SVGBackend::with_string(&mut text, dims).into_drawing_area();
+                svg(&root)?;
             }
-            write_atomic(path, svg.as_bytes())
+            write_atomic(path, text.as_bytes())
         }
         Some(Format::Png) => {
             let staged = Staged::new(path);
             {
                 let root = BitMapBackend::new(&staged.tmp, dims).into_drawing_area();
-                draw(fig, &root).with_context(|| format!("cannot draw `{}`", path.display()))?;
+                png(&root).with_context(|| format!("cannot draw `{}`", path.display()))?;
             }
             staged.commit()
         }
         None => Err(anyhow!("`{}`: the plot format is chosen by the extension, .svg or .png", path.display())),
     }
+}
+
+/// Writes the figure to `path` (SVG or PNG by extension), atomically.
+pub fn write(fig: &Figure, path: &Path) -> anyhow::Result<()> {
+    register_font();
+    output(path, size(fig.panels.len()), |root| draw(fig, root), |root| draw(fig, root))
 }

@@ -5,6 +5,7 @@
 pub mod claims;
 pub mod locate;
 pub mod plan;
+pub mod sample;
 pub mod spec;
 
 pub use plan::{Axis, AxisKind, Case, ColumnDef, Plan, StudyError};

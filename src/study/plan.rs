@@ -1,8 +1,9 @@
 //! Resolving a study into a plan: the base gun, the axes in expansion order,
 //! the output columns, and the mapping from `case_id` to a concrete gun.
 //!
-//! Expansion order: grid axes in file order, then zip groups, then sign axes;
-//! the last varies fastest, and `case_id` is the row-major index.
+//! Expansion order: grid axes in file order, then zip groups, then the
+//! sample's rows (one axis), then sign axes; the last varies fastest, and
+//! `case_id` is the row-major index.
 
 use std::path::{Path, PathBuf};
 
@@ -52,6 +53,8 @@ fn location(path: &str, at: &Option<(usize, usize)>) -> String {
 pub enum AxisKind {
     Grid,
     Zip,
+    /// The rows of the `sample` design; one field per sampled parameter.
+    Sample,
     Sign,
 }
 
@@ -60,6 +63,7 @@ impl AxisKind {
         match self {
             AxisKind::Grid => "grid",
             AxisKind::Zip => "zip",
+            AxisKind::Sample => "sample",
             AxisKind::Sign => "sign",
         }
     }
@@ -84,19 +88,27 @@ impl Axis {
     }
 }
 
-/// An output column describing a case: a swept (or signed) field holding the
-/// value actually used, or a sign axis (`<field>_sign`, ±1).
+/// An output column describing a case: a swept, sampled or signed field
+/// holding the value actually used, a sign axis (`<field>_sign`, ±1), or the
+/// sample's `sample_row` (u32) and `sample_role`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ColumnDef {
     pub name: String,
     pub numeric: bool,
+    /// Written as u32 (`sample_row`).
+    pub index: bool,
     source: ColumnSource,
 }
 
 #[derive(Debug, Clone, PartialEq)]
 enum ColumnSource {
+    /// A field on a grid, zip or sign axis: an axis of the study.
     Field(Field),
+    /// A sampled field: a column, not an axis to group by.
+    Sampled(Field),
     Sign(usize),
+    SampleRow,
+    SampleRole,
 }
 
 /// One concrete case.
@@ -123,17 +135,19 @@ pub struct Plan {
     pub n_cases: u64,
     /// Expectations checked after the run.
     pub claims: Vec<super::claims::Claim>,
+    /// The sample block, resolved, and the index of its axis.
+    pub sample: Option<(super::sample::Sample, usize)>,
     /// The study as resolved (what `study.json` and the Parquet metadata hold).
     pub resolved: Value,
 }
 
-struct Ctx<'a> {
+pub(super) struct Ctx<'a> {
     file: String,
     text: &'a str,
 }
 
 impl Ctx<'_> {
-    fn err(&self, path: &KeyPath, msg: impl Into<String>) -> StudyError {
+    pub(super) fn err(&self, path: &KeyPath, msg: impl Into<String>) -> StudyError {
         StudyError {
             file: self.file.clone(),
             path: path.to_string(),
@@ -371,6 +385,17 @@ impl Plan {
             let values = (0..n).map(|i| lists.iter().map(|l| l[i].clone()).collect()).collect();
             axes.push(Axis { kind: AxisKind::Zip, fields, values });
         }
+        let mut sample = None;
+        if let Some(block) = &spec.sample {
+            let mut resolved = super::sample::resolve(ctx, block, |path, key| resolve_field(ctx, path, key))?;
+            let fields: Vec<Field> = resolved.params.iter().map(|p| p.field.clone()).collect();
+            for f in &fields {
+                swept.push((f.clone(), root().key("sample").key("params").key(&f.path)));
+            }
+            let values = std::mem::take(&mut resolved.values);
+            sample = Some((resolved, axes.len()));
+            axes.push(Axis { kind: AxisKind::Sample, fields, values });
+        }
         let mut signed: Vec<Field> = Vec::new();
         for (i, key) in spec.signs.iter().enumerate() {
             let path = root().key("signs").index(i);
@@ -394,11 +419,17 @@ impl Plan {
             if let Some((_, earlier)) = swept[..i].iter().find(|(g, _)| g == f) {
                 return Err(ctx.err(
                     path,
-                    format!("`{}` is already swept at `{earlier}`; a field may be on one axis only", f.path),
+                    format!(
+                        "`{}` is already swept or sampled at `{earlier}`; a field may be on one axis (grid, zip or sample) only",
+                        f.path
+                    ),
                 ));
             }
             if spec.set.contains_key(&f.path) {
-                return Err(ctx.err(path, format!("`{}` is both in `set` and on an axis; remove one", f.path)));
+                return Err(ctx.err(
+                    path,
+                    format!("`{}` is both in `set` and swept or sampled here; remove one", f.path),
+                ));
             }
             if f.is_recoil_parameter() && !matches!(base.recoil, gunspec::RecoilSpec::Hydraulic { .. }) {
                 return Err(ctx.err(
@@ -416,14 +447,14 @@ impl Plan {
             return Err(ctx.err(
                 &pc,
                 format!(
-                    "`zeta` (at `{pz}`) and `c` are both swept; sweep one: zeta derives c per case from k and J_k0"
+                    "`zeta` (at `{pz}`) and `c` are both swept or sampled; vary one: zeta derives c per case from k and J_k0"
                 ),
             ));
         }
         for (axis, other) in [("zeta", "c"), ("c", "zeta")] {
             if let (Some(p), true) = (sweeps(axis), spec.set.contains_key(other)) {
                 return Err(
-                    ctx.err(&p, format!("`{axis}` is swept while `set` gives `{other}`; give the damping one way"))
+                    ctx.err(&p, format!("`{axis}` is varied here while `set` gives `{other}`; give the damping one way"))
                 );
             }
         }
@@ -458,21 +489,44 @@ impl Plan {
             }
         }
 
-        // Output columns: every swept or signed field once, then sign axes.
+        // Output columns: every swept, sampled or signed field once, then
+        // sign axes, then the sample's row and role.
         let mut columns: Vec<ColumnDef> = Vec::new();
         for a in &axes {
             for f in &a.fields {
                 if !columns.iter().any(|c| c.name == f.path) {
-                    columns.push(ColumnDef {
-                        name: f.path.clone(),
-                        numeric: f.is_numeric(),
-                        source: ColumnSource::Field(f.clone()),
-                    });
+                    let source = if a.kind == AxisKind::Sample {
+                        ColumnSource::Sampled(f.clone())
+                    } else {
+                        ColumnSource::Field(f.clone())
+                    };
+                    columns.push(ColumnDef { name: f.path.clone(), numeric: f.is_numeric(), index: false, source });
                 }
             }
         }
         for (i, f) in signed.iter().enumerate() {
-            columns.push(ColumnDef { name: format!("{}_sign", f.path), numeric: true, source: ColumnSource::Sign(i) });
+            columns.push(ColumnDef {
+                name: format!("{}_sign", f.path),
+                numeric: true,
+                index: false,
+                source: ColumnSource::Sign(i),
+            });
+        }
+        if let Some((s, _)) = &sample {
+            columns.push(ColumnDef {
+                name: "sample_row".into(),
+                numeric: true,
+                index: true,
+                source: ColumnSource::SampleRow,
+            });
+            if s.has_roles() {
+                columns.push(ColumnDef {
+                    name: "sample_role".into(),
+                    numeric: false,
+                    index: false,
+                    source: ColumnSource::SampleRole,
+                });
+            }
         }
 
         let mut plan = Plan {
@@ -485,6 +539,7 @@ impl Plan {
             series_dt,
             n_cases,
             claims: Vec::new(),
+            sample,
             resolved: Value::Null,
         };
         plan.claims = super::claims::resolve(&spec.expect, &plan.axis_names()).map_err(|(p, m)| ctx.err(&p, m))?;
@@ -498,6 +553,11 @@ impl Plan {
             .axes
             .iter()
             .map(|a| {
+                if a.kind == AxisKind::Sample {
+                    // The rows are in cases.parquet and follow from the seed;
+                    // every table's metadata carries this, so not the values.
+                    return json!({"kind": a.kind.name(), "fields": a.fields.iter().map(|f| f.path.clone()).collect::<Vec<_>>(), "rows": a.len()});
+                }
                 let mut values = Map::new();
                 for (f, field) in a.fields.iter().enumerate() {
                     values.insert(field.path.clone(), serde_json::to_value(a.values.iter().map(|v| v[f].clone()).collect::<Vec<_>>()).unwrap_or(Value::Null));
@@ -517,6 +577,7 @@ impl Plan {
             "n_cases": self.n_cases,
             "simulation": {"t_end": self.sim.t_end, "rtol": self.sim.rtol, "atol": self.sim.atol, "method": "DOP853"},
             "series": self.series_dt.map(|dt| json!({"dt": dt})),
+            "sample": self.sample.as_ref().map(|(s, _)| s.resolved()),
             "variants": self.variants(),
             "expect": spec.expect,
         })
@@ -575,7 +636,15 @@ impl Plan {
             .columns
             .iter()
             .map(|c| match &c.source {
-                ColumnSource::Field(f) => f.get(&g).unwrap_or(FieldValue::Num(f64::NAN)),
+                ColumnSource::Field(f) | ColumnSource::Sampled(f) => f.get(&g).unwrap_or(FieldValue::Num(f64::NAN)),
+                ColumnSource::SampleRow => {
+                    let (s, k) = self.sample.as_ref().expect("a sample column has a sample");
+                    FieldValue::Num(s.base[idx[*k]] as f64)
+                }
+                ColumnSource::SampleRole => {
+                    let (s, k) = self.sample.as_ref().expect("a sample column has a sample");
+                    FieldValue::Str(s.role(idx[*k]))
+                }
                 ColumnSource::Sign(s) => {
                     let axis = self
                         .axes
@@ -635,7 +704,7 @@ impl Plan {
     }
 
     /// The axes claims and plots group by: the swept and signed fields (not
-    /// the `_sign` columns), in column order.
+    /// the `_sign` columns, nor sampled fields), in column order.
     pub fn axis_names(&self) -> Vec<String> {
         self.columns.iter().filter(|c| matches!(c.source, ColumnSource::Field(_))).map(|c| c.name.clone()).collect()
     }

@@ -32,6 +32,11 @@ pub struct StudySpec {
     #[serde(default)]
     #[schemars(with = "std::collections::BTreeMap<String, AxisSchema>")]
     pub grid: Map<String, Value>,
+    /// A sampling design over gun fields: one block of the expansion, after
+    /// grid and zip and before signs (every grid/zip combination gets the
+    /// same sample rows).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sample: Option<SampleSpec>,
     /// Fields that also take their negative: each adds an axis (+1, −1).
     #[serde(default)]
     pub signs: Vec<String>,
@@ -48,6 +53,81 @@ pub struct StudySpec {
     /// Testable statements about the results, checked after every run.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub expect: Vec<ExpectSpec>,
+}
+
+/// A sampling design and the law of each sampled field.
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SampleSpec {
+    pub design: DesignName,
+    /// Rows (random, lhs, sobol), base rows (saltelli: each gives D + 2
+    /// rows, 2D + 2 with second order) or trajectories (morris: D + 1 rows
+    /// each). A power of two for sobol and saltelli.
+    pub n: u32,
+    /// Seed of every random choice of the design (default 0).
+    #[serde(default)]
+    pub seed: u64,
+    /// sobol, saltelli: seeded scrambling (default true). Unscrambled, row i
+    /// is point i + 1 of the Joe–Kuo sequence (its origin dropped).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scramble: Option<bool>,
+    /// saltelli: add the BA rows and second-order indices (default false).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub second_order: Option<bool>,
+    /// morris: grid levels, even (default 4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub levels: Option<u32>,
+    /// Field path → law, in the order of the design's dimensions.
+    #[schemars(with = "std::collections::BTreeMap<String, LawSchema>")]
+    pub params: Map<String, Value>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum DesignName {
+    /// Seeded independent uniforms.
+    Random,
+    /// Latin hypercube: n strata per parameter, one point in each.
+    Lhs,
+    /// Sobol' low-discrepancy points (Joe–Kuo direction numbers).
+    Sobol,
+    /// Saltelli's cross-sampled matrices, for Sobol' indices.
+    Saltelli,
+    /// Morris trajectories, for elementary effects.
+    Morris,
+}
+
+impl DesignName {
+    pub fn name(self) -> &'static str {
+        match self {
+            DesignName::Random => "random",
+            DesignName::Lhs => "lhs",
+            DesignName::Sobol => "sobol",
+            DesignName::Saltelli => "saltelli",
+            DesignName::Morris => "morris",
+        }
+    }
+}
+
+/// Schema only: the laws of a sampled field, each mapped from a unit
+/// coordinate by its inverse CDF.
+#[allow(dead_code)]
+#[derive(JsonSchema)]
+#[serde(untagged)]
+enum LawSchema {
+    Uniform { uniform: (f64, f64) },
+    /// Uniform in the logarithm; 0 < lo < hi.
+    LogUniform { loguniform: (f64, f64) },
+    /// `[mean, sd]`, optionally truncated to `within: [lo, hi]`.
+    Normal {
+        normal: (f64, f64),
+        #[serde(default)]
+        within: Option<(f64, f64)>,
+    },
+    /// `[lo, mode, hi]`.
+    Triangular { triangular: (f64, f64, f64) },
+    /// Equally likely values: numbers or names.
+    Choice { choice: Vec<NumOrName> },
 }
 
 /// One claim: an id, the sentence it tests, and the check that judges it.

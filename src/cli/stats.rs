@@ -1,0 +1,56 @@
+//! `backlash stats`: the spread of a study's results, the share breaking
+//! each limit, as a table, `stats.parquet` and a figure.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use super::{InputError, Outcome};
+use crate::plot;
+use crate::results::{split, study_json};
+use crate::statistics::{summarize_dir, to_json, to_table, write, Limit, Options};
+
+#[derive(Args, Debug)]
+pub struct StatsArgs {
+    /// A study's results folder.
+    pub results_dir: PathBuf,
+    /// Metrics, comma-separated.
+    #[arg(long, value_name = "M,…", default_value = "abs_max,gamma_exit")]
+    pub metric: String,
+    /// Axes summarised separately, comma-separated (default: every grid and zip axis).
+    #[arg(long, value_name = "AXES")]
+    pub per: Option<String>,
+    /// Quantiles, comma-separated, in [0, 1].
+    #[arg(long, value_name = "Q,…", default_value = "0.01,0.05,0.5,0.95,0.99")]
+    pub quantiles: String,
+    /// A limit every case should keep, e.g. 'abs_max<=2e-3' (also <, >=, >;
+    /// |m| for a magnitude; SI units, angles in rad). Repeatable.
+    #[arg(long = "limit", value_name = "EXPR")]
+    pub limits: Vec<String>,
+    /// Print the rows as JSON instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
+    let quantiles = split(&args.quantiles)
+        .iter()
+        .map(|q| q.parse::<f64>().map_err(|_| InputError(format!("--quantiles: `{q}` is not a number (e.g. 0.05)"))))
+        .collect::<Result<Vec<f64>, _>>()?;
+    let limits = args.limits.iter().map(|l| Limit::parse(l)).collect::<anyhow::Result<Vec<_>>>()?;
+    let opts = Options { metrics: split(&args.metric), per: args.per.as_deref().map(split), quantiles, limits };
+    let summary = summarize_dir(&args.results_dir, &opts)?;
+    write(&args.results_dir, &summary)?;
+    let study = study_json(&args.results_dir)?;
+    let title = study["title"].as_str().or(study["name"].as_str()).unwrap_or("study").to_string();
+    let sheet = plot::summary::spread(&summary, &title, &opts.limits);
+    for ext in ["svg", "png"] {
+        plot::charts::write(&sheet, &args.results_dir.join(format!("stats.{ext}")))?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&to_json(&summary))?);
+    } else {
+        print!("{}", to_table(&summary));
+    }
+    Ok(Outcome::Ok)
+}

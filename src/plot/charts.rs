@@ -1,0 +1,240 @@
+//! Charts beside the γ(t) figures: grouped bars with confidence whiskers
+//! (Sobol' indices), labelled scatter (Morris μ* against σ) and histograms
+//! with limit lines (sample spread), laid out as a sheet of panels and
+//! drawn with plotters like every figure, with the bundled font.
+
+use std::path::Path;
+
+use anyhow::anyhow;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::render::{output, register_font, FAMILY, PALETTE};
+
+/// Bars per category, one series each, with a whisker of ± the half-width.
+#[derive(Debug, Clone)]
+pub struct Bars {
+    pub categories: Vec<String>,
+    /// (label, per category (value, half-width)).
+    pub series: Vec<(String, Vec<(f64, f64)>)>,
+    pub y_label: String,
+}
+
+/// Labelled points.
+#[derive(Debug, Clone)]
+pub struct Scatter {
+    pub points: Vec<(String, f64, f64)>,
+    pub x_label: String,
+    pub y_label: String,
+}
+
+/// A histogram of values and vertical lines at limits.
+#[derive(Debug, Clone)]
+pub struct Histogram {
+    pub values: Vec<f64>,
+    pub bins: usize,
+    pub lines: Vec<(String, f64)>,
+    pub x_label: String,
+}
+
+#[derive(Debug, Clone)]
+pub enum Body {
+    Bars(Bars),
+    Scatter(Scatter),
+    Histogram(Histogram),
+}
+
+#[derive(Debug, Clone)]
+pub struct Chart {
+    pub title: String,
+    pub body: Body,
+}
+
+/// A titled grid of charts, `columns` wide.
+#[derive(Debug, Clone)]
+pub struct Sheet {
+    pub title: String,
+    pub columns: usize,
+    pub charts: Vec<Chart>,
+}
+
+const CELL: (u32, u32) = (520, 380);
+
+fn size(s: &Sheet) -> (u32, u32) {
+    let cols = s.columns.clamp(1, s.charts.len().max(1));
+    let rows = s.charts.len().div_ceil(cols).max(1);
+    (CELL.0 * cols as u32 + 20, CELL.1 * rows as u32 + 44)
+}
+
+fn range(lo: f64, hi: f64, include_zero: bool) -> (f64, f64) {
+    let (mut lo, mut hi) = if lo.is_finite() && hi.is_finite() { (lo, hi) } else { (0.0, 1.0) };
+    if include_zero {
+        lo = lo.min(0.0);
+        hi = hi.max(0.0);
+    }
+    let pad = 0.08 * (hi - lo).max(1e-12);
+    (lo - pad, hi + pad)
+}
+
+fn draw<DB: DrawingBackend>(sheet: &Sheet, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing failed: {e:?}");
+    root.fill(&WHITE).map_err(err)?;
+    let (top, body) = root.split_vertically(44);
+    top.draw(&Text::new(sheet.title.clone(), (20, 14), (FAMILY, 20).into_font().color(&BLACK))).map_err(err)?;
+    let cols = sheet.columns.clamp(1, sheet.charts.len().max(1));
+    let rows = sheet.charts.len().div_ceil(cols).max(1);
+    let areas = body.split_evenly((rows, cols));
+    for (chart, area) in sheet.charts.iter().zip(areas.iter()) {
+        let builder = |area| {
+            let mut b = ChartBuilder::on(area);
+            b.caption(&chart.title, (FAMILY, 15)).margin(12).x_label_area_size(40).y_label_area_size(60);
+            b
+        };
+        match &chart.body {
+            Body::Bars(bars) => {
+                let n = bars.categories.len().max(1);
+                let mut lo = f64::INFINITY;
+                let mut hi = f64::NEG_INFINITY;
+                for (_, v) in &bars.series {
+                    for &(x, w) in v.iter().filter(|(x, _)| x.is_finite()) {
+                        let w = if w.is_finite() { w } else { 0.0 };
+                        lo = lo.min(x - w);
+                        hi = hi.max(x + w);
+                    }
+                }
+                let (ylo, yhi) = range(lo, hi, true);
+                let mut c = builder(area).build_cartesian_2d(-0.5..n as f64 - 0.5, ylo..yhi).map_err(err)?;
+                let names = bars.categories.clone();
+                c.configure_mesh()
+                    .disable_x_mesh()
+                    .x_labels(n + 1)
+                    .x_label_formatter(&|x| {
+                        let i = x.round();
+                        if (x - i).abs() < 1e-6 && i >= 0.0 {
+                            names.get(i as usize).cloned().unwrap_or_default()
+                        } else {
+                            String::new()
+                        }
+                    })
+                    .y_desc(bars.y_label.as_str())
+                    .label_style((FAMILY, 12))
+                    .axis_desc_style((FAMILY, 13))
+                    .light_line_style(WHITE)
+                    .draw()
+                    .map_err(err)?;
+                let k = bars.series.len().max(1) as f64;
+                let width = 0.8 / k;
+                for (s, (label, values)) in bars.series.iter().enumerate() {
+                    let color = PALETTE[s % PALETTE.len()];
+                    let x0 = |i: usize| i as f64 - 0.4 + s as f64 * width;
+                    let drawn = c
+                        .draw_series(values.iter().enumerate().filter(|(_, (v, _))| v.is_finite()).map(|(i, &(v, _))| {
+                            Rectangle::new([(x0(i) + 0.05 * width, 0.0), (x0(i) + 0.95 * width, v)], color.filled())
+                        }))
+                        .map_err(err)?;
+                    drawn.label(label.clone()).legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.filled()));
+                    c.draw_series(values.iter().enumerate().filter(|(_, (v, w))| v.is_finite() && w.is_finite() && *w > 0.0).map(
+                        |(i, &(v, w))| {
+                            let xm = x0(i) + 0.5 * width;
+                            PathElement::new(vec![(xm, v - w), (xm, v + w)], BLACK.stroke_width(1))
+                        },
+                    ))
+                    .map_err(err)?;
+                }
+                c.draw_series(std::iter::once(PathElement::new(vec![(-0.5, 0.0), (n as f64 - 0.5, 0.0)], BLACK.mix(0.5))))
+                    .map_err(err)?;
+                c.configure_series_labels()
+                    .position(SeriesLabelPosition::UpperLeft)
+                    .label_font((FAMILY, 12))
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK.mix(0.4))
+                    .draw()
+                    .map_err(err)?;
+            }
+            Body::Scatter(s) => {
+                let xs = s.points.iter().map(|p| p.1).filter(|x| x.is_finite());
+                let ys = s.points.iter().map(|p| p.2).filter(|x| x.is_finite());
+                let (xlo, xhi) = range(xs.clone().fold(f64::INFINITY, f64::min), xs.fold(f64::NEG_INFINITY, f64::max), true);
+                let (ylo, yhi) = range(ys.clone().fold(f64::INFINITY, f64::min), ys.fold(f64::NEG_INFINITY, f64::max), true);
+                let mut c = builder(area).build_cartesian_2d(xlo..xhi * 1.15, ylo..yhi).map_err(err)?;
+                c.configure_mesh()
+                    .x_desc(s.x_label.as_str())
+                    .y_desc(s.y_label.as_str())
+                    .label_style((FAMILY, 12))
+                    .axis_desc_style((FAMILY, 13))
+                    .light_line_style(WHITE)
+                    .draw()
+                    .map_err(err)?;
+                for (i, (label, x, y)) in s.points.iter().enumerate().filter(|(_, p)| p.1.is_finite() && p.2.is_finite()) {
+                    let color = PALETTE[i % PALETTE.len()];
+                    c.draw_series(std::iter::once(Circle::new((*x, *y), 5, color.filled()))).map_err(err)?;
+                    c.draw_series(std::iter::once(Text::new(label.clone(), (*x, *y), (FAMILY, 13).into_font().color(&BLACK))))
+                        .map_err(err)?;
+                }
+            }
+            Body::Histogram(h) => {
+                let finite: Vec<f64> = h.values.iter().copied().filter(|x| x.is_finite()).collect();
+                let mut lo = finite.iter().copied().fold(f64::INFINITY, f64::min);
+                let mut hi = finite.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                for (_, x) in &h.lines {
+                    lo = lo.min(*x);
+                    hi = hi.max(*x);
+                }
+                if !(hi > lo) {
+                    let m = if lo.is_finite() { lo } else { 0.0 };
+                    (lo, hi) = (m - 0.5 * m.abs().max(1e-12), m + 0.5 * m.abs().max(1e-12));
+                }
+                let bins = h.bins.max(1);
+                let width = (hi - lo) / bins as f64;
+                let mut counts = vec![0usize; bins];
+                for x in &finite {
+                    counts[(((x - lo) / width) as usize).min(bins - 1)] += 1;
+                }
+                let top = counts.iter().copied().max().unwrap_or(1).max(1) as f64 * 1.1;
+                let pad = 0.03 * (hi - lo);
+                let mut c = builder(area).build_cartesian_2d(lo - pad..hi + pad, 0.0..top).map_err(err)?;
+                c.configure_mesh()
+                    .x_desc(h.x_label.as_str())
+                    .y_desc("cases")
+                    .y_label_formatter(&|y| format!("{y:.0}"))
+                    .label_style((FAMILY, 12))
+                    .axis_desc_style((FAMILY, 13))
+                    .light_line_style(WHITE)
+                    .draw()
+                    .map_err(err)?;
+                c.draw_series(counts.iter().enumerate().map(|(i, &k)| {
+                    let x = lo + i as f64 * width;
+                    Rectangle::new([(x, 0.0), (x + width, k as f64)], PALETTE[0].mix(0.75).filled())
+                }))
+                .map_err(err)?;
+                for (i, (label, x)) in h.lines.iter().enumerate() {
+                    let color = PALETTE[(3 + i) % PALETTE.len()];
+                    c.draw_series(std::iter::once(PathElement::new(vec![(*x, 0.0), (*x, top)], color.stroke_width(2))))
+                        .map_err(err)?
+                        .label(label.clone())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(2)));
+                }
+                if !h.lines.is_empty() {
+                    c.configure_series_labels()
+                        .position(SeriesLabelPosition::UpperRight)
+                        .label_font((FAMILY, 12))
+                        .background_style(WHITE.mix(0.85))
+                        .border_style(BLACK.mix(0.4))
+                        .draw()
+                        .map_err(err)?;
+                }
+            }
+        }
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// Writes the sheet to `path` (SVG or PNG by extension), atomically.
+pub fn write(sheet: &Sheet, path: &Path) -> anyhow::Result<()> {
+    register_font();
+    output(path, size(sheet), |root| draw(sheet, root), |root| draw(sheet, root))
+}

@@ -1,0 +1,93 @@
+//! What the table-level commands (`sensitivity`, `stats`) need from a
+//! study's results folder besides the cases table: the resolved study
+//! (`study.json`), its structural axes as columns, and the metric checks.
+
+use std::path::Path;
+
+use anyhow::Context;
+use serde_json::Value;
+
+use crate::error::InputError;
+use crate::reductions::Reductions;
+
+/// The resolved study of a results folder.
+pub fn study_json(dir: &Path) -> anyhow::Result<Value> {
+    let path = dir.join("study.json");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| InputError(format!("cannot read `{}` ({e}): give a study's results folder", path.display())))?;
+    serde_json::from_str(&text).with_context(|| format!("`{}` is not JSON", path.display()))
+}
+
+/// The columns that name a study's structural axes, in expansion order:
+/// each grid or zip field, and `<field>_sign` for each sign axis. Sampled
+/// fields are not among them.
+pub fn axis_columns(study: &Value, kinds: &[&str]) -> Vec<String> {
+    let mut out = Vec::new();
+    for a in study["axes"].as_array().into_iter().flatten() {
+        let kind = a["kind"].as_str().unwrap_or("");
+        if !kinds.contains(&kind) {
+            continue;
+        }
+        for f in a["fields"].as_array().into_iter().flatten().filter_map(Value::as_str) {
+            out.push(if kind == "sign" { format!("{f}_sign") } else { f.to_string() });
+        }
+    }
+    out
+}
+
+/// Checks `--per` axes against the study's structural axes.
+pub fn check_per(per: &[String], axes: &[String]) -> anyhow::Result<()> {
+    for a in per {
+        if !axes.contains(a) {
+            return Err(InputError(format!(
+                "--per: `{a}` is not a grid, zip or sign axis of this study; its axes are {}",
+                if axes.is_empty() { "none".to_string() } else { axes.join(", ") }
+            ))
+            .into());
+        }
+    }
+    Ok(())
+}
+
+/// Checks a metric name: any reduction column.
+pub fn check_metric(m: &str) -> anyhow::Result<()> {
+    if Reductions::COLUMNS.contains(&m) {
+        Ok(())
+    } else {
+        Err(InputError(format!("--metric: `{m}` is not a result column; use one of {}", Reductions::COLUMNS.join(", ")))
+            .into())
+    }
+}
+
+/// Display factor and unit of a metric: angles in mrad.
+pub fn display(metric: &str) -> (f64, &'static str) {
+    match metric {
+        "gamma_dot_exit" => (1e3, "mrad/s"),
+        "gamma_max" | "gamma_min" | "gamma_exit" | "abs_max" | "peak_to_peak" => (1e3, "mrad"),
+        "frequency_hz" | "f_n0_hz" | "f_d0_hz" => (1.0, "Hz"),
+        "muzzle_velocity" => (1.0, "m/s"),
+        "recoil_length" => (1.0, "m"),
+        "c" => (1.0, "N·m·s/rad"),
+        m if m.starts_with("t_") => (1.0, "s"),
+        _ => (1.0, ""),
+    }
+}
+
+/// Comma-separated list, blanks dropped.
+pub fn split(s: &str) -> Vec<String> {
+    s.split(',').map(|x| x.trim().to_string()).filter(|x| !x.is_empty()).collect()
+}
+
+/// Rows of cells as a right-aligned text table.
+pub fn aligned(rows: &[Vec<String>]) -> String {
+    let widths: Vec<usize> = (0..rows.first().map_or(0, Vec::len))
+        .map(|c| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0))
+        .collect();
+    let mut out = String::new();
+    for r in rows {
+        let line: Vec<String> = r.iter().zip(&widths).map(|(s, w)| format!("{s:>w$}")).collect();
+        out.push_str(line.join("  ").trim_end());
+        out.push('\n');
+    }
+    out
+}

@@ -1,0 +1,353 @@
+//! `backlash stats`: the spread of result metrics over a study's cases (a
+//! tolerance sample, typically): moments, quantiles, and how often a limit
+//! is broken, with a Wilson interval. From the cases table alone.
+
+use std::path::Path;
+
+use anyhow::bail;
+use polars::prelude::{Column, DataFrame};
+use serde_json::{json, Map, Value};
+
+use crate::analysis::stats::{quantile_sorted, summary, wilson};
+use crate::analysis::z_value;
+use crate::error::InputError;
+use crate::gun::field::{group_rows, FieldKey, FieldValue};
+use crate::output::parquet::{axis_column, derived_metadata, f64_column, ids_and_status, read, value_column, TableWriter};
+use crate::results;
+
+/// A limit a metric must keep, e.g. `abs_max<=2e-3` or `|gamma_exit|<1e-3`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Limit {
+    pub metric: String,
+    /// Compare the magnitude (`|m|`).
+    pub magnitude: bool,
+    pub op: Op,
+    pub value: f64,
+    /// As written.
+    pub text: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Op {
+    Le,
+    Lt,
+    Ge,
+    Gt,
+}
+
+impl Limit {
+    pub fn parse(s: &str) -> anyhow::Result<Limit> {
+        let text: String = s.chars().filter(|c| !c.is_whitespace()).collect();
+        let form = "write it as METRIC<=VALUE (or <, >=, >), e.g. 'abs_max<=2e-3', in SI units (angles in rad)";
+        let (at, op, len) = ["<=", ">=", "<", ">"]
+            .iter()
+            .find_map(|o| text.find(o).map(|i| (i, *o, o.len())))
+            .ok_or_else(|| InputError(format!("--limit `{s}` has no comparison; {form}")))?;
+        let (lhs, rhs) = (&text[..at], &text[at + len..]);
+        let (magnitude, metric) = match lhs.strip_prefix('|').and_then(|r| r.strip_suffix('|')) {
+            Some(m) => (true, m),
+            None => (false, lhs),
+        };
+        results::check_metric(metric).map_err(|e| InputError(format!("--limit `{s}`: {e}")))?;
+        let value: f64 = rhs
+            .parse()
+            .ok()
+            .filter(|v: &f64| v.is_finite())
+            .ok_or_else(|| InputError(format!("--limit `{s}`: `{rhs}` is not a number; {form}")))?;
+        let op = match op {
+            "<=" => Op::Le,
+            "<" => Op::Lt,
+            ">=" => Op::Ge,
+            _ => Op::Gt,
+        };
+        Ok(Limit { metric: metric.to_string(), magnitude, op, value, text })
+    }
+
+    /// Whether `x` keeps the limit.
+    pub fn holds(&self, x: f64) -> bool {
+        let x = if self.magnitude { x.abs() } else { x };
+        match self.op {
+            Op::Le => x <= self.value,
+            Op::Lt => x < self.value,
+            Op::Ge => x >= self.value,
+            Op::Gt => x > self.value,
+        }
+    }
+}
+
+/// What to summarise.
+#[derive(Debug, Clone)]
+pub struct Options {
+    pub metrics: Vec<String>,
+    /// Default: every grid and zip axis of the study.
+    pub per: Option<Vec<String>>,
+    pub quantiles: Vec<f64>,
+    pub limits: Vec<Limit>,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options {
+            metrics: vec!["abs_max".into(), "gamma_exit".into()],
+            per: None,
+            quantiles: vec![0.01, 0.05, 0.5, 0.95, 0.99],
+            limits: Vec::new(),
+        }
+    }
+}
+
+/// A limit's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Breaks {
+    pub limit: String,
+    pub n_break: usize,
+    pub fraction: f64,
+    /// 95 % Wilson interval of the fraction.
+    pub lo: f64,
+    pub hi: f64,
+}
+
+/// One metric over one combination of the `per` axes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    pub per: Vec<(String, FieldValue)>,
+    pub metric: String,
+    /// Solved cases with a value; failed cases are counted apart.
+    pub n: usize,
+    pub n_failed: usize,
+    pub mean: f64,
+    pub sd: f64,
+    pub min: f64,
+    pub max: f64,
+    pub quantiles: Vec<f64>,
+    pub breaks: Option<Breaks>,
+}
+
+/// The whole summary, with the ascending values behind each row (for the
+/// figure).
+#[derive(Debug, Clone)]
+pub struct Summary {
+    pub per: Vec<String>,
+    pub quantiles: Vec<f64>,
+    pub rows: Vec<Row>,
+    /// Per row: the sorted values.
+    pub values: Vec<Vec<f64>>,
+}
+
+/// `q2.5` for 0.025: the percent, shortest form.
+pub fn quantile_column(q: f64) -> String {
+    let p = format!("{:.10}", q * 100.0);
+    let p = p.trim_end_matches('0').trim_end_matches('.');
+    format!("q{p}")
+}
+
+pub fn summarize_dir(dir: &Path, opts: &Options) -> anyhow::Result<Summary> {
+    let study = results::study_json(dir)?;
+    let axes = results::axis_columns(&study, &["grid", "zip", "sign"]);
+    let per = opts.per.clone().unwrap_or_else(|| results::axis_columns(&study, &["grid", "zip"]));
+    results::check_per(&per, &axes)?;
+    let mut metrics = opts.metrics.clone();
+    for l in &opts.limits {
+        if !metrics.contains(&l.metric) {
+            metrics.push(l.metric.clone());
+        }
+    }
+    if metrics.is_empty() {
+        bail!(InputError("--metric needs at least one metric".into()));
+    }
+    for m in &metrics {
+        results::check_metric(m)?;
+    }
+    for &q in &opts.quantiles {
+        if !(0.0..=1.0).contains(&q) {
+            bail!(InputError(format!("--quantiles takes values in [0, 1] (0.05 for the 5th percentile), got {q}")));
+        }
+    }
+    let df = read(&dir.join("cases.parquet"))?;
+    summarize(&df, &per, &metrics, opts)
+}
+
+fn summarize(df: &DataFrame, per: &[String], metrics: &[String], opts: &Options) -> anyhow::Result<Summary> {
+    let (ids, ok) = ids_and_status(df)?;
+    let per_cols: Vec<Vec<FieldValue>> = per.iter().map(|a| axis_column(df, a)).collect::<anyhow::Result<_>>()?;
+    let z = z_value(0.95);
+    let mut out = Summary { per: per.to_vec(), quantiles: opts.quantiles.clone(), rows: Vec::new(), values: Vec::new() };
+    let groups = group_rows(0..ids.len(), |r| per_cols.iter().map(|c| c[r].key()).collect::<Vec<FieldKey>>());
+    for rows in groups {
+        let per_values: Vec<(String, FieldValue)> =
+            per.iter().zip(&per_cols).map(|(a, c)| (a.clone(), c[rows[0]].clone())).collect();
+        for metric in metrics {
+            let col = f64_column(df, metric)?;
+            let n_failed = rows.iter().filter(|&&r| !ok[r]).count();
+            // A solved case without the metric (no frequency with fewer than
+            // two maxima) is neither counted nor failed.
+            let mut xs: Vec<f64> = rows.iter().filter(|&&r| ok[r]).filter_map(|&r| col[r]).filter(|x| x.is_finite()).collect();
+            xs.sort_by(f64::total_cmp);
+            let s = summary(&xs);
+            let quantiles: Vec<f64> = opts.quantiles.iter().map(|&q| quantile_sorted(&xs, q)).collect();
+            let base = Row {
+                per: per_values.clone(),
+                metric: metric.clone(),
+                n: s.n,
+                n_failed,
+                mean: s.mean,
+                sd: s.sd,
+                min: s.min,
+                max: s.max,
+                quantiles,
+                breaks: None,
+            };
+            let limits: Vec<&Limit> = opts.limits.iter().filter(|l| l.metric == *metric).collect();
+            if !opts.metrics.contains(metric) && limits.is_empty() {
+                continue;
+            }
+            if limits.is_empty() {
+                out.rows.push(base);
+                out.values.push(xs);
+                continue;
+            }
+            for l in limits {
+                let k = xs.iter().filter(|&&x| !l.holds(x)).count();
+                let (lo, hi) = wilson(k, xs.len(), z);
+                let fraction = if xs.is_empty() { f64::NAN } else { k as f64 / xs.len() as f64 };
+                out.rows.push(Row {
+                    breaks: Some(Breaks { limit: l.text.clone(), n_break: k, fraction, lo, hi }),
+                    ..base.clone()
+                });
+                out.values.push(xs.clone());
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn nullable(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+/// `stats.parquet`: the per axes, `metric`, `n`, `n_failed`, `mean`, `sd`,
+/// `min`, `max`, one `q…` column per quantile, and `limit`, `n_break`,
+/// `break_fraction`, `break_lo`, `break_hi` (null for a row without limit).
+pub fn frame(s: &Summary) -> anyhow::Result<DataFrame> {
+    let rows = &s.rows;
+    let mut cols: Vec<Column> = s
+        .per
+        .iter()
+        .enumerate()
+        .map(|(i, name)| value_column(name, rows.iter().map(|r| &r.per[i].1).collect()))
+        .collect();
+    cols.push(Column::new("metric".into(), rows.iter().map(|r| r.metric.as_str()).collect::<Vec<_>>()));
+    cols.push(Column::new("n".into(), rows.iter().map(|r| r.n as u64).collect::<Vec<u64>>()));
+    cols.push(Column::new("n_failed".into(), rows.iter().map(|r| r.n_failed as u64).collect::<Vec<u64>>()));
+    for (name, get) in [
+        ("mean", (|r: &Row| r.mean) as fn(&Row) -> f64),
+        ("sd", |r| r.sd),
+        ("min", |r| r.min),
+        ("max", |r| r.max),
+    ] {
+        cols.push(Column::new(name.into(), rows.iter().map(|r| nullable(get(r))).collect::<Vec<_>>()));
+    }
+    for (k, &q) in s.quantiles.iter().enumerate() {
+        cols.push(Column::new(
+            quantile_column(q).as_str().into(),
+            rows.iter().map(|r| nullable(r.quantiles[k])).collect::<Vec<_>>(),
+        ));
+    }
+    fn b(r: &Row) -> Option<&Breaks> {
+        r.breaks.as_ref()
+    }
+    cols.push(Column::new("limit".into(), rows.iter().map(|r| b(r).map(|b| b.limit.as_str())).collect::<Vec<_>>()));
+    cols.push(Column::new("n_break".into(), rows.iter().map(|r| b(r).map(|b| b.n_break as u64)).collect::<Vec<_>>()));
+    for (name, get) in [
+        ("break_fraction", (|b: &Breaks| b.fraction) as fn(&Breaks) -> f64),
+        ("break_lo", |b| b.lo),
+        ("break_hi", |b| b.hi),
+    ] {
+        cols.push(Column::new(name.into(), rows.iter().map(|r| b(r).and_then(|b| nullable(get(b)))).collect::<Vec<_>>()));
+    }
+    Ok(DataFrame::new(rows.len(), cols)?)
+}
+
+/// Writes `stats.parquet` beside the cases table.
+pub fn write(dir: &Path, s: &Summary) -> anyhow::Result<()> {
+    let how = json!({"per": s.per, "quantiles": s.quantiles}).to_string();
+    let meta = derived_metadata(&dir.join("cases.parquet"), "stats", vec![("backlash.stats".into(), how)])?;
+    let df = frame(s)?;
+    let mut t = TableWriter::create(&dir.join("stats.parquet"), meta)?;
+    t.write(&df)?;
+    t.finish(df)?;
+    Ok(())
+}
+
+/// The rows as JSON objects, SI units (the parquet columns).
+pub fn to_json(s: &Summary) -> Value {
+    let f = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
+    Value::Array(
+        s.rows
+            .iter()
+            .map(|r| {
+                let mut o = Map::new();
+                for (k, v) in &r.per {
+                    o.insert(
+                        k.clone(),
+                        match v {
+                            FieldValue::Num(x) => json!(x),
+                            FieldValue::Str(s) => json!(s),
+                        },
+                    );
+                }
+                o.insert("metric".into(), json!(r.metric));
+                o.insert("n".into(), json!(r.n));
+                o.insert("n_failed".into(), json!(r.n_failed));
+                for (k, x) in [("mean", r.mean), ("sd", r.sd), ("min", r.min), ("max", r.max)] {
+                    o.insert(k.into(), f(x));
+                }
+                for (q, x) in s.quantiles.iter().zip(&r.quantiles) {
+                    o.insert(quantile_column(*q), f(*x));
+                }
+                if let Some(b) = &r.breaks {
+                    o.insert("limit".into(), json!(b.limit));
+                    o.insert("n_break".into(), json!(b.n_break));
+                    o.insert("break_fraction".into(), f(b.fraction));
+                    o.insert("break_lo".into(), f(b.lo));
+                    o.insert("break_hi".into(), f(b.hi));
+                }
+                Value::Object(o)
+            })
+            .collect(),
+    )
+}
+
+/// The summary as an aligned table, in display units (angles in mrad).
+pub fn to_table(s: &Summary) -> String {
+    let mut header: Vec<String> = s.per.clone();
+    header.extend(["metric", "unit", "n", "failed", "mean", "sd", "min"].map(String::from));
+    header.extend(s.quantiles.iter().map(|&q| quantile_column(q)));
+    header.push("max".into());
+    let has_limits = s.rows.iter().any(|r| r.breaks.is_some());
+    if has_limits {
+        header.extend(["limit", "broken", "share (95 % CI)"].map(String::from));
+    }
+    let mut rows = vec![header];
+    for r in &s.rows {
+        let (f, unit) = results::display(&r.metric);
+        let num = |x: f64| if x.is_finite() { format!("{:.5}", x * f) } else { "null".into() };
+        let mut row: Vec<String> = r.per.iter().map(|(_, v)| v.to_string().trim_matches('"').to_string()).collect();
+        row.extend([r.metric.clone(), unit.to_string(), r.n.to_string(), r.n_failed.to_string()]);
+        row.extend([num(r.mean), num(r.sd), num(r.min)]);
+        row.extend(r.quantiles.iter().map(|&x| num(x)));
+        row.push(num(r.max));
+        if has_limits {
+            match &r.breaks {
+                Some(b) => row.extend([
+                    b.limit.clone(),
+                    b.n_break.to_string(),
+                    format!("{:.4} ({:.4}–{:.4})", b.fraction, b.lo, b.hi),
+                ]),
+                None => row.extend([String::new(), String::new(), String::new()]),
+            }
+        }
+        rows.push(row);
+    }
+    results::aligned(&rows)
+}
