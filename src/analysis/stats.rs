@@ -44,12 +44,14 @@ pub fn wilson(k: usize, n: usize, z: f64) -> (f64, f64) {
     if n == 0 {
         return (f64::NAN, f64::NAN);
     }
+    let (all, none) = (k == n, k == 0);
     let (k, n) = (k as f64, n as f64);
     let p = k / n;
     let z2 = z * z;
     let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
     let half = z / (1.0 + z2 / n) * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
-    ((centre - half).max(0.0), (centre + half).min(1.0))
+    // At k = 0 (k = n) the bound is 0 (1) exactly; rounding must not move it.
+    (if none { 0.0 } else { (centre - half).max(0.0) }, if all { 1.0 } else { (centre + half).min(1.0) })
 }
 
 #[cfg(test)]
@@ -83,6 +85,7 @@ mod tests {
         assert!((lo - 0.05236).abs() < 1e-4 && (hi - 0.36041).abs() < 1e-4, "{lo} {hi}");
         let (lo, hi) = wilson(0, 50, 1.96);
         assert_eq!(lo, 0.0);
+        assert_eq!(wilson(300, 300, 1.96).1, 1.0);
         assert!(hi > 0.0 && hi < 0.1);
     }
 }

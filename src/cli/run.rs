@@ -41,6 +41,38 @@ pub fn describe_axes(plan: &Plan) -> String {
         .join(", ")
 }
 
+/// The sample design and its first rows, for `--dry-run`.
+pub fn describe_sample(plan: &Plan) -> String {
+    const SHOWN: usize = 6;
+    let Some((s, axis)) = &plan.sample else {
+        return String::new();
+    };
+    let values = &plan.axes[*axis].values;
+    let mut rows = vec![{
+        let mut h = vec!["row".to_string(), "sample_row".into()];
+        if s.has_roles() {
+            h.push("sample_role".into());
+        }
+        h.extend(s.params.iter().map(|p| p.field.path.clone()));
+        h
+    }];
+    for i in 0..s.base.len().min(SHOWN) {
+        let mut r = vec![i.to_string(), s.base[i].to_string()];
+        if s.has_roles() {
+            r.push(s.role(i));
+        }
+        r.extend(values[i].iter().map(|v| v.to_string().trim_matches('"').to_string()));
+        rows.push(r);
+    }
+    let more = s.base.len().saturating_sub(SHOWN);
+    let mut out = format!("sample: {}\n{} rows per combination of the other axes; the first:\n", s.describe(), s.base.len());
+    out.push_str(&crate::results::aligned(&rows));
+    if more > 0 {
+        out.push_str(&format!("… and {more} more\n"));
+    }
+    out
+}
+
 /// The verdicts as printed by `run`: one line each.
 pub fn verdict_lines(verdicts: &[crate::expect::Verdict]) -> String {
     let mut out = String::new();
@@ -68,6 +100,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
     };
     println!("study {}: {} cases ({})", plan.name, plan.n_cases, describe_axes(&plan));
     if args.dry_run {
+        if plan.sample.is_some() {
+            print!("{}", describe_sample(&plan));
+        }
         let (seconds, sample) = runner::estimate(&plan, jobs);
         println!(
             "estimated {seconds:.2} s on {jobs} thread(s), from {sample} sampled cases; nothing written (dry run)"
