@@ -428,7 +428,7 @@ impl Plan {
             if spec.set.contains_key(&f.path) {
                 return Err(ctx.err(
                     path,
-                    format!("`{}` is both in `set` and swept or sampled here; remove one", f.path),
+                    format!("`{}` is both in `set` and on an axis (grid, zip or sample); remove one", f.path),
                 ));
             }
             if f.is_recoil_parameter() && !matches!(base.recoil, gunspec::RecoilSpec::Hydraulic { .. }) {
