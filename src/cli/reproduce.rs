@@ -24,7 +24,9 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
     let opts = Options { out_dir: args.out.clone(), jobs, progress: !args.quiet };
     let layouts = reproduce::layouts_section(&opts)?;
-    let r = reproduce::reproduce(&opts, &[layouts])?;
+    let sensitivity = reproduce::sensitivity_section(&opts)?;
+    let tolerances = reproduce::tolerances_section(&opts)?;
+    let r = reproduce::reproduce(&opts, &[layouts, sensitivity, tolerances])?;
     for (study, verdicts) in &r.verdicts {
         println!("{study}");
         print!("{}", super::run::verdict_lines(verdicts));
