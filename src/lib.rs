@@ -2,6 +2,7 @@
 //! during firing, solved exactly and fast enough for large design studies.
 //!
 //! Modules, in dependency order (each uses only those above it):
+//! - [`error`]: the bad-input error (exit code 2).
 //! - [`design`], [`analysis`]: sampling designs and the laws of sampled
 //!   parameters; Sobol'/Morris estimators and sample statistics. Both know
 //!   nothing of guns.
@@ -19,6 +20,9 @@
 //! - [`study`]: study files resolved into a validated plan of cases and claims.
 //! - [`output`]: result files (Parquet, CSV, all written atomically) and tables.
 //! - [`expect`], [`rank`]: claims and layout rankings judged from the tables.
+//! - [`results`], [`sensitivity`], [`statistics`]: a results folder's study
+//!   and axes; Sobol'/Morris indices and the spread of a sample, from the
+//!   cases table.
 //! - [`runner`]: runs a plan in parallel, cases grouped by kinematic key and
 //!   solved batched, streaming rows to the tables, and judges its claims.
 //! - [`plot`], [`report`]: figures and `REPORT.md` drawn from the tables.
