@@ -54,8 +54,11 @@ pub fn check_metric(m: &str) -> anyhow::Result<()> {
     if Reductions::COLUMNS.contains(&m) {
         Ok(())
     } else {
-        Err(InputError(format!("--metric: `{m}` is not a result column; use one of {}", Reductions::COLUMNS.join(", ")))
-            .into())
+        Err(InputError(format!(
+            "--metric: `{m}` is not a result column; use one of {}",
+            Reductions::COLUMNS.join(", ")
+        ))
+        .into())
     }
 }
 

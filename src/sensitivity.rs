@@ -230,7 +230,8 @@ fn saltelli_group(
         m
     };
     let slots = index.len();
-    let mut o = Outputs { a: vec![], b: vec![], ab: vec![vec![]; dims], ba: d.second_order.then(|| vec![vec![]; dims]) };
+    let mut o =
+        Outputs { a: vec![], b: vec![], ab: vec![vec![]; dims], ba: d.second_order.then(|| vec![vec![]; dims]) };
     let mut dropped = 0;
     for block in blocks {
         let mut y: Vec<Option<Option<f64>>> = vec![None; slots];
@@ -328,14 +329,14 @@ fn morris_group(
         let mut steps = Vec::with_capacity(dims);
         for k in 1..block.len() {
             let (prev, next) = (block[k - 1], block[k]);
-            let i = d
-                .params
-                .iter()
-                .position(|p| *p == roles[next])
-                .with_context(|| format!("sample_role `{}` is not a parameter of this Morris design", roles[next]))?;
+            let i =
+                d.params.iter().position(|p| *p == roles[next]).with_context(|| {
+                    format!("sample_role `{}` is not a parameter of this Morris design", roles[next])
+                })?;
             // Every law's quantile rises with u, so the unit step has the
             // sign of the change of the value (or of a choice's position).
-            let change = position(&params[i][next], d.choices[i].as_ref()) - position(&params[i][prev], d.choices[i].as_ref());
+            let change =
+                position(&params[i][next], d.choices[i].as_ref()) - position(&params[i][prev], d.choices[i].as_ref());
             let delta = if change < 0.0 { -d.delta } else { d.delta };
             steps.push(Step { param: i, delta, before: y[k - 1], after: y[k] });
         }
@@ -372,8 +373,11 @@ pub fn frame(a: &Analysis) -> anyhow::Result<DataFrame> {
     let mut cols = per_columns(&a.per, &rows.iter().map(|r| r.per.as_slice()).collect::<Vec<_>>());
     cols.push(Column::new("metric".into(), rows.iter().map(|r| r.metric.as_str()).collect::<Vec<_>>()));
     cols.push(Column::new("param".into(), rows.iter().map(|r| r.param.as_str()).collect::<Vec<_>>()));
-    let names: [&str; 4] =
-        if a.design == "morris" { ["mu", "mu_star", "sigma", "mu_star_conf"] } else { ["S1", "S1_conf", "ST", "ST_conf"] };
+    let names: [&str; 4] = if a.design == "morris" {
+        ["mu", "mu_star", "sigma", "mu_star_conf"]
+    } else {
+        ["S1", "S1_conf", "ST", "ST_conf"]
+    };
     for (k, name) in names.iter().enumerate() {
         let v: Vec<Option<f64>> = rows
             .iter()
@@ -453,12 +457,9 @@ pub fn to_json(a: &Analysis) -> Value {
         .map(|r| {
             let mut fields = vec![("metric", json!(r.metric)), ("param", json!(r.param))];
             match r.values {
-                Values::Sobol { s1, s1_conf, st, st_conf } => fields.extend([
-                    ("S1", f(s1)),
-                    ("S1_conf", f(s1_conf)),
-                    ("ST", f(st)),
-                    ("ST_conf", f(st_conf)),
-                ]),
+                Values::Sobol { s1, s1_conf, st, st_conf } => {
+                    fields.extend([("S1", f(s1)), ("S1_conf", f(s1_conf)), ("ST", f(st)), ("ST_conf", f(st_conf))])
+                }
                 Values::Morris { mu, mu_star, sigma, mu_star_conf } => fields.extend([
                     ("mu", f(mu)),
                     ("mu_star", f(mu_star)),

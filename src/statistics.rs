@@ -12,7 +12,9 @@ use crate::analysis::stats::{quantile_sorted, summary, wilson};
 use crate::analysis::z_value;
 use crate::error::InputError;
 use crate::gun::field::{group_rows, FieldKey, FieldValue};
-use crate::output::parquet::{axis_column, derived_metadata, f64_column, ids_and_status, read, value_column, TableWriter};
+use crate::output::parquet::{
+    axis_column, derived_metadata, f64_column, ids_and_status, read, value_column, TableWriter,
+};
 use crate::results;
 
 /// A limit a metric must keep, e.g. `abs_max<=2e-3` or `|gamma_exit|<1e-3`.
@@ -171,7 +173,8 @@ fn summarize(df: &DataFrame, per: &[String], metrics: &[String], opts: &Options)
     let (ids, ok) = ids_and_status(df)?;
     let per_cols: Vec<Vec<FieldValue>> = per.iter().map(|a| axis_column(df, a)).collect::<anyhow::Result<_>>()?;
     let z = z_value(0.95);
-    let mut out = Summary { per: per.to_vec(), quantiles: opts.quantiles.clone(), rows: Vec::new(), values: Vec::new() };
+    let mut out =
+        Summary { per: per.to_vec(), quantiles: opts.quantiles.clone(), rows: Vec::new(), values: Vec::new() };
     let groups = group_rows(0..ids.len(), |r| per_cols.iter().map(|c| c[r].key()).collect::<Vec<FieldKey>>());
     for rows in groups {
         let per_values: Vec<(String, FieldValue)> =
@@ -181,7 +184,8 @@ fn summarize(df: &DataFrame, per: &[String], metrics: &[String], opts: &Options)
             let n_failed = rows.iter().filter(|&&r| !ok[r]).count();
             // A solved case without the metric (no frequency with fewer than
             // two maxima) is neither counted nor failed.
-            let mut xs: Vec<f64> = rows.iter().filter(|&&r| ok[r]).filter_map(|&r| col[r]).filter(|x| x.is_finite()).collect();
+            let mut xs: Vec<f64> =
+                rows.iter().filter(|&&r| ok[r]).filter_map(|&r| col[r]).filter(|x| x.is_finite()).collect();
             xs.sort_by(f64::total_cmp);
             let s = summary(&xs);
             let quantiles: Vec<f64> = opts.quantiles.iter().map(|&q| quantile_sorted(&xs, q)).collect();
@@ -239,12 +243,9 @@ pub fn frame(s: &Summary) -> anyhow::Result<DataFrame> {
     cols.push(Column::new("metric".into(), rows.iter().map(|r| r.metric.as_str()).collect::<Vec<_>>()));
     cols.push(Column::new("n".into(), rows.iter().map(|r| r.n as u64).collect::<Vec<u64>>()));
     cols.push(Column::new("n_failed".into(), rows.iter().map(|r| r.n_failed as u64).collect::<Vec<u64>>()));
-    for (name, get) in [
-        ("mean", (|r: &Row| r.mean) as fn(&Row) -> f64),
-        ("sd", |r| r.sd),
-        ("min", |r| r.min),
-        ("max", |r| r.max),
-    ] {
+    for (name, get) in
+        [("mean", (|r: &Row| r.mean) as fn(&Row) -> f64), ("sd", |r| r.sd), ("min", |r| r.min), ("max", |r| r.max)]
+    {
         cols.push(Column::new(name.into(), rows.iter().map(|r| nullable(get(r))).collect::<Vec<_>>()));
     }
     for (k, &q) in s.quantiles.iter().enumerate() {
@@ -263,7 +264,10 @@ pub fn frame(s: &Summary) -> anyhow::Result<DataFrame> {
         ("break_lo", |b| b.lo),
         ("break_hi", |b| b.hi),
     ] {
-        cols.push(Column::new(name.into(), rows.iter().map(|r| b(r).and_then(|b| nullable(get(b)))).collect::<Vec<_>>()));
+        cols.push(Column::new(
+            name.into(),
+            rows.iter().map(|r| b(r).and_then(|b| nullable(get(b)))).collect::<Vec<_>>(),
+        ));
     }
     Ok(DataFrame::new(rows.len(), cols)?)
 }

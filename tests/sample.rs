@@ -133,14 +133,15 @@ fn morris_trajectories_move_one_named_parameter_per_row() {
     assert_eq!(p.n_cases, 20);
     assert_eq!(p.resolved["sample"]["levels"], 4);
     for r in 0..5u64 {
-        let rows: Vec<Vec<String>> = (0..4).map(|k| p.case(4 * r + k).values.iter().map(|v| v.to_string()).collect()).collect();
+        let rows: Vec<Vec<String>> =
+            (0..4).map(|k| p.case(4 * r + k).values.iter().map(|v| v.to_string()).collect()).collect();
         assert_eq!(rows[0][4], "\"base\"");
         let mut moved: Vec<String> = Vec::new();
         for k in 1..4 {
             let role = rows[k][4].trim_matches('"').to_string();
             let col = ["k", "zeta", "d"].iter().position(|f| *f == role).expect("a parameter path");
-            for c in 0..3 {
-                assert_eq!(rows[k][c] != rows[k - 1][c], c == col, "trajectory {r}, step {k}");
+            for (c, (now, before)) in rows[k].iter().zip(&rows[k - 1]).take(3).enumerate() {
+                assert_eq!(now != before, c == col, "trajectory {r}, step {k}");
             }
             moved.push(role);
         }
@@ -174,30 +175,79 @@ fn the_same_file_and_seed_give_the_same_table_on_any_jobs() {
 #[test]
 fn bad_sample_blocks_name_the_key_and_the_fix_and_write_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let base = |sample: &str, extra: &str| {
-        format!(r#"{{"name": "bad", {extra} "sample": {sample}}}"#)
-    };
+    let base = |sample: &str, extra: &str| format!(r#"{{"name": "bad", {extra} "sample": {sample}}}"#);
     let k = r#""k": {"uniform": [1.6e7, 2.0e7]}"#;
     let cases: Vec<(String, &[&str])> = vec![
         (base(&format!(r#"{{"design": "sobol", "n": 1000, "params": {{{k}}}}}"#), ""), &["sample.n", "512", "1024"]),
         (base(&format!(r#"{{"design": "saltelli", "n": 100, "params": {{{k}}}}}"#), ""), &["64", "128"]),
-        (base(&format!(r#"{{"design": "lhs", "n": 10, "params": {{{k}}}}}"#), r#""set": {"k": 1.8e7},"#), &["sample.params.k", "set"]),
-        (base(&format!(r#"{{"design": "lhs", "n": 10, "params": {{{k}}}}}"#), r#""grid": {"k": [1.8e7, 1.9e7]},"#), &["sample.params.k", "grid.k"]),
-        (base(&format!(r#"{{"design": "lhs", "n": 10, "params": {{{k}}}}}"#), r#""zip": [{"k": [1.8e7], "e": [0.01]}],"#), &["sample.params.k", "zip[0].k"]),
-        (base(r#"{"design": "lhs", "n": 10, "params": {"zeta": {"uniform": [0.05, 0.2]}}}"#, r#""set": {"c": 2000},"#), &["sample.params.zeta", "damping one way"]),
-        (base(r#"{"design": "lhs", "n": 10, "params": {"c": {"uniform": [1000, 2000]}}}"#, r#""grid": {"zeta": [0.1, 0.2]},"#), &["zeta", "vary one"]),
-        (base(r#"{"design": "morris", "n": 10, "params": {"zeta": {"normal": [0.1, 0.02]}}}"#, ""), &["sample.params.zeta", "within"]),
-        (base(&format!(r#"{{"design": "lhs", "n": 10, "scramble": true, "params": {{{k}}}}}"#), ""), &["sample.scramble", "sobol and saltelli"]),
-        (base(r#"{"design": "lhs", "n": 10, "params": {"kk": {"uniform": [1, 2]}}}"#, ""), &["sample.params.kk", "unknown gun field"]),
-        (base(r#"{"design": "lhs", "n": 10, "params": {"k": {"uniform": [2, 1]}}}"#, ""), &["sample.params.k.uniform", "lo < hi"]),
-        (base(r#"{"design": "lhs", "n": 10, "params": {"k": {"gamma": [2, 1]}}}"#, ""), &["sample.params.k.gamma", "unknown law"]),
-        (base(r#"{"design": "lhs", "n": 10, "params": {"bore_moment": {"choice": ["paper", "other"]}}}"#, ""), &["sample.params.bore_moment.choice[1]", "gas_momentum"]),
+        (
+            base(&format!(r#"{{"design": "lhs", "n": 10, "params": {{{k}}}}}"#), r#""set": {"k": 1.8e7},"#),
+            &["sample.params.k", "set"],
+        ),
+        (
+            base(&format!(r#"{{"design": "lhs", "n": 10, "params": {{{k}}}}}"#), r#""grid": {"k": [1.8e7, 1.9e7]},"#),
+            &["sample.params.k", "grid.k"],
+        ),
+        (
+            base(
+                &format!(r#"{{"design": "lhs", "n": 10, "params": {{{k}}}}}"#),
+                r#""zip": [{"k": [1.8e7], "e": [0.01]}],"#,
+            ),
+            &["sample.params.k", "zip[0].k"],
+        ),
+        (
+            base(
+                r#"{"design": "lhs", "n": 10, "params": {"zeta": {"uniform": [0.05, 0.2]}}}"#,
+                r#""set": {"c": 2000},"#,
+            ),
+            &["sample.params.zeta", "damping one way"],
+        ),
+        (
+            base(
+                r#"{"design": "lhs", "n": 10, "params": {"c": {"uniform": [1000, 2000]}}}"#,
+                r#""grid": {"zeta": [0.1, 0.2]},"#,
+            ),
+            &["zeta", "vary one"],
+        ),
+        (
+            base(r#"{"design": "morris", "n": 10, "params": {"zeta": {"normal": [0.1, 0.02]}}}"#, ""),
+            &["sample.params.zeta", "within"],
+        ),
+        (
+            base(&format!(r#"{{"design": "lhs", "n": 10, "scramble": true, "params": {{{k}}}}}"#), ""),
+            &["sample.scramble", "sobol and saltelli"],
+        ),
+        (
+            base(r#"{"design": "lhs", "n": 10, "params": {"kk": {"uniform": [1, 2]}}}"#, ""),
+            &["sample.params.kk", "unknown gun field"],
+        ),
+        (
+            base(r#"{"design": "lhs", "n": 10, "params": {"k": {"uniform": [2, 1]}}}"#, ""),
+            &["sample.params.k.uniform", "lo < hi"],
+        ),
+        (
+            base(r#"{"design": "lhs", "n": 10, "params": {"k": {"gamma": [2, 1]}}}"#, ""),
+            &["sample.params.k.gamma", "unknown law"],
+        ),
+        (
+            base(r#"{"design": "lhs", "n": 10, "params": {"bore_moment": {"choice": ["paper", "other"]}}}"#, ""),
+            &["sample.params.bore_moment.choice[1]", "gas_momentum"],
+        ),
         (base(r#"{"design": "lhs", "n": 10, "params": {"bore_moment": {"uniform": [0, 1]}}}"#, ""), &["choice"]),
-        (base(r#"{"design": "lhs", "n": 10, "params": {"k": {"uniform": [1.6e7, 2e7], "within": [1, 2]}}}"#, ""), &["within", "normal"]),
-        (base(r#"{"design": "morris", "n": 4, "levels": 5, "params": {"k": {"uniform": [1.6e7, 2e7]}}}"#, ""), &["sample.levels", "even"]),
+        (
+            base(r#"{"design": "lhs", "n": 10, "params": {"k": {"uniform": [1.6e7, 2e7], "within": [1, 2]}}}"#, ""),
+            &["within", "normal"],
+        ),
+        (
+            base(r#"{"design": "morris", "n": 4, "levels": 5, "params": {"k": {"uniform": [1.6e7, 2e7]}}}"#, ""),
+            &["sample.levels", "even"],
+        ),
         (base(r#"{"design": "latin", "n": 4, "params": {}}"#, ""), &["sample.design", "lhs"]),
         (base(r#"{"design": "lhs", "n": 4, "params": {}}"#, ""), &["sample.params", "at least one"]),
-        (base(r#"{"design": "lhs", "n": 20, "seed": 1, "params": {"k": {"normal": [1e5, 2e5]}}}"#, ""), &["invalid", "k"]),
+        (
+            base(r#"{"design": "lhs", "n": 20, "seed": 1, "params": {"k": {"normal": [1e5, 2e5]}}}"#, ""),
+            &["invalid", "k"],
+        ),
     ];
     for (i, (text, needles)) in cases.iter().enumerate() {
         let study = write_study(dir.path(), &format!("bad{i}"), text);
@@ -241,7 +291,8 @@ fn product_indices((a, b): (f64, f64), (p, q): (f64, f64)) -> (f64, f64) {
 #[test]
 fn sobol_indices_of_closed_form_metrics() {
     let dir = tempfile::tempdir().unwrap();
-    let text = SALTELLI.replace("\"n\": 64", "\"n\": 2048").replace("\"seed\": 7", "\"seed\": 7, \"second_order\": true");
+    let text =
+        SALTELLI.replace("\"n\": 64", "\"n\": 2048").replace("\"seed\": 7", "\"seed\": 7, \"second_order\": true");
     let study = write_study(dir.path(), "salt", &text);
     let out = dir.path().join("out");
     assert!(run(&study, &out, &[]).status.success());
@@ -271,7 +322,10 @@ fn sobol_indices_of_closed_form_metrics() {
         }
         assert_eq!(get(bm, "f_n0_hz", "zeta")["ST"], 0.0);
         let k = get(bm, "f_n0_hz", "k");
-        assert!((k["S1"].as_f64().unwrap() - 1.0).abs() < 0.02 && (k["ST"].as_f64().unwrap() - 1.0).abs() < 0.02, "{k}");
+        assert!(
+            (k["S1"].as_f64().unwrap() - 1.0).abs() < 0.02 && (k["ST"].as_f64().unwrap() - 1.0).abs() < 0.02,
+            "{k}"
+        );
         for (p, s1, st) in [("k", s1_k, 1.0 - s1_z), ("zeta", s1_z, 1.0 - s1_k)] {
             let r = get(bm, "c", p);
             let (g1, c1) = (r["S1"].as_f64().unwrap(), r["S1_conf"].as_f64().unwrap());
@@ -287,7 +341,10 @@ fn sobol_indices_of_closed_form_metrics() {
     // Second order: S2(k, ζ) of c is what the first orders leave, 1 − S1_k − S1_ζ.
     let pairs = v["pairs"].as_array().unwrap();
     assert_eq!(pairs.len(), 2 * 3 * 6);
-    let s2 = pairs.iter().find(|r| r["bore_moment"] == "paper" && r["metric"] == "c" && r["param_i"] == "k" && r["param_j"] == "zeta").unwrap();
+    let s2 = pairs
+        .iter()
+        .find(|r| r["bore_moment"] == "paper" && r["metric"] == "c" && r["param_i"] == "k" && r["param_j"] == "zeta")
+        .unwrap();
     assert!((s2["S2"].as_f64().unwrap() - (1.0 - s1_k - s1_z)).abs() < 0.03, "{s2}");
     for f in ["sensitivity.parquet", "sensitivity_s2.parquet", "sensitivity.svg", "sensitivity.png"] {
         assert!(results.join(f).exists(), "{f}");
@@ -302,7 +359,12 @@ fn sobol_indices_of_closed_form_metrics() {
         ["bore_moment", "metric", "param_i", "param_j", "S2", "S2_conf", "n_used"]
     );
     // --per pools bore_moment: one analysis, each formulation's base rows kept whole.
-    let o = backlash().arg("sensitivity").arg(&results).args(["--metric", "c", "--per", "", "--bootstrap", "50", "--json"]).output().unwrap();
+    let o = backlash()
+        .arg("sensitivity")
+        .arg(&results)
+        .args(["--metric", "c", "--per", "", "--bootstrap", "50", "--json"])
+        .output()
+        .unwrap();
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["rows"].as_array().unwrap().len(), 4);
     assert_eq!(v["rows"][0]["n_used"], 4096);
@@ -328,7 +390,9 @@ fn morris_effects_of_closed_form_metrics() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();
-    let get = |m: &str, p: &str| v["rows"].as_array().unwrap().iter().find(|r| r["metric"] == m && r["param"] == p).unwrap().clone();
+    let get = |m: &str, p: &str| {
+        v["rows"].as_array().unwrap().iter().find(|r| r["metric"] == m && r["param"] == p).unwrap().clone()
+    };
     // ζ0 is ζ: its effect is the range, 0.15 per unit step, on every trajectory.
     let z = get("zeta0", "zeta");
     assert!((z["mu"].as_f64().unwrap() - 0.15).abs() < 1e-12 && z["sigma"].as_f64().unwrap() < 1e-12, "{z}");
@@ -396,7 +460,15 @@ fn stats_quantiles_and_limit_breaks_from_the_table() {
     let o = backlash()
         .arg("stats")
         .arg(&results)
-        .args(["--quantiles", "0.025,0.5,0.975", "--limit", "abs_max<=1.9e-3", "--limit", "|gamma_exit|<1e-3", "--json"])
+        .args([
+            "--quantiles",
+            "0.025,0.5,0.975",
+            "--limit",
+            "abs_max<=1.9e-3",
+            "--limit",
+            "|gamma_exit|<1e-3",
+            "--json",
+        ])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -438,7 +510,24 @@ fn stats_quantiles_and_limit_breaks_from_the_table() {
     let names: Vec<String> = t.get_column_names().iter().map(|s| s.to_string()).collect();
     assert_eq!(
         names,
-        ["bore_moment", "metric", "n", "n_failed", "mean", "sd", "min", "max", "q2.5", "q50", "q97.5", "limit", "n_break", "break_fraction", "break_lo", "break_hi"]
+        [
+            "bore_moment",
+            "metric",
+            "n",
+            "n_failed",
+            "mean",
+            "sd",
+            "min",
+            "max",
+            "q2.5",
+            "q50",
+            "q97.5",
+            "limit",
+            "n_break",
+            "break_fraction",
+            "break_lo",
+            "break_hi"
+        ]
     );
     // The printed table shows angles in mrad and the share with its interval.
     let o = backlash().arg("stats").arg(&results).args(["--limit", "abs_max<=1.9e-3"]).output().unwrap();
@@ -453,7 +542,11 @@ fn stats_quantiles_and_limit_breaks_from_the_table() {
     ] {
         let o = backlash().arg("stats").arg(&results).args(&args).output().unwrap();
         assert_eq!(o.status.code(), Some(2), "{args:?}");
-        assert!(String::from_utf8_lossy(&o.stderr).contains(needle), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(needle),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
     }
     // Sensitivity needs a saltelli or morris design and says so.
     let o = backlash().arg("sensitivity").arg(&results).output().unwrap();

@@ -50,7 +50,9 @@ pub fn summarize(ee: &[Vec<f64>], boot: Bootstrap) -> Vec<Effects> {
             let resampled: Vec<f64> = if n == 0 {
                 Vec::new()
             } else {
-                (0..boot.resamples).map(|_| (0..n).map(|_| abs[rng.random_range(0..n)]).sum::<f64>() / n as f64).collect()
+                (0..boot.resamples)
+                    .map(|_| (0..n).map(|_| abs[rng.random_range(0..n)]).sum::<f64>() / n as f64)
+                    .collect()
             };
             Effects { mu: mean(e), mu_star: mean(&abs), sigma: sd(e), mu_star_conf: z * sd(&resampled) }
         })
@@ -63,8 +65,8 @@ mod tests {
     use crate::design::{generate, morris_delta, Kind, Role, Settings};
 
     fn effects(f: impl Fn(&[f64]) -> f64, d: usize, n: u32) -> Vec<Vec<f64>> {
-        let design = generate(&Settings { kind: Kind::Morris { levels: 4 }, n, dims: d, seed: 5, scramble: false })
-            .unwrap();
+        let design =
+            generate(&Settings { kind: Kind::Morris { levels: 4 }, n, dims: d, seed: 5, scramble: false }).unwrap();
         let delta = morris_delta(4);
         let mut trajectories = vec![Vec::new(); n as usize];
         for r in 0..design.rows() {

@@ -119,8 +119,8 @@ mod tests {
 
     /// Evaluates `f` on a Saltelli design over [lo, hi]^d.
     fn run(f: impl Fn(&[f64]) -> f64, d: usize, n: u32, lo: f64, hi: f64, second_order: bool) -> Outputs {
-        let design = generate(&Settings { kind: Kind::Saltelli { second_order }, n, dims: d, seed: 3, scramble: true })
-            .unwrap();
+        let design =
+            generate(&Settings { kind: Kind::Saltelli { second_order }, n, dims: d, seed: 3, scramble: true }).unwrap();
         let mut o = Outputs {
             a: vec![0.0; n as usize],
             b: vec![0.0; n as usize],
@@ -172,8 +172,8 @@ mod tests {
         let total: f64 = c.iter().map(|x| x * x).sum();
         let o = run(|x| x.iter().zip(&c).map(|(x, c)| x * c).sum(), 4, 1 << 12, 0.0, 1.0, false);
         let r = indices(&o, BOOT);
-        for i in 0..4 {
-            let want = c[i] * c[i] / total;
+        for (i, ci) in c.iter().enumerate() {
+            let want = ci * ci / total;
             assert!((r.s1[i] - want).abs() < 0.01, "S1[{i}] = {} vs {want}", r.s1[i]);
             assert!((r.st[i] - want).abs() < 0.01, "ST[{i}] = {} vs {want}", r.st[i]);
         }

@@ -56,16 +56,17 @@ pub fn describe_sample(plan: &Plan) -> String {
         h.extend(s.params.iter().map(|p| p.field.path.clone()));
         h
     }];
-    for i in 0..s.base.len().min(SHOWN) {
+    for (i, row) in values.iter().enumerate().take(SHOWN) {
         let mut r = vec![i.to_string(), s.base[i].to_string()];
         if s.has_roles() {
             r.push(s.role(i));
         }
-        r.extend(values[i].iter().map(|v| v.to_string().trim_matches('"').to_string()));
+        r.extend(row.iter().map(|v| v.to_string().trim_matches('"').to_string()));
         rows.push(r);
     }
     let more = s.base.len().saturating_sub(SHOWN);
-    let mut out = format!("sample: {}\n{} rows per combination of the other axes; the first:\n", s.describe(), s.base.len());
+    let mut out =
+        format!("sample: {}\n{} rows per combination of the other axes; the first:\n", s.describe(), s.base.len());
     out.push_str(&crate::results::aligned(&rows));
     if more > 0 {
         out.push_str(&format!("… and {more} more\n"));

@@ -38,7 +38,11 @@ pub struct SensitivityArgs {
 
 pub fn run(args: &SensitivityArgs) -> anyhow::Result<Outcome> {
     if args.bootstrap < 2 {
-        return Err(InputError(format!("--bootstrap needs at least 2 resamples (1000 is usual), got {}", args.bootstrap)).into());
+        return Err(InputError(format!(
+            "--bootstrap needs at least 2 resamples (1000 is usual), got {}",
+            args.bootstrap
+        ))
+        .into());
     }
     let opts = Options {
         metrics: split(&args.metric),
@@ -59,7 +63,9 @@ pub fn run(args: &SensitivityArgs) -> anyhow::Result<Outcome> {
         print!("{}", to_table(&analysis));
         let dropped: usize = analysis.rows.iter().filter(|r| r.param == analysis.params[0]).map(|r| r.n_dropped).sum();
         if dropped > 0 {
-            println!("{dropped} base row(s) or trajectories dropped over all metrics for a failed case or a missing value");
+            println!(
+                "{dropped} base row(s) or trajectories dropped over all metrics for a failed case or a missing value"
+            );
         }
     }
     Ok(Outcome::Ok)

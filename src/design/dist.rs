@@ -7,14 +7,30 @@ use statrs::distribution::{ContinuousCDF, Normal, Triangular};
 /// A parameter's law. Validated on construction.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Law {
-    Uniform { lo: f64, hi: f64 },
+    Uniform {
+        lo: f64,
+        hi: f64,
+    },
     /// Uniform in ln x.
-    LogUniform { lo: f64, hi: f64 },
+    LogUniform {
+        lo: f64,
+        hi: f64,
+    },
     /// Normal, optionally truncated to `within`.
-    Normal { mean: f64, sd: f64, within: Option<(f64, f64)> },
-    Triangular { lo: f64, mode: f64, hi: f64 },
+    Normal {
+        mean: f64,
+        sd: f64,
+        within: Option<(f64, f64)>,
+    },
+    Triangular {
+        lo: f64,
+        mode: f64,
+        hi: f64,
+    },
     /// One of `n` values, each with probability 1/n.
-    Choice { n: usize },
+    Choice {
+        n: usize,
+    },
 }
 
 /// What a law gives for one unit coordinate.
@@ -69,7 +85,11 @@ impl Law {
                 return Err(format!("within needs lo < hi, got [{lo}, {hi}]"));
             }
             let (a, b) = ((lo - mean) / sd, (hi - mean) / sd);
-            let mass = if a + b > 0.0 { std_normal().sf(a) - std_normal().sf(b) } else { std_normal().cdf(b) - std_normal().cdf(a) };
+            let mass = if a + b > 0.0 {
+                std_normal().sf(a) - std_normal().sf(b)
+            } else {
+                std_normal().cdf(b) - std_normal().cdf(a)
+            };
             if !(mass > 1e-12) {
                 return Err(format!(
                     "within [{lo}, {hi}] holds a probability of {mass:e} of normal [{mean}, {sd}] ({a:.1} to {b:.1} sd from the mean); put the range near the mean"

@@ -10,9 +10,9 @@
 pub mod dist;
 pub mod sobol;
 
+use rand::rngs::ChaCha8Rng;
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
-use rand::rngs::ChaCha8Rng;
 
 /// The kind of design.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -120,12 +120,7 @@ pub fn generate(s: &Settings) -> Result<Design, String> {
     }
     let mut rng = ChaCha8Rng::seed_from_u64(s.seed);
     let (n, d) = (s.n as usize, s.dims);
-    let plain = |points: Vec<f64>| Design {
-        dims: d,
-        points,
-        base: (0..s.n).collect(),
-        roles: vec![Role::Point; n],
-    };
+    let plain = |points: Vec<f64>| Design { dims: d, points, base: (0..s.n).collect(), roles: vec![Role::Point; n] };
     match s.kind {
         Kind::Random => Ok(plain((0..n * d).map(|_| rng.random::<f64>()).collect())),
         Kind::Lhs => {
@@ -300,7 +295,7 @@ mod tests {
         for r in 0..20 {
             let rows = r * 6;
             assert_eq!(d.roles[rows], Role::Base);
-            let mut moved = vec![false; 5];
+            let mut moved = [false; 5];
             for k in 1..6 {
                 let Role::Move(i) = d.roles[rows + k] else { panic!("not a move") };
                 assert!(!moved[i]);
@@ -322,7 +317,9 @@ mod tests {
 
     #[test]
     fn the_same_seed_gives_the_same_design() {
-        for kind in [Kind::Random, Kind::Lhs, Kind::Sobol, Kind::Saltelli { second_order: false }, Kind::Morris { levels: 4 }] {
+        for kind in
+            [Kind::Random, Kind::Lhs, Kind::Sobol, Kind::Saltelli { second_order: false }, Kind::Morris { levels: 4 }]
+        {
             let a = generate(&settings(kind, 16, 3)).unwrap();
             let b = generate(&settings(kind, 16, 3)).unwrap();
             assert_eq!(a.points, b.points);

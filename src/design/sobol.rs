@@ -85,8 +85,8 @@ impl Sequence {
         for k in 0..count as u64 {
             out.extend(x.iter().map(|&v| to_unit(v)));
             let c = (start + k + 1).trailing_zeros() as usize;
-            for d in 0..dims {
-                x[d] ^= self.dirs[d][c];
+            for (x, dirs) in x.iter_mut().zip(&self.dirs) {
+                *x ^= dirs[c];
             }
         }
         out

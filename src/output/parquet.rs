@@ -256,7 +256,11 @@ pub fn value_column(name: &str, values: Vec<&FieldValue>) -> Column {
 
 /// The file-level metadata of `cases.parquet` for a table derived from it
 /// (`table` names it), plus `extra` pairs.
-pub fn derived_metadata(cases: &Path, table: &str, extra: Vec<(String, String)>) -> anyhow::Result<Vec<(String, String)>> {
+pub fn derived_metadata(
+    cases: &Path,
+    table: &str,
+    extra: Vec<(String, String)>,
+) -> anyhow::Result<Vec<(String, String)>> {
     let mut meta: Vec<(String, String)> =
         read_metadata(cases)?.into_iter().filter(|(k, _)| k.starts_with("backlash.") && k != META_TABLE).collect();
     meta.push((META_TABLE.into(), table.into()));

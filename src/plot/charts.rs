@@ -131,21 +131,30 @@ where
                     let color = PALETTE[s % PALETTE.len()];
                     let x0 = |i: usize| i as f64 - 0.4 + s as f64 * width;
                     let drawn = c
-                        .draw_series(values.iter().enumerate().filter(|(_, (v, _))| v.is_finite()).map(|(i, &(v, _))| {
-                            Rectangle::new([(x0(i) + 0.05 * width, 0.0), (x0(i) + 0.95 * width, v)], color.filled())
-                        }))
+                        .draw_series(values.iter().enumerate().filter(|(_, (v, _))| v.is_finite()).map(
+                            |(i, &(v, _))| {
+                                Rectangle::new([(x0(i) + 0.05 * width, 0.0), (x0(i) + 0.95 * width, v)], color.filled())
+                            },
+                        ))
                         .map_err(err)?;
-                    drawn.label(label.clone()).legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.filled()));
-                    c.draw_series(values.iter().enumerate().filter(|(_, (v, w))| v.is_finite() && w.is_finite() && *w > 0.0).map(
-                        |(i, &(v, w))| {
-                            let xm = x0(i) + 0.5 * width;
-                            PathElement::new(vec![(xm, v - w), (xm, v + w)], BLACK.stroke_width(1))
-                        },
-                    ))
+                    drawn
+                        .label(label.clone())
+                        .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.filled()));
+                    c.draw_series(
+                        values.iter().enumerate().filter(|(_, (v, w))| v.is_finite() && w.is_finite() && *w > 0.0).map(
+                            |(i, &(v, w))| {
+                                let xm = x0(i) + 0.5 * width;
+                                PathElement::new(vec![(xm, v - w), (xm, v + w)], BLACK.stroke_width(1))
+                            },
+                        ),
+                    )
                     .map_err(err)?;
                 }
-                c.draw_series(std::iter::once(PathElement::new(vec![(-0.5, 0.0), (n as f64 - 0.5, 0.0)], BLACK.mix(0.5))))
-                    .map_err(err)?;
+                c.draw_series(std::iter::once(PathElement::new(
+                    vec![(-0.5, 0.0), (n as f64 - 0.5, 0.0)],
+                    BLACK.mix(0.5),
+                )))
+                .map_err(err)?;
                 c.configure_series_labels()
                     .position(SeriesLabelPosition::UpperLeft)
                     .label_font((FAMILY, 12))
@@ -157,8 +166,10 @@ where
             Body::Scatter(s) => {
                 let xs = s.points.iter().map(|p| p.1).filter(|x| x.is_finite());
                 let ys = s.points.iter().map(|p| p.2).filter(|x| x.is_finite());
-                let (xlo, xhi) = range(xs.clone().fold(f64::INFINITY, f64::min), xs.fold(f64::NEG_INFINITY, f64::max), true);
-                let (ylo, yhi) = range(ys.clone().fold(f64::INFINITY, f64::min), ys.fold(f64::NEG_INFINITY, f64::max), true);
+                let (xlo, xhi) =
+                    range(xs.clone().fold(f64::INFINITY, f64::min), xs.fold(f64::NEG_INFINITY, f64::max), true);
+                let (ylo, yhi) =
+                    range(ys.clone().fold(f64::INFINITY, f64::min), ys.fold(f64::NEG_INFINITY, f64::max), true);
                 let mut c = builder(area).build_cartesian_2d(xlo..xhi * 1.15, ylo..yhi).map_err(err)?;
                 c.configure_mesh()
                     .x_desc(s.x_label.as_str())
@@ -168,11 +179,17 @@ where
                     .light_line_style(WHITE)
                     .draw()
                     .map_err(err)?;
-                for (i, (label, x, y)) in s.points.iter().enumerate().filter(|(_, p)| p.1.is_finite() && p.2.is_finite()) {
+                for (i, (label, x, y)) in
+                    s.points.iter().enumerate().filter(|(_, p)| p.1.is_finite() && p.2.is_finite())
+                {
                     let color = PALETTE[i % PALETTE.len()];
                     c.draw_series(std::iter::once(Circle::new((*x, *y), 5, color.filled()))).map_err(err)?;
-                    c.draw_series(std::iter::once(Text::new(label.clone(), (*x, *y), (FAMILY, 13).into_font().color(&BLACK))))
-                        .map_err(err)?;
+                    c.draw_series(std::iter::once(Text::new(
+                        label.clone(),
+                        (*x, *y),
+                        (FAMILY, 13).into_font().color(&BLACK),
+                    )))
+                    .map_err(err)?;
                 }
             }
             Body::Histogram(h) => {

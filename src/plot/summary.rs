@@ -88,7 +88,12 @@ pub fn spread(s: &Summary, study_title: &str, limits: &[Limit]) -> Sheet {
         let label = if unit.is_empty() { r.metric.clone() } else { format!("{} ({unit})", r.metric) };
         charts.push(Chart {
             title: format!("{} (n = {})", title(&r.metric, &r.per), r.n),
-            body: Body::Histogram(Histogram { values: values.iter().map(|x| x * f).collect(), bins: 40, lines, x_label: label }),
+            body: Body::Histogram(Histogram {
+                values: values.iter().map(|x| x * f).collect(),
+                bins: 40,
+                lines,
+                x_label: label,
+            }),
         });
     }
     Sheet { title: format!("{study_title}: spread"), columns: metrics.len().max(1), charts }

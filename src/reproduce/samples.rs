@@ -87,11 +87,23 @@ pub fn sensitivity_section(opts: &Options) -> anyhow::Result<String> {
         for p in &params {
             let g = sobol(&a, per, "gamma_exit", p);
             let m = sobol(&a, per, "abs_max", p);
-            let _ = writeln!(out, "| `{p}` | {} | {} | {} | {} |", cell(g.0, g.1), cell(g.2, g.3), cell(m.0, m.1), cell(m.2, m.3));
+            let _ = writeln!(
+                out,
+                "| `{p}` | {} | {} | {} | {} |",
+                cell(g.0, g.1),
+                cell(g.2, g.3),
+                cell(m.0, m.1),
+                cell(m.2, m.3)
+            );
         }
         for metric in ["gamma_exit", "abs_max"] {
-            let mut ranked: Vec<(&String, f64, f64)> =
-                params.iter().map(|p| { let x = sobol(&a, per, metric, p); (p, x.2, x.3) }).collect();
+            let mut ranked: Vec<(&String, f64, f64)> = params
+                .iter()
+                .map(|p| {
+                    let x = sobol(&a, per, metric, p);
+                    (p, x.2, x.3)
+                })
+                .collect();
             ranked.sort_by(|x, y| y.1.total_cmp(&x.1));
             let rest: f64 = ranked[2..].iter().map(|x| x.1).sum();
             // Below 1e-9 an index is the integrator's own noise, not an effect.

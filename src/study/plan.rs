@@ -453,9 +453,10 @@ impl Plan {
         }
         for (axis, other) in [("zeta", "c"), ("c", "zeta")] {
             if let (Some(p), true) = (sweeps(axis), spec.set.contains_key(other)) {
-                return Err(
-                    ctx.err(&p, format!("`{axis}` is varied here while `set` gives `{other}`; give the damping one way"))
-                );
+                return Err(ctx.err(
+                    &p,
+                    format!("`{axis}` is varied here while `set` gives `{other}`; give the damping one way"),
+                ));
             }
         }
         if let Some(pm) = sweeps("recoil.model") {

@@ -124,10 +124,8 @@ fn law_text(spec: &Value) -> String {
 }
 
 fn numbers(ctx: &Ctx, path: &KeyPath, v: &Value, want: usize, form: &str) -> Result<Vec<f64>, StudyError> {
-    let arr = v
-        .as_array()
-        .filter(|a| a.len() == want)
-        .ok_or_else(|| ctx.err(path, format!("expected {form}, got {v}")))?;
+    let arr =
+        v.as_array().filter(|a| a.len() == want).ok_or_else(|| ctx.err(path, format!("expected {form}, got {v}")))?;
     arr.iter()
         .enumerate()
         .map(|(i, x)| x.as_f64().ok_or_else(|| ctx.err(&path.clone().index(i), format!("expected a number, got {x}"))))
@@ -145,7 +143,9 @@ fn law(ctx: &Ctx, path: &KeyPath, field: &Field, v: &Value) -> Result<(Law, Vec<
     let p = path.clone().key(kind);
     let spec = &o[kind.as_str()];
     if o.contains_key("within") && kind.as_str() != "normal" {
-        return Err(ctx.err(&path.clone().key("within"), format!("`within` truncates a normal law; {kind} is bounded already")));
+        return Err(
+            ctx.err(&path.clone().key("within"), format!("`within` truncates a normal law; {kind} is bounded already"))
+        );
     }
     if kind.as_str() != "choice" && !field.is_numeric() {
         return Err(ctx.err(
@@ -189,7 +189,9 @@ fn law(ctx: &Ctx, path: &KeyPath, field: &Field, v: &Value) -> Result<(Law, Vec<
                 let value = match item {
                     Value::Number(n) => FieldValue::Num(n.as_f64().unwrap_or(f64::NAN)),
                     Value::String(s) => FieldValue::Str(s.clone()),
-                    other => return Err(ctx.err(&p.clone().index(i), format!("expected a number or a name, got {other}"))),
+                    other => {
+                        return Err(ctx.err(&p.clone().index(i), format!("expected a number or a name, got {other}")))
+                    }
                 };
                 field.check(&value).map_err(|m| ctx.err(&p.clone().index(i), m))?;
                 values.push(value);
@@ -227,7 +229,11 @@ pub(super) fn resolve(
         D::Saltelli => Kind::Saltelli { second_order: spec.second_order.unwrap_or(false) },
         D::Morris => Kind::Morris { levels: spec.levels.unwrap_or(4) },
     };
-    only("scramble", spec.scramble.is_some() && !matches!(kind, Kind::Sobol | Kind::Saltelli { .. }), "sobol and saltelli")?;
+    only(
+        "scramble",
+        spec.scramble.is_some() && !matches!(kind, Kind::Sobol | Kind::Saltelli { .. }),
+        "sobol and saltelli",
+    )?;
     only("second_order", spec.second_order.is_some() && !matches!(kind, Kind::Saltelli { .. }), "saltelli")?;
     only("levels", spec.levels.is_some() && !matches!(kind, Kind::Morris { .. }), "morris")?;
     if spec.params.is_empty() {
@@ -249,13 +255,8 @@ pub(super) fn resolve(
         }
         params.push(Param { field, law, choices, spec: v.clone() });
     }
-    let settings = Settings {
-        kind,
-        n: spec.n,
-        dims: params.len(),
-        seed: spec.seed,
-        scramble: spec.scramble.unwrap_or(true),
-    };
+    let settings =
+        Settings { kind, n: spec.n, dims: params.len(), seed: spec.seed, scramble: spec.scramble.unwrap_or(true) };
     let rows = design::row_count(&settings);
     if rows > super::plan::MAX_CASES {
         return Err(ctx.err(&root.clone().key("n"), format!("the design has {rows} rows, more than a study may have")));

@@ -115,9 +115,13 @@ impl DesignName {
 #[derive(JsonSchema)]
 #[serde(untagged)]
 enum LawSchema {
-    Uniform { uniform: (f64, f64) },
+    Uniform {
+        uniform: (f64, f64),
+    },
     /// Uniform in the logarithm; 0 < lo < hi.
-    LogUniform { loguniform: (f64, f64) },
+    LogUniform {
+        loguniform: (f64, f64),
+    },
     /// `[mean, sd]`, optionally truncated to `within: [lo, hi]`.
     Normal {
         normal: (f64, f64),
@@ -125,9 +129,13 @@ enum LawSchema {
         within: Option<(f64, f64)>,
     },
     /// `[lo, mode, hi]`.
-    Triangular { triangular: (f64, f64, f64) },
+    Triangular {
+        triangular: (f64, f64, f64),
+    },
     /// Equally likely values: numbers or names.
-    Choice { choice: Vec<NumOrName> },
+    Choice {
+        choice: Vec<NumOrName>,
+    },
 }
 
 /// One claim: an id, the sentence it tests, and the check that judges it.
