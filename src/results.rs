@@ -18,6 +18,11 @@ pub fn study_json(dir: &Path) -> anyhow::Result<Value> {
     serde_json::from_str(&text).with_context(|| format!("`{}` is not JSON", path.display()))
 }
 
+/// A study's title, or its name.
+pub fn study_title(study: &Value) -> String {
+    study["title"].as_str().or(study["name"].as_str()).unwrap_or("study").to_string()
+}
+
 /// The columns that name a study's structural axes, in expansion order:
 /// each grid or zip field, and `<field>_sign` for each sign axis. Sampled
 /// fields are not among them.

@@ -8,7 +8,7 @@ use clap::Args;
 use super::{InputError, Outcome};
 use crate::analysis::sobol_indices::Bootstrap;
 use crate::plot;
-use crate::results::{split, study_json};
+use crate::results::{split, study_json, study_title};
 use crate::sensitivity::{analyze_dir, to_json, to_table, write, Options};
 
 #[derive(Args, Debug)]
@@ -51,12 +51,9 @@ pub fn run(args: &SensitivityArgs) -> anyhow::Result<Outcome> {
     };
     let analysis = analyze_dir(&args.results_dir, &opts)?;
     write(&args.results_dir, &analysis)?;
-    let study = study_json(&args.results_dir)?;
-    let title = study["title"].as_str().or(study["name"].as_str()).unwrap_or("study").to_string();
+    let title = study_title(&study_json(&args.results_dir)?);
     let sheet = plot::summary::sensitivity(&analysis, &title);
-    for ext in ["svg", "png"] {
-        plot::charts::write(&sheet, &args.results_dir.join(format!("sensitivity.{ext}")))?;
-    }
+    plot::charts::write_svg_png(&sheet, &args.results_dir, "sensitivity")?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&to_json(&analysis))?);
     } else {

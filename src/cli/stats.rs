@@ -7,7 +7,7 @@ use clap::Args;
 
 use super::{InputError, Outcome};
 use crate::plot;
-use crate::results::{split, study_json};
+use crate::results::{split, study_json, study_title};
 use crate::statistics::{summarize_dir, to_json, to_table, write, Limit, Options};
 
 #[derive(Args, Debug)]
@@ -41,12 +41,9 @@ pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
     let opts = Options { metrics: split(&args.metric), per: args.per.as_deref().map(split), quantiles, limits };
     let summary = summarize_dir(&args.results_dir, &opts)?;
     write(&args.results_dir, &summary)?;
-    let study = study_json(&args.results_dir)?;
-    let title = study["title"].as_str().or(study["name"].as_str()).unwrap_or("study").to_string();
+    let title = study_title(&study_json(&args.results_dir)?);
     let sheet = plot::summary::spread(&summary, &title, &opts.limits);
-    for ext in ["svg", "png"] {
-        plot::charts::write(&sheet, &args.results_dir.join(format!("stats.{ext}")))?;
-    }
+    plot::charts::write_svg_png(&sheet, &args.results_dir, "stats")?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&to_json(&summary))?);
     } else {

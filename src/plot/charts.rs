@@ -9,7 +9,7 @@ use anyhow::anyhow;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::render::{output, register_font, FAMILY, PALETTE};
+use super::render::{legend, line_label, output, register_font, FAMILY, PALETTE};
 
 /// Bars per category, one series each, with a whisker of ± the half-width.
 #[derive(Debug, Clone)]
@@ -155,13 +155,7 @@ where
                     BLACK.mix(0.5),
                 )))
                 .map_err(err)?;
-                c.configure_series_labels()
-                    .position(SeriesLabelPosition::UpperLeft)
-                    .label_font((FAMILY, 12))
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK.mix(0.4))
-                    .draw()
-                    .map_err(err)?;
+                legend(&mut c, SeriesLabelPosition::UpperLeft, 12).map_err(err)?;
             }
             Body::Scatter(s) => {
                 let xs = s.points.iter().map(|p| p.1).filter(|x| x.is_finite());
@@ -229,19 +223,16 @@ where
                 .map_err(err)?;
                 for (i, (label, x)) in h.lines.iter().enumerate() {
                     let color = PALETTE[(3 + i) % PALETTE.len()];
-                    c.draw_series(std::iter::once(PathElement::new(vec![(*x, 0.0), (*x, top)], color.stroke_width(2))))
-                        .map_err(err)?
-                        .label(label.clone())
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(2)));
+                    let line = c
+                        .draw_series(std::iter::once(PathElement::new(
+                            vec![(*x, 0.0), (*x, top)],
+                            color.stroke_width(2),
+                        )))
+                        .map_err(err)?;
+                    line_label(line, label, color);
                 }
                 if !h.lines.is_empty() {
-                    c.configure_series_labels()
-                        .position(SeriesLabelPosition::UpperRight)
-                        .label_font((FAMILY, 12))
-                        .background_style(WHITE.mix(0.85))
-                        .border_style(BLACK.mix(0.4))
-                        .draw()
-                        .map_err(err)?;
+                    legend(&mut c, SeriesLabelPosition::UpperRight, 12).map_err(err)?;
                 }
             }
         }
@@ -254,4 +245,12 @@ where
 pub fn write(sheet: &Sheet, path: &Path) -> anyhow::Result<()> {
     register_font();
     output(path, size(sheet), |root| draw(sheet, root), |root| draw(sheet, root))
+}
+
+/// Writes `DIR/<stem>.svg` and `DIR/<stem>.png`.
+pub fn write_svg_png(sheet: &Sheet, dir: &Path, stem: &str) -> anyhow::Result<()> {
+    for ext in ["svg", "png"] {
+        write(sheet, &dir.join(format!("{stem}.{ext}")))?;
+    }
+    Ok(())
 }

@@ -5,6 +5,7 @@ use std::path::Path;
 use std::sync::Once;
 
 use anyhow::{anyhow, Context};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -87,22 +88,39 @@ where
             let series =
                 chart.draw_series(LineSeries::new(c.points.iter().copied(), color.stroke_width(2))).map_err(err)?;
             if !c.label.is_empty() {
-                series
-                    .label(c.label.clone())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(2)));
+                line_label(series, &c.label, color);
             }
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FAMILY, 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .draw()
-            .map_err(err)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight, 13).map_err(err)?;
     }
     root.present().map_err(err)?;
     Ok(())
+}
+
+/// Names a drawn line in the legend, with a short stroke of its colour.
+pub(super) fn line_label<'a, DB: DrawingBackend + 'a>(
+    series: &mut plotters::chart::SeriesAnno<'a, DB>,
+    label: &str,
+    color: RGBColor,
+) {
+    series
+        .label(label.to_string())
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(2)));
+}
+
+/// Draws the legend of the named series at `pos`, in a light box.
+pub(super) fn legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    pos: SeriesLabelPosition,
+    font: u32,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .label_font((FAMILY, font))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .draw()
 }
 
 /// Writes a drawing of `dims` px to `path`, SVG or PNG by its extension,

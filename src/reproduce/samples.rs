@@ -42,15 +42,25 @@ fn formulations(a: &[(String, crate::gun::field::FieldValue)]) -> String {
     a.iter().map(|(_, v)| v.to_string().trim_matches('"').to_string()).collect::<Vec<_>>().join(", ")
 }
 
+/// The distinct combinations of the `per` axes, in order of appearance.
+fn combinations<'a>(per: impl Iterator<Item = &'a [(String, crate::gun::field::FieldValue)]>) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for p in per {
+        let p = formulations(p);
+        if !out.contains(&p) {
+            out.push(p);
+        }
+    }
+    out
+}
+
 /// Runs the sensitivity study and writes its section.
 pub fn sensitivity_section(opts: &Options) -> anyhow::Result<String> {
     let (plan, dir) = run_study(SENSITIVITY, "studies/sensitivity.json", opts)?;
     let a = sensitivity::analyze_dir(&dir, &sensitivity::Options::default())?;
     sensitivity::write(&dir, &a)?;
     let sheet = plot::summary::sensitivity(&a, "studies/sensitivity.json");
-    for ext in ["svg", "png"] {
-        plot::charts::write(&sheet, &dir.join(format!("sensitivity.{ext}")))?;
-    }
+    plot::charts::write_svg_png(&sheet, &dir, "sensitivity")?;
     let (s, _) = plan.sample.as_ref().expect("the sensitivity study samples");
     let params: Vec<String> = s.params.iter().map(|p| p.field.path.clone()).collect();
     let mut out = String::new();
@@ -65,13 +75,7 @@ pub fn sensitivity_section(opts: &Options) -> anyhow::Result<String> {
         a.bootstrap.resamples
     );
     let _ = writeln!(out, "![Sobol' indices](sensitivity/sensitivity.svg)\n");
-    let mut pers: Vec<String> = Vec::new();
-    for r in &a.rows {
-        let p = formulations(&r.per);
-        if !pers.contains(&p) {
-            pers.push(p);
-        }
-    }
+    let pers = combinations(a.rows.iter().map(|r| r.per.as_slice()));
     for per in &pers {
         let _ = writeln!(out, "### `bore_moment = \"{per}\"`\n");
         let _ = writeln!(out, "| parameter | gamma_exit S1 | gamma_exit ST | abs_max S1 | abs_max ST |");
@@ -158,9 +162,7 @@ pub fn tolerances_section(opts: &Options) -> anyhow::Result<String> {
     let s = statistics::summarize_dir(&dir, &stats_opts)?;
     statistics::write(&dir, &s)?;
     let sheet = plot::summary::spread(&s, "studies/tolerances.json", &limits);
-    for ext in ["svg", "png"] {
-        plot::charts::write(&sheet, &dir.join(format!("stats.{ext}")))?;
-    }
+    plot::charts::write_svg_png(&sheet, &dir, "stats")?;
     let (sample, _) = plan.sample.as_ref().expect("the tolerance study samples");
     let mut out = String::new();
     let _ = writeln!(out, "## Manufacturing tolerances: the spread of the backlash angle\n");
@@ -176,13 +178,7 @@ pub fn tolerances_section(opts: &Options) -> anyhow::Result<String> {
     let _ = writeln!(out, "![Spread over tolerances](tolerances/stats.svg)\n");
     let _ = writeln!(out, "| formulation | metric | mean (mrad) | sd | 1 % | 5 % | median | 95 % | 99 % | max |");
     let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|");
-    let mut pers: Vec<String> = Vec::new();
-    for r in &s.rows {
-        let p = formulations(&r.per);
-        if !pers.contains(&p) {
-            pers.push(p);
-        }
-    }
+    let pers = combinations(s.rows.iter().map(|r| r.per.as_slice()));
     for per in &pers {
         for r in spread_rows(&s, per) {
             let q: Vec<String> = r.quantiles.iter().map(|&x| mrad(x)).collect();
