@@ -23,8 +23,11 @@
 //! - [`results`], [`sensitivity`], [`statistics`]: a results folder's study
 //!   and axes; Sobol'/Morris indices and the spread of a sample, from the
 //!   cases table.
+//! - [`budget`]: the rows and bytes a run will write, checked before it starts.
 //! - [`runner`]: runs a plan in parallel, cases grouped by kinematic key and
 //!   solved batched, streaming rows to the tables, and judges its claims.
+//! - [`merge`]: a study's shards joined into the tables of an unsharded run.
+//! - [`slurm`]: the job-array and merge scripts for a Slurm cluster.
 //! - [`plot`], [`report`]: figures and `REPORT.md` drawn from the tables.
 //! - [`reproduce`]: the paper's Figures 2-6.
 //! - [`cli`]: the `backlash` command line.
@@ -33,13 +36,16 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod analysis;
+pub mod budget;
 pub mod cli;
 pub mod design;
 pub mod error;
 pub mod expect;
 pub mod gun;
 pub mod integrator;
+pub mod merge;
 pub mod model;
+pub mod slurm;
 pub mod output;
 pub mod plot;
 pub mod rank;

@@ -8,7 +8,7 @@
 
 use std::collections::HashMap;
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::Instant;
 
@@ -20,14 +20,22 @@ use crate::expect::{evaluate, write_expectations, Table, Verdict};
 use crate::gun::Gun;
 use crate::model::group::{kinematic_key, Group, KinematicKey};
 use crate::model::{GAMMA, GAMMA_DOT};
-use crate::output::parquet::{read, CaseRow, CasesWriter, Metadata, SeriesRows, SeriesWriter};
-use crate::output::write_atomic;
+use crate::output::parquet::{
+    cases_frame, empty_cases, empty_series, ids_and_status, read, series_frame, CaseRow, Metadata, SeriesRows,
+    TableWriter,
+};
 use crate::reductions::group::simulate_group;
 use crate::reductions::{simulate, Reductions};
 use crate::series::{GroupSampler, Sampler};
 use crate::solve::group::GroupObserver;
 use crate::solve::{Observer, Simulation};
 use crate::study::{Case, Plan};
+
+pub mod store;
+
+pub use store::Shard;
+use store::{Start, Work};
+use polars::prelude::DataFrame;
 
 /// Cases per chunk (one Parquet row group) without series.
 const CHUNK: u64 = 8192;
@@ -42,6 +50,17 @@ pub struct RunOptions {
     pub jobs: usize,
     /// Show a progress bar on stderr (only drawn on a terminal).
     pub progress: bool,
+    /// Solve only this shard of the cases.
+    pub shard: Option<Shard>,
+    /// Keep the finished chunks of an interrupted run of the same study.
+    pub resume: bool,
+}
+
+impl RunOptions {
+    /// A whole run, afresh.
+    pub fn new(out_dir: PathBuf, jobs: usize, progress: bool) -> RunOptions {
+        RunOptions { out_dir, jobs, progress, shard: None, resume: false }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -50,13 +69,16 @@ pub struct Summary {
     pub ok: u64,
     pub failed: u64,
     pub wall_seconds: f64,
+    /// Cases solved by this run (fewer than ok + failed when resumed).
+    pub solved: u64,
     /// Verdicts of the study's expectations (empty without `expect`).
     pub verdicts: Vec<Verdict>,
 }
 
 impl Summary {
+    /// Cases this run solved per second of its wall time.
     pub fn cases_per_second(&self) -> f64 {
-        (self.ok + self.failed) as f64 / self.wall_seconds
+        self.solved as f64 / self.wall_seconds
     }
 }
 
@@ -166,29 +188,51 @@ pub fn solve_cases(
     dt: Option<f64>,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<(CaseRow, SeriesRows)> {
-    let cases: Vec<Case> = ids.into_par_iter().map(|id| plan.case(id)).collect();
+    solve_chunk(plan, ids.clone(), ids, dt, progress)
+}
+
+/// Solves the cases `keep` of the chunk `chunk`, grouped as the whole chunk
+/// groups them: a group's step sizes depend on all its cases, so a shard
+/// that ends inside a chunk solves the groups it shares with the next shard
+/// whole and keeps its own rows. Every case's numbers are then the same
+/// whatever the shards.
+pub fn solve_chunk(
+    plan: &Plan,
+    chunk: std::ops::Range<u64>,
+    keep: std::ops::Range<u64>,
+    dt: Option<f64>,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<(CaseRow, SeriesRows)> {
+    let first = chunk.start;
+    let kept = |i: usize| keep.contains(&(first + i as u64));
+    let mut cases: Vec<Case> = chunk.clone().into_par_iter().map(|id| plan.case(id)).collect();
     let keys: Vec<Option<KinematicKey>> = cases.par_iter().map(|c| c.gun.as_ref().ok().map(kinematic_key)).collect();
     let groups = group_by_key(&keys);
-    let pieces: Vec<&[usize]> = groups.iter().flat_map(|g| g.chunks(GROUP_LANES)).collect();
+    let pieces: Vec<&[usize]> =
+        groups.iter().flat_map(|g| g.chunks(GROUP_LANES)).filter(|p| p.iter().any(|&i| kept(i))).collect();
     let solved: Vec<Vec<(Result<Reductions, String>, SeriesRows)>> = pieces
         .par_iter()
         .map(|piece| {
             let guns: Vec<&Gun> = piece.iter().map(|&i| cases[i].gun.as_ref().expect("valid case")).collect();
             let out = solve_group(&guns, &plan.sim, dt);
-            progress(piece.len() as u64);
+            progress(piece.iter().filter(|&&i| kept(i)).count() as u64);
             out
         })
         .collect();
-    let mut outcomes: Vec<Option<(Result<Reductions, String>, SeriesRows)>> = (0..cases.len()).map(|_| None).collect();
+    let offset = (keep.start - first) as usize;
+    let mut outcomes: Vec<Option<(Result<Reductions, String>, SeriesRows)>> =
+        (keep.start..keep.end).map(|_| None).collect();
     for (piece, results) in pieces.iter().zip(solved) {
         for (&i, r) in piece.iter().zip(results) {
-            outcomes[i] = Some(r);
+            if kept(i) {
+                outcomes[i - offset] = Some(r);
+            }
         }
     }
     // Assembled in parallel too: on 2 cores a sequential tail per chunk
     // showed as one worker busier than the other.
-    cases
-        .into_par_iter()
+    let mine: Vec<Case> = cases.drain(offset..offset + outcomes.len()).collect();
+    mine.into_par_iter()
         .zip(outcomes)
         .map(|(case, solved)| {
             // A failed case comes with no series (`solve_single`).
@@ -214,7 +258,8 @@ fn pool(jobs: usize) -> anyhow::Result<rayon::ThreadPool> {
 /// Estimated wall time of the whole study, s: up to four runs of one
 /// group's worth of consecutive cases spread over the plan (so they group as
 /// the run groups them), solved the way the run solves them on one thread,
-/// scaled to the study and `jobs`.
+/// scaled to the study and `jobs`. Series are not sampled (a request for
+/// too many samples is refused before this).
 pub fn estimate(plan: &Plan, jobs: usize) -> (f64, u64) {
     let n = plan.n_cases;
     let block = (GROUP_LANES as u64).min(n);
@@ -233,7 +278,7 @@ pub fn estimate(plan: &Plan, jobs: usize) -> (f64, u64) {
     let start = Instant::now();
     one.install(|| {
         for r in &ranges {
-            std::hint::black_box(solve_cases(plan, r.clone(), plan.series_dt, &|_| {}));
+            std::hint::black_box(solve_cases(plan, r.clone(), None, &|_| {}));
         }
     });
     let per_case = start.elapsed().as_secs_f64() / sample.max(1) as f64;
@@ -276,78 +321,110 @@ pub fn thousands(x: f64) -> String {
     out
 }
 
-/// One chunk of results on its way to the writer thread.
-type Batch = (Vec<CaseRow>, SeriesRows);
+/// One chunk on its way to the writer thread: solved now, or done by an
+/// earlier run and read back from its parts.
+enum Batch {
+    Solved(usize, Vec<CaseRow>, SeriesRows),
+    Stored(usize),
+}
 
-/// Runs every case of `plan`, writing `cases.parquet`, `series.parquet`
-/// (when asked) and `study.json` into `out_dir/<name>/`.
+/// Cases per chunk of a plan: every run and shard of a study cuts the same
+/// chunks, so parts, row groups and a merge line up.
+pub fn chunk_size(plan: &Plan) -> u64 {
+    match plan.series_dt {
+        Some(dt) => (SERIES_ROWS_PER_CHUNK / series_rows_per_case(plan.sim.t_end, dt)).clamp(1, CHUNK),
+        None => CHUNK,
+    }
+}
+
+/// Samples one case's series has: t = 0, dt, … ≤ t_end (a plan has
+/// checked that it fits, [`crate::series::check_samples`]).
+pub fn series_rows_per_case(t_end: f64, dt: f64) -> u64 {
+    crate::series::samples_per_case(t_end, dt) as u64
+}
+
+/// Runs every case of `plan` (or of one shard), writing `cases.parquet`,
+/// `series.parquet` (when asked), `expectations.parquet` (with claims) and
+/// `study.json` into `out_dir/<name>/` (a shard: its tables and
+/// `manifest.json` into `out_dir/<name>/shards/<I>-of-<N>/`). Each chunk is
+/// kept as its own part until the tables are complete, so a killed run can
+/// be resumed (`opts.resume`).
 pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
-    let dir = opts.out_dir.join(&plan.name);
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create `{}`", dir.display()))?;
+    let work = Work::new(plan, &opts.out_dir, opts.shard, chunk_size(plan));
+    crate::budget::check_space(plan, work.range.end - work.range.start, &opts.out_dir)?;
+    let done = match work.start(plan, opts.resume)? {
+        Start::Complete => return completed(plan, &work),
+        Start::Fresh => vec![false; work.chunks().len()],
+        Start::Resume(done) => done,
+    };
     let meta = Metadata {
         study_json: serde_json::to_string(&plan.resolved)?,
         variants_json: serde_json::to_string(&plan.resolved["variants"])?,
     };
-    let series_path = dir.join("series.parquet");
-    let cases = CasesWriter::create(&dir.join("cases.parquet"), &plan.columns, &meta)?;
-    let series = match plan.series_dt {
-        Some(_) => Some(SeriesWriter::create(&series_path, &meta)?),
-        None => None,
-    };
-    let chunk = match plan.series_dt {
-        Some(dt) => {
-            let per_case = (plan.sim.t_end / dt).floor() as u64 + 1;
-            (SERIES_ROWS_PER_CHUNK / per_case).clamp(1, CHUNK)
-        }
-        None => CHUNK,
-    };
-
-    let bar = progress_bar(plan.n_cases, opts.progress);
+    let chunks = work.chunks();
+    let todo: u64 = chunks.iter().zip(&done).filter(|(_, d)| !**d).map(|(c, _)| c.cases.end - c.cases.start).sum();
+    let bar = progress_bar(todo, opts.progress);
     let start = Instant::now();
     let workers = pool(opts.jobs)?;
     let (tx, rx) = mpsc::sync_channel::<Batch>(1);
-    let (ok, failed) = std::thread::scope(|scope| -> anyhow::Result<(u64, u64)> {
-        let writer = scope.spawn(move || -> anyhow::Result<(u64, u64)> {
-            let (mut cases, mut series) = (cases, series);
-            let (mut ok, mut failed) = (0u64, 0u64);
-            for (rows, mut srows) in rx {
-                for r in &rows {
-                    if r.outcome.is_ok() {
-                        ok += 1;
-                    } else {
-                        failed += 1;
+    let counts = std::thread::scope(|scope| -> anyhow::Result<Counts> {
+        let work = &work;
+        let meta = &meta;
+        let writer = scope.spawn(move || -> anyhow::Result<Counts> {
+            let mut cases = TableWriter::create(&work.table("cases.parquet"), meta.pairs("cases"))?;
+            let mut series = match plan.series_dt {
+                Some(_) => Some(TableWriter::create(&work.table("series.parquet"), meta.pairs("series"))?),
+                None => None,
+            };
+            let mut n = Counts::default();
+            for batch in rx {
+                let (df, sdf) = match batch {
+                    Batch::Solved(k, rows, srows) => {
+                        let df = cases_frame(&plan.columns, &rows)?;
+                        let sdf = if series.is_some() { Some(series_frame(&srows)?) } else { None };
+                        work.write_part(k, &df, sdf.as_ref(), &meta.pairs("part"))?;
+                        (df, sdf)
+                    }
+                    Batch::Stored(k) => work.read_part(k)?,
+                };
+                n.add(&df)?;
+                cases.write(&df)?;
+                if let (Some(w), Some(sdf)) = (series.as_mut(), sdf) {
+                    n.series_rows += sdf.height() as u64;
+                    if sdf.height() > 0 {
+                        w.write(&sdf)?;
                     }
                 }
-                cases.write(&rows)?;
-                if let Some(s) = series.as_mut() {
-                    s.write(&std::mem::take(&mut srows))?;
-                }
             }
-            cases.finish()?;
-            if let Some(s) = series {
-                s.finish()?;
+            cases.finish(empty_cases(&plan.columns)?)?;
+            if let Some(w) = series {
+                w.finish(empty_series()?)?;
             }
-            Ok((ok, failed))
+            Ok(n)
         });
-        let mut first = 0;
         let mut send_failed = false;
-        while first < plan.n_cases {
-            let last = (first + chunk).min(plan.n_cases);
-            let results = workers.install(|| solve_cases(plan, first..last, plan.series_dt, &|n| bar.inc(n)));
-            let mut srows = SeriesRows::default();
-            let rows = results
-                .into_iter()
-                .map(|(row, mut s)| {
-                    srows.append(&mut s);
-                    row
-                })
-                .collect();
-            if tx.send((rows, srows)).is_err() {
+        for (c, done) in chunks.iter().zip(&done) {
+            let k = c.index;
+            let batch = if *done {
+                Batch::Stored(k)
+            } else {
+                let results = workers
+                    .install(|| solve_chunk(plan, c.whole.clone(), c.cases.clone(), plan.series_dt, &|n| bar.inc(n)));
+                let mut srows = SeriesRows::default();
+                let rows = results
+                    .into_iter()
+                    .map(|(row, mut s)| {
+                        srows.append(&mut s);
+                        row
+                    })
+                    .collect();
+                Batch::Solved(k, rows, srows)
+            };
+            if tx.send(batch).is_err() {
                 // The writer stopped on an error; it is reported below.
                 send_failed = true;
                 break;
             }
-            first = last;
         }
         drop(tx);
         let counts = writer.join().map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
@@ -356,25 +433,53 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
     })?;
     bar.finish_and_clear();
     let wall_seconds = start.elapsed().as_secs_f64();
-    let expectations_path = dir.join("expectations.parquet");
-    let verdicts = if plan.claims.is_empty() {
-        Vec::new()
-    } else {
-        // Claims are judged from the table as written, like any reader would.
-        let table = Table::from_frame(&read(&dir.join("cases.parquet"))?, &plan.axis_names())?;
-        let verdicts = evaluate(&plan.claims, &table);
-        write_expectations(&expectations_path, &verdicts, &plan.columns, &meta)?;
-        verdicts
-    };
-    // Tables from an earlier run of the same study that this run did not
-    // write would not match it.
-    for (stale, written) in [(&series_path, plan.series_dt.is_some()), (&expectations_path, !plan.claims.is_empty())] {
-        if !written && stale.exists() {
-            std::fs::remove_file(stale).with_context(|| format!("cannot remove stale `{}`", stale.display()))?;
-        }
+    // A shard's claims are judged by the merge, on the whole table.
+    let verdicts = if work.shard.is_none() { judge(plan, &work.dir, &meta)? } else { Vec::new() };
+    work.finish(plan, counts.ok + counts.failed, counts.series_rows, counts.ok, counts.failed)?;
+    Ok(Summary { dir: work.dir.clone(), ok: counts.ok, failed: counts.failed, wall_seconds, solved: todo, verdicts })
+}
+
+/// Rows, solved and failed cases, and series rows written.
+#[derive(Debug, Default, Clone, Copy)]
+struct Counts {
+    ok: u64,
+    failed: u64,
+    series_rows: u64,
+}
+
+impl Counts {
+    fn add(&mut self, cases: &DataFrame) -> anyhow::Result<()> {
+        let (_, ok) = ids_and_status(cases)?;
+        let good = ok.iter().filter(|x| **x).count() as u64;
+        self.ok += good;
+        self.failed += ok.len() as u64 - good;
+        Ok(())
     }
-    write_atomic(&dir.join("study.json"), serde_json::to_string_pretty(&plan.resolved)?.as_bytes())?;
-    Ok(Summary { dir, ok, failed, wall_seconds, verdicts })
+}
+
+/// Judges the claims from the cases table in `dir` as written (like any
+/// reader would) and writes `expectations.parquet`.
+pub fn judge(plan: &Plan, dir: &Path, meta: &Metadata) -> anyhow::Result<Vec<Verdict>> {
+    if plan.claims.is_empty() {
+        return Ok(Vec::new());
+    }
+    let table = Table::from_frame(&read(&dir.join("cases.parquet"))?, &plan.axis_names())?;
+    let verdicts = evaluate(&plan.claims, &table);
+    write_expectations(&dir.join("expectations.parquet"), &verdicts, &plan.columns, meta)?;
+    Ok(verdicts)
+}
+
+/// The summary of a run that had finished before (`--resume`).
+fn completed(plan: &Plan, work: &Work) -> anyhow::Result<Summary> {
+    let df = read(&work.table("cases.parquet"))?;
+    let mut n = Counts::default();
+    n.add(&df)?;
+    let verdicts = if work.shard.is_none() && !plan.claims.is_empty() {
+        evaluate(&plan.claims, &Table::from_frame(&df, &plan.axis_names())?)
+    } else {
+        Vec::new()
+    };
+    Ok(Summary { dir: work.dir.clone(), ok: n.ok, failed: n.failed, wall_seconds: 0.0, solved: 0, verdicts })
 }
 
 /// Solves every case of a small plan in memory (no files, no series) and

@@ -7,6 +7,59 @@ use crate::model::{Model, Phase, State};
 use crate::solve::group::{DenseNeed, GroupEnds, GroupObserver, GroupSegment};
 use crate::solve::{Ends, Observer, Segment};
 
+/// Most samples one case's series may have: 10⁷ (about 160 MB of
+/// `series.parquet`, 1.5 GB of CSV). A finer request is refused before
+/// anything is solved.
+pub const MAX_SAMPLES_PER_CASE: u64 = 10_000_000;
+
+/// Bytes a series row takes in `series.parquet` (zstd), measured on the
+/// committed figure studies (15.8 B), rounded up.
+pub const PARQUET_BYTES_PER_ROW: f64 = 16.0;
+
+/// Bytes a row of `simulate --series` CSV takes (9 columns of about 20
+/// characters).
+pub const CSV_BYTES_PER_ROW: f64 = 180.0;
+
+/// Samples t = 0, dt, … ≤ t_end of one case (as f64: a request may exceed u64).
+pub fn samples_per_case(t_end: f64, dt: f64) -> f64 {
+    (t_end / dt).floor() + 1.0
+}
+
+/// Checks that one case's series stays within [`MAX_SAMPLES_PER_CASE`]; the
+/// message gives what `cases` such cases would write and the fix.
+pub fn check_samples(t_end: f64, dt: f64, cases: u64, bytes_per_row: f64, file: &str) -> Result<u64, String> {
+    let per_case = samples_per_case(t_end, dt);
+    if per_case <= MAX_SAMPLES_PER_CASE as f64 {
+        return Ok(per_case as u64);
+    }
+    let rows = per_case * cases as f64;
+    Err(format!(
+        "dt = {dt} s asks for {per_case:.3e} samples per case (t_end / dt + 1 with t_end = {t_end} s){}, {} of {file}; at most {MAX_SAMPLES_PER_CASE:e} samples per case are written: use dt ≥ {:.3e} s",
+        if cases > 1 { format!(", {rows:.3e} rows for {cases} cases") } else { String::new() },
+        human_bytes(rows * bytes_per_row),
+        t_end / (MAX_SAMPLES_PER_CASE - 1) as f64
+    ))
+}
+
+/// `1.2 GB`, `340 MB`, `12 kB`.
+pub fn human_bytes(b: f64) -> String {
+    const UNITS: [&str; 7] = ["B", "kB", "MB", "GB", "TB", "PB", "EB"];
+    let mut x = b.max(0.0);
+    let mut u = 0;
+    while x >= 1000.0 && u + 1 < UNITS.len() {
+        x /= 1000.0;
+        u += 1;
+    }
+    if u + 1 == UNITS.len() && x >= 1000.0 {
+        return format!("{b:.1e} B");
+    }
+    if x >= 100.0 || u == 0 {
+        format!("{x:.0} {}", UNITS[u])
+    } else {
+        format!("{x:.1} {}", UNITS[u])
+    }
+}
+
 /// One sampled point: time, state and the moment Mo about the trunnion.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Point {

@@ -2,12 +2,14 @@
 //! Each subcommand lives in its own file.
 
 mod bench;
+mod merge;
 mod plot;
 mod rank;
 mod reproduce;
 mod run;
 mod sensitivity;
 mod simulate;
+mod slurm;
 mod stats;
 
 use std::path::PathBuf;
@@ -38,6 +40,10 @@ enum Command {
     Gun(GunArgs),
     /// Run a study file: every case in parallel, results as Parquet tables.
     Run(run::RunArgs),
+    /// Join the shards of a study (`run --shard`) into its tables.
+    Merge(merge::MergeArgs),
+    /// Write (and with --submit, submit) Slurm scripts that run a study as a job array.
+    Slurm(slurm::SlurmArgs),
     /// Print the JSON Schema of study files.
     Schema,
     /// Reproduce the paper's Figures 2-6, check its claims, write REPORT.md.
@@ -111,6 +117,8 @@ fn run() -> anyhow::Result<Outcome> {
             Ok(Outcome::Ok)
         }
         Command::Run(args) => run::run(&args),
+        Command::Merge(args) => merge::run(&args),
+        Command::Slurm(args) => slurm::run(&args),
         Command::Schema => {
             println!("{}", serde_json::to_string_pretty(&crate::study::spec::json_schema())?);
             Ok(Outcome::Ok)

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::Outcome;
-use crate::runner::{self, RunOptions};
+use crate::runner::{self, RunOptions, Shard};
 use crate::study::Plan;
 
 #[derive(Args, Debug)]
@@ -24,6 +24,18 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Solve only shard I of N (cases ⌊I·n/N⌋ ≤ case_id < ⌊(I+1)·n/N⌋) into
+    /// DIR/<name>/shards/<I>-of-<N>/; `backlash merge` joins the shards.
+    #[arg(long, value_name = "I/N", value_parser = parse_shard)]
+    pub shard: Option<Shard>,
+    /// Continue an interrupted run of the same study: solve only the chunks
+    /// it did not finish (a finished run is left as it is).
+    #[arg(long)]
+    pub resume: bool,
+}
+
+fn parse_shard(s: &str) -> Result<Shard, String> {
+    Shard::parse(s)
 }
 
 /// A one-line description of the axes, e.g. `grid e × 4, sign e × 2`.
@@ -100,26 +112,42 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
         None => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
     };
     println!("study {}: {} cases ({})", plan.name, plan.n_cases, describe_axes(&plan));
+    let cases = match args.shard {
+        Some(s) => {
+            let r = s.range(plan.n_cases);
+            println!("shard {}: cases {} to {} ({} cases)", s.name(), r.start, r.end.saturating_sub(1), r.end - r.start);
+            r.end - r.start
+        }
+        None => plan.n_cases,
+    };
     if args.dry_run {
         if plan.sample.is_some() {
             print!("{}", describe_sample(&plan));
         }
+        print!("{}", crate::budget::Output::of(&plan, cases).describe());
         let (seconds, sample) = runner::estimate(&plan, jobs);
+        let seconds = seconds * cases as f64 / plan.n_cases.max(1) as f64;
         println!(
             "estimated {seconds:.2} s on {jobs} thread(s), from {sample} sampled cases; nothing written (dry run)"
         );
         return Ok(Outcome::Ok);
     }
-    let opts = RunOptions { out_dir: args.out.clone(), jobs, progress: !args.quiet };
+    let opts = RunOptions { shard: args.shard, resume: args.resume, ..RunOptions::new(args.out.clone(), jobs, !args.quiet) };
     let s = runner::run(&plan, &opts)?;
-    println!(
-        "ok {}, failed {}, wall {:.3} s, {:.0} cases/s on {jobs} thread(s) -> {}",
-        s.ok,
-        s.failed,
-        s.wall_seconds,
-        s.cases_per_second(),
-        s.dir.display()
-    );
+    let resumed = s.ok + s.failed - s.solved;
+    if s.solved == 0 && resumed > 0 {
+        println!("already complete: ok {}, failed {} -> {}", s.ok, s.failed, s.dir.display());
+    } else {
+        println!(
+            "ok {}, failed {}{}, wall {:.3} s, {:.0} cases/s on {jobs} thread(s) -> {}",
+            s.ok,
+            s.failed,
+            if resumed > 0 { format!(" ({resumed} from the interrupted run)") } else { String::new() },
+            s.wall_seconds,
+            s.cases_per_second(),
+            s.dir.display()
+        );
+    }
     print!("{}", verdict_lines(&s.verdicts));
     if s.failed > 0 {
         eprintln!("{} case(s) failed; their reasons are in the `error` column of cases.parquet", s.failed);

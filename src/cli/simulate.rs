@@ -36,6 +36,11 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Outcome> {
     if !(args.dt > 0.0 && args.dt.is_finite()) {
         return Err(crate::solve::SimulationError { name: "dt", msg: format!("must be > 0 s, got {}", args.dt) }.into());
     }
+    if let Some(path) = &args.series {
+        let rows = crate::series::check_samples(sim.t_end, args.dt, 1, crate::series::CSV_BYTES_PER_ROW, "CSV")
+            .map_err(|msg| crate::solve::SimulationError { name: "dt", msg })?;
+        crate::budget::check_free(rows as f64 * crate::series::CSV_BYTES_PER_ROW, path, "the series file")?;
+    }
 
     let mut file = match &args.series {
         Some(path) => {

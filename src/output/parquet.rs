@@ -8,7 +8,7 @@ use std::path::Path;
 use anyhow::Context as _;
 use polars::prelude::{
     BatchedWriter, Column, DataFrame, DataType, KeyValueMetadata, ParquetCompression, ParquetReader, ParquetWriter,
-    SerReader,
+    SerReader, StatisticsOptions,
 };
 
 use super::Staged;
@@ -76,27 +76,57 @@ impl Metadata {
     }
 }
 
-/// A Parquet table written batch by batch under a temporary name.
+/// How a table is compressed: zstd for the tables users read, LZ4 for a
+/// run's chunk files (read back once, when the run is assembled or resumed).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Codec {
+    Final,
+    Part,
+}
+
+/// A Parquet table written batch by batch under a temporary name; on
+/// [`TableWriter::finish`] it is synced to disk and renamed.
 pub struct TableWriter {
     staged: Staged,
     writer: Option<BatchedWriter<File>>,
     meta: Vec<(String, String)>,
+    codec: Codec,
     rows: u64,
 }
 
 impl TableWriter {
     pub fn create(dest: &Path, meta: Vec<(String, String)>) -> anyhow::Result<TableWriter> {
-        let staged = Staged::new(dest);
-        File::create(&staged.tmp).with_context(|| format!("cannot create `{}`", staged.tmp.display()))?;
-        Ok(TableWriter { staged, writer: None, meta, rows: 0 })
+        TableWriter::create_with(dest, meta, Codec::Final)
     }
 
+    pub fn create_with(dest: &Path, meta: Vec<(String, String)>, codec: Codec) -> anyhow::Result<TableWriter> {
+        let staged = Staged::new(dest);
+        File::create(&staged.tmp).with_context(|| format!("cannot create `{}`", staged.tmp.display()))?;
+        Ok(TableWriter { staged, writer: None, meta, codec, rows: 0 })
+    }
+
+    /// Appends `df` as one row group.
     pub fn write(&mut self, df: &DataFrame) -> anyhow::Result<()> {
         if self.writer.is_none() {
             let file = File::create(&self.staged.tmp)
                 .with_context(|| format!("cannot create `{}`", self.staged.tmp.display()))?;
+            // Parts are read back once, whole: no statistics, fast codec.
+            let (compression, statistics) = match self.codec {
+                Codec::Final => (ParquetCompression::Zstd(None), StatisticsOptions::default()),
+                Codec::Part => (
+                    ParquetCompression::Lz4Raw,
+                    StatisticsOptions {
+                        min_value: false,
+                        max_value: false,
+                        distinct_count: false,
+                        null_count: false,
+                        binary_statistics_truncate_length: None,
+                    },
+                ),
+            };
             let w = ParquetWriter::new(file)
-                .with_compression(ParquetCompression::Zstd(None))
+                .with_compression(compression)
+                .with_statistics(statistics)
                 .with_key_value_metadata(Some(KeyValueMetadata::from_static(self.meta.clone())))
                 .set_parallel(false)
                 .batched(df.schema())
@@ -109,8 +139,9 @@ impl TableWriter {
         Ok(())
     }
 
-    /// Writes the footer and moves the table to its final name. A table that
-    /// received no batch is written with `empty` as its only (empty) batch.
+    /// Writes the footer, syncs the file and moves the table to its final
+    /// name. A table that received no batch is written with `empty` as its
+    /// only (empty) batch.
     pub fn finish(mut self, empty: DataFrame) -> anyhow::Result<u64> {
         if self.writer.is_none() {
             self.write(&empty)?;
@@ -118,56 +149,72 @@ impl TableWriter {
         let w = self.writer.take().expect("writer started");
         w.finish().with_context(|| format!("cannot finish `{}`", self.staged.tmp.display()))?;
         drop(w);
+        File::open(&self.staged.tmp)
+            .and_then(|f| f.sync_all())
+            .with_context(|| format!("cannot sync `{}`", self.staged.tmp.display()))?;
         self.staged.commit()?;
         Ok(self.rows)
     }
 }
 
-/// Writes `cases.parquet`.
-pub struct CasesWriter {
-    table: TableWriter,
-    columns: Vec<ColumnDef>,
+/// The row groups of a Parquet table, read one at a time (memory bounded by
+/// the largest row group, not the table).
+pub struct RowGroups {
+    path: std::path::PathBuf,
+    metadata: polars::prelude::FileMetadataRef,
+    next: usize,
+    offset: usize,
 }
 
-impl CasesWriter {
-    pub fn create(dest: &Path, columns: &[ColumnDef], meta: &Metadata) -> anyhow::Result<CasesWriter> {
-        Ok(CasesWriter { table: TableWriter::create(dest, meta.pairs("cases"))?, columns: columns.to_vec() })
+impl RowGroups {
+    pub fn open(path: &Path) -> anyhow::Result<RowGroups> {
+        let file = File::open(path).with_context(|| format!("cannot open `{}`", path.display()))?;
+        let mut reader = ParquetReader::new(file);
+        let metadata =
+            reader.get_metadata().with_context(|| format!("cannot read `{}` as Parquet", path.display()))?.clone();
+        Ok(RowGroups { path: path.to_path_buf(), metadata, next: 0, offset: 0 })
     }
 
-    pub fn write(&mut self, rows: &[CaseRow]) -> anyhow::Result<()> {
-        let df = cases_frame(&self.columns, rows)?;
-        self.table.write(&df)
-    }
-
-    pub fn finish(self) -> anyhow::Result<u64> {
-        let empty = cases_frame(&self.columns, &[])?;
-        self.table.finish(empty)
-    }
-}
-
-/// Writes `series.parquet`.
-pub struct SeriesWriter {
-    table: TableWriter,
-}
-
-impl SeriesWriter {
-    pub fn create(dest: &Path, meta: &Metadata) -> anyhow::Result<SeriesWriter> {
-        Ok(SeriesWriter { table: TableWriter::create(dest, meta.pairs("series"))? })
-    }
-
-    pub fn write(&mut self, rows: &SeriesRows) -> anyhow::Result<()> {
-        if rows.is_empty() {
-            return Ok(());
-        }
-        self.table.write(&series_frame(rows)?)
-    }
-
-    pub fn finish(self) -> anyhow::Result<u64> {
-        self.table.finish(series_frame(&SeriesRows::default())?)
+    /// Rows in the whole table.
+    pub fn rows(&self) -> u64 {
+        self.metadata.num_rows as u64
     }
 }
 
-fn series_frame(r: &SeriesRows) -> anyhow::Result<DataFrame> {
+impl Iterator for RowGroups {
+    type Item = anyhow::Result<DataFrame>;
+
+    fn next(&mut self) -> Option<anyhow::Result<DataFrame>> {
+        let rg = self.metadata.row_groups.get(self.next)?;
+        let len = rg.num_rows();
+        let offset = self.offset;
+        self.next += 1;
+        self.offset += len;
+        Some((|| {
+            let file = File::open(&self.path).with_context(|| format!("cannot open `{}`", self.path.display()))?;
+            let mut reader = ParquetReader::new(file);
+            reader.set_metadata(self.metadata.clone());
+            reader
+                .with_slice(Some((offset, len)))
+                .finish()
+                .with_context(|| format!("cannot read `{}` as Parquet", self.path.display()))
+        })())
+    }
+}
+
+/// The empty cases table of a plan's columns (a table with no rows still
+/// has its schema).
+pub fn empty_cases(columns: &[ColumnDef]) -> anyhow::Result<DataFrame> {
+    cases_frame(columns, &[])
+}
+
+/// The empty series table.
+pub fn empty_series() -> anyhow::Result<DataFrame> {
+    series_frame(&SeriesRows::default())
+}
+
+/// `case_id, t, gamma, gamma_dot` of a batch of series rows.
+pub fn series_frame(r: &SeriesRows) -> anyhow::Result<DataFrame> {
     let cols = vec![
         Column::new("case_id".into(), &r.case_id),
         Column::new("t".into(), &r.t),

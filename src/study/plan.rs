@@ -139,6 +139,9 @@ pub struct Plan {
     pub sample: Option<(super::sample::Sample, usize)>,
     /// The study as resolved (what `study.json` and the Parquet metadata hold).
     pub resolved: Value,
+    /// The study file made self-contained (its base gun inlined, `set`
+    /// folded into it): resolves to the same plan anywhere, for shards.
+    pub portable: Value,
 }
 
 pub(super) struct Ctx<'a> {
@@ -293,6 +296,18 @@ fn load_base_gun(ctx: &Ctx, spec: &StudySpec, dir: &Path) -> Result<Value, Study
             .map_err(|e| ctx.err(&root().key("set").key(key), e.to_string()))?;
     }
     Ok(gun)
+}
+
+/// The study with its base gun inlined (preset, gun file and `set` already
+/// applied), so it resolves the same from any directory.
+fn portable(spec: &StudySpec, base_json: &Value) -> Value {
+    let mut v = serde_json::to_value(spec).unwrap_or(Value::Null);
+    if let Some(o) = v.as_object_mut() {
+        o.remove("$schema");
+        o.insert("gun".into(), base_json.clone());
+        o.insert("set".into(), Value::Object(Map::new()));
+    }
+    v
 }
 
 impl Plan {
@@ -488,6 +503,14 @@ impl Plan {
                     format!("must be > 0 s and ≤ t_end = {} s, got {dt}", sim.t_end),
                 ));
             }
+            crate::series::check_samples(
+                sim.t_end,
+                dt,
+                n_cases,
+                crate::series::PARQUET_BYTES_PER_ROW,
+                "series.parquet",
+            )
+            .map_err(|m| ctx.err(&root().key("series").key("dt"), m))?;
         }
 
         // Output columns: every swept, sampled or signed field once, then
@@ -542,11 +565,21 @@ impl Plan {
             claims: Vec::new(),
             sample,
             resolved: Value::Null,
+            portable: Value::Null,
         };
         plan.claims = super::claims::resolve(&spec.expect, &plan.axis_names()).map_err(|(p, m)| ctx.err(&p, m))?;
+        plan.portable = portable(spec, &base_json);
         plan.resolved = plan.resolve_json(spec, base_json);
         plan.validate_cases(ctx)?;
         Ok(plan)
+    }
+
+    /// SHA-256 of the resolved study: two runs with the same hash solve the
+    /// same cases the same way (the engine version is part of it).
+    pub fn hash(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let text = serde_json::to_string(&self.resolved).unwrap_or_default();
+        Sha256::digest(text.as_bytes()).iter().map(|b| format!("{b:02x}")).collect()
     }
 
     fn resolve_json(&self, spec: &StudySpec, base_json: Value) -> Value {

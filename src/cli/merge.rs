@@ -1,0 +1,31 @@
+//! `backlash merge`: join a study's shards into its tables.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use super::Outcome;
+use crate::merge::merge;
+
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// The study's results folder, DIR/<name>, holding shards/<I>-of-<N>/.
+    pub results_dir: PathBuf,
+}
+
+pub fn run(args: &MergeArgs) -> anyhow::Result<Outcome> {
+    let m = merge(&args.results_dir)?;
+    println!(
+        "merged {} shards: {} cases ({} ok, {} failed), {} series rows in {:.3} s ({} rows/s) -> {}",
+        m.shards,
+        m.rows,
+        m.ok,
+        m.failed,
+        m.series_rows,
+        m.seconds,
+        crate::runner::thousands((m.rows + m.series_rows) as f64 / m.seconds.max(1e-9)),
+        args.results_dir.display()
+    );
+    print!("{}", super::run::verdict_lines(&m.verdicts));
+    Ok(if m.failed > 0 { Outcome::CaseFailed } else { Outcome::Ok })
+}

@@ -1,0 +1,259 @@
+//! `backlash merge`: the shards of a study joined into exactly the tables
+//! an unsharded run writes (same rows, values and row groups, in case
+//! order), streamed row group by row group so memory stays flat.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use polars::prelude::DataFrame;
+
+use crate::error::InputError;
+use crate::output::parquet::{empty_cases, empty_series, u64_column, Metadata, RowGroups, TableWriter};
+use crate::output::write_atomic;
+use crate::runner::store::{Shard, ShardManifest};
+use crate::runner::{chunk_size, judge};
+use crate::study::Plan;
+
+/// What a merge did.
+#[derive(Debug, Clone)]
+pub struct Merged {
+    pub shards: u64,
+    pub rows: u64,
+    pub series_rows: u64,
+    pub ok: u64,
+    pub failed: u64,
+    pub seconds: f64,
+    pub verdicts: Vec<crate::expect::Verdict>,
+}
+
+fn bad(msg: String) -> anyhow::Error {
+    InputError(msg).into()
+}
+
+/// The shards of `dir`, checked: all there, complete, of one study and one N.
+fn shards(dir: &Path) -> anyhow::Result<Vec<(PathBuf, ShardManifest)>> {
+    let root = dir.join("shards");
+    let entries = std::fs::read_dir(&root).map_err(|e| {
+        bad(format!(
+            "`{}` has no shards ({e}): run `backlash run STUDY --shard I/N` for I = 0 … N−1 with `-o` its parent first",
+            root.display()
+        ))
+    })?;
+    let mut found: Vec<(Shard, PathBuf)> = Vec::new();
+    for e in entries {
+        let e = e.with_context(|| format!("cannot list `{}`", root.display()))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        let shard = name
+            .split_once("-of-")
+            .and_then(|(i, n)| Some(Shard { index: i.parse().ok()?, count: n.parse().ok()? }))
+            .filter(|s| s.count > 0 && s.index < s.count);
+        match shard {
+            Some(s) => found.push((s, e.path())),
+            None => {
+                return Err(bad(format!(
+                    "`{}` is not a shard folder (they are named <I>-of-<N> by `run --shard I/N`); move it out of `{}`",
+                    e.path().display(),
+                    root.display()
+                )))
+            }
+        }
+    }
+    if found.is_empty() {
+        return Err(bad(format!("`{}` holds no shard: run `backlash run STUDY --shard I/N` first", root.display())));
+    }
+    found.sort_by_key(|(s, _)| (s.count, s.index));
+    let n = found[0].0.count;
+    if let Some((other, path)) = found.iter().find(|(s, _)| s.count != n) {
+        return Err(bad(format!(
+            "shards of different counts: `{}` is one of {}, `{}` one of {n}; remove the set that is not wanted",
+            path.display(),
+            other.count,
+            found[0].1.display()
+        )));
+    }
+    for w in found.windows(2) {
+        if w[0].0 == w[1].0 {
+            return Err(bad(format!(
+                "`{}` and `{}` are both shard {}: remove one",
+                w[0].1.display(),
+                w[1].1.display(),
+                w[0].0.name()
+            )));
+        }
+    }
+    let present: Vec<u64> = found.iter().map(|(s, _)| s.index).collect();
+    let missing: Vec<String> = (0..n).filter(|i| !present.contains(i)).map(|i| format!("{i}-of-{n}")).collect();
+    if !missing.is_empty() {
+        return Err(bad(format!(
+            "shard{} {} of {n} missing from `{}`: run `backlash run STUDY --shard I/{n} --resume` for {}",
+            if missing.len() == 1 { " is" } else { "s are" },
+            missing.join(", "),
+            root.display(),
+            if missing.len() == 1 { "it" } else { "each" }
+        )));
+    }
+    let mut out: Vec<(PathBuf, ShardManifest)> = Vec::new();
+    for (s, path) in found {
+        let resume = format!("run `backlash run STUDY --shard {}/{n} --resume` to finish it", s.index);
+        let mpath = path.join("manifest.json");
+        let text = std::fs::read_to_string(&mpath)
+            .map_err(|_| bad(format!("shard `{}` is incomplete (no manifest.json: its run did not finish): {resume}", path.display())))?;
+        let m: ShardManifest = serde_json::from_str(&text)
+            .map_err(|e| bad(format!("`{}` is not a shard manifest ({e}): {resume}", mpath.display())))?;
+        if (m.shard, m.shards) != (s.index, s.count) {
+            return Err(bad(format!(
+                "`{}` says it is shard {}-of-{}, but its folder is {}: it was copied or renamed; run that shard again",
+                mpath.display(),
+                m.shard,
+                m.shards,
+                s.name()
+            )));
+        }
+        if !path.join("cases.parquet").exists() || m.rows != m.end - m.first {
+            return Err(bad(format!(
+                "shard `{}` is incomplete ({} of {} rows, or no cases.parquet): {resume}",
+                path.display(),
+                m.rows,
+                m.end - m.first
+            )));
+        }
+        if let Some((first, fm)) = out.first() {
+            if m.study_hash != fm.study_hash || m.version != fm.version {
+                return Err(bad(format!(
+                    "shard `{}` is of another study or engine version than `{}` (study hash {}… vs {}…, {} vs {}): run it again from the same study file",
+                    path.display(),
+                    first.display(),
+                    &m.study_hash[..12.min(m.study_hash.len())],
+                    &fm.study_hash[..12.min(fm.study_hash.len())],
+                    m.version,
+                    fm.version
+                )));
+            }
+        }
+        if let Some((prev, pm)) = out.last() {
+            if pm.end != m.first {
+                return Err(bad(format!(
+                    "shards `{}` (cases {}..{}) and `{}` (from {}) do not join up",
+                    prev.display(),
+                    pm.first,
+                    pm.end,
+                    path.display(),
+                    m.first
+                )));
+            }
+        }
+        out.push((path, m));
+    }
+    Ok(out)
+}
+
+/// Cuts a stream of row groups into the batches an unsharded run writes:
+/// rows of the cases `k·chunk ≤ case_id < (k+1)·chunk`.
+struct Rebatch<'a> {
+    chunk: u64,
+    next_end: u64,
+    pending: Option<DataFrame>,
+    out: &'a mut TableWriter,
+}
+
+impl Rebatch<'_> {
+    fn push(&mut self, df: DataFrame) -> anyhow::Result<()> {
+        let mut df = match self.pending.take() {
+            Some(mut p) => {
+                p.vstack_mut(&df)?;
+                p
+            }
+            None => df,
+        };
+        loop {
+            let ids = u64_column(&df, "case_id")?;
+            // Rows are in case order: the batch ends at the first row past it.
+            let cut = ids.partition_point(|&c| c < self.next_end);
+            if cut == ids.len() {
+                self.pending = Some(df);
+                return Ok(());
+            }
+            let (head, tail) = (df.slice(0, cut), df.slice(cut as i64, ids.len() - cut));
+            self.emit(head)?;
+            self.next_end += self.chunk;
+            df = tail;
+        }
+    }
+
+    fn emit(&mut self, mut df: DataFrame) -> anyhow::Result<()> {
+        if df.height() > 0 {
+            df.rechunk_mut();
+            self.out.write(&df)?;
+        }
+        Ok(())
+    }
+
+    fn finish(mut self) -> anyhow::Result<()> {
+        if let Some(p) = self.pending.take() {
+            self.emit(p)?;
+        }
+        Ok(())
+    }
+}
+
+/// Merges `dir/shards/*` into `dir`'s tables.
+pub fn merge(dir: &Path) -> anyhow::Result<Merged> {
+    let start = Instant::now();
+    let shards = shards(dir)?;
+    let study = &shards[0].1.study;
+    let plan = Plan::from_text(&serde_json::to_string(study)?, &format!("{}/shards/0-of-…/manifest.json", dir.display()), dir)?;
+    anyhow::ensure!(
+        plan.hash() == shards[0].1.study_hash,
+        "the shards' study resolves differently with this engine ({}); merge with the version that ran them ({})",
+        env!("CARGO_PKG_VERSION"),
+        shards[0].1.version
+    );
+    anyhow::ensure!(
+        shards.last().map(|(_, m)| m.end) == Some(plan.n_cases),
+        "the shards cover {} of the study's {} cases",
+        shards.last().map(|(_, m)| m.end).unwrap_or(0),
+        plan.n_cases
+    );
+    let meta = Metadata {
+        study_json: serde_json::to_string(&plan.resolved)?,
+        variants_json: serde_json::to_string(&plan.resolved["variants"])?,
+    };
+    // The merged tables replace whatever an earlier run or merge left.
+    for name in ["study.json", "cases.parquet", "series.parquet", "expectations.parquet"] {
+        let p = dir.join(name);
+        if p.exists() {
+            std::fs::remove_file(&p).with_context(|| format!("cannot remove `{}`", p.display()))?;
+        }
+    }
+    crate::runner::store::clean_temporaries(dir);
+    let chunk = chunk_size(&plan);
+    let mut tables = vec![("cases", empty_cases(&plan.columns)?)];
+    if plan.series_dt.is_some() {
+        tables.push(("series", empty_series()?));
+    }
+    let mut rows = [0u64; 2];
+    for (t, (name, empty)) in tables.into_iter().enumerate() {
+        let mut out = TableWriter::create(&dir.join(format!("{name}.parquet")), meta.pairs(name))?;
+        let mut batches = Rebatch { chunk, next_end: chunk, pending: None, out: &mut out };
+        for (path, _) in &shards {
+            let file = path.join(format!("{name}.parquet"));
+            for rg in RowGroups::open(&file)? {
+                batches.push(rg?)?;
+            }
+        }
+        batches.finish()?;
+        rows[t] = out.finish(empty)?;
+    }
+    let verdicts = judge(&plan, dir, &meta)?;
+    write_atomic(&dir.join("study.json"), serde_json::to_string_pretty(&plan.resolved)?.as_bytes())?;
+    Ok(Merged {
+        shards: shards.len() as u64,
+        rows: rows[0],
+        series_rows: rows[1],
+        ok: shards.iter().map(|(_, m)| m.ok).sum(),
+        failed: shards.iter().map(|(_, m)| m.failed).sum(),
+        seconds: start.elapsed().as_secs_f64(),
+        verdicts,
+    })
+}

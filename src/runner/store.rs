@@ -1,0 +1,390 @@
+//! Where a run keeps its work: each finished chunk as its own pair of part
+//! files (written under a temporary name, synced, renamed), a manifest of
+//! the run they belong to, and the final tables assembled from them in case
+//! order. Killed at any instant, a run leaves complete part files and no
+//! final table that is partial or from an earlier run; `--resume` solves
+//! only the chunks whose parts are missing.
+//!
+//! Layout of a work folder `W` (`DIR/<name>/`, or
+//! `DIR/<name>/shards/<I>-of-<N>/` for a shard):
+//!
+//! ```text
+//! W/.parts/run.json                 what the parts are of (study hash, range, chunk)
+//! W/.parts/cases-<k>.parquet        chunk k's rows (LZ4)
+//! W/.parts/series-<k>.parquet       chunk k's series (with `series`)
+//! W/cases.parquet, series.parquet   the assembled tables
+//! W/study.json | W/manifest.json    written last: the run is complete
+//! ```
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use polars::prelude::DataFrame;
+use serde::{Deserialize, Serialize};
+
+use crate::error::InputError;
+use crate::output::parquet::{read, Codec, TableWriter};
+use crate::output::write_atomic;
+use crate::study::Plan;
+
+/// Shard `index` of `count`: cases ⌊I·n/N⌋ ≤ case_id < ⌊(I+1)·n/N⌋.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: u64,
+    pub count: u64,
+}
+
+impl Shard {
+    /// Parses `I/N` (0 ≤ I < N).
+    pub fn parse(s: &str) -> Result<Shard, String> {
+        let (i, n) = s.split_once('/').ok_or_else(|| format!("--shard takes I/N (e.g. 0/4), got `{s}`"))?;
+        let (index, count): (u64, u64) = match (i.trim().parse(), n.trim().parse()) {
+            (Ok(i), Ok(n)) => (i, n),
+            _ => return Err(format!("--shard takes I/N with whole numbers (e.g. 0/4), got `{s}`")),
+        };
+        if count == 0 || index >= count {
+            return Err(format!("--shard {s}: I must be in 0..N (N ≥ 1), e.g. 0/{} … {}/{}", count.max(1), count.max(1) - 1, count.max(1)));
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// The cases of this shard among `n`.
+    pub fn range(self, n: u64) -> Range<u64> {
+        let at = |i: u64| (i as u128 * n as u128 / self.count as u128) as u64;
+        at(self.index)..at(self.index + 1)
+    }
+
+    /// The shard's folder name, `<I>-of-<N>`.
+    pub fn name(self) -> String {
+        format!("{}-of-{}", self.index, self.count)
+    }
+}
+
+/// What a folder of parts belongs to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct RunManifest {
+    study_hash: String,
+    version: String,
+    first: u64,
+    end: u64,
+    chunk: u64,
+    series: bool,
+}
+
+/// A finished shard (`manifest.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShardManifest {
+    pub study_hash: String,
+    pub version: String,
+    pub shard: u64,
+    pub shards: u64,
+    /// Its cases: `first ≤ case_id < end`.
+    pub first: u64,
+    pub end: u64,
+    /// Rows of its cases and series tables.
+    pub rows: u64,
+    pub series_rows: u64,
+    /// Cases solved and failed.
+    pub ok: u64,
+    pub failed: u64,
+    /// The study, self-contained (the merge resolves the plan from it).
+    pub study: serde_json::Value,
+}
+
+/// One chunk of the study: its index, all its cases, and those of this run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Chunk {
+    pub index: usize,
+    pub whole: Range<u64>,
+    pub cases: Range<u64>,
+}
+
+/// How a run starts.
+pub enum Start {
+    /// Solve every chunk.
+    Fresh,
+    /// Chunks already done (true) or still to solve.
+    Resume(Vec<bool>),
+    /// The run finished before (`--resume` of a complete run).
+    Complete,
+}
+
+/// The work folder of one run (a whole study or one shard).
+pub struct Work {
+    pub dir: PathBuf,
+    parts: PathBuf,
+    pub range: Range<u64>,
+    pub chunk: u64,
+    pub shard: Option<Shard>,
+    series: bool,
+    hash: String,
+    n_cases: u64,
+}
+
+const VERSION: &str = concat!("backlash ", env!("CARGO_PKG_VERSION"));
+
+impl Work {
+    pub fn new(plan: &Plan, out_dir: &Path, shard: Option<Shard>, chunk: u64) -> Work {
+        let study = out_dir.join(&plan.name);
+        let dir = match shard {
+            Some(s) => study.join("shards").join(s.name()),
+            None => study,
+        };
+        Work {
+            parts: dir.join(".parts"),
+            dir,
+            range: shard.map(|s| s.range(plan.n_cases)).unwrap_or(0..plan.n_cases),
+            chunk,
+            shard,
+            series: plan.series_dt.is_some(),
+            hash: plan.hash(),
+            n_cases: plan.n_cases,
+        }
+    }
+
+    /// The study's chunks that hold cases of this run, in order. Chunks are
+    /// cut from case 0 for every run and shard alike.
+    pub fn chunks(&self) -> Vec<Chunk> {
+        if self.range.is_empty() {
+            return Vec::new();
+        }
+        let (first, last) = (self.range.start / self.chunk, (self.range.end - 1) / self.chunk);
+        (first..=last)
+            .map(|k| {
+                let whole = k * self.chunk..((k + 1) * self.chunk).min(self.n_cases);
+                let cases = whole.start.max(self.range.start)..whole.end.min(self.range.end);
+                Chunk { index: k as usize, whole, cases }
+            })
+            .collect()
+    }
+
+    fn manifest(&self) -> RunManifest {
+        RunManifest {
+            study_hash: self.hash.clone(),
+            version: VERSION.into(),
+            first: self.range.start,
+            end: self.range.end,
+            chunk: self.chunk,
+            series: self.series,
+        }
+    }
+
+    fn part(&self, kind: &str, k: usize) -> PathBuf {
+        self.parts.join(format!("{kind}-{k:06}.parquet"))
+    }
+
+    /// The final table `name` (`cases.parquet`, …) of this run.
+    pub fn table(&self, name: &str) -> PathBuf {
+        self.dir.join(name)
+    }
+
+    /// The file whose presence says the run finished: `study.json` for a
+    /// study, `manifest.json` for a shard.
+    fn done_mark(&self) -> PathBuf {
+        self.dir.join(if self.shard.is_some() { "manifest.json" } else { "study.json" })
+    }
+
+    /// Whether a finished run of the same study is in the folder.
+    fn complete(&self, plan: &Plan) -> anyhow::Result<Option<bool>> {
+        let mark = self.done_mark();
+        if !mark.exists() || !self.table("cases.parquet").exists() {
+            return Ok(None);
+        }
+        let text = std::fs::read_to_string(&mark).with_context(|| format!("cannot read `{}`", mark.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap_or(serde_json::Value::Null);
+        Ok(Some(if self.shard.is_some() {
+            v["study_hash"].as_str() == Some(self.hash.as_str())
+        } else {
+            v == plan.resolved
+        }))
+    }
+
+    /// Prepares the folder: without `resume` any earlier work is discarded;
+    /// with it, the parts of the same study are kept (a changed study is
+    /// refused). Final tables of an unfinished run are removed either way,
+    /// so none is ever stale.
+    pub fn start(&self, plan: &Plan, resume: bool) -> anyhow::Result<Start> {
+        std::fs::create_dir_all(&self.dir).with_context(|| format!("cannot create `{}`", self.dir.display()))?;
+        clean_temporaries(&self.dir);
+        let run_json = self.parts.join("run.json");
+        let earlier: Option<RunManifest> =
+            std::fs::read_to_string(&run_json).ok().and_then(|t| serde_json::from_str(&t).ok());
+        let what = match self.shard {
+            Some(s) => format!("shard {}", s.name()),
+            None => format!("study `{}`", plan.name),
+        };
+        if resume {
+            match &earlier {
+                Some(m) if *m != self.manifest() => {
+                    let why = if m.study_hash != self.hash {
+                        "the study file changed since (its resolved form has another hash)".to_string()
+                    } else {
+                        format!("it was made by {} with other chunks", m.version)
+                    };
+                    return Err(InputError(format!(
+                        "cannot resume {what} in `{}`: {why}. Restore the study it was started with, or run without --resume to discard the partial run and start afresh",
+                        self.dir.display()
+                    ))
+                    .into());
+                }
+                Some(_) => {
+                    let done: Vec<bool> = self
+                        .chunks()
+                        .iter()
+                        .map(|c| {
+                            self.part("cases", c.index).exists() && (!self.series || self.part("series", c.index).exists())
+                        })
+                        .collect();
+                    self.clear_tables()?;
+                    return Ok(Start::Resume(done));
+                }
+                None => match self.complete(plan)? {
+                    Some(true) => return Ok(Start::Complete),
+                    Some(false) => {
+                        return Err(InputError(format!(
+                            "cannot resume {what} in `{}`: its finished results are of another version of the study. Run without --resume to replace them",
+                            self.dir.display()
+                        ))
+                        .into())
+                    }
+                    None => {}
+                },
+            }
+        } else if let Some(m) = &earlier {
+            let done = self.chunks().iter().filter(|c| self.part("cases", c.index).exists()).count();
+            eprintln!(
+                "discarding the partial run of {what} in `{}` ({done} of {} chunks done{}); use --resume to continue one",
+                self.dir.display(),
+                self.chunks().len(),
+                if m.study_hash == self.hash { "" } else { ", of another version of the study" }
+            );
+        }
+        if self.parts.exists() {
+            std::fs::remove_dir_all(&self.parts).with_context(|| format!("cannot remove `{}`", self.parts.display()))?;
+        }
+        self.clear_tables()?;
+        std::fs::create_dir_all(&self.parts).with_context(|| format!("cannot create `{}`", self.parts.display()))?;
+        write_atomic(&run_json, serde_json::to_string_pretty(&self.manifest())?.as_bytes())?;
+        Ok(Start::Fresh)
+    }
+
+    /// Removes this run's final tables (the done mark first).
+    fn clear_tables(&self) -> anyhow::Result<()> {
+        let names = ["study.json", "manifest.json", "cases.parquet", "series.parquet", "expectations.parquet"];
+        for name in names {
+            let p = self.dir.join(name);
+            if p.exists() {
+                std::fs::remove_file(&p).with_context(|| format!("cannot remove `{}`", p.display()))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes chunk `k`'s parts: series first, then cases, whose presence
+    /// marks the chunk done.
+    pub fn write_part(
+        &self,
+        k: usize,
+        cases: &DataFrame,
+        series: Option<&DataFrame>,
+        meta: &[(String, String)],
+    ) -> anyhow::Result<()> {
+        if let Some(s) = series {
+            let mut t = TableWriter::create_with(&self.part("series", k), meta.to_vec(), Codec::Part)?;
+            t.write(s)?;
+            t.finish(s.clone())?;
+        }
+        let mut t = TableWriter::create_with(&self.part("cases", k), meta.to_vec(), Codec::Part)?;
+        t.write(cases)?;
+        t.finish(cases.clone())?;
+        Ok(())
+    }
+
+    /// Reads chunk `k`'s parts back.
+    pub fn read_part(&self, k: usize) -> anyhow::Result<(DataFrame, Option<DataFrame>)> {
+        let cases = read(&self.part("cases", k))?;
+        let series = if self.series { Some(read(&self.part("series", k))?) } else { None };
+        Ok((cases, series))
+    }
+
+    /// Writes the done mark and removes the parts: the run is complete.
+    pub fn finish(&self, plan: &Plan, rows: u64, series_rows: u64, ok: u64, failed: u64) -> anyhow::Result<()> {
+        let mark = match self.shard {
+            Some(s) => serde_json::to_string_pretty(&ShardManifest {
+                study_hash: self.hash.clone(),
+                version: VERSION.into(),
+                shard: s.index,
+                shards: s.count,
+                first: self.range.start,
+                end: self.range.end,
+                rows,
+                series_rows,
+                ok,
+                failed,
+                study: plan.portable.clone(),
+            })?,
+            None => serde_json::to_string_pretty(&plan.resolved)?,
+        };
+        write_atomic(&self.done_mark(), mark.as_bytes())?;
+        std::fs::remove_dir_all(&self.parts).with_context(|| format!("cannot remove `{}`", self.parts.display()))?;
+        Ok(())
+    }
+}
+
+/// Removes the temporary files (`.<name>.partial-<pid>.<ext>`) that a run
+/// killed before it could rename them left in `dir`, unless their process
+/// is still running.
+pub fn clean_temporaries(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some(rest) = name.strip_prefix('.').and_then(|n| n.split_once(".partial-")).map(|(_, r)| r) else {
+            continue;
+        };
+        let pid: Option<u32> = rest.split('.').next().and_then(|p| p.parse().ok());
+        if pid.is_some_and(|p| p != std::process::id() && !alive(p)) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
+fn alive(pid: u32) -> bool {
+    // A killed process nobody has reaped yet is a zombie: dead for us.
+    if let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        return !stat.rsplit_once(") ").is_some_and(|(_, rest)| rest.starts_with('Z'));
+    }
+    #[cfg(unix)]
+    {
+        // SAFETY: signal 0 only checks that the process exists.
+        let r = unsafe { libc::kill(pid as libc::pid_t, 0) };
+        r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = pid;
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_cover_the_cases_once() {
+        for n in [0u64, 1, 7, 100, 1_000_003] {
+            for count in [1u64, 3, 7] {
+                let mut next = 0;
+                for index in 0..count {
+                    let r = Shard { index, count }.range(n);
+                    assert_eq!(r.start, next);
+                    next = r.end;
+                }
+                assert_eq!(next, n);
+            }
+        }
+        assert_eq!(Shard::parse("2/4"), Ok(Shard { index: 2, count: 4 }));
+        assert!(Shard::parse("4/4").is_err() && Shard::parse("1").is_err() && Shard::parse("a/b").is_err());
+    }
+}
