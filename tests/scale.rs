@@ -1,0 +1,338 @@
+//! Beyond one run: shards merged into the tables of an unsharded run, every
+//! merge error, kill -9 at any moment then `--resume`, a changed study
+//! refused, and requests for more output than can be written refused.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command as Proc, Stdio};
+use std::time::{Duration, Instant};
+
+use assert_cmd::Command;
+
+fn backlash() -> Command {
+    Command::cargo_bin("backlash").unwrap()
+}
+
+fn write_study(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(format!("{name}.json"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn run(study: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    backlash().arg("run").arg(study).arg("-o").arg(out).arg("--quiet").args(extra).output().unwrap()
+}
+
+fn ok(o: &std::process::Output) -> String {
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// 260 cases with 10 001 samples each: chunks of 104 cases (the series
+/// bound), so shards start and end inside chunks; with a claim.
+const SERIES: &str = r#"{
+  "name": "sharded",
+  "grid": { "bore_moment": ["paper", "gas_momentum"], "e": {"linspace": [-0.1, 0.1, 13]}, "d": {"linspace": [0.015, 0.6, 10]} },
+  "simulation": { "t_end": 0.05 },
+  "series": { "dt": 5e-6 },
+  "expect": [ { "id": "D", "claim": "direction follows e", "check": { "relation": "sign_equals", "metric": "initial_direction", "axis": "e" } } ]
+}"#;
+
+/// 20 000 cases, no series: chunks of 8192.
+const LARGE: &str = r#"{
+  "name": "large",
+  "grid": { "k": {"linspace": [1.6e7, 2.0e7, 10]}, "zeta": [0.05, 0.1], "e": {"linspace": [-0.1, 0.1, 20]}, "d": {"linspace": [-0.6, 0.6, 50]} },
+  "simulation": { "t_end": 0.1 }
+}"#;
+
+fn same_file(a: &Path, b: &Path) {
+    let (x, y) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+    assert!(x == y, "`{}` and `{}` differ ({} and {} bytes)", a.display(), b.display(), x.len(), y.len());
+}
+
+fn same_tables(a: &Path, b: &Path, tables: &[&str]) {
+    for t in tables {
+        same_file(&a.join(t), &b.join(t));
+    }
+}
+
+#[test]
+fn shards_merge_into_the_unsharded_tables() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, text, tables) in [
+        ("sharded", SERIES, &["cases.parquet", "series.parquet", "expectations.parquet", "study.json"][..]),
+        ("large", LARGE, &["cases.parquet", "study.json"][..]),
+    ] {
+        let study = write_study(dir.path(), name, text);
+        let whole = dir.path().join(format!("{name}-whole"));
+        ok(&run(&study, &whole, &[]));
+        for n in [1u64, 3, 7] {
+            let out = dir.path().join(format!("{name}-{n}"));
+            for i in 0..n {
+                let s = ok(&run(&study, &out, &["--shard", &format!("{i}/{n}")]));
+                assert!(s.contains(&format!("shard {i}-of-{n}")), "{s}");
+            }
+            let m = ok(&backlash().arg("merge").arg(out.join(name)).output().unwrap());
+            assert!(m.contains(&format!("merged {n} shards")), "{m}");
+            // Row for row and value for value; here even byte for byte.
+            same_tables(&whole.join(name), &out.join(name), tables);
+        }
+    }
+}
+
+fn merge_error(dir: &Path, needles: &[&str]) {
+    let o = backlash().arg("merge").arg(dir).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    for n in needles {
+        assert!(err.contains(n), "`{n}` not in: {err}");
+    }
+    for t in ["cases.parquet", "series.parquet", "study.json", "expectations.parquet"] {
+        assert!(!dir.join(t).exists(), "a failed merge wrote {t}");
+    }
+}
+
+#[test]
+fn every_merge_error_names_the_shard_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(dir.path(), "large", LARGE);
+    let out = dir.path().join("out");
+    let res = out.join("large");
+    let shards = res.join("shards");
+    merge_error(&res, &["no shards"]);
+    for i in 0..3 {
+        ok(&run(&study, &out, &["--shard", &format!("{i}/3")]));
+    }
+    let mv = |a: &str, b: &str| std::fs::rename(shards.join(a), shards.join(b)).unwrap();
+    // Missing.
+    mv("1-of-3", "../kept");
+    merge_error(&res, &["1-of-3", "missing", "--shard I/3 --resume"]);
+    std::fs::rename(res.join("kept"), shards.join("1-of-3")).unwrap();
+    // Incomplete: no manifest.
+    let manifest = shards.join("2-of-3/manifest.json");
+    std::fs::rename(&manifest, res.join("manifest.kept")).unwrap();
+    merge_error(&res, &["2-of-3", "incomplete", "--shard 2/3 --resume"]);
+    std::fs::rename(res.join("manifest.kept"), &manifest).unwrap();
+    // Duplicate: the same shard under two names.
+    let copy = shards.join("01-of-3");
+    std::fs::create_dir(&copy).unwrap();
+    for f in ["cases.parquet", "manifest.json"] {
+        std::fs::copy(shards.join("1-of-3").join(f), copy.join(f)).unwrap();
+    }
+    merge_error(&res, &["both shard 1-of-3"]);
+    std::fs::remove_dir_all(&copy).unwrap();
+    // A manifest copied into another shard's folder.
+    std::fs::copy(shards.join("0-of-3/manifest.json"), shards.join("1-of-3/manifest.json")).unwrap();
+    merge_error(&res, &["says it is shard 0-of-3", "1-of-3"]);
+    ok(&run(&study, &out, &["--shard", "1/3"]));
+    // Shards of another N.
+    ok(&run(&study, &out, &["--shard", "0/2"]));
+    merge_error(&res, &["different counts", "0-of-2"]);
+    std::fs::remove_dir_all(shards.join("0-of-2")).unwrap();
+    // Foreign: a shard of a changed study.
+    let changed = write_study(dir.path(), "large2", &LARGE.replace("\"zeta\": [0.05, 0.1]", "\"zeta\": [0.05, 0.11]"));
+    ok(&run(&changed, &out, &["--shard", "2/3"]));
+    merge_error(&res, &["2-of-3", "another study"]);
+    ok(&run(&study, &out, &["--shard", "2/3"]));
+    // Not a shard folder.
+    std::fs::create_dir(shards.join("notes")).unwrap();
+    merge_error(&res, &["notes", "not a shard folder"]);
+    std::fs::remove_dir(shards.join("notes")).unwrap();
+    // And with everything back, the merge works.
+    ok(&backlash().arg("merge").arg(&res).output().unwrap());
+    assert!(res.join("cases.parquet").exists());
+}
+
+/// The final tables of `dir` that exist are whole and the reference's.
+fn no_partial_or_stale(dir: &Path, reference: &Path) {
+    for t in ["cases.parquet", "series.parquet", "expectations.parquet", "study.json"] {
+        if dir.join(t).exists() {
+            same_file(&dir.join(t), &reference.join(t));
+        }
+    }
+}
+
+/// Parts (finished chunks) in a run's folder.
+fn parts_done(res: &Path) -> usize {
+    std::fs::read_dir(res.join(".parts"))
+        .map(|d| d.flatten().filter(|e| e.file_name().to_string_lossy().starts_with("cases-")).count())
+        .unwrap_or(0)
+}
+
+#[test]
+fn killed_at_any_moment_a_resumed_run_equals_an_uninterrupted_one() {
+    let dir = tempfile::tempdir().unwrap();
+    // 1040 cases in 10 chunks of 104 (the series bound), a claim.
+    let text = SERIES.replace("\"linspace\": [0.015, 0.6, 10]", "\"linspace\": [0.015, 0.6, 40]");
+    let study = write_study(dir.path(), "sharded", &text);
+    let reference = dir.path().join("ref");
+    ok(&run(&study, &reference, &[]));
+    let reference = reference.join("sharded");
+    let exe = assert_cmd::cargo::cargo_bin("backlash");
+    // Kill when the run has got this far: its first temporary table, some
+    // chunks done, every chunk done (assembling), the cases table renamed
+    // (series, claims and study.json still to come).
+    type Reached = Box<dyn Fn(&Path) -> bool>;
+    let points: Vec<(&str, Reached)> = vec![
+        ("started", Box::new(|r: &Path| r.join(".parts/run.json").exists())),
+        ("1 chunk", Box::new(|r: &Path| parts_done(r) >= 1)),
+        ("3 chunks", Box::new(|r: &Path| parts_done(r) >= 3)),
+        ("6 chunks", Box::new(|r: &Path| parts_done(r) >= 6)),
+        ("9 chunks", Box::new(|r: &Path| parts_done(r) >= 9)),
+        ("all chunks", Box::new(|r: &Path| parts_done(r) >= 10)),
+        ("cases table renamed", Box::new(|r: &Path| r.join("cases.parquet").exists())),
+    ];
+    let mut interrupted = Vec::new();
+    for (i, (name, reached)) in points.iter().enumerate() {
+        let out = dir.path().join(format!("k{i}"));
+        let res = out.join("sharded");
+        let mut child = Proc::new(&exe)
+            .arg("run")
+            .arg(&study)
+            .arg("-o")
+            .arg(&out)
+            .args(["--quiet", "--jobs", "1"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let t0 = Instant::now();
+        let mut finished = false;
+        while t0.elapsed() < Duration::from_secs(60) {
+            if child.try_wait().unwrap().is_some() {
+                finished = true;
+                break;
+            }
+            if reached(&res) {
+                break;
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        let _ = child.kill(); // SIGKILL
+        let _ = child.wait();
+        if !finished {
+            interrupted.push(*name);
+        }
+        no_partial_or_stale(&res, &reference);
+        let s = ok(&run(&study, &out, &["--resume"]));
+        assert!(!s.contains("discarding"), "{s}");
+        same_tables(&res, &reference, &["cases.parquet", "series.parquet", "expectations.parquet", "study.json"]);
+        assert!(!res.join(".parts").exists(), "parts left behind");
+        let leftovers: Vec<_> = std::fs::read_dir(&res)
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().contains(".partial-"))
+            .collect();
+        assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+    }
+    assert!(interrupted.len() >= 5, "only {interrupted:?} of the kills landed during the run");
+}
+
+#[test]
+fn resuming_a_changed_study_is_refused_and_a_fresh_run_discards_the_partial_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(dir.path(), "large", LARGE);
+    let out = dir.path().join("out");
+    let res = out.join("large");
+    // A partial run: parts of the first chunks only, as a kill leaves them.
+    ok(&run(&study, &out, &[]));
+    let parts = res.join(".parts");
+    std::fs::create_dir_all(&parts).unwrap();
+    // Rerun under a kill to leave real parts.
+    let exe = assert_cmd::cargo::cargo_bin("backlash");
+    let mut child = Proc::new(&exe).arg("run").arg(&study).arg("-o").arg(&out).arg("--quiet").spawn().unwrap();
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(20) {
+        let n = std::fs::read_dir(&parts).map(|d| d.flatten().filter(|e| e.file_name().to_string_lossy().starts_with("cases-")).count()).unwrap_or(0);
+        if n >= 1 || child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    if !parts.join("run.json").exists() {
+        // The run finished before the kill: make a partial one by hand.
+        std::fs::create_dir_all(&parts).unwrap();
+        std::fs::write(parts.join("run.json"), r#"{"study_hash": "x", "version": "v", "first": 0, "end": 20000, "chunk": 8192, "series": false}"#).unwrap();
+    }
+    let changed = write_study(dir.path(), "large", &LARGE.replace("\"t_end\": 0.1", "\"t_end\": 0.12"));
+    let o = run(&changed, &out, &["--resume"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("cannot resume") && err.contains("without --resume"), "{err}");
+    assert!(parts.exists(), "a refused resume keeps the parts");
+    let o = run(&changed, &out, &[]);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("discarding the partial run"));
+    assert!(!parts.exists());
+    // A finished run resumed is left as it is.
+    let s = ok(&run(&changed, &out, &["--resume"]));
+    assert!(s.contains("already complete"), "{s}");
+}
+
+#[test]
+fn requests_for_more_output_than_can_be_written_are_refused_up_front() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(
+        dir.path(),
+        "huge",
+        r#"{"name": "huge", "grid": {"e": [0.01, 0.02]}, "series": {"dt": 1e-12}}"#,
+    );
+    let out = dir.path().join("out");
+    for extra in [&[][..], &["--dry-run"][..]] {
+        let start = Instant::now();
+        let o = run(&study, &out, extra);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains("series.dt") && err.contains("samples per case") && err.contains("rows") && err.contains("TB"), "{err}");
+        assert!(err.contains("use dt ≥"), "{err}");
+        assert!(start.elapsed() < Duration::from_secs(20));
+        assert!(!out.exists());
+    }
+    let csv = dir.path().join("s.csv");
+    let o = backlash().args(["simulate", "--dt", "1e-12", "--series"]).arg(&csv).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("samples per case") && err.contains("use dt ≥"), "{err}");
+    assert!(!csv.exists());
+    // A dry run tells each table's rows and bytes without solving series.
+    let ok_study = write_study(dir.path(), "fine", r#"{"name": "fine", "grid": {"e": [0.01, 0.02]}, "series": {"dt": 1e-4}}"#);
+    let s = ok(&run(&ok_study, &out, &["--dry-run"]));
+    assert!(s.contains("cases.parquet: 2 rows") && s.contains("series.parquet: 10002 rows, about 160 kB"), "{s}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn a_run_removes_the_temporaries_a_killed_run_left() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(dir.path(), "large", &LARGE.replace("\"zeta\": [0.05, 0.1]", "\"zeta\": [0.05]"));
+    let res = dir.path().join("out/large");
+    std::fs::create_dir_all(&res).unwrap();
+    // No process has this pid (above the kernel's pid_max).
+    let stale = res.join(".cases.partial-2147483646.parquet");
+    std::fs::write(&stale, b"partial").unwrap();
+    ok(&run(&study, &dir.path().join("out"), &[]));
+    assert!(!stale.exists());
+}
+
+#[test]
+fn slurm_scripts_run_each_shard_and_then_the_merge() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(dir.path(), "large", LARGE);
+    let out = dir.path().join("out");
+    let s = ok(&backlash()
+        .args(["slurm"])
+        .arg(&study)
+        .args(["--shards", "4", "--cpus-per-task", "2", "--time", "0:10:00", "-o"])
+        .arg(&out)
+        .output()
+        .unwrap());
+    assert!(s.contains("array.sbatch") && s.contains("4 tasks"), "{s}");
+    let array = std::fs::read_to_string(out.join("large/slurm/array.sbatch")).unwrap();
+    assert!(array.contains("#SBATCH --array=0-3") && array.contains("--shard \"$SLURM_ARRAY_TASK_ID/4\" --resume"));
+    assert!(array.contains("#SBATCH --time=0:10:00") && array.contains("#SBATCH --cpus-per-task=2"));
+    let merge = std::fs::read_to_string(out.join("large/slurm/merge.sbatch")).unwrap();
+    assert!(merge.contains(" merge '"), "{merge}");
+    let o = backlash().args(["slurm"]).arg(&study).args(["--shards", "0"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}
