@@ -58,7 +58,8 @@ impl Output {
 /// Free bytes on the filesystem holding `path` (or its nearest existing
 /// parent); `None` where it cannot be told.
 pub fn free_bytes(path: &Path) -> Option<f64> {
-    let existing = path.ancestors().map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p }).find(|p| p.exists())?;
+    let existing =
+        path.ancestors().map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p }).find(|p| p.exists())?;
     statvfs_free(existing)
 }
 
@@ -70,7 +71,7 @@ fn statvfs_free(path: &Path) -> Option<f64> {
     // that statvfs fills in.
     let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
     let r = unsafe { libc::statvfs(c.as_ptr(), &mut st) };
-    (r == 0).then(|| st.f_bavail as f64 * st.f_frsize as f64)
+    (r == 0).then_some(st.f_bavail as f64 * st.f_frsize as f64)
 }
 
 #[cfg(not(unix))]

@@ -97,8 +97,12 @@ fn shards(dir: &Path) -> anyhow::Result<Vec<(PathBuf, ShardManifest)>> {
     for (s, path) in found {
         let resume = format!("run `backlash run STUDY --shard {}/{n} --resume` to finish it", s.index);
         let mpath = path.join("manifest.json");
-        let text = std::fs::read_to_string(&mpath)
-            .map_err(|_| bad(format!("shard `{}` is incomplete (no manifest.json: its run did not finish): {resume}", path.display())))?;
+        let text = std::fs::read_to_string(&mpath).map_err(|_| {
+            bad(format!(
+                "shard `{}` is incomplete (no manifest.json: its run did not finish): {resume}",
+                path.display()
+            ))
+        })?;
         let m: ShardManifest = serde_json::from_str(&text)
             .map_err(|e| bad(format!("`{}` is not a shard manifest ({e}): {resume}", mpath.display())))?;
         if (m.shard, m.shards) != (s.index, s.count) {
@@ -148,17 +152,16 @@ fn shards(dir: &Path) -> anyhow::Result<Vec<(PathBuf, ShardManifest)>> {
     Ok(out)
 }
 
-/// Cuts a stream of row groups into the batches an unsharded run writes:
-/// rows of the cases `k·chunk ≤ case_id < (k+1)·chunk`.
-struct Rebatch<'a> {
+/// Joins the rows of a chunk that two shards share into the one row group
+/// an unsharded run writes: rows of the cases `k·chunk ≤ case_id <
+/// (k+1)·chunk`, in case order.
+struct Rebatch {
     chunk: u64,
-    next_end: u64,
     pending: Option<DataFrame>,
-    out: &'a mut TableWriter,
 }
 
-impl Rebatch<'_> {
-    fn push(&mut self, df: DataFrame) -> anyhow::Result<()> {
+impl Rebatch {
+    fn push(&mut self, df: DataFrame, out: &mut TableWriter) -> anyhow::Result<()> {
         let mut df = match self.pending.take() {
             Some(mut p) => {
                 p.vstack_mut(&df)?;
@@ -166,35 +169,34 @@ impl Rebatch<'_> {
             }
             None => df,
         };
-        loop {
+        while df.height() > 0 {
             let ids = u64_column(&df, "case_id")?;
-            // Rows are in case order: the batch ends at the first row past it.
-            let cut = ids.partition_point(|&c| c < self.next_end);
+            let end = (ids[0] / self.chunk + 1) * self.chunk;
+            let cut = ids.partition_point(|&c| c < end);
             if cut == ids.len() {
                 self.pending = Some(df);
                 return Ok(());
             }
-            let (head, tail) = (df.slice(0, cut), df.slice(cut as i64, ids.len() - cut));
-            self.emit(head)?;
-            self.next_end += self.chunk;
-            df = tail;
-        }
-    }
-
-    fn emit(&mut self, mut df: DataFrame) -> anyhow::Result<()> {
-        if df.height() > 0 {
-            df.rechunk_mut();
-            self.out.write(&df)?;
+            emit(df.slice(0, cut), out)?;
+            df = df.slice(cut as i64, ids.len() - cut);
         }
         Ok(())
     }
 
-    fn finish(mut self) -> anyhow::Result<()> {
-        if let Some(p) = self.pending.take() {
-            self.emit(p)?;
+    fn flush(&mut self, out: &mut TableWriter) -> anyhow::Result<()> {
+        match self.pending.take() {
+            Some(p) => emit(p, out),
+            None => Ok(()),
         }
-        Ok(())
     }
+}
+
+fn emit(mut df: DataFrame, out: &mut TableWriter) -> anyhow::Result<()> {
+    if df.height() > 0 {
+        df.rechunk_mut();
+        out.write(&df)?;
+    }
+    Ok(())
 }
 
 /// Merges `dir/shards/*` into `dir`'s tables.
@@ -202,7 +204,12 @@ pub fn merge(dir: &Path) -> anyhow::Result<Merged> {
     let start = Instant::now();
     let shards = shards(dir)?;
     let study = &shards[0].1.study;
-    let plan = Plan::from_text(&serde_json::to_string(study)?, &format!("{}/shards/0-of-…/manifest.json", dir.display()), dir)?;
+    // Every shard validated all the cases of this study (same hash).
+    let plan = Plan::from_validated_text(
+        &serde_json::to_string(study)?,
+        &format!("{}/manifest.json", shards[0].0.display()),
+        dir,
+    )?;
     anyhow::ensure!(
         plan.hash() == shards[0].1.study_hash,
         "the shards' study resolves differently with this engine ({}); merge with the version that ran them ({})",
@@ -235,14 +242,25 @@ pub fn merge(dir: &Path) -> anyhow::Result<Merged> {
     let mut rows = [0u64; 2];
     for (t, (name, empty)) in tables.into_iter().enumerate() {
         let mut out = TableWriter::create(&dir.join(format!("{name}.parquet")), meta.pairs(name))?;
-        let mut batches = Rebatch { chunk, next_end: chunk, pending: None, out: &mut out };
-        for (path, _) in &shards {
-            let file = path.join(format!("{name}.parquet"));
-            for rg in RowGroups::open(&file)? {
-                batches.push(rg?)?;
+        let mut shared = Rebatch { chunk, pending: None };
+        for (path, m) in &shards {
+            // Each row group of a shard is one chunk's rows (of the chunks
+            // it has rows in); only a chunk cut by the shard's ends is
+            // shared with a neighbour and must be joined and encoded again.
+            // Every other row group is copied as encoded.
+            let groups = RowGroups::open(&path.join(format!("{name}.parquet")))?;
+            let first_cut = m.first % chunk != 0;
+            let last_cut = m.end % chunk != 0 && m.end != plan.n_cases;
+            for j in 0..groups.len() {
+                if (j == 0 && first_cut) || (j + 1 == groups.len() && last_cut) {
+                    shared.push(groups.read(j)?, &mut out)?;
+                } else {
+                    shared.flush(&mut out)?;
+                    out.copy(&empty, &groups.encoded(j)?)?;
+                }
             }
         }
-        batches.finish()?;
+        shared.flush(&mut out)?;
         rows[t] = out.finish(empty)?;
     }
     let verdicts = judge(&plan, dir, &meta)?;

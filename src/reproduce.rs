@@ -133,8 +133,7 @@ fn layout_text(r: &Ranked) -> String {
 pub fn layouts_section(opts: &Options) -> anyhow::Result<String> {
     use std::fmt::Write as _;
     let plan = Plan::from_text(LAYOUTS, "studies/layouts.json", Path::new("studies"))?;
-    let summary =
-        runner::run(&plan, &RunOptions::new(opts.out_dir.clone(), opts.jobs, opts.progress))?;
+    let summary = runner::run(&plan, &RunOptions::new(opts.out_dir.clone(), opts.jobs, opts.progress))?;
     anyhow::ensure!(summary.failed == 0, "layouts: {} case(s) failed", summary.failed);
     let dir = opts.out_dir.join(&plan.name);
     let spec = Spec {
@@ -223,10 +222,7 @@ pub fn reproduce(opts: &Options, extra: &[String]) -> anyhow::Result<Reproductio
     let mut first_plan = None;
     for f in &FIGURES {
         let plan = plan_of(f)?;
-        let summary = runner::run(
-            &plan,
-            &RunOptions::new(opts.out_dir.clone(), opts.jobs, opts.progress),
-        )?;
+        let summary = runner::run(&plan, &RunOptions::new(opts.out_dir.clone(), opts.jobs, opts.progress))?;
         anyhow::ensure!(summary.failed == 0, "{}: {} case(s) failed", f.name, summary.failed);
         let dir = opts.out_dir.join(&plan.name);
         // The study titles name the paper's figure.

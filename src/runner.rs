@@ -33,9 +33,9 @@ use crate::study::{Case, Plan};
 
 pub mod store;
 
+use polars::prelude::DataFrame;
 pub use store::Shard;
 use store::{Start, Work};
-use polars::prelude::DataFrame;
 
 /// Cases per chunk (one Parquet row group) without series.
 const CHUNK: u64 = 8192;
@@ -371,6 +371,8 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
         let work = &work;
         let meta = &meta;
         let writer = scope.spawn(move || -> anyhow::Result<Counts> {
+            // A shard's tables are encoded as the merged ones will be: the
+            // merge copies their row groups as they are.
             let mut cases = TableWriter::create(&work.table("cases.parquet"), meta.pairs("cases"))?;
             let mut series = match plan.series_dt {
                 Some(_) => Some(TableWriter::create(&work.table("series.parquet"), meta.pairs("series"))?),

@@ -242,7 +242,9 @@ fn resuming_a_changed_study_is_refused_and_a_fresh_run_discards_the_partial_one(
     let mut child = Proc::new(&exe).arg("run").arg(&study).arg("-o").arg(&out).arg("--quiet").spawn().unwrap();
     let t0 = Instant::now();
     while t0.elapsed() < Duration::from_secs(20) {
-        let n = std::fs::read_dir(&parts).map(|d| d.flatten().filter(|e| e.file_name().to_string_lossy().starts_with("cases-")).count()).unwrap_or(0);
+        let n = std::fs::read_dir(&parts)
+            .map(|d| d.flatten().filter(|e| e.file_name().to_string_lossy().starts_with("cases-")).count())
+            .unwrap_or(0);
         if n >= 1 || child.try_wait().unwrap().is_some() {
             break;
         }
@@ -253,7 +255,11 @@ fn resuming_a_changed_study_is_refused_and_a_fresh_run_discards_the_partial_one(
     if !parts.join("run.json").exists() {
         // The run finished before the kill: make a partial one by hand.
         std::fs::create_dir_all(&parts).unwrap();
-        std::fs::write(parts.join("run.json"), r#"{"study_hash": "x", "version": "v", "first": 0, "end": 20000, "chunk": 8192, "series": false}"#).unwrap();
+        std::fs::write(
+            parts.join("run.json"),
+            r#"{"study_hash": "x", "version": "v", "first": 0, "end": 20000, "chunk": 8192, "series": false}"#,
+        )
+        .unwrap();
     }
     let changed = write_study(dir.path(), "large", &LARGE.replace("\"t_end\": 0.1", "\"t_end\": 0.12"));
     let o = run(&changed, &out, &["--resume"]);
@@ -273,18 +279,18 @@ fn resuming_a_changed_study_is_refused_and_a_fresh_run_discards_the_partial_one(
 #[test]
 fn requests_for_more_output_than_can_be_written_are_refused_up_front() {
     let dir = tempfile::tempdir().unwrap();
-    let study = write_study(
-        dir.path(),
-        "huge",
-        r#"{"name": "huge", "grid": {"e": [0.01, 0.02]}, "series": {"dt": 1e-12}}"#,
-    );
+    let study =
+        write_study(dir.path(), "huge", r#"{"name": "huge", "grid": {"e": [0.01, 0.02]}, "series": {"dt": 1e-12}}"#);
     let out = dir.path().join("out");
     for extra in [&[][..], &["--dry-run"][..]] {
         let start = Instant::now();
         let o = run(&study, &out, extra);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{err}");
-        assert!(err.contains("series.dt") && err.contains("samples per case") && err.contains("rows") && err.contains("TB"), "{err}");
+        assert!(
+            err.contains("series.dt") && err.contains("samples per case") && err.contains("rows") && err.contains("TB"),
+            "{err}"
+        );
         assert!(err.contains("use dt ≥"), "{err}");
         assert!(start.elapsed() < Duration::from_secs(20));
         assert!(!out.exists());
@@ -296,7 +302,8 @@ fn requests_for_more_output_than_can_be_written_are_refused_up_front() {
     assert!(err.contains("samples per case") && err.contains("use dt ≥"), "{err}");
     assert!(!csv.exists());
     // A dry run tells each table's rows and bytes without solving series.
-    let ok_study = write_study(dir.path(), "fine", r#"{"name": "fine", "grid": {"e": [0.01, 0.02]}, "series": {"dt": 1e-4}}"#);
+    let ok_study =
+        write_study(dir.path(), "fine", r#"{"name": "fine", "grid": {"e": [0.01, 0.02]}, "series": {"dt": 1e-4}}"#);
     let s = ok(&run(&ok_study, &out, &["--dry-run"]));
     assert!(s.contains("cases.parquet: 2 rows") && s.contains("series.parquet: 10002 rows, about 160 kB"), "{s}");
     assert!(!out.exists());

@@ -105,7 +105,11 @@ pub fn verdict_lines(verdicts: &[crate::expect::Verdict]) -> String {
 }
 
 pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
-    let plan = Plan::from_file(&args.study)?;
+    // A shard checks its own cases; the other shards check theirs.
+    let plan = match args.shard {
+        Some(s) => Plan::from_file_checking(&args.study, crate::study::Cases::Shard(s))?,
+        None => Plan::from_file(&args.study)?,
+    };
     let jobs = match args.jobs {
         Some(0) => return Err(super::InputError("--jobs must be ≥ 1".into()).into()),
         Some(n) => n,
@@ -115,7 +119,13 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
     let cases = match args.shard {
         Some(s) => {
             let r = s.range(plan.n_cases);
-            println!("shard {}: cases {} to {} ({} cases)", s.name(), r.start, r.end.saturating_sub(1), r.end - r.start);
+            println!(
+                "shard {}: cases {} to {} ({} cases)",
+                s.name(),
+                r.start,
+                r.end.saturating_sub(1),
+                r.end - r.start
+            );
             r.end - r.start
         }
         None => plan.n_cases,
@@ -132,7 +142,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
         );
         return Ok(Outcome::Ok);
     }
-    let opts = RunOptions { shard: args.shard, resume: args.resume, ..RunOptions::new(args.out.clone(), jobs, !args.quiet) };
+    let opts =
+        RunOptions { shard: args.shard, resume: args.resume, ..RunOptions::new(args.out.clone(), jobs, !args.quiet) };
     let s = runner::run(&plan, &opts)?;
     let resumed = s.ok + s.failed - s.solved;
     if s.solved == 0 && resumed > 0 {

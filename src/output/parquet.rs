@@ -11,6 +11,8 @@ use polars::prelude::{
     SerReader, StatisticsOptions,
 };
 
+use polars_parquet::parquet::page::CompressedPage;
+
 use super::Staged;
 use crate::gun::field::FieldValue;
 use crate::reductions::Reductions;
@@ -107,6 +109,25 @@ impl TableWriter {
 
     /// Appends `df` as one row group.
     pub fn write(&mut self, df: &DataFrame) -> anyhow::Result<()> {
+        self.start(df)?;
+        let w = self.writer.as_mut().expect("writer started");
+        w.write_batch(df).with_context(|| format!("cannot write `{}`", self.staged.tmp.display()))?;
+        self.rows += df.height() as u64;
+        Ok(())
+    }
+
+    /// Appends a row group encoded by another writer of the same schema
+    /// (`like`, an empty frame of it) and codec, byte for byte.
+    pub fn copy(&mut self, like: &DataFrame, rg: &EncodedRowGroup) -> anyhow::Result<()> {
+        self.start(like)?;
+        let w = self.writer.as_mut().expect("writer started");
+        w.write_row_group(rg.rows as u64, &rg.columns)
+            .with_context(|| format!("cannot write `{}`", self.staged.tmp.display()))?;
+        self.rows += rg.rows as u64;
+        Ok(())
+    }
+
+    fn start(&mut self, df: &DataFrame) -> anyhow::Result<()> {
         if self.writer.is_none() {
             let file = File::create(&self.staged.tmp)
                 .with_context(|| format!("cannot create `{}`", self.staged.tmp.display()))?;
@@ -133,9 +154,6 @@ impl TableWriter {
                 .context("cannot start the Parquet writer")?;
             self.writer = Some(w);
         }
-        let w = self.writer.as_mut().expect("writer started");
-        w.write_batch(df).with_context(|| format!("cannot write `{}`", self.staged.tmp.display()))?;
-        self.rows += df.height() as u64;
         Ok(())
     }
 
@@ -162,8 +180,6 @@ impl TableWriter {
 pub struct RowGroups {
     path: std::path::PathBuf,
     metadata: polars::prelude::FileMetadataRef,
-    next: usize,
-    offset: usize,
 }
 
 impl RowGroups {
@@ -172,34 +188,79 @@ impl RowGroups {
         let mut reader = ParquetReader::new(file);
         let metadata =
             reader.get_metadata().with_context(|| format!("cannot read `{}` as Parquet", path.display()))?.clone();
-        Ok(RowGroups { path: path.to_path_buf(), metadata, next: 0, offset: 0 })
+        Ok(RowGroups { path: path.to_path_buf(), metadata })
     }
 
     /// Rows in the whole table.
     pub fn rows(&self) -> u64 {
         self.metadata.num_rows as u64
     }
+
+    /// Row groups in the table.
+    pub fn len(&self) -> usize {
+        self.metadata.row_groups.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.metadata.row_groups.is_empty()
+    }
+
+    /// Row group `i`, decoded.
+    pub fn read(&self, i: usize) -> anyhow::Result<DataFrame> {
+        let offset: usize = self.metadata.row_groups[..i].iter().map(|rg| rg.num_rows()).sum();
+        let len = self.metadata.row_groups[i].num_rows();
+        let file = File::open(&self.path).with_context(|| format!("cannot open `{}`", self.path.display()))?;
+        let mut reader = ParquetReader::new(file);
+        reader.set_metadata(self.metadata.clone());
+        reader
+            .with_slice(Some((offset, len)))
+            .finish()
+            .with_context(|| format!("cannot read `{}` as Parquet", self.path.display()))
+    }
+
+    /// Row group `i` as its encoded pages (not decompressed).
+    pub fn encoded(&self, i: usize) -> anyhow::Result<EncodedRowGroup> {
+        use std::io::{Read, Seek, SeekFrom};
+        let rg = &self.metadata.row_groups[i];
+        let mut file = File::open(&self.path).with_context(|| format!("cannot open `{}`", self.path.display()))?;
+        let mut columns = Vec::with_capacity(rg.parquet_columns().len());
+        for col in rg.parquet_columns() {
+            let range = col.byte_range();
+            let mut bytes = vec![0u8; (range.end - range.start) as usize];
+            file.seek(SeekFrom::Start(range.start))
+                .and_then(|_| file.read_exact(&mut bytes))
+                .with_context(|| format!("cannot read `{}`", self.path.display()))?;
+            let mut pages = polars_parquet::parquet::read::PageReader::new(
+                std::io::Cursor::new(polars_buffer::Buffer::from(bytes)),
+                col,
+                Vec::new(),
+                usize::MAX,
+            );
+            let mut out = Vec::new();
+            if let Some(dict) =
+                pages.read_dict().with_context(|| format!("`{}`: bad dictionary page", self.path.display()))?
+            {
+                out.push(CompressedPage::Dict(dict));
+            }
+            for page in pages {
+                let mut page = page.with_context(|| format!("`{}`: bad page", self.path.display()))?;
+                // A page read back does not know its rows; in these flat
+                // tables a row is a value.
+                if let CompressedPage::Data(d) = &mut page {
+                    d.num_rows = Some(d.num_values());
+                }
+                out.push(page);
+            }
+            columns.push(out);
+        }
+        Ok(EncodedRowGroup { rows: rg.num_rows(), columns })
+    }
 }
 
-impl Iterator for RowGroups {
-    type Item = anyhow::Result<DataFrame>;
-
-    fn next(&mut self) -> Option<anyhow::Result<DataFrame>> {
-        let rg = self.metadata.row_groups.get(self.next)?;
-        let len = rg.num_rows();
-        let offset = self.offset;
-        self.next += 1;
-        self.offset += len;
-        Some((|| {
-            let file = File::open(&self.path).with_context(|| format!("cannot open `{}`", self.path.display()))?;
-            let mut reader = ParquetReader::new(file);
-            reader.set_metadata(self.metadata.clone());
-            reader
-                .with_slice(Some((offset, len)))
-                .finish()
-                .with_context(|| format!("cannot read `{}` as Parquet", self.path.display()))
-        })())
-    }
+/// One row group as the pages a writer encoded, per column.
+pub struct EncodedRowGroup {
+    pub rows: usize,
+    pub columns: Vec<Vec<CompressedPage>>,
 }
 
 /// The empty cases table of a plan's columns (a table with no rows still

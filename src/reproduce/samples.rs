@@ -20,8 +20,7 @@ pub const TOLERANCE_LIMITS: [&str; 2] = ["|gamma_exit|<=0.65e-3", "abs_max<=1.6e
 
 fn run_study(text: &str, file: &str, opts: &Options) -> anyhow::Result<(Plan, std::path::PathBuf)> {
     let plan = Plan::from_text(text, file, Path::new("studies"))?;
-    let summary =
-        runner::run(&plan, &RunOptions::new(opts.out_dir.clone(), opts.jobs, opts.progress))?;
+    let summary = runner::run(&plan, &RunOptions::new(opts.out_dir.clone(), opts.jobs, opts.progress))?;
     anyhow::ensure!(summary.failed == 0, "{}: {} case(s) failed", plan.name, summary.failed);
     let dir = opts.out_dir.join(&plan.name);
     Ok((plan, dir))

@@ -44,7 +44,12 @@ impl Shard {
             _ => return Err(format!("--shard takes I/N with whole numbers (e.g. 0/4), got `{s}`")),
         };
         if count == 0 || index >= count {
-            return Err(format!("--shard {s}: I must be in 0..N (N ≥ 1), e.g. 0/{} … {}/{}", count.max(1), count.max(1) - 1, count.max(1)));
+            return Err(format!(
+                "--shard {s}: I must be in 0..N (N ≥ 1), e.g. 0/{} … {}/{}",
+                count.max(1),
+                count.max(1) - 1,
+                count.max(1)
+            ));
         }
         Ok(Shard { index, count })
     }
@@ -261,7 +266,8 @@ impl Work {
             );
         }
         if self.parts.exists() {
-            std::fs::remove_dir_all(&self.parts).with_context(|| format!("cannot remove `{}`", self.parts.display()))?;
+            std::fs::remove_dir_all(&self.parts)
+                .with_context(|| format!("cannot remove `{}`", self.parts.display()))?;
         }
         self.clear_tables()?;
         std::fs::create_dir_all(&self.parts).with_context(|| format!("cannot create `{}`", self.parts.display()))?;

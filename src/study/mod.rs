@@ -8,4 +8,4 @@ pub mod plan;
 pub mod sample;
 pub mod spec;
 
-pub use plan::{Axis, AxisKind, Case, ColumnDef, Plan, StudyError};
+pub use plan::{Axis, AxisKind, Case, Cases, ColumnDef, Plan, StudyError};

@@ -29,6 +29,16 @@ pub fn recorded_axes(resolved: &Value) -> Vec<String> {
         .unwrap_or_default()
 }
 
+/// Which cases' guns resolving a study checks: all (a run), one shard's
+/// (each shard checks its own, so N shards do the work of one run), or none
+/// (the merge of shards that all checked theirs).
+#[derive(Debug, Clone, Copy)]
+pub enum Cases {
+    All,
+    Shard(crate::runner::Shard),
+    None,
+}
+
 /// A bad study: names the file, the key path (with line and column when it
 /// can be found) and the fix.
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -313,6 +323,11 @@ fn portable(spec: &StudySpec, base_json: &Value) -> Value {
 impl Plan {
     /// Reads and resolves a study file.
     pub fn from_file(path: &Path) -> Result<Plan, StudyError> {
+        Plan::from_file_checking(path, Cases::All)
+    }
+
+    /// Reads and resolves a study file, checking the gun of the cases `which`.
+    pub fn from_file_checking(path: &Path, which: Cases) -> Result<Plan, StudyError> {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| StudyError {
             file: file.clone(),
@@ -320,11 +335,21 @@ impl Plan {
             at: None,
             msg: format!("cannot read it: {e}"),
         })?;
-        Plan::from_text(&text, &file, path.parent().unwrap_or(Path::new(".")))
+        Plan::parse(&text, &file, path.parent().unwrap_or(Path::new(".")), which)
     }
 
     /// Resolves a study given as text; `dir` is where relative gun paths start.
     pub fn from_text(text: &str, file: &str, dir: &Path) -> Result<Plan, StudyError> {
+        Plan::parse(text, file, dir, Cases::All)
+    }
+
+    /// Resolves a study whose every case a run has validated before (the
+    /// study of finished shards, same hash): the per-case check is skipped.
+    pub fn from_validated_text(text: &str, file: &str, dir: &Path) -> Result<Plan, StudyError> {
+        Plan::parse(text, file, dir, Cases::None)
+    }
+
+    fn parse(text: &str, file: &str, dir: &Path, check_cases: Cases) -> Result<Plan, StudyError> {
         let ctx = Ctx { file: file.to_string(), text };
         let de = &mut serde_json::Deserializer::from_str(text);
         let spec: StudySpec = serde_path_to_error::deserialize(de).map_err(|e| {
@@ -336,10 +361,10 @@ impl Plan {
             let msg = msg.split(" at line ").next().unwrap_or(&msg).to_string();
             StudyError { file: file.to_string(), path: if path == "." { String::new() } else { path }, at, msg }
         })?;
-        Plan::from_spec(&ctx, &spec, dir)
+        Plan::from_spec(&ctx, &spec, dir, check_cases)
     }
 
-    fn from_spec(ctx: &Ctx, spec: &StudySpec, dir: &Path) -> Result<Plan, StudyError> {
+    fn from_spec(ctx: &Ctx, spec: &StudySpec, dir: &Path, check_cases: Cases) -> Result<Plan, StudyError> {
         let name_ok = !spec.name.is_empty()
             && !spec.name.starts_with('.')
             && spec.name.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c));
@@ -570,7 +595,14 @@ impl Plan {
         plan.claims = super::claims::resolve(&spec.expect, &plan.axis_names()).map_err(|(p, m)| ctx.err(&p, m))?;
         plan.portable = portable(spec, &base_json);
         plan.resolved = plan.resolve_json(spec, base_json);
-        plan.validate_cases(ctx)?;
+        let range = match check_cases {
+            Cases::All => Some(0..plan.n_cases),
+            Cases::Shard(s) => Some(s.range(plan.n_cases)),
+            Cases::None => None,
+        };
+        if let Some(r) = range {
+            plan.validate_cases(ctx, r)?;
+        }
         Ok(plan)
     }
 
@@ -748,8 +780,8 @@ impl Plan {
         self.columns.iter().zip(&case.values).map(|(c, v)| format!("{} = {v}", c.name)).collect::<Vec<_>>().join(", ")
     }
 
-    fn validate_cases(&self, ctx: &Ctx) -> Result<(), StudyError> {
-        let bad = (0..self.n_cases).into_par_iter().find_first(|&id| self.gun(id).is_err());
+    fn validate_cases(&self, ctx: &Ctx, range: std::ops::Range<u64>) -> Result<(), StudyError> {
+        let bad = range.into_par_iter().find_first(|&id| self.gun(id).is_err());
         if let Some(id) = bad {
             let case = self.case(id);
             if let Err(e) = &case.gun {
