@@ -2,29 +2,17 @@
 //! errors, reproducibility, and `backlash sensitivity` / `backlash stats` on
 //! metrics whose indices are known in closed form.
 
+mod cli_util;
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use assert_cmd::Command;
 use backlash::output::parquet::read;
 use backlash::study::Plan;
+use cli_util::{backlash, run, write_study};
 use common::{col_f64, col_i64, col_str};
 use serde_json::Value;
 
-fn backlash() -> Command {
-    Command::cargo_bin("backlash").unwrap()
-}
-
-fn write_study(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(format!("{name}.json"));
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
-fn run(study: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
-    backlash().arg("run").arg(study).arg("-o").arg(out).arg("--quiet").args(extra).output().unwrap()
-}
 
 fn plan(text: &str) -> Plan {
     Plan::from_text(text, "t.json", Path::new(".")).unwrap()

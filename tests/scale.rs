@@ -2,25 +2,14 @@
 //! merge error, kill -9 at any moment then `--resume`, a changed study
 //! refused, and requests for more output than can be written refused.
 
-use std::path::{Path, PathBuf};
+mod cli_util;
+
+use std::path::Path;
 use std::process::{Command as Proc, Stdio};
 use std::time::{Duration, Instant};
 
-use assert_cmd::Command;
+use cli_util::{backlash, run, write_study};
 
-fn backlash() -> Command {
-    Command::cargo_bin("backlash").unwrap()
-}
-
-fn write_study(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(format!("{name}.json"));
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
-fn run(study: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
-    backlash().arg("run").arg(study).arg("-o").arg(out).arg("--quiet").args(extra).output().unwrap()
-}
 
 fn ok(o: &std::process::Output) -> String {
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
