@@ -35,7 +35,7 @@ impl Output {
     }
 
     /// Space the run needs while it runs: the tables, and the chunk parts
-    /// (LZ4, about twice the tables) they are assembled from.
+    /// (LZ4, about 1.2× the tables) they are assembled from, with margin.
     pub fn peak_bytes(&self) -> f64 {
         3.0 * (self.case_bytes + self.series_bytes)
     }
