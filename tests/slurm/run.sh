@@ -205,6 +205,7 @@ done
 [ ! -e "$work/out/slurm_100k/series.parquet" ]
 
 end_time=$(date +%s.%N)
-log "PASSED: 100000 cases as 4 array tasks + merge in $(echo "$cluster_end - $cluster_start" | bc) s on the cluster; whole script $(echo "$end_time - $start_time" | bc) s"
+elapsed() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", b - a }'; }
+log "PASSED: 100000 cases as 4 array tasks + merge in $(elapsed "$cluster_start" "$cluster_end") s on the cluster; whole script $(elapsed "$start_time" "$end_time") s"
 status_ok=1
 echo "slurm: 1 passed, 0 failed"
