@@ -51,7 +51,7 @@ impl Agg {
 /// An objective: a reduction column, how it is read, and its direction.
 ///
 /// Rule: angle metrics (`gamma_max`, `gamma_min`, `gamma_exit`,
-/// `gamma_dot_exit`, `abs_max`, `peak_to_peak`) are ranked by magnitude,
+/// `gamma_dot_exit`, `gamma_first`, `abs_max`, `peak_to_peak`) are ranked by magnitude,
 /// since the sign of an error does not make a layout better; `|m|` asks for
 /// the magnitude of any metric. Everything is minimised, unless written
 /// `-m` (maximise, e.g. `-frequency_hz`).
@@ -62,7 +62,8 @@ pub struct Objective {
     pub maximise: bool,
 }
 
-const BY_MAGNITUDE: [&str; 6] = ["gamma_max", "gamma_min", "gamma_exit", "gamma_dot_exit", "abs_max", "peak_to_peak"];
+const BY_MAGNITUDE: [&str; 7] =
+    ["gamma_max", "gamma_min", "gamma_exit", "gamma_dot_exit", "gamma_first", "abs_max", "peak_to_peak"];
 
 impl Objective {
     pub fn parse(s: &str) -> anyhow::Result<Objective> {

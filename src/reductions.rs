@@ -20,6 +20,10 @@ pub struct Reductions {
     pub peak_to_peak: f64,
     pub abs_max: f64,
     pub initial_direction: i32,
+    /// γ at the first local extremum after t = 0 (whose sign is
+    /// `initial_direction`) and when; NaN when there is none.
+    pub gamma_first: f64,
+    pub t_first: f64,
     pub gamma_exit: f64,
     pub gamma_dot_exit: f64,
     pub frequency_hz: f64,
@@ -44,6 +48,8 @@ impl Reductions {
             peak_to_peak: n,
             abs_max: n,
             initial_direction: 0,
+            gamma_first: n,
+            t_first: n,
             gamma_exit: n,
             gamma_dot_exit: n,
             frequency_hz: n,
@@ -58,7 +64,7 @@ impl Reductions {
     }
 
     /// The column names, in table order.
-    pub const COLUMNS: [&'static str; 17] = [
+    pub const COLUMNS: [&'static str; 19] = [
         "gamma_max",
         "t_gamma_max",
         "gamma_min",
@@ -66,6 +72,8 @@ impl Reductions {
         "peak_to_peak",
         "abs_max",
         "initial_direction",
+        "gamma_first",
+        "t_first",
         "gamma_exit",
         "gamma_dot_exit",
         "frequency_hz",
@@ -79,7 +87,7 @@ impl Reductions {
     ];
 
     /// The floating-point columns as (name, value), for comparisons.
-    pub fn values(&self) -> [(&'static str, f64); 17] {
+    pub fn values(&self) -> [(&'static str, f64); 19] {
         let v = [
             self.gamma_max,
             self.t_gamma_max,
@@ -88,6 +96,8 @@ impl Reductions {
             self.peak_to_peak,
             self.abs_max,
             self.initial_direction as f64,
+            self.gamma_first,
+            self.t_first,
             self.gamma_exit,
             self.gamma_dot_exit,
             self.frequency_hz,
@@ -109,7 +119,8 @@ impl Reductions {
 pub(crate) struct Extrema {
     max: (f64, f64),
     min: (f64, f64),
-    first_extremum: Option<f64>,
+    /// (t, γ) of the first local extremum.
+    first_extremum: Option<(f64, f64)>,
     maxima: u64,
     t_first_max: f64,
     t_last_max: f64,
@@ -142,7 +153,7 @@ impl Extrema {
     fn extremum(&mut self, t: f64, gamma: f64, is_max: bool) {
         self.candidate(t, gamma);
         if self.first_extremum.is_none() {
-            self.first_extremum = Some(gamma);
+            self.first_extremum = Some((t, gamma));
         }
         if is_max {
             if self.maxima == 0 {
@@ -156,21 +167,39 @@ impl Extrema {
     /// Scans one piece of the solution for extrema: γ̇ at the bracketing
     /// `samples` (time, value) after `(ta, g_a)`, each sign change located as
     /// a root of the interpolant `dot` of γ̇ and valued on `gamma`'s. `last`
-    /// is the sign of γ̇ where it was last non-zero.
+    /// is the sign of γ̇ where it was last non-zero; `slope_a` is γ̈ at `ta`.
+    ///
+    /// At the start of the motion γ̇ may be 0 (a start from rest): γ̇ then
+    /// leaves 0 the way γ̈(0+) points, so that sign is taken as γ̇'s just
+    /// after `ta`, and a reversal before the first sample (the first
+    /// extremum near a direction reversal, a dip of 1e-13 rad or less a few
+    /// microseconds in) is located like any other, not missed.
     pub(crate) fn scan(
         &mut self,
         last: &mut f64,
-        (ta, g_a): (f64, f64),
+        (ta, g_a, slope_a): (f64, f64, f64),
         samples: impl IntoIterator<Item = (f64, f64)>,
         dot: impl Fn() -> Poly,
         gamma: impl Fn() -> Poly,
     ) {
+        let from_rest = *last == 0.0 && g_a == 0.0 && slope_a != 0.0;
+        if from_rest {
+            *last = sign(slope_a);
+        }
         let (mut t_prev, mut g_prev) = (ta, g_a);
         for (t, g) in samples {
             let s = sign(g);
             if s != 0.0 && s != *last && *last != 0.0 {
                 // γ̇ changed sign in [t_prev, t]: an extremum of γ.
-                let root = if g_prev == 0.0 { t_prev } else { dot().root(t_prev, g_prev, t, g, solve::ROOT_TOL) };
+                let root = if g_prev != 0.0 {
+                    dot().root(t_prev, g_prev, t, g, solve::ROOT_TOL)
+                } else if from_rest && t_prev == ta {
+                    // γ̇(ta) = 0 only as the start: just after it γ̇ has the
+                    // sign of γ̈(ta), so the bracket's left end takes that sign.
+                    dot().root(t_prev, *last * f64::MIN_POSITIVE, t, g, solve::ROOT_TOL)
+                } else {
+                    t_prev
+                };
                 self.extremum(root, gamma().eval(root), *last > 0.0);
             }
             if s != 0.0 {
@@ -199,10 +228,11 @@ impl Extrema {
         let frequency_hz =
             if self.maxima >= 2 { (self.maxima - 1) as f64 / (self.t_last_max - self.t_first_max) } else { f64::NAN };
         let initial_direction = match self.first_extremum {
-            Some(g) if g > 0.0 => 1,
-            Some(g) if g < 0.0 => -1,
+            Some((_, g)) if g > 0.0 => 1,
+            Some((_, g)) if g < 0.0 => -1,
             _ => 0,
         };
+        let (t_first, gamma_first) = self.first_extremum.unwrap_or((f64::NAN, f64::NAN));
         Reductions {
             gamma_max: self.max.0,
             t_gamma_max: self.max.1,
@@ -211,6 +241,8 @@ impl Extrema {
             peak_to_peak: self.max.0 - self.min.0,
             abs_max: self.max.0.abs().max(self.min.0.abs()),
             initial_direction,
+            gamma_first,
+            t_first,
             gamma_exit,
             gamma_dot_exit,
             frequency_hz,
@@ -285,7 +317,7 @@ impl Observer for Reducer {
             .map(|t| (t, if t == e.tb { e.yb[GAMMA_DOT] } else { dense.component(GAMMA_DOT, t) }));
         self.extrema.scan(
             &mut self.last_sign,
-            (e.ta, e.ya[GAMMA_DOT]),
+            (e.ta, e.ya[GAMMA_DOT], e.fa[GAMMA_DOT]),
             samples,
             || dense.poly(GAMMA_DOT),
             || dense.poly(GAMMA),

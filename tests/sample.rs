@@ -13,7 +13,6 @@ use cli_util::{backlash, run, write_study};
 use common::{col_f64, col_i64, col_str};
 use serde_json::Value;
 
-
 fn plan(text: &str) -> Plan {
     Plan::from_text(text, "t.json", Path::new(".")).unwrap()
 }

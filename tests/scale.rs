@@ -10,7 +10,6 @@ use std::time::{Duration, Instant};
 
 use cli_util::{backlash, run, write_study};
 
-
 fn ok(o: &std::process::Output) -> String {
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     String::from_utf8_lossy(&o.stdout).into_owned()

@@ -11,6 +11,8 @@ const ROWS: &[(&str, &str, f64, &str)] = &[
     ("peak_to_peak", "peak to peak", 1e3, "mrad"),
     ("abs_max", "largest |angle|", 1e3, "mrad"),
     ("initial_direction", "initial direction (+1 muzzle up)", 1.0, ""),
+    ("gamma_first", "angle at the first extremum", 1e3, "mrad"),
+    ("t_first", "  at", 1.0, "s"),
     ("gamma_exit", "angle at muzzle exit", 1e3, "mrad"),
     ("gamma_dot_exit", "angular velocity at exit", 1e3, "mrad/s"),
     ("frequency_hz", "vibration frequency", 1.0, "Hz"),

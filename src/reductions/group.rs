@@ -86,6 +86,7 @@ impl GroupObserver for GroupReducer {
         let e = &seg.ends;
         let yb_dot = e.yb.comp(L_GAMMA_DOT);
         let ya_dot = e.ya.comp(L_GAMMA_DOT);
+        let fa_dot = e.fa.comp(L_GAMMA_DOT);
         // Lanes not searched: only the sign of γ̇ at the end (branch-free).
         let any = self.any_search;
         for ((last, &g), &searched) in self.last_sign.iter_mut().zip(yb_dot).zip(&self.search) {
@@ -127,7 +128,7 @@ impl GroupObserver for GroupReducer {
             let samples = times.iter().enumerate().map(|(k, &t)| (t, self.samples[k * n + i]));
             self.extrema[l].scan(
                 &mut self.last_sign[l],
-                (e.ta, ya_dot[l]),
+                (e.ta, ya_dot[l], fa_dot[l]),
                 samples,
                 || dense.poly(L_GAMMA_DOT, i),
                 || dense.poly(L_GAMMA, i),

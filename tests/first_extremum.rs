@@ -1,0 +1,95 @@
+//! The first local extremum near a direction reversal (spec section 5):
+//! starting from rest, γ first moves the way γ̈(0+) points, so on cases a
+//! hair's breadth either side of the d where γ̈(0+) changes sign,
+//! `initial_direction` must be that sign, even when the first extremum is a
+//! dip of 1e-15 rad a few microseconds after t = 0.
+
+use backlash::gun::{BoreMoment, Gun};
+use backlash::model::{Model, GAMMA_DOT};
+use backlash::reductions::simulate;
+use backlash::solve::Simulation;
+
+fn gun(e: f64, d: f64, bore: BoreMoment) -> Gun {
+    let mut g = Gun::paper();
+    g.e = e;
+    g.d = d;
+    g.bore_moment = bore;
+    g
+}
+
+/// γ̈(0+) of the equation as stated: the right-hand side at the start.
+fn gamma_ddot0(g: &Gun) -> f64 {
+    let m = Model::new(g);
+    m.rhs(m.initial_phase(), 0.0, &m.initial_state())[GAMMA_DOT]
+}
+
+/// The d in [lo, hi] where γ̈(0+) changes sign, by bisection to 1e-15 m.
+fn reversal(e: f64, bore: BoreMoment, mut lo: f64, mut hi: f64) -> f64 {
+    let s_lo = gamma_ddot0(&gun(e, lo, bore)).signum();
+    assert_ne!(s_lo, gamma_ddot0(&gun(e, hi, bore)).signum(), "no reversal in [{lo}, {hi}]");
+    while hi - lo > 1e-15 {
+        let mid = 0.5 * (lo + hi);
+        if gamma_ddot0(&gun(e, mid, bore)).signum() == s_lo {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+#[test]
+fn initial_direction_is_the_sign_of_the_initial_acceleration_next_to_a_reversal() {
+    let sim = Simulation::default();
+    let mut checked = 0;
+    for bore in [BoreMoment::Paper, BoreMoment::GasMomentum] {
+        for e in [0.03, 0.06] {
+            // Figure 5's reversal lies between d = 0.03 and 0.6 m.
+            let Some(d0) = [(0.03, 0.6), (-0.6, -0.03)]
+                .iter()
+                .find(|(a, b)| gamma_ddot0(&gun(e, *a, bore)).signum() != gamma_ddot0(&gun(e, *b, bore)).signum())
+                .map(|&(a, b)| reversal(e, bore, a, b))
+            else {
+                continue;
+            };
+            for k in 1..=10 {
+                for side in [-1.0, 1.0] {
+                    let d = d0 + side * k as f64 * 1e-5;
+                    let g = gun(e, d, bore);
+                    let want = gamma_ddot0(&g).signum() as i32;
+                    let r = simulate(&g, &sim, &mut []).unwrap().reductions;
+                    assert_eq!(
+                        r.initial_direction, want,
+                        "{bore:?}, e = {e}, d = {d} ({:+e} m from the reversal): γ̈(0+) = {:e}, first extremum {:e} at {:e} s",
+                        d - d0,
+                        gamma_ddot0(&g),
+                        r.gamma_first,
+                        r.t_first
+                    );
+                    // The first extremum has the direction's sign and comes
+                    // after the start, before the muzzle exit.
+                    assert_eq!(r.gamma_first.signum() as i32, want);
+                    assert!(r.t_first > 0.0 && r.t_first < g.t_g, "t_first = {}", r.t_first);
+                    checked += 1;
+                }
+            }
+            // Next to the reversal the first motion is tiny and early.
+            let g = gun(e, d0 + 1e-5, bore);
+            let r = simulate(&g, &sim, &mut []).unwrap().reductions;
+            assert!(r.gamma_first.abs() < 1e-9 && r.t_first < 1e-3, "{:e} at {:e} s", r.gamma_first, r.t_first);
+        }
+    }
+    assert!(checked >= 40, "only {checked} cases next to a reversal");
+}
+
+#[test]
+fn a_start_with_motion_takes_its_direction_from_the_initial_rate() {
+    // γ̇0 ≠ 0 decides the first motion whatever γ̈(0+) says.
+    for (rate, want) in [(1e-3, 1), (-1e-3, -1)] {
+        let mut g = Gun::paper();
+        g.gamma_dot0 = rate;
+        let r = simulate(&g, &Simulation::default(), &mut []).unwrap().reductions;
+        assert_eq!(r.initial_direction, want);
+        assert_eq!(r.gamma_first.signum() as i32, want);
+    }
+}
