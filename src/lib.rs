@@ -26,6 +26,8 @@
 //! - [`budget`]: the rows and bytes a run will write, checked before it starts.
 //! - [`runner`]: runs a plan in parallel, cases grouped by kinematic key and
 //!   solved batched, streaming rows to the tables, and judges its claims.
+//! - [`boundary`]: where along a grid axis a result changes, refined by
+//!   bisection or Brent's method on solves made on demand.
 //! - [`merge`]: a study's shards joined into the tables of an unsharded run.
 //! - [`slurm`]: the job-array and merge scripts for a Slurm cluster.
 //! - [`plot`], [`report`]: figures and `REPORT.md` drawn from the tables.
@@ -36,6 +38,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod analysis;
+pub mod boundary;
 pub mod budget;
 pub mod cli;
 pub mod design;

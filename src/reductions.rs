@@ -119,8 +119,8 @@ impl Reductions {
 pub(crate) struct Extrema {
     max: (f64, f64),
     min: (f64, f64),
-    /// (t, γ) of the first local extremum.
-    first_extremum: Option<(f64, f64)>,
+    /// (t, γ, is a maximum) of the first local extremum.
+    first_extremum: Option<(f64, f64, bool)>,
     maxima: u64,
     t_first_max: f64,
     t_last_max: f64,
@@ -153,7 +153,7 @@ impl Extrema {
     fn extremum(&mut self, t: f64, gamma: f64, is_max: bool) {
         self.candidate(t, gamma);
         if self.first_extremum.is_none() {
-            self.first_extremum = Some((t, gamma));
+            self.first_extremum = Some((t, gamma, is_max));
         }
         if is_max {
             if self.maxima == 0 {
@@ -227,12 +227,23 @@ impl Extrema {
         };
         let frequency_hz =
             if self.maxima >= 2 { (self.maxima - 1) as f64 / (self.t_last_max - self.t_first_max) } else { f64::NAN };
+        // Next to a reversal the first extremum from rest can be too small
+        // for γ to hold (1e-34 rad a picosecond in, evaluated as 0): its sign
+        // is then the way γ moved to reach it, up to a maximum, down to a
+        // minimum.
         let initial_direction = match self.first_extremum {
-            Some((_, g)) if g > 0.0 => 1,
-            Some((_, g)) if g < 0.0 => -1,
-            _ => 0,
+            Some((_, g, _)) if g > 0.0 => 1,
+            Some((_, g, _)) if g < 0.0 => -1,
+            Some((_, _, is_max)) => {
+                if is_max {
+                    1
+                } else {
+                    -1
+                }
+            }
+            None => 0,
         };
-        let (t_first, gamma_first) = self.first_extremum.unwrap_or((f64::NAN, f64::NAN));
+        let (t_first, gamma_first) = self.first_extremum.map(|(t, g, _)| (t, g)).unwrap_or((f64::NAN, f64::NAN));
         Reductions {
             gamma_max: self.max.0,
             t_gamma_max: self.max.1,

@@ -2,6 +2,7 @@
 //! Each subcommand lives in its own file.
 
 mod bench;
+mod boundary;
 mod merge;
 mod plot;
 mod rank;
@@ -40,6 +41,8 @@ enum Command {
     Gun(GunArgs),
     /// Run a study file: every case in parallel, results as Parquet tables.
     Run(run::RunArgs),
+    /// Where along a grid axis a result changes (the direction reversal in d, say).
+    Boundary(boundary::BoundaryArgs),
     /// Join the shards of a study (`run --shard`) into its tables.
     Merge(merge::MergeArgs),
     /// Write (and with --submit, submit) Slurm scripts that run a study as a job array.
@@ -118,6 +121,7 @@ fn run() -> anyhow::Result<Outcome> {
         }
         Command::Run(args) => run::run(&args),
         Command::Merge(args) => merge::run(&args),
+        Command::Boundary(args) => boundary::run(&args),
         Command::Slurm(args) => slurm::run(&args),
         Command::Schema => {
             println!("{}", serde_json::to_string_pretty(&crate::study::spec::json_schema())?);

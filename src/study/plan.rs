@@ -682,6 +682,11 @@ impl Plan {
         Value::Object(out)
     }
 
+    /// The case at axis positions `idx` (the inverse of [`Plan::indices`]).
+    pub fn id_of(&self, idx: &[usize]) -> u64 {
+        self.axes.iter().zip(idx).fold(0u64, |id, (a, &i)| id * a.len() as u64 + i as u64)
+    }
+
     /// Position along each axis of case `id` (row-major, last axis fastest).
     pub fn indices(&self, id: u64) -> Vec<usize> {
         let mut rest = id;
@@ -732,13 +737,29 @@ impl Plan {
         self.validated(&g, set_error)
     }
 
+    /// The validated gun at axis positions `idx`, with the single-field axis
+    /// `axis` set to `value` instead of one of its values (a point between
+    /// scan points, for boundary searches). Later axes (a sign of the same
+    /// field, say) apply on top, as for a planned case.
+    pub fn gun_between(&self, idx: &[usize], axis: usize, value: f64) -> Result<Gun, GunError> {
+        let (g, set_error) = self.spec_with(idx, Some((axis, FieldValue::Num(value))));
+        self.validated(&g, set_error)
+    }
+
     /// The gun spec at axis positions `idx`, and the first error setting it.
     fn spec_at(&self, idx: &[usize]) -> (GunSpec, Option<GunError>) {
+        self.spec_with(idx, None)
+    }
+
+    fn spec_with(&self, idx: &[usize], over: Option<(usize, FieldValue)>) -> (GunSpec, Option<GunError>) {
         let mut g = self.base.clone();
         let mut set_error = None;
-        for (a, &i) in self.axes.iter().zip(idx) {
+        for (k, (a, &i)) in self.axes.iter().zip(idx).enumerate() {
             for (f, field) in a.fields.iter().enumerate() {
                 let r = match a.kind {
+                    _ if over.as_ref().is_some_and(|(ax, _)| *ax == k) => {
+                        field.set(&mut g, &over.as_ref().expect("checked").1)
+                    }
                     AxisKind::Sign => {
                         let sign = match a.values[i][0] {
                             FieldValue::Num(s) => s,
