@@ -91,7 +91,7 @@ impl Objective {
     }
 
     /// The value to minimise.
-    fn score(&self, x: f64) -> f64 {
+    pub fn score(&self, x: f64) -> f64 {
         let v = if self.magnitude { x.abs() } else { x };
         if self.maximise {
             -v
@@ -101,7 +101,7 @@ impl Objective {
     }
 
     /// Back from a score to the reported value (magnitude or signed value).
-    fn value(&self, score: f64) -> f64 {
+    pub fn value(&self, score: f64) -> f64 {
         if self.maximise {
             -score
         } else {

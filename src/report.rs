@@ -20,6 +20,8 @@ pub struct FigureSection {
     pub cases: DataFrame,
     pub axes: Vec<String>,
     pub verdicts: Vec<Verdict>,
+    /// Paragraphs after the verdicts (e.g. where F5b's reversal happens).
+    pub notes: Vec<String>,
 }
 
 /// Verdicts of one claim under altered assumptions.
@@ -177,6 +179,9 @@ pub fn render(
             );
         }
         let _ = writeln!(out);
+        for n in &f.notes {
+            let _ = writeln!(out, "{n}\n");
+        }
     }
 
     if !sensitivity.is_empty() {

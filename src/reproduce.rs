@@ -17,7 +17,9 @@ use crate::report::{self, FigureSection, Sensitivity};
 use crate::runner::{self, RunOptions};
 use crate::study::Plan;
 
+mod maps;
 mod samples;
+pub use maps::{maps_section, BOUNDARY_E, MAP_ED};
 pub use samples::{sensitivity_section, tolerances_section, SENSITIVITY, TOLERANCES, TOLERANCE_LIMITS};
 
 /// One of the paper's figures and the study that reproduces it.
@@ -214,7 +216,7 @@ Study `studies/layouts.json` ({} cases); tables in `layouts/`, ranking in `layou
 
 /// Runs the five studies into `out_dir`, draws `figN.svg`/`.png`, writes
 /// `REPORT.md`; `extra` sections are appended to the report.
-pub fn reproduce(opts: &Options, extra: &[String]) -> anyhow::Result<Reproduction> {
+pub fn reproduce(opts: &Options, extra: &[String], notes: &[(u32, String)]) -> anyhow::Result<Reproduction> {
     std::fs::create_dir_all(&opts.out_dir).with_context(|| format!("cannot create `{}`", opts.out_dir.display()))?;
     let mut sections = Vec::new();
     let mut sens = Vec::new();
@@ -240,6 +242,7 @@ pub fn reproduce(opts: &Options, extra: &[String]) -> anyhow::Result<Reproductio
             cases: read(&dir.join("cases.parquet"))?,
             axes: plan.axis_names(),
             verdicts: summary.verdicts.clone(),
+            notes: notes.iter().filter(|(n, _)| *n == f.number).map(|(_, t)| t.clone()).collect(),
         });
         sens.push((plan.name.clone(), sensitivity(f, opts.jobs)?));
         all.push((plan.name.clone(), summary.verdicts));

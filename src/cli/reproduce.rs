@@ -26,7 +26,8 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
     let layouts = reproduce::layouts_section(&opts)?;
     let sensitivity = reproduce::sensitivity_section(&opts)?;
     let tolerances = reproduce::tolerances_section(&opts)?;
-    let r = reproduce::reproduce(&opts, &[layouts, sensitivity, tolerances])?;
+    let (maps, f5b) = reproduce::maps_section(&opts)?;
+    let r = reproduce::reproduce(&opts, &[layouts, sensitivity, tolerances, maps], &[(5, f5b)])?;
     for (study, verdicts) in &r.verdicts {
         println!("{study}");
         print!("{}", super::run::verdict_lines(verdicts));

@@ -4,9 +4,11 @@
 //!
 //! `series` builds the figure model of γ(t) curves; `render` draws a figure
 //! with plotters to SVG or PNG; `charts` draws bars, scatter and histograms,
-//! which `summary` builds from a sensitivity analysis or a sample's spread.
+//! which `summary` builds from a sensitivity analysis or a sample's spread;
+//! `map` draws a metric over two axes (regime maps), with boundaries.
 
 pub mod charts;
+pub mod map;
 pub mod render;
 pub mod series;
 pub mod summary;
