@@ -179,3 +179,27 @@ fn boundary_cli_writes_the_table_and_refuses_bad_requests() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("at least 2 scan points"));
 }
+
+#[test]
+fn failed_solves_are_reported_never_bracketed_over() {
+    // x_R0 = 1 m: J(t) reaches 0 during recoil for the smallest J_k0.
+    let p = plan(r#"{ "name": "f", "set": {"x_R0": 1.0}, "grid": { "J_k0": {"linspace": [800, 3000, 12]} } }"#);
+    let rows =
+        find(&p, &Options { axis: "J_k0".into(), metric: "initial_direction".into(), level: None, tol: None }).unwrap();
+    let failed: Vec<&Row> = rows.iter().filter(|r| r.error.is_some()).collect();
+    assert!(!failed.is_empty(), "{rows:?}");
+    for r in &failed {
+        assert!(r.value.is_none());
+        assert!(r.error.as_ref().unwrap().contains("J_k0 = "), "{:?}", r.error);
+        assert!(r.lower.unwrap() <= r.upper.unwrap());
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(
+        dir.path(),
+        "f",
+        r#"{ "name": "f", "set": {"x_R0": 1.0}, "grid": { "J_k0": {"linspace": [800, 3000, 12]} } }"#,
+    );
+    let o = backlash().arg("boundary").arg(&study).args(["--axis", "J_k0", "-o"]).arg(dir.path()).output().unwrap();
+    assert_eq!(o.status.code(), Some(3), "a failed solve is the exit code of a failed case");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("failed solve"));
+}
