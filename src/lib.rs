@@ -10,7 +10,7 @@
 //!   one stepping loop for one case or a group of cases in lockstep
 //!   (`Lanes`); knows nothing of guns.
 //! - [`gun`]: the gun description: JSON input, presets, typed fields, validation.
-//! - [`model`]: the physics of spec `model.md` for one case, and for a group
+//! - [`model`]: the physics of `docs/model.md` for one case, and for a group
 //!   of cases sharing their kinematics (`model::group`, with the kinematic
 //!   key); knows nothing of integrators.
 //! - [`solve`]: drives the integrator through the model's phases and events,

@@ -1,4 +1,4 @@
-//! The physics of the elevating part (spec `model.md`, sections 2-3): bore
+//! The physics of the elevating part (`docs/model.md`, sections 2-3): bore
 //! force, projectile and recoil motion, inertia J(t), the moment Mo(t), the
 //! rotation equation, and the phase logic with its event functions.
 //!

@@ -1,4 +1,4 @@
-//! Per-case results (spec section 5), reduced while integrating: extrema are
+//! Per-case results (`docs/model.md`, section 5), reduced while integrating: extrema are
 //! roots of γ̇ located on the dense output, never maxima of a sampled curve.
 
 use serde::{Deserialize, Serialize};
@@ -10,7 +10,7 @@ use crate::integrator::Poly;
 use crate::model::{Event, Model, Phase, State, GAMMA, GAMMA_DOT, V_P, X};
 use crate::solve::{self, CaseError, Ends, Observer, Run, Segment, Simulation};
 
-/// The reduction columns of one case, SI units, named as in spec section 5.
+/// The reduction columns of one case, SI units, named as in `docs/model.md` section 5.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Reductions {
     pub gamma_max: f64,

@@ -136,7 +136,7 @@ pub fn render(
     } else {
         let _ = writeln!(
             out,
-            "**Depends on an assumed parameter of the spec** (values the paper does not give): {}.\n",
+            "**Depends on an assumed parameter** (values the paper does not give, `docs/model.md` section 4): {}.\n",
             depends_assumption.join("; ")
         );
     }
@@ -185,10 +185,10 @@ pub fn render(
     }
 
     if !sensitivity.is_empty() {
-        let _ = writeln!(out, "## Sensitivity to the spec's assumed parameters\n");
+        let _ = writeln!(out, "## Sensitivity to the assumed parameters\n");
         let _ = writeln!(
             out,
-            "The paper does not give the damping ratio, the recoil-resistance law or the recuperator preload, and its eq. (14) leaves the sign of the projectile term in J(t) open; the spec assumes values and a reading for them. Each claim is judged again with one assumption changed at a time (every other field as above):\n"
+            "The paper does not give the damping ratio, the recoil-resistance law or the recuperator preload, and its eq. (14) leaves the sign of the projectile term in J(t) open; `docs/model.md` states the values and the reading assumed. Each claim is judged again with one assumption changed at a time (every other field as above):\n"
         );
         let variants: Vec<String> =
             sensitivity.iter().flat_map(|(_, v)| v.iter().map(|s| s.variant.clone())).fold(Vec::new(), |mut acc, v| {

@@ -1,4 +1,4 @@
-//! The default gun against the spec's sanity values, tolerance convergence of
+//! The default gun against its independently computed sanity values (`docs/model.md` section 7), tolerance convergence of
 //! every reduction, and closed-form checks of the projectile and recoil
 //! kinematics and of the phase events.
 

@@ -1,4 +1,4 @@
-//! Spec section 6: with the recoil locked and the projectile's inertia
+//! `docs/model.md` section 7: with the recoil locked and the projectile's inertia
 //! ignored, J and c are constant and eq. (18) is linear with constant
 //! coefficients, so eq. (19), the Duhamel integral of Mo(t), is exact. It is
 //! evaluated here by adaptive quadrature of an independently written Mo(t)

@@ -1,4 +1,4 @@
-//! The first local extremum near a direction reversal (spec section 5):
+//! The first local extremum near a direction reversal (`docs/model.md` section 5):
 //! starting from rest, γ first moves the way γ̈(0+) points, so on cases a
 //! hair's breadth either side of the d where γ̈(0+) changes sign,
 //! `initial_direction` must be that sign, even when the first extremum is a

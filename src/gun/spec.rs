@@ -54,7 +54,7 @@ impl ProjectileInertia {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "model", rename_all = "lowercase", deny_unknown_fields)]
 pub enum RecoilSpec {
-    /// Hydraulic brake + recuperator + friction (spec section 3).
+    /// Hydraulic brake + recuperator + friction (`docs/model.md`, section 3).
     Hydraulic { F_f0: f64, k_f: f64, F_T: f64, K_b: f64, K_cb: f64 },
     /// No recoil: X = V = 0 always.
     Locked,
@@ -131,8 +131,8 @@ pub struct GunSpec {
 /// Names of the built-in presets.
 pub const PRESETS: &[&str] = &["paper"];
 
-/// The `paper` preset: Table 1 of the paper plus the spec's stated
-/// assumptions (spec section 4).
+/// The `paper` preset: Table 1 of the paper plus the stated assumptions
+/// (`docs/model.md`, section 4).
 pub fn paper() -> Value {
     json!({
         "m": 15.6,

@@ -649,7 +649,7 @@ impl Plan {
         })
     }
 
-    /// The spec variants present: every value of `bore_moment`,
+    /// The model variants present: every value of `bore_moment`,
     /// `projectile_inertia` and `recoil.model` some case uses.
     pub fn variants(&self) -> Value {
         let mut out = Map::new();
