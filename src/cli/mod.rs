@@ -51,7 +51,7 @@ enum Command {
     Schema,
     /// Reproduce the paper's Figures 2-6, check its claims, write REPORT.md.
     Reproduce(reproduce::ReproduceArgs),
-    /// Plot γ(t) of a study's results (needs `series` in the study).
+    /// Plot γ(t) of a study's results (needs `series`), or a regime map of a metric (--map X,Y).
     Plot(plot::PlotArgs),
     /// Rank layouts (default e, d) of a study's results, worst case over the rest.
     Rank(rank::RankArgs),

@@ -1,4 +1,5 @@
-//! `backlash plot`: γ(t) of any study with series, from its result tables.
+//! `backlash plot`: γ(t) of any study with series, or a regime map over two
+//! swept axes (`--map`), from its result tables.
 
 use std::path::PathBuf;
 
