@@ -32,6 +32,15 @@ const LARGE: &str = r#"{
   "simulation": { "t_end": 0.1 }
 }"#;
 
+/// A Saltelli sample over a grid axis: the merge regenerates the design.
+const SAMPLED: &str = r#"{
+  "name": "sampled",
+  "grid": { "bore_moment": ["paper", "gas_momentum"] },
+  "sample": { "design": "saltelli", "n": 64, "seed": 3, "params": {
+    "k": {"uniform": [1.6e7, 2.0e7]}, "e": {"normal": [0.03, 0.002], "within": [0.024, 0.036]}, "recoil.K_b": {"uniform": [1500, 3000]} } },
+  "simulation": { "t_end": 0.1 }
+}"#;
+
 fn same_file(a: &Path, b: &Path) {
     let (x, y) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
     assert!(x == y, "`{}` and `{}` differ ({} and {} bytes)", a.display(), b.display(), x.len(), y.len());
@@ -49,6 +58,7 @@ fn shards_merge_into_the_unsharded_tables() {
     for (name, text, tables) in [
         ("sharded", SERIES, &["cases.parquet", "series.parquet", "expectations.parquet", "study.json"][..]),
         ("large", LARGE, &["cases.parquet", "study.json"][..]),
+        ("sampled", SAMPLED, &["cases.parquet", "study.json"][..]),
     ] {
         let study = write_study(dir.path(), name, text);
         let whole = dir.path().join(format!("{name}-whole"));
