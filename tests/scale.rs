@@ -222,6 +222,7 @@ fn killed_at_any_moment_a_resumed_run_equals_an_uninterrupted_one() {
             .collect();
         assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
     }
+    eprintln!("interrupted: {interrupted:?}");
     assert!(interrupted.len() >= 5, "only {interrupted:?} of the kills landed during the run");
 }
 
