@@ -18,7 +18,9 @@ pub struct RunArgs {
     /// Worker threads (default: all cores).
     #[arg(long, value_name = "N")]
     pub jobs: Option<usize>,
-    /// Print the number of cases and an estimate of the time, then stop.
+    /// Print the number of cases, the design of a sample, each table's rows and
+    /// estimated bytes, and an estimate of the time; then stop (nothing solved but a
+    /// few cases to time, no series sampled).
     #[arg(long)]
     pub dry_run: bool,
     /// No progress bar.
