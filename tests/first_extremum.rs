@@ -42,8 +42,9 @@ fn reversal(e: f64, bore: BoreMoment, mut lo: f64, mut hi: f64) -> f64 {
 fn initial_direction_is_the_sign_of_the_initial_acceleration_next_to_a_reversal() {
     let sim = Simulation::default();
     let mut checked = 0;
+    let mut formulations = Vec::new();
     for bore in [BoreMoment::Paper, BoreMoment::GasMomentum] {
-        for e in [0.03, 0.06] {
+        for e in [0.015, 0.03, 0.06] {
             // Figure 5's reversal lies between d = 0.03 and 0.6 m.
             let Some(d0) = [(0.03, 0.6), (-0.6, -0.03)]
                 .iter()
@@ -52,6 +53,9 @@ fn initial_direction_is_the_sign_of_the_initial_acceleration_next_to_a_reversal(
             else {
                 continue;
             };
+            if !formulations.contains(&bore) {
+                formulations.push(bore);
+            }
             for k in 1..=10 {
                 for side in [-1.0, 1.0] {
                     let d = d0 + side * k as f64 * 1e-5;
@@ -79,7 +83,8 @@ fn initial_direction_is_the_sign_of_the_initial_acceleration_next_to_a_reversal(
             assert!(r.gamma_first.abs() < 1e-9 && r.t_first < 1e-3, "{:e} at {:e} s", r.gamma_first, r.t_first);
         }
     }
-    assert!(checked >= 40, "only {checked} cases next to a reversal");
+    assert!(checked >= 60, "only {checked} cases next to a reversal");
+    assert_eq!(formulations.len(), 2, "a reversal under both formulations");
 }
 
 #[test]
