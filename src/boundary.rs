@@ -57,7 +57,7 @@ pub struct Row {
 
 /// Metrics that take whole values: bracketed by bisection.
 pub fn is_discrete(metric: &str) -> bool {
-    metric == "initial_direction"
+    metric == "initial_direction" || metric == "gear_engagements"
 }
 
 fn metric_of(r: &Reductions, metric: &str) -> f64 {

@@ -45,10 +45,24 @@ pub enum Motion {
     Locked,
 }
 
+/// The elevating gear's state (`docs/model.md`, section 8).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Gear {
+    /// No clearance: the linear spring k·γ, no gear events.
+    Linear,
+    /// Teeth engaged on the muzzle-up flank, γ ≥ δ_up: k·(γ − δ_up).
+    Up,
+    /// In the free play, −δ_down ≤ γ ≤ δ_up: no gear moment.
+    Free,
+    /// Teeth engaged on the muzzle-down flank, γ ≤ −δ_down: k·(γ + δ_down).
+    Down,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Phase {
     pub bore: Bore,
     pub motion: Motion,
+    pub gear: Gear,
 }
 
 /// Events that end a phase. Each has a function that is positive inside the
@@ -65,6 +79,35 @@ pub enum Event {
     StartsRecoil,
     /// Held away from battery: the recuperator overcomes the bore force.
     StartsCounterRecoil,
+    /// Free play: γ reaches δ_up, the muzzle-up flank engages.
+    EngagesUp,
+    /// Free play: γ reaches −δ_down, the muzzle-down flank engages.
+    EngagesDown,
+    /// Engaged up: γ falls back to δ_up, into the free play.
+    LeavesUp,
+    /// Engaged down: γ rises back to −δ_down, into the free play.
+    LeavesDown,
+}
+
+impl Event {
+    /// Whether the event is a gear engagement (free play → a flank).
+    pub fn engages(self) -> bool {
+        matches!(self, Event::EngagesUp | Event::EngagesDown)
+    }
+}
+
+/// The events that can end a phase: its recoil events, then its gear's.
+#[derive(Debug, Clone, Copy)]
+pub struct Events {
+    list: [Event; 4],
+    len: usize,
+}
+
+impl std::ops::Deref for Events {
+    type Target = [Event];
+    fn deref(&self) -> &[Event] {
+        &self.list[..self.len]
+    }
 }
 
 const RECOIL_EVENTS: &[Event] = &[Event::RecoilStops];
@@ -86,6 +129,9 @@ pub struct Model {
     m_g_cos: f64,
     big_m_g_cos: f64,
     big_m_g_sin: f64,
+    /// The gear's clearances δ_up, δ_down (both 0: linear gear).
+    delta_up: f64,
+    delta_down: f64,
 }
 
 /// The constants of the rotation equation that the options and a case's
@@ -140,6 +186,8 @@ impl Model {
             m_g_cos: g.m * g.g * g.phi.cos(),
             big_m_g_cos: g.M * g.g * g.phi.cos(),
             big_m_g_sin: g.M * g.g * g.phi.sin(),
+            delta_up: g.clearance_up,
+            delta_down: g.clearance_down,
             gun: g,
         }
     }
@@ -158,7 +206,58 @@ impl Model {
             Recoil::Locked => Motion::Locked,
             _ => self.at_rest(Bore::In, 0.0, 0.0),
         };
-        Phase { bore: Bore::In, motion }
+        let mut phase = Phase { bore: Bore::In, motion, gear: Gear::Linear };
+        phase.gear = self.initial_gear(phase);
+        phase
+    }
+
+    /// Whether the gear has a clearance (and so gear phases and events).
+    pub fn has_clearance(&self) -> bool {
+        self.delta_up > 0.0 || self.delta_down > 0.0
+    }
+
+    /// The gear phase at t = 0: from γ0, and on a flank's boundary the side
+    /// the motion enters, which γ̇0 gives, or γ̈(0) when γ̇0 = 0 (the gear
+    /// moment is 0 on the boundary either way, so γ̈(0) is the free play's).
+    fn initial_gear(&self, phase: Phase) -> Gear {
+        if !self.has_clearance() {
+            return Gear::Linear;
+        }
+        let y = self.initial_state();
+        let g = y[GAMMA];
+        let (up, down) = (self.delta_up, -self.delta_down);
+        if g > up {
+            return Gear::Up;
+        }
+        if g < down {
+            return Gear::Down;
+        }
+        if g > down && g < up {
+            return Gear::Free;
+        }
+        let dir = if y[GAMMA_DOT] != 0.0 {
+            y[GAMMA_DOT]
+        } else {
+            self.rhs(Phase { gear: Gear::Free, ..phase }, 0.0, &y)[GAMMA_DOT]
+        };
+        if g == up && dir > 0.0 {
+            Gear::Up
+        } else if g == down && dir < 0.0 {
+            Gear::Down
+        } else {
+            Gear::Free
+        }
+    }
+
+    /// The gear's restoring moment M_g(γ) in a gear phase.
+    #[inline]
+    pub fn gear_moment(&self, gear: Gear, gamma: f64) -> f64 {
+        match gear {
+            Gear::Linear => self.gun.k * gamma,
+            Gear::Up => self.gun.k * (gamma - self.delta_up),
+            Gear::Free => 0.0,
+            Gear::Down => self.gun.k * (gamma + self.delta_down),
+        }
     }
 
     /// Times where the right-hand side changes form and the integration must
@@ -279,7 +378,7 @@ impl Model {
         let m_vdot = self.recoil_force(phase, f, t, y);
         let mo = self.moment_from(phase.bore, f, m_vdot, y);
         let (j, jdot) = self.inertia(phase.bore, y);
-        let gamma_ddot = (mo - (jdot + self.rot.c) * y[GAMMA_DOT] - self.gun.k * y[GAMMA]) / j;
+        let gamma_ddot = (mo - (jdot + self.rot.c) * y[GAMMA_DOT] - self.gear_moment(phase.gear, y[GAMMA])) / j;
         let (s_dot, v_dot) = match phase.bore {
             Bore::In => (y[V_P], f * self.inv_m_eff),
             Bore::Out => (0.0, 0.0),
@@ -287,8 +386,8 @@ impl Model {
         State::from([y[GAMMA_DOT], gamma_ddot, s_dot, v_dot, y[V], m_vdot * self.inv_big_m])
     }
 
-    /// The events that can end `phase`.
-    pub fn events(&self, phase: Phase) -> &'static [Event] {
+    /// The recoil events that can end `phase`.
+    pub fn recoil_events(&self, phase: Phase) -> &'static [Event] {
         match phase.motion {
             Motion::Recoil => RECOIL_EVENTS,
             Motion::CounterRecoil => COUNTER_EVENTS,
@@ -297,10 +396,34 @@ impl Model {
         }
     }
 
+    /// The gear events that can end `phase`.
+    pub fn gear_events(&self, phase: Phase) -> &'static [Event] {
+        match phase.gear {
+            Gear::Linear => &[],
+            Gear::Free => &[Event::EngagesUp, Event::EngagesDown],
+            Gear::Up => &[Event::LeavesUp],
+            Gear::Down => &[Event::LeavesDown],
+        }
+    }
+
+    /// Every event that can end `phase`: recoil first, then gear.
+    pub fn events(&self, phase: Phase) -> Events {
+        let mut e = Events { list: [Event::RecoilStops; 4], len: 0 };
+        for &ev in self.recoil_events(phase).iter().chain(self.gear_events(phase)) {
+            e.list[e.len] = ev;
+            e.len += 1;
+        }
+        e
+    }
+
     /// The event function: positive while the phase it ends goes on.
     #[inline]
     pub fn event_value(&self, event: Event, bore: Bore, t: f64, y: &State) -> f64 {
         match event {
+            Event::EngagesUp => self.delta_up - y[GAMMA],
+            Event::EngagesDown => y[GAMMA] + self.delta_down,
+            Event::LeavesUp => y[GAMMA] - self.delta_up,
+            Event::LeavesDown => -self.delta_down - y[GAMMA],
             Event::RecoilStops => y[V],
             Event::ReachesBattery => y[X],
             Event::CounterRecoilStops => -y[V],
@@ -331,6 +454,18 @@ impl Model {
     /// The phase and (snapped) state after `event` at `(t, y)`.
     pub fn after_event(&self, phase: Phase, event: Event, t: f64, y: &State) -> (Phase, State) {
         let mut y = *y;
+        // Gear events: γ onto the flank's boundary exactly, the other gear phase.
+        let gear = match event {
+            Event::EngagesUp => Some((self.delta_up, Gear::Up)),
+            Event::EngagesDown => Some((-self.delta_down, Gear::Down)),
+            Event::LeavesUp => Some((self.delta_up, Gear::Free)),
+            Event::LeavesDown => Some((-self.delta_down, Gear::Free)),
+            _ => None,
+        };
+        if let Some((at, gear)) = gear {
+            y[GAMMA] = at;
+            return (Phase { gear, ..phase }, y);
+        }
         let motion = match event {
             Event::RecoilStops | Event::CounterRecoilStops => {
                 y[V] = 0.0;
@@ -344,12 +479,15 @@ impl Model {
             }
             Event::StartsRecoil => Motion::Recoil,
             Event::StartsCounterRecoil => Motion::CounterRecoil,
+            Event::EngagesUp | Event::EngagesDown | Event::LeavesUp | Event::LeavesDown => {
+                unreachable!("gear events return above")
+            }
         };
-        (Phase { bore: phase.bore, motion }, y)
+        (Phase { motion, ..phase }, y)
     }
 
     /// The phase after the projectile leaves the muzzle at t_g.
     pub fn after_exit(&self, phase: Phase) -> Phase {
-        Phase { bore: Bore::Out, motion: phase.motion }
+        Phase { bore: Bore::Out, ..phase }
     }
 }

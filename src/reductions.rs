@@ -6,8 +6,9 @@ use serde::{Deserialize, Serialize};
 pub mod group;
 
 use crate::gun::Gun;
+use crate::integrator::roots::may_vanish;
 use crate::integrator::Poly;
-use crate::model::{Event, Model, Phase, State, GAMMA, GAMMA_DOT, V_P, X};
+use crate::model::{Event, Gear, Model, Phase, State, GAMMA, GAMMA_DOT, V_P, X};
 use crate::solve::{self, CaseError, Ends, Observer, Run, Segment, Simulation};
 
 /// The reduction columns of one case, SI units, named as in `docs/model.md` section 5.
@@ -34,6 +35,12 @@ pub struct Reductions {
     pub muzzle_velocity: f64,
     pub recoil_length: f64,
     pub t_recoil: f64,
+    /// Free play → flank transitions on (0, t_end] (0 without clearance).
+    pub gear_engagements: u32,
+    /// Largest |γ̇| at those transitions, rad/s (0 when none).
+    pub engagement_speed_max: f64,
+    /// Total time in the free play on [0, t_end], s.
+    pub t_free: f64,
 }
 
 impl Reductions {
@@ -60,11 +67,14 @@ impl Reductions {
             muzzle_velocity: n,
             recoil_length: n,
             t_recoil: n,
+            gear_engagements: 0,
+            engagement_speed_max: n,
+            t_free: n,
         }
     }
 
     /// The column names, in table order.
-    pub const COLUMNS: [&'static str; 19] = [
+    pub const COLUMNS: [&'static str; 22] = [
         "gamma_max",
         "t_gamma_max",
         "gamma_min",
@@ -84,10 +94,13 @@ impl Reductions {
         "muzzle_velocity",
         "recoil_length",
         "t_recoil",
+        "gear_engagements",
+        "engagement_speed_max",
+        "t_free",
     ];
 
     /// The floating-point columns as (name, value), for comparisons.
-    pub fn values(&self) -> [(&'static str, f64); 19] {
+    pub fn values(&self) -> [(&'static str, f64); 22] {
         let v = [
             self.gamma_max,
             self.t_gamma_max,
@@ -108,8 +121,49 @@ impl Reductions {
             self.muzzle_velocity,
             self.recoil_length,
             self.t_recoil,
+            self.gear_engagements as f64,
+            self.engagement_speed_max,
+            self.t_free,
         ];
         std::array::from_fn(|i| (Self::COLUMNS[i], v[i]))
+    }
+}
+
+/// The gear's engagements and free-play time so far (`docs/model.md`,
+/// section 8): counted at the gear events the solver stops on.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct GearStats {
+    engagements: u32,
+    speed_max: f64,
+    t_free: f64,
+    free_since: Option<f64>,
+}
+
+impl GearStats {
+    fn start(&mut self, gear: Gear, t: f64) {
+        if gear == Gear::Free {
+            self.free_since = Some(t);
+        }
+    }
+
+    fn event(&mut self, event: Event, t: f64, gamma_dot: f64) {
+        match event {
+            Event::EngagesUp | Event::EngagesDown => {
+                self.engagements += 1;
+                self.speed_max = self.speed_max.max(gamma_dot.abs());
+                if let Some(since) = self.free_since.take() {
+                    self.t_free += t - since;
+                }
+            }
+            Event::LeavesUp | Event::LeavesDown => self.free_since = Some(t),
+            _ => {}
+        }
+    }
+
+    fn finish(&mut self, t: f64) {
+        if let Some(since) = self.free_since.take() {
+            self.t_free += t - since;
+        }
     }
 }
 
@@ -219,6 +273,7 @@ impl Extrema {
         recoil_stop: Option<(f64, f64)>,
         locked: bool,
         (f_n0_hz, f_d0_hz, zeta0, c): (f64, f64, f64, f64),
+        gear: GearStats,
     ) -> Reductions {
         let (t_recoil, recoil_length) = match (recoil_stop, locked) {
             (Some((t, x)), _) => (t, x),
@@ -264,6 +319,9 @@ impl Extrema {
             muzzle_velocity,
             recoil_length,
             t_recoil,
+            gear_engagements: gear.engagements,
+            engagement_speed_max: gear.speed_max,
+            t_free: gear.t_free,
         }
     }
 }
@@ -279,6 +337,7 @@ pub struct Reducer {
     locked: bool,
     /// Whether the current piece may hold an extremum (see `wants_dense`).
     search: bool,
+    gear: GearStats,
 }
 
 impl Reducer {
@@ -289,6 +348,7 @@ impl Reducer {
             self.recoil_stop,
             self.locked,
             (gun.f_n0(), gun.f_d0(), gun.zeta0(), model.c()),
+            self.gear,
         )
     }
 }
@@ -296,6 +356,7 @@ impl Reducer {
 impl Observer for Reducer {
     fn start(&mut self, _model: &Model, phase: Phase, t: f64, y: &State) {
         self.locked = phase.motion == crate::model::Motion::Locked;
+        self.gear.start(phase.gear, t);
         self.extrema.candidate(t, y[GAMMA]);
         self.last_sign = sign(y[GAMMA_DOT]);
     }
@@ -339,6 +400,7 @@ impl Observer for Reducer {
         if event == Event::RecoilStops && self.recoil_stop.is_none() {
             self.recoil_stop = Some((t, y[X]));
         }
+        self.gear.event(event, t, y[GAMMA_DOT]);
     }
 
     fn exit(&mut self, _t: f64, y: &State) {
@@ -347,6 +409,7 @@ impl Observer for Reducer {
 
     fn finish(&mut self, t: f64, y: &State) {
         self.extrema.candidate(t, y[GAMMA]);
+        self.gear.finish(t);
     }
 }
 
@@ -357,40 +420,12 @@ impl Reducer {
 }
 
 /// Whether γ̇ may vanish inside a step of length `h` with end values `a`,
-/// `b` and end slopes `fa`, `fb`: a sign change between the ends, or a cubic
-/// Hermite model of γ̇ coming within a quarter of the end magnitudes of zero
-/// (an extremum pair inside one step). One rule for one case and a group.
+/// `b` and end slopes `fa`, `fb` ([`may_vanish`]: a sign change between the
+/// ends, or a cubic Hermite model coming within a quarter of the end
+/// magnitudes of zero). One rule for one case and a group.
 #[inline(always)]
 pub(crate) fn may_have_extremum(a: f64, b: f64, fa: f64, fb: f64, h: f64) -> bool {
-    // Branch-free, so the loop over a group's lanes vectorises.
-    let s = sign(a);
-    let mut m = s != sign(b) || a == 0.0;
-    let (da, db) = (h * fa, h * fb);
-    let margin = 0.25 * a.abs().min(b.abs());
-    for i in 0..7 {
-        m |= s * hermite(i, a, da, b, db) < margin;
-    }
-    m
-}
-
-/// The cubic Hermite basis at x = 1/8 … 7/8 (exact in binary).
-const HERMITE: [[f64; 4]; 7] = {
-    let mut h = [[0.0; 4]; 7];
-    let mut i = 0;
-    while i < 7 {
-        let x = (i + 1) as f64 / 8.0;
-        let (x2, x3) = (x * x, x * x * x);
-        h[i] = [2.0 * x3 - 3.0 * x2 + 1.0, x3 - 2.0 * x2 + x, -2.0 * x3 + 3.0 * x2, x3 - x2];
-        i += 1;
-    }
-    h
-};
-
-/// The Hermite model of γ̇ at x = (i + 1)/8 of a step.
-#[inline(always)]
-fn hermite(i: usize, a: f64, da: f64, b: f64, db: f64) -> f64 {
-    let [h00, h10, h01, h11] = HERMITE[i];
-    h00 * a + h10 * da + h01 * b + h11 * db
+    may_vanish(a, b, fa, fb, h)
 }
 
 /// [`may_have_extremum`] for arrays of lanes;
@@ -408,17 +443,7 @@ pub(crate) fn may_have_extremum_lanes(a: &[f64], b: &[f64], fa: &[f64], fb: &[f6
     any
 }
 
-/// −1, 0 or +1 (unlike `f64::signum`, zero has sign 0).
-#[inline(always)]
-pub fn sign(x: f64) -> f64 {
-    if x > 0.0 {
-        1.0
-    } else if x < 0.0 {
-        -1.0
-    } else {
-        0.0
-    }
-}
+pub use crate::integrator::roots::sign;
 
 /// The result of one solved case.
 #[derive(Debug, Clone, Copy, PartialEq)]

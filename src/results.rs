@@ -70,7 +70,7 @@ pub fn check_metric(m: &str) -> anyhow::Result<()> {
 /// Display factor and unit of a metric: angles in mrad.
 pub fn display(metric: &str) -> (f64, &'static str) {
     match metric {
-        "gamma_dot_exit" => (1e3, "mrad/s"),
+        "gamma_dot_exit" | "engagement_speed_max" => (1e3, "mrad/s"),
         "gamma_max" | "gamma_min" | "gamma_exit" | "gamma_first" | "abs_max" | "peak_to_peak" => (1e3, "mrad"),
         "frequency_hz" | "f_n0_hz" | "f_d0_hz" => (1.0, "Hz"),
         "muzzle_velocity" => (1.0, "m/s"),

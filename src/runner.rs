@@ -207,7 +207,16 @@ pub fn solve_chunk(
     let kept = |i: usize| keep.contains(&(first + i as u64));
     let mut cases: Vec<Case> = chunk.clone().into_par_iter().map(|id| plan.case(id)).collect();
     let keys: Vec<Option<KinematicKey>> = cases.par_iter().map(|c| c.gun.as_ref().ok().map(kinematic_key)).collect();
-    let groups = group_by_key(&keys);
+    // A case with gear clearance has gear events of its own: it is solved
+    // alone, on the single-case path.
+    let clearance = |i: usize| cases[i].gun.as_ref().is_ok_and(|g| g.clearance_up > 0.0 || g.clearance_down > 0.0);
+    let mut groups = group_by_key(&keys);
+    let alone: Vec<Vec<usize>> = groups.iter().flatten().copied().filter(|&i| clearance(i)).map(|i| vec![i]).collect();
+    if !alone.is_empty() {
+        groups.iter_mut().for_each(|g| g.retain(|&i| !clearance(i)));
+        groups.retain(|g| !g.is_empty());
+        groups.extend(alone);
+    }
     let pieces: Vec<&[usize]> =
         groups.iter().flat_map(|g| g.chunks(GROUP_LANES)).filter(|p| p.iter().any(|&i| kept(i))).collect();
     let solved: Vec<Vec<(Result<Reductions, String>, SeriesRows)>> = pieces

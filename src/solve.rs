@@ -10,7 +10,7 @@ use thiserror::Error;
 pub mod group;
 
 use crate::integrator::{roots, Dense, IntegratorError, Rk, Settings, Stats, DOP853};
-use crate::model::{Bore, Event, Model, Motion, Phase, State};
+use crate::model::{Bore, Event, Gear, Model, Motion, Phase, State, GAMMA};
 
 /// Samples per step used to bracket sign changes on the dense output, before
 /// each bracket is narrowed by Brent's method.
@@ -164,6 +164,28 @@ pub(crate) fn event_possible(model: &Model, phase: Phase, tb: f64, yb: &State) -
     model.events(phase).iter().any(|&ev| model.event_value(ev, phase.bore, tb, yb) <= 0.0)
 }
 
+/// Whether a gear event of `phase` may lie in the step: the event functions
+/// are ±(γ − boundary), with slopes ±γ̇, so γ may cross a boundary and come
+/// back within one step; the Hermite model of each (the extremum screening's
+/// rule) decides, besides a sign change at the ends.
+pub(crate) fn gear_event_possible(
+    model: &Model,
+    phase: Phase,
+    h: f64,
+    (ya, fa): (&State, &State),
+    (yb, fb): (&State, &State),
+) -> bool {
+    model.gear_events(phase).iter().any(|&ev| {
+        let (ga, gb) = (model.event_value(ev, phase.bore, 0.0, ya), model.event_value(ev, phase.bore, 0.0, yb));
+        // d/dt of ±(γ − δ) is ±γ̇, the sign of the γ term.
+        let s = match ev {
+            Event::EngagesDown | Event::LeavesUp => 1.0,
+            _ => -1.0,
+        };
+        crate::integrator::roots::may_vanish(ga, gb, s * fa[GAMMA], s * fb[GAMMA], h)
+    })
+}
+
 /// Earliest event of `phase` in `(ta, tb]`, if any: bracketed on `state_at`
 /// (the dense output) and located by Brent's method. `ya`, `yb` are the
 /// step's end states.
@@ -175,7 +197,7 @@ pub(crate) fn first_event(
     state_at: impl Fn(f64) -> State,
 ) -> Option<(Event, f64)> {
     let mut best: Option<(Event, f64)> = None;
-    for &ev in model.events(phase) {
+    for &ev in model.events(phase).iter() {
         let g = |t: f64| {
             let y = if t == tb { *yb } else { state_at(t) };
             model.event_value(ev, phase.bore, t, &y)
@@ -238,7 +260,8 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
         rk.step(&mut f, t_stop).map_err(|e| fail(e, phase, rk.t(), rk.y()))?;
         let (ta, ya, fa) = (rk.t_old(), *rk.y_old(), *rk.f_old());
         let (mut tb, mut yb) = (rk.t(), *rk.y());
-        let hit = if event_possible(model, phase, tb, &yb) {
+        let gear = phase.gear != Gear::Linear && gear_event_possible(model, phase, tb - ta, (&ya, &fa), (&yb, rk.f()));
+        let hit = if gear || event_possible(model, phase, tb, &yb) {
             let dense: &Dense<6> = rk.dense(&mut f);
             first_event(model, phase, (ta, &ya), (tb, &yb), |t| dense.eval(t))
         } else {

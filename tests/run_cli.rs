@@ -72,7 +72,7 @@ fn cases_table_matches_simulate_for_every_row() {
         assert!(o.status.success());
         let r: Reductions = serde_json::from_slice(&o.stdout).unwrap();
         for (name, want) in r.values() {
-            let got = if name == "initial_direction" {
+            let got = if name == "initial_direction" || name == "gear_engagements" {
                 col_i64(&df, name)[i].map(|v| v as f64)
             } else {
                 col_f64(&df, name)[i]

@@ -103,7 +103,29 @@ macro_rules! top_fields {
     };
 }
 
-top_fields!(m, M, omega, A, J_k0, rho, phi, phi1, b, k, e, d, t_g, delta_M, x_R0, x_p0, gamma0, gamma_dot0, g);
+top_fields!(
+    m,
+    M,
+    omega,
+    A,
+    J_k0,
+    rho,
+    phi,
+    phi1,
+    b,
+    k,
+    e,
+    d,
+    t_g,
+    delta_M,
+    x_R0,
+    x_p0,
+    gamma0,
+    gamma_dot0,
+    g,
+    clearance_up,
+    clearance_down
+);
 
 impl Field {
     /// Resolves a dotted path; `None` if the gun has no such field.

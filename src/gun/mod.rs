@@ -65,6 +65,10 @@ pub struct Gun {
     pub gamma0: f64,
     pub gamma_dot0: f64,
     pub g: f64,
+    /// Gear free play above and below the rest position, rad (both 0: the
+    /// linear gear).
+    pub clearance_up: f64,
+    pub clearance_down: f64,
     pub bore_moment: BoreMoment,
     pub projectile_inertia: ProjectileInertia,
     pub recoil: Recoil,
@@ -190,6 +194,12 @@ impl Gun {
             x_p0: finite("x_p0", s.x_p0)?,
             gamma0: finite("gamma0", s.gamma0)?,
             gamma_dot0: finite("gamma_dot0", s.gamma_dot0)?,
+            clearance_up: non_negative("clearance_up", s.clearance_up, "the gear's free play above the rest position")?,
+            clearance_down: non_negative(
+                "clearance_down",
+                s.clearance_down,
+                "the gear's free play below the rest position",
+            )?,
             g: non_negative("g", s.g, "the gravitational acceleration (m/s²)")?,
             bore_moment: s.bore_moment,
             projectile_inertia: s.projectile_inertia,

@@ -123,6 +123,15 @@ pub struct GunSpec {
     pub gamma_dot0: f64,
     /// Gravitational acceleration g, m/s².
     pub g: f64,
+    /// Free play of the elevating gear above the rest position before the
+    /// muzzle-up flank engages, rad (≥ 0; 0 with `clearance_down` = 0 is the
+    /// linear gear).
+    #[serde(default)]
+    pub clearance_up: f64,
+    /// Free play below the rest position before the muzzle-down flank
+    /// engages, rad (≥ 0; 0 when the unbalanced weight holds the teeth on it).
+    #[serde(default)]
+    pub clearance_down: f64,
     pub bore_moment: BoreMoment,
     pub projectile_inertia: ProjectileInertia,
     pub recoil: RecoilSpec,
@@ -156,6 +165,8 @@ pub fn paper() -> Value {
         "gamma0": 0.0,
         "gamma_dot0": 0.0,
         "g": 9.80665,
+        "clearance_up": 0.0,
+        "clearance_down": 0.0,
         "bore_moment": "paper",
         "projectile_inertia": "paper",
         "recoil": paper_hydraulic(),

@@ -91,3 +91,52 @@ mod tests {
         assert!((r - 0.3).abs() < 1e-10, "{r}");
     }
 }
+
+/// Whether a function may vanish inside a step of length `h` with end
+/// values `a`, `b` and end slopes `fa`, `fb`: a sign change between the
+/// ends, or a cubic Hermite model of it coming within a quarter of the end
+/// magnitudes of zero (a pair of roots inside one step).
+#[inline(always)]
+pub fn may_vanish(a: f64, b: f64, fa: f64, fb: f64, h: f64) -> bool {
+    // Branch-free, so the loop over a group's lanes vectorises.
+    let s = sign(a);
+    let mut m = s != sign(b) || a == 0.0;
+    let (da, db) = (h * fa, h * fb);
+    let margin = 0.25 * a.abs().min(b.abs());
+    for i in 0..7 {
+        m |= s * hermite(i, a, da, b, db) < margin;
+    }
+    m
+}
+
+/// The cubic Hermite basis at x = 1/8 … 7/8 (exact in binary).
+const HERMITE: [[f64; 4]; 7] = {
+    let mut h = [[0.0; 4]; 7];
+    let mut i = 0;
+    while i < 7 {
+        let x = (i + 1) as f64 / 8.0;
+        let (x2, x3) = (x * x, x * x * x);
+        h[i] = [2.0 * x3 - 3.0 * x2 + 1.0, x3 - 2.0 * x2 + x, -2.0 * x3 + 3.0 * x2, x3 - x2];
+        i += 1;
+    }
+    h
+};
+
+/// The Hermite model at x = (i + 1)/8 of a step.
+#[inline(always)]
+fn hermite(i: usize, a: f64, da: f64, b: f64, db: f64) -> f64 {
+    let [h00, h10, h01, h11] = HERMITE[i];
+    h00 * a + h10 * da + h01 * b + h11 * db
+}
+
+/// −1, 0 or +1 (unlike `f64::signum`, zero has sign 0).
+#[inline(always)]
+pub fn sign(x: f64) -> f64 {
+    if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}

@@ -338,6 +338,10 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
             let v: Vec<Option<i32>> =
                 rows.iter().map(|r| r.outcome.as_ref().ok().map(|x| x.initial_direction)).collect();
             cols.push(Column::new((*name).into(), v));
+        } else if *name == "gear_engagements" {
+            let v: Vec<Option<u32>> =
+                rows.iter().map(|r| r.outcome.as_ref().ok().map(|x| x.gear_engagements)).collect();
+            cols.push(Column::new((*name).into(), v));
         } else {
             let v: Vec<Option<f64>> = values.iter().map(|x| x.map(|x| x[k].1)).collect();
             cols.push(Column::new((*name).into(), v));

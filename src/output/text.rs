@@ -23,6 +23,9 @@ const ROWS: &[(&str, &str, f64, &str)] = &[
     ("muzzle_velocity", "muzzle velocity", 1.0, "m/s"),
     ("recoil_length", "recoil length", 1.0, "m"),
     ("t_recoil", "end of recoil", 1.0, "s"),
+    ("gear_engagements", "gear engagements", 1.0, ""),
+    ("engagement_speed_max", "fastest engagement |γ̇|", 1e3, "mrad/s"),
+    ("t_free", "time in the free play", 1.0, "s"),
 ];
 
 /// The reductions as an aligned table: column, meaning, value, unit.
@@ -33,12 +36,14 @@ pub fn reductions_table(r: &Reductions) -> String {
         let v = values.iter().find(|(n, _)| n == name).map(|(_, v)| *v).unwrap_or(f64::NAN);
         let shown = if *name == "initial_direction" {
             format!("{:+}", v as i32)
+        } else if *name == "gear_engagements" {
+            format!("{}", v as u32)
         } else if v.is_nan() {
             "—".to_string()
         } else {
             format!("{:.8}", v * factor)
         };
-        out.push_str(&format!("{name:<18} {label:<34} {shown:>16} {unit}\n"));
+        out.push_str(&format!("{name:<20} {label:<34} {shown:>16} {unit}\n"));
     }
     out
 }

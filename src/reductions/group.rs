@@ -6,7 +6,7 @@
 //! single-case reducer's steps in the same order, so a group of one reduces
 //! to the single-case numbers bit for bit.
 
-use super::{sign, Extrema, Reductions};
+use super::{sign, Extrema, GearStats, Reductions};
 use crate::integrator::Lanes;
 use crate::model::group::{Group, G_VP, G_X, L_GAMMA, L_GAMMA_DOT};
 use crate::model::{Event, Motion, Phase};
@@ -55,6 +55,8 @@ impl GroupReducer {
             self.recoil_stop,
             self.locked,
             (i.f_n0, i.f_d0, i.zeta0, i.c),
+            // A group's cases have no clearance (solved alone otherwise).
+            GearStats::default(),
         )
     }
 }
