@@ -416,6 +416,17 @@ impl Model {
         e
     }
 
+    /// A gear event's boundary b and sign s: its event function is s·(γ − b).
+    pub fn gear_boundary(&self, event: Event) -> (f64, f64) {
+        match event {
+            Event::EngagesUp => (self.delta_up, -1.0),
+            Event::EngagesDown => (-self.delta_down, 1.0),
+            Event::LeavesUp => (self.delta_up, 1.0),
+            Event::LeavesDown => (-self.delta_down, -1.0),
+            _ => (f64::NAN, f64::NAN),
+        }
+    }
+
     /// The event function: positive while the phase it ends goes on.
     #[inline]
     pub fn event_value(&self, event: Event, bore: Bore, t: f64, y: &State) -> f64 {

@@ -159,9 +159,9 @@ pub struct Run {
 /// kinematic components.)
 pub(crate) fn event_possible(model: &Model, phase: Phase, tb: f64, yb: &State) -> bool {
     if phase.motion == Motion::Held {
-        return !model.events(phase).is_empty();
+        return !model.recoil_events(phase).is_empty();
     }
-    model.events(phase).iter().any(|&ev| model.event_value(ev, phase.bore, tb, yb) <= 0.0)
+    model.recoil_events(phase).iter().any(|&ev| model.event_value(ev, phase.bore, tb, yb) <= 0.0)
 }
 
 /// Whether a gear event of `phase` may lie in the step: the event functions
@@ -186,7 +186,43 @@ pub(crate) fn gear_event_possible(
     })
 }
 
-/// Earliest event of `phase` in `(ta, tb]`, if any: bracketed on `state_at`
+/// Earliest gear event of `phase` in `(ta, tb]`, if any. The event functions
+/// are ±(γ − boundary), so they are sampled and located on the interpolant
+/// of γ alone (`gamma`), shifted by the boundary.
+pub(crate) fn first_gear_event(
+    model: &Model,
+    phase: Phase,
+    (ta, ga): (f64, f64),
+    (tb, gb): (f64, f64),
+    gamma: crate::integrator::Poly,
+) -> Option<(Event, f64)> {
+    let mut best: Option<(Event, f64)> = None;
+    for &ev in model.gear_events(phase) {
+        let (boundary, s) = model.gear_boundary(ev);
+        let p = gamma.shifted(boundary);
+        let g = |t: f64| s * if t == tb { gb - boundary } else { p.eval(t) };
+        let mut t_prev = ta;
+        let mut g_prev = s * (ga - boundary);
+        for t in sample_times(ta, tb).skip(1) {
+            if best.is_some_and(|(_, t_best)| t_prev >= t_best) {
+                break;
+            }
+            let gt = g(t);
+            if (g_prev > 0.0 && gt <= 0.0) || (g_prev == 0.0 && gt < 0.0) {
+                let root = p.root(t_prev, s * g_prev, t, s * gt, ROOT_TOL);
+                if best.is_none_or(|(_, t_best)| root < t_best) {
+                    best = Some((ev, root));
+                }
+                break;
+            }
+            t_prev = t;
+            g_prev = gt;
+        }
+    }
+    best
+}
+
+/// Earliest recoil event of `phase` in `(ta, tb]`, if any: bracketed on `state_at`
 /// (the dense output) and located by Brent's method. `ya`, `yb` are the
 /// step's end states.
 pub(crate) fn first_event(
@@ -197,7 +233,7 @@ pub(crate) fn first_event(
     state_at: impl Fn(f64) -> State,
 ) -> Option<(Event, f64)> {
     let mut best: Option<(Event, f64)> = None;
-    for &ev in model.events(phase).iter() {
+    for &ev in model.recoil_events(phase) {
         let g = |t: f64| {
             let y = if t == tb { *yb } else { state_at(t) };
             model.event_value(ev, phase.bore, t, &y)
@@ -261,9 +297,21 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
         let (ta, ya, fa) = (rk.t_old(), *rk.y_old(), *rk.f_old());
         let (mut tb, mut yb) = (rk.t(), *rk.y());
         let gear = phase.gear != Gear::Linear && gear_event_possible(model, phase, tb - ta, (&ya, &fa), (&yb, rk.f()));
-        let hit = if gear || event_possible(model, phase, tb, &yb) {
+        let recoil = event_possible(model, phase, tb, &yb);
+        let hit = if gear || recoil {
             let dense: &Dense<6> = rk.dense(&mut f);
-            first_event(model, phase, (ta, &ya), (tb, &yb), |t| dense.eval(t))
+            let r = if recoil { first_event(model, phase, (ta, &ya), (tb, &yb), |t| dense.eval(t)) } else { None };
+            let g = if gear {
+                first_gear_event(model, phase, (ta, ya[GAMMA]), (tb, yb[GAMMA]), dense.poly(GAMMA))
+            } else {
+                None
+            };
+            // Both kinds may fall in one step: the earliest ends it, and the
+            // other is found again in the steps after.
+            match (r, g) {
+                (Some(a), Some(b)) => Some(if b.1 < a.1 { b } else { a }),
+                (a, b) => a.or(b),
+            }
         } else {
             None
         };

@@ -27,11 +27,16 @@ pub struct BenchArgs {
     /// Group size of `--batched` (default: the runner's).
     #[arg(long, value_name = "N", requires = "batched")]
     pub lanes: Option<usize>,
+    /// Set a field on every case of the set (e.g. `clearance_up=5e-4`);
+    /// repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = super::parse_key_value)]
+    pub sets: Vec<(String, String)>,
 }
 
 /// The benchmark's case set: the default gun and a spread of variants over
 /// the options and the paper's swept parameters.
-pub fn variants() -> Vec<(String, Gun)> {
+/// With `extra` fields set on every case.
+pub fn variants_with(extra: &[(String, String)]) -> Result<Vec<(String, Gun)>, crate::gun::GunError> {
     let mut out = Vec::new();
     let sets: &[&[(&str, &str)]] = &[
         &[],
@@ -59,10 +64,13 @@ pub fn variants() -> Vec<(String, Gun)> {
             spec::set_field(&mut v, k, parsed).expect("bench fields exist");
             name.push_str(&format!("{k}={val} "));
         }
-        let gun = Gun::from_json(&v).expect("bench variants are valid");
+        for (k, val) in extra {
+            spec::set_field(&mut v, k, spec::parse_value(k, val)?)?;
+        }
+        let gun = Gun::from_json(&v)?;
         out.push((if name.is_empty() { "paper".into() } else { name.trim_end().into() }, gun));
     }
-    out
+    Ok(out)
 }
 
 /// Largest relative difference between two sets of reductions, and where.
@@ -173,7 +181,13 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<Outcome> {
     if args.batched {
         return run_batched(args, &sim);
     }
-    let cases = variants();
+    let cases = variants_with(&args.sets)?;
+    if !args.sets.is_empty() {
+        println!(
+            "every case with {}",
+            args.sets.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ")
+        );
+    }
     for (_, g) in &cases {
         sim.validate(g.t_g)?;
     }

@@ -320,6 +320,12 @@ impl Poly {
         (self.t0 + x * self.h).clamp(a.min(b), a.max(b))
     }
 
+    /// The polynomial minus a constant: its roots are where the component
+    /// equals `by`.
+    pub fn shifted(&self, by: f64) -> Poly {
+        Poly { y0: self.y0 - by, ..*self }
+    }
+
     #[inline]
     pub fn eval(&self, t: f64) -> f64 {
         let x = (t - self.t0) / self.h;

@@ -73,25 +73,6 @@ pub fn brent(mut g: impl FnMut(f64) -> f64, a: f64, fa: f64, b: f64, fb: f64, to
     b
 }
 
-#[cfg(test)]
-mod tests {
-    use super::brent;
-
-    #[test]
-    fn finds_cosine_root_to_tolerance() {
-        let r = brent(f64::cos, 1.0, 1f64.cos(), 2.0, 2f64.cos(), 1e-13);
-        assert!((r - std::f64::consts::FRAC_PI_2).abs() < 1e-12, "{r}");
-    }
-
-    #[test]
-    fn handles_a_zero_at_an_end_and_a_flat_polynomial() {
-        assert_eq!(brent(|t| t - 1.0, 1.0, 0.0, 2.0, 1.0, 1e-12), 1.0);
-        let g = |t: f64| (t - 0.3).powi(3);
-        let r = brent(g, 0.0, g(0.0), 1.0, g(1.0), 1e-12);
-        assert!((r - 0.3).abs() < 1e-10, "{r}");
-    }
-}
-
 /// Whether a function may vanish inside a step of length `h` with end
 /// values `a`, `b` and end slopes `fa`, `fb`: a sign change between the
 /// ends, or a cubic Hermite model of it coming within a quarter of the end
@@ -138,5 +119,24 @@ pub fn sign(x: f64) -> f64 {
         -1.0
     } else {
         0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::brent;
+
+    #[test]
+    fn finds_cosine_root_to_tolerance() {
+        let r = brent(f64::cos, 1.0, 1f64.cos(), 2.0, 2f64.cos(), 1e-13);
+        assert!((r - std::f64::consts::FRAC_PI_2).abs() < 1e-12, "{r}");
+    }
+
+    #[test]
+    fn handles_a_zero_at_an_end_and_a_flat_polynomial() {
+        assert_eq!(brent(|t| t - 1.0, 1.0, 0.0, 2.0, 1.0, 1e-12), 1.0);
+        let g = |t: f64| (t - 0.3).powi(3);
+        let r = brent(g, 0.0, g(0.0), 1.0, g(1.0), 1e-12);
+        assert!((r - 0.3).abs() < 1e-10, "{r}");
     }
 }
