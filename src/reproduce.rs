@@ -17,7 +17,9 @@ use crate::report::{self, FigureSection, Sensitivity};
 use crate::runner::{self, RunOptions};
 use crate::study::Plan;
 
+mod clearance;
 mod maps;
+pub use clearance::{clearance_section, CLEARANCE};
 mod samples;
 pub use maps::{maps_section, BOUNDARY_E, MAP_ED};
 pub use samples::{sensitivity_section, tolerances_section, SENSITIVITY, TOLERANCES, TOLERANCE_LIMITS};
