@@ -201,25 +201,40 @@ pub(crate) fn first_gear_event(
         let (boundary, s) = model.gear_boundary(ev);
         let p = gamma.shifted(boundary);
         let g = |t: f64| s * if t == tb { gb - boundary } else { p.eval(t) };
-        let mut t_prev = ta;
-        let mut g_prev = s * (ga - boundary);
-        for t in sample_times(ta, tb).skip(1) {
-            if best.is_some_and(|(_, t_best)| t_prev >= t_best) {
-                break;
+        let locate = |a: f64, fa: f64, b: f64, fb: f64| p.root(a, s * fa, b, s * fb, ROOT_TOL);
+        if let Some(root) = crossing((ta, s * (ga - boundary)), tb, best.map(|b| b.1), g, locate) {
+            if best.is_none_or(|(_, t_best)| root < t_best) {
+                best = Some((ev, root));
             }
-            let gt = g(t);
-            if (g_prev > 0.0 && gt <= 0.0) || (g_prev == 0.0 && gt < 0.0) {
-                let root = p.root(t_prev, s * g_prev, t, s * gt, ROOT_TOL);
-                if best.is_none_or(|(_, t_best)| root < t_best) {
-                    best = Some((ev, root));
-                }
-                break;
-            }
-            t_prev = t;
-            g_prev = gt;
         }
     }
     best
+}
+
+/// Where in `(ta, tb]` an event function `g` (positive inside its phase)
+/// first leaves its phase, unless only after `before`: bracketed on the
+/// step's sample times and located by `locate(t, g(t), t', g(t'))`. A zero
+/// at `ta` is where the phase began, not where it ends.
+fn crossing(
+    (ta, g_a): (f64, f64),
+    tb: f64,
+    before: Option<f64>,
+    g: impl Fn(f64) -> f64,
+    locate: impl Fn(f64, f64, f64, f64) -> f64,
+) -> Option<f64> {
+    let (mut t_prev, mut g_prev) = (ta, g_a);
+    for t in sample_times(ta, tb).skip(1) {
+        if before.is_some_and(|t_best| t_prev >= t_best) {
+            return None;
+        }
+        let gt = g(t);
+        if (g_prev > 0.0 && gt <= 0.0) || (g_prev == 0.0 && gt < 0.0) {
+            return Some(locate(t_prev, g_prev, t, gt));
+        }
+        t_prev = t;
+        g_prev = gt;
+    }
+    None
 }
 
 /// Earliest recoil event of `phase` in `(ta, tb]`, if any: bracketed on `state_at`
@@ -238,24 +253,12 @@ pub(crate) fn first_event(
             let y = if t == tb { *yb } else { state_at(t) };
             model.event_value(ev, phase.bore, t, &y)
         };
-        let mut t_prev = ta;
-        let mut g_prev = model.event_value(ev, phase.bore, ta, ya);
-        for t in sample_times(ta, tb).skip(1) {
-            if best.is_some_and(|(_, t_best)| t_prev >= t_best) {
-                break;
+        let locate = |a: f64, fa: f64, b: f64, fb: f64| roots::brent(g, a, fa, b, fb, ROOT_TOL);
+        let g_a = model.event_value(ev, phase.bore, ta, ya);
+        if let Some(root) = crossing((ta, g_a), tb, best.map(|b| b.1), g, locate) {
+            if best.is_none_or(|(_, t_best)| root < t_best) {
+                best = Some((ev, root));
             }
-            let gt = g(t);
-            // Positive means "inside the phase"; a zero at the start of a
-            // phase is where it began, not where it ends.
-            if (g_prev > 0.0 && gt <= 0.0) || (g_prev == 0.0 && gt < 0.0) {
-                let root = roots::brent(g, t_prev, g_prev, t, gt, ROOT_TOL);
-                if best.is_none_or(|(_, t_best)| root < t_best) {
-                    best = Some((ev, root));
-                }
-                break;
-            }
-            t_prev = t;
-            g_prev = gt;
         }
     }
     best

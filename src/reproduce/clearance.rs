@@ -40,8 +40,11 @@ pub fn clearance_section(opts: &Options) -> anyhow::Result<String> {
     let dir = opts.out_dir.join(&plan.name);
     let df = read(&dir.join("cases.parquet"))?;
     let ids = u64_column(&df, "case_id")?;
-    let bore: Vec<String> = axis_column(&df, "bore_moment")?.iter().map(|v| v.to_string().trim_matches('"').to_string()).collect();
-    let col = |n: &str| -> anyhow::Result<Vec<f64>> { Ok(f64_column(&df, n)?.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect()) };
+    let bore: Vec<String> =
+        axis_column(&df, "bore_moment")?.iter().map(|v| v.to_string().trim_matches('"').to_string()).collect();
+    let col = |n: &str| -> anyhow::Result<Vec<f64>> {
+        Ok(f64_column(&df, n)?.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect())
+    };
     let (up, down, ge, am, en, sp, tf) = (
         col("clearance_up")?,
         col("clearance_down")?,
@@ -76,7 +79,8 @@ pub fn clearance_section(opts: &Options) -> anyhow::Result<String> {
                 .filter(|&i| sid[i] == r.id)
                 .map(|i| (t[i].unwrap_or(f64::NAN), g[i].unwrap_or(f64::NAN) * 1e3))
                 .collect();
-            let label = if *x == 0.0 { "no free play (linear)".to_string() } else { format!("free play {} mrad", mrad(*x)) };
+            let label =
+                if *x == 0.0 { "no free play (linear)".to_string() } else { format!("free play {} mrad", mrad(*x)) };
             curves.push(Curve { label, color: k, points });
         }
         panels.push(Panel { title: format!("bore_moment = {b}"), curves });
