@@ -16,6 +16,7 @@ use serde_json::{json, Map, Value};
 use crate::error::InputError;
 use crate::gun::field::FieldValue;
 use crate::gun::Gun;
+use crate::integrator::roots;
 use crate::output::parquet::{value_column, Metadata, TableWriter};
 use crate::reductions::{simulate, Reductions};
 use crate::study::{AxisKind, Plan};
@@ -310,101 +311,47 @@ fn bisect(s: &Search, idx: &[usize], (a, ma): (f64, f64), (b, mb): (f64, f64)) -
     out
 }
 
-/// The crossing of the level in [a, b] (f(a)·f(b) < 0) by Brent's method:
-/// inverse quadratic or secant steps when they stay inside and shrink the
-/// bracket fast enough, bisection otherwise, until the bracket is narrower
-/// than the tolerance.
+/// The crossing of the level in [a, b] (f(a)·f(b) < 0) by Brent's method
+/// (the engine's own, [`roots::brent_bracket`]), each evaluation a new solve,
+/// until the bracket is narrower than the tolerance.
 fn brent(s: &Search, idx: &[usize], (a, fa, ma): (f64, f64, f64), (b, fb, mb): (f64, f64, f64)) -> Crossing {
-    // b is the best estimate, c the other end of the bracket [b, c].
-    let (mut a, mut fa, mut _ma) = (a, fa, ma);
-    let (mut b, mut fb, mut m_b) = (b, fb, mb);
-    let (mut c, mut fc, mut m_c) = (a, fa, ma);
-    let (mut d, mut e) = (b - a, b - a);
+    let axis = &s.plan.axes[s.axis].fields[0].path;
+    // Every point solved, so the bracket's ends report the metric as solved.
+    let mut solved: Vec<(f64, f64)> = vec![(a, ma), (b, mb)];
     let mut solves = 0;
-    for _ in 0..300 {
-        if fb.signum() == fc.signum() {
-            c = a;
-            fc = fa;
-            m_c = _ma;
-            d = b - a;
-            e = d;
-        }
-        if fc.abs() < fb.abs() {
-            a = b;
-            b = c;
-            c = a;
-            fa = fb;
-            fb = fc;
-            fc = fa;
-            std::mem::swap(&mut m_b, &mut m_c);
-            _ma = m_c;
-        }
-        let tol1 = (2.0 * f64::EPSILON * b.abs()).max(0.49 * s.tol);
-        let xm = 0.5 * (c - b);
-        if (c - b).abs() < s.tol || fb == 0.0 || xm.abs() <= 2.0 * f64::EPSILON * b.abs() {
-            let (lo, hi, m_lo, m_hi) = if b <= c { (b, c, m_b, m_c) } else { (c, b, m_c, m_b) };
-            return Crossing { lo, hi, m_lo, m_hi, value: Some(b), solves, error: None };
-        }
-        if e.abs() >= tol1 && fa.abs() > fb.abs() {
-            let sfa = fb / fa;
-            let (mut p, mut q);
-            if a == c {
-                p = 2.0 * xm * sfa;
-                q = 1.0 - sfa;
-            } else {
-                let qq = fa / fc;
-                let r = fb / fc;
-                p = sfa * (2.0 * xm * qq * (qq - r) - (b - a) * (r - 1.0));
-                q = (qq - 1.0) * (r - 1.0) * (sfa - 1.0);
-            }
-            if p > 0.0 {
-                q = -q;
-            }
-            p = p.abs();
-            if 2.0 * p < (3.0 * xm * q - (tol1 * q).abs()).min((e * q).abs()) {
-                e = d;
-                d = p / q;
-            } else {
-                d = xm;
-                e = d;
-            }
-        } else {
-            d = xm;
-            e = d;
-        }
-        a = b;
-        fa = fb;
-        _ma = m_b;
-        b += if d.abs() > tol1 { d } else { tol1 * xm.signum() };
-        solves += 1;
-        match s.at(idx, b) {
-            Ok(m) => {
-                m_b = m;
-                fb = s.f(m);
-            }
-            Err(err) => {
-                let (lo, hi) = (a.min(c), a.max(c));
-                return Crossing {
-                    lo,
-                    hi,
-                    m_lo: f64::NAN,
-                    m_hi: f64::NAN,
-                    value: None,
-                    solves,
-                    error: Some(format!("{} = {b}: {err}", s.plan.axes[s.axis].fields[0].path)),
-                };
+    // Brent stops at a half-width of 0.5·tol plus rounding: 0.98·T keeps
+    // the bracket narrower than T.
+    let result = roots::brent_bracket(
+        |x| {
+            solves += 1;
+            let m = s.at(idx, x).map_err(|e| format!("{axis} = {x}: {e}"))?;
+            solved.push((x, m));
+            Ok(s.f(m))
+        },
+        a,
+        fa,
+        b,
+        fb,
+        0.98 * s.tol,
+    );
+    let metric_at = |x: f64| solved.iter().rev().find(|(p, _)| *p == x).map(|(_, m)| *m).unwrap_or(f64::NAN);
+    match result {
+        Ok(r) => {
+            let (lo, hi) = (r.best.min(r.other), r.best.max(r.other));
+            let converged = hi - lo < s.tol || r.f_best == 0.0 || hi - lo <= 4.0 * f64::EPSILON * r.best.abs();
+            Crossing {
+                lo,
+                hi,
+                m_lo: metric_at(lo),
+                m_hi: metric_at(hi),
+                value: Some(r.best),
+                solves,
+                error: (!converged).then(|| "Brent's method did not converge in 200 steps".to_string()),
             }
         }
-    }
-    let (lo, hi, m_lo, m_hi) = if b <= c { (b, c, m_b, m_c) } else { (c, b, m_c, m_b) };
-    Crossing {
-        lo,
-        hi,
-        m_lo,
-        m_hi,
-        value: Some(b),
-        solves,
-        error: Some("Brent's method did not converge in 300 steps".into()),
+        Err(error) => {
+            Crossing { lo: a, hi: b, m_lo: f64::NAN, m_hi: f64::NAN, value: None, solves, error: Some(error) }
+        }
     }
 }
 

@@ -4,11 +4,37 @@
 /// (or one of them zero). Returns `t` with a sign change of `g` within
 /// `[t - tol, t + tol]`; `tol` is absolute, in the units of `t`.
 pub fn brent(mut g: impl FnMut(f64) -> f64, a: f64, fa: f64, b: f64, fb: f64, tol: f64) -> f64 {
+    match brent_bracket(|t| Ok::<f64, std::convert::Infallible>(g(t)), a, fa, b, fb, tol) {
+        Ok(r) => r.best,
+        Err(never) => match never {},
+    }
+}
+
+/// Where [`brent_bracket`] stopped: the best estimate and the other end of
+/// the final bracket, with `g` at both.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bracket {
+    pub best: f64,
+    pub f_best: f64,
+    pub other: f64,
+    pub f_other: f64,
+}
+
+/// [`brent`] for a function that may fail (an error ends the search and is
+/// returned), giving the final bracket as well as the root estimate.
+pub fn brent_bracket<E>(
+    mut g: impl FnMut(f64) -> Result<f64, E>,
+    a: f64,
+    fa: f64,
+    b: f64,
+    fb: f64,
+    tol: f64,
+) -> Result<Bracket, E> {
     if fa == 0.0 {
-        return a;
+        return Ok(Bracket { best: a, f_best: fa, other: a, f_other: fa });
     }
     if fb == 0.0 {
-        return b;
+        return Ok(Bracket { best: b, f_best: fb, other: b, f_other: fb });
     }
     debug_assert!(fa.signum() != fb.signum(), "brent needs a bracket");
     let (mut a, mut fa, mut b, mut fb) = (a, fa, b, fb);
@@ -33,7 +59,7 @@ pub fn brent(mut g: impl FnMut(f64) -> f64, a: f64, fa: f64, b: f64, fb: f64, to
         let tol1 = 2.0 * f64::EPSILON * b.abs() + 0.5 * tol;
         let xm = 0.5 * (c - b);
         if xm.abs() <= tol1 || fb == 0.0 {
-            return b;
+            return Ok(Bracket { best: b, f_best: fb, other: c, f_other: fc });
         }
         if e.abs() >= tol1 && fa.abs() > fb.abs() {
             // Inverse quadratic (or secant) interpolation.
@@ -68,9 +94,9 @@ pub fn brent(mut g: impl FnMut(f64) -> f64, a: f64, fa: f64, b: f64, fb: f64, to
         a = b;
         fa = fb;
         b += if d.abs() > tol1 { d } else { tol1.copysign(xm) };
-        fb = g(b);
+        fb = g(b)?;
     }
-    b
+    Ok(Bracket { best: b, f_best: fb, other: c, f_other: fc })
 }
 
 /// Whether a function may vanish inside a step of length `h` with end
