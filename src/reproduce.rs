@@ -131,15 +131,22 @@ fn layout_text(r: &Ranked) -> String {
     r.layout.iter().map(|(a, v)| format!("{a} = {v}")).collect::<Vec<_>>().join(", ")
 }
 
+/// Runs a committed study into `opts.out_dir` (a failed case is an error):
+/// its plan and results folder.
+pub(crate) fn run_study(text: &str, file: &str, opts: &Options) -> anyhow::Result<(Plan, PathBuf)> {
+    let plan = Plan::from_text(text, file, Path::new("studies"))?;
+    let summary = runner::run(&plan, &RunOptions::new(opts.out_dir.clone(), opts.jobs, opts.progress))?;
+    anyhow::ensure!(summary.failed == 0, "{}: {} case(s) failed", plan.name, summary.failed);
+    let dir = opts.out_dir.join(&plan.name);
+    Ok((plan, dir))
+}
+
 /// Runs the layout study, ranks it per formulation (worst-case abs_max, and
 /// the Pareto set of worst-case abs_max against worst-case |gamma_exit|) and
 /// returns the report section.
 pub fn layouts_section(opts: &Options) -> anyhow::Result<String> {
     use std::fmt::Write as _;
-    let plan = Plan::from_text(LAYOUTS, "studies/layouts.json", Path::new("studies"))?;
-    let summary = runner::run(&plan, &RunOptions::new(opts.out_dir.clone(), opts.jobs, opts.progress))?;
-    anyhow::ensure!(summary.failed == 0, "layouts: {} case(s) failed", summary.failed);
-    let dir = opts.out_dir.join(&plan.name);
+    let (plan, dir) = run_study(LAYOUTS, "studies/layouts.json", opts)?;
     let spec = Spec {
         group: vec!["e".into(), "d".into()],
         per: vec!["bore_moment".into()],

@@ -3,13 +3,10 @@
 //! excursion against the free play, and the tooth impacts.
 
 use std::fmt::Write as _;
-use std::path::Path;
 
-use super::Options;
+use super::{run_study, Options};
 use crate::output::parquet::{axis_column, f64_column, read, u64_column};
 use crate::plot::{self, Curve, Figure, Panel};
-use crate::runner::{self, RunOptions};
-use crate::study::Plan;
 
 pub const CLEARANCE: &str = include_str!("../../studies/clearance.json");
 
@@ -34,10 +31,7 @@ fn mrad(x: f64) -> String {
 
 /// Runs the study, draws `clearance/clearance.svg|png`, returns the section.
 pub fn clearance_section(opts: &Options) -> anyhow::Result<String> {
-    let plan = Plan::from_text(CLEARANCE, "studies/clearance.json", Path::new("studies"))?;
-    let summary = runner::run(&plan, &RunOptions::new(opts.out_dir.clone(), opts.jobs, opts.progress))?;
-    anyhow::ensure!(summary.failed == 0, "clearance: {} case(s) failed", summary.failed);
-    let dir = opts.out_dir.join(&plan.name);
+    let (plan, dir) = run_study(CLEARANCE, "studies/clearance.json", opts)?;
     let df = read(&dir.join("cases.parquet"))?;
     let ids = u64_column(&df, "case_id")?;
     let bore: Vec<String> =

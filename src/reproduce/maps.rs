@@ -7,12 +7,11 @@ use std::path::Path;
 
 use serde_json::Value;
 
-use super::Options;
+use super::{run_study, Options};
 use crate::boundary::{self, Row};
 use crate::gun::field::FieldValue;
 use crate::plot;
 use crate::rank::Agg;
-use crate::runner::{self, RunOptions};
 use crate::study::Plan;
 
 pub const MAP_ED: &str = include_str!("../../studies/map_ed.json");
@@ -67,10 +66,7 @@ fn reversal_text(rows: &[Row], bore: &str, e: f64) -> String {
 /// Runs the map study and the boundary search; returns the report section
 /// and the note that goes beside claim F5b.
 pub fn maps_section(opts: &Options) -> anyhow::Result<(String, String)> {
-    let plan = Plan::from_text(MAP_ED, "studies/map_ed.json", Path::new("studies"))?;
-    let summary = runner::run(&plan, &RunOptions::new(opts.out_dir.clone(), opts.jobs, opts.progress))?;
-    anyhow::ensure!(summary.failed == 0, "map_ed: {} case(s) failed", summary.failed);
-    let dir = opts.out_dir.join(&plan.name);
+    let (plan, dir) = run_study(MAP_ED, "studies/map_ed.json", opts)?;
     let bplan = boundary_plan()?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.jobs.max(1)).build()?;
     let bopts = boundary::Options { axis: "d".into(), metric: "initial_direction".into(), level: None, tol: None };

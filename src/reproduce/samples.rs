@@ -3,28 +3,17 @@
 //! tolerances spread it (`studies/tolerances.json`).
 
 use std::fmt::Write as _;
-use std::path::Path;
 
-use super::Options;
+use super::{run_study, Options};
 use crate::plot;
-use crate::runner::{self, RunOptions};
 use crate::sensitivity::{self, Analysis, Values};
 use crate::statistics::{self, Limit, Summary};
-use crate::study::Plan;
 
 pub const SENSITIVITY: &str = include_str!("../../studies/sensitivity.json");
 pub const TOLERANCES: &str = include_str!("../../studies/tolerances.json");
 
 /// The limits the tolerance study is judged by (its description states them).
 pub const TOLERANCE_LIMITS: [&str; 2] = ["|gamma_exit|<=0.65e-3", "abs_max<=1.6e-3"];
-
-fn run_study(text: &str, file: &str, opts: &Options) -> anyhow::Result<(Plan, std::path::PathBuf)> {
-    let plan = Plan::from_text(text, file, Path::new("studies"))?;
-    let summary = runner::run(&plan, &RunOptions::new(opts.out_dir.clone(), opts.jobs, opts.progress))?;
-    anyhow::ensure!(summary.failed == 0, "{}: {} case(s) failed", plan.name, summary.failed);
-    let dir = opts.out_dir.join(&plan.name);
-    Ok((plan, dir))
-}
 
 fn sobol(a: &Analysis, per: &str, metric: &str, param: &str) -> (f64, f64, f64, f64) {
     a.rows
