@@ -408,13 +408,7 @@ pub fn to_json(rows: &[Row]) -> Value {
             .map(|r| {
                 let mut o = Map::new();
                 for (k, v) in &r.others {
-                    o.insert(
-                        k.clone(),
-                        match v {
-                            FieldValue::Num(x) => json!(x),
-                            FieldValue::Str(s) => json!(s),
-                        },
-                    );
+                    o.insert(k.clone(), json!(v));
                 }
                 o.insert("axis".into(), json!(r.axis));
                 o.insert("metric".into(), json!(r.metric));

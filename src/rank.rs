@@ -305,13 +305,6 @@ pub fn study_axes(dir: &Path) -> anyhow::Result<Vec<String>> {
     Ok(recorded_axes(&v))
 }
 
-fn value_json(v: &FieldValue) -> Value {
-    match v {
-        FieldValue::Num(x) => json!(x),
-        FieldValue::Str(s) => json!(s),
-    }
-}
-
 /// The ranking as JSON objects, best first.
 pub fn to_json(ranked: &[Ranked], spec: &Spec) -> Value {
     Value::Array(
@@ -321,7 +314,7 @@ pub fn to_json(ranked: &[Ranked], spec: &Spec) -> Value {
                 let mut o = Map::new();
                 o.insert("rank".into(), json!(r.rank));
                 for (a, v) in r.per.iter().chain(&r.layout) {
-                    o.insert(a.clone(), value_json(v));
+                    o.insert(a.clone(), json!(v));
                 }
                 for (obj, v) in spec.by.iter().zip(&r.objectives) {
                     o.insert(obj.column(spec.agg), json!(v));

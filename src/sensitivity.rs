@@ -431,19 +431,12 @@ pub fn write(dir: &Path, a: &Analysis) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn json_value(v: &FieldValue) -> Value {
-    match v {
-        FieldValue::Num(x) => json!(x),
-        FieldValue::Str(s) => json!(s),
-    }
-}
-
 /// The rows as JSON objects (the parquet columns; `pairs` for S2).
 pub fn to_json(a: &Analysis) -> Value {
     let obj = |per: &[(String, FieldValue)], fields: Vec<(&str, Value)>| {
         let mut o = Map::new();
         for (k, v) in per {
-            o.insert(k.clone(), json_value(v));
+            o.insert(k.clone(), json!(v));
         }
         for (k, v) in fields {
             o.insert(k.to_string(), v);

@@ -292,13 +292,7 @@ pub fn to_json(s: &Summary) -> Value {
             .map(|r| {
                 let mut o = Map::new();
                 for (k, v) in &r.per {
-                    o.insert(
-                        k.clone(),
-                        match v {
-                            FieldValue::Num(x) => json!(x),
-                            FieldValue::Str(s) => json!(s),
-                        },
-                    );
+                    o.insert(k.clone(), json!(v));
                 }
                 o.insert("metric".into(), json!(r.metric));
                 o.insert("n".into(), json!(r.n));
