@@ -96,20 +96,6 @@ impl Event {
     }
 }
 
-/// The events that can end a phase: its recoil events, then its gear's.
-#[derive(Debug, Clone, Copy)]
-pub struct Events {
-    list: [Event; 4],
-    len: usize,
-}
-
-impl std::ops::Deref for Events {
-    type Target = [Event];
-    fn deref(&self) -> &[Event] {
-        &self.list[..self.len]
-    }
-}
-
 const RECOIL_EVENTS: &[Event] = &[Event::RecoilStops];
 const COUNTER_EVENTS: &[Event] = &[Event::ReachesBattery, Event::CounterRecoilStops];
 const HELD_EVENTS: &[Event] = &[Event::StartsRecoil, Event::StartsCounterRecoil];
@@ -406,16 +392,6 @@ impl Model {
         }
     }
 
-    /// Every event that can end `phase`: recoil first, then gear.
-    pub fn events(&self, phase: Phase) -> Events {
-        let mut e = Events { list: [Event::RecoilStops; 4], len: 0 };
-        for &ev in self.recoil_events(phase).iter().chain(self.gear_events(phase)) {
-            e.list[e.len] = ev;
-            e.len += 1;
-        }
-        e
-    }
-
     /// A gear event's boundary b and sign s: its event function is s·(γ − b).
     pub fn gear_boundary(&self, event: Event) -> (f64, f64) {
         match event {
@@ -431,10 +407,10 @@ impl Model {
     #[inline]
     pub fn event_value(&self, event: Event, bore: Bore, t: f64, y: &State) -> f64 {
         match event {
-            Event::EngagesUp => self.delta_up - y[GAMMA],
-            Event::EngagesDown => y[GAMMA] + self.delta_down,
-            Event::LeavesUp => y[GAMMA] - self.delta_up,
-            Event::LeavesDown => -self.delta_down - y[GAMMA],
+            Event::EngagesUp | Event::EngagesDown | Event::LeavesUp | Event::LeavesDown => {
+                let (boundary, sign) = self.gear_boundary(event);
+                sign * (y[GAMMA] - boundary)
+            }
             Event::RecoilStops => y[V],
             Event::ReachesBattery => y[X],
             Event::CounterRecoilStops => -y[V],
@@ -467,14 +443,13 @@ impl Model {
         let mut y = *y;
         // Gear events: γ onto the flank's boundary exactly, the other gear phase.
         let gear = match event {
-            Event::EngagesUp => Some((self.delta_up, Gear::Up)),
-            Event::EngagesDown => Some((-self.delta_down, Gear::Down)),
-            Event::LeavesUp => Some((self.delta_up, Gear::Free)),
-            Event::LeavesDown => Some((-self.delta_down, Gear::Free)),
+            Event::EngagesUp => Some(Gear::Up),
+            Event::EngagesDown => Some(Gear::Down),
+            Event::LeavesUp | Event::LeavesDown => Some(Gear::Free),
             _ => None,
         };
-        if let Some((at, gear)) = gear {
-            y[GAMMA] = at;
+        if let Some(gear) = gear {
+            y[GAMMA] = self.gear_boundary(event).0;
             return (Phase { gear, ..phase }, y);
         }
         let motion = match event {

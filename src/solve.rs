@@ -177,11 +177,8 @@ pub(crate) fn gear_event_possible(
 ) -> bool {
     model.gear_events(phase).iter().any(|&ev| {
         let (ga, gb) = (model.event_value(ev, phase.bore, 0.0, ya), model.event_value(ev, phase.bore, 0.0, yb));
-        // d/dt of ±(γ − δ) is ±γ̇, the sign of the γ term.
-        let s = match ev {
-            Event::EngagesDown | Event::LeavesUp => 1.0,
-            _ => -1.0,
-        };
+        // d/dt of s·(γ − b) is s·γ̇.
+        let (_, s) = model.gear_boundary(ev);
         crate::integrator::roots::may_vanish(ga, gb, s * fa[GAMMA], s * fb[GAMMA], h)
     })
 }
