@@ -9,7 +9,7 @@ use anyhow::anyhow;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::render::{legend, line_label, output, register_font, FAMILY, PALETTE};
+use super::render::{legend, line_label, output, register_font, titled, FAMILY, PALETTE};
 
 /// Bars per category, one series each, with a whisker of ± the half-width.
 #[derive(Debug, Clone)]
@@ -81,9 +81,7 @@ where
     DB::ErrorType: 'static,
 {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing failed: {e:?}");
-    root.fill(&WHITE).map_err(err)?;
-    let (top, body) = root.split_vertically(44);
-    top.draw(&Text::new(sheet.title.clone(), (20, 14), (FAMILY, 20).into_font().color(&BLACK))).map_err(err)?;
+    let body = titled(root, &sheet.title, 20).map_err(err)?;
     let cols = sheet.columns.clamp(1, sheet.charts.len().max(1));
     let rows = sheet.charts.len().div_ceil(cols).max(1);
     let areas = body.split_evenly((rows, cols));

@@ -13,7 +13,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::colors::colormaps::ViridisRGB;
 
-use super::render::{output, register_font, FAMILY};
+use super::render::{legend, output, register_font, titled, FAMILY};
 use crate::error::InputError;
 use crate::gun::field::{FieldKey, FieldValue};
 use crate::output::parquet::{axis_column, f64_column, ids_and_status, read};
@@ -338,9 +338,7 @@ where
     DB::ErrorType: 'static,
 {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing failed: {e:?}");
-    root.fill(&WHITE).map_err(err)?;
-    let (top, body) = root.split_vertically(44);
-    top.draw(&Text::new(map.title.clone(), (20, 14), (FAMILY, 18).into_font().color(&BLACK))).map_err(err)?;
+    let body = titled(root, &map.title, 18).map_err(err)?;
     let width = body.dim_in_pixel().0;
     let (plots, bar) = body.split_horizontally(width - BAR);
     let all: Vec<f64> =
@@ -445,14 +443,7 @@ where
                 .legend(|(x, y)| TriangleMarker::new((x + 8, y), 7, RED.filled()));
         }
         if !p.boundary.is_empty() || !p.pareto.is_empty() || p.best.is_some() {
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::LowerRight)
-                .label_font((FAMILY, 12))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.4))
-                .draw()
-                .map_err(err)?;
+            legend(&mut chart, SeriesLabelPosition::LowerRight, 12).map_err(err)?;
         }
     }
     // The colour bar (or the discrete legend), labelled.

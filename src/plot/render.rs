@@ -47,9 +47,7 @@ where
     DB::ErrorType: 'static,
 {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing failed: {e:?}");
-    root.fill(&WHITE).map_err(err)?;
-    let (top, body) = root.split_vertically(44);
-    top.draw(&Text::new(fig.title.clone(), (20, 14), (FAMILY, 20).into_font().color(&BLACK))).map_err(err)?;
+    let body = titled(root, &fig.title, 20).map_err(err)?;
     let (mut ymin, mut ymax, mut xmax) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
     for p in &fig.panels {
         for c in &p.curves {
@@ -95,6 +93,19 @@ where
     }
     root.present().map_err(err)?;
     Ok(())
+}
+
+/// A white page with `title` in a 44 px band at the top; returns the area
+/// below it.
+pub(super) fn titled<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    size: u32,
+) -> Result<DrawingArea<DB, Shift>, DrawingAreaErrorKind<DB::ErrorType>> {
+    root.fill(&WHITE)?;
+    let (top, body) = root.split_vertically(44);
+    top.draw(&Text::new(title.to_string(), (20, 14), (FAMILY, size).into_font().color(&BLACK)))?;
+    Ok(body)
 }
 
 /// Names a drawn line in the legend, with a short stroke of its colour.
