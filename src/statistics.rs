@@ -176,11 +176,12 @@ fn summarize(df: &DataFrame, per: &[String], metrics: &[String], opts: &Options)
     let mut out =
         Summary { per: per.to_vec(), quantiles: opts.quantiles.clone(), rows: Vec::new(), values: Vec::new() };
     let groups = group_rows(0..ids.len(), |r| per_cols.iter().map(|c| c[r].key()).collect::<Vec<FieldKey>>());
+    // Each metric's column read once, not once per combination.
+    let columns: Vec<Vec<Option<f64>>> = metrics.iter().map(|m| f64_column(df, m)).collect::<anyhow::Result<_>>()?;
     for rows in groups {
         let per_values: Vec<(String, FieldValue)> =
             per.iter().zip(&per_cols).map(|(a, c)| (a.clone(), c[rows[0]].clone())).collect();
-        for metric in metrics {
-            let col = f64_column(df, metric)?;
+        for (metric, col) in metrics.iter().zip(&columns) {
             let n_failed = rows.iter().filter(|&&r| !ok[r]).count();
             // A solved case without the metric (no frequency with fewer than
             // two maxima) is neither counted nor failed.
