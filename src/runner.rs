@@ -387,29 +387,32 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                 Some(_) => Some(TableWriter::create(&work.table("series.parquet"), meta.pairs("series"))?),
                 None => None,
             };
+            let (no_cases, no_series) = (empty_cases(&plan.columns)?, empty_series()?);
             let mut n = Counts::default();
             for batch in rx {
-                let (df, sdf) = match batch {
+                // Each chunk is encoded once, into its part; the tables get
+                // the part's row groups as they are.
+                let k = match batch {
                     Batch::Solved(k, rows, srows) => {
                         let df = cases_frame(&plan.columns, &rows)?;
                         let sdf = if series.is_some() { Some(series_frame(&srows)?) } else { None };
                         work.write_part(k, &df, sdf.as_ref(), &meta.pairs("part"))?;
-                        (df, sdf)
+                        n.add(&df)?;
+                        k
                     }
-                    Batch::Stored(k) => work.read_part(k)?,
+                    Batch::Stored(k) => {
+                        n.add(&work.read_part_cases(k)?)?;
+                        k
+                    }
                 };
-                n.add(&df)?;
-                cases.write(&df)?;
-                if let (Some(w), Some(sdf)) = (series.as_mut(), sdf) {
-                    n.series_rows += sdf.height() as u64;
-                    if sdf.height() > 0 {
-                        w.write(&sdf)?;
-                    }
+                work.copy_part("cases", k, &mut cases, &no_cases)?;
+                if let Some(w) = series.as_mut() {
+                    n.series_rows += work.copy_part("series", k, w, &no_series)?;
                 }
             }
-            cases.finish(empty_cases(&plan.columns)?)?;
+            cases.finish(no_cases)?;
             if let Some(w) = series {
-                w.finish(empty_series()?)?;
+                w.finish(no_series)?;
             }
             Ok(n)
         });

@@ -78,30 +78,57 @@ fn field(path: &str, msg: String) -> GunError {
     GunError::Field { path: path.to_string(), msg }
 }
 
+// The checks run for every case of a study: the test inline, the message
+// built out of line, only for a bad value.
+#[inline]
 fn finite(path: &str, x: f64) -> Result<f64, GunError> {
     if x.is_finite() {
         Ok(x)
     } else {
-        Err(field(path, format!("must be a finite number, got {x}")))
+        Err(not_finite(path, x))
     }
 }
 
+#[cold]
+#[inline(never)]
+fn not_finite(path: &str, x: f64) -> GunError {
+    field(path, format!("must be a finite number, got {x}"))
+}
+
+#[inline]
 fn positive(path: &str, x: f64, what: &str) -> Result<f64, GunError> {
-    finite(path, x)?;
-    if x > 0.0 {
+    if x.is_finite() && x > 0.0 {
         Ok(x)
     } else {
-        Err(field(path, format!("{what} must be > 0, got {x}; give a positive value in SI units")))
+        Err(not_positive(path, x, what))
     }
 }
 
+#[cold]
+#[inline(never)]
+fn not_positive(path: &str, x: f64, what: &str) -> GunError {
+    if !x.is_finite() {
+        return not_finite(path, x);
+    }
+    field(path, format!("{what} must be > 0, got {x}; give a positive value in SI units"))
+}
+
+#[inline]
 fn non_negative(path: &str, x: f64, what: &str) -> Result<f64, GunError> {
-    finite(path, x)?;
-    if x >= 0.0 {
+    if x.is_finite() && x >= 0.0 {
         Ok(x)
     } else {
-        Err(field(path, format!("{what} must be ≥ 0, got {x}")))
+        Err(negative(path, x, what))
     }
+}
+
+#[cold]
+#[inline(never)]
+fn negative(path: &str, x: f64, what: &str) -> GunError {
+    if !x.is_finite() {
+        return not_finite(path, x);
+    }
+    field(path, format!("{what} must be ≥ 0, got {x}"))
 }
 
 impl Gun {

@@ -230,10 +230,11 @@ impl<V: StateVec> Interpolant<V> {
     #[inline]
     pub fn poly(&self, i: usize) -> Poly {
         let mut c = [0.0; 7];
-        for (j, f) in self.coef[..self.n_coef].iter().rev().enumerate() {
-            c[j] = f.as_slice()[i];
+        let n = self.n_coef;
+        for (c, f) in c.iter_mut().zip(self.coef[..n].iter().rev()) {
+            *c = f.as_slice()[i];
         }
-        Poly { t0: self.t0, h: self.h, y0: self.y0.as_slice()[i], c, n: self.n_coef }
+        Poly { t0: self.t0, h: self.h, y0: self.y0.as_slice()[i], c, n }
     }
 
     /// One component at `t` (the same arithmetic as [`Interpolant::poly`]'s
@@ -259,6 +260,12 @@ impl Poly {
     /// The value and the derivative in the step coordinate x = (t − t0)/h.
     #[inline]
     fn eval_dx(&self, x: f64) -> (f64, f64) {
+        // DOP853's seven coefficients unrolled (the same operations).
+        let (y, dy) = if self.n == DENSE_COEFS { eval_dx_n::<DENSE_COEFS>(&self.c, x) } else { self.eval_dx_any(x) };
+        (y + self.y0, dy)
+    }
+
+    fn eval_dx_any(&self, x: f64) -> (f64, f64) {
         let (mut y, mut dy) = (0.0, 0.0);
         for (j, c) in self.c[..self.n].iter().enumerate() {
             let (w, dw) = if j % 2 == 0 { (x, 1.0) } else { (1.0 - x, -1.0) };
@@ -266,7 +273,7 @@ impl Poly {
             dy = dy * w + u * dw;
             y = u * w;
         }
-        (y + self.y0, dy)
+        (y, dy)
     }
 
     /// A root in the bracket `[a, b]` (`fa = p(a)`, `fb = p(b)` of opposite
@@ -329,13 +336,43 @@ impl Poly {
     #[inline]
     pub fn eval(&self, t: f64) -> f64 {
         let x = (t - self.t0) / self.h;
-        let mut y = 0.0;
-        for (j, c) in self.c[..self.n].iter().enumerate() {
-            y += c;
-            y *= if j % 2 == 0 { x } else { 1.0 - x };
-        }
+        let y =
+            if self.n == DENSE_COEFS { eval_n::<DENSE_COEFS>(&self.c, x) } else { eval_n_any(&self.c[..self.n], x) };
         y + self.y0
     }
+}
+
+/// Coefficients of the continuous extension besides `y0` (DOP853's: three
+/// from the ends, four from the stages).
+const DENSE_COEFS: usize = 7;
+
+/// [`Poly::eval_dx`] without `y0` over the first `N` coefficients, unrolled.
+#[inline(always)]
+fn eval_dx_n<const N: usize>(c: &[f64; 7], x: f64) -> (f64, f64) {
+    let (mut y, mut dy) = (0.0, 0.0);
+    for (j, c) in c.iter().enumerate().take(N) {
+        let (w, dw) = if j % 2 == 0 { (x, 1.0) } else { (1.0 - x, -1.0) };
+        let u = y + c;
+        dy = dy * w + u * dw;
+        y = u * w;
+    }
+    (y, dy)
+}
+
+/// [`Poly::eval`] without `y0` over the first `N` coefficients, unrolled.
+#[inline(always)]
+fn eval_n<const N: usize>(c: &[f64; 7], x: f64) -> f64 {
+    eval_n_any(&c[..N], x)
+}
+
+#[inline(always)]
+fn eval_n_any(c: &[f64], x: f64) -> f64 {
+    let mut y = 0.0;
+    for (j, c) in c.iter().enumerate() {
+        y += c;
+        y *= if j % 2 == 0 { x } else { 1.0 - x };
+    }
+    y
 }
 
 /// The vector kernel of [`Interpolant::eval_into`] (see [`combine_kernel`]).

@@ -7,8 +7,8 @@ use std::path::Path;
 
 use anyhow::Context as _;
 use polars::prelude::{
-    BatchedWriter, Column, DataFrame, DataType, KeyValueMetadata, ParquetCompression, ParquetReader, ParquetWriter,
-    SerReader, StatisticsOptions,
+    BatchedWriter, Column, DataFrame, DataType, KeyValueMetadata, NamedFrom, ParquetCompression, ParquetReader,
+    ParquetWriter, SerReader, Series, StatisticsOptions,
 };
 
 use polars_parquet::parquet::page::CompressedPage;
@@ -78,12 +78,11 @@ impl Metadata {
     }
 }
 
-/// How a table is compressed: zstd for the tables users read, LZ4 for a
-/// run's chunk files (read back once, when the run is assembled or resumed).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Codec {
-    Final,
-    Part,
+/// zstd's level 1: the tables come out as small as at its default level 3
+/// (41.77 against 41.75 MB for 500 000 cases) for 1.5 k fewer instructions
+/// a case (BENCHMARKS.md).
+fn zstd_level() -> polars_parquet::write::ZstdLevel {
+    polars_parquet::write::ZstdLevel::try_new(1).expect("zstd has a level 1")
 }
 
 /// A Parquet table written batch by batch under a temporary name; on
@@ -92,19 +91,14 @@ pub struct TableWriter {
     staged: Staged,
     writer: Option<BatchedWriter<File>>,
     meta: Vec<(String, String)>,
-    codec: Codec,
     rows: u64,
 }
 
 impl TableWriter {
     pub fn create(dest: &Path, meta: Vec<(String, String)>) -> anyhow::Result<TableWriter> {
-        TableWriter::create_with(dest, meta, Codec::Final)
-    }
-
-    pub fn create_with(dest: &Path, meta: Vec<(String, String)>, codec: Codec) -> anyhow::Result<TableWriter> {
         let staged = Staged::new(dest);
         File::create(&staged.tmp).with_context(|| format!("cannot create `{}`", staged.tmp.display()))?;
-        Ok(TableWriter { staged, writer: None, meta, codec, rows: 0 })
+        Ok(TableWriter { staged, writer: None, meta, rows: 0 })
     }
 
     /// Appends `df` as one row group.
@@ -117,7 +111,7 @@ impl TableWriter {
     }
 
     /// Appends a row group encoded by another writer of the same schema
-    /// (`like`, an empty frame of it) and codec, byte for byte.
+    /// (`like`, an empty frame of it), byte for byte.
     pub fn copy(&mut self, like: &DataFrame, rg: &EncodedRowGroup) -> anyhow::Result<()> {
         self.start(like)?;
         let w = self.writer.as_mut().expect("writer started");
@@ -131,23 +125,9 @@ impl TableWriter {
         if self.writer.is_none() {
             let file = File::create(&self.staged.tmp)
                 .with_context(|| format!("cannot create `{}`", self.staged.tmp.display()))?;
-            // Parts are read back once, whole: no statistics, fast codec.
-            let (compression, statistics) = match self.codec {
-                Codec::Final => (ParquetCompression::Zstd(None), StatisticsOptions::default()),
-                Codec::Part => (
-                    ParquetCompression::Lz4Raw,
-                    StatisticsOptions {
-                        min_value: false,
-                        max_value: false,
-                        distinct_count: false,
-                        null_count: false,
-                        binary_statistics_truncate_length: None,
-                    },
-                ),
-            };
             let w = ParquetWriter::new(file)
-                .with_compression(compression)
-                .with_statistics(statistics)
+                .with_compression(ParquetCompression::Zstd(Some(zstd_level())))
+                .with_statistics(StatisticsOptions::default())
                 .with_key_value_metadata(Some(KeyValueMetadata::from_static(self.meta.clone())))
                 .set_parallel(false)
                 .batched(df.schema())
@@ -333,21 +313,38 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
     // Each row's values once, not once per column.
     let values: Vec<Option<[(&str, f64); Reductions::COLUMNS.len()]>> =
         rows.iter().map(|r| r.outcome.as_ref().ok().map(Reductions::values)).collect();
+    // Without failed cases the columns have no nulls: built from plain
+    // values (polars' option builder costs several times more per value),
+    // the same table.
+    let all_ok = values.iter().all(Option::is_some);
     for (k, name) in Reductions::COLUMNS.iter().enumerate() {
-        if *name == "initial_direction" {
-            let v: Vec<Option<i32>> =
-                rows.iter().map(|r| r.outcome.as_ref().ok().map(|x| x.initial_direction)).collect();
-            cols.push(Column::new((*name).into(), v));
+        let col = if *name == "initial_direction" {
+            let v = rows.iter().map(|r| r.outcome.as_ref().ok().map(|x| x.initial_direction));
+            optional_column(name, all_ok, v)
         } else if *name == "gear_engagements" {
-            let v: Vec<Option<u32>> =
-                rows.iter().map(|r| r.outcome.as_ref().ok().map(|x| x.gear_engagements)).collect();
-            cols.push(Column::new((*name).into(), v));
+            let v = rows.iter().map(|r| r.outcome.as_ref().ok().map(|x| x.gear_engagements));
+            optional_column(name, all_ok, v)
         } else {
-            let v: Vec<Option<f64>> = values.iter().map(|x| x.map(|x| x[k].1)).collect();
-            cols.push(Column::new((*name).into(), v));
-        }
+            optional_column(name, all_ok, values.iter().map(|x| x.map(|x| x[k].1)))
+        };
+        cols.push(col);
     }
     Ok(DataFrame::new(n, cols)?)
+}
+
+/// A column of optional values; `none_missing` says that every value is
+/// present.
+fn optional_column<T>(name: &str, none_missing: bool, values: impl Iterator<Item = Option<T>>) -> Column
+where
+    Series: NamedFrom<Vec<T>, [T]> + NamedFrom<Vec<Option<T>>, [Option<T>]>,
+{
+    if none_missing {
+        let v: Vec<T> = values.map(|x| x.expect("no value is missing")).collect();
+        Series::new(name.into(), v).into()
+    } else {
+        let v: Vec<Option<T>> = values.collect();
+        Series::new(name.into(), v).into()
+    }
 }
 
 /// A column of axis values: f64 when all are numbers, else names.

@@ -24,7 +24,7 @@ use polars::prelude::DataFrame;
 use serde::{Deserialize, Serialize};
 
 use crate::error::InputError;
-use crate::output::parquet::{read, Codec, TableWriter};
+use crate::output::parquet::{read, RowGroups, TableWriter};
 use crate::output::write_atomic;
 use crate::study::Plan;
 
@@ -71,6 +71,11 @@ impl Shard {
 struct RunManifest {
     study_hash: String,
     version: String,
+    /// How the parts are encoded (1: LZ4 scratch files re-encoded into the
+    /// tables; 2: encoded as the tables and copied into them). A run whose
+    /// parts are of another format is not resumed.
+    #[serde(default)]
+    parts_format: u32,
     first: u64,
     end: u64,
     chunk: u64,
@@ -128,6 +133,8 @@ pub struct Work {
 }
 
 const VERSION: &str = concat!("backlash ", env!("CARGO_PKG_VERSION"));
+/// See [`RunManifest::parts_format`].
+const PARTS_FORMAT: u32 = 2;
 
 impl Work {
     pub fn new(plan: &Plan, out_dir: &Path, shard: Option<Shard>, chunk: u64) -> Work {
@@ -168,6 +175,7 @@ impl Work {
         RunManifest {
             study_hash: self.hash.clone(),
             version: VERSION.into(),
+            parts_format: PARTS_FORMAT,
             first: self.range.start,
             end: self.range.end,
             chunk: self.chunk,
@@ -225,7 +233,7 @@ impl Work {
                     let why = if m.study_hash != self.hash {
                         "the study file changed since (its resolved form has another hash)".to_string()
                     } else {
-                        format!("it was made by {} with other chunks", m.version)
+                        format!("it was made by {} with other chunks or parts", m.version)
                     };
                     return Err(InputError(format!(
                         "cannot resume {what} in `{}`: {why}. Restore the study it was started with, or run without --resume to discard the partial run and start afresh",
@@ -297,21 +305,36 @@ impl Work {
         meta: &[(String, String)],
     ) -> anyhow::Result<()> {
         if let Some(s) = series {
-            let mut t = TableWriter::create_with(&self.part("series", k), meta.to_vec(), Codec::Part)?;
+            let mut t = TableWriter::create(&self.part("series", k), meta.to_vec())?;
             t.write(s)?;
             t.finish(s.clone())?;
         }
-        let mut t = TableWriter::create_with(&self.part("cases", k), meta.to_vec(), Codec::Part)?;
+        let mut t = TableWriter::create(&self.part("cases", k), meta.to_vec())?;
         t.write(cases)?;
         t.finish(cases.clone())?;
         Ok(())
     }
 
-    /// Reads chunk `k`'s parts back.
-    pub fn read_part(&self, k: usize) -> anyhow::Result<(DataFrame, Option<DataFrame>)> {
-        let cases = read(&self.part("cases", k))?;
-        let series = if self.series { Some(read(&self.part("series", k))?) } else { None };
-        Ok((cases, series))
+    /// Appends chunk `k`'s `kind` part (`cases` or `series`) to `table` as
+    /// it is encoded: a part is encoded exactly as the final table, so
+    /// every chunk is encoded once. `like` is an empty frame of the table's
+    /// schema. A part without rows adds nothing. Returns the rows added.
+    pub fn copy_part(&self, kind: &str, k: usize, table: &mut TableWriter, like: &DataFrame) -> anyhow::Result<u64> {
+        let part = RowGroups::open(&self.part(kind, k))?;
+        let mut rows = 0;
+        for i in 0..part.len() {
+            let rg = part.encoded(i)?;
+            if rg.rows > 0 {
+                rows += rg.rows as u64;
+                table.copy(like, &rg)?;
+            }
+        }
+        Ok(rows)
+    }
+
+    /// Reads chunk `k`'s cases part back.
+    pub fn read_part_cases(&self, k: usize) -> anyhow::Result<DataFrame> {
+        read(&self.part("cases", k))
     }
 
     /// Writes the done mark and removes the parts: the run is complete.
