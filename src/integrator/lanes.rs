@@ -232,10 +232,13 @@ pub trait LaneSystem: System<Lanes> {
 fn gather(src: &Lanes, lanes: &[usize], dst: &mut Lanes) {
     dst.reshape(lanes.len());
     dst.shared_mut().copy_from_slice(src.shared());
+    let n = src.lanes;
+    assert!(lanes.iter().all(|&l| l < n), "gathered lanes are lanes of the group");
     for j in 0..src.width {
         let s = src.comp(j);
         for (d, &l) in dst.comp_mut(j).iter_mut().zip(lanes) {
-            *d = s[l];
+            // SAFETY: every lane is below `n`, the length of `s` (checked above).
+            *d = unsafe { *s.get_unchecked(l) };
         }
     }
 }

@@ -310,13 +310,30 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
         "error".into(),
         rows.iter().map(|r| r.outcome.as_ref().err().map(String::as_str)).collect::<Vec<Option<&str>>>(),
     ));
-    // Each row's values once, not once per column.
-    let values: Vec<Option<[(&str, f64); Reductions::COLUMNS.len()]>> =
-        rows.iter().map(|r| r.outcome.as_ref().ok().map(Reductions::values)).collect();
     // Without failed cases the columns have no nulls: built from plain
     // values (polars' option builder costs several times more per value),
-    // the same table.
-    let all_ok = values.iter().all(Option::is_some);
+    // the same table. Each row's values are taken once, not once a column.
+    let all_ok = rows.iter().all(|r| r.outcome.is_ok());
+    let mut plain: Vec<Vec<f64>> = Vec::new();
+    let mut optional: Vec<Vec<Option<f64>>> = Vec::new();
+    if all_ok {
+        plain = vec![Vec::with_capacity(n); Reductions::COLUMNS.len()];
+        for r in rows {
+            if let Ok(x) = &r.outcome {
+                for (col, (_, v)) in plain.iter_mut().zip(x.values()) {
+                    col.push(v);
+                }
+            }
+        }
+    } else {
+        optional = vec![Vec::with_capacity(n); Reductions::COLUMNS.len()];
+        for r in rows {
+            let values = r.outcome.as_ref().ok().map(Reductions::values);
+            for (k, col) in optional.iter_mut().enumerate() {
+                col.push(values.map(|v| v[k].1));
+            }
+        }
+    }
     for (k, name) in Reductions::COLUMNS.iter().enumerate() {
         let col = if *name == "initial_direction" {
             let v = rows.iter().map(|r| r.outcome.as_ref().ok().map(|x| x.initial_direction));
@@ -324,8 +341,10 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
         } else if *name == "gear_engagements" {
             let v = rows.iter().map(|r| r.outcome.as_ref().ok().map(|x| x.gear_engagements));
             optional_column(name, all_ok, v)
+        } else if all_ok {
+            Series::new((*name).into(), std::mem::take(&mut plain[k])).into()
         } else {
-            optional_column(name, all_ok, values.iter().map(|x| x.map(|x| x[k].1)))
+            Series::new((*name).into(), std::mem::take(&mut optional[k])).into()
         };
         cols.push(col);
     }

@@ -91,11 +91,7 @@ impl GroupObserver for GroupReducer {
         let fa_dot = e.fa.comp(L_GAMMA_DOT);
         // Lanes not searched: only the sign of γ̇ at the end (branch-free).
         let any = self.any_search;
-        for ((last, &g), &searched) in self.last_sign.iter_mut().zip(yb_dot).zip(&self.search) {
-            let s = sign(g);
-            let keep = (any && searched) || s == 0.0;
-            *last = if keep { *last } else { s };
-        }
+        sign_updates(&mut self.last_sign, yb_dot, &self.search, any);
         let dense = match seg.dense {
             Some(d) if self.any_search => d,
             _ => return,
@@ -155,6 +151,19 @@ impl GroupObserver for GroupReducer {
         for l in 0..y.lanes() {
             self.extrema[l].candidate(t, y.comp(L_GAMMA)[l]);
         }
+    }
+}
+
+/// `last` = the sign of `g` for every lane not `searched` (all lanes when
+/// none is: `any` false) where `g` is not 0; the rest keep theirs.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn sign_updates(last: &mut [f64], g: &[f64], searched: &[bool], any: bool) {
+    let n = last.len();
+    let (g, searched) = (&g[..n], &searched[..n]);
+    for i in 0..n {
+        let s = sign(g[i]);
+        let keep = (any & searched[i]) | (s == 0.0);
+        last[i] = if keep { last[i] } else { s };
     }
 }
 
