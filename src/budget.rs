@@ -8,10 +8,11 @@ use crate::error::InputError;
 use crate::series::{human_bytes, samples_per_case, PARQUET_BYTES_PER_ROW};
 use crate::study::Plan;
 
-/// Bytes a row of `cases.parquet` takes (zstd): 68 B measured on
-/// `bench_1m` (4 axis columns), plus 8 B per further axis column.
+/// Bytes a row of `cases.parquet` takes (zstd): 84 B measured on
+/// `bench_1m` (4 axis columns, every reduction column), plus 8 B per
+/// further axis column.
 fn case_row_bytes(plan: &Plan) -> f64 {
-    68.0 + 8.0 * plan.columns.len().saturating_sub(4) as f64
+    84.0 + 8.0 * plan.columns.len().saturating_sub(4) as f64
 }
 
 /// Rows and estimated bytes of the tables a run of `cases` cases writes.
@@ -35,7 +36,8 @@ impl Output {
     }
 
     /// Space the run needs while it runs: the tables, and the chunk parts
-    /// (LZ4, about 1.2× the tables) they are assembled from, with margin.
+    /// (encoded as the tables, so as large) they are assembled from, with
+    /// margin.
     pub fn peak_bytes(&self) -> f64 {
         3.0 * (self.case_bytes + self.series_bytes)
     }

@@ -1,7 +1,8 @@
 //! Where a run keeps its work: each finished chunk as its own pair of part
 //! files (written under a temporary name, synced, renamed), a manifest of
 //! the run they belong to, and the final tables assembled from them in case
-//! order. Killed at any instant, a run leaves complete part files and no
+//! order, by copying each part's row group as it is encoded (every chunk is
+//! encoded once). Killed at any instant, a run leaves complete part files and no
 //! final table that is partial or from an earlier run; `--resume` solves
 //! only the chunks whose parts are missing.
 //!
@@ -10,7 +11,7 @@
 //!
 //! ```text
 //! W/.parts/run.json                 what the parts are of (study hash, range, chunk)
-//! W/.parts/cases-<k>.parquet        chunk k's rows (LZ4)
+//! W/.parts/cases-<k>.parquet        chunk k's rows, encoded as in the table
 //! W/.parts/series-<k>.parquet       chunk k's series (with `series`)
 //! W/cases.parquet, series.parquet   the assembled tables
 //! W/study.json | W/manifest.json    written last: the run is complete
