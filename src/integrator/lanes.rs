@@ -195,14 +195,23 @@ impl Lanes {
                 let r = a.index(j, first)..a.index(j, first) + m;
                 sum_squares(sa, sb, &a.data[r.clone()], &b.data[r.clone()], &s.data[r]);
             }
-            for i in 0..sh {
-                for (x, y) in sa.iter_mut().zip(sb.iter_mut()) {
-                    *x += ta[i];
-                    *y += tb[i];
-                }
-            }
+            add_shared(sa, sb, &ta[..sh], &tb[..sh]);
             each(sa, sb);
             first += m;
+        }
+    }
+}
+
+/// `sa += ta[i]`, `sb += tb[i]` for i in order: every lane adds the shared
+/// terms after its own, one at a time (its canonical order).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn add_shared(sa: &mut [f64], sb: &mut [f64], ta: &[f64], tb: &[f64]) {
+    let n = sa.len();
+    let sb = &mut sb[..n];
+    for (&a, &b) in ta.iter().zip(tb) {
+        for j in 0..n {
+            sa[j] += a;
+            sb[j] += b;
         }
     }
 }
