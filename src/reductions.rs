@@ -218,9 +218,9 @@ impl Extrema {
         }
     }
 
-    /// Scans one piece of the solution for extrema: γ̇ at the bracketing
-    /// `samples` (time, value) after `(ta, g_a)`, each sign change located as
-    /// a root of the interpolant `dot` of γ̇ and valued on `gamma`'s. `last`
+    /// Scans one piece of the solution for extrema: γ̇'s `values` at the
+    /// bracketing `times` after `(ta, g_a)`, each sign change located as a
+    /// root of the interpolant `dot` of γ̇ and valued on `gamma`'s. `last`
     /// is the sign of γ̇ where it was last non-zero; `slope_a` is γ̈ at `ta`.
     ///
     /// At the start of the motion γ̇ may be 0 (a start from rest): γ̇ then
@@ -228,39 +228,52 @@ impl Extrema {
     /// after `ta`, and a reversal before the first sample (the first
     /// extremum near a direction reversal, a dip of 1e-13 rad or less a few
     /// microseconds in) is located like any other, not missed.
+    #[inline]
     pub(crate) fn scan(
         &mut self,
         last: &mut f64,
         (ta, g_a, slope_a): (f64, f64, f64),
-        samples: impl IntoIterator<Item = (f64, f64)>,
+        times: &[f64; solve::BRACKET_SAMPLES],
+        values: &[f64; solve::BRACKET_SAMPLES],
         dot: impl Fn() -> Poly,
         gamma: impl Fn() -> Poly,
     ) {
-        let from_rest = *last == 0.0 && g_a == 0.0 && slope_a != 0.0;
-        if from_rest {
-            *last = sign(slope_a);
+        let (changes, from_rest) = sign_changes(last, g_a, slope_a, values);
+        if changes != 0 {
+            self.locate(changes, from_rest, (ta, g_a), times, values, dot, gamma);
         }
-        let (mut t_prev, mut g_prev) = (ta, g_a);
-        for (t, g) in samples {
-            let s = sign(g);
-            if s != 0.0 && s != *last && *last != 0.0 {
-                // γ̇ changed sign in [t_prev, t]: an extremum of γ.
-                let root = if g_prev != 0.0 {
-                    dot().root(t_prev, g_prev, t, g, solve::ROOT_TOL)
-                } else if from_rest && t_prev == ta {
-                    // γ̇(ta) = 0 only as the start: just after it γ̇ has the
-                    // sign of γ̈(ta), so the bracket's left end takes that sign.
-                    dot().root(t_prev, *last * f64::MIN_POSITIVE, t, g, solve::ROOT_TOL)
-                } else {
-                    t_prev
-                };
-                self.extremum(root, gamma().eval(root), *last > 0.0);
-            }
-            if s != 0.0 {
-                *last = s;
-            }
-            t_prev = t;
-            g_prev = g;
+    }
+
+    /// The extrema in the brackets `changes` marks ([`sign_changes`]), in
+    /// time order.
+    #[allow(clippy::too_many_arguments)]
+    fn locate(
+        &mut self,
+        mut changes: u32,
+        from_rest: bool,
+        (ta, g_a): (f64, f64),
+        times: &[f64; solve::BRACKET_SAMPLES],
+        values: &[f64; solve::BRACKET_SAMPLES],
+        dot: impl Fn() -> Poly,
+        gamma: impl Fn() -> Poly,
+    ) {
+        while changes != 0 {
+            let k = changes.trailing_zeros() as usize;
+            changes &= changes - 1;
+            let (t_prev, g_prev) = if k == 0 { (ta, g_a) } else { (times[k - 1], values[k - 1]) };
+            let (t, g) = (times[k], values[k]);
+            // γ̇ went from −sign(g) to sign(g) in [t_prev, t]: an extremum of γ.
+            let before = -sign(g);
+            let root = if g_prev != 0.0 {
+                dot().root(t_prev, g_prev, t, g, solve::ROOT_TOL)
+            } else if from_rest && t_prev == ta {
+                // γ̇(ta) = 0 only as the start: just after it γ̇ has the
+                // sign of γ̈(ta), so the bracket's left end takes that sign.
+                dot().root(t_prev, before * f64::MIN_POSITIVE, t, g, solve::ROOT_TOL)
+            } else {
+                t_prev
+            };
+            self.extremum(root, gamma().eval(root), before > 0.0);
         }
     }
 
@@ -384,13 +397,17 @@ impl Observer for Reducer {
                 return;
             }
         };
-        let samples = solve::sample_times(e.ta, e.tb)
-            .skip(1)
-            .map(|t| (t, if t == e.tb { e.yb[GAMMA_DOT] } else { dense.component(GAMMA_DOT, t) }));
+        let mut times = [0.0; solve::BRACKET_SAMPLES];
+        let mut values = [0.0; solve::BRACKET_SAMPLES];
+        for ((x, v), t) in times.iter_mut().zip(values.iter_mut()).zip(solve::sample_times(e.ta, e.tb).skip(1)) {
+            *x = t;
+            *v = if t == e.tb { e.yb[GAMMA_DOT] } else { dense.component(GAMMA_DOT, t) };
+        }
         self.extrema.scan(
             &mut self.last_sign,
             (e.ta, e.ya[GAMMA_DOT], e.fa[GAMMA_DOT]),
-            samples,
+            &times,
+            &values,
             || dense.poly(GAMMA_DOT),
             || dense.poly(GAMMA),
         );
@@ -417,6 +434,36 @@ impl Reducer {
     fn may_have_extremum(&self, e: &Ends) -> bool {
         may_have_extremum(e.ya[GAMMA_DOT], e.yb[GAMMA_DOT], e.fa[GAMMA_DOT], e.fb[GAMMA_DOT], e.tb - e.ta)
     }
+}
+
+/// Where γ̇ changes sign among a piece's bracketing samples `values` after
+/// its start value `g_a`: bit k set when it changes sign between sample k
+/// and the one before (the start for k = 0), by the sign it had where it
+/// was last non-zero (`last`, updated; from rest, the sign of γ̈ at the
+/// start, `slope_a`). Returns the bits and whether the piece starts from
+/// rest. One rule for one case and every lane of a group.
+#[inline(always)]
+pub(crate) fn sign_changes(
+    last: &mut f64,
+    g_a: f64,
+    slope_a: f64,
+    values: &[f64; solve::BRACKET_SAMPLES],
+) -> (u32, bool) {
+    let from_rest = *last == 0.0 && g_a == 0.0 && slope_a != 0.0;
+    if from_rest {
+        *last = sign(slope_a);
+    }
+    let mut changes = 0u32;
+    for (k, &g) in values.iter().enumerate() {
+        let s = sign(g);
+        if s != 0.0 && s != *last && *last != 0.0 {
+            changes |= 1 << k;
+        }
+        if s != 0.0 {
+            *last = s;
+        }
+    }
+    (changes, from_rest)
 }
 
 /// Whether γ̇ may vanish inside a step of length `h` with end values `a`,

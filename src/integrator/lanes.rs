@@ -99,6 +99,14 @@ impl StateVec for Lanes {
         &self.data[..self.len()]
     }
 
+    /// One bounds test (the buffer may be longer than the components in
+    /// use; `i` is one of them).
+    #[inline]
+    fn at(&self, i: usize) -> f64 {
+        debug_assert!(i < self.len());
+        self.data[i]
+    }
+
     #[inline]
     fn as_mut_slice(&mut self) -> &mut [f64] {
         let n = self.len();

@@ -81,6 +81,11 @@ pub struct Stats {
 pub trait StateVec: Clone {
     fn as_slice(&self) -> &[f64];
     fn as_mut_slice(&mut self) -> &mut [f64];
+    /// Component `i` (`as_slice()[i]`; a state type may index faster).
+    #[inline]
+    fn at(&self, i: usize) -> f64 {
+        self.as_slice()[i]
+    }
     /// For every case: `f(Σ (a_i/s_i)², Σ (b_i/s_i)², n)` over the case's own
     /// `n` components, summed in the case's canonical component order; returns
     /// the largest result (NaN as soon as one is NaN).
@@ -232,9 +237,9 @@ impl<V: StateVec> Interpolant<V> {
         let mut c = [0.0; 7];
         let n = self.n_coef;
         for (c, f) in c.iter_mut().zip(self.coef[..n].iter().rev()) {
-            *c = f.as_slice()[i];
+            *c = f.at(i);
         }
-        Poly { t0: self.t0, h: self.h, y0: self.y0.as_slice()[i], c, n }
+        Poly { t0: self.t0, h: self.h, y0: self.y0.at(i), c, n }
     }
 
     /// One component at `t` (the same arithmetic as [`Interpolant::poly`]'s

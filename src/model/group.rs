@@ -127,12 +127,20 @@ impl LaneConsts {
         macro_rules! gather {
             ($($f:ident),*) => {{
                 $(
-                    self.$f.clear();
-                    self.$f.extend(lanes.iter().map(|&l| all.$f[l]));
+                    gather_into(&mut self.$f, &all.$f, lanes);
                 )*
             }};
         }
         lane_fields!(gather)
+    }
+}
+
+/// `dst` = `src[l]` for every `l` of `lanes` (in place, the allocation
+/// kept: this runs at every step some lanes need dense output).
+fn gather_into(dst: &mut Vec<f64>, src: &[f64], lanes: &[usize]) {
+    dst.resize(lanes.len(), 0.0);
+    for (d, &l) in dst.iter_mut().zip(lanes) {
+        *d = src[l];
     }
 }
 

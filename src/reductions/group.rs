@@ -123,11 +123,15 @@ impl GroupObserver for GroupReducer {
             if !self.search[l] {
                 continue;
             }
-            let samples = times.iter().enumerate().map(|(k, &t)| (t, self.samples[k * n + i]));
+            let mut values = [0.0; solve::BRACKET_SAMPLES];
+            for (k, v) in values.iter_mut().enumerate() {
+                *v = self.samples[k * n + i];
+            }
             self.extrema[l].scan(
                 &mut self.last_sign[l],
                 (e.ta, ya_dot[l], fa_dot[l]),
-                samples,
+                &times,
+                &values,
                 || dense.poly(L_GAMMA_DOT, i),
                 || dense.poly(L_GAMMA, i),
             );
