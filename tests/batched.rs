@@ -334,3 +334,47 @@ fn the_progress_rate_is_whole_cases_per_second() {
     assert_eq!(thousands(1_234_567.0), "1,234,567");
     assert_eq!(thousands(0.2), "0");
 }
+
+/// The dense output built for some lanes of a group (gathering only the
+/// stages it reads) is the whole group's dense output on those lanes, bit
+/// for bit, over several steps.
+#[test]
+fn the_dense_output_of_some_lanes_is_the_whole_group_s_bit_for_bit() {
+    use backlash::integrator::{Lanes, Settings, Stepper, SubsetDense, DOP853};
+    let mut guns = Vec::new();
+    for k in ["1.2e7", "2.4e7"] {
+        for zeta in ["0.02", "0.3"] {
+            for e in ["-0.1", "0.05"] {
+                for d in ["-0.6", "0.2", "0.6"] {
+                    let sets = [("k", k.to_string()), ("zeta", zeta.into()), ("e", e.into()), ("d", d.into())];
+                    guns.push(gun(&sets));
+                }
+            }
+        }
+    }
+    let refs: Vec<&Gun> = guns.iter().collect();
+    let group = Group::new(&refs);
+    let settings = Settings { rtol: 1e-8, atol: 1e-12, ..Settings::default() };
+    let mut rk: Stepper<Lanes> = Stepper::with_template(&DOP853, settings, &group.zeros());
+    let mut f = group.system(group.lead.initial_phase());
+    let t_g = group.lead.gun.t_g;
+    rk.restart(&mut f, 0.0, group.initial_state(), t_g).unwrap();
+    let lanes = [1, 4, 5, 9, 17, 23];
+    let mut sub = SubsetDense::new(&group.zeros());
+    for _ in 0..6 {
+        rk.step(&mut f, t_g).unwrap();
+        sub.compute(&rk, &mut f, &lanes);
+        let full = rk.dense(&mut f).clone();
+        let part = sub.interpolant();
+        for (i, &l) in lanes.iter().enumerate() {
+            for comp in 0..2 {
+                for x in [0.0, 0.125, 0.37, 0.9, 1.0] {
+                    let t = full.t0 + x * full.h;
+                    let a = part.component(part.start().index(comp, i), t);
+                    let b = full.component(full.start().index(comp, l), t);
+                    assert_eq!(a.to_bits(), b.to_bits(), "lane {l}, component {comp}, t = {t}: {a} against {b}");
+                }
+            }
+        }
+    }
+}

@@ -293,8 +293,14 @@ impl SubsetDense {
         self.lanes.clear();
         self.lanes.extend_from_slice(lanes);
         let s = step.tab.stages();
-        for (dst, src) in self.k.iter_mut().zip(&k[..s]) {
-            gather(src, lanes, dst);
+        for (i, (dst, src)) in self.k.iter_mut().zip(&k[..s]).enumerate() {
+            // A stage the dense output never reads is left unset (every
+            // combination skips a zero weight without reading its stage).
+            if step.tab.dense_reads(i) {
+                gather(src, lanes, dst);
+            } else {
+                dst.reshape(lanes.len());
+            }
         }
         for dst in &mut self.k[s..] {
             dst.reshape(lanes.len());

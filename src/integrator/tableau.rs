@@ -55,6 +55,15 @@ impl Tableau {
     pub fn stages(&self) -> usize {
         self.c.len()
     }
+
+    /// Whether the dense output of a step reads its main stage `i`: the
+    /// ends' derivatives (first and FSAL stage), and every stage with a
+    /// weight in an extra stage or a higher coefficient (DOP853's stages 2-5
+    /// have none).
+    pub fn dense_reads(&self, i: usize) -> bool {
+        let weighs = |rows: &[&[f64]]| rows.iter().any(|r| r.get(i).is_some_and(|&w| w != 0.0));
+        i == 0 || i + 1 == self.stages() || weighs(self.dense.extra_a) || weighs(self.dense.d)
+    }
 }
 
 const B: [f64; 12] = [
