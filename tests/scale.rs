@@ -275,6 +275,39 @@ fn resuming_a_changed_study_is_refused_and_a_fresh_run_discards_the_partial_one(
     assert!(s.contains("already complete"), "{s}");
 }
 
+/// Parts encoded by an earlier version (LZ4 scratch files, before parts
+/// were encoded as the tables) are not copied into a resumed run's tables.
+#[test]
+fn parts_of_an_earlier_format_are_not_resumed() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(dir.path(), "large", LARGE);
+    let out = dir.path().join("out");
+    // The study's hash and this version's name, as a shard records them.
+    ok(&run(&study, &dir.path().join("shard"), &["--shard", "0/1"]));
+    let manifest: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("shard/large/shards/0-of-1/manifest.json")).unwrap(),
+    )
+    .unwrap();
+    // A partial run of the same study left by that earlier version: its
+    // manifest has no parts format.
+    let parts = out.join("large/.parts");
+    std::fs::create_dir_all(&parts).unwrap();
+    let earlier = serde_json::json!({
+        "study_hash": manifest["study_hash"], "version": manifest["version"],
+        "first": 0, "end": manifest["end"], "chunk": 8192, "series": false,
+    });
+    std::fs::write(parts.join("run.json"), earlier.to_string()).unwrap();
+    let o = run(&study, &out, &["--resume"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("another format") && err.contains("without --resume"), "{err}");
+    assert!(!out.join("large/cases.parquet").exists(), "nothing is written");
+    // Without --resume the partial run is discarded and the study solved.
+    let o = run(&study, &out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.join("large/cases.parquet").exists() && !parts.exists());
+}
+
 #[test]
 fn requests_for_more_output_than_can_be_written_are_refused_up_front() {
     let dir = tempfile::tempdir().unwrap();

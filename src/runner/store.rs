@@ -233,8 +233,13 @@ impl Work {
                 Some(m) if *m != self.manifest() => {
                     let why = if m.study_hash != self.hash {
                         "the study file changed since (its resolved form has another hash)".to_string()
+                    } else if m.parts_format != PARTS_FORMAT {
+                        format!(
+                            "its parts were written by an earlier {} in another format (parts format {}, this version writes {PARTS_FORMAT})",
+                            m.version, m.parts_format
+                        )
                     } else {
-                        format!("it was made by {} with other chunks or parts", m.version)
+                        format!("it was made by {} with other chunks", m.version)
                     };
                     return Err(InputError(format!(
                         "cannot resume {what} in `{}`: {why}. Restore the study it was started with, or run without --resume to discard the partial run and start afresh",
