@@ -593,9 +593,7 @@ impl<V: StateVec> Stepper<V> {
 
     /// `sk = atol + rtol · max(|a|, |b|)`, componentwise.
     fn scale_into(sk: &mut V, a: &[f64], b: &[f64], atol: f64, rtol: f64) {
-        for ((s, p), q) in sk.as_mut_slice().iter_mut().zip(a).zip(b) {
-            *s = atol + rtol * p.abs().max(q.abs());
-        }
+        scale_kernel(sk.as_mut_slice(), a, b, atol, rtol)
     }
 
     /// Hairer's starting-step heuristic (`hinit` in `dop853.f`), per case; a
@@ -872,6 +870,18 @@ fn root(x: f64, n: u32) -> f64 {
     }
 }
 
+/// `sk = atol + rtol · max(|a|, |b|)`, componentwise (exact per component,
+/// so every version gives the same bits).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn scale_kernel(sk: &mut [f64], a: &[f64], b: &[f64], atol: f64, rtol: f64) {
+    for ((s, p), q) in sk.iter_mut().zip(a).zip(b) {
+        *s = atol + rtol * p.abs().max(q.abs());
+    }
+}
+
+/// Whether every component is finite (a plain fold, so it vectorises; a
+/// group's state is checked at every step).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 fn finite(v: &[f64]) -> bool {
-    v.iter().all(|x| x.is_finite())
+    v.iter().fold(true, |ok, x| ok & x.is_finite())
 }

@@ -266,28 +266,7 @@ impl Group {
     /// allocating, unlike [`Group::min_inertia`]).
     pub fn inertia_positive(&self, bore: Bore, y: &Lanes) -> bool {
         let sh = y.shared();
-        let (s, x) = (sh[G_S], sh[G_X]);
-        let c = self.lanes.sliced(self.len());
-        let big_m = self.lead.gun.M;
-        let mut ok = true;
-        match bore {
-            Bore::In => {
-                for i in 0..c.k.len() {
-                    let arm = c.x_r0[i] - x;
-                    let dj_r = big_m * (arm * arm - c.x_r0_sq[i]);
-                    let xp = c.x_p0[i] + s;
-                    ok &= c.j_k0[i] + dj_r + c.sigma_m[i] * (xp * xp - c.x_p0_sq[i]) > 0.0;
-                }
-            }
-            Bore::Out => {
-                for i in 0..c.k.len() {
-                    let arm = c.x_r0[i] - x;
-                    let dj_r = big_m * (arm * arm - c.x_r0_sq[i]);
-                    ok &= c.j_k0[i] + dj_r - c.j_out_term[i] > 0.0;
-                }
-            }
-        }
-        ok
+        inertia_positive_lanes(bore, &self.lanes.sliced(self.len()), self.lead.gun.M, sh[G_S], sh[G_X])
     }
 
     /// The right-hand side of every lane in `phase`, written into `dy`.
@@ -426,6 +405,34 @@ struct Shared {
     x: f64,
     vr: f64,
     m_g_cos: f64,
+}
+
+/// [`Group::inertia_positive`] over the lanes' constants `c` (vectorised).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn inertia_positive_lanes(bore: Bore, c: &LaneConsts<&[f64]>, big_m: f64, s: f64, x: f64) -> bool {
+    let n = c.k.len();
+    let (jk0, xr0, xr0sq) = (&c.j_k0[..n], &c.x_r0[..n], &c.x_r0_sq[..n]);
+    let mut ok = true;
+    match bore {
+        Bore::In => {
+            let (xp0, xp0sq, sm) = (&c.x_p0[..n], &c.x_p0_sq[..n], &c.sigma_m[..n]);
+            for i in 0..n {
+                let arm = xr0[i] - x;
+                let dj_r = big_m * (arm * arm - xr0sq[i]);
+                let xp = xp0[i] + s;
+                ok &= jk0[i] + dj_r + sm[i] * (xp * xp - xp0sq[i]) > 0.0;
+            }
+        }
+        Bore::Out => {
+            let jout = &c.j_out_term[..n];
+            for i in 0..n {
+                let arm = xr0[i] - x;
+                let dj_r = big_m * (arm * arm - xr0sq[i]);
+                ok &= jk0[i] + dj_r - jout[i] > 0.0;
+            }
+        }
+    }
+    ok
 }
 
 /// γ̈ of every lane while the projectile is in the bore: the single-case
