@@ -128,9 +128,7 @@ impl StateVec for Lanes {
             // they vectorise), then the first lane with that rank.
             let m = sa.len();
             let mut r = [0.0; BLOCK];
-            for ((r, &x), &y) in r.iter_mut().zip(sa).zip(sb) {
-                *r = rank(x, y);
-            }
+            ranks(sa, sb, &rank, &mut r[..m]);
             let r = &r[..m];
             nan |= r.iter().fold(false, |acc, x| acc | x.is_nan());
             let top = r.iter().fold(f64::NEG_INFINITY, |acc, &x| if x > acc { x } else { acc });
@@ -207,6 +205,17 @@ impl Lanes {
             each(sa, sb);
             first += m;
         }
+    }
+}
+
+/// `r = rank(sa, sb)`, elementwise (compiled for AVX-512 and AVX2 like the
+/// other kernels: the rank's division per lane is most of the error norm).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn ranks<R: Fn(f64, f64) -> f64>(sa: &[f64], sb: &[f64], rank: &R, r: &mut [f64]) {
+    let n = r.len();
+    let (sa, sb) = (&sa[..n], &sb[..n]);
+    for i in 0..n {
+        r[i] = rank(sa[i], sb[i]);
     }
 }
 
