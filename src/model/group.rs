@@ -350,7 +350,13 @@ impl Group {
 
     /// The group's right-hand side in `phase`, for the stepper.
     pub fn system(&self, phase: Phase) -> GroupSystem<'_> {
-        GroupSystem { group: self, phase, subset: LaneConsts::default(), subset_ids: Vec::new() }
+        GroupSystem {
+            group: self,
+            phase,
+            all: self.lanes.sliced(self.len()),
+            subset: LaneConsts::default(),
+            subset_ids: Vec::new(),
+        }
     }
 }
 
@@ -358,6 +364,8 @@ impl Group {
 pub struct GroupSystem<'a> {
     group: &'a Group,
     phase: Phase,
+    /// Every lane's constants, sliced once (not at every call).
+    all: LaneConsts<&'a [f64]>,
     /// Scratch: the constants of the last subset of lanes asked for.
     subset: LaneConsts,
     subset_ids: Vec<usize>,
@@ -377,7 +385,7 @@ impl GroupSystem<'_> {
 impl System<Lanes> for GroupSystem<'_> {
     #[inline]
     fn rhs(&mut self, t: f64, y: &Lanes, dy: &mut Lanes) {
-        self.group.rhs(self.phase, t, y, dy);
+        self.group.rhs_with(self.phase, t, y, &self.all, dy);
     }
 }
 
