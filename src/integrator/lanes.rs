@@ -255,17 +255,28 @@ pub trait LaneSystem: System<Lanes> {
 }
 
 /// `dst` = the shared components of `src` and its lanes `lanes`.
-fn gather(src: &Lanes, lanes: &[usize], dst: &mut Lanes) {
+///
+/// # Safety
+/// Every lane of `lanes` is below `src.lanes()`.
+unsafe fn gather(src: &Lanes, lanes: &[usize], dst: &mut Lanes) {
     dst.reshape(lanes.len());
     dst.shared_mut().copy_from_slice(src.shared());
-    let n = src.lanes;
-    assert!(lanes.iter().all(|&l| l < n), "gathered lanes are lanes of the group");
     for j in 0..src.width {
-        let s = src.comp(j);
-        for (d, &l) in dst.comp_mut(j).iter_mut().zip(lanes) {
-            // SAFETY: every lane is below `n`, the length of `s` (checked above).
-            *d = unsafe { *s.get_unchecked(l) };
-        }
+        // SAFETY: the caller's promise; `src.comp(j)` has `src.lanes()` values.
+        unsafe { gather_kernel(dst.comp_mut(j), src.comp(j), lanes) };
+    }
+}
+
+/// `dst[i] = src[lanes[i]]` (vectorised into gathers where the target has
+/// them).
+///
+/// # Safety
+/// Every lane of `lanes` is below `src.len()`.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+unsafe fn gather_kernel(dst: &mut [f64], src: &[f64], lanes: &[usize]) {
+    for (d, &l) in dst.iter_mut().zip(lanes) {
+        // SAFETY: the caller's promise.
+        *d = unsafe { *src.get_unchecked(l) };
     }
 }
 
@@ -302,11 +313,15 @@ impl SubsetDense {
         self.lanes.clear();
         self.lanes.extend_from_slice(lanes);
         let s = step.tab.stages();
+        let n = y.lanes();
+        assert!(lanes.iter().all(|&l| l < n), "the lanes of a subset are lanes of the group");
         for (i, (dst, src)) in self.k.iter_mut().zip(&k[..s]).enumerate() {
             // A stage the dense output never reads is left unset (every
             // combination skips a zero weight without reading its stage).
             if step.tab.dense_reads(i) {
-                gather(src, lanes, dst);
+                // SAFETY: every lane is below `n` (checked above), and every
+                // stage has the group's lanes.
+                unsafe { gather(src, lanes, dst) };
             } else {
                 dst.reshape(lanes.len());
             }
@@ -314,8 +329,11 @@ impl SubsetDense {
         for dst in &mut self.k[s..] {
             dst.reshape(lanes.len());
         }
-        gather(y_old, lanes, &mut self.y_old);
-        gather(y, lanes, &mut self.y);
+        // SAFETY: as above.
+        unsafe {
+            gather(y_old, lanes, &mut self.y_old);
+            gather(y, lanes, &mut self.y);
+        }
         self.yi.reshape(lanes.len());
         self.dense.reshape(lanes.len());
         let mut sub = Subset { f, lanes: &self.lanes };
