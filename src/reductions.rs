@@ -247,7 +247,7 @@ impl Extrema {
     /// The extrema in the brackets `changes` marks ([`sign_changes`]), in
     /// time order.
     #[allow(clippy::too_many_arguments)]
-    fn locate(
+    pub(crate) fn locate(
         &mut self,
         mut changes: u32,
         from_rest: bool,
@@ -449,21 +449,31 @@ pub(crate) fn sign_changes(
     slope_a: f64,
     values: &[f64; solve::BRACKET_SAMPLES],
 ) -> (u32, bool) {
-    let from_rest = *last == 0.0 && g_a == 0.0 && slope_a != 0.0;
-    if from_rest {
-        *last = sign(slope_a);
-    }
+    let (from_rest, start) = rest_start(*last, g_a, slope_a);
+    *last = start;
     let mut changes = 0u32;
     for (k, &g) in values.iter().enumerate() {
-        let s = sign(g);
-        if s != 0.0 && s != *last && *last != 0.0 {
-            changes |= 1 << k;
-        }
-        if s != 0.0 {
-            *last = s;
-        }
+        let (change, next) = sign_step(*last, g);
+        changes |= (change as u32) << k;
+        *last = next;
     }
     (changes, from_rest)
+}
+
+/// The start of [`sign_changes`]: whether the piece starts from rest (γ̇ = 0
+/// where it had no sign yet, with γ̈ ≠ 0), and the sign γ̇ takes just after.
+#[inline(always)]
+pub(crate) fn rest_start(last: f64, g_a: f64, slope_a: f64) -> (bool, f64) {
+    let from_rest = last == 0.0 && g_a == 0.0 && slope_a != 0.0;
+    (from_rest, if from_rest { sign(slope_a) } else { last })
+}
+
+/// One sample of [`sign_changes`]: whether γ̇'s value `g` has the other
+/// sign than `last`, where it was last non-zero, and the sign it leaves.
+#[inline(always)]
+pub(crate) fn sign_step(last: f64, g: f64) -> (bool, f64) {
+    let s = sign(g);
+    (s != 0.0 && s != last && last != 0.0, if s != 0.0 { s } else { last })
 }
 
 /// Whether γ̇ may vanish inside a step of length `h` with end values `a`,

@@ -6,7 +6,7 @@
 //! single-case reducer's steps in the same order, so a group of one reduces
 //! to the single-case numbers bit for bit.
 
-use super::{sign, Extrema, GearStats, Reductions};
+use super::{rest_start, sign, sign_step, Extrema, GearStats, Reductions};
 use crate::integrator::Lanes;
 use crate::model::group::{Group, G_VP, G_X, L_GAMMA, L_GAMMA_DOT};
 use crate::model::{Event, Motion, Phase};
@@ -22,8 +22,12 @@ pub struct GroupReducer {
     last_sign: Vec<f64>,
     search: Vec<bool>,
     any_search: bool,
-    /// Scratch: every lane's γ̇ at the bracketing times of a step.
+    /// Scratch: every lane's γ̇ at the bracketing times of a step, and per
+    /// interpolant lane its sign state, start from rest and sign changes.
     samples: Vec<f64>,
+    lane_last: Vec<f64>,
+    lane_rest: Vec<bool>,
+    lane_changes: Vec<u32>,
     /// γ and γ̇ of each lane at exit; the muzzle velocity is shared.
     exit: Vec<(f64, f64)>,
     muzzle_velocity: Option<f64>,
@@ -39,6 +43,9 @@ impl GroupReducer {
             search: vec![false; lanes],
             any_search: false,
             samples: Vec::new(),
+            lane_last: Vec::new(),
+            lane_rest: Vec::new(),
+            lane_changes: Vec::new(),
             exit: vec![(f64::NAN, f64::NAN); lanes],
             muzzle_velocity: None,
             recoil_stop: None,
@@ -118,18 +125,38 @@ impl GroupObserver for GroupReducer {
                 dense.eval_comp(t, L_GAMMA_DOT, row);
             }
         }
+        // The sign changes of every interpolant lane by the single-case rule
+        // ([`super::sign_changes`]), one vectorised pass per sample time;
+        // then the extrema where a lane has some, in its time order.
+        self.lane_last.resize(n, 0.0);
+        self.lane_rest.resize(n, false);
+        self.lane_changes.clear();
+        self.lane_changes.resize(n, 0);
+        for i in 0..n {
+            let l = dense.lane(i);
+            (self.lane_rest[i], self.lane_last[i]) = rest_start(self.last_sign[l], ya_dot[l], fa_dot[l]);
+        }
+        for k in 0..times.len() {
+            sign_change_row(&self.samples[k * n..(k + 1) * n], &mut self.lane_last, &mut self.lane_changes, k as u32);
+        }
         for i in 0..n {
             let l = dense.lane(i);
             if !self.search[l] {
+                continue;
+            }
+            self.last_sign[l] = self.lane_last[i];
+            let changes = self.lane_changes[i];
+            if changes == 0 {
                 continue;
             }
             let mut values = [0.0; solve::BRACKET_SAMPLES];
             for (k, v) in values.iter_mut().enumerate() {
                 *v = self.samples[k * n + i];
             }
-            self.extrema[l].scan(
-                &mut self.last_sign[l],
-                (e.ta, ya_dot[l], fa_dot[l]),
+            self.extrema[l].locate(
+                changes,
+                self.lane_rest[i],
+                (e.ta, ya_dot[l]),
                 &times,
                 &values,
                 || dense.poly(L_GAMMA_DOT, i),
@@ -155,6 +182,19 @@ impl GroupObserver for GroupReducer {
         for l in 0..y.lanes() {
             self.extrema[l].candidate(t, y.comp(L_GAMMA)[l]);
         }
+    }
+}
+
+/// One sample time `k` of [`super::sign_changes`] for every interpolant
+/// lane: bit `k` of `changes` set where γ̇'s value in `row` changes sign.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn sign_change_row(row: &[f64], last: &mut [f64], changes: &mut [u32], k: u32) {
+    let n = last.len();
+    let (row, changes) = (&row[..n], &mut changes[..n]);
+    for i in 0..n {
+        let (change, next) = sign_step(last[i], row[i]);
+        changes[i] |= (change as u32) << k;
+        last[i] = next;
     }
 }
 
