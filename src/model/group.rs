@@ -297,7 +297,6 @@ impl Group {
         };
         let gamma = y.comp(L_GAMMA);
         let gamma_dot = y.comp(L_GAMMA_DOT);
-        dgamma.copy_from_slice(gamma_dot);
         // Shared terms of Mo and J̇, in the single-case model's order.
         let shared = Shared {
             f,
@@ -312,8 +311,8 @@ impl Group {
             m_g_cos: m.m_g_cos,
         };
         match phase.bore {
-            Bore::In => gamma_ddot_in(c, &shared, gamma, gamma_dot, dgamma_dot),
-            Bore::Out => gamma_ddot_out(c, &shared, gamma, gamma_dot, dgamma_dot),
+            Bore::In => gamma_ddot_in(c, &shared, gamma, gamma_dot, dgamma, dgamma_dot),
+            Bore::Out => gamma_ddot_out(c, &shared, gamma, gamma_dot, dgamma, dgamma_dot),
         }
     }
 
@@ -443,12 +442,21 @@ fn inertia_positive_lanes(bore: Bore, c: &LaneConsts<&[f64]>, big_m: f64, s: f64
     ok
 }
 
-/// γ̈ of every lane while the projectile is in the bore: the single-case
+/// dγ/dt = γ̇ into `dgamma` and γ̈ into `out` for every lane while the
+/// projectile is in the bore: γ̈ is the single-case
 /// [`Model::rhs`] term by term, over arrays (vectorised; compiled for AVX-512
 /// and AVX2 besides the baseline, all giving the same bits).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn gamma_ddot_in(c: &LaneConsts<&[f64]>, sh: &Shared, gamma: &[f64], gamma_dot: &[f64], out: &mut [f64]) {
+fn gamma_ddot_in(
+    c: &LaneConsts<&[f64]>,
+    sh: &Shared,
+    gamma: &[f64],
+    gamma_dot: &[f64],
+    dgamma: &mut [f64],
+    out: &mut [f64],
+) {
     let n = out.len();
+    let dgamma = &mut dgamma[..n];
     let (k, cc, d, de, kap) = (&c.k[..n], &c.c[..n], &c.d[..n], &c.d_plus_e[..n], &c.kappa_in[..n]);
     let (jk0, xr0, xr0sq, xp0, xp0sq) = (&c.j_k0[..n], &c.x_r0[..n], &c.x_r0_sq[..n], &c.x_p0[..n], &c.x_p0_sq[..n]);
     let (sm, s2m, dm, mor) = (&c.sigma_m[..n], &c.sigma_2m[..n], &c.delta_m[..n], &c.m_over_rho[..n]);
@@ -463,14 +471,23 @@ fn gamma_ddot_in(c: &LaneConsts<&[f64]>, sh: &Shared, gamma: &[f64], gamma_dot: 
         let jdot_r = minus_2m_v * arm * vr;
         let j = jk0[i] + dj_r + sm[i] * (xp * xp - xp0sq[i]);
         let jdot = jdot_r + s2m[i] * xp * v;
+        dgamma[i] = gamma_dot[i];
         out[i] = (mo - (jdot + cc[i]) * gamma_dot[i] - k[i] * gamma[i]) / j;
     }
 }
 
 /// γ̈ of every lane after projectile exit (see [`gamma_ddot_in`]).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn gamma_ddot_out(c: &LaneConsts<&[f64]>, sh: &Shared, gamma: &[f64], gamma_dot: &[f64], out: &mut [f64]) {
+fn gamma_ddot_out(
+    c: &LaneConsts<&[f64]>,
+    sh: &Shared,
+    gamma: &[f64],
+    gamma_dot: &[f64],
+    dgamma: &mut [f64],
+    out: &mut [f64],
+) {
     let n = out.len();
+    let dgamma = &mut dgamma[..n];
     let (k, cc, d, de, kap) = (&c.k[..n], &c.c[..n], &c.d[..n], &c.d_plus_e[..n], &c.kappa_out[..n]);
     let (jk0, xr0, xr0sq, jout, dm) =
         (&c.j_k0[..n], &c.x_r0[..n], &c.x_r0_sq[..n], &c.j_out_term[..n], &c.delta_m[..n]);
@@ -483,6 +500,7 @@ fn gamma_ddot_out(c: &LaneConsts<&[f64]>, sh: &Shared, gamma: &[f64], gamma_dot:
         let dj_r = big_m * (arm * arm - xr0sq[i]);
         let jdot = minus_2m_v * arm * vr;
         let j = jk0[i] + dj_r - jout[i];
+        dgamma[i] = gamma_dot[i];
         out[i] = (mo - (jdot + cc[i]) * gamma_dot[i] - k[i] * gamma[i]) / j;
     }
 }
