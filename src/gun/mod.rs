@@ -97,7 +97,8 @@ fn not_finite(path: &str, x: f64) -> GunError {
 
 #[inline]
 fn positive(path: &str, x: f64, what: &str) -> Result<f64, GunError> {
-    if x.is_finite() && x > 0.0 {
+    finite(path, x)?;
+    if x > 0.0 {
         Ok(x)
     } else {
         Err(not_positive(path, x, what))
@@ -107,15 +108,13 @@ fn positive(path: &str, x: f64, what: &str) -> Result<f64, GunError> {
 #[cold]
 #[inline(never)]
 fn not_positive(path: &str, x: f64, what: &str) -> GunError {
-    if !x.is_finite() {
-        return not_finite(path, x);
-    }
     field(path, format!("{what} must be > 0, got {x}; give a positive value in SI units"))
 }
 
 #[inline]
 fn non_negative(path: &str, x: f64, what: &str) -> Result<f64, GunError> {
-    if x.is_finite() && x >= 0.0 {
+    finite(path, x)?;
+    if x >= 0.0 {
         Ok(x)
     } else {
         Err(negative(path, x, what))
@@ -125,9 +124,6 @@ fn non_negative(path: &str, x: f64, what: &str) -> Result<f64, GunError> {
 #[cold]
 #[inline(never)]
 fn negative(path: &str, x: f64, what: &str) -> GunError {
-    if !x.is_finite() {
-        return not_finite(path, x);
-    }
     field(path, format!("{what} must be ≥ 0, got {x}"))
 }
 
