@@ -312,26 +312,14 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
     ));
     // Without failed cases the columns have no nulls: built from plain
     // values (polars' option builder costs several times more per value),
-    // the same table. Each row's values are taken once, not once a column.
+    // the same table. Each row's values are taken once, not once a column
+    // (a failed case's are placeholders, written as nulls).
     let all_ok = rows.iter().all(|r| r.outcome.is_ok());
-    let mut plain: Vec<Vec<f64>> = Vec::new();
-    let mut optional: Vec<Vec<Option<f64>>> = Vec::new();
-    if all_ok {
-        plain = vec![Vec::with_capacity(n); Reductions::COLUMNS.len()];
-        for r in rows {
-            if let Ok(x) = &r.outcome {
-                for (col, (_, v)) in plain.iter_mut().zip(x.values()) {
-                    col.push(v);
-                }
-            }
-        }
-    } else {
-        optional = vec![Vec::with_capacity(n); Reductions::COLUMNS.len()];
-        for r in rows {
-            let values = r.outcome.as_ref().ok().map(Reductions::values);
-            for (k, col) in optional.iter_mut().enumerate() {
-                col.push(values.map(|v| v[k].1));
-            }
+    let mut values: Vec<Vec<f64>> = vec![Vec::with_capacity(n); Reductions::COLUMNS.len()];
+    for r in rows {
+        let v = r.outcome.as_ref().ok().map(Reductions::values);
+        for (k, col) in values.iter_mut().enumerate() {
+            col.push(v.as_ref().map_or(f64::NAN, |v| v[k].1));
         }
     }
     for (k, name) in Reductions::COLUMNS.iter().enumerate() {
@@ -341,10 +329,9 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
         } else if *name == "gear_engagements" {
             let v = rows.iter().map(|r| r.outcome.as_ref().ok().map(|x| x.gear_engagements));
             optional_column(name, all_ok, v)
-        } else if all_ok {
-            Series::new((*name).into(), std::mem::take(&mut plain[k])).into()
         } else {
-            Series::new((*name).into(), std::mem::take(&mut optional[k])).into()
+            let v = std::mem::take(&mut values[k]).into_iter().zip(rows).map(|(v, r)| r.outcome.is_ok().then_some(v));
+            optional_column(name, all_ok, v)
         };
         cols.push(col);
     }
