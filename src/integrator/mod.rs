@@ -265,12 +265,6 @@ impl Poly {
     /// The value and the derivative in the step coordinate x = (t − t0)/h.
     #[inline]
     fn eval_dx(&self, x: f64) -> (f64, f64) {
-        // DOP853's seven coefficients unrolled (the same operations).
-        let (y, dy) = if self.n == DENSE_COEFS { eval_dx_n::<DENSE_COEFS>(&self.c, x) } else { self.eval_dx_any(x) };
-        (y + self.y0, dy)
-    }
-
-    fn eval_dx_any(&self, x: f64) -> (f64, f64) {
         let (mut y, mut dy) = (0.0, 0.0);
         for (j, c) in self.c[..self.n].iter().enumerate() {
             let (w, dw) = if j % 2 == 0 { (x, 1.0) } else { (1.0 - x, -1.0) };
@@ -278,7 +272,7 @@ impl Poly {
             dy = dy * w + u * dw;
             y = u * w;
         }
-        (y, dy)
+        (y + self.y0, dy)
     }
 
     /// A root in the bracket `[a, b]` (`fa = p(a)`, `fb = p(b)` of opposite
@@ -341,43 +335,13 @@ impl Poly {
     #[inline]
     pub fn eval(&self, t: f64) -> f64 {
         let x = (t - self.t0) / self.h;
-        let y =
-            if self.n == DENSE_COEFS { eval_n::<DENSE_COEFS>(&self.c, x) } else { eval_n_any(&self.c[..self.n], x) };
+        let mut y = 0.0;
+        for (j, c) in self.c[..self.n].iter().enumerate() {
+            y += c;
+            y *= if j % 2 == 0 { x } else { 1.0 - x };
+        }
         y + self.y0
     }
-}
-
-/// Coefficients of the continuous extension besides `y0` (DOP853's: three
-/// from the ends, four from the stages).
-const DENSE_COEFS: usize = 7;
-
-/// [`Poly::eval_dx`] without `y0` over the first `N` coefficients, unrolled.
-#[inline(always)]
-fn eval_dx_n<const N: usize>(c: &[f64; 7], x: f64) -> (f64, f64) {
-    let (mut y, mut dy) = (0.0, 0.0);
-    for (j, c) in c.iter().enumerate().take(N) {
-        let (w, dw) = if j % 2 == 0 { (x, 1.0) } else { (1.0 - x, -1.0) };
-        let u = y + c;
-        dy = dy * w + u * dw;
-        y = u * w;
-    }
-    (y, dy)
-}
-
-/// [`Poly::eval`] without `y0` over the first `N` coefficients, unrolled.
-#[inline(always)]
-fn eval_n<const N: usize>(c: &[f64; 7], x: f64) -> f64 {
-    eval_n_any(&c[..N], x)
-}
-
-#[inline(always)]
-fn eval_n_any(c: &[f64], x: f64) -> f64 {
-    let mut y = 0.0;
-    for (j, c) in c.iter().enumerate() {
-        y += c;
-        y *= if j % 2 == 0 { x } else { 1.0 - x };
-    }
-    y
 }
 
 /// The vector kernel of [`Interpolant::eval_into`] (see [`combine_kernel`]).
