@@ -48,6 +48,82 @@ fn line_offset(data: &[f64]) -> usize {
     ((LINE * 8 - misalign) % (LINE * 8)) / 8
 }
 
+/// A growable array of f64 whose first value sits on a 64-byte line (for
+/// per-lane constants read beside [`Lanes`] rows by the same kernels).
+#[derive(Default)]
+pub struct LineVec {
+    data: Vec<f64>,
+    off: usize,
+    len: usize,
+}
+
+impl LineVec {
+    pub fn new() -> LineVec {
+        LineVec::default()
+    }
+
+    fn reserve_total(&mut self, n: usize) {
+        if self.off + n > self.data.len() {
+            let mut data = vec![0.0; (2 * n).max(LINE) + LINE - 1];
+            let off = line_offset(&data);
+            data[off..off + self.len].copy_from_slice(&self.data[self.off..self.off + self.len]);
+            (self.data, self.off) = (data, off);
+        }
+    }
+
+    pub fn push(&mut self, x: f64) {
+        self.reserve_total(self.len + 1);
+        self.data[self.off + self.len] = x;
+        self.len += 1;
+    }
+
+    /// Sets the length to `n`, new values `x` (the allocation only grows).
+    pub fn resize(&mut self, n: usize, x: f64) {
+        self.reserve_total(n);
+        if n > self.len {
+            self.data[self.off + self.len..self.off + n].fill(x);
+        }
+        self.len = n;
+    }
+}
+
+impl std::ops::Deref for LineVec {
+    type Target = [f64];
+    #[inline]
+    fn deref(&self) -> &[f64] {
+        &self.data[self.off..self.off + self.len]
+    }
+}
+
+impl std::ops::DerefMut for LineVec {
+    #[inline]
+    fn deref_mut(&mut self) -> &mut [f64] {
+        &mut self.data[self.off..self.off + self.len]
+    }
+}
+
+impl AsRef<[f64]> for LineVec {
+    fn as_ref(&self) -> &[f64] {
+        self
+    }
+}
+
+impl Clone for LineVec {
+    fn clone(&self) -> LineVec {
+        let mut c = LineVec::new();
+        c.reserve_total(self.len);
+        c.len = self.len;
+        c.copy_from_slice(self);
+        c
+    }
+}
+
+impl std::fmt::Debug for LineVec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.iter()).finish()
+    }
+}
+
 impl Clone for Lanes {
     fn clone(&self) -> Lanes {
         let mut c = Lanes::zeros(self.shared, self.width, self.lanes);
@@ -457,5 +533,24 @@ mod tests {
             assert_eq!(big.as_slice(), y.as_slice());
             assert_eq!(big.comp(1), y.comp(1));
         }
+    }
+
+    #[test]
+    fn a_line_vec_starts_on_a_cache_line_as_it_grows() {
+        let mut v = LineVec::new();
+        for i in 0..300 {
+            v.push(i as f64);
+            assert_eq!(v.as_ptr() as usize % 64, 0);
+            assert_eq!(v.len(), i + 1);
+        }
+        assert!(v.iter().enumerate().all(|(i, &x)| x == i as f64));
+        v.resize(1000, -1.0);
+        assert_eq!(v.as_ptr() as usize % 64, 0);
+        assert_eq!((v[299], v[300], v[999]), (299.0, -1.0, -1.0));
+        v.resize(3, 0.0);
+        assert_eq!(&v[..], &[0.0, 1.0, 2.0]);
+        let c = v.clone();
+        assert_eq!(c.as_ptr() as usize % 64, 0);
+        assert_eq!(&c[..], &v[..]);
     }
 }

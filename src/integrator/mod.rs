@@ -20,7 +20,7 @@ pub mod tableau;
 use nalgebra::SVector;
 use thiserror::Error;
 
-pub use lanes::{LaneSystem, Lanes, SubsetDense};
+pub use lanes::{LaneSystem, Lanes, LineVec, SubsetDense};
 pub use tableau::{Tableau, DOP853};
 
 /// Tolerances and step limits. Every field has a documented default

@@ -15,7 +15,7 @@
 
 use super::{Bore, Model, Phase, Rotation, State, S, V, V_P, X};
 use crate::gun::{Gun, Recoil};
-use crate::integrator::{LaneSystem, Lanes, System};
+use crate::integrator::{LaneSystem, Lanes, LineVec, System};
 
 /// Shared components of a group state.
 pub const SHARED: usize = 4;
@@ -80,9 +80,10 @@ pub fn kinematic_key(g: &Gun) -> KinematicKey {
 }
 
 /// Per-case constants of the rotation equation, as arrays over the lanes
-/// (owned, or sliced to the group's length so loops over them vectorise).
+/// (owned, each starting on a cache line as the state's rows do, or sliced
+/// to the group's length so loops over them vectorise).
 #[derive(Debug, Clone, Default)]
-struct LaneConsts<T = Vec<f64>> {
+struct LaneConsts<T = LineVec> {
     k: T,
     c: T,
     d: T,
@@ -137,7 +138,7 @@ impl LaneConsts {
 
 /// `dst` = `src[l]` for every `l` of `lanes` (in place, the allocation
 /// kept: this runs at every step some lanes need dense output).
-fn gather_into(dst: &mut Vec<f64>, src: &[f64], lanes: &[usize]) {
+fn gather_into(dst: &mut LineVec, src: &[f64], lanes: &[usize]) {
     dst.resize(lanes.len(), 0.0);
     for (d, &l) in dst.iter_mut().zip(lanes) {
         *d = src[l];
