@@ -193,6 +193,42 @@ impl Default for Extrema {
     }
 }
 
+/// Where the extremum in one marked bracket of γ̇'s samples is.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Bracketed {
+    /// At the root of γ̇ in `[a, b]` (`fa`, `fb` its signed end values).
+    Root { a: f64, fa: f64, b: f64, fb: f64 },
+    /// Exactly at this sample time (γ̇ was 0 there).
+    At(f64),
+}
+
+/// The bracket of sign change `k` of γ̇'s `values` at the bracketing
+/// `times` after `(ta, g_a)`, and whether the extremum in it is a maximum:
+/// the one rule of the single-case and the group reducer.
+#[inline]
+pub(crate) fn bracket(
+    k: usize,
+    from_rest: bool,
+    (ta, g_a): (f64, f64),
+    times: &[f64; solve::BRACKET_SAMPLES],
+    values: &[f64; solve::BRACKET_SAMPLES],
+) -> (Bracketed, bool) {
+    let (t_prev, g_prev) = if k == 0 { (ta, g_a) } else { (times[k - 1], values[k - 1]) };
+    let (t, g) = (times[k], values[k]);
+    // γ̇ went from −sign(g) to sign(g) in [t_prev, t]: an extremum of γ.
+    let before = -sign(g);
+    let at = if g_prev != 0.0 {
+        Bracketed::Root { a: t_prev, fa: g_prev, b: t, fb: g }
+    } else if from_rest && t_prev == ta {
+        // γ̇(ta) = 0 only as the start: just after it γ̇ has the sign of
+        // γ̈(ta), so the bracket's left end takes that sign.
+        Bracketed::Root { a: t_prev, fa: before * f64::MIN_POSITIVE, b: t, fb: g }
+    } else {
+        Bracketed::At(t_prev)
+    };
+    (at, before > 0.0)
+}
+
 impl Extrema {
     /// A value of γ that may be the largest or smallest (start, end).
     pub(crate) fn candidate(&mut self, t: f64, gamma: f64) {
@@ -204,7 +240,7 @@ impl Extrema {
         }
     }
 
-    fn extremum(&mut self, t: f64, gamma: f64, is_max: bool) {
+    pub(crate) fn extremum(&mut self, t: f64, gamma: f64, is_max: bool) {
         self.candidate(t, gamma);
         if self.first_extremum.is_none() {
             self.first_extremum = Some((t, gamma, is_max));
@@ -251,7 +287,7 @@ impl Extrema {
         &mut self,
         mut changes: u32,
         from_rest: bool,
-        (ta, g_a): (f64, f64),
+        start: (f64, f64),
         times: &[f64; solve::BRACKET_SAMPLES],
         values: &[f64; solve::BRACKET_SAMPLES],
         dot: impl Fn() -> Poly,
@@ -260,20 +296,12 @@ impl Extrema {
         while changes != 0 {
             let k = changes.trailing_zeros() as usize;
             changes &= changes - 1;
-            let (t_prev, g_prev) = if k == 0 { (ta, g_a) } else { (times[k - 1], values[k - 1]) };
-            let (t, g) = (times[k], values[k]);
-            // γ̇ went from −sign(g) to sign(g) in [t_prev, t]: an extremum of γ.
-            let before = -sign(g);
-            let root = if g_prev != 0.0 {
-                dot().root(t_prev, g_prev, t, g, solve::ROOT_TOL)
-            } else if from_rest && t_prev == ta {
-                // γ̇(ta) = 0 only as the start: just after it γ̇ has the
-                // sign of γ̈(ta), so the bracket's left end takes that sign.
-                dot().root(t_prev, before * f64::MIN_POSITIVE, t, g, solve::ROOT_TOL)
-            } else {
-                t_prev
+            let (at, is_max) = bracket(k, from_rest, start, times, values);
+            let root = match at {
+                Bracketed::Root { a, fa, b, fb } => dot().root(a, fa, b, fb, solve::ROOT_TOL),
+                Bracketed::At(t) => t,
             };
-            self.extremum(root, gamma().eval(root), before > 0.0);
+            self.extremum(root, gamma().eval(root), is_max);
         }
     }
 

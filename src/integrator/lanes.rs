@@ -407,7 +407,7 @@ unsafe fn gather(src: &Lanes, lanes: &[usize], dst: &mut Lanes) {
 /// # Safety
 /// Every lane of `lanes` is below `src.len()`.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-unsafe fn gather_kernel(dst: &mut [f64], src: &[f64], lanes: &[usize]) {
+pub(super) unsafe fn gather_kernel(dst: &mut [f64], src: &[f64], lanes: &[usize]) {
     for (d, &l) in dst.iter_mut().zip(lanes) {
         // SAFETY: the caller's promise.
         *d = unsafe { *src.get_unchecked(l) };

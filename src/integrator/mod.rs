@@ -21,6 +21,7 @@ use nalgebra::SVector;
 use thiserror::Error;
 
 pub use lanes::{LaneSystem, Lanes, LineVec, SubsetDense};
+pub use roots::PolyBatch;
 pub use tableau::{Tableau, DOP853};
 
 /// Tolerances and step limits. Every field has a documented default

@@ -1,5 +1,8 @@
 //! Root location on a bracket, for events and extrema on dense output.
 
+use super::lanes::gather_kernel;
+use super::{Interpolant, Lanes, Poly, StateVec};
+
 /// Brent's method on `[a, b]` with `fa = g(a)`, `fb = g(b)` of opposite signs
 /// (or one of them zero). Returns `t` with a sign change of `g` within
 /// `[t - tol, t + tol]`; `tol` is absolute, in the units of `t`.
@@ -148,9 +151,271 @@ pub fn sign(x: f64) -> f64 {
     }
 }
 
+/// Many components of one step's dense output (same `t0`, `h` and degree),
+/// stored as arrays over the components, for roots and values of them all
+/// at once: [`Poly::root`] and [`Poly::eval`] with the same operations in
+/// the same order for every component, so each gives the same bits as its
+/// own [`Poly`] would, but vectorised across components (one Newton
+/// iteration of a degree-7 polynomial is a chain of 14 dependent
+/// operations: alone it waits on their latency).
+#[derive(Debug, Clone, Default)]
+pub struct PolyBatch {
+    t0: f64,
+    h: f64,
+    n: usize,
+    y0: Vec<f64>,
+    /// `c[j][i]`: coefficient `j` (from the highest down) of component `i`.
+    c: [Vec<f64>; 7],
+    /// Scratch of [`PolyBatch::roots`]: each iterate and its bracket.
+    x: Vec<f64>,
+    neg: Vec<f64>,
+    pos: Vec<f64>,
+    live: Vec<bool>,
+}
+
+/// Coefficients of the dense output of DOP853, the one degree the batch
+/// runs vectorised (others take [`Poly`]'s own loop, one by one).
+const BATCH_DEGREE: usize = 7;
+
+impl PolyBatch {
+    /// Empties the batch (its step is the next polynomial's).
+    pub fn clear(&mut self) {
+        self.y0.clear();
+        self.c.iter_mut().for_each(Vec::clear);
+    }
+
+    pub fn len(&self) -> usize {
+        self.y0.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.y0.is_empty()
+    }
+
+    /// Adds `p`, which must belong to the step of the batch's first.
+    #[inline]
+    pub fn push(&mut self, p: &Poly) {
+        if self.is_empty() {
+            (self.t0, self.h, self.n) = (p.t0, p.h, p.n);
+        }
+        debug_assert!(p.t0 == self.t0 && p.h == self.h && p.n == self.n, "a batch holds one step's polynomials");
+        self.y0.push(p.y0);
+        for (c, &x) in self.c.iter_mut().zip(&p.c) {
+            c.push(x);
+        }
+    }
+
+    /// The batch of component `comp` of interpolant lanes `lanes`: polynomial
+    /// `i` is `interp.poly(interp.start().index(comp, lanes[i]))`.
+    pub fn gather(&mut self, interp: &Interpolant<Lanes>, comp: usize, lanes: &[usize]) {
+        let r = interp.y0.range(comp);
+        assert!(lanes.iter().all(|&l| l < r.len()), "lanes of the interpolant");
+        (self.t0, self.h, self.n) = (interp.t0, interp.h, interp.n_coef);
+        let m = lanes.len();
+        self.y0.resize(m, 0.0);
+        // SAFETY: every lane is below the length of the component's row
+        // (checked above), which each source slice has.
+        unsafe { gather_kernel(&mut self.y0, &interp.y0.as_slice()[r.clone()], lanes) };
+        let n = self.n;
+        for (k, c) in self.c.iter_mut().enumerate() {
+            c.resize(m, 0.0);
+            if k < n {
+                // SAFETY: as above. Coefficients are stored from the highest down.
+                unsafe { gather_kernel(c, &interp.coef[n - 1 - k].as_slice()[r.clone()], lanes) };
+            } else {
+                c.fill(0.0);
+            }
+        }
+    }
+
+    /// Polynomial `i` on its own.
+    pub fn poly(&self, i: usize) -> Poly {
+        Poly { t0: self.t0, h: self.h, y0: self.y0[i], c: std::array::from_fn(|j| self.c[j][i]), n: self.n }
+    }
+
+    /// `out[i]` = [`Poly::root`] of polynomial `i` on its bracket
+    /// `(a[i], fa[i], b[i], fb[i])`, located to `tol`.
+    pub fn roots(&mut self, a: &[f64], fa: &[f64], b: &[f64], fb: &[f64], tol: f64, out: &mut Vec<f64>) {
+        let m = self.len();
+        assert!(a.len() == m && fa.len() == m && b.len() == m && fb.len() == m, "one bracket per polynomial");
+        out.clear();
+        if self.n != BATCH_DEGREE {
+            out.extend((0..m).map(|i| self.poly(i).root(a[i], fa[i], b[i], fb[i], tol)));
+            return;
+        }
+        let (t0, h) = (self.t0, self.h);
+        let to_x = |t: f64| (t - t0) / h;
+        let xtol = tol / h.abs();
+        // The start of Poly::root for every bracket; an end that is a root
+        // is the answer, taken after the iterations.
+        for v in [&mut self.x, &mut self.neg, &mut self.pos] {
+            v.resize(m, 0.0);
+        }
+        self.live.resize(m, false);
+        let (x, neg, pos, live) = (&mut self.x[..m], &mut self.neg[..m], &mut self.pos[..m], &mut self.live[..m]);
+        for i in 0..m {
+            let (xa, xb) = (to_x(a[i]), to_x(b[i]));
+            (neg[i], pos[i]) = if fa[i] < 0.0 { (xa, xb) } else { (xb, xa) };
+            let mut x0 = xa - fa[i] * (xb - xa) / (fb[i] - fa[i]);
+            if !(x0 > xa.min(xb) && x0 < xa.max(xb)) {
+                x0 = 0.5 * (xa + xb);
+            }
+            x[i] = x0;
+            live[i] = fa[i] != 0.0 && fb[i] != 0.0;
+        }
+        let c: [&[f64]; BATCH_DEGREE] = std::array::from_fn(|j| &self.c[j][..m]);
+        for _ in 0..200 {
+            if !newton_lanes(&c, &self.y0[..m], xtol, x, neg, pos, live) {
+                break;
+            }
+        }
+        out.extend((0..m).map(|i| {
+            if fa[i] == 0.0 {
+                a[i]
+            } else if fb[i] == 0.0 {
+                b[i]
+            } else {
+                (t0 + x[i] * h).clamp(a[i].min(b[i]), a[i].max(b[i]))
+            }
+        }));
+    }
+
+    /// `out[i]` = [`Poly::eval`] of polynomial `i` at `t[i]`.
+    pub fn eval(&self, t: &[f64], out: &mut Vec<f64>) {
+        let m = self.len();
+        assert_eq!(t.len(), m, "one time per polynomial");
+        out.clear();
+        if self.n != BATCH_DEGREE {
+            out.extend((0..m).map(|i| self.poly(i).eval(t[i])));
+            return;
+        }
+        out.resize(m, 0.0);
+        let c: [&[f64]; BATCH_DEGREE] = std::array::from_fn(|j| &self.c[j][..m]);
+        eval_lanes(&c, &self.y0[..m], self.t0, self.h, t, out);
+    }
+}
+
+/// One iteration of [`Poly::root`]'s loop for every live component,
+/// branch-free so it vectorises (a finished component keeps its values);
+/// whether any is still live.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn newton_lanes(
+    c: &[&[f64]; BATCH_DEGREE],
+    y0: &[f64],
+    xtol: f64,
+    x: &mut [f64],
+    neg: &mut [f64],
+    pos: &mut [f64],
+    live: &mut [bool],
+) -> bool {
+    let m = y0.len();
+    let (x, neg, pos, live) = (&mut x[..m], &mut neg[..m], &mut pos[..m], &mut live[..m]);
+    let c: [&[f64]; BATCH_DEGREE] = std::array::from_fn(|j| &c[j][..m]);
+    let mut any = false;
+    for i in 0..m {
+        let xi = x[i];
+        // Poly::eval_dx, unrolled.
+        let (mut y, mut dy) = (0.0, 0.0);
+        for (j, cj) in c.iter().enumerate() {
+            let (w, dw) = if j % 2 == 0 { (xi, 1.0) } else { (1.0 - xi, -1.0) };
+            let u = y + cj[i];
+            dy = dy * w + u * dw;
+            y = u * w;
+        }
+        let f = y + y0[i];
+        let df = dy;
+        let at_root = f == 0.0;
+        let below = f < 0.0;
+        let n_neg = if below { xi } else { neg[i] };
+        let n_pos = if below { pos[i] } else { xi };
+        let (lo, hi) = (n_neg.min(n_pos), n_neg.max(n_pos));
+        let step = f / df;
+        let newton = xi - step;
+        let inside = newton >= lo && newton <= hi;
+        let n_x = if inside { newton } else { 0.5 * (lo + hi) };
+        let done = at_root | (inside & (step.abs() <= xtol)) | (!inside & (hi - lo <= xtol));
+        let go = live[i] & !at_root;
+        x[i] = if go { n_x } else { xi };
+        neg[i] = if go { n_neg } else { neg[i] };
+        pos[i] = if go { n_pos } else { pos[i] };
+        live[i] &= !done;
+        any |= live[i];
+    }
+    any
+}
+
+/// [`Poly::eval`] of every component at its own time, unrolled.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn eval_lanes(c: &[&[f64]; BATCH_DEGREE], y0: &[f64], t0: f64, h: f64, t: &[f64], out: &mut [f64]) {
+    let m = out.len();
+    let (y0, t) = (&y0[..m], &t[..m]);
+    let c: [&[f64]; BATCH_DEGREE] = std::array::from_fn(|j| &c[j][..m]);
+    for i in 0..m {
+        let x = (t[i] - t0) / h;
+        let mut y = 0.0;
+        for (j, cj) in c.iter().enumerate() {
+            y += cj[i];
+            y *= if j % 2 == 0 { x } else { 1.0 - x };
+        }
+        out[i] = y + y0[i];
+    }
+}
+
 #[cfg(test)]
 mod tests {
-    use super::brent;
+    use super::{brent, Poly, PolyBatch};
+    use rand::rngs::ChaCha8Rng;
+    use rand::{RngExt, SeedableRng};
+
+    /// Random polynomials of one step, each with a bracket of a sign change
+    /// (some with a root at an end), as the extremum search hands them over.
+    fn batch(n: usize, seed: u64) -> (PolyBatch, [Vec<f64>; 4]) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let (t0, h) = (0.0123, 3.7e-3);
+        let mut b = PolyBatch::default();
+        let mut br: [Vec<f64>; 4] = Default::default();
+        while b.len() < 500 {
+            let scale = 10f64.powf(rng.random_range(-9.0..1.0));
+            let c: [f64; 7] = std::array::from_fn(|j| if j < n { scale * rng.random_range(-1.0..1.0) } else { 0.0 });
+            let p = Poly { t0, h, y0: scale * rng.random_range(-0.5..0.5), c, n };
+            let (xa, xb) = (rng.random_range(0.0..1.0f64), rng.random_range(0.0..1.0f64));
+            let (ta, tb) = (t0 + xa.min(xb) * h, t0 + xa.max(xb) * h);
+            let (mut fa, mut fb) = (p.eval(ta), p.eval(tb));
+            match b.len() % 50 {
+                0 => fa = 0.0,
+                1 => fb = 0.0,
+                // A bracket from rest: the left end carries only a sign.
+                2 => fa = -fb.signum() * f64::MIN_POSITIVE,
+                _ if fa.signum() == fb.signum() => continue,
+                _ => {}
+            }
+            b.push(&p);
+            for (v, x) in br.iter_mut().zip([ta, fa, tb, fb]) {
+                v.push(x);
+            }
+        }
+        (b, br)
+    }
+
+    #[test]
+    fn a_batch_finds_each_root_and_value_bit_for_bit_as_its_polynomial_alone() {
+        for (n, seed) in [(7, 1), (7, 2), (7, 3), (5, 4)] {
+            let (mut b, [a, fa, tb, fb]) = batch(n, seed);
+            let mut roots = Vec::new();
+            b.roots(&a, &fa, &tb, &fb, 1e-12, &mut roots);
+            let mut values = Vec::new();
+            b.eval(&roots, &mut values);
+            let mut iterated = 0;
+            for i in 0..b.len() {
+                let p = b.poly(i);
+                let r = p.root(a[i], fa[i], tb[i], fb[i], 1e-12);
+                assert_eq!(roots[i].to_bits(), r.to_bits(), "root {i} (n = {n}): {} vs {r}", roots[i]);
+                assert_eq!(values[i].to_bits(), p.eval(r).to_bits(), "value {i} (n = {n})");
+                iterated += usize::from(r != a[i] && r != tb[i]);
+            }
+            assert!(iterated > 400, "most brackets need iterations: {iterated}");
+        }
+    }
 
     #[test]
     fn finds_cosine_root_to_tolerance() {

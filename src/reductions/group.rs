@@ -6,8 +6,8 @@
 //! single-case reducer's steps in the same order, so a group of one reduces
 //! to the single-case numbers bit for bit.
 
-use super::{rest_start, sign, sign_step, Extrema, GearStats, Reductions};
-use crate::integrator::Lanes;
+use super::{bracket, rest_start, sign, sign_step, Bracketed, Extrema, GearStats, Reductions};
+use crate::integrator::{Lanes, PolyBatch};
 use crate::model::group::{Group, G_VP, G_X, L_GAMMA, L_GAMMA_DOT};
 use crate::model::{Event, Motion, Phase};
 use crate::solve::group::{DenseNeed, GroupEnds, GroupError, GroupObserver, GroupSegment};
@@ -28,6 +28,8 @@ pub struct GroupReducer {
     lane_last: Vec<f64>,
     lane_rest: Vec<bool>,
     lane_changes: Vec<u32>,
+    /// Scratch: the extrema of a step across lanes, located together.
+    found: Found,
     /// γ and γ̇ of each lane at exit; the muzzle velocity is shared.
     exit: Vec<(f64, f64)>,
     muzzle_velocity: Option<f64>,
@@ -46,6 +48,7 @@ impl GroupReducer {
             lane_last: Vec::new(),
             lane_rest: Vec::new(),
             lane_changes: Vec::new(),
+            found: Found::default(),
             exit: vec![(f64::NAN, f64::NAN); lanes],
             muzzle_velocity: None,
             recoil_stop: None,
@@ -139,13 +142,17 @@ impl GroupObserver for GroupReducer {
         for k in 0..times.len() {
             sign_change_row(&self.samples[k * n..(k + 1) * n], &mut self.lane_last, &mut self.lane_changes, k as u32);
         }
+        // Every extremum of the step, in each lane's time order; their roots
+        // and values are then found for all lanes at once.
+        let f = &mut self.found;
+        f.clear();
         for i in 0..n {
             let l = dense.lane(i);
             if !self.search[l] {
                 continue;
             }
             self.last_sign[l] = self.lane_last[i];
-            let changes = self.lane_changes[i];
+            let mut changes = self.lane_changes[i];
             if changes == 0 {
                 continue;
             }
@@ -153,15 +160,38 @@ impl GroupObserver for GroupReducer {
             for (k, v) in values.iter_mut().enumerate() {
                 *v = self.samples[k * n + i];
             }
-            self.extrema[l].locate(
-                changes,
-                self.lane_rest[i],
-                (e.ta, ya_dot[l]),
-                &times,
-                &values,
-                || dense.poly(L_GAMMA_DOT, i),
-                || dense.poly(L_GAMMA, i),
-            );
+            while changes != 0 {
+                let k = changes.trailing_zeros() as usize;
+                changes &= changes - 1;
+                let (at, is_max) = bracket(k, self.lane_rest[i], (e.ta, ya_dot[l]), &times, &values);
+                f.lane.push(l);
+                f.dense_lane.push(i);
+                f.is_max.push(is_max);
+                match at {
+                    Bracketed::Root { a, fa, b, fb } => {
+                        f.rooted.push(f.t.len());
+                        f.rooted_lane.push(i);
+                        f.t.push(f64::NAN);
+                        for (v, x) in [&mut f.a, &mut f.fa, &mut f.b, &mut f.fb].into_iter().zip([a, fa, b, fb]) {
+                            v.push(x);
+                        }
+                    }
+                    Bracketed::At(t) => f.t.push(t),
+                }
+            }
+        }
+        if f.lane.is_empty() {
+            return;
+        }
+        dense.polys(L_GAMMA_DOT, &f.rooted_lane, &mut f.dots);
+        f.dots.roots(&f.a, &f.fa, &f.b, &f.fb, solve::ROOT_TOL, &mut f.roots);
+        for (&j, &r) in f.rooted.iter().zip(&f.roots) {
+            f.t[j] = r;
+        }
+        dense.polys(L_GAMMA, &f.dense_lane, &mut f.gammas);
+        f.gammas.eval(&f.t, &mut f.values);
+        for j in 0..f.lane.len() {
+            self.extrema[f.lane[j]].extremum(f.t[j], f.values[j], f.is_max[j]);
         }
     }
 
@@ -182,6 +212,42 @@ impl GroupObserver for GroupReducer {
         for l in 0..y.lanes() {
             self.extrema[l].candidate(t, y.comp(L_GAMMA)[l]);
         }
+    }
+}
+
+/// The extrema of one step across a group's lanes: for each, its lane,
+/// kind and time (a root of γ̇ for those in `rooted`), then γ there.
+#[derive(Debug, Clone, Default)]
+struct Found {
+    /// Group lane and interpolant lane.
+    lane: Vec<usize>,
+    dense_lane: Vec<usize>,
+    is_max: Vec<bool>,
+    t: Vec<f64>,
+    values: Vec<f64>,
+    gammas: PolyBatch,
+    /// The extrema located as roots: their index, γ̇'s interpolant and
+    /// bracket.
+    rooted: Vec<usize>,
+    rooted_lane: Vec<usize>,
+    dots: PolyBatch,
+    a: Vec<f64>,
+    fa: Vec<f64>,
+    b: Vec<f64>,
+    fb: Vec<f64>,
+    roots: Vec<f64>,
+}
+
+impl Found {
+    fn clear(&mut self) {
+        for v in [&mut self.t, &mut self.values, &mut self.a, &mut self.fa, &mut self.b, &mut self.fb, &mut self.roots]
+        {
+            v.clear();
+        }
+        for v in [&mut self.lane, &mut self.dense_lane, &mut self.rooted, &mut self.rooted_lane] {
+            v.clear();
+        }
+        self.is_max.clear();
     }
 }
 

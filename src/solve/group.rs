@@ -9,7 +9,7 @@
 //! every case's own error estimate is within its tolerance (see
 //! [`crate::integrator`]), so no case is solved less accurately than alone.
 
-use crate::integrator::{IntegratorError, Interpolant, Lanes, Poly, Stepper, SubsetDense, DOP853};
+use crate::integrator::{IntegratorError, Interpolant, Lanes, Poly, PolyBatch, Stepper, SubsetDense, DOP853};
 use crate::model::group::{Group, SHARED, SHARED_IN_STATE};
 use crate::model::{Bore, Event, Phase};
 
@@ -54,6 +54,13 @@ impl<'a> LaneDense<'a> {
     #[inline]
     pub fn poly(&self, comp: usize, i: usize) -> Poly {
         self.interp.poly(self.interp.start().index(comp, i))
+    }
+
+    /// Per-case component `comp` of interpolant lanes `lanes`, as a batch of
+    /// polynomials (polynomial `i` is `self.poly(comp, lanes[i])`).
+    #[inline]
+    pub fn polys(&self, comp: usize, lanes: &[usize], batch: &mut PolyBatch) {
+        batch.gather(self.interp, comp, lanes)
     }
 
     /// Component `comp` of every interpolant lane at `t`, into `out`.
