@@ -131,6 +131,38 @@ fn at_the_default_tolerance_the_paths_differ_by_the_single_path_s_own_error() {
 }
 
 #[test]
+fn a_group_whose_cases_differ_in_every_rotation_field_agrees_with_their_single_solves() {
+    // Groups usually share all but k, c, d and e, and hold the rest as one
+    // value each; here every lane has its own J_k0, x_R0, x_p0, ΔM, ρ, γ0,
+    // bore_moment and projectile_inertia, so the group keeps them as arrays.
+    let sim = Simulation { rtol: 1e-10, atol: 1e-14, ..Simulation::default() };
+    let mut guns = Vec::new();
+    for i in 0..48 {
+        let pick = |v: &[&str]| v[i % v.len()].to_string();
+        guns.push(gun(&[
+            ("bore_moment", pick(&["paper", "gas_momentum"])),
+            ("projectile_inertia", pick(&["paper", "rigid_body", "none"])),
+            ("J_k0", pick(&["2155", "1800", "2600", "2300", "2000"])),
+            ("x_R0", pick(&["0", "0.2", "-0.15", "0.35"])),
+            ("x_p0", pick(&["0", "-0.3", "0.1"])),
+            ("delta_M", pick(&["0", "120", "-80", "40", "0", "15", "-5"])),
+            ("rho", pick(&["1000", "300", "5000", "800", "1500"])),
+            ("gamma0", pick(&["0", "1e-4", "-5e-5"])),
+            ("e", pick(&["-0.06", "0.03", "0.1", "0.015", "-0.02", "0"])),
+            ("d", pick(&["-0.3", "0.03", "0.6", "-0.015", "0.2", "-0.6", "0.1"])),
+        ]));
+    }
+    let refs: Vec<&Gun> = guns.iter().collect();
+    let (batched, _) = simulate_group(&Group::new(&refs), &sim, &mut []).unwrap();
+    for (i, (g, b)) in guns.iter().zip(&batched).enumerate() {
+        let single = simulate(g, &sim, &mut []).unwrap().reductions;
+        if let Err(m) = agree(b, &single, 1e-7, 1e-12) {
+            panic!("case {i}: {m}");
+        }
+    }
+}
+
+#[test]
 fn a_group_is_as_accurate_as_its_cases_alone() {
     // Step control over the group keeps every case's local error within its
     // own tolerance, so against a 1000× tighter single solve the batched

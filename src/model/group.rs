@@ -79,15 +79,24 @@ pub fn kinematic_key(g: &Gun) -> KinematicKey {
     }
 }
 
-/// Per-case constants of the rotation equation, as arrays over the lanes
-/// (owned, each starting on a cache line as the state's rows do, or sliced
-/// to the group's length so loops over them vectorise).
+/// Per-case constants of the rotation equation that a typical study gives
+/// every case a value of its own: arrays over the lanes (owned, each
+/// starting on a cache line as the state's rows do, or sliced to the
+/// group's length so loops over them vectorise).
 #[derive(Debug, Clone, Default)]
-struct LaneConsts<T = LineVec> {
+struct Own<T = LineVec> {
     k: T,
     c: T,
     d: T,
     d_plus_e: T,
+    j_out_term: T,
+}
+
+/// The other per-case constants: the same in every case of a group unless
+/// its study sweeps one of them, so a group holds them as one value each
+/// when it can (`Rare<f64>`) and as arrays otherwise.
+#[derive(Debug, Clone, Copy, Default)]
+struct Rare<T> {
     kappa_in: T,
     kappa_out: T,
     j_k0: T,
@@ -98,42 +107,111 @@ struct LaneConsts<T = LineVec> {
     /// σ·m and σ·2·m of J and J̇.
     sigma_m: T,
     sigma_2m: T,
-    j_out_term: T,
     delta_m: T,
     m_over_rho: T,
 }
 
-/// Applies `$m!(field)` to every field of [`LaneConsts`].
-macro_rules! lane_fields {
+/// Applies `$m!(fields)` to the fields of [`Own`] and of [`Rare`].
+macro_rules! own_fields {
     ($m:ident) => {
-        $m!(
-            k, c, d, d_plus_e, kappa_in, kappa_out, j_k0, x_r0, x_r0_sq, x_p0, x_p0_sq, sigma_m, sigma_2m, j_out_term,
-            delta_m, m_over_rho
-        )
+        $m!(k, c, d, d_plus_e, j_out_term)
+    };
+}
+macro_rules! rare_fields {
+    ($m:ident) => {
+        $m!(kappa_in, kappa_out, j_k0, x_r0, x_r0_sq, x_p0, x_p0_sq, sigma_m, sigma_2m, delta_m, m_over_rho)
     };
 }
 
-impl<T: AsRef<[f64]>> LaneConsts<T> {
-    fn sliced(&self, n: usize) -> LaneConsts<&[f64]> {
+impl<T: AsRef<[f64]>> Own<T> {
+    fn sliced(&self, n: usize) -> Own<&[f64]> {
         macro_rules! slice {
-            ($($f:ident),*) => { LaneConsts { $($f: &self.$f.as_ref()[..n]),* } };
+            ($($f:ident),*) => { Own { $($f: &self.$f.as_ref()[..n]),* } };
         }
-        lane_fields!(slice)
+        own_fields!(slice)
     }
 }
 
-impl LaneConsts {
+impl Own {
     /// `self` = the constants of lanes `lanes` of `all`, gathered.
-    fn gather_from(&mut self, all: &LaneConsts, lanes: &[usize]) {
+    fn gather_from(&mut self, all: &Own, lanes: &[usize]) {
         macro_rules! gather {
-            ($($f:ident),*) => {{
-                $(
-                    gather_into(&mut self.$f, &all.$f, lanes);
-                )*
-            }};
+            ($($f:ident),*) => {{ $( gather_into(&mut self.$f, &all.$f, lanes); )* }};
         }
-        lane_fields!(gather)
+        own_fields!(gather)
     }
+}
+
+impl Rare<LineVec> {
+    fn sliced(&self, n: usize) -> Rare<&[f64]> {
+        macro_rules! slice {
+            ($($f:ident),*) => { Rare { $($f: &self.$f[..n]),* } };
+        }
+        rare_fields!(slice)
+    }
+
+    fn gather_from(&mut self, all: &Rare<LineVec>, lanes: &[usize]) {
+        macro_rules! gather {
+            ($($f:ident),*) => {{ $( gather_into(&mut self.$f, &all.$f, lanes); )* }};
+        }
+        rare_fields!(gather)
+    }
+
+    /// The one value of every field, if all lanes share it.
+    fn uniform(&self) -> Option<Rare<f64>> {
+        let same = |v: &[f64]| v.iter().all(|x| x.to_bits() == v[0].to_bits());
+        macro_rules! all_same {
+            ($($f:ident),*) => { $( same(&self.$f) )&&* };
+        }
+        macro_rules! first {
+            ($($f:ident),*) => { Rare { $($f: self.$f[0]),* } };
+        }
+        (!self.j_k0.is_empty() && rare_fields!(all_same)).then(|| rare_fields!(first))
+    }
+}
+
+/// The rare constants of lane `i`, from arrays or the one value of all.
+trait RareAt: Copy {
+    /// Sliced to `n` lanes, so a loop over them needs no bounds tests.
+    fn sliced(self, n: usize) -> Self;
+    fn at(&self, i: usize) -> Rare<f64>;
+}
+
+impl RareAt for Rare<&[f64]> {
+    #[inline(always)]
+    fn sliced(self, n: usize) -> Self {
+        macro_rules! slice {
+            ($($f:ident),*) => { Rare { $($f: &self.$f[..n]),* } };
+        }
+        rare_fields!(slice)
+    }
+
+    #[inline(always)]
+    fn at(&self, i: usize) -> Rare<f64> {
+        macro_rules! at {
+            ($($f:ident),*) => { Rare { $($f: self.$f[i]),* } };
+        }
+        rare_fields!(at)
+    }
+}
+
+impl RareAt for Rare<f64> {
+    #[inline(always)]
+    fn sliced(self, _: usize) -> Self {
+        self
+    }
+
+    #[inline(always)]
+    fn at(&self, _: usize) -> Rare<f64> {
+        *self
+    }
+}
+
+/// The rare constants a right-hand side is evaluated with.
+#[derive(Clone, Copy)]
+enum RareOf<'a> {
+    Uniform(Rare<f64>),
+    Lanes(Rare<&'a [f64]>),
 }
 
 /// `dst` = `src[l]` for every `l` of `lanes` (in place, the allocation
@@ -164,7 +242,10 @@ pub struct Group {
     /// The first case's model: its kinematics are every case's.
     pub lead: Model,
     info: Vec<LaneInfo>,
-    lanes: LaneConsts,
+    own: Own,
+    rare: Rare<LineVec>,
+    /// The rare constants as one value each, when every lane has the same.
+    uniform: Option<Rare<f64>>,
     /// −2M, as in J̇ of the single-case model.
     minus_2m: f64,
 }
@@ -175,7 +256,8 @@ impl Group {
         assert!(!guns.is_empty(), "a group has at least one case");
         let lead = Model::new(guns[0]);
         let key = kinematic_key(guns[0]);
-        let mut l: LaneConsts = LaneConsts::default();
+        let mut l: Own = Own::default();
+        let mut q: Rare<LineVec> = Rare::default();
         let mut info = Vec::with_capacity(guns.len());
         for g in guns {
             debug_assert!(kinematic_key(g) == key, "a group's cases share their kinematics");
@@ -184,18 +266,18 @@ impl Group {
             l.c.push(r.c);
             l.d.push(g.d);
             l.d_plus_e.push(r.d_plus_e);
-            l.kappa_in.push(r.kappa_in);
-            l.kappa_out.push(r.kappa_out);
-            l.j_k0.push(g.J_k0);
-            l.x_r0.push(g.x_R0);
-            l.x_r0_sq.push(g.x_R0 * g.x_R0);
-            l.x_p0.push(g.x_p0);
-            l.x_p0_sq.push(g.x_p0 * g.x_p0);
-            l.sigma_m.push(r.sigma * g.m);
-            l.sigma_2m.push(r.sigma * 2.0 * g.m);
             l.j_out_term.push(r.j_out_term);
-            l.delta_m.push(g.delta_M);
-            l.m_over_rho.push(r.m_over_rho);
+            q.kappa_in.push(r.kappa_in);
+            q.kappa_out.push(r.kappa_out);
+            q.j_k0.push(g.J_k0);
+            q.x_r0.push(g.x_R0);
+            q.x_r0_sq.push(g.x_R0 * g.x_R0);
+            q.x_p0.push(g.x_p0);
+            q.x_p0_sq.push(g.x_p0 * g.x_p0);
+            q.sigma_m.push(r.sigma * g.m);
+            q.sigma_2m.push(r.sigma * 2.0 * g.m);
+            q.delta_m.push(g.delta_M);
+            q.m_over_rho.push(r.m_over_rho);
             info.push(LaneInfo {
                 gamma0: g.gamma0,
                 gamma_dot0: g.gamma_dot0,
@@ -207,7 +289,8 @@ impl Group {
             });
         }
         let minus_2m = -2.0 * lead.gun.M;
-        Group { lead, info, lanes: l, minus_2m }
+        let uniform = q.uniform();
+        Group { lead, info, own: l, rare: q, uniform, minus_2m }
     }
 
     pub fn len(&self) -> usize {
@@ -267,17 +350,31 @@ impl Group {
     /// allocating, unlike [`Group::min_inertia`]).
     pub fn inertia_positive(&self, bore: Bore, y: &Lanes) -> bool {
         let sh = y.shared();
-        inertia_positive_lanes(bore, &self.lanes.sliced(self.len()), self.lead.gun.M, sh[G_S], sh[G_X])
+        let n = self.len();
+        let own = self.own.sliced(n);
+        match self.uniform {
+            Some(u) => inertia_positive_lanes(bore, &own, u, self.lead.gun.M, sh[G_S], sh[G_X]),
+            None => inertia_positive_lanes(bore, &own, self.rare.sliced(n), self.lead.gun.M, sh[G_S], sh[G_X]),
+        }
     }
 
     /// The right-hand side of every lane in `phase`, written into `dy`.
     pub fn rhs(&self, phase: Phase, t: f64, y: &Lanes, dy: &mut Lanes) {
-        self.rhs_with(phase, t, y, &self.lanes.sliced(self.len()), dy)
+        let n = self.len();
+        self.rhs_with(phase, t, y, &self.own.sliced(n), self.rare_of(n), dy)
+    }
+
+    /// The rare constants of the whole group.
+    fn rare_of(&self, n: usize) -> RareOf<'_> {
+        match self.uniform {
+            Some(u) => RareOf::Uniform(u),
+            None => RareOf::Lanes(self.rare.sliced(n)),
+        }
     }
 
     /// The right-hand side in `phase` of the lanes whose constants `c` are
     /// (lane `i` of `y` and `dy` having constants `c[i]`).
-    fn rhs_with(&self, phase: Phase, t: f64, y: &Lanes, c: &LaneConsts<&[f64]>, dy: &mut Lanes) {
+    fn rhs_with(&self, phase: Phase, t: f64, y: &Lanes, c: &Own<&[f64]>, r: RareOf, dy: &mut Lanes) {
         let m = &self.lead;
         let sh = y.shared();
         let (s, v, x, vr) = (sh[G_S], sh[G_VP], sh[G_X], sh[G_V]);
@@ -311,9 +408,11 @@ impl Group {
             vr,
             m_g_cos: m.m_g_cos,
         };
-        match phase.bore {
-            Bore::In => gamma_ddot_in(c, &shared, gamma, gamma_dot, dgamma, dgamma_dot),
-            Bore::Out => gamma_ddot_out(c, &shared, gamma, gamma_dot, dgamma, dgamma_dot),
+        match (phase.bore, r) {
+            (Bore::In, RareOf::Uniform(u)) => gamma_ddot_in(c, u, &shared, gamma, gamma_dot, dgamma, dgamma_dot),
+            (Bore::In, RareOf::Lanes(q)) => gamma_ddot_in(c, q, &shared, gamma, gamma_dot, dgamma, dgamma_dot),
+            (Bore::Out, RareOf::Uniform(u)) => gamma_ddot_out(c, u, &shared, gamma, gamma_dot, dgamma, dgamma_dot),
+            (Bore::Out, RareOf::Lanes(q)) => gamma_ddot_out(c, q, &shared, gamma, gamma_dot, dgamma, dgamma_dot),
         }
     }
 
@@ -321,31 +420,11 @@ impl Group {
     pub fn inertias(&self, bore: Bore, y: &Lanes, out: &mut Vec<f64>) {
         let sh = y.shared();
         let (s, x) = (sh[G_S], sh[G_X]);
-        let c = &self.lanes;
         let big_m = self.lead.gun.M;
         let n = self.len();
+        let (q, jout) = (self.rare.sliced(n), &self.own.j_out_term[..n]);
         out.clear();
-        out.resize(n, 0.0);
-        let (jk0, xr0, xr0sq) = (&c.j_k0[..n], &c.x_r0[..n], &c.x_r0_sq[..n]);
-        match bore {
-            Bore::In => {
-                let (xp0, xp0sq, sm) = (&c.x_p0[..n], &c.x_p0_sq[..n], &c.sigma_m[..n]);
-                for i in 0..n {
-                    let arm = xr0[i] - x;
-                    let dj_r = big_m * (arm * arm - xr0sq[i]);
-                    let xp = xp0[i] + s;
-                    out[i] = jk0[i] + dj_r + sm[i] * (xp * xp - xp0sq[i]);
-                }
-            }
-            Bore::Out => {
-                let jout = &c.j_out_term[..n];
-                for i in 0..n {
-                    let arm = xr0[i] - x;
-                    let dj_r = big_m * (arm * arm - xr0sq[i]);
-                    out[i] = jk0[i] + dj_r - jout[i];
-                }
-            }
-        }
+        out.extend((0..n).map(|i| inertia(bore, q.at(i), jout[i], big_m, s, x)));
     }
 
     /// The group's right-hand side in `phase`, for the stepper.
@@ -353,8 +432,10 @@ impl Group {
         GroupSystem {
             group: self,
             phase,
-            all: self.lanes.sliced(self.len()),
-            subset: LaneConsts::default(),
+            all: self.own.sliced(self.len()),
+            all_rare: self.rare_of(self.len()),
+            subset: Own::default(),
+            subset_rare: Rare::default(),
             subset_ids: Vec::new(),
         }
     }
@@ -365,9 +446,12 @@ pub struct GroupSystem<'a> {
     group: &'a Group,
     phase: Phase,
     /// Every lane's constants, sliced once (not at every call).
-    all: LaneConsts<&'a [f64]>,
-    /// Scratch: the constants of the last subset of lanes asked for.
-    subset: LaneConsts,
+    all: Own<&'a [f64]>,
+    all_rare: RareOf<'a>,
+    /// Scratch: the constants of the last subset of lanes asked for (the
+    /// rare ones only when they are not uniform).
+    subset: Own,
+    subset_rare: Rare<LineVec>,
     subset_ids: Vec<usize>,
 }
 
@@ -385,19 +469,28 @@ impl GroupSystem<'_> {
 impl System<Lanes> for GroupSystem<'_> {
     #[inline]
     fn rhs(&mut self, t: f64, y: &Lanes, dy: &mut Lanes) {
-        self.group.rhs_with(self.phase, t, y, &self.all, dy);
+        self.group.rhs_with(self.phase, t, y, &self.all, self.all_rare, dy);
     }
 }
 
 impl LaneSystem for GroupSystem<'_> {
     fn rhs_lanes(&mut self, t: f64, y: &Lanes, lanes: &[usize], dy: &mut Lanes) {
         // The dense output's extra stages ask three times for one subset.
+        let g = self.group;
         if self.subset.k.len() != lanes.len() || self.subset_lanes_differ(lanes) {
-            self.subset.gather_from(&self.group.lanes, lanes);
+            self.subset.gather_from(&g.own, lanes);
+            if g.uniform.is_none() {
+                self.subset_rare.gather_from(&g.rare, lanes);
+            }
             self.subset_ids.clear();
             self.subset_ids.extend_from_slice(lanes);
         }
-        self.group.rhs_with(self.phase, t, y, &self.subset.sliced(lanes.len()), dy);
+        let n = lanes.len();
+        let rare = match g.uniform {
+            Some(u) => RareOf::Uniform(u),
+            None => RareOf::Lanes(self.subset_rare.sliced(n)),
+        };
+        g.rhs_with(self.phase, t, y, &self.subset.sliced(n), rare, dy);
     }
 }
 
@@ -415,30 +508,28 @@ struct Shared {
     m_g_cos: f64,
 }
 
-/// [`Group::inertia_positive`] over the lanes' constants `c` (vectorised).
-#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn inertia_positive_lanes(bore: Bore, c: &LaneConsts<&[f64]>, big_m: f64, s: f64, x: f64) -> bool {
-    let n = c.k.len();
-    let (jk0, xr0, xr0sq) = (&c.j_k0[..n], &c.x_r0[..n], &c.x_r0_sq[..n]);
-    let mut ok = true;
+/// J(t) of one lane (the single-case [`Model::inertia`], term by term).
+#[inline(always)]
+fn inertia(bore: Bore, q: Rare<f64>, j_out_term: f64, big_m: f64, s: f64, x: f64) -> f64 {
+    let arm = q.x_r0 - x;
+    let dj_r = big_m * (arm * arm - q.x_r0_sq);
     match bore {
         Bore::In => {
-            let (xp0, xp0sq, sm) = (&c.x_p0[..n], &c.x_p0_sq[..n], &c.sigma_m[..n]);
-            for i in 0..n {
-                let arm = xr0[i] - x;
-                let dj_r = big_m * (arm * arm - xr0sq[i]);
-                let xp = xp0[i] + s;
-                ok &= jk0[i] + dj_r + sm[i] * (xp * xp - xp0sq[i]) > 0.0;
-            }
+            let xp = q.x_p0 + s;
+            q.j_k0 + dj_r + q.sigma_m * (xp * xp - q.x_p0_sq)
         }
-        Bore::Out => {
-            let jout = &c.j_out_term[..n];
-            for i in 0..n {
-                let arm = xr0[i] - x;
-                let dj_r = big_m * (arm * arm - xr0sq[i]);
-                ok &= jk0[i] + dj_r - jout[i] > 0.0;
-            }
-        }
+        Bore::Out => q.j_k0 + dj_r - j_out_term,
+    }
+}
+
+/// [`Group::inertia_positive`] over the lanes' constants (vectorised).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn inertia_positive_lanes<R: RareAt>(bore: Bore, c: &Own<&[f64]>, r: R, big_m: f64, s: f64, x: f64) -> bool {
+    let n = c.k.len();
+    let (r, jout) = (r.sliced(n), &c.j_out_term[..n]);
+    let mut ok = true;
+    for (i, &jout) in jout.iter().enumerate() {
+        ok &= inertia(bore, r.at(i), jout, big_m, s, x) > 0.0;
     }
     ok
 }
@@ -446,10 +537,12 @@ fn inertia_positive_lanes(bore: Bore, c: &LaneConsts<&[f64]>, big_m: f64, s: f64
 /// dγ/dt = γ̇ into `dgamma` and γ̈ into `out` for every lane while the
 /// projectile is in the bore: γ̈ is the single-case
 /// [`Model::rhs`] term by term, over arrays (vectorised; compiled for AVX-512
-/// and AVX2 besides the baseline, all giving the same bits).
+/// and AVX2 besides the baseline, all giving the same bits). With the rare
+/// constants uniform, what depends on them alone is computed once.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn gamma_ddot_in(
-    c: &LaneConsts<&[f64]>,
+fn gamma_ddot_in<R: RareAt>(
+    c: &Own<&[f64]>,
+    r: R,
     sh: &Shared,
     gamma: &[f64],
     gamma_dot: &[f64],
@@ -458,20 +551,20 @@ fn gamma_ddot_in(
 ) {
     let n = out.len();
     let dgamma = &mut dgamma[..n];
-    let (k, cc, d, de, kap) = (&c.k[..n], &c.c[..n], &c.d[..n], &c.d_plus_e[..n], &c.kappa_in[..n]);
-    let (jk0, xr0, xr0sq, xp0, xp0sq) = (&c.j_k0[..n], &c.x_r0[..n], &c.x_r0_sq[..n], &c.x_p0[..n], &c.x_p0_sq[..n]);
-    let (sm, s2m, dm, mor) = (&c.sigma_m[..n], &c.sigma_2m[..n], &c.delta_m[..n], &c.m_over_rho[..n]);
+    let r = r.sliced(n);
+    let (k, cc, d, de) = (&c.k[..n], &c.c[..n], &c.d[..n], &c.d_plus_e[..n]);
     let (gamma, gamma_dot) = (&gamma[..n], &gamma_dot[..n]);
     let Shared { f, minus_m_vdot, weight_x, big_m, minus_2m_v, s, v, x, vr, m_g_cos } = *sh;
     for i in 0..n {
-        let common = minus_m_vdot * d[i] + dm[i] + weight_x;
-        let xp = xp0[i] + s;
-        let mo = common + kap[i] * f * de[i] + mor[i] * v * v * xp - m_g_cos * xp;
-        let arm = xr0[i] - x;
-        let dj_r = big_m * (arm * arm - xr0sq[i]);
+        let q = r.at(i);
+        let common = minus_m_vdot * d[i] + q.delta_m + weight_x;
+        let xp = q.x_p0 + s;
+        let mo = common + q.kappa_in * f * de[i] + q.m_over_rho * v * v * xp - m_g_cos * xp;
+        let arm = q.x_r0 - x;
+        let dj_r = big_m * (arm * arm - q.x_r0_sq);
         let jdot_r = minus_2m_v * arm * vr;
-        let j = jk0[i] + dj_r + sm[i] * (xp * xp - xp0sq[i]);
-        let jdot = jdot_r + s2m[i] * xp * v;
+        let j = q.j_k0 + dj_r + q.sigma_m * (xp * xp - q.x_p0_sq);
+        let jdot = jdot_r + q.sigma_2m * xp * v;
         dgamma[i] = gamma_dot[i];
         out[i] = (mo - (jdot + cc[i]) * gamma_dot[i] - k[i] * gamma[i]) / j;
     }
@@ -479,8 +572,9 @@ fn gamma_ddot_in(
 
 /// γ̈ of every lane after projectile exit (see [`gamma_ddot_in`]).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn gamma_ddot_out(
-    c: &LaneConsts<&[f64]>,
+fn gamma_ddot_out<R: RareAt>(
+    c: &Own<&[f64]>,
+    r: R,
     sh: &Shared,
     gamma: &[f64],
     gamma_dot: &[f64],
@@ -489,18 +583,18 @@ fn gamma_ddot_out(
 ) {
     let n = out.len();
     let dgamma = &mut dgamma[..n];
-    let (k, cc, d, de, kap) = (&c.k[..n], &c.c[..n], &c.d[..n], &c.d_plus_e[..n], &c.kappa_out[..n]);
-    let (jk0, xr0, xr0sq, jout, dm) =
-        (&c.j_k0[..n], &c.x_r0[..n], &c.x_r0_sq[..n], &c.j_out_term[..n], &c.delta_m[..n]);
+    let r = r.sliced(n);
+    let (k, cc, d, de, jout) = (&c.k[..n], &c.c[..n], &c.d[..n], &c.d_plus_e[..n], &c.j_out_term[..n]);
     let (gamma, gamma_dot) = (&gamma[..n], &gamma_dot[..n]);
     let Shared { f, minus_m_vdot, weight_x, big_m, minus_2m_v, x, vr, .. } = *sh;
     for i in 0..n {
-        let common = minus_m_vdot * d[i] + dm[i] + weight_x;
-        let mo = common + kap[i] * f * de[i];
-        let arm = xr0[i] - x;
-        let dj_r = big_m * (arm * arm - xr0sq[i]);
+        let q = r.at(i);
+        let common = minus_m_vdot * d[i] + q.delta_m + weight_x;
+        let mo = common + q.kappa_out * f * de[i];
+        let arm = q.x_r0 - x;
+        let dj_r = big_m * (arm * arm - q.x_r0_sq);
         let jdot = minus_2m_v * arm * vr;
-        let j = jk0[i] + dj_r - jout[i];
+        let j = q.j_k0 + dj_r - jout[i];
         dgamma[i] = gamma_dot[i];
         out[i] = (mo - (jdot + cc[i]) * gamma_dot[i] - k[i] * gamma[i]) / j;
     }
