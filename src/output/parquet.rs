@@ -85,11 +85,52 @@ fn zstd_level() -> polars_parquet::write::ZstdLevel {
     polars_parquet::write::ZstdLevel::try_new(1).expect("zstd has a level 1")
 }
 
+/// The file under a [`TableWriter`], buffered: the Parquet writer writes
+/// every page header, page and column chunk footer with a call of its own
+/// (about one `write(2)` a case on a table of reductions, measured). The
+/// buffer's last flush happens when the Parquet writer drops it; its error,
+/// if any, is kept in `status` for [`TableWriter::finish`], so a table whose
+/// end could not be written is never committed.
+struct Sink {
+    file: std::io::BufWriter<File>,
+    status: std::sync::Arc<std::sync::Mutex<Option<std::io::Error>>>,
+}
+
+impl std::io::Write for Sink {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.file.write(buf)
+    }
+
+    fn write_all(&mut self, buf: &[u8]) -> std::io::Result<()> {
+        self.file.write_all(buf)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.flush()
+    }
+}
+
+impl Drop for Sink {
+    fn drop(&mut self) {
+        use std::io::Write as _;
+        if let Err(e) = self.file.flush() {
+            if let Ok(mut s) = self.status.lock() {
+                s.get_or_insert(e);
+            }
+        }
+    }
+}
+
+/// Bytes buffered between a table's writes to its file.
+const SINK_BUFFER: usize = 1 << 20;
+
 /// A Parquet table written batch by batch under a temporary name; on
 /// [`TableWriter::finish`] it is synced to disk and renamed.
 pub struct TableWriter {
     staged: Staged,
-    writer: Option<BatchedWriter<File>>,
+    writer: Option<BatchedWriter<Sink>>,
+    /// The last flush's error of the writer's [`Sink`].
+    sink_status: std::sync::Arc<std::sync::Mutex<Option<std::io::Error>>>,
     meta: Vec<(String, String)>,
     rows: u64,
 }
@@ -98,7 +139,7 @@ impl TableWriter {
     pub fn create(dest: &Path, meta: Vec<(String, String)>) -> anyhow::Result<TableWriter> {
         let staged = Staged::new(dest);
         File::create(&staged.tmp).with_context(|| format!("cannot create `{}`", staged.tmp.display()))?;
-        Ok(TableWriter { staged, writer: None, meta, rows: 0 })
+        Ok(TableWriter { staged, writer: None, sink_status: Default::default(), meta, rows: 0 })
     }
 
     /// Appends `df` as one row group.
@@ -125,7 +166,9 @@ impl TableWriter {
         if self.writer.is_none() {
             let file = File::create(&self.staged.tmp)
                 .with_context(|| format!("cannot create `{}`", self.staged.tmp.display()))?;
-            let w = ParquetWriter::new(file)
+            let sink =
+                Sink { file: std::io::BufWriter::with_capacity(SINK_BUFFER, file), status: self.sink_status.clone() };
+            let w = ParquetWriter::new(sink)
                 .with_compression(ParquetCompression::Zstd(Some(zstd_level())))
                 .with_statistics(StatisticsOptions::default())
                 .with_key_value_metadata(Some(KeyValueMetadata::from_static(self.meta.clone())))
@@ -147,6 +190,9 @@ impl TableWriter {
         let w = self.writer.take().expect("writer started");
         w.finish().with_context(|| format!("cannot finish `{}`", self.staged.tmp.display()))?;
         drop(w);
+        if let Some(e) = self.sink_status.lock().ok().and_then(|mut s| s.take()) {
+            return Err(anyhow::Error::new(e).context(format!("cannot write `{}`", self.staged.tmp.display())));
+        }
         File::open(&self.staged.tmp)
             .and_then(|f| f.sync_all())
             .with_context(|| format!("cannot sync `{}`", self.staged.tmp.display()))?;
