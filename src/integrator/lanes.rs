@@ -164,17 +164,15 @@ impl Lanes {
         self.lanes
     }
 
-    /// Changes the number of lanes, keeping the allocation (values unset
-    /// but the padding zeroed: the buffer only ever grows, so a subset that
-    /// shrinks and grows from step to step is not zero-filled each time).
+    /// Changes the number of lanes, keeping the allocation: the buffer
+    /// only ever grows, so a subset that shrinks and grows from step to step
+    /// is not refilled each time. Every value is left unset, the padding
+    /// too, which is therefore no longer zero: only the elementwise kernels
+    /// touch padding, and what they write there is never read. (A
+    /// stepper's own states, whose every value its finiteness test reads,
+    /// are made by [`Lanes::zeros`] and never reshaped.)
     pub fn reshape(&mut self, lanes: usize) {
         self.set_lanes(lanes);
-        let (sh, lanes, stride) = (self.shared, self.lanes, self.stride);
-        let v = self.as_mut_slice();
-        v[sh..MAX_SHARED].fill(0.0);
-        for row in v[MAX_SHARED..].chunks_exact_mut(stride) {
-            row[lanes..].fill(0.0);
-        }
     }
 
     /// Values in use: the shared block and `width` rows of `stride`.
@@ -506,23 +504,24 @@ mod tests {
     }
 
     #[test]
-    fn rows_start_on_cache_lines_and_padding_stays_zero() {
+    fn rows_start_on_cache_lines_with_zero_padding_and_stay_aligned_when_reshaped() {
         for lanes in [1, 7, 8, 9, 100, 256] {
             let mut y = Lanes::zeros(4, 2, lanes);
             assert!(aligned(&y), "{lanes} lanes");
+            assert!(y.as_slice().iter().all(|&x| x == 0.0));
+            assert_eq!(y.as_slice().len(), MAX_SHARED + 2 * lanes.div_ceil(8) * 8);
             for (i, v) in y.as_mut_slice().iter_mut().enumerate() {
                 *v = i as f64 + 1.0;
             }
-            // A subset shape reuses the buffer and zeroes what lies between.
+            // A subset shape reuses the buffer, on the same lines.
+            let ptr = y.as_slice().as_ptr();
             y.reshape(lanes.div_ceil(2));
             assert!(aligned(&y));
+            assert_eq!(y.as_slice().as_ptr(), ptr);
             let n = y.lanes();
-            let v = y.as_slice();
-            assert!(v[4..MAX_SHARED].iter().all(|&x| x == 0.0));
             for j in 0..2 {
-                let row = &v[y.index(j, 0)..y.index(j, 0) + y.stride];
-                assert!(row[n..].iter().all(|&x| x == 0.0), "row {j} of {n} lanes: {row:?}");
-                assert!(row[..n].iter().all(|&x| x != 0.0));
+                assert_eq!(y.comp(j).len(), n);
+                assert_eq!(y.range(j).start, MAX_SHARED + j * n.div_ceil(8) * 8);
             }
             let c = y.clone();
             assert!(aligned(&c));
