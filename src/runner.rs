@@ -205,7 +205,7 @@ pub fn solve_chunk(
 ) -> Vec<(CaseRow, SeriesRows)> {
     let first = chunk.start;
     let kept = |i: usize| keep.contains(&(first + i as u64));
-    let mut cases: Vec<Case> = chunk.clone().into_par_iter().map(|id| plan.case(id)).collect();
+    let cases: Vec<Case> = chunk.clone().into_par_iter().map(|id| plan.case(id)).collect();
     let keys: Vec<Option<KinematicKey>> = cases.par_iter().map(|c| c.gun.as_ref().ok().map(kinematic_key)).collect();
     // A case with gear clearance has gear events of its own: it is solved
     // alone, on the single-case path.
@@ -240,8 +240,11 @@ pub fn solve_chunk(
     }
     // Assembled in parallel too: on 2 cores a sequential tail per chunk
     // showed as one worker busier than the other.
-    let mine: Vec<Case> = cases.drain(offset..offset + outcomes.len()).collect();
-    mine.into_par_iter()
+    let mine = outcomes.len();
+    cases
+        .into_par_iter()
+        .skip(offset)
+        .take(mine)
         .zip(outcomes)
         .map(|(case, solved)| {
             // A failed case comes with no series (`solve_single`).
