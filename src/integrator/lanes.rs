@@ -260,10 +260,9 @@ impl StateVec for Lanes {
             // they vectorise), then the first lane with that rank.
             let m = sa.len();
             let mut r = [0.0; BLOCK];
-            ranks(sa, sb, &rank, &mut r[..m]);
+            let (top, block_nan) = ranks(sa, sb, &rank, &mut r[..m]);
             let r = &r[..m];
-            nan |= r.iter().fold(false, |acc, x| acc | x.is_nan());
-            let top = r.iter().fold(f64::NEG_INFINITY, |acc, &x| if x > acc { x } else { acc });
+            nan |= block_nan;
             if best.is_none_or(|(b, _, _)| top > b) {
                 if let Some(i) = r.iter().position(|&x| x == top) {
                     best = Some((top, sa[i], sb[i]));
@@ -341,14 +340,34 @@ impl Lanes {
 }
 
 /// `r = rank(sa, sb)`, elementwise (compiled for AVX-512 and AVX2 like the
-/// other kernels: the rank's division per lane is most of the error norm).
+/// other kernels: the rank's division per lane is most of the error norm);
+/// returns the largest rank and whether any is NaN. The largest is kept in
+/// eight running maxima, one per residue of the lane index, so the loop
+/// vectorises (a maximum is exact whatever the order; with a NaN the caller
+/// discards it; +0 and −0, the only values equal in comparison but not in
+/// bits, find the same first lane in the caller's search).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn ranks<R: Fn(f64, f64) -> f64>(sa: &[f64], sb: &[f64], rank: &R, r: &mut [f64]) {
+fn ranks<R: Fn(f64, f64) -> f64>(sa: &[f64], sb: &[f64], rank: &R, r: &mut [f64]) -> (f64, bool) {
     let n = r.len();
     let (sa, sb) = (&sa[..n], &sb[..n]);
     for i in 0..n {
         r[i] = rank(sa[i], sb[i]);
     }
+    let mut top = [f64::NEG_INFINITY; 8];
+    let mut nan = [false; 8];
+    let mut rows = r.chunks_exact(8);
+    for row in rows.by_ref() {
+        for j in 0..8 {
+            top[j] = if row[j] > top[j] { row[j] } else { top[j] };
+            nan[j] |= row[j].is_nan();
+        }
+    }
+    for (j, &x) in rows.remainder().iter().enumerate() {
+        top[j] = if x > top[j] { x } else { top[j] };
+        nan[j] |= x.is_nan();
+    }
+    let max = top.iter().fold(f64::NEG_INFINITY, |acc, &x| if x > acc { x } else { acc });
+    (max, nan.iter().any(|&x| x))
 }
 
 /// `sa += ta[i]`, `sb += tb[i]` for i in order: every lane adds the shared
