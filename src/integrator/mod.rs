@@ -266,14 +266,7 @@ impl Poly {
     /// The value and the derivative in the step coordinate x = (t − t0)/h.
     #[inline]
     fn eval_dx(&self, x: f64) -> (f64, f64) {
-        let (mut y, mut dy) = (0.0, 0.0);
-        for (j, c) in self.c[..self.n].iter().enumerate() {
-            let (w, dw) = if j % 2 == 0 { (x, 1.0) } else { (1.0 - x, -1.0) };
-            let u = y + c;
-            dy = dy * w + u * dw;
-            y = u * w;
-        }
-        (y + self.y0, dy)
+        eval_dx(self.n, |j| self.c[j], self.y0, x)
     }
 
     /// A root in the bracket `[a, b]` (`fa = p(a)`, `fb = p(b)` of opposite
@@ -288,43 +281,20 @@ impl Poly {
         if fb == 0.0 {
             return b;
         }
-        let to_x = |t: f64| (t - self.t0) / self.h;
-        let (xa, xb) = (to_x(a), to_x(b));
         let xtol = tol / self.h.abs();
-        // p(neg) < 0 < p(pos) throughout.
-        let (mut neg, mut pos) = if fa < 0.0 { (xa, xb) } else { (xb, xa) };
-        let mut x = xa - fa * (xb - xa) / (fb - fa);
-        if !(x > xa.min(xb) && x < xa.max(xb)) {
-            x = 0.5 * (xa + xb);
-        }
-        for _ in 0..200 {
+        let (mut x, mut neg, mut pos) = root_start(self.t0, self.h, (a, fa), (b, fb));
+        for _ in 0..ROOT_ITERATIONS {
             let (f, df) = self.eval_dx(x);
             if f == 0.0 {
                 break;
             }
-            if f < 0.0 {
-                neg = x;
-            } else {
-                pos = x;
-            }
-            let (lo, hi) = (neg.min(pos), neg.max(pos));
-            let step = f / df;
-            let newton = x - step;
-            if newton >= lo && newton <= hi {
-                x = newton;
-                if step.abs() <= xtol {
-                    break;
-                }
-            } else {
-                // Newton left the bracket: bisect it.
-                x = 0.5 * (lo + hi);
-                if hi - lo <= xtol {
-                    break;
-                }
+            let done;
+            (x, neg, pos, done) = newton_step(x, (f, df), (neg, pos), xtol);
+            if done {
+                break;
             }
         }
-        // Within the step's own bracket, whatever the rounding of t0 + x h.
-        (self.t0 + x * self.h).clamp(a.min(b), a.max(b))
+        root_end(self.t0, self.h, x, a, b)
     }
 
     /// The polynomial minus a constant: its roots are where the component
@@ -335,14 +305,78 @@ impl Poly {
 
     #[inline]
     pub fn eval(&self, t: f64) -> f64 {
-        let x = (t - self.t0) / self.h;
-        let mut y = 0.0;
-        for (j, c) in self.c[..self.n].iter().enumerate() {
-            y += c;
-            y *= if j % 2 == 0 { x } else { 1.0 - x };
-        }
-        y + self.y0
+        eval(self.n, |j| self.c[j], self.y0, (t - self.t0) / self.h)
     }
+}
+
+/// The value at step coordinate `x` of the interpolant with constant `y0`
+/// and coefficients `c(0) … c(n − 1)`, from the highest down: the one
+/// arithmetic of every evaluation, of one polynomial ([`Poly`]) or of many
+/// at once ([`PolyBatch`]), so both give the same bits.
+#[inline(always)]
+pub(crate) fn eval(n: usize, c: impl Fn(usize) -> f64, y0: f64, x: f64) -> f64 {
+    let mut y = 0.0;
+    for j in 0..n {
+        y += c(j);
+        y *= if j % 2 == 0 { x } else { 1.0 - x };
+    }
+    y + y0
+}
+
+/// [`eval`] and the derivative in `x`, by the same nesting.
+#[inline(always)]
+pub(crate) fn eval_dx(n: usize, c: impl Fn(usize) -> f64, y0: f64, x: f64) -> (f64, f64) {
+    let (mut y, mut dy) = (0.0, 0.0);
+    for j in 0..n {
+        let (w, dw) = if j % 2 == 0 { (x, 1.0) } else { (1.0 - x, -1.0) };
+        let u = y + c(j);
+        dy = dy * w + u * dw;
+        y = u * w;
+    }
+    (y + y0, dy)
+}
+
+/// Most iterations of [`Poly::root`].
+pub(crate) const ROOT_ITERATIONS: usize = 200;
+
+/// Where [`Poly::root`] starts on the bracket `(a, fa)`, `(b, fb)` of the
+/// step `[t0, t0 + h]`: the secant point (the midpoint if it falls outside),
+/// and the bracket's ends in the step coordinate as `(neg, pos)`, where the
+/// polynomial is below and above 0.
+#[inline(always)]
+pub(crate) fn root_start(t0: f64, h: f64, (a, fa): (f64, f64), (b, fb): (f64, f64)) -> (f64, f64, f64) {
+    let (xa, xb) = ((a - t0) / h, (b - t0) / h);
+    let (neg, pos) = if fa < 0.0 { (xa, xb) } else { (xb, xa) };
+    let mut x = xa - fa * (xb - xa) / (fb - fa);
+    if !(x > xa.min(xb) && x < xa.max(xb)) {
+        x = 0.5 * (xa + xb);
+    }
+    (x, neg, pos)
+}
+
+/// One iteration of [`Poly::root`] at `x`, where the polynomial and its
+/// derivative are `(f, df)` with `f ≠ 0`: the bracket `(neg, pos)` shrunk to
+/// `x`, then Newton's step if it stays inside, else bisection. Returns the
+/// next iterate, the bracket and whether the search is done (Newton's step
+/// or the bracket within `xtol`).
+#[inline(always)]
+pub(crate) fn newton_step(x: f64, (f, df): (f64, f64), (neg, pos): (f64, f64), xtol: f64) -> (f64, f64, f64, bool) {
+    let (neg, pos) = if f < 0.0 { (x, pos) } else { (neg, x) };
+    let (lo, hi) = (neg.min(pos), neg.max(pos));
+    let step = f / df;
+    let newton = x - step;
+    let inside = newton >= lo && newton <= hi;
+    // Newton left the bracket: bisect it.
+    let next = if inside { newton } else { 0.5 * (lo + hi) };
+    let done = if inside { step.abs() <= xtol } else { hi - lo <= xtol };
+    (next, neg, pos, done)
+}
+
+/// The root at step coordinate `x`, as a time within the bracket `[a, b]`
+/// whatever the rounding of `t0 + x h`.
+#[inline(always)]
+pub(crate) fn root_end(t0: f64, h: f64, x: f64, a: f64, b: f64) -> f64 {
+    (t0 + x * h).clamp(a.min(b), a.max(b))
 }
 
 /// The vector kernel of [`Interpolant::eval_into`] (see [`combine_kernel`]).

@@ -1,7 +1,7 @@
 //! Root location on a bracket, for events and extrema on dense output.
 
 use super::lanes::gather_kernel;
-use super::{Interpolant, Lanes, Poly, StateVec};
+use super::{eval, eval_dx, newton_step, root_end, root_start, Interpolant, Lanes, Poly, StateVec, ROOT_ITERATIONS};
 
 /// Brent's method on `[a, b]` with `fa = g(a)`, `fb = g(b)` of opposite signs
 /// (or one of them zero). Returns `t` with a sign change of `g` within
@@ -244,7 +244,6 @@ impl PolyBatch {
             return;
         }
         let (t0, h) = (self.t0, self.h);
-        let to_x = |t: f64| (t - t0) / h;
         let xtol = tol / h.abs();
         // The start of Poly::root for every bracket; an end that is a root
         // is the answer, taken after the iterations.
@@ -254,17 +253,11 @@ impl PolyBatch {
         self.live.resize(m, false);
         let (x, neg, pos, live) = (&mut self.x[..m], &mut self.neg[..m], &mut self.pos[..m], &mut self.live[..m]);
         for i in 0..m {
-            let (xa, xb) = (to_x(a[i]), to_x(b[i]));
-            (neg[i], pos[i]) = if fa[i] < 0.0 { (xa, xb) } else { (xb, xa) };
-            let mut x0 = xa - fa[i] * (xb - xa) / (fb[i] - fa[i]);
-            if !(x0 > xa.min(xb) && x0 < xa.max(xb)) {
-                x0 = 0.5 * (xa + xb);
-            }
-            x[i] = x0;
+            (x[i], neg[i], pos[i]) = root_start(t0, h, (a[i], fa[i]), (b[i], fb[i]));
             live[i] = fa[i] != 0.0 && fb[i] != 0.0;
         }
         let c: [&[f64]; BATCH_DEGREE] = std::array::from_fn(|j| &self.c[j][..m]);
-        for _ in 0..200 {
+        for _ in 0..ROOT_ITERATIONS {
             if !newton_lanes(&c, &self.y0[..m], xtol, x, neg, pos, live) {
                 break;
             }
@@ -275,7 +268,7 @@ impl PolyBatch {
             } else if fb[i] == 0.0 {
                 b[i]
             } else {
-                (t0 + x[i] * h).clamp(a[i].min(b[i]), a[i].max(b[i]))
+                root_end(t0, h, x[i], a[i], b[i])
             }
         }));
     }
@@ -295,9 +288,9 @@ impl PolyBatch {
     }
 }
 
-/// One iteration of [`Poly::root`]'s loop for every live component,
-/// branch-free so it vectorises (a finished component keeps its values);
-/// whether any is still live.
+/// One iteration of [`Poly::root`]'s loop ([`newton_step`]) for every live
+/// component, branch-free so it vectorises (a finished component keeps its
+/// values); whether any is still live.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 fn newton_lanes(
     c: &[&[f64]; BATCH_DEGREE],
@@ -313,51 +306,28 @@ fn newton_lanes(
     let c: [&[f64]; BATCH_DEGREE] = std::array::from_fn(|j| &c[j][..m]);
     let mut any = false;
     for i in 0..m {
-        let xi = x[i];
-        // Poly::eval_dx, unrolled.
-        let (mut y, mut dy) = (0.0, 0.0);
-        for (j, cj) in c.iter().enumerate() {
-            let (w, dw) = if j % 2 == 0 { (xi, 1.0) } else { (1.0 - xi, -1.0) };
-            let u = y + cj[i];
-            dy = dy * w + u * dw;
-            y = u * w;
-        }
-        let f = y + y0[i];
-        let df = dy;
+        let (f, df) = eval_dx(BATCH_DEGREE, |j| c[j][i], y0[i], x[i]);
+        // Poly::root stops at an exact root before the step.
         let at_root = f == 0.0;
-        let below = f < 0.0;
-        let n_neg = if below { xi } else { neg[i] };
-        let n_pos = if below { pos[i] } else { xi };
-        let (lo, hi) = (n_neg.min(n_pos), n_neg.max(n_pos));
-        let step = f / df;
-        let newton = xi - step;
-        let inside = newton >= lo && newton <= hi;
-        let n_x = if inside { newton } else { 0.5 * (lo + hi) };
-        let done = at_root | (inside & (step.abs() <= xtol)) | (!inside & (hi - lo <= xtol));
+        let (n_x, n_neg, n_pos, done) = newton_step(x[i], (f, df), (neg[i], pos[i]), xtol);
         let go = live[i] & !at_root;
-        x[i] = if go { n_x } else { xi };
+        x[i] = if go { n_x } else { x[i] };
         neg[i] = if go { n_neg } else { neg[i] };
         pos[i] = if go { n_pos } else { pos[i] };
-        live[i] &= !done;
+        live[i] &= !(at_root | done);
         any |= live[i];
     }
     any
 }
 
-/// [`Poly::eval`] of every component at its own time, unrolled.
+/// [`Poly::eval`] of every component at its own time.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 fn eval_lanes(c: &[&[f64]; BATCH_DEGREE], y0: &[f64], t0: f64, h: f64, t: &[f64], out: &mut [f64]) {
     let m = out.len();
     let (y0, t) = (&y0[..m], &t[..m]);
     let c: [&[f64]; BATCH_DEGREE] = std::array::from_fn(|j| &c[j][..m]);
     for i in 0..m {
-        let x = (t[i] - t0) / h;
-        let mut y = 0.0;
-        for (j, cj) in c.iter().enumerate() {
-            y += cj[i];
-            y *= if j % 2 == 0 { x } else { 1.0 - x };
-        }
-        out[i] = y + y0[i];
+        out[i] = eval(BATCH_DEGREE, |j| c[j][i], y0[i], (t[i] - t0) / h);
     }
 }
 
