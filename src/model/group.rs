@@ -549,25 +549,7 @@ fn gamma_ddot_in<R: RareAt>(
     dgamma: &mut [f64],
     out: &mut [f64],
 ) {
-    let n = out.len();
-    let dgamma = &mut dgamma[..n];
-    let r = r.sliced(n);
-    let (k, cc, d, de) = (&c.k[..n], &c.c[..n], &c.d[..n], &c.d_plus_e[..n]);
-    let (gamma, gamma_dot) = (&gamma[..n], &gamma_dot[..n]);
-    let Shared { f, minus_m_vdot, weight_x, big_m, minus_2m_v, s, v, x, vr, m_g_cos } = *sh;
-    for i in 0..n {
-        let q = r.at(i);
-        let common = minus_m_vdot * d[i] + q.delta_m + weight_x;
-        let xp = q.x_p0 + s;
-        let mo = common + q.kappa_in * f * de[i] + q.m_over_rho * v * v * xp - m_g_cos * xp;
-        let arm = q.x_r0 - x;
-        let dj_r = big_m * (arm * arm - q.x_r0_sq);
-        let jdot_r = minus_2m_v * arm * vr;
-        let j = q.j_k0 + dj_r + q.sigma_m * (xp * xp - q.x_p0_sq);
-        let jdot = jdot_r + q.sigma_2m * xp * v;
-        dgamma[i] = gamma_dot[i];
-        out[i] = (mo - (jdot + cc[i]) * gamma_dot[i] - k[i] * gamma[i]) / j;
-    }
+    gamma_ddot::<true, R>(c, r, sh, gamma, gamma_dot, dgamma, out)
 }
 
 /// γ̈ of every lane after projectile exit (see [`gamma_ddot_in`]).
@@ -581,20 +563,41 @@ fn gamma_ddot_out<R: RareAt>(
     dgamma: &mut [f64],
     out: &mut [f64],
 ) {
+    gamma_ddot::<false, R>(c, r, sh, gamma, gamma_dot, dgamma, out)
+}
+
+/// The loop of [`gamma_ddot_in`] (`IN`) and [`gamma_ddot_out`]: Mo and J̇
+/// with the projectile's terms in the bore only, J as [`inertia`] gives it.
+/// Inlined into each, so the phase is known when it is compiled.
+#[inline(always)]
+fn gamma_ddot<const IN: bool, R: RareAt>(
+    c: &Own<&[f64]>,
+    r: R,
+    sh: &Shared,
+    gamma: &[f64],
+    gamma_dot: &[f64],
+    dgamma: &mut [f64],
+    out: &mut [f64],
+) {
     let n = out.len();
     let dgamma = &mut dgamma[..n];
     let r = r.sliced(n);
     let (k, cc, d, de, jout) = (&c.k[..n], &c.c[..n], &c.d[..n], &c.d_plus_e[..n], &c.j_out_term[..n]);
     let (gamma, gamma_dot) = (&gamma[..n], &gamma_dot[..n]);
-    let Shared { f, minus_m_vdot, weight_x, big_m, minus_2m_v, x, vr, .. } = *sh;
+    let Shared { f, minus_m_vdot, weight_x, big_m, minus_2m_v, s, v, x, vr, m_g_cos } = *sh;
+    let bore = if IN { Bore::In } else { Bore::Out };
     for i in 0..n {
         let q = r.at(i);
         let common = minus_m_vdot * d[i] + q.delta_m + weight_x;
-        let mo = common + q.kappa_out * f * de[i];
         let arm = q.x_r0 - x;
-        let dj_r = big_m * (arm * arm - q.x_r0_sq);
-        let jdot = minus_2m_v * arm * vr;
-        let j = q.j_k0 + dj_r - jout[i];
+        let jdot_r = minus_2m_v * arm * vr;
+        let (mo, jdot) = if IN {
+            let xp = q.x_p0 + s;
+            (common + q.kappa_in * f * de[i] + q.m_over_rho * v * v * xp - m_g_cos * xp, jdot_r + q.sigma_2m * xp * v)
+        } else {
+            (common + q.kappa_out * f * de[i], jdot_r)
+        };
+        let j = inertia(bore, q, jout[i], big_m, s, x);
         dgamma[i] = gamma_dot[i];
         out[i] = (mo - (jdot + cc[i]) * gamma_dot[i] - k[i] * gamma[i]) / j;
     }
