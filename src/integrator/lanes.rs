@@ -4,10 +4,11 @@
 //! Layout: the `shared` components first, then for each of the `width`
 //! per-case components its value in every lane (`lanes` values in a row).
 //! The shared block and every row start on a 64-byte line and are padded
-//! with zeros to whole lines. Every stage combination is then one pass over
-//! contiguous memory, which the compiler vectorises, and no AVX-512 load
-//! straddles two lines (measured: 12 % off a batched solve). Case `l` consists of its own `width` components
-//! followed by the shared ones: that is the order its error norm sums in,
+//! to whole lines (with zeros when made). Every stage combination is then
+//! one pass over contiguous memory, which the compiler vectorises, and no
+//! AVX-512 load straddles two lines (measured: 12 % off a batched solve).
+//! Case `l` consists of its own `width` components followed by the shared
+//! ones: that is the order its error norm sums in,
 //! so a group of one lane is tested exactly like a single state laid out as
 //! `[lane components, shared components]`.
 
@@ -27,9 +28,7 @@ pub struct Lanes {
     lanes: usize,
     /// Values per per-case row: `lanes` rounded up to whole lines.
     stride: usize,
-    /// Where the state starts in `data` (its first 64-byte boundary).
-    off: usize,
-    data: Vec<f64>,
+    data: LineVec,
 }
 
 impl std::fmt::Debug for Lanes {
@@ -48,8 +47,9 @@ fn line_offset(data: &[f64]) -> usize {
     ((LINE * 8 - misalign) % (LINE * 8)) / 8
 }
 
-/// A growable array of f64 whose first value sits on a 64-byte line (for
-/// per-lane constants read beside [`Lanes`] rows by the same kernels).
+/// A growable array of f64 whose first value sits on a 64-byte line: the
+/// storage of [`Lanes`], and of per-lane constants read beside its rows by
+/// the same kernels.
 #[derive(Default)]
 pub struct LineVec {
     data: Vec<f64>,
@@ -62,9 +62,11 @@ impl LineVec {
         LineVec::default()
     }
 
-    fn reserve_total(&mut self, n: usize) {
+    /// Room for `n` values, the first `len` kept; a new buffer (zeroed,
+    /// re-aligned) has `spare` more.
+    fn reserve(&mut self, n: usize, spare: usize) {
         if self.off + n > self.data.len() {
-            let mut data = vec![0.0; (2 * n).max(LINE) + LINE - 1];
+            let mut data = vec![0.0; n + spare + LINE - 1];
             let off = line_offset(&data);
             data[off..off + self.len].copy_from_slice(&self.data[self.off..self.off + self.len]);
             (self.data, self.off) = (data, off);
@@ -72,17 +74,30 @@ impl LineVec {
     }
 
     pub fn push(&mut self, x: f64) {
-        self.reserve_total(self.len + 1);
+        self.reserve(self.len + 1, (self.len + 1).max(LINE));
         self.data[self.off + self.len] = x;
         self.len += 1;
     }
 
     /// Sets the length to `n`, new values `x` (the allocation only grows).
     pub fn resize(&mut self, n: usize, x: f64) {
-        self.reserve_total(n);
-        if n > self.len {
-            self.data[self.off + self.len..self.off + n].fill(x);
-        }
+        let old = self.len.min(n);
+        self.set_len(n);
+        self.data[self.off + old..self.off + n].fill(x);
+    }
+
+    /// Value `i` with one bounds test (of the buffer; `i` must be below the
+    /// length, which is checked in debug builds).
+    #[inline]
+    fn at(&self, i: usize) -> f64 {
+        debug_assert!(i < self.len);
+        self.data[self.off + i]
+    }
+
+    /// Sets the length to `n` without setting values: those past the old
+    /// length are what the buffer holds there (zeros where it is new).
+    fn set_len(&mut self, n: usize) {
+        self.reserve(n, 0);
         self.len = n;
     }
 }
@@ -111,10 +126,14 @@ impl AsRef<[f64]> for LineVec {
 impl Clone for LineVec {
     fn clone(&self) -> LineVec {
         let mut c = LineVec::new();
-        c.reserve_total(self.len);
-        c.len = self.len;
+        c.set_len(self.len);
         c.copy_from_slice(self);
         c
+    }
+
+    fn clone_from(&mut self, src: &LineVec) {
+        self.set_len(src.len);
+        self.copy_from_slice(src);
     }
 }
 
@@ -126,16 +145,12 @@ impl std::fmt::Debug for LineVec {
 
 impl Clone for Lanes {
     fn clone(&self) -> Lanes {
-        let mut c = Lanes::zeros(self.shared, self.width, self.lanes);
-        c.as_mut_slice().copy_from_slice(self.as_slice());
-        c
+        Lanes { data: self.data.clone(), ..*self }
     }
 
     fn clone_from(&mut self, src: &Lanes) {
-        self.shared = src.shared;
-        self.width = src.width;
-        self.set_lanes(src.lanes);
-        self.as_mut_slice().copy_from_slice(src.as_slice());
+        (self.shared, self.width, self.lanes, self.stride) = (src.shared, src.width, src.lanes, src.stride);
+        self.data.clone_from(&src.data);
     }
 }
 
@@ -143,21 +158,9 @@ impl Lanes {
     pub fn zeros(shared: usize, width: usize, lanes: usize) -> Lanes {
         assert!(shared <= MAX_SHARED, "at most {MAX_SHARED} shared components");
         assert!(lanes >= 1, "a group has at least one lane");
-        let mut y = Lanes { shared, width, lanes: 0, stride: 0, off: 0, data: Vec::new() };
-        y.set_lanes(lanes);
+        let mut y = Lanes { shared, width, lanes: 0, stride: 0, data: LineVec::new() };
+        y.reshape(lanes);
         y
-    }
-
-    /// Sets the shape to `lanes` lanes with a buffer large enough (grown
-    /// only, re-aligned when it moves); values unset.
-    fn set_lanes(&mut self, lanes: usize) {
-        self.lanes = lanes;
-        self.stride = lanes.div_ceil(LINE) * LINE;
-        let need = self.len();
-        if self.data.len() < self.off + need {
-            self.data = vec![0.0; need + LINE - 1];
-            self.off = line_offset(&self.data);
-        }
     }
 
     pub fn lanes(&self) -> usize {
@@ -172,7 +175,9 @@ impl Lanes {
     /// stepper's own states, whose every value its finiteness test reads,
     /// are made by [`Lanes::zeros`] and never reshaped.)
     pub fn reshape(&mut self, lanes: usize) {
-        self.set_lanes(lanes);
+        self.lanes = lanes;
+        self.stride = lanes.div_ceil(LINE) * LINE;
+        self.data.set_len(self.len());
     }
 
     /// Values in use: the shared block and `width` rows of `stride`.
@@ -182,11 +187,11 @@ impl Lanes {
     }
 
     pub fn shared(&self) -> &[f64] {
-        &self.data[self.off..self.off + self.shared]
+        &self.data[..self.shared]
     }
 
     pub fn shared_mut(&mut self) -> &mut [f64] {
-        &mut self.data[self.off..self.off + self.shared]
+        &mut self.data[..self.shared]
     }
 
     /// Flat index of per-case component `j` of lane `l`.
@@ -225,24 +230,20 @@ impl Lanes {
 }
 
 impl StateVec for Lanes {
-    /// Padding included (zeros, which every kernel maps to zeros).
+    /// Padding included (see [`Lanes::reshape`]).
     #[inline]
     fn as_slice(&self) -> &[f64] {
-        &self.data[self.off..self.off + self.len()]
+        &self.data
     }
 
-    /// One bounds test (the buffer may be longer than the components in
-    /// use; `i` is one of them).
     #[inline]
     fn at(&self, i: usize) -> f64 {
-        debug_assert!(i < self.len());
-        self.data[self.off + i]
+        self.data.at(i)
     }
 
     #[inline]
     fn as_mut_slice(&mut self) -> &mut [f64] {
-        let n = self.len();
-        &mut self.data[self.off..self.off + n]
+        &mut self.data
     }
 
     fn max_over_cases_ranked(

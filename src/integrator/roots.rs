@@ -178,12 +178,6 @@ pub struct PolyBatch {
 const BATCH_DEGREE: usize = 7;
 
 impl PolyBatch {
-    /// Empties the batch (its step is the next polynomial's).
-    pub fn clear(&mut self) {
-        self.y0.clear();
-        self.c.iter_mut().for_each(Vec::clear);
-    }
-
     pub fn len(&self) -> usize {
         self.y0.len()
     }
@@ -192,9 +186,10 @@ impl PolyBatch {
         self.y0.is_empty()
     }
 
-    /// Adds `p`, which must belong to the step of the batch's first.
-    #[inline]
-    pub fn push(&mut self, p: &Poly) {
+    /// Adds `p`, which must belong to the step of the batch's first (for
+    /// tests: the solver fills a batch by [`PolyBatch::gather`]).
+    #[cfg(test)]
+    fn push(&mut self, p: &Poly) {
         if self.is_empty() {
             (self.t0, self.h, self.n) = (p.t0, p.h, p.n);
         }
