@@ -194,7 +194,11 @@ pub fn run_group(group: &Group, sim: &Simulation, observers: &mut [&mut dyn Grou
             if need == DenseNeed::Lanes {
                 active.clear();
                 active.extend(mask.iter().enumerate().filter(|(_, &m)| m).map(|(l, _)| l));
-                if active.len() == mask.len() {
+                // From half the lanes on, the whole group's dense output
+                // costs less than gathering the asked-for lanes' stages
+                // (bench_1m: 2-4 % less CPU, BENCHMARKS.md); each lane's
+                // interpolant is the same either way, bit for bit.
+                if 2 * active.len() >= mask.len() {
                     need = DenseNeed::All;
                 }
             }
