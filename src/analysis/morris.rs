@@ -29,7 +29,7 @@ pub struct Step {
 
 /// Elementary effects per parameter: `ee[i][r]` of trajectory r.
 pub fn elementary_effects(trajectories: &[Vec<Step>], dims: usize) -> Vec<Vec<f64>> {
-    let mut ee = vec![Vec::with_capacity(trajectories.len()); dims];
+    let mut ee = (0..dims).map(|_| Vec::with_capacity(trajectories.len())).collect::<Vec<_>>();
     for t in trajectories {
         for s in t {
             ee[s.param].push((s.after - s.before) / s.delta);

@@ -74,9 +74,9 @@ pub fn indices(o: &Outputs, boot: Bootstrap) -> Indices {
     let (s1, st, s2) = estimate(o, &all);
     let d = s1.len();
     let mut rng = ChaCha8Rng::seed_from_u64(boot.seed);
-    let mut b1 = vec![Vec::with_capacity(boot.resamples); d];
-    let mut bt = vec![Vec::with_capacity(boot.resamples); d];
-    let mut b2 = vec![Vec::with_capacity(boot.resamples); s2.len()];
+    let mut b1 = (0..d).map(|_| Vec::with_capacity(boot.resamples)).collect::<Vec<_>>();
+    let mut bt = (0..d).map(|_| Vec::with_capacity(boot.resamples)).collect::<Vec<_>>();
+    let mut b2 = (0..s2.len()).map(|_| Vec::with_capacity(boot.resamples)).collect::<Vec<_>>();
     let mut rows = vec![0usize; n];
     if n > 0 {
         for _ in 0..boot.resamples {

@@ -361,7 +361,9 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
     // the same table. Each row's values are taken once, not once a column
     // (a failed case's are placeholders, written as nulls).
     let all_ok = rows.iter().all(|r| r.outcome.is_ok());
-    let mut values: Vec<Vec<f64>> = vec![Vec::with_capacity(n); Reductions::COLUMNS.len()];
+    // Each column allocated whole (`vec![v; n]` would clone an empty `v`
+    // without its capacity, and every column but one grow by copying).
+    let mut values: Vec<Vec<f64>> = (0..Reductions::COLUMNS.len()).map(|_| Vec::with_capacity(n)).collect();
     for r in rows {
         let v = r.outcome.as_ref().ok().map(Reductions::values);
         for (k, col) in values.iter_mut().enumerate() {
