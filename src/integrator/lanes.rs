@@ -62,6 +62,13 @@ impl LineVec {
         LineVec::default()
     }
 
+    /// Empty, with room for `n` values (so pushing them never reallocates).
+    pub fn with_capacity(n: usize) -> LineVec {
+        let mut v = LineVec::new();
+        v.reserve(n, 0);
+        v
+    }
+
     /// Room for `n` values, the first `len` kept; a new buffer (zeroed,
     /// re-aligned) has `spare` more.
     fn reserve(&mut self, n: usize, spare: usize) {

@@ -256,8 +256,20 @@ impl Group {
         assert!(!guns.is_empty(), "a group has at least one case");
         let lead = Model::new(guns[0]);
         let key = kinematic_key(guns[0]);
-        let mut l: Own = Own::default();
-        let mut q: Rare<LineVec> = Rare::default();
+        // Each array allocated once, whole (pushing into empty ones
+        // reallocated and copied each several times a group).
+        let n = guns.len();
+        macro_rules! room {
+            ($ty:ident: $($f:ident),*) => { $ty { $($f: LineVec::with_capacity(n)),* } };
+        }
+        macro_rules! own_room {
+            ($($f:ident),*) => { room!(Own: $($f),*) };
+        }
+        macro_rules! rare_room {
+            ($($f:ident),*) => { room!(Rare: $($f),*) };
+        }
+        let mut l: Own = own_fields!(own_room);
+        let mut q: Rare<LineVec> = rare_fields!(rare_room);
         let mut info = Vec::with_capacity(guns.len());
         for g in guns {
             debug_assert!(kinematic_key(g) == key, "a group's cases share their kinematics");
