@@ -801,9 +801,64 @@ impl Plan {
         self.columns.iter().zip(&case.values).map(|(c, v)| format!("{} = {v}", c.name)).collect::<Vec<_>>().join(", ")
     }
 
+    /// Whether a case is valid exactly when each of its axis values is
+    /// (with every other axis at position 0). Each check a case's gun must
+    /// pass ([`Gun::from_spec`], the simulation's test of t_g) reads one
+    /// field, except for three sets of fields read together: the pressure
+    /// polynomial and t_g (p(t_g) > 0), the recoil model and its
+    /// parameters, ζ and c (giving one clears the other). So when each of
+    /// those sets lies within one axis, and no axis signs a value (a sign
+    /// axis multiplies what another axis set), validity is the conjunction
+    /// over the axes.
+    fn separable(&self) -> bool {
+        let coupled = |path: &str| match path {
+            "t_g" => Some(0),
+            p if p.starts_with("pressure.") => Some(0),
+            p if p.starts_with("recoil.") => Some(1),
+            "zeta" | "c" => Some(2),
+            _ => None,
+        };
+        let mut owner: [Option<usize>; 3] = [None; 3];
+        for (k, a) in self.axes.iter().enumerate() {
+            if a.kind == AxisKind::Sign {
+                return false;
+            }
+            for c in a.fields.iter().filter_map(|f| coupled(&f.path)) {
+                match owner[c] {
+                    Some(o) if o != k => return false,
+                    _ => owner[c] = Some(k),
+                }
+            }
+        }
+        true
+    }
+
+    /// The first case of `range` whose gun is invalid. For the whole plan
+    /// of a [`Plan::separable`] study, only case 0 and each axis value with
+    /// the other axes at 0 are built (Σ axis lengths guns, not their
+    /// product): an invalid case has an invalid axis value, and that
+    /// value's case has an id no larger (ids grow with every axis
+    /// position), so the first invalid one of them is the first invalid
+    /// case (tested against checking every case).
+    fn first_invalid(&self, range: std::ops::Range<u64>) -> Option<u64> {
+        if range.start == 0 && range.end == self.n_cases && self.separable() {
+            let mut ids = Vec::with_capacity(1 + self.axes.iter().map(|a| a.len()).sum::<usize>());
+            if self.n_cases > 0 {
+                ids.push(0);
+            }
+            let mut stride = 1u64;
+            for a in self.axes.iter().rev() {
+                ids.extend((1..a.len() as u64).map(|i| i * stride));
+                stride *= a.len() as u64;
+            }
+            ids.sort_unstable();
+            return ids.into_par_iter().find_first(|&id| self.gun(id).is_err());
+        }
+        range.into_par_iter().find_first(|&id| self.gun(id).is_err())
+    }
+
     fn validate_cases(&self, ctx: &Ctx, range: std::ops::Range<u64>) -> Result<(), StudyError> {
-        let bad = range.into_par_iter().find_first(|&id| self.gun(id).is_err());
-        if let Some(id) = bad {
+        if let Some(id) = self.first_invalid(range) {
             let case = self.case(id);
             if let Err(e) = &case.gun {
                 let at = if self.columns.is_empty() { String::new() } else { format!(" ({})", self.describe(&case)) };
@@ -811,5 +866,56 @@ impl Plan {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(text: &str) -> Plan {
+        Plan::parse(text, "t.json", Path::new("."), Cases::None).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// The first invalid case, checking every case.
+    fn exhaustive(p: &Plan) -> Option<u64> {
+        (0..p.n_cases).find(|&id| p.gun(id).is_err())
+    }
+
+    #[test]
+    fn checking_each_axis_value_finds_the_first_invalid_case_of_a_separable_study() {
+        let studies = [
+            // Valid throughout.
+            (true, r#"{"name": "t", "grid": {"k": [1e7, 2e7], "e": [-0.1, 0.1], "d": [-0.6, 0, 0.6]}}"#),
+            // One axis with invalid values, first, middle and last.
+            (true, r#"{"name": "t", "grid": {"k": [1e7, 2e7, -1e7, -2e7], "e": [0.1, 0.2, 0.3]}}"#),
+            (true, r#"{"name": "t", "grid": {"e": [0.1, 0.2, 0.3], "k": [1e7, 2e7, -1e7]}}"#),
+            (true, r#"{"name": "t", "grid": {"k": [-1e7, 2e7], "e": [0.1, 0.2]}}"#),
+            // Several axes with invalid values: the smallest id wins.
+            (true, r#"{"name": "t", "grid": {"zeta": [0.1, -0.2, 0.3], "d": [0, 1], "k": [1e7, 1e7, -1e7]}}"#),
+            (
+                true,
+                r#"{"name": "t", "grid": {"phi": [0, 1, 2], "m": [30, 0]}, "zip": [{"e": [0, 0.1], "J_k0": [2000, -1]}]}"#,
+            ),
+            // t_g against t_end, on its own axis.
+            (
+                true,
+                r#"{"name": "t", "simulation": {"t_end": 0.005}, "grid": {"k": [1e7, 2e7], "t_g": [0.004, 0.009]}}"#,
+            ),
+            // Coupled fields on two axes, or a sign: every case is checked.
+            (false, r#"{"name": "t", "grid": {"t_g": [0.004, 0.5], "pressure.0": [-1e9, 1e8]}}"#),
+            (false, r#"{"name": "t", "grid": {"k": [1e7, 2e7]}, "signs": ["k"]}"#),
+            (false, r#"{"name": "t", "grid": {"recoil.F_T": [1e4, 2e4], "recoil.K_b": [1, -1]}}"#),
+        ];
+        for (separable, text) in studies {
+            let p = plan(text);
+            assert_eq!(p.separable(), separable, "{text}");
+            assert_eq!(p.first_invalid(0..p.n_cases), exhaustive(&p), "{text}");
+        }
+        // The shortcut is not trivially right: these studies have invalid cases.
+        let p = plan(studies[4].1);
+        assert_eq!(exhaustive(&p), Some(2));
+        let p = plan(studies[1].1);
+        assert_eq!(exhaustive(&p), Some(6));
     }
 }
