@@ -425,16 +425,19 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             let batch = if *done {
                 Batch::Stored(k)
             } else {
-                let results = workers
-                    .install(|| solve_chunk(plan, c.whole.clone(), c.cases.clone(), plan.series_dt, &|n| bar.inc(n)));
+                // Rows and series are split by the workers too: done here
+                // on one thread, both workers waited for it at every chunk.
+                let (rows, series): (Vec<CaseRow>, Vec<SeriesRows>) = workers.install(|| {
+                    solve_chunk(plan, c.whole.clone(), c.cases.clone(), plan.series_dt, &|n| bar.inc(n))
+                        .into_par_iter()
+                        .unzip()
+                });
                 let mut srows = SeriesRows::default();
-                let rows = results
-                    .into_iter()
-                    .map(|(row, mut s)| {
+                if plan.series_dt.is_some() {
+                    for mut s in series {
                         srows.append(&mut s);
-                        row
-                    })
-                    .collect();
+                    }
+                }
                 Batch::Solved(k, rows, srows)
             };
             if tx.send(batch).is_err() {
