@@ -833,28 +833,34 @@ impl Plan {
         true
     }
 
-    /// The first case of `range` whose gun is invalid. For the whole plan
-    /// of a [`Plan::separable`] study, only case 0 and each axis value with
-    /// the other axes at 0 are built (Σ axis lengths guns, not their
+    /// The first case of `range` whose gun is invalid. For a
+    /// [`Plan::separable`] study, only case 0 and each axis value with the
+    /// other axes at 0 are built first (Σ axis lengths guns, not their
     /// product): an invalid case has an invalid axis value, and that
     /// value's case has an id no larger (ids grow with every axis
-    /// position), so the first invalid one of them is the first invalid
-    /// case (tested against checking every case).
+    /// position), so the first invalid one of them is the study's first
+    /// invalid case (tested against checking every case). A shard's range
+    /// is checked case by case only when that case lies before it.
     fn first_invalid(&self, range: std::ops::Range<u64>) -> Option<u64> {
-        if range.start == 0 && range.end == self.n_cases && self.separable() {
-            let mut ids = Vec::with_capacity(1 + self.axes.iter().map(|a| a.len()).sum::<usize>());
-            if self.n_cases > 0 {
-                ids.push(0);
-            }
-            let mut stride = 1u64;
-            for a in self.axes.iter().rev() {
-                ids.extend((1..a.len() as u64).map(|i| i * stride));
-                stride *= a.len() as u64;
-            }
-            ids.sort_unstable();
-            return ids.into_par_iter().find_first(|&id| self.gun(id).is_err());
+        let exhaustive = |r: std::ops::Range<u64>| r.into_par_iter().find_first(|&id| self.gun(id).is_err());
+        if !self.separable() {
+            return exhaustive(range);
         }
-        range.into_par_iter().find_first(|&id| self.gun(id).is_err())
+        let mut ids = Vec::with_capacity(1 + self.axes.iter().map(|a| a.len()).sum::<usize>());
+        if self.n_cases > 0 {
+            ids.push(0);
+        }
+        let mut stride = 1u64;
+        for a in self.axes.iter().rev() {
+            ids.extend((1..a.len() as u64).map(|i| i * stride));
+            stride *= a.len() as u64;
+        }
+        ids.sort_unstable();
+        match ids.into_par_iter().find_first(|&id| self.gun(id).is_err()) {
+            None => None,
+            Some(first) if first >= range.start => Some(first).filter(|id| range.contains(id)),
+            Some(_) => exhaustive(range),
+        }
     }
 
     fn validate_cases(&self, ctx: &Ctx, range: std::ops::Range<u64>) -> Result<(), StudyError> {
@@ -911,6 +917,13 @@ mod tests {
             let p = plan(text);
             assert_eq!(p.separable(), separable, "{text}");
             assert_eq!(p.first_invalid(0..p.n_cases), exhaustive(&p), "{text}");
+            // Every shard's range, as `run --shard` checks it.
+            for a in 0..p.n_cases {
+                for b in a..=p.n_cases {
+                    let first = (a..b).find(|&id| p.gun(id).is_err());
+                    assert_eq!(p.first_invalid(a..b), first, "{text}, cases {a}..{b}");
+                }
+            }
         }
         // The shortcut is not trivially right: these studies have invalid cases.
         let p = plan(studies[4].1);
