@@ -133,6 +133,15 @@ impl<T: AsRef<[f64]>> Own<T> {
 }
 
 impl Own {
+    /// Empty arrays with room for `n` lanes each (pushing into empty ones
+    /// reallocated and copied each several times a group).
+    fn with_capacity(n: usize) -> Own {
+        macro_rules! room {
+            ($($f:ident),*) => { Own { $($f: LineVec::with_capacity(n)),* } };
+        }
+        own_fields!(room)
+    }
+
     /// `self` = the constants of lanes `lanes` of `all`, gathered.
     fn gather_from(&mut self, all: &Own, lanes: &[usize]) {
         macro_rules! gather {
@@ -143,6 +152,14 @@ impl Own {
 }
 
 impl Rare<LineVec> {
+    /// Empty arrays with room for `n` lanes each (see [`Own::with_capacity`]).
+    fn with_capacity(n: usize) -> Rare<LineVec> {
+        macro_rules! room {
+            ($($f:ident),*) => { Rare { $($f: LineVec::with_capacity(n)),* } };
+        }
+        rare_fields!(room)
+    }
+
     fn sliced(&self, n: usize) -> Rare<&[f64]> {
         macro_rules! slice {
             ($($f:ident),*) => { Rare { $($f: &self.$f[..n]),* } };
@@ -256,20 +273,8 @@ impl Group {
         assert!(!guns.is_empty(), "a group has at least one case");
         let lead = Model::new(guns[0]);
         let key = kinematic_key(guns[0]);
-        // Each array allocated once, whole (pushing into empty ones
-        // reallocated and copied each several times a group).
-        let n = guns.len();
-        macro_rules! room {
-            ($ty:ident: $($f:ident),*) => { $ty { $($f: LineVec::with_capacity(n)),* } };
-        }
-        macro_rules! own_room {
-            ($($f:ident),*) => { room!(Own: $($f),*) };
-        }
-        macro_rules! rare_room {
-            ($($f:ident),*) => { room!(Rare: $($f),*) };
-        }
-        let mut l: Own = own_fields!(own_room);
-        let mut q: Rare<LineVec> = rare_fields!(rare_room);
+        let mut l = Own::with_capacity(guns.len());
+        let mut q = Rare::with_capacity(guns.len());
         let mut info = Vec::with_capacity(guns.len());
         for g in guns {
             debug_assert!(kinematic_key(g) == key, "a group's cases share their kinematics");
@@ -420,11 +425,10 @@ impl Group {
             vr,
             m_g_cos: m.m_g_cos,
         };
-        match (phase.bore, r) {
-            (Bore::In, RareOf::Uniform(u)) => gamma_ddot_in(c, u, &shared, gamma, gamma_dot, dgamma, dgamma_dot),
-            (Bore::In, RareOf::Lanes(q)) => gamma_ddot_in(c, q, &shared, gamma, gamma_dot, dgamma, dgamma_dot),
-            (Bore::Out, RareOf::Uniform(u)) => gamma_ddot_out(c, u, &shared, gamma, gamma_dot, dgamma, dgamma_dot),
-            (Bore::Out, RareOf::Lanes(q)) => gamma_ddot_out(c, q, &shared, gamma, gamma_dot, dgamma, dgamma_dot),
+        let bore = phase.bore;
+        match r {
+            RareOf::Uniform(u) => gamma_ddot_lanes(bore, c, u, &shared, gamma, gamma_dot, dgamma, dgamma_dot),
+            RareOf::Lanes(q) => gamma_ddot_lanes(bore, c, q, &shared, gamma, gamma_dot, dgamma, dgamma_dot),
         }
     }
 
@@ -546,13 +550,15 @@ fn inertia_positive_lanes<R: RareAt>(bore: Bore, c: &Own<&[f64]>, r: R, big_m: f
     ok
 }
 
-/// dγ/dt = γ̇ into `dgamma` and γ̈ into `out` for every lane while the
-/// projectile is in the bore: γ̈ is the single-case
-/// [`Model::rhs`] term by term, over arrays (vectorised; compiled for AVX-512
-/// and AVX2 besides the baseline, all giving the same bits). With the rare
-/// constants uniform, what depends on them alone is computed once.
+/// dγ/dt = γ̇ into `dgamma` and γ̈ into `out` for every lane in the bore
+/// phase `bore`: γ̈ is the single-case [`Model::rhs`] term by term, over
+/// arrays (vectorised; compiled for AVX-512 and AVX2 besides the baseline,
+/// all giving the same bits). With the rare constants uniform, what depends
+/// on them alone is computed once.
+#[allow(clippy::too_many_arguments)]
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn gamma_ddot_in<R: RareAt>(
+fn gamma_ddot_lanes<R: RareAt>(
+    bore: Bore,
     c: &Own<&[f64]>,
     r: R,
     sh: &Shared,
@@ -561,26 +567,15 @@ fn gamma_ddot_in<R: RareAt>(
     dgamma: &mut [f64],
     out: &mut [f64],
 ) {
-    gamma_ddot::<true, R>(c, r, sh, gamma, gamma_dot, dgamma, out)
+    match bore {
+        Bore::In => gamma_ddot::<true, R>(c, r, sh, gamma, gamma_dot, dgamma, out),
+        Bore::Out => gamma_ddot::<false, R>(c, r, sh, gamma, gamma_dot, dgamma, out),
+    }
 }
 
-/// γ̈ of every lane after projectile exit (see [`gamma_ddot_in`]).
-#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn gamma_ddot_out<R: RareAt>(
-    c: &Own<&[f64]>,
-    r: R,
-    sh: &Shared,
-    gamma: &[f64],
-    gamma_dot: &[f64],
-    dgamma: &mut [f64],
-    out: &mut [f64],
-) {
-    gamma_ddot::<false, R>(c, r, sh, gamma, gamma_dot, dgamma, out)
-}
-
-/// The loop of [`gamma_ddot_in`] (`IN`) and [`gamma_ddot_out`]: Mo and J̇
+/// The loop of [`gamma_ddot_lanes`] in the bore (`IN`) or after exit: Mo and J̇
 /// with the projectile's terms in the bore only, J as [`inertia`] gives it.
-/// Inlined into each, so the phase is known when it is compiled.
+/// Inlined into each arm, so the phase is known when it is compiled.
 #[inline(always)]
 fn gamma_ddot<const IN: bool, R: RareAt>(
     c: &Own<&[f64]>,
