@@ -18,7 +18,7 @@ use rayon::prelude::*;
 
 use crate::expect::{evaluate, write_expectations, Table, Verdict};
 use crate::gun::Gun;
-use crate::model::group::{kinematic_key, Group, KinematicKey};
+use crate::model::group::{kinematic_key, lane_order, Group, KinematicKey};
 use crate::model::{GAMMA, GAMMA_DOT};
 use crate::output::parquet::{
     cases_frame, empty_cases, empty_series, ids_and_status, read, series_frame, CaseRow, Metadata, SeriesRows,
@@ -178,6 +178,12 @@ fn group_by_key(keys: &[Option<KinematicKey>]) -> Vec<Vec<usize>> {
     groups
 }
 
+/// Lexicographic order of two [`lane_order`] keys (ties keep case order:
+/// the sort is stable).
+fn by_lane_order(a: &[f64; 4], b: &[f64; 4]) -> std::cmp::Ordering {
+    a.iter().zip(b).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal)
+}
+
 /// Solves cases `ids` of `plan` (on the current rayon pool) and returns their
 /// rows and series in the order given. Cases that share their kinematics
 /// ([`kinematic_key`]) are solved together in groups of at most
@@ -206,7 +212,10 @@ pub fn solve_chunk(
     let first = chunk.start;
     let kept = |i: usize| keep.contains(&(first + i as u64));
     let cases: Vec<Case> = chunk.clone().into_par_iter().map(|id| plan.case(id)).collect();
-    let keys: Vec<Option<KinematicKey>> = cases.par_iter().map(|c| c.gun.as_ref().ok().map(kinematic_key)).collect();
+    let keys: Vec<Option<(KinematicKey, [f64; 4])>> =
+        cases.par_iter().map(|c| c.gun.as_ref().ok().map(|g| (kinematic_key(g), lane_order(g)))).collect();
+    let (keys, order): (Vec<Option<KinematicKey>>, Vec<[f64; 4]>) =
+        keys.into_iter().map(|k| k.map_or((None, [0.0; 4]), |(k, o)| (Some(k), o))).unzip();
     // A case with gear clearance has gear events of its own: it is solved
     // alone, on the single-case path.
     let clearance = |i: usize| cases[i].gun.as_ref().is_ok_and(|g| g.clearance_up > 0.0 || g.clearance_down > 0.0);
@@ -217,8 +226,22 @@ pub fn solve_chunk(
         groups.retain(|g| !g.is_empty());
         groups.extend(alone);
     }
-    let pieces: Vec<&[usize]> =
-        groups.iter().flat_map(|g| g.chunks(GROUP_LANES)).filter(|p| p.iter().any(|&i| kept(i))).collect();
+    // Cut in the order of `lane_order`, so cases that respond alike share
+    // their steps; each piece then in case order, so its numbers depend on
+    // which cases it holds, never on how they were sorted.
+    let mut pieces: Vec<Vec<usize>> = Vec::with_capacity(groups.iter().map(|g| g.len().div_ceil(GROUP_LANES)).sum());
+    for g in &mut groups {
+        if g.len() > GROUP_LANES {
+            g.sort_by(|&a, &b| by_lane_order(&order[a], &order[b]));
+        }
+        for p in g.chunks(GROUP_LANES) {
+            if p.iter().any(|&i| kept(i)) {
+                let mut p = p.to_vec();
+                p.sort_unstable();
+                pieces.push(p);
+            }
+        }
+    }
     let solved: Vec<Vec<(Result<Reductions, String>, SeriesRows)>> = pieces
         .par_iter()
         .map(|piece| {

@@ -410,3 +410,57 @@ fn the_dense_output_of_some_lanes_is_the_whole_group_s_bit_for_bit() {
         }
     }
 }
+
+#[test]
+fn the_runner_cuts_a_kinematics_into_groups_of_cases_that_respond_alike() {
+    use backlash::model::group::lane_order;
+    use backlash::runner::{solve_cases, GROUP_LANES};
+    use backlash::study::Plan;
+    // 2 k × 4 ζ × 9 e × 15 d = 1080 cases of one kinematics, d fastest.
+    let text = r#"{
+        "name": "order",
+        "grid": {
+            "k": [1.4e7, 2.2e7],
+            "zeta": { "linspace": [0.05, 0.3, 4] },
+            "e": { "linspace": [-0.1, 0.1, 9] },
+            "d": { "linspace": [-0.6, 0.6, 15] }
+        }
+    }"#;
+    let plan = Plan::from_text(text, "order.json", std::path::Path::new(".")).unwrap();
+    let n = plan.n_cases as usize;
+    let guns: Vec<Gun> = (0..n as u64).map(|i| plan.gun(i).unwrap()).collect();
+    let key = |i: usize| lane_order(&guns[i]);
+    let mut sorted: Vec<usize> = (0..n).collect();
+    let lex = |a: [f64; 4], b: [f64; 4]| a.iter().zip(&b).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne());
+    sorted.sort_by(|&a, &b| lex(key(a), key(b)).unwrap_or(std::cmp::Ordering::Equal));
+    // Each case's numbers are those of its group: the cases next to it in
+    // lane order, GROUP_LANES at a time.
+    let rows = solve_cases(&plan, 0..plan.n_cases, None, &|_| {});
+    let mut lane_steps = [0u64; 2];
+    for (which, order) in [sorted, (0..n).collect()].iter().enumerate() {
+        let mut differ = 0;
+        for piece in order.chunks(GROUP_LANES) {
+            let mut piece = piece.to_vec();
+            piece.sort_unstable();
+            let refs: Vec<&Gun> = piece.iter().map(|&i| &guns[i]).collect();
+            let (red, run) = simulate_group(&Group::new(&refs), &plan.sim, &mut []).unwrap();
+            lane_steps[which] += run.stats.accepted * piece.len() as u64;
+            for (&i, r) in piece.iter().zip(&red) {
+                let row = rows[i].0.outcome.as_ref().unwrap();
+                if which == 0 {
+                    assert!(same_bits(row, r), "case {i}: the runner's row is not its lane-order group's");
+                    let alone = simulate(&guns[i], &plan.sim, &mut []).unwrap().reductions;
+                    // At the default tolerance, as in the test above.
+                    agree(row, &alone, 1e-7, 2e-10).unwrap_or_else(|e| panic!("case {i}: {e}"));
+                } else {
+                    differ += usize::from(!same_bits(row, r));
+                }
+            }
+        }
+        if which == 1 {
+            assert!(differ > n / 2, "groups in case order would give other numbers ({differ} of {n} differ)");
+        }
+    }
+    // The point of the order: fewer steps for the same cases.
+    assert!(lane_steps[0] < lane_steps[1], "lane order {} lane-steps, case order {}", lane_steps[0], lane_steps[1]);
+}

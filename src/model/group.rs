@@ -79,6 +79,24 @@ pub fn kinematic_key(g: &Gun) -> KinematicKey {
     }
 }
 
+/// Where a case goes when the cases of one kinematics are cut into groups:
+/// cases that sort close together respond alike, so a group of them needs
+/// fewer shared steps (a step is as short as its most demanding case needs)
+/// and has its extrema, and so its dense output and root finding, in the
+/// same steps. In order of weight: the undamped natural frequency at rest
+/// (which sets when the extrema come), the direction of the case's moment
+/// coefficients (d, d + e) in Mo = … − M·V̇·d + κ·F·(d + e) (the shape of the
+/// forcing: its mix of recoil and bore-force terms), the damping ratio ζ0,
+/// and the coefficients' size (their weight against the moment's terms that
+/// do not scale with d and e).
+///
+/// Measured on 8192-case chunks, one thread (BENCHMARKS.md): 10-16 % less
+/// solver time than cutting groups in case order.
+pub fn lane_order(g: &Gun) -> [f64; 4] {
+    let (d, d_plus_e) = (g.d, g.d + g.e);
+    [g.f_n0(), d_plus_e.atan2(d), g.zeta0(), d.hypot(d_plus_e)]
+}
+
 /// Per-case constants of the rotation equation that a typical study gives
 /// every case a value of its own: arrays over the lanes (owned, each
 /// starting on a cache line as the state's rows do, or sliced to the
