@@ -147,9 +147,27 @@ fn reset_sigpipe() {
     }
 }
 
+/// Keeps freed memory in the process for reuse. glibc's malloc hands every
+/// block of 128 kB or more back to the kernel when it is freed, and trims
+/// the heaps' free tops, so each chunk of a run (its cases, rows, frames and
+/// encoded pages, a few MB) was faulted in afresh: 190 000-250 000 page
+/// faults and 0.5-0.7 s of system time for `bench_1m`. With blocks of up to
+/// 32 MiB from the heaps and no trimming: 15 000 faults, 0.2 s, and a peak
+/// RSS 8 MB higher (BENCHMARKS.md). Other C libraries keep their defaults.
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets malloc's tunables; it is called before any
+    // thread is started, and a refused value leaves the default in place.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, libc::c_int::MAX);
+    }
+}
+
 /// Runs the command line and returns the process exit code.
 pub fn main() -> ExitCode {
     reset_sigpipe();
+    keep_freed_memory();
     match run() {
         Ok(Outcome::Ok) => ExitCode::SUCCESS,
         Ok(Outcome::CaseFailed) => ExitCode::from(EXIT_CASE_FAILED),
