@@ -9,7 +9,7 @@
 use std::collections::HashMap;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc;
+use std::sync::{mpsc, OnceLock};
 use std::time::Instant;
 
 use anyhow::Context;
@@ -159,11 +159,11 @@ fn solve_group(guns: &[&Gun], sim: &Simulation, dt: Option<f64>) -> Vec<(Result<
 /// The valid cases grouped by kinematic key, groups in order of their first
 /// case and cases in order. Runs of equal keys (the usual study, where no
 /// kinematic field varies fastest) cost one comparison a case, not a hash.
-fn group_by_key(keys: &[Option<KinematicKey>]) -> Vec<Vec<usize>> {
+fn group_by_key<'a>(keys: impl Iterator<Item = Option<&'a KinematicKey>>) -> Vec<Vec<usize>> {
     let mut groups: Vec<Vec<usize>> = Vec::new();
     let mut index: HashMap<&KinematicKey, usize> = HashMap::new();
     let mut last: Option<(&KinematicKey, usize)> = None;
-    for (i, key) in keys.iter().enumerate() {
+    for (i, key) in keys.enumerate() {
         let Some(key) = key else { continue };
         let g = match last {
             Some((k, g)) if k == key => g,
@@ -178,16 +178,54 @@ fn group_by_key(keys: &[Option<KinematicKey>]) -> Vec<Vec<usize>> {
     groups
 }
 
-/// Lexicographic order of two [`lane_order`] keys (ties keep case order:
-/// the sort is stable).
-fn by_lane_order(a: &[f64; 4], b: &[f64; 4]) -> std::cmp::Ordering {
-    a.iter().zip(b).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal)
+/// A [`lane_order`] key as integers that sort as the key's values do
+/// (`f64::total_cmp` on each component), so a sort compares words.
+fn sortable(key: [f64; 4]) -> [u64; 4] {
+    key.map(|x| {
+        let b = x.to_bits();
+        if b >> 63 == 1 {
+            !b
+        } else {
+            b | (1 << 63)
+        }
+    })
+}
+
+/// Cuts each group of the chunk into pieces of at most [`GROUP_LANES`]
+/// cases: a large group in the order of `order` (cases that respond alike
+/// share their steps), ties in case order. Each piece lists its cases in
+/// case order, so its numbers depend on which cases it holds only.
+fn cut_pieces(groups: &[Vec<usize>], order: &[[u64; 4]], n: usize) -> Vec<Vec<usize>> {
+    const NONE: u32 = u32::MAX;
+    let mut piece_of = vec![NONE; n];
+    let mut sizes: Vec<usize> = Vec::new();
+    for g in groups {
+        if g.len() <= GROUP_LANES {
+            g.iter().for_each(|&i| piece_of[i] = sizes.len() as u32);
+            sizes.push(g.len());
+            continue;
+        }
+        let mut sorted: Vec<([u64; 4], u32)> = g.iter().map(|&i| (order[i], i as u32)).collect();
+        sorted.par_sort_unstable();
+        for p in sorted.chunks(GROUP_LANES) {
+            p.iter().for_each(|&(_, i)| piece_of[i as usize] = sizes.len() as u32);
+            sizes.push(p.len());
+        }
+    }
+    let mut pieces: Vec<Vec<usize>> = sizes.into_iter().map(Vec::with_capacity).collect();
+    for (i, &p) in piece_of.iter().enumerate() {
+        if p != NONE {
+            pieces[p as usize].push(i);
+        }
+    }
+    pieces
 }
 
 /// Solves cases `ids` of `plan` (on the current rayon pool) and returns their
 /// rows and series in the order given. Cases that share their kinematics
 /// ([`kinematic_key`]) are solved together in groups of at most
-/// [`GROUP_LANES`]; `progress` is told of each group as it finishes.
+/// [`GROUP_LANES`], cut in the order of [`lane_order`]; `progress` is told
+/// of each group as it finishes.
 pub fn solve_cases(
     plan: &Plan,
     ids: std::ops::Range<u64>,
@@ -212,64 +250,51 @@ pub fn solve_chunk(
     let first = chunk.start;
     let kept = |i: usize| keep.contains(&(first + i as u64));
     let cases: Vec<Case> = chunk.clone().into_par_iter().map(|id| plan.case(id)).collect();
-    let keys: Vec<Option<(KinematicKey, [f64; 4])>> =
-        cases.par_iter().map(|c| c.gun.as_ref().ok().map(|g| (kinematic_key(g), lane_order(g)))).collect();
-    let (keys, order): (Vec<Option<KinematicKey>>, Vec<[f64; 4]>) =
-        keys.into_iter().map(|k| k.map_or((None, [0.0; 4]), |(k, o)| (Some(k), o))).unzip();
+    let keys: Vec<(Option<KinematicKey>, [u64; 4])> = cases
+        .par_iter()
+        .map(|c| match &c.gun {
+            Ok(g) => (Some(kinematic_key(g)), sortable(lane_order(g))),
+            Err(_) => (None, [0; 4]),
+        })
+        .collect();
     // A case with gear clearance has gear events of its own: it is solved
     // alone, on the single-case path.
     let clearance = |i: usize| cases[i].gun.as_ref().is_ok_and(|g| g.clearance_up > 0.0 || g.clearance_down > 0.0);
-    let mut groups = group_by_key(&keys);
+    let mut groups = group_by_key(keys.iter().map(|(k, _)| k.as_ref()));
     let alone: Vec<Vec<usize>> = groups.iter().flatten().copied().filter(|&i| clearance(i)).map(|i| vec![i]).collect();
     if !alone.is_empty() {
         groups.iter_mut().for_each(|g| g.retain(|&i| !clearance(i)));
         groups.retain(|g| !g.is_empty());
         groups.extend(alone);
     }
-    // Cut in the order of `lane_order`, so cases that respond alike share
-    // their steps; each piece then in case order, so its numbers depend on
-    // which cases it holds, never on how they were sorted.
-    let mut pieces: Vec<Vec<usize>> = Vec::with_capacity(groups.iter().map(|g| g.len().div_ceil(GROUP_LANES)).sum());
-    for g in &mut groups {
-        if g.len() > GROUP_LANES {
-            g.sort_by(|&a, &b| by_lane_order(&order[a], &order[b]));
-        }
-        for p in g.chunks(GROUP_LANES) {
-            if p.iter().any(|&i| kept(i)) {
-                let mut p = p.to_vec();
-                p.sort_unstable();
-                pieces.push(p);
-            }
-        }
-    }
-    let solved: Vec<Vec<(Result<Reductions, String>, SeriesRows)>> = pieces
-        .par_iter()
-        .map(|piece| {
-            let guns: Vec<&Gun> = piece.iter().map(|&i| cases[i].gun.as_ref().expect("valid case")).collect();
-            let out = solve_group(&guns, &plan.sim, dt);
-            progress(piece.iter().filter(|&&i| kept(i)).count() as u64);
-            out
-        })
-        .collect();
+    let order: Vec<[u64; 4]> = keys.into_iter().map(|(_, o)| o).collect();
+    let mut pieces = cut_pieces(&groups, &order, cases.len());
+    pieces.retain(|p| p.iter().any(|&i| kept(i)));
+    // Each outcome goes straight to its case's slot, from the worker that
+    // solved it.
     let offset = (keep.start - first) as usize;
-    let mut outcomes: Vec<Option<(Result<Reductions, String>, SeriesRows)>> =
-        (keep.start..keep.end).map(|_| None).collect();
-    for (piece, results) in pieces.iter().zip(solved) {
-        for (&i, r) in piece.iter().zip(results) {
+    let slots: Vec<OnceLock<(Result<Reductions, String>, SeriesRows)>> =
+        (keep.start..keep.end).map(|_| OnceLock::new()).collect();
+    pieces.par_iter().for_each(|piece| {
+        let guns: Vec<&Gun> = piece.iter().map(|&i| cases[i].gun.as_ref().expect("valid case")).collect();
+        let out = solve_group(&guns, &plan.sim, dt);
+        progress(piece.iter().filter(|&&i| kept(i)).count() as u64);
+        for (&i, r) in piece.iter().zip(out) {
             if kept(i) {
-                outcomes[i - offset] = Some(r);
+                assert!(slots[i - offset].set(r).is_ok(), "a case is in one piece");
             }
         }
-    }
+    });
     // Assembled in parallel too: on 2 cores a sequential tail per chunk
     // showed as one worker busier than the other.
-    let mine = outcomes.len();
+    let mine = slots.len();
     cases
         .into_par_iter()
         .skip(offset)
         .take(mine)
-        .zip(outcomes)
-        .map(|(case, solved)| {
+        .zip(slots)
+        .map(|(case, slot)| {
+            let solved = slot.into_inner();
             // A failed case comes with no series (`solve_single`).
             let (outcome, mut series) = match (solved, &case.gun) {
                 (Some(r), _) => r,
