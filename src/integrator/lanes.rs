@@ -64,20 +64,35 @@ impl LineVec {
 
     /// Empty, with room for `n` values (so pushing them never reallocates).
     pub fn with_capacity(n: usize) -> LineVec {
-        let mut v = LineVec::new();
-        v.reserve(n, 0);
-        v
+        LineVec::aligned(n, &[])
     }
 
-    /// Room for `n` values, the first `len` kept; a new buffer (zeroed,
-    /// re-aligned) has `spare` more.
+    /// A new buffer aligned on a line, with room for `n` values, holding
+    /// `values`. Only what is written is initialised: `data` holds the
+    /// alignment's padding and `values`, and grows (zero-filled) into its
+    /// capacity as values are needed.
+    fn aligned(n: usize, values: &[f64]) -> LineVec {
+        let mut data = Vec::with_capacity(n.max(values.len()) + LINE - 1);
+        let off = line_offset(&data);
+        data.resize(off, 0.0);
+        data.extend_from_slice(values);
+        LineVec { data, off, len: values.len() }
+    }
+
+    /// Room for `n` values, the first `len` kept and any others that the
+    /// buffer holds; values it never held are zero. A new buffer
+    /// (re-aligned) has room for `spare` more.
     fn reserve(&mut self, n: usize, spare: usize) {
-        if self.off + n > self.data.len() {
-            let mut data = vec![0.0; n + spare + LINE - 1];
-            let off = line_offset(&data);
-            data[off..off + self.len].copy_from_slice(&self.data[self.off..self.off + self.len]);
-            (self.data, self.off) = (data, off);
+        let need = self.off + n;
+        if need <= self.data.len() {
+            return;
         }
+        if need > self.data.capacity() {
+            let mut grown = LineVec::aligned(n + spare, &self.data[self.off..self.off + self.len]);
+            grown.len = self.len;
+            *self = grown;
+        }
+        self.data.resize(self.off + n, 0.0);
     }
 
     pub fn push(&mut self, x: f64) {
@@ -131,11 +146,9 @@ impl AsRef<[f64]> for LineVec {
 }
 
 impl Clone for LineVec {
+    /// Copied once into a new aligned buffer (not zeroed first).
     fn clone(&self) -> LineVec {
-        let mut c = LineVec::new();
-        c.set_len(self.len);
-        c.copy_from_slice(self);
-        c
+        LineVec::aligned(self.len, self)
     }
 
     fn clone_from(&mut self, src: &LineVec) {
