@@ -18,7 +18,7 @@ use rayon::prelude::*;
 
 use crate::expect::{evaluate, write_expectations, Table, Verdict};
 use crate::gun::Gun;
-use crate::model::group::{kinematic_key, lane_order, Group, KinematicKey};
+use crate::model::group::{kinematic_key, lane_order, same_kinematics, Group, KinematicKey};
 use crate::model::{GAMMA, GAMMA_DOT};
 use crate::output::parquet::{
     cases_frame, empty_cases, empty_series, ids_and_status, read, series_frame, CaseRow, Metadata, SeriesRows,
@@ -156,24 +156,30 @@ fn solve_group(guns: &[&Gun], sim: &Simulation, dt: Option<f64>) -> Vec<(Result<
     }
 }
 
-/// The valid cases grouped by kinematic key, groups in order of their first
-/// case and cases in order. Runs of equal keys (the usual study, where no
-/// kinematic field varies fastest) cost one comparison a case, not a hash.
-fn group_by_key<'a>(keys: impl Iterator<Item = Option<&'a KinematicKey>>) -> Vec<Vec<usize>> {
+/// The valid cases (`guns`, `None` for an invalid case) grouped by
+/// kinematic key, groups in order of their first case and cases in order.
+/// Runs of equal kinematics (the usual study, where no kinematic field varies
+/// fastest) cost one comparison of fields a case against the run's first
+/// case; a key is built and hashed only where a run ends.
+fn group_by_key<'a>(guns: impl Iterator<Item = Option<&'a Gun>>) -> Vec<Vec<usize>> {
     let mut groups: Vec<Vec<usize>> = Vec::new();
-    let mut index: HashMap<&KinematicKey, usize> = HashMap::new();
-    let mut last: Option<(&KinematicKey, usize)> = None;
-    for (i, key) in keys.enumerate() {
-        let Some(key) = key else { continue };
+    let mut index: HashMap<KinematicKey, usize> = HashMap::new();
+    let mut last: Option<(&Gun, usize)> = None;
+    for (i, gun) in guns.enumerate() {
+        let Some(gun) = gun else { continue };
         let g = match last {
-            Some((k, g)) if k == key => g,
-            _ => *index.entry(key).or_insert_with(|| {
+            Some((lead, g)) if same_kinematics(lead, gun) => g,
+            _ => *index.entry(kinematic_key(gun)).or_insert_with(|| {
                 groups.push(Vec::new());
                 groups.len() - 1
             }),
         };
         groups[g].push(i);
-        last = Some((key, g));
+        // The run's first case stays its lead: the comparison is the same
+        // whichever case of the run it is made against.
+        if last.is_none_or(|(_, lg)| lg != g) {
+            last = Some((gun, g));
+        }
     }
     groups
 }
@@ -195,7 +201,7 @@ fn sortable(key: [f64; 4]) -> [u64; 4] {
 /// cases: a large group in the order of `order` (cases that respond alike
 /// share their steps), ties in case order. Each piece lists its cases in
 /// case order, so its numbers depend on which cases it holds only.
-fn cut_pieces(groups: &[Vec<usize>], order: &[[u64; 4]], n: usize) -> Vec<Vec<usize>> {
+fn cut_pieces(groups: &[Vec<usize>], order: impl Fn(usize) -> [u64; 4] + Sync, n: usize) -> Vec<Vec<usize>> {
     const NONE: u32 = u32::MAX;
     let mut piece_of = vec![NONE; n];
     let mut sizes: Vec<usize> = Vec::new();
@@ -205,7 +211,7 @@ fn cut_pieces(groups: &[Vec<usize>], order: &[[u64; 4]], n: usize) -> Vec<Vec<us
             sizes.push(g.len());
             continue;
         }
-        let mut sorted: Vec<([u64; 4], u32)> = g.iter().map(|&i| (order[i], i as u32)).collect();
+        let mut sorted: Vec<([u64; 4], u32)> = g.par_iter().map(|&i| (order(i), i as u32)).collect();
         sorted.par_sort_unstable();
         for p in sorted.chunks(GROUP_LANES) {
             p.iter().for_each(|&(_, i)| piece_of[i as usize] = sizes.len() as u32);
@@ -250,25 +256,18 @@ pub fn solve_chunk(
     let first = chunk.start;
     let kept = |i: usize| keep.contains(&(first + i as u64));
     let cases: Vec<Case> = chunk.clone().into_par_iter().map(|id| plan.case(id)).collect();
-    let keys: Vec<(Option<KinematicKey>, [u64; 4])> = cases
-        .par_iter()
-        .map(|c| match &c.gun {
-            Ok(g) => (Some(kinematic_key(g)), sortable(lane_order(g))),
-            Err(_) => (None, [0; 4]),
-        })
-        .collect();
+    let gun = |i: usize| cases[i].gun.as_ref().expect("a grouped case is valid");
     // A case with gear clearance has gear events of its own: it is solved
     // alone, on the single-case path.
     let clearance = |i: usize| cases[i].gun.as_ref().is_ok_and(|g| g.clearance_up > 0.0 || g.clearance_down > 0.0);
-    let mut groups = group_by_key(keys.iter().map(|(k, _)| k.as_ref()));
+    let mut groups = group_by_key(cases.iter().map(|c| c.gun.as_ref().ok()));
     let alone: Vec<Vec<usize>> = groups.iter().flatten().copied().filter(|&i| clearance(i)).map(|i| vec![i]).collect();
     if !alone.is_empty() {
         groups.iter_mut().for_each(|g| g.retain(|&i| !clearance(i)));
         groups.retain(|g| !g.is_empty());
         groups.extend(alone);
     }
-    let order: Vec<[u64; 4]> = keys.into_iter().map(|(_, o)| o).collect();
-    let mut pieces = cut_pieces(&groups, &order, cases.len());
+    let mut pieces = cut_pieces(&groups, |i| sortable(lane_order(gun(i))), cases.len());
     pieces.retain(|p| p.iter().any(|&i| kept(i)));
     // Each outcome goes straight to its case's slot, from the worker that
     // solved it.
@@ -276,7 +275,7 @@ pub fn solve_chunk(
     let slots: Vec<OnceLock<(Result<Reductions, String>, SeriesRows)>> =
         (keep.start..keep.end).map(|_| OnceLock::new()).collect();
     pieces.par_iter().for_each(|piece| {
-        let guns: Vec<&Gun> = piece.iter().map(|&i| cases[i].gun.as_ref().expect("valid case")).collect();
+        let guns: Vec<&Gun> = piece.iter().map(|&i| gun(i)).collect();
         let out = solve_group(&guns, &plan.sim, dt);
         progress(piece.iter().filter(|&&i| kept(i)).count() as u64);
         for (&i, r) in piece.iter().zip(out) {
@@ -562,4 +561,52 @@ pub fn run_in_memory(plan: &Plan, jobs: usize) -> anyhow::Result<Vec<CaseRow>> {
         first = last;
     }
     Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gun::Recoil;
+
+    #[test]
+    fn cases_are_grouped_by_their_kinematics_in_runs_and_out_of_them() {
+        let a = Gun::paper();
+        let b = Gun { m: a.m * 1.01, ..a.clone() };
+        let c = Gun { recoil: Recoil::Locked, ..a.clone() };
+        // Same kinematics as `a`, another rotation: the same group.
+        let a2 = Gun { k: a.k * 2.0, d: -a.d, ..a.clone() };
+        let guns = [Some(&a), Some(&a2), Some(&b), Some(&a), Some(&b), Some(&b), None, Some(&c), Some(&a2)];
+        let groups = group_by_key(guns.iter().copied());
+        assert_eq!(groups, vec![vec![0, 1, 3, 8], vec![2, 4, 5], vec![7]]);
+        assert!(group_by_key([None, None].into_iter()).is_empty());
+    }
+
+    #[test]
+    fn pieces_follow_lane_order_and_list_their_cases_in_case_order() {
+        // Two groups: one of 600 cases, cut into 256 + 256 + 88 by a key that
+        // puts the cases in reverse, and one of 3, kept whole.
+        let big: Vec<usize> = (0..600).map(|i| 2 * i).collect();
+        let small = vec![1, 3, 5];
+        let key = |i: usize| [0, (10_000 - i) as u64, 0, 0];
+        let pieces = cut_pieces(&[big.clone(), small.clone()], key, 1200);
+        let mut expect: Vec<Vec<usize>> = big.rchunks(GROUP_LANES).map(|p| p.to_vec()).collect();
+        expect.push(small);
+        expect.sort();
+        let mut got = pieces.clone();
+        got.sort();
+        assert_eq!(got, expect);
+        assert!(pieces.iter().all(|p| p.windows(2).all(|w| w[0] < w[1])));
+        // Ties keep case order.
+        let pieces = cut_pieces(&[big.clone()], |_| [7; 4], 1200);
+        assert_eq!(pieces, big.chunks(GROUP_LANES).map(|p| p.to_vec()).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn sortable_keys_sort_as_their_values_do() {
+        let xs = [-f64::INFINITY, -3.5, -1e-300, -0.0, 0.0, 1e-300, 2.0, 7.5e10, f64::INFINITY];
+        for w in xs.windows(2) {
+            assert!(sortable([w[0], 0.0, 0.0, 0.0]) < sortable([w[1], 0.0, 0.0, 0.0]), "{} < {}", w[0], w[1]);
+        }
+        assert!(sortable([1.0, -2.0, 0.0, 0.0]) < sortable([1.0, 3.0, 0.0, 0.0]));
+    }
 }

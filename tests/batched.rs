@@ -3,7 +3,7 @@
 //! with its single-case solve within 1e-7 relative (1e-12 absolute near 0).
 
 use backlash::gun::{spec, Gun};
-use backlash::model::group::{kinematic_key, Group};
+use backlash::model::group::{kinematic_key, same_kinematics, Group};
 use backlash::model::{State, S, V, V_P, X};
 use backlash::reductions::group::simulate_group;
 use backlash::reductions::{simulate, Reductions};
@@ -275,11 +275,22 @@ fn the_kinematic_key_holds_exactly_the_fields_the_kinematics_depend_on() {
         let moved = differ(&kinematics(&g), &kin);
         let in_key = kinematic_key(&g) != key;
         assert_eq!(moved, in_key, "`{f}`: kinematics changed {moved}, key changed {in_key}");
+        // The runner's comparison of fields says what the keys say.
+        assert_eq!(same_kinematics(&g, &base), !in_key, "`{f}`");
+        assert_eq!(same_kinematics(&base, &g), !in_key, "`{f}`");
     }
+    let mut zero = base.clone();
+    zero.pressure[5] = 0.0;
+    let mut minus_zero = base.clone();
+    minus_zero.pressure[5] = -0.0;
+    assert_eq!(kinematic_key(&zero), kinematic_key(&minus_zero));
+    assert!(same_kinematics(&zero, &minus_zero));
     // A tabulated F_R is in the key by its values.
     let t1 = gun(&[("recoil", r#"{"model": "table", "t": [0, 1], "F_R": [6e4, 6e4]}"#.into())]);
     let t2 = gun(&[("recoil", r#"{"model": "table", "t": [0, 1], "F_R": [6e4, 7e4]}"#.into())]);
     assert_ne!(kinematic_key(&t1), kinematic_key(&t2));
+    assert!(!same_kinematics(&t1, &t2) && same_kinematics(&t1, &t1.clone()));
+    assert!(!same_kinematics(&t1, &base));
     assert!(differ(&kinematics(&t1), &kinematics(&t2)));
 }
 

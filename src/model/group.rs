@@ -97,6 +97,24 @@ pub fn lane_order(g: &Gun) -> [f64; 4] {
     [g.f_n0(), d_plus_e.atan2(d), g.zeta0(), d.hypot(d_plus_e)]
 }
 
+/// Whether `a` and `b` have the same [`kinematic_key`], field by field and
+/// without building either key (−0 and +0 equal, as in the key; a valid
+/// gun has no NaN).
+pub fn same_kinematics(a: &Gun, b: &Gun) -> bool {
+    let common = |g: &Gun| [g.m, g.M, g.omega, g.A, g.t_g, g.b, g.phi, g.g];
+    common(a) == common(b)
+        && a.pressure == b.pressure
+        && match (&a.recoil, &b.recoil) {
+            (
+                Recoil::Hydraulic { F_f0, k_f, F_T, K_b, K_cb },
+                Recoil::Hydraulic { F_f0: f0, k_f: kf, F_T: ft, K_b: kb, K_cb: kcb },
+            ) => [F_f0, k_f, F_T, K_b, K_cb] == [f0, kf, ft, kb, kcb],
+            (Recoil::Locked, Recoil::Locked) => true,
+            (Recoil::Table { t, F_R }, Recoil::Table { t: t2, F_R: f2 }) => t == t2 && F_R == f2,
+            _ => false,
+        }
+}
+
 /// Per-case constants of the rotation equation that a typical study gives
 /// every case a value of its own: arrays over the lanes (owned, each
 /// starting on a cache line as the state's rows do, or sliced to the
