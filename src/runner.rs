@@ -597,7 +597,7 @@ mod tests {
         assert_eq!(got, expect);
         assert!(pieces.iter().all(|p| p.windows(2).all(|w| w[0] < w[1])));
         // Ties keep case order.
-        let pieces = cut_pieces(&[big.clone()], |_| [7; 4], 1200);
+        let pieces = cut_pieces(std::slice::from_ref(&big), |_| [7; 4], 1200);
         assert_eq!(pieces, big.chunks(GROUP_LANES).map(|p| p.to_vec()).collect::<Vec<_>>());
     }
 
