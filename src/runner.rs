@@ -253,61 +253,86 @@ pub fn solve_chunk(
     dt: Option<f64>,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<(CaseRow, SeriesRows)> {
-    let first = chunk.start;
-    let kept = |i: usize| keep.contains(&(first + i as u64));
-    let cases: Vec<Case> = chunk.clone().into_par_iter().map(|id| plan.case(id)).collect();
-    let gun = |i: usize| cases[i].gun.as_ref().expect("a grouped case is valid");
-    // A case with gear clearance has gear events of its own: it is solved
-    // alone, on the single-case path.
-    let clearance = |i: usize| cases[i].gun.as_ref().is_ok_and(|g| g.clearance_up > 0.0 || g.clearance_down > 0.0);
-    let mut groups = group_by_key(cases.iter().map(|c| c.gun.as_ref().ok()));
-    let alone: Vec<Vec<usize>> = groups.iter().flatten().copied().filter(|&i| clearance(i)).map(|i| vec![i]).collect();
-    if !alone.is_empty() {
-        groups.iter_mut().for_each(|g| g.retain(|&i| !clearance(i)));
-        groups.retain(|g| !g.is_empty());
-        groups.extend(alone);
-    }
-    let mut pieces = cut_pieces(&groups, |i| sortable(lane_order(gun(i))), cases.len());
-    pieces.retain(|p| p.iter().any(|&i| kept(i)));
-    // Each outcome goes straight to its case's slot, from the worker that
-    // solved it.
-    let offset = (keep.start - first) as usize;
-    let slots: Vec<OnceLock<(Result<Reductions, String>, SeriesRows)>> =
-        (keep.start..keep.end).map(|_| OnceLock::new()).collect();
-    pieces.par_iter().for_each(|piece| {
-        let guns: Vec<&Gun> = piece.iter().map(|&i| gun(i)).collect();
-        let out = solve_group(&guns, &plan.sim, dt);
-        progress(piece.iter().filter(|&&i| kept(i)).count() as u64);
-        for (&i, r) in piece.iter().zip(out) {
-            if kept(i) {
-                assert!(slots[i - offset].set(r).is_ok(), "a case is in one piece");
-            }
+    Prepared::new(plan, chunk, keep).solve(plan, dt, progress)
+}
+
+/// A chunk's cases, grouped and cut into the pieces that are solved, before
+/// any is: what can be made ready while the chunk before is being solved.
+struct Prepared {
+    first: u64,
+    keep: std::ops::Range<u64>,
+    cases: Vec<Case>,
+    /// Indices into `cases`, each piece in case order.
+    pieces: Vec<Vec<usize>>,
+}
+
+impl Prepared {
+    fn new(plan: &Plan, chunk: std::ops::Range<u64>, keep: std::ops::Range<u64>) -> Prepared {
+        let first = chunk.start;
+        let kept = |i: usize| keep.contains(&(first + i as u64));
+        let cases: Vec<Case> = chunk.into_par_iter().map(|id| plan.case(id)).collect();
+        let gun = |i: usize| cases[i].gun.as_ref().expect("a grouped case is valid");
+        // A case with gear clearance has gear events of its own: it is
+        // solved alone, on the single-case path.
+        let clearance = |i: usize| cases[i].gun.as_ref().is_ok_and(|g| g.clearance_up > 0.0 || g.clearance_down > 0.0);
+        let mut groups = group_by_key(cases.iter().map(|c| c.gun.as_ref().ok()));
+        let alone: Vec<Vec<usize>> =
+            groups.iter().flatten().copied().filter(|&i| clearance(i)).map(|i| vec![i]).collect();
+        if !alone.is_empty() {
+            groups.iter_mut().for_each(|g| g.retain(|&i| !clearance(i)));
+            groups.retain(|g| !g.is_empty());
+            groups.extend(alone);
         }
-    });
-    // Assembled in parallel too: on 2 cores a sequential tail per chunk
-    // showed as one worker busier than the other.
-    let mine = slots.len();
-    cases
-        .into_par_iter()
-        .skip(offset)
-        .take(mine)
-        .zip(slots)
-        .map(|(case, slot)| {
-            let solved = slot.into_inner();
-            // A failed case comes with no series (`solve_single`).
-            let (outcome, mut series) = match (solved, &case.gun) {
-                (Some(r), _) => r,
-                // The plan validated every case; this is defensive.
-                (None, Err(e)) => {
-                    progress(1);
-                    (Err(e.to_string()), SeriesRows::default())
+        let mut pieces = cut_pieces(&groups, |i| sortable(lane_order(gun(i))), cases.len());
+        pieces.retain(|p| p.iter().any(|&i| kept(i)));
+        Prepared { first, keep, cases, pieces }
+    }
+
+    /// Solves the pieces and returns the kept cases' rows and series in
+    /// case order.
+    fn solve(self, plan: &Plan, dt: Option<f64>, progress: &(dyn Fn(u64) + Sync)) -> Vec<(CaseRow, SeriesRows)> {
+        let Prepared { first, keep, cases, pieces } = self;
+        let kept = |i: usize| keep.contains(&(first + i as u64));
+        let gun = |i: usize| cases[i].gun.as_ref().expect("a grouped case is valid");
+        // Each outcome goes straight to its case's slot, from the worker
+        // that solved it.
+        let offset = (keep.start - first) as usize;
+        let slots: Vec<OnceLock<(Result<Reductions, String>, SeriesRows)>> =
+            (keep.start..keep.end).map(|_| OnceLock::new()).collect();
+        pieces.par_iter().for_each(|piece| {
+            let guns: Vec<&Gun> = piece.iter().map(|&i| gun(i)).collect();
+            let out = solve_group(&guns, &plan.sim, dt);
+            progress(piece.iter().filter(|&&i| kept(i)).count() as u64);
+            for (&i, r) in piece.iter().zip(out) {
+                if kept(i) {
+                    assert!(slots[i - offset].set(r).is_ok(), "a case is in one piece");
                 }
-                (None, Ok(_)) => unreachable!("every valid case is in a group"),
-            };
-            series.case_id = vec![case.id; series.t.len()];
-            (CaseRow { id: case.id, values: case.values, outcome }, series)
-        })
-        .collect()
+            }
+        });
+        // Assembled in parallel too: on 2 cores a sequential tail per chunk
+        // showed as one worker busier than the other.
+        let mine = slots.len();
+        cases
+            .into_par_iter()
+            .skip(offset)
+            .take(mine)
+            .zip(slots)
+            .map(|(case, slot)| {
+                // A failed case comes with no series (`solve_single`).
+                let (outcome, mut series) = match (slot.into_inner(), &case.gun) {
+                    (Some(r), _) => r,
+                    // The plan validated every case; this is defensive.
+                    (None, Err(e)) => {
+                        progress(1);
+                        (Err(e.to_string()), SeriesRows::default())
+                    }
+                    (None, Ok(_)) => unreachable!("every valid case is in a group"),
+                };
+                series.case_id = vec![case.id; series.t.len()];
+                (CaseRow { id: case.id, values: case.values, outcome }, series)
+            })
+            .collect()
+    }
 }
 
 fn pool(jobs: usize) -> anyhow::Result<rayon::ThreadPool> {
@@ -467,18 +492,28 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             Ok(n)
         });
         let mut send_failed = false;
-        for (c, done) in chunks.iter().zip(&done) {
+        let prepare = |c: &store::Chunk| Prepared::new(plan, c.whole.clone(), c.cases.clone());
+        // The next chunk to solve is prepared while this one is solved: a
+        // worker with no piece left takes it up instead of waiting for the
+        // chunk's last piece, and the grouping's serial steps run beside
+        // the other worker's pieces.
+        let mut ahead: Option<Prepared> = None;
+        for (idx, (c, stored)) in chunks.iter().zip(&done).enumerate() {
             let k = c.index;
-            let batch = if *done {
+            let batch = if *stored {
                 Batch::Stored(k)
             } else {
+                let this = ahead.take().unwrap_or_else(|| workers.install(|| prepare(c)));
+                let next = chunks.iter().zip(&done).skip(idx + 1).find(|(_, d)| !**d).map(|(c, _)| c);
                 // Rows and series are split by the workers too: done here
                 // on one thread, both workers waited for it at every chunk.
-                let (rows, series): (Vec<CaseRow>, Vec<SeriesRows>) = workers.install(|| {
-                    solve_chunk(plan, c.whole.clone(), c.cases.clone(), plan.series_dt, &|n| bar.inc(n))
-                        .into_par_iter()
-                        .unzip()
+                let ((rows, series), prepared): ((Vec<CaseRow>, Vec<SeriesRows>), _) = workers.install(|| {
+                    rayon::join(
+                        || this.solve(plan, plan.series_dt, &|n| bar.inc(n)).into_par_iter().unzip(),
+                        || next.map(prepare),
+                    )
                 });
+                ahead = prepared;
                 let mut srows = SeriesRows::default();
                 if plan.series_dt.is_some() {
                     for mut s in series {
