@@ -7,8 +7,8 @@ use std::path::Path;
 
 use anyhow::Context as _;
 use polars::prelude::{
-    BatchedWriter, Column, DataFrame, DataType, KeyValueMetadata, NamedFrom, ParquetCompression, ParquetReader,
-    ParquetWriter, SerReader, Series, StatisticsOptions,
+    BatchedWriter, Column, CompatLevel, DataFrame, DataType, KeyValueMetadata, NamedFrom, ParquetCompression,
+    ParquetReader, ParquetWriter, PolarsError, SerReader, Series, StatisticsOptions,
 };
 
 use polars_parquet::parquet::page::CompressedPage;
@@ -85,6 +85,17 @@ fn zstd_level() -> polars_parquet::write::ZstdLevel {
     polars_parquet::write::ZstdLevel::try_new(1).expect("zstd has a level 1")
 }
 
+/// The options of every table's pages: those the writer is started with
+/// (see [`TableWriter`]), as polars' writer turns them into page options.
+fn write_options() -> polars_parquet::write::WriteOptions {
+    polars_parquet::write::WriteOptions {
+        statistics: StatisticsOptions::default(),
+        version: polars_parquet::write::Version::V1,
+        compression: ParquetCompression::Zstd(Some(zstd_level())).into(),
+        data_page_size: None,
+    }
+}
+
 /// The file under a [`TableWriter`], buffered: the Parquet writer writes
 /// every page header, page and column chunk footer with a call of its own
 /// (about one `write(2)` a case on a table of reductions, measured). The
@@ -142,11 +153,49 @@ impl TableWriter {
         Ok(TableWriter { staged, writer: None, sink_status: Default::default(), meta, rows: 0 })
     }
 
-    /// Appends `df` as one row group.
+    /// Appends `df` as one row group (a frame of one chunk, as this
+    /// module's frames are; one row group per chunk otherwise).
+    ///
+    /// Encoded as polars' own batched writer encodes it, page by page, with
+    /// the same options and to the same bytes, but that a float column goes
+    /// straight to plain encoding. polars offers it to dictionary encoding
+    /// first: it estimates the column's distinct values (a HyperLogLog over
+    /// every value, then a count over its 16 384 registers) and then fails
+    /// to cast floats to a dictionary, and writes them plainly after all. That
+    /// was a fixed cost per float column and row group: 3 % of `bench_1m`'s
+    /// CPU, 8 % of a one-case run (BENCHMARKS.md).
     pub fn write(&mut self, df: &DataFrame) -> anyhow::Result<()> {
+        use polars::prelude::ArrowDataType;
+        use polars_parquet::parquet::error::ParquetError;
+        use polars_parquet::parquet::FallibleStreamingIterator;
+        use polars_parquet::write::{
+            array_to_columns, get_dtype_encoding, Compressor, DynIter, DynStreamingIterator, Encoding,
+        };
         self.start(df)?;
+        let what = || format!("cannot write `{}`", self.staged.tmp.display());
+        let options = write_options();
         let w = self.writer.as_mut().expect("writer started");
-        w.write_batch(df).with_context(|| format!("cannot write `{}`", self.staged.tmp.display()))?;
+        let fields = w.parquet_schema().fields().to_vec();
+        for batch in df.iter_chunks(CompatLevel::newest(), false) {
+            if batch.is_empty() {
+                continue;
+            }
+            let mut columns = Vec::with_capacity(fields.len());
+            for (array, type_) in batch.columns().iter().zip(&fields) {
+                let encoding = match array.dtype() {
+                    ArrowDataType::Float64 | ArrowDataType::Float32 => vec![Encoding::Plain],
+                    other => get_dtype_encoding(other),
+                };
+                for pages in array_to_columns(array, type_.clone(), options, &encoding).with_context(what)? {
+                    let pages = pages.map(|p| p.map_err(|e| ParquetError::FeatureNotSupported(e.to_string())));
+                    let compressed =
+                        Compressor::new_from_vec(pages, options.compression, Vec::new()).map_err(PolarsError::from);
+                    columns.push(Ok(DynStreamingIterator::new(compressed)));
+                }
+            }
+            let mut file = w.get_writer().lock().map_err(|_| anyhow::anyhow!("{}: writer poisoned", what()))?;
+            file.write(batch.len() as u64, DynIter::new(columns.into_iter())).with_context(what)?;
+        }
         self.rows += df.height() as u64;
         Ok(())
     }
@@ -475,4 +524,51 @@ pub fn read_metadata(path: &Path) -> anyhow::Result<Vec<(String, String)>> {
         .as_ref()
         .map(|kv| kv.iter().map(|k| (k.key.clone(), k.value.clone().unwrap_or_default())).collect())
         .unwrap_or_default())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The bytes polars' own batched writer gives a frame.
+    fn written_by_polars(df: &DataFrame, path: &Path) -> Vec<u8> {
+        let sink = File::create(path).unwrap();
+        let mut w = ParquetWriter::new(sink)
+            .with_compression(ParquetCompression::Zstd(Some(zstd_level())))
+            .with_statistics(StatisticsOptions::default())
+            .set_parallel(false)
+            .batched(df.schema())
+            .unwrap();
+        w.write_batch(df).unwrap();
+        w.finish().unwrap();
+        std::fs::read(path).unwrap()
+    }
+
+    #[test]
+    fn tables_are_the_bytes_polars_writes_and_read_back_whole() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.parquet");
+        let n = 5000;
+        // Floats of three values and of all different ones (NaN among them),
+        // integers, strings: every kind of column the tables have.
+        let k: Vec<f64> = (0..n).map(|i| [1.2e7, 1.8e7, 2.4e7][i % 3]).collect();
+        let g: Vec<f64> = (0..n).map(|i| if i % 7 == 0 { f64::NAN } else { (i as f64).sin() * 1e-3 }).collect();
+        let id: Vec<u64> = (0..n as u64).collect();
+        let pos: Vec<u32> = (0..n as u32).map(|i| i % 4).collect();
+        let status: Vec<&str> = (0..n).map(|i| if i % 11 == 0 { "failed" } else { "ok" }).collect();
+        let cols = vec![
+            Column::new("case_id".into(), &id),
+            Column::new("k".into(), &k),
+            Column::new("k_index".into(), &pos),
+            Column::new("status".into(), &status),
+            Column::new("gamma_max".into(), &g),
+        ];
+        let df = DataFrame::new(n, cols).unwrap();
+        let mut t = TableWriter::create(&path, vec![]).unwrap();
+        t.write(&df).unwrap();
+        assert_eq!(t.finish(df.clear()).unwrap(), n as u64);
+        assert!(read(&path).unwrap().equals_missing(&df));
+        let polars = written_by_polars(&df, &dir.path().join("p.parquet"));
+        assert!(std::fs::read(&path).unwrap() == polars, "the same bytes as polars' writer");
+    }
 }
