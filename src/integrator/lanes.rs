@@ -88,16 +88,29 @@ impl LineVec {
             return;
         }
         if need > self.data.capacity() {
-            let mut grown = LineVec::aligned(n + spare, &self.data[self.off..self.off + self.len]);
-            grown.len = self.len;
-            *self = grown;
+            self.grow(n + spare);
         }
         self.data.resize(self.off + n, 0.0);
     }
 
+    /// Moves the values to a new aligned buffer with room for `n`.
+    fn grow(&mut self, n: usize) {
+        let mut grown = LineVec::aligned(n, &self.data[self.off..self.off + self.len]);
+        grown.len = self.len;
+        *self = grown;
+    }
+
+    #[inline]
     pub fn push(&mut self, x: f64) {
-        self.reserve(self.len + 1, (self.len + 1).max(LINE));
-        self.data[self.off + self.len] = x;
+        let i = self.off + self.len;
+        if i < self.data.len() {
+            self.data[i] = x;
+        } else {
+            if i == self.data.capacity() {
+                self.grow(self.len + 1 + self.len.max(LINE));
+            }
+            self.data.push(x);
+        }
         self.len += 1;
     }
 
@@ -538,6 +551,32 @@ impl<F: LaneSystem> System<Lanes> for Subset<'_, F> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_line_vec_stays_on_a_line_as_it_grows_and_holds_its_values() {
+        let on_line = |v: &LineVec| v.as_ptr() as usize % (LINE * 8) == 0;
+        for start in [0, 1, 5, 64] {
+            let mut v = LineVec::with_capacity(start);
+            for i in 0..1000 {
+                v.push(i as f64);
+                assert!(on_line(&v), "after {} pushes from capacity {start}", i + 1);
+            }
+            assert!(v.iter().enumerate().all(|(i, &x)| x == i as f64));
+            let c = v.clone();
+            assert!(on_line(&c) && *c == *v);
+            // Shrunk and grown again: the values it held come back, new
+            // ones are zero.
+            let mut w = v.clone();
+            w.set_len(10);
+            w.set_len(1000);
+            assert_eq!(*w, *v);
+            w.set_len(3000);
+            assert!(on_line(&w) && w[..1000] == v[..] && w[1000..].iter().all(|&x| x == 0.0));
+            w.resize(5, 7.0);
+            w.resize(8, 7.0);
+            assert_eq!(*w, [0.0, 1.0, 2.0, 3.0, 4.0, 7.0, 7.0, 7.0]);
+        }
+    }
 
     fn aligned(y: &Lanes) -> bool {
         (0..y.width).all(|j| y.comp(j).as_ptr() as usize % 64 == 0) && y.as_slice().as_ptr() as usize % 64 == 0
