@@ -689,20 +689,37 @@ impl Plan {
 
     /// Position along each axis of case `id` (row-major, last axis fastest).
     pub fn indices(&self, id: u64) -> Vec<usize> {
-        let mut rest = id;
         let mut idx = vec![0; self.axes.len()];
+        self.indices_into(id, &mut idx);
+        idx
+    }
+
+    /// [`Plan::indices`] into `idx` (one slot an axis).
+    fn indices_into(&self, id: u64, idx: &mut [usize]) {
+        let mut rest = id;
         for (k, a) in self.axes.iter().enumerate().rev() {
             let n = a.len() as u64;
             idx[k] = (rest % n) as usize;
             rest /= n;
         }
-        idx
     }
 
     /// The concrete case `id`.
     pub fn case(&self, id: u64) -> Case {
-        let idx = self.indices(id);
-        let (g, set_error) = self.spec_at(&idx);
+        // The positions on the stack for the usual number of axes: this
+        // runs for every case of a study.
+        let mut stack = [0usize; 16];
+        let mut heap = Vec::new();
+        let idx: &mut [usize] = match stack.get_mut(..self.axes.len()) {
+            Some(s) => s,
+            None => {
+                heap.resize(self.axes.len(), 0);
+                &mut heap
+            }
+        };
+        self.indices_into(id, idx);
+        let idx = &*idx;
+        let (g, set_error) = self.spec_at(idx);
         let values = self
             .columns
             .iter()
@@ -717,13 +734,8 @@ impl Plan {
                     FieldValue::Str(s.role(idx[*k]))
                 }
                 ColumnSource::Sign(s) => {
-                    let axis = self
-                        .axes
-                        .iter()
-                        .zip(&idx)
-                        .filter(|(a, _)| a.kind == AxisKind::Sign)
-                        .nth(*s)
-                        .expect("sign axis");
+                    let axis =
+                        self.axes.iter().zip(idx).filter(|(a, _)| a.kind == AxisKind::Sign).nth(*s).expect("sign axis");
                     axis.0.values[*axis.1][0].clone()
                 }
             })
