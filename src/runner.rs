@@ -454,6 +454,8 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
     let counts = std::thread::scope(|scope| -> anyhow::Result<Counts> {
         let work = &work;
         let meta = &meta;
+        let workers = &workers;
+        let last_chunk = chunks.last().map_or(0, |c| c.index + 1);
         let writer = scope.spawn(move || -> anyhow::Result<Counts> {
             // A shard's tables are encoded as the merged ones will be: the
             // merge copies their row groups as they are.
@@ -471,7 +473,14 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                     Batch::Solved(k, rows, srows) => {
                         let df = cases_frame(&plan.columns, &rows)?;
                         let sdf = if series.is_some() { Some(series_frame(&srows)?) } else { None };
-                        work.write_part(k, &df, sdf.as_ref(), &meta.pairs("part"))?;
+                        // The last two chunks' parts are encoded by the
+                        // workers, who have nothing left to solve but the
+                        // last chunk: the run waits for these alone.
+                        if k + 2 >= last_chunk {
+                            workers.install(|| work.write_part(k, &df, sdf.as_ref(), &meta.pairs("part"), true))?;
+                        } else {
+                            work.write_part(k, &df, sdf.as_ref(), &meta.pairs("part"), false)?;
+                        }
                         n.add(&df)?;
                         k
                     }

@@ -8,7 +8,7 @@ use std::path::Path;
 use anyhow::Context as _;
 use polars::prelude::{
     BatchedWriter, Column, CompatLevel, DataFrame, DataType, KeyValueMetadata, NamedFrom, ParquetCompression,
-    ParquetReader, ParquetWriter, PolarsError, SerReader, Series, StatisticsOptions,
+    ParquetReader, ParquetWriter, SerReader, Series, StatisticsOptions,
 };
 
 use polars_parquet::parquet::page::CompressedPage;
@@ -165,12 +165,20 @@ impl TableWriter {
     /// was a fixed cost per float column and row group: 3 % of `bench_1m`'s
     /// CPU, 8 % of a one-case run (BENCHMARKS.md).
     pub fn write(&mut self, df: &DataFrame) -> anyhow::Result<()> {
-        use polars::prelude::ArrowDataType;
-        use polars_parquet::parquet::error::ParquetError;
-        use polars_parquet::parquet::FallibleStreamingIterator;
-        use polars_parquet::write::{
-            array_to_columns, get_dtype_encoding, Compressor, DynIter, DynStreamingIterator, Encoding,
-        };
+        self.write_encoded(df, false)
+    }
+
+    /// [`TableWriter::write`], each column encoded and compressed as a task
+    /// of the current rayon pool: for a writer that would otherwise keep
+    /// the run waiting, its workers being idle (a run's last chunks).
+    pub fn write_parallel(&mut self, df: &DataFrame) -> anyhow::Result<()> {
+        self.write_encoded(df, true)
+    }
+
+    fn write_encoded(&mut self, df: &DataFrame, parallel: bool) -> anyhow::Result<()> {
+        use polars::prelude::{ArrowDataType, PolarsResult};
+        use polars_parquet::write::{array_to_columns, compress, get_dtype_encoding, Encoding};
+        use rayon::prelude::*;
         self.start(df)?;
         let what = || format!("cannot write `{}`", self.staged.tmp.display());
         let options = write_options();
@@ -180,21 +188,26 @@ impl TableWriter {
             if batch.is_empty() {
                 continue;
             }
-            let mut columns = Vec::with_capacity(fields.len());
-            for (array, type_) in batch.columns().iter().zip(&fields) {
+            // A column's pages, compressed (a flat column is one leaf).
+            let encode = |(array, type_): (&polars::prelude::ArrayRef, &polars_parquet::write::ParquetType)| {
                 let encoding = match array.dtype() {
                     ArrowDataType::Float64 | ArrowDataType::Float32 => vec![Encoding::Plain],
                     other => get_dtype_encoding(other),
                 };
-                for pages in array_to_columns(array, type_.clone(), options, &encoding).with_context(what)? {
-                    let pages = pages.map(|p| p.map_err(|e| ParquetError::FeatureNotSupported(e.to_string())));
-                    let compressed =
-                        Compressor::new_from_vec(pages, options.compression, Vec::new()).map_err(PolarsError::from);
-                    columns.push(Ok(DynStreamingIterator::new(compressed)));
+                let mut pages = Vec::new();
+                for leaf in array_to_columns(array, type_.clone(), options, &encoding)? {
+                    for page in leaf {
+                        pages.push(compress(page?, Vec::new(), options.compression)?);
+                    }
                 }
-            }
-            let mut file = w.get_writer().lock().map_err(|_| anyhow::anyhow!("{}: writer poisoned", what()))?;
-            file.write(batch.len() as u64, DynIter::new(columns.into_iter())).with_context(what)?;
+                PolarsResult::Ok(pages)
+            };
+            let columns: PolarsResult<Vec<Vec<CompressedPage>>> = if parallel {
+                batch.columns().par_iter().zip(fields.par_iter()).map(encode).collect()
+            } else {
+                batch.columns().iter().zip(&fields).map(encode).collect()
+            };
+            w.write_row_group(batch.len() as u64, &columns.with_context(what)?).with_context(what)?;
         }
         self.rows += df.height() as u64;
         Ok(())
@@ -570,5 +583,12 @@ mod tests {
         assert!(read(&path).unwrap().equals_missing(&df));
         let polars = written_by_polars(&df, &dir.path().join("p.parquet"));
         assert!(std::fs::read(&path).unwrap() == polars, "the same bytes as polars' writer");
+        // Column by column on a pool of workers: the same bytes again.
+        let par = dir.path().join("par.parquet");
+        let mut t = TableWriter::create(&par, vec![]).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
+        pool.install(|| t.write_parallel(&df)).unwrap();
+        t.finish(df.clear()).unwrap();
+        assert!(std::fs::read(&par).unwrap() == polars, "the same bytes encoded in parallel");
     }
 }

@@ -302,21 +302,24 @@ impl Work {
     }
 
     /// Writes chunk `k`'s parts: series first, then cases, whose presence
-    /// marks the chunk done.
+    /// marks the chunk done. `parallel`: each column encoded as a task of
+    /// the current rayon pool ([`TableWriter::write_parallel`]).
     pub fn write_part(
         &self,
         k: usize,
         cases: &DataFrame,
         series: Option<&DataFrame>,
         meta: &[(String, String)],
+        parallel: bool,
     ) -> anyhow::Result<()> {
+        let write = |t: &mut TableWriter, df: &DataFrame| if parallel { t.write_parallel(df) } else { t.write(df) };
         if let Some(s) = series {
             let mut t = TableWriter::create(&self.part("series", k), meta.to_vec())?;
-            t.write(s)?;
+            write(&mut t, s)?;
             t.finish(s.clone())?;
         }
         let mut t = TableWriter::create(&self.part("cases", k), meta.to_vec())?;
-        t.write(cases)?;
+        write(&mut t, cases)?;
         t.finish(cases.clone())?;
         Ok(())
     }
