@@ -253,7 +253,8 @@ pub fn solve_chunk(
     dt: Option<f64>,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<(CaseRow, SeriesRows)> {
-    Prepared::new(plan, chunk, keep).solve(plan, dt, progress)
+    let (rows, series) = Prepared::new(plan, chunk, keep).solve(plan, dt, progress);
+    rows.into_iter().zip(series).collect()
 }
 
 /// A chunk's cases, grouped and cut into the pieces that are solved, before
@@ -289,8 +290,8 @@ impl Prepared {
     }
 
     /// Solves the pieces and returns the kept cases' rows and series in
-    /// case order.
-    fn solve(self, plan: &Plan, dt: Option<f64>, progress: &(dyn Fn(u64) + Sync)) -> Vec<(CaseRow, SeriesRows)> {
+    /// case order (as two vectors: the writer takes them apart).
+    fn solve(self, plan: &Plan, dt: Option<f64>, progress: &(dyn Fn(u64) + Sync)) -> (Vec<CaseRow>, Vec<SeriesRows>) {
         let Prepared { first, keep, cases, pieces } = self;
         let kept = |i: usize| keep.contains(&(first + i as u64));
         let gun = |i: usize| cases[i].gun.as_ref().expect("a grouped case is valid");
@@ -331,7 +332,7 @@ impl Prepared {
                 series.case_id = vec![case.id; series.t.len()];
                 (CaseRow { id: case.id, values: case.values, outcome }, series)
             })
-            .collect()
+            .unzip()
     }
 }
 
@@ -514,13 +515,11 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             } else {
                 let this = ahead.take().unwrap_or_else(|| workers.install(|| prepare(c)));
                 let next = chunks.iter().zip(&done).skip(idx + 1).find(|(_, d)| !**d).map(|(c, _)| c);
-                // Rows and series are split by the workers too: done here
-                // on one thread, both workers waited for it at every chunk.
+                // Rows and series come apart as the workers assemble them:
+                // done here on one thread, both workers waited for it at
+                // every chunk.
                 let ((rows, series), prepared): ((Vec<CaseRow>, Vec<SeriesRows>), _) = workers.install(|| {
-                    rayon::join(
-                        || this.solve(plan, plan.series_dt, &|n| bar.inc(n)).into_par_iter().unzip(),
-                        || next.map(prepare),
-                    )
+                    rayon::join(|| this.solve(plan, plan.series_dt, &|n| bar.inc(n)), || next.map(prepare))
                 });
                 ahead = prepared;
                 let mut srows = SeriesRows::default();
