@@ -1,10 +1,13 @@
 //! Running a planned study: cases in parallel on a rayon pool, in chunks so
 //! memory stays bounded whatever the number of cases, each chunk handed to a
 //! writer thread that appends it to the Parquet tables as a row group while
-//! the next chunk computes.
+//! the next chunk computes. A chunk's cases are grouped by their kinematics
+//! and cut into groups of cases that respond alike ([`lane_order`]); the
+//! next chunk is made ready so while one is solved.
 //!
-//! Results are identical whatever the number of jobs: each case is solved
-//! independently and chunks are written in case order.
+//! Results are identical whatever the number of jobs or shards: a case's
+//! group depends only on the cases of its chunk, and chunks are written in
+//! case order.
 
 use std::collections::HashMap;
 use std::io::IsTerminal;
