@@ -40,7 +40,7 @@ pub struct Panel {
     pub title: String,
     pub xs: Vec<f64>,
     pub ys: Vec<f64>,
-    /// `z[j][i]` at (xs[i], ys[j]), display units.
+    /// `z[j][i]` at (`xs[i]`, `ys[j]`), display units.
     pub z: Vec<Vec<f64>>,
     /// Boundary points (x, y).
     pub boundary: Vec<(f64, f64)>,
