@@ -52,16 +52,30 @@ fn bits(x: f64) -> u64 {
     }
 }
 
+/// The gun fields outside the recoil law that s, v, X, V or an event
+/// depends on (the pressure polynomial aside): the one list both
+/// [`kinematic_key`] and [`same_kinematics`] read.
+fn kinematic_fields(g: &Gun) -> [f64; 8] {
+    [g.m, g.M, g.omega, g.A, g.t_g, g.b, g.phi, g.g]
+}
+
+/// The parameters of a hydraulic recoil law, in the key's order.
+fn hydraulic(r: &Recoil) -> Option<[f64; 5]> {
+    match r {
+        Recoil::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => Some([*F_f0, *k_f, *F_T, *K_b, *K_cb]),
+        _ => None,
+    }
+}
+
 pub fn kinematic_key(g: &Gun) -> KinematicKey {
     let mut k = [0u64; 20];
-    let common = [g.m, g.M, g.omega, g.A, g.t_g, g.b, g.phi, g.g];
-    for (slot, x) in k.iter_mut().zip(common.iter().chain(&g.pressure)) {
+    for (slot, x) in k.iter_mut().zip(kinematic_fields(g).iter().chain(&g.pressure)) {
         *slot = bits(*x);
     }
     match &g.recoil {
-        Recoil::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => {
+        Recoil::Hydraulic { .. } => {
             k[14] = 1;
-            for (slot, x) in k[15..].iter_mut().zip([*F_f0, *k_f, *F_T, *K_b, *K_cb]) {
+            for (slot, x) in k[15..].iter_mut().zip(hydraulic(&g.recoil).into_iter().flatten()) {
                 *slot = bits(x);
             }
             KinematicKey::Fixed(k)
@@ -101,14 +115,10 @@ pub fn lane_order(g: &Gun) -> [f64; 4] {
 /// without building either key (−0 and +0 equal, as in the key; a valid
 /// gun has no NaN).
 pub fn same_kinematics(a: &Gun, b: &Gun) -> bool {
-    let common = |g: &Gun| [g.m, g.M, g.omega, g.A, g.t_g, g.b, g.phi, g.g];
-    common(a) == common(b)
+    kinematic_fields(a) == kinematic_fields(b)
         && a.pressure == b.pressure
         && match (&a.recoil, &b.recoil) {
-            (
-                Recoil::Hydraulic { F_f0, k_f, F_T, K_b, K_cb },
-                Recoil::Hydraulic { F_f0: f0, k_f: kf, F_T: ft, K_b: kb, K_cb: kcb },
-            ) => [F_f0, k_f, F_T, K_b, K_cb] == [f0, kf, ft, kb, kcb],
+            (Recoil::Hydraulic { .. }, Recoil::Hydraulic { .. }) => hydraulic(&a.recoil) == hydraulic(&b.recoil),
             (Recoil::Locked, Recoil::Locked) => true,
             (Recoil::Table { t, F_R }, Recoil::Table { t: t2, F_R: f2 }) => t == t2 && F_R == f2,
             _ => false,
