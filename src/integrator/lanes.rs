@@ -80,15 +80,14 @@ impl LineVec {
     }
 
     /// Room for `n` values, the first `len` kept and any others that the
-    /// buffer holds; values it never held are zero. A new buffer
-    /// (re-aligned) has room for `spare` more.
-    fn reserve(&mut self, n: usize, spare: usize) {
+    /// buffer holds; values it never held are zero.
+    fn reserve(&mut self, n: usize) {
         let need = self.off + n;
         if need <= self.data.len() {
             return;
         }
         if need > self.data.capacity() {
-            self.grow(n + spare);
+            self.grow(n);
         }
         self.data.resize(self.off + n, 0.0);
     }
@@ -132,7 +131,7 @@ impl LineVec {
     /// Sets the length to `n` without setting values: those past the old
     /// length are what the buffer holds there (zeros where it is new).
     fn set_len(&mut self, n: usize) {
-        self.reserve(n, 0);
+        self.reserve(n);
         self.len = n;
     }
 }
