@@ -85,13 +85,19 @@ fn zstd_level() -> polars_parquet::write::ZstdLevel {
     polars_parquet::write::ZstdLevel::try_new(1).expect("zstd has a level 1")
 }
 
+/// Every table's compression: the writer's ([`TableWriter`]) and its pages'
+/// ([`write_options`]), which must agree.
+fn compression() -> ParquetCompression {
+    ParquetCompression::Zstd(Some(zstd_level()))
+}
+
 /// The options of every table's pages: those the writer is started with
 /// (see [`TableWriter`]), as polars' writer turns them into page options.
 fn write_options() -> polars_parquet::write::WriteOptions {
     polars_parquet::write::WriteOptions {
         statistics: StatisticsOptions::default(),
         version: polars_parquet::write::Version::V1,
-        compression: ParquetCompression::Zstd(Some(zstd_level())).into(),
+        compression: compression().into(),
         data_page_size: None,
     }
 }
@@ -231,7 +237,7 @@ impl TableWriter {
             let sink =
                 Sink { file: std::io::BufWriter::with_capacity(SINK_BUFFER, file), status: self.sink_status.clone() };
             let w = ParquetWriter::new(sink)
-                .with_compression(ParquetCompression::Zstd(Some(zstd_level())))
+                .with_compression(compression())
                 .with_statistics(StatisticsOptions::default())
                 .with_key_value_metadata(Some(KeyValueMetadata::from_static(self.meta.clone())))
                 .set_parallel(false)
@@ -547,7 +553,7 @@ mod tests {
     fn written_by_polars(df: &DataFrame, path: &Path) -> Vec<u8> {
         let sink = File::create(path).unwrap();
         let mut w = ParquetWriter::new(sink)
-            .with_compression(ParquetCompression::Zstd(Some(zstd_level())))
+            .with_compression(compression())
             .with_statistics(StatisticsOptions::default())
             .set_parallel(false)
             .batched(df.schema())
