@@ -273,9 +273,9 @@ struct Prepared {
 impl Prepared {
     fn new(plan: &Plan, chunk: std::ops::Range<u64>, keep: std::ops::Range<u64>) -> Prepared {
         let first = chunk.start;
-        let kept = |i: usize| keep.contains(&(first + i as u64));
         let cases: Vec<Case> = chunk.into_par_iter().map(|id| plan.case(id)).collect();
-        let gun = |i: usize| cases[i].gun.as_ref().expect("a grouped case is valid");
+        let mut p = Prepared { first, keep, cases, pieces: Vec::new() };
+        let cases = &p.cases;
         // A case with gear clearance has gear events of its own: it is
         // solved alone, on the single-case path.
         let clearance = |i: usize| cases[i].gun.as_ref().is_ok_and(|g| g.clearance_up > 0.0 || g.clearance_down > 0.0);
@@ -287,28 +287,36 @@ impl Prepared {
             groups.retain(|g| !g.is_empty());
             groups.extend(alone);
         }
-        let mut pieces = cut_pieces(&groups, |i| sortable(lane_order(gun(i))), cases.len());
-        pieces.retain(|p| p.iter().any(|&i| kept(i)));
-        Prepared { first, keep, cases, pieces }
+        let mut pieces = cut_pieces(&groups, |i| sortable(lane_order(p.gun(i))), cases.len());
+        pieces.retain(|piece| piece.iter().any(|&i| p.kept(i)));
+        p.pieces = pieces;
+        p
+    }
+
+    /// Whether case `i` of the chunk is one of the cases kept.
+    fn kept(&self, i: usize) -> bool {
+        self.keep.contains(&(self.first + i as u64))
+    }
+
+    /// The gun of case `i`, which is in a piece.
+    fn gun(&self, i: usize) -> &Gun {
+        self.cases[i].gun.as_ref().expect("a grouped case is valid")
     }
 
     /// Solves the pieces and returns the kept cases' rows and series in
     /// case order (as two vectors: the writer takes them apart).
     fn solve(self, plan: &Plan, dt: Option<f64>, progress: &(dyn Fn(u64) + Sync)) -> (Vec<CaseRow>, Vec<SeriesRows>) {
-        let Prepared { first, keep, cases, pieces } = self;
-        let kept = |i: usize| keep.contains(&(first + i as u64));
-        let gun = |i: usize| cases[i].gun.as_ref().expect("a grouped case is valid");
         // Each outcome goes straight to its case's slot, from the worker
         // that solved it.
-        let offset = (keep.start - first) as usize;
+        let offset = (self.keep.start - self.first) as usize;
         let slots: Vec<OnceLock<(Result<Reductions, String>, SeriesRows)>> =
-            (keep.start..keep.end).map(|_| OnceLock::new()).collect();
-        pieces.par_iter().for_each(|piece| {
-            let guns: Vec<&Gun> = piece.iter().map(|&i| gun(i)).collect();
+            self.keep.clone().map(|_| OnceLock::new()).collect();
+        self.pieces.par_iter().for_each(|piece| {
+            let guns: Vec<&Gun> = piece.iter().map(|&i| self.gun(i)).collect();
             let out = solve_group(&guns, &plan.sim, dt);
-            progress(piece.iter().filter(|&&i| kept(i)).count() as u64);
+            progress(piece.iter().filter(|&&i| self.kept(i)).count() as u64);
             for (&i, r) in piece.iter().zip(out) {
-                if kept(i) {
+                if self.kept(i) {
                     assert!(slots[i - offset].set(r).is_ok(), "a case is in one piece");
                 }
             }
@@ -316,7 +324,7 @@ impl Prepared {
         // Assembled in parallel too: on 2 cores a sequential tail per chunk
         // showed as one worker busier than the other.
         let mine = slots.len();
-        cases
+        self.cases
             .into_par_iter()
             .skip(offset)
             .take(mine)
