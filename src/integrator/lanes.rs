@@ -288,11 +288,12 @@ impl StateVec for Lanes {
         let n = a.shared + a.width;
         let mut best: Option<(f64, f64, f64)> = None;
         let mut nan = false;
+        // One scratch row for every block (each block writes what it reads).
+        let mut r = [0.0; BLOCK];
         a.fold_sums(b, s, |sa, sb| {
             // The rank, its largest value and NaN test as plain loops (so
             // they vectorise), then the first lane with that rank.
             let m = sa.len();
-            let mut r = [0.0; BLOCK];
             let (top, block_nan) = ranks(sa, sb, &rank, &mut r[..m]);
             let r = &r[..m];
             nan |= block_nan;

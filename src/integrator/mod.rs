@@ -452,15 +452,19 @@ fn combine<V: StateVec>(out: &mut V, base: Option<&[f64]>, ks: &[V], weights: &[
 #[inline]
 fn combine_slices<V: StateVec>(out: &mut V, base: Option<&[f64]>, ks: &[V], weights: &[f64], scale: f64) {
     let o = out.as_mut_slice();
-    let mut terms: [(f64, &[f64]); MAX_STAGES] = [(0.0, &[]); MAX_STAGES];
+    // Only the slots written are read: no need to fill the others first
+    // (this runs for every stage of every step).
+    let mut terms = [const { std::mem::MaybeUninit::<(f64, &[f64])>::uninit() }; MAX_STAGES];
     let mut n = 0;
     for (kj, &w) in ks.iter().zip(weights) {
         if w != 0.0 {
-            terms[n] = (w * scale, kj.as_slice());
+            terms[n].write((w * scale, kj.as_slice()));
             n += 1;
         }
     }
-    combine_kernel(o, base, &terms[..n]);
+    // SAFETY: slots 0 .. n were written just above.
+    let terms = unsafe { std::slice::from_raw_parts(terms.as_ptr().cast::<(f64, &[f64])>(), n) };
+    combine_kernel(o, base, terms);
 }
 
 /// The vector kernel of [`combine`], compiled for AVX-512 and AVX2 besides
