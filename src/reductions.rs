@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 pub mod group;
 
 use crate::gun::Gun;
-use crate::integrator::roots::may_vanish;
+use crate::integrator::roots::{may_vanish, surely_not_vanishing};
 use crate::integrator::Poly;
 use crate::model::{Event, Gear, Model, Phase, State, GAMMA, GAMMA_DOT, V_P, X};
 use crate::solve::{self, CaseError, Ends, Observer, Run, Segment, Simulation};
@@ -515,12 +515,37 @@ pub(crate) fn may_have_extremum(a: f64, b: f64, fa: f64, fb: f64, h: f64) -> boo
 
 /// [`may_have_extremum`] for arrays of lanes;
 /// writes each lane's answer and returns whether any lane said yes.
+///
+/// Lanes go in blocks of 8: a block where a cheap bound rules out every
+/// lane ([`surely_not_vanishing`]) skips the seven model values of each,
+/// which most blocks away from an extremum do (a group's lanes are cut to
+/// respond alike). Every answer is the one `may_have_extremum` gives.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 pub(crate) fn may_have_extremum_lanes(a: &[f64], b: &[f64], fa: &[f64], fb: &[f64], h: f64, out: &mut [bool]) -> bool {
+    const BLOCK: usize = 8;
     let n = out.len();
     let (a, b, fa, fb) = (&a[..n], &b[..n], &fa[..n], &fb[..n]);
     let mut any = false;
-    for l in 0..n {
+    let whole = n - n % BLOCK;
+    for first in (0..whole).step_by(BLOCK) {
+        let at = |v: &[f64]| -> [f64; BLOCK] { v[first..first + BLOCK].try_into().expect("a whole block") };
+        let (a, b, fa, fb) = (at(a), at(b), at(fa), at(fb));
+        let out: &mut [bool; BLOCK] = (&mut out[first..first + BLOCK]).try_into().expect("a whole block");
+        let mut surely_not = true;
+        for l in 0..BLOCK {
+            surely_not &= surely_not_vanishing(a[l], b[l], fa[l], fb[l], h);
+        }
+        if surely_not {
+            *out = [false; BLOCK];
+        } else {
+            for l in 0..BLOCK {
+                let m = may_have_extremum(a[l], b[l], fa[l], fb[l], h);
+                out[l] = m;
+                any |= m;
+            }
+        }
+    }
+    for l in whole..n {
         let m = may_have_extremum(a[l], b[l], fa[l], fb[l], h);
         out[l] = m;
         any |= m;
@@ -551,4 +576,53 @@ pub fn simulate(gun: &Gun, sim: &Simulation, extra: &mut [&mut dyn Observer]) ->
         solve::run_case(&model, sim, &mut observers)?
     };
     Ok(CaseResult { reductions: reducer.finish_for(gun, &model), run })
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::integrator::roots::tests::hermite_ends;
+
+    #[test]
+    fn lanes_screened_in_blocks_get_each_lane_s_own_answer() {
+        let ends = hermite_ends(60_000, 5);
+        let mut skipped_blocks = 0;
+        // Groups of every length around whole blocks, every other one of
+        // lanes the bound rules out only (so whole blocks are skipped) but
+        // for one lane in some; each group's step size is its first lane's.
+        let mut rest = &ends[..];
+        for (k, n) in (1..=67).cycle().enumerate() {
+            if rest.len() < 4 * n {
+                break;
+            }
+            let h = rest[0][4];
+            let group: Vec<[f64; 5]> = if k % 2 == 0 {
+                let (g, more) = rest.split_at(n);
+                rest = more;
+                g.to_vec()
+            } else {
+                let (pool, more) = rest.split_at(4 * n);
+                rest = more;
+                let mut g: Vec<[f64; 5]> =
+                    pool.iter().copied().filter(|v| super::surely_not_vanishing(v[0], v[1], v[2], v[3], h)).collect();
+                g.truncate(n);
+                if k % 3 == 0 && !g.is_empty() {
+                    let last = g.len() - 1;
+                    g[last] = pool[0];
+                }
+                g
+            };
+            let n = group.len();
+            let col = |j: usize| group.iter().map(|v| v[j]).collect::<Vec<f64>>();
+            let (a, b, fa, fb) = (col(0), col(1), col(2), col(3));
+            let mut out = vec![true; n];
+            let any = super::may_have_extremum_lanes(&a, &b, &fa, &fb, h, &mut out);
+            let each: Vec<bool> = (0..n).map(|l| super::may_have_extremum(a[l], b[l], fa[l], fb[l], h)).collect();
+            assert_eq!(out, each, "a group of {n}");
+            assert_eq!(any, each.iter().any(|&m| m));
+            skipped_blocks += (0..n / 8)
+                .filter(|k| (8 * k..8 * k + 8).all(|l| super::surely_not_vanishing(a[l], b[l], fa[l], fb[l], h)))
+                .count();
+        }
+        assert!(skipped_blocks > 100, "the skipping path ran {skipped_blocks} times");
+    }
 }

@@ -119,6 +119,31 @@ pub fn may_vanish(a: f64, b: f64, fa: f64, fb: f64, h: f64) -> bool {
     m
 }
 
+/// Whether [`may_vanish`] is false for certain, by a bound that costs a
+/// few operations where `may_vanish` evaluates its model seven times; a
+/// `false` here says nothing.
+///
+/// With `a` and `b` of one sign, `s·p(x) ≥ min(|a|, |b|) − (4/27)(|da| +
+/// |db|)` for the exact Hermite model `p` on [0, 1] (its end weights are
+/// in [0, 1] and sum to 1, its slope weights are at most 4/27 in size), and
+/// each model value `may_vanish` computes is within `5u(|a| + |b| + |da| +
+/// |db|)` of the exact one (four products, three sums; u = 2⁻⁵³). So when
+/// `0.75·min(|a|, |b|)` exceeds `0.15(|da| + |db|)` plus `1e-15` times the
+/// four magnitudes' sum (both factors above the bounds, with room for this
+/// test's own rounding), every computed value lies above the margin
+/// `0.25·min(|a|, |b|)` and `may_vanish` is false. Values below 1e-290 (where products
+/// could lose precision to underflow), infinities and NaN are left to
+/// `may_vanish` itself.
+#[inline(always)]
+pub fn surely_not_vanishing(a: f64, b: f64, fa: f64, fb: f64, h: f64) -> bool {
+    let (da, db) = (h * fa, h * fb);
+    let (aa, ab) = (a.abs(), b.abs());
+    let same_sign = (a > 0.0 && b > 0.0) || (a < 0.0 && b < 0.0);
+    let slopes = da.abs() + db.abs();
+    let smaller = aa.min(ab);
+    same_sign && smaller > 1e-290 && 0.75 * smaller > 0.15 * slopes + 1e-15 * (aa + ab + slopes)
+}
+
 /// The cubic Hermite basis at x = 1/8 … 7/8 (exact in binary).
 const HERMITE: [[f64; 4]; 7] = {
     let mut h = [[0.0; 4]; 7];
@@ -327,7 +352,7 @@ fn eval_lanes(c: &[&[f64]; BATCH_DEGREE], y0: &[f64], t0: f64, h: f64, t: &[f64]
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::{brent, Poly, PolyBatch};
     use rand::rngs::ChaCha8Rng;
     use rand::{RngExt, SeedableRng};
@@ -394,5 +419,49 @@ mod tests {
         let g = |t: f64| (t - 0.3).powi(3);
         let r = brent(g, 0.0, g(0.0), 1.0, g(1.0), 1e-12);
         assert!((r - 0.3).abs() < 1e-10, "{r}");
+    }
+
+    /// End values and slopes of steps, most of them near the bound of
+    /// [`super::surely_not_vanishing`] (where a wrong bound would show),
+    /// some at zero, tiny, huge or not finite.
+    pub(crate) fn hermite_ends(n: usize, seed: u64) -> Vec<[f64; 5]> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let special = [0.0, -0.0, 1e-300, -1e-300, 5e-324, 1e300, f64::INFINITY, f64::NEG_INFINITY, f64::NAN];
+        (0..n)
+            .map(|i| {
+                let scale = 10f64.powf(rng.random_range(-12.0..3.0));
+                let a = scale * rng.random_range(-1.0..1.0);
+                let b = a * rng.random_range(-0.3..1.5);
+                let h = 10f64.powf(rng.random_range(-6.0..-1.0));
+                // Slopes from well inside the bound (0.15 (|h fa| + |h fb|)
+                // at 0.75 min(|a|, |b|)) to far outside it.
+                let room = 5.0 * a.abs().min(b.abs()) / h * 10f64.powf(rng.random_range(-0.3..1.3));
+                let split = rng.random_range(0.0..1.0);
+                let (sa, sb) =
+                    (if rng.random_bool(0.5) { 1.0 } else { -1.0 }, if rng.random_bool(0.5) { 1.0 } else { -1.0 });
+                let mut v = [a, b, sa * room * split, sb * room * (1.0 - split), h];
+                if i % 17 == 0 {
+                    v[i / 17 % 4] = special[i / 68 % special.len()];
+                }
+                v
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_cheap_bound_never_rules_out_a_step_the_model_would_search() {
+        let (mut ruled_out, mut searched) = (0, 0);
+        for [a, b, fa, fb, h] in hermite_ends(200_000, 11) {
+            let sure = super::surely_not_vanishing(a, b, fa, fb, h);
+            let may = super::may_vanish(a, b, fa, fb, h);
+            assert!(
+                !(sure && may),
+                "ruled out but the model may vanish: a {a:e}, b {b:e}, fa {fa:e}, fb {fb:e}, h {h:e}"
+            );
+            ruled_out += sure as u32;
+            searched += may as u32;
+        }
+        // Both answers occur often, so the bound is tested where it matters.
+        assert!(ruled_out > 20_000 && searched > 20_000, "ruled out {ruled_out}, searched {searched}");
     }
 }
