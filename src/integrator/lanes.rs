@@ -360,13 +360,24 @@ impl Lanes {
         while first < a.lanes {
             let m = BLOCK.min(a.lanes - first);
             let (sa, sb) = (&mut sa[..m], &mut sb[..m]);
-            sa.fill(0.0);
-            sb.fill(0.0);
+            // The first component's squares start the sums (0 + x² is x²
+            // to the bit: a square is never −0), the last one's pass adds
+            // the shared terms after them, as a separate pass would.
             for j in 0..a.width {
                 let r = a.index(j, first)..a.index(j, first) + m;
-                sum_squares(sa, sb, &a.as_slice()[r.clone()], &b.as_slice()[r.clone()], &s.as_slice()[r]);
+                let (x, y, z) = (&a.as_slice()[r.clone()], &b.as_slice()[r.clone()], &s.as_slice()[r]);
+                match (j == 0, j + 1 == a.width) {
+                    (true, true) => sum_squares::<true, true>(sa, sb, x, y, z, &ta, &tb, sh),
+                    (true, false) => sum_squares::<true, false>(sa, sb, x, y, z, &ta, &tb, sh),
+                    (false, true) => sum_squares::<false, true>(sa, sb, x, y, z, &ta, &tb, sh),
+                    (false, false) => sum_squares::<false, false>(sa, sb, x, y, z, &ta, &tb, sh),
+                }
             }
-            add_shared(sa, sb, &ta[..sh], &tb[..sh]);
+            if a.width == 0 {
+                sa.fill(0.0);
+                sb.fill(0.0);
+                add_shared(sa, sb, &ta[..sh], &tb[..sh]);
+            }
             each(sa, sb);
             first += m;
         }
@@ -418,16 +429,55 @@ fn add_shared(sa: &mut [f64], sb: &mut [f64], ta: &[f64], tb: &[f64]) {
     }
 }
 
-/// `sa += (a/s)²`, `sb += (b/s)²`, elementwise.
+/// `sa += (a/s)²`, `sb += (b/s)²`, elementwise (`sa = …`, `sb = …` for the
+/// `FIRST` component); for the `LAST` one, then the `sh` shared terms
+/// `ta[i]`, `tb[i]` in order, as [`add_shared`] adds them.
+#[allow(clippy::too_many_arguments)]
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn sum_squares(sa: &mut [f64], sb: &mut [f64], a: &[f64], b: &[f64], s: &[f64]) {
+fn sum_squares<const FIRST: bool, const LAST: bool>(
+    sa: &mut [f64],
+    sb: &mut [f64],
+    a: &[f64],
+    b: &[f64],
+    s: &[f64],
+    ta: &[f64; MAX_SHARED],
+    tb: &[f64; MAX_SHARED],
+    sh: usize,
+) {
+    // The shared count as a constant, so the loop over the shared terms
+    // unrolls inside the vectorised one: the model's four, or all the
+    // slots (those past `sh` hold +0, and a sum of squares plus +0 is the
+    // same sum to the bit).
+    match sh {
+        4 => squares::<FIRST, LAST, 4>(sa, sb, a, b, s, ta, tb),
+        _ => squares::<FIRST, LAST, MAX_SHARED>(sa, sb, a, b, s, ta, tb),
+    }
+}
+
+/// The loop of [`sum_squares`] with `SH` shared terms.
+#[inline(always)]
+fn squares<const FIRST: bool, const LAST: bool, const SH: usize>(
+    sa: &mut [f64],
+    sb: &mut [f64],
+    a: &[f64],
+    b: &[f64],
+    s: &[f64],
+    ta: &[f64; MAX_SHARED],
+    tb: &[f64; MAX_SHARED],
+) {
     let n = sa.len();
     let (sb, a, b, s) = (&mut sb[..n], &a[..n], &b[..n], &s[..n]);
     for i in 0..n {
-        let x = a[i] / s[i];
-        let y = b[i] / s[i];
-        sa[i] += x * x;
-        sb[i] += y * y;
+        let (x, y) = (a[i] / s[i], b[i] / s[i]);
+        let (mut u, mut v) = if FIRST { (x * x, y * y) } else { (sa[i] + x * x, sb[i] + y * y) };
+        if LAST {
+            for k in 0..SH {
+                u += ta[k];
+                v += tb[k];
+            }
+        }
+        sa[i] = u;
+        sb[i] = v;
     }
 }
 
