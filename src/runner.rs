@@ -27,7 +27,7 @@ use crate::output::parquet::{
     cases_frame, empty_cases, empty_series, ids_and_status, read, series_frame, CaseRow, Metadata, SeriesRows,
     TableWriter,
 };
-use crate::reductions::group::simulate_group;
+use crate::reductions::group::reduce_group;
 use crate::reductions::{simulate, Reductions};
 use crate::series::{GroupSampler, Sampler};
 use crate::solve::group::GroupObserver;
@@ -128,13 +128,18 @@ fn solve_single(gun: &Gun, sim: &Simulation, dt: Option<f64>) -> (Result<Reducti
 /// equally fastest of 16-1024 (BENCHMARKS.md).
 pub const GROUP_LANES: usize = 256;
 
-/// Solves one group of cases that share their kinematics, in case order:
-/// each case's outcome and sampled series. If the group cannot be solved as
-/// a whole (one case's J reaches zero, say), each case is solved alone, so a
-/// failed case is reported with its own reason and never takes others down.
-fn solve_group(guns: &[&Gun], sim: &Simulation, dt: Option<f64>) -> Vec<(Result<Reductions, String>, SeriesRows)> {
+/// What a solved case gives: its outcome and its sampled series.
+type Solved = (Result<Reductions, String>, SeriesRows);
+
+/// Solves one group of cases that share their kinematics and hands each
+/// case's outcome and sampled series to `emit` with the case's index in
+/// `guns`, in case order (straight from the reducer, not through a vector
+/// of outcomes). If the group cannot be solved as a whole (one case's J
+/// reaches zero, say), each case is solved alone, so a failed case is
+/// reported with its own reason and never takes others down.
+fn solve_group(guns: &[&Gun], sim: &Simulation, dt: Option<f64>, emit: &mut dyn FnMut(usize, Solved)) {
     if guns.len() == 1 {
-        return vec![solve_single(guns[0], sim, dt)];
+        return emit(0, solve_single(guns[0], sim, dt));
     }
     let group = Group::new(guns);
     let mut series: Vec<SeriesRows> = vec![SeriesRows::default(); guns.len()];
@@ -147,15 +152,19 @@ fn solve_group(guns: &[&Gun], sim: &Simulation, dt: Option<f64>) -> Vec<(Result<
                 s.gamma_dot.push(gd);
             });
             let mut extra: [&mut dyn GroupObserver; 1] = [&mut sampler];
-            simulate_group(&group, sim, &mut extra)
+            reduce_group(&group, sim, &mut extra)
         }
-        None => simulate_group(&group, sim, &mut []),
+        None => reduce_group(&group, sim, &mut []),
     };
     match result {
-        Ok((reductions, _)) => reductions.into_iter().map(Ok).zip(series).collect(),
+        Ok((reducer, _)) => {
+            for (l, s) in series.into_iter().enumerate() {
+                emit(l, (Ok(reducer.finish_lane(&group, l)), s));
+            }
+        }
         // One case failed the group: each alone, so it fails with its own
         // reason and the others are solved.
-        Err(_) => guns.iter().map(|g| solve_single(g, sim, dt)).collect(),
+        Err(_) => guns.iter().enumerate().for_each(|(l, g)| emit(l, solve_single(g, sim, dt))),
     }
 }
 
@@ -309,29 +318,30 @@ impl Prepared {
         // Each outcome goes straight to its case's slot, from the worker
         // that solved it.
         let offset = (self.keep.start - self.first) as usize;
-        let slots: Vec<OnceLock<(Result<Reductions, String>, SeriesRows)>> =
-            self.keep.clone().map(|_| OnceLock::new()).collect();
+        let slots: Vec<OnceLock<Solved>> = self.keep.clone().map(|_| OnceLock::new()).collect();
         self.pieces.par_iter().for_each(|piece| {
             let guns: Vec<&Gun> = piece.iter().map(|&i| self.gun(i)).collect();
-            let out = solve_group(&guns, &plan.sim, dt);
-            progress(piece.iter().filter(|&&i| self.kept(i)).count() as u64);
-            for (&i, r) in piece.iter().zip(out) {
+            solve_group(&guns, &plan.sim, dt, &mut |l, r| {
+                let i = piece[l];
                 if self.kept(i) {
                     assert!(slots[i - offset].set(r).is_ok(), "a case is in one piece");
                 }
-            }
+            });
+            progress(piece.iter().filter(|&&i| self.kept(i)).count() as u64);
         });
         // Assembled in parallel too: on 2 cores a sequential tail per chunk
         // showed as one worker busier than the other.
         let mine = slots.len();
-        self.cases
-            .into_par_iter()
-            .skip(offset)
-            .take(mine)
-            .zip(slots)
+        let mut cases = self.cases;
+        let mut slots = slots;
+        // Taken in place, so a case's gun and its outcome's cell are not
+        // moved through the iterators (a few hundred bytes each, a case).
+        cases[offset..offset + mine]
+            .par_iter_mut()
+            .zip(slots.par_iter_mut())
             .map(|(case, slot)| {
                 // A failed case comes with no series (`solve_single`).
-                let (outcome, mut series) = match (slot.into_inner(), &case.gun) {
+                let (outcome, mut series) = match (slot.take(), &case.gun) {
                     (Some(r), _) => r,
                     // The plan validated every case; this is defensive.
                     (None, Err(e)) => {
@@ -341,7 +351,7 @@ impl Prepared {
                     (None, Ok(_)) => unreachable!("every valid case is in a group"),
                 };
                 series.case_id = vec![case.id; series.t.len()];
-                (CaseRow { id: case.id, values: case.values, outcome }, series)
+                (CaseRow { id: case.id, values: std::mem::take(&mut case.values), outcome }, series)
             })
             .unzip()
     }

@@ -284,6 +284,18 @@ pub fn simulate_group(
     sim: &solve::Simulation,
     extra: &mut [&mut dyn GroupObserver],
 ) -> Result<(Vec<Reductions>, Run), GroupError> {
+    let (reducer, run) = reduce_group(group, sim, extra)?;
+    Ok(((0..group.len()).map(|l| reducer.finish_lane(group, l)).collect(), run))
+}
+
+/// [`simulate_group`] with the reducer itself returned, each lane's
+/// [`Reductions`] to be taken with [`GroupReducer::finish_lane`] where it
+/// is needed (the runner hands them straight to their rows).
+pub fn reduce_group(
+    group: &Group,
+    sim: &solve::Simulation,
+    extra: &mut [&mut dyn GroupObserver],
+) -> Result<(GroupReducer, Run), GroupError> {
     let mut reducer = GroupReducer::new(group.len());
     let run = {
         let mut observers: Vec<&mut dyn GroupObserver> = Vec::with_capacity(1 + extra.len());
@@ -293,5 +305,5 @@ pub fn simulate_group(
         }
         solve::group::run_group(group, sim, &mut observers)?
     };
-    Ok(((0..group.len()).map(|l| reducer.finish_lane(group, l)).collect(), run))
+    Ok((reducer, run))
 }
