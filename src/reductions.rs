@@ -586,9 +586,10 @@ mod tests {
     fn lanes_screened_in_blocks_get_each_lane_s_own_answer() {
         let ends = hermite_ends(60_000, 5);
         let mut skipped_blocks = 0;
-        // Groups of every length around whole blocks, every other one of
-        // lanes the bound rules out only (so whole blocks are skipped) but
-        // for one lane in some; each group's step size is its first lane's.
+        // Groups of every length around whole blocks. Every other group
+        // holds only lanes the bound rules out, so whole blocks are
+        // skipped, and some of those end with one lane it does not rule
+        // out. A group's step size is its first lane's.
         let mut rest = &ends[..];
         for (k, n) in (1..=67).cycle().enumerate() {
             if rest.len() < 4 * n {

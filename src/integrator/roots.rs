@@ -131,9 +131,9 @@ pub fn may_vanish(a: f64, b: f64, fa: f64, fb: f64, h: f64) -> bool {
 /// `0.75·min(|a|, |b|)` exceeds `0.15(|da| + |db|)` plus `1e-15` times the
 /// four magnitudes' sum (both factors above the bounds, with room for this
 /// test's own rounding), every computed value lies above the margin
-/// `0.25·min(|a|, |b|)` and `may_vanish` is false. Values below 1e-290 (where products
-/// could lose precision to underflow), infinities and NaN are left to
-/// `may_vanish` itself.
+/// `0.25·min(|a|, |b|)` and `may_vanish` is false. Values below 1e-290
+/// (where products could lose precision to underflow), infinities and NaN
+/// are left to `may_vanish` itself.
 #[inline(always)]
 pub fn surely_not_vanishing(a: f64, b: f64, fa: f64, fb: f64, h: f64) -> bool {
     let (da, db) = (h * fa, h * fb);
