@@ -318,7 +318,7 @@ impl Prepared {
         // Each outcome goes straight to its case's slot, from the worker
         // that solved it.
         let offset = (self.keep.start - self.first) as usize;
-        let slots: Vec<OnceLock<Solved>> = self.keep.clone().map(|_| OnceLock::new()).collect();
+        let mut slots: Vec<OnceLock<Solved>> = self.keep.clone().map(|_| OnceLock::new()).collect();
         self.pieces.par_iter().for_each(|piece| {
             let guns: Vec<&Gun> = piece.iter().map(|&i| self.gun(i)).collect();
             solve_group(&guns, &plan.sim, dt, &mut |l, r| {
@@ -333,7 +333,6 @@ impl Prepared {
         // showed as one worker busier than the other.
         let mine = slots.len();
         let mut cases = self.cases;
-        let mut slots = slots;
         // Taken in place, so a case's gun and its outcome's cell are not
         // moved through the iterators (a few hundred bytes each, a case).
         cases[offset..offset + mine]
