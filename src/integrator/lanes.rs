@@ -347,13 +347,12 @@ impl Lanes {
         let a = self;
         let sh = a.shared;
         // The shared terms are the same for every lane: square them once.
-        let mut ta = [0.0; MAX_SHARED];
-        let mut tb = [0.0; MAX_SHARED];
+        let mut t = SharedSquares { a: [0.0; MAX_SHARED], b: [0.0; MAX_SHARED], n: sh };
         for i in 0..sh {
             let x = a.at(i) / s.at(i);
             let y = b.at(i) / s.at(i);
-            ta[i] = x * x;
-            tb[i] = y * y;
+            t.a[i] = x * x;
+            t.b[i] = y * y;
         }
         let (mut sa, mut sb) = ([0.0; BLOCK], [0.0; BLOCK]);
         let mut first = 0;
@@ -367,16 +366,21 @@ impl Lanes {
                 let r = a.index(j, first)..a.index(j, first) + m;
                 let (x, y, z) = (&a.as_slice()[r.clone()], &b.as_slice()[r.clone()], &s.as_slice()[r]);
                 match (j == 0, j + 1 == a.width) {
-                    (true, true) => sum_squares::<true, true>(sa, sb, x, y, z, &ta, &tb, sh),
-                    (true, false) => sum_squares::<true, false>(sa, sb, x, y, z, &ta, &tb, sh),
-                    (false, true) => sum_squares::<false, true>(sa, sb, x, y, z, &ta, &tb, sh),
-                    (false, false) => sum_squares::<false, false>(sa, sb, x, y, z, &ta, &tb, sh),
+                    (true, true) => sum_squares::<true, true>(sa, sb, x, y, z, &t),
+                    (true, false) => sum_squares::<true, false>(sa, sb, x, y, z, &t),
+                    (false, true) => sum_squares::<false, true>(sa, sb, x, y, z, &t),
+                    (false, false) => sum_squares::<false, false>(sa, sb, x, y, z, &t),
                 }
             }
             if a.width == 0 {
-                sa.fill(0.0);
-                sb.fill(0.0);
-                add_shared(sa, sb, &ta[..sh], &tb[..sh]);
+                // No own components (no group has none): the shared terms alone.
+                for (u, v) in sa.iter_mut().zip(sb.iter_mut()) {
+                    (*u, *v) = (0.0, 0.0);
+                    for k in 0..sh {
+                        *u += t.a[k];
+                        *v += t.b[k];
+                    }
+                }
             }
             each(sa, sb);
             first += m;
@@ -415,24 +419,17 @@ fn ranks<R: Fn(f64, f64) -> f64>(sa: &[f64], sb: &[f64], rank: &R, r: &mut [f64]
     (max, nan.iter().any(|&x| x))
 }
 
-/// `sa += ta[i]`, `sb += tb[i]` for i in order: every lane adds the shared
-/// terms after its own, one at a time (its canonical order).
-#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn add_shared(sa: &mut [f64], sb: &mut [f64], ta: &[f64], tb: &[f64]) {
-    let n = sa.len();
-    let sb = &mut sb[..n];
-    for (&a, &b) in ta.iter().zip(tb) {
-        for j in 0..n {
-            sa[j] += a;
-            sb[j] += b;
-        }
-    }
+/// The squared shared terms of the error sums, `a[i]`, `b[i]` for the first
+/// `n` slots and +0 in the others.
+struct SharedSquares {
+    a: [f64; MAX_SHARED],
+    b: [f64; MAX_SHARED],
+    n: usize,
 }
 
 /// `sa += (a/s)²`, `sb += (b/s)²`, elementwise (`sa = …`, `sb = …` for the
-/// `FIRST` component); for the `LAST` one, then the `sh` shared terms
-/// `ta[i]`, `tb[i]` in order, as [`add_shared`] adds them.
-#[allow(clippy::too_many_arguments)]
+/// `FIRST` component); for the `LAST` one, then the shared terms `t` one
+/// at a time, in order (every lane adds them after its own components).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 fn sum_squares<const FIRST: bool, const LAST: bool>(
     sa: &mut [f64],
@@ -440,17 +437,15 @@ fn sum_squares<const FIRST: bool, const LAST: bool>(
     a: &[f64],
     b: &[f64],
     s: &[f64],
-    ta: &[f64; MAX_SHARED],
-    tb: &[f64; MAX_SHARED],
-    sh: usize,
+    t: &SharedSquares,
 ) {
     // The shared count as a constant, so the loop over the shared terms
     // unrolls inside the vectorised one: the model's four, or all the
-    // slots (those past `sh` hold +0, and a sum of squares plus +0 is the
+    // slots (those past `t.n` hold +0, and a sum of squares plus +0 is the
     // same sum to the bit).
-    match sh {
-        4 => squares::<FIRST, LAST, 4>(sa, sb, a, b, s, ta, tb),
-        _ => squares::<FIRST, LAST, MAX_SHARED>(sa, sb, a, b, s, ta, tb),
+    match t.n {
+        4 => squares::<FIRST, LAST, 4>(sa, sb, a, b, s, t),
+        _ => squares::<FIRST, LAST, MAX_SHARED>(sa, sb, a, b, s, t),
     }
 }
 
@@ -462,8 +457,7 @@ fn squares<const FIRST: bool, const LAST: bool, const SH: usize>(
     a: &[f64],
     b: &[f64],
     s: &[f64],
-    ta: &[f64; MAX_SHARED],
-    tb: &[f64; MAX_SHARED],
+    t: &SharedSquares,
 ) {
     let n = sa.len();
     let (sb, a, b, s) = (&mut sb[..n], &a[..n], &b[..n], &s[..n]);
@@ -472,8 +466,8 @@ fn squares<const FIRST: bool, const LAST: bool, const SH: usize>(
         let (mut u, mut v) = if FIRST { (x * x, y * y) } else { (sa[i] + x * x, sb[i] + y * y) };
         if LAST {
             for k in 0..SH {
-                u += ta[k];
-                v += tb[k];
+                u += t.a[k];
+                v += t.b[k];
             }
         }
         sa[i] = u;
