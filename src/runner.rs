@@ -497,11 +497,9 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                         // The last two chunks' parts are encoded by the
                         // workers, who have nothing left to solve but the
                         // last chunk: the run waits for these alone.
-                        if k + 2 >= last_chunk {
-                            workers.install(|| work.write_part(k, &df, sdf.as_ref(), &meta.pairs("part"), true))?;
-                        } else {
-                            work.write_part(k, &df, sdf.as_ref(), &meta.pairs("part"), false)?;
-                        }
+                        let parallel = k + 2 >= last_chunk;
+                        let write = || work.write_part(k, &df, sdf.as_ref(), &meta.pairs("part"), parallel);
+                        if parallel { workers.install(write) } else { write() }?;
                         n.add(&df)?;
                         k
                     }
