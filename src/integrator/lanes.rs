@@ -12,7 +12,7 @@
 //! so a group of one lane is tested exactly like a single state laid out as
 //! `[lane components, shared components]`.
 
-use super::{Interpolant, StateVec, Stepper, System, MAX_STAGES};
+use super::{recip, Interpolant, StateVec, Stepper, System, MAX_STAGES};
 
 /// Most shared components a group state may have.
 pub const MAX_SHARED: usize = 8;
@@ -281,8 +281,8 @@ impl StateVec for Lanes {
     fn max_over_cases_ranked(
         a: &Self,
         b: &Self,
-        s: &Self,
-        rank: impl Fn(f64, f64) -> f64,
+        w: &Self,
+        rank: impl Fn(f64, f64) -> (f64, f64),
         mut f: impl FnMut(f64, f64, usize) -> f64,
     ) -> f64 {
         let n = a.shared + a.width;
@@ -290,7 +290,7 @@ impl StateVec for Lanes {
         let mut nan = false;
         // One scratch row for every block (each block writes what it reads).
         let mut r = [0.0; BLOCK];
-        a.fold_sums(b, s, |sa, sb| {
+        a.fold_sums(b, w, |sa, sb| {
             // The rank, its largest value and NaN test as plain loops (so
             // they vectorise), then the first lane with that rank.
             let m = sa.len();
@@ -310,11 +310,11 @@ impl StateVec for Lanes {
         f(x, y, n)
     }
 
-    fn max_over_cases(a: &Self, b: &Self, s: &Self, mut f: impl FnMut(f64, f64, usize) -> f64) -> f64 {
+    fn max_over_cases(a: &Self, b: &Self, w: &Self, mut f: impl FnMut(f64, f64, usize) -> f64) -> f64 {
         let n = a.shared + a.width;
         let mut best = f64::NEG_INFINITY;
         let mut nan = false;
-        a.fold_sums(b, s, |sa, sb| {
+        a.fold_sums(b, w, |sa, sb| {
             // The fold as a plain loop (so it vectorises), then the largest.
             let mut v = [0.0; BLOCK];
             for ((v, &x), &y) in v.iter_mut().zip(sa).zip(sb) {
@@ -340,17 +340,17 @@ impl StateVec for Lanes {
 const BLOCK: usize = 64;
 
 impl Lanes {
-    /// Each lane's `Σ (a_i/s_i)²` and `Σ (b_i/s_i)²` over its own components
+    /// Each lane's `Σ (a_i·w_i)²` and `Σ (b_i·w_i)²` over its own components
     /// then the shared ones (its canonical order), handed to `each` in
     /// blocks of lanes.
-    fn fold_sums(&self, b: &Lanes, s: &Lanes, mut each: impl FnMut(&[f64], &[f64])) {
+    fn fold_sums(&self, b: &Lanes, w: &Lanes, mut each: impl FnMut(&[f64], &[f64])) {
         let a = self;
         let sh = a.shared;
         // The shared terms are the same for every lane: square them once.
         let mut t = SharedSquares { a: [0.0; MAX_SHARED], b: [0.0; MAX_SHARED], n: sh };
         for i in 0..sh {
-            let x = a.at(i) / s.at(i);
-            let y = b.at(i) / s.at(i);
+            let x = a.at(i) * w.at(i);
+            let y = b.at(i) * w.at(i);
             t.a[i] = x * x;
             t.b[i] = y * y;
         }
@@ -364,7 +364,7 @@ impl Lanes {
             // the shared terms after them, as a separate pass would.
             for j in 0..a.width {
                 let r = a.index(j, first)..a.index(j, first) + m;
-                let (x, y, z) = (&a.as_slice()[r.clone()], &b.as_slice()[r.clone()], &s.as_slice()[r]);
+                let (x, y, z) = (&a.as_slice()[r.clone()], &b.as_slice()[r.clone()], &w.as_slice()[r]);
                 match (j == 0, j + 1 == a.width) {
                     (true, true) => sum_squares::<true, true>(sa, sb, x, y, z, &t),
                     (true, false) => sum_squares::<true, false>(sa, sb, x, y, z, &t),
@@ -388,19 +388,30 @@ impl Lanes {
     }
 }
 
-/// `r = rank(sa, sb)`, elementwise (compiled for AVX-512 and AVX2 like the
-/// other kernels: the rank's division per lane is most of the error norm);
-/// returns the largest rank and whether any is NaN. The largest is kept in
+/// `r = num/den` for `(num, den) = rank(sa, sb)`, elementwise, the quotient
+/// as `num · recip(den)` ([`recip`]: the fast reciprocal for every lane in
+/// one vectorised pass, then all again with the exact fallback if any lane
+/// needs it, which gives the fast lanes the same bits); returns the largest
+/// rank and whether any is NaN. The largest is kept in
 /// eight running maxima, one per residue of the lane index, so the loop
 /// vectorises (a maximum is exact whatever the order; with a NaN the caller
 /// discards it; +0 and −0, the only values equal in comparison but not in
 /// bits, find the same first lane in the caller's search).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn ranks<R: Fn(f64, f64) -> f64>(sa: &[f64], sb: &[f64], rank: &R, r: &mut [f64]) -> (f64, bool) {
+fn ranks<R: Fn(f64, f64) -> (f64, f64)>(sa: &[f64], sb: &[f64], rank: &R, r: &mut [f64]) -> (f64, bool) {
     let n = r.len();
     let (sa, sb) = (&sa[..n], &sb[..n]);
+    let mut ok = true;
     for i in 0..n {
-        r[i] = rank(sa[i], sb[i]);
+        let (num, den) = rank(sa[i], sb[i]);
+        ok &= recip::fast_ok(den);
+        r[i] = num * recip::recip_fast(den);
+    }
+    if !ok {
+        for i in 0..n {
+            let (num, den) = rank(sa[i], sb[i]);
+            r[i] = num * recip::recip(den);
+        }
     }
     let mut top = [f64::NEG_INFINITY; 8];
     let mut nan = [false; 8];
@@ -427,7 +438,7 @@ struct SharedSquares {
     n: usize,
 }
 
-/// `sa += (a/s)²`, `sb += (b/s)²`, elementwise (`sa = …`, `sb = …` for the
+/// `sa += (a·w)²`, `sb += (b·w)²`, elementwise (`sa = …`, `sb = …` for the
 /// `FIRST` component); for the `LAST` one, then the shared terms `t` one
 /// at a time, in order (every lane adds them after its own components).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
@@ -436,7 +447,7 @@ fn sum_squares<const FIRST: bool, const LAST: bool>(
     sb: &mut [f64],
     a: &[f64],
     b: &[f64],
-    s: &[f64],
+    w: &[f64],
     t: &SharedSquares,
 ) {
     // The shared count as a constant, so the loop over the shared terms
@@ -444,8 +455,8 @@ fn sum_squares<const FIRST: bool, const LAST: bool>(
     // slots (those past `t.n` hold +0, and a sum of squares plus +0 is the
     // same sum to the bit).
     match t.n {
-        4 => squares::<FIRST, LAST, 4>(sa, sb, a, b, s, t),
-        _ => squares::<FIRST, LAST, MAX_SHARED>(sa, sb, a, b, s, t),
+        4 => squares::<FIRST, LAST, 4>(sa, sb, a, b, w, t),
+        _ => squares::<FIRST, LAST, MAX_SHARED>(sa, sb, a, b, w, t),
     }
 }
 
@@ -456,13 +467,13 @@ fn squares<const FIRST: bool, const LAST: bool, const SH: usize>(
     sb: &mut [f64],
     a: &[f64],
     b: &[f64],
-    s: &[f64],
+    w: &[f64],
     t: &SharedSquares,
 ) {
     let n = sa.len();
-    let (sb, a, b, s) = (&mut sb[..n], &a[..n], &b[..n], &s[..n]);
+    let (sb, a, b, w) = (&mut sb[..n], &a[..n], &b[..n], &w[..n]);
     for i in 0..n {
-        let (x, y) = (a[i] / s[i], b[i] / s[i]);
+        let (x, y) = (a[i] * w[i], b[i] * w[i]);
         let (mut u, mut v) = if FIRST { (x * x, y * y) } else { (sa[i] + x * x, sb[i] + y * y) };
         if LAST {
             for k in 0..SH {

@@ -14,6 +14,7 @@
 //! solved less accurately than it would be alone.
 
 pub mod lanes;
+pub mod recip;
 pub mod roots;
 pub mod tableau;
 
@@ -87,10 +88,11 @@ pub trait StateVec: Clone {
     fn at(&self, i: usize) -> f64 {
         self.as_slice()[i]
     }
-    /// For every case: `f(Σ (a_i/s_i)², Σ (b_i/s_i)², n)` over the case's own
-    /// `n` components, summed in the case's canonical component order; returns
-    /// the largest result (NaN as soon as one is NaN).
-    fn max_over_cases(a: &Self, b: &Self, s: &Self, f: impl FnMut(f64, f64, usize) -> f64) -> f64;
+    /// For every case: `f(Σ (a_i·w_i)², Σ (b_i·w_i)², n)` over the case's own
+    /// `n` components, summed in the case's canonical component order, where
+    /// `w` holds the reciprocal tolerance scales; returns the largest result
+    /// (NaN as soon as one is NaN).
+    fn max_over_cases(a: &Self, b: &Self, w: &Self, f: impl FnMut(f64, f64, usize) -> f64) -> f64;
 
     /// `out = base + scale · Σ w_j k_j`, each component summing its terms in
     /// stage order, skipping zero weights; a state type may
@@ -101,16 +103,17 @@ pub trait StateVec: Clone {
     }
 
     /// [`StateVec::max_over_cases`] when `rank` orders the cases as `f`
-    /// does (a cheaper monotone surrogate): `f` is then evaluated for the
-    /// highest-ranked case only.
+    /// does (a cheaper monotone surrogate, as a quotient `(num, den)` that a
+    /// state type may take with [`recip::recip`]): `f` is then evaluated for
+    /// the highest-ranked case only.
     fn max_over_cases_ranked(
         a: &Self,
         b: &Self,
-        s: &Self,
-        _rank: impl Fn(f64, f64) -> f64,
+        w: &Self,
+        _rank: impl Fn(f64, f64) -> (f64, f64),
         f: impl FnMut(f64, f64, usize) -> f64,
     ) -> f64 {
-        Self::max_over_cases(a, b, s, f)
+        Self::max_over_cases(a, b, w, f)
     }
 }
 
@@ -145,11 +148,11 @@ impl<const N: usize> StateVec for SVector<f64, N> {
 
     /// One case: every component, in index order.
     #[inline]
-    fn max_over_cases(a: &Self, b: &Self, s: &Self, mut f: impl FnMut(f64, f64, usize) -> f64) -> f64 {
+    fn max_over_cases(a: &Self, b: &Self, w: &Self, mut f: impl FnMut(f64, f64, usize) -> f64) -> f64 {
         let (mut sa, mut sb) = (0.0, 0.0);
         for i in 0..N {
-            let x = a[i] / s[i];
-            let y = b[i] / s[i];
+            let x = a[i] * w[i];
+            let y = b[i] * w[i];
             sa += x * x;
             sb += y * y;
         }
@@ -419,8 +422,8 @@ pub struct Stepper<V: StateVec> {
     k: [V; MAX_STAGES],
     /// Scratch: stage arguments, then the new state of a step.
     yi: V,
-    /// Scratch: tolerance scales and the two error combinations.
-    sk: V,
+    /// Scratch: reciprocal tolerance scales and the two error combinations.
+    wk: V,
     r5: V,
     r3: V,
     /// `k[s-1]` is `f(t, y)` and must become `k[0]` before the next step.
@@ -528,7 +531,7 @@ impl<V: StateVec> Stepper<V> {
             h_next: 0.0,
             k: std::array::from_fn(|_| template.clone()),
             yi: template.clone(),
-            sk: template.clone(),
+            wk: template.clone(),
             r5: template.clone(),
             r3: template.clone(),
             fsal_pending: false,
@@ -594,9 +597,10 @@ impl<V: StateVec> Stepper<V> {
         Ok(())
     }
 
-    /// `sk = atol + rtol · max(|a|, |b|)`, componentwise.
-    fn scale_into(sk: &mut V, a: &[f64], b: &[f64], atol: f64, rtol: f64) {
-        scale_kernel(sk.as_mut_slice(), a, b, atol, rtol)
+    /// `wk = 1 / (atol + rtol · max(|a|, |b|))`, componentwise: the error
+    /// test's reciprocal scales, so the norms multiply where they divided.
+    fn weights_into(wk: &mut V, a: &[f64], b: &[f64], atol: f64, rtol: f64) {
+        weight_kernel(wk.as_mut_slice(), a, b, atol, rtol)
     }
 
     /// Hairer's starting-step heuristic (`hinit` in `dop853.f`), per case; a
@@ -604,7 +608,7 @@ impl<V: StateVec> Stepper<V> {
     fn initial_step<F: System<V>>(&mut self, f: &mut F, t_bound: f64) -> f64 {
         let st = self.settings;
         let span = (t_bound - self.t).abs();
-        Self::scale_into(&mut self.sk, self.y.as_slice(), self.y.as_slice(), st.atol, st.rtol);
+        Self::weights_into(&mut self.wk, self.y.as_slice(), self.y.as_slice(), st.atol, st.rtol);
         let first = |sf: f64, sy: f64, n: usize| {
             let n = n as f64;
             let dnf = (sf / n).sqrt();
@@ -612,7 +616,7 @@ impl<V: StateVec> Stepper<V> {
             let h = if dnf <= 1e-10 || dny <= 1e-10 { 1e-6 } else { 0.01 * dny / dnf };
             -h.min(st.h_max).min(span)
         };
-        let h = -V::max_over_cases(&self.k[0], &self.y, &self.sk, first);
+        let h = -V::max_over_cases(&self.k[0], &self.y, &self.wk, first);
         let (k0, rest) = self.k.split_at_mut(1);
         combine(&mut self.yi, Some(self.y.as_slice()), k0, &[1.0], h);
         f.rhs(self.t + h, &self.yi, &mut rest[0]);
@@ -629,7 +633,7 @@ impl<V: StateVec> Stepper<V> {
             let h1 = if der12 <= 1e-15 { (h * 1e-3).max(1e-6) } else { (0.01 / der12).powf(1.0 / order) };
             -(100.0 * h).min(h1).min(st.h_max).min(span)
         };
-        -V::max_over_cases(&self.r5, &self.k[0], &self.sk, second)
+        -V::max_over_cases(&self.r5, &self.k[0], &self.wk, second)
     }
 
     /// Computes the stages of a step of size `h` from `(t, y)` into `k`,
@@ -649,7 +653,7 @@ impl<V: StateVec> Stepper<V> {
     /// largest over the cases of the state.
     fn error_norm(&mut self, h: f64) -> f64 {
         let st = self.settings;
-        Self::scale_into(&mut self.sk, self.y.as_slice(), self.yi.as_slice(), st.atol, st.rtol);
+        Self::weights_into(&mut self.wk, self.y.as_slice(), self.yi.as_slice(), st.atol, st.rtol);
         match self.tab.error {
             tableau::ErrorEstimate::Dop853 { e5, e3 } => {
                 combine0(&mut self.r5, &self.k, e5, 1.0);
@@ -663,8 +667,8 @@ impl<V: StateVec> Stepper<V> {
                     }
                 };
                 // err² ∝ err5² / deno: the same order without a root.
-                let rank = |err5: f64, err3: f64| err5 * err5 / deno(err5, err3);
-                V::max_over_cases_ranked(&self.r5, &self.r3, &self.sk, rank, |err5, err3, n| {
+                let rank = |err5: f64, err3: f64| (err5 * err5, deno(err5, err3));
+                V::max_over_cases_ranked(&self.r5, &self.r3, &self.wk, rank, |err5, err3, n| {
                     h.abs() * err5 * (1.0 / (n as f64 * deno(err5, err3))).sqrt()
                 })
             }
@@ -873,12 +877,22 @@ fn root(x: f64, n: u32) -> f64 {
     }
 }
 
-/// `sk = atol + rtol · max(|a|, |b|)`, componentwise (exact per component,
-/// so every version gives the same bits).
+/// `wk = 1 / (atol + rtol · max(|a|, |b|))`, componentwise, the reciprocal
+/// by [`recip::recip`] (every step an IEEE operation, so every version gives
+/// the same bits): [`recip::recip_fast`] for every component in one
+/// vectorised pass, then the rare ones outside its range again.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn scale_kernel(sk: &mut [f64], a: &[f64], b: &[f64], atol: f64, rtol: f64) {
-    for ((s, p), q) in sk.iter_mut().zip(a).zip(b) {
-        *s = atol + rtol * p.abs().max(q.abs());
+fn weight_kernel(wk: &mut [f64], a: &[f64], b: &[f64], atol: f64, rtol: f64) {
+    let mut ok = true;
+    for ((w, p), q) in wk.iter_mut().zip(a).zip(b) {
+        let s = atol + rtol * p.abs().max(q.abs());
+        ok &= recip::fast_ok(s);
+        *w = recip::recip_fast(s);
+    }
+    if !ok {
+        for ((w, p), q) in wk.iter_mut().zip(a).zip(b) {
+            *w = recip::recip(atol + rtol * p.abs().max(q.abs()));
+        }
     }
 }
 

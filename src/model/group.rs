@@ -15,6 +15,7 @@
 
 use super::{Bore, Model, Phase, Rotation, State, S, V, V_P, X};
 use crate::gun::{Gun, Recoil};
+use crate::integrator::recip::{fast_ok, recip, recip_fast};
 use crate::integrator::{LaneSystem, Lanes, LineVec, System};
 
 /// Shared components of a group state.
@@ -639,19 +640,40 @@ fn gamma_ddot<const IN: bool, R: RareAt>(
     let (gamma, gamma_dot) = (&gamma[..n], &gamma_dot[..n]);
     let Shared { f, minus_m_vdot, weight_x, big_m, minus_2m_v, s, v, x, vr, m_g_cos } = *sh;
     let bore = if IN { Bore::In } else { Bore::Out };
+    // The lane's γ̈ times J, and J (a macro, so both loops below have it
+    // inline: as a closure it was called, not vectorised).
+    macro_rules! lane {
+        ($i:expr) => {{
+            let i = $i;
+            let q = r.at(i);
+            let common = minus_m_vdot * d[i] + q.delta_m + weight_x;
+            let arm = q.x_r0 - x;
+            let jdot_r = minus_2m_v * arm * vr;
+            let (mo, jdot) = if IN {
+                let xp = q.x_p0 + s;
+                let mo = common + q.kappa_in * f * de[i] + q.m_over_rho * v * v * xp - m_g_cos * xp;
+                (mo, jdot_r + q.sigma_2m * xp * v)
+            } else {
+                (common + q.kappa_out * f * de[i], jdot_r)
+            };
+            let j = inertia(bore, q, jout[i], big_m, s, x);
+            (mo - (jdot + cc[i]) * gamma_dot[i] - k[i] * gamma[i], j)
+        }};
+    }
+    // 1/J by the fast reciprocal in every lane, then (in the rare group
+    // with a J outside its range) every lane again by `recip`, which gives
+    // the others the same bits: each lane's γ̈ is the single case's.
+    let mut ok = true;
     for i in 0..n {
-        let q = r.at(i);
-        let common = minus_m_vdot * d[i] + q.delta_m + weight_x;
-        let arm = q.x_r0 - x;
-        let jdot_r = minus_2m_v * arm * vr;
-        let (mo, jdot) = if IN {
-            let xp = q.x_p0 + s;
-            (common + q.kappa_in * f * de[i] + q.m_over_rho * v * v * xp - m_g_cos * xp, jdot_r + q.sigma_2m * xp * v)
-        } else {
-            (common + q.kappa_out * f * de[i], jdot_r)
-        };
-        let j = inertia(bore, q, jout[i], big_m, s, x);
+        let (num, j) = lane!(i);
+        ok &= fast_ok(j);
         dgamma[i] = gamma_dot[i];
-        out[i] = (mo - (jdot + cc[i]) * gamma_dot[i] - k[i] * gamma[i]) / j;
+        out[i] = num * recip_fast(j);
+    }
+    if !ok {
+        for i in 0..n {
+            let (num, j) = lane!(i);
+            out[i] = num * recip(j);
+        }
     }
 }
