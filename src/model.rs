@@ -9,7 +9,6 @@
 use nalgebra::SVector;
 
 use crate::gun::{BoreMoment, Gun, ProjectileInertia, Recoil};
-use crate::integrator::recip::recip;
 
 pub mod group;
 
@@ -365,8 +364,7 @@ impl Model {
         let m_vdot = self.recoil_force(phase, f, t, y);
         let mo = self.moment_from(phase.bore, f, m_vdot, y);
         let (j, jdot) = self.inertia(phase.bore, y);
-        // 1/J as every lane of a group takes it (no division: see recip).
-        let gamma_ddot = (mo - (jdot + self.rot.c) * y[GAMMA_DOT] - self.gear_moment(phase.gear, y[GAMMA])) * recip(j);
+        let gamma_ddot = (mo - (jdot + self.rot.c) * y[GAMMA_DOT] - self.gear_moment(phase.gear, y[GAMMA])) / j;
         let (s_dot, v_dot) = match phase.bore {
             Bore::In => (y[V_P], f * self.inv_m_eff),
             Bore::Out => (0.0, 0.0),

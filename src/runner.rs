@@ -98,7 +98,7 @@ pub fn solve_case(plan: &Plan, id: u64, dt: Option<f64>) -> (CaseRow, SeriesRows
     (CaseRow { id, values: case.values, outcome }, series)
 }
 
-/// One case on the single-case path (a group of one gives the same bits,
+/// One case on the single-case path (a group of one agrees to rounding,
 /// slower): its outcome and series (without case ids; empty if it failed).
 fn solve_single(gun: &Gun, sim: &Simulation, dt: Option<f64>) -> (Result<Reductions, String>, SeriesRows) {
     let mut series = SeriesRows::default();

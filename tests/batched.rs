@@ -1,6 +1,8 @@
-//! The batched solver against the single-case path: a group of one gives the
-//! same numbers bit for bit, and every case of a large mixed group agrees
-//! with its single-case solve within 1e-7 relative (1e-12 absolute near 0).
+//! The batched solver against the single-case path: a group of one takes the
+//! same steps and agrees to rounding (1e-12 relative; its kernels fuse
+//! multiply-adds and take 1/J without a division, the single case does
+//! neither), and every case of a large mixed group agrees with its
+//! single-case solve within 1e-7 relative (1e-12 absolute near 0).
 
 use backlash::gun::{spec, Gun};
 use backlash::model::group::{kinematic_key, same_kinematics, Group};
@@ -25,7 +27,7 @@ fn same_bits(a: &Reductions, b: &Reductions) -> bool {
 }
 
 #[test]
-fn a_group_of_one_is_the_single_case_bit_for_bit() {
+fn a_group_of_one_takes_the_single_case_s_steps_and_agrees_to_rounding() {
     let sim = Simulation::default();
     let variants: Vec<Vec<(&str, String)>> = vec![
         vec![],
@@ -40,7 +42,14 @@ fn a_group_of_one_is_the_single_case_bit_for_bit() {
         let g = gun(set);
         let single = simulate(&g, &sim, &mut []).unwrap();
         let (batched, run) = simulate_group(&Group::new(&[&g]), &sim, &mut []).unwrap();
-        assert!(same_bits(&single.reductions, &batched[0]), "{set:?}:\n{:?}\n{:?}", single.reductions, batched[0]);
+        // Measured: 1e-14 to 1e-13 relative, from the group kernels' fused
+        // multiply-adds and reciprocal (the shared kinematics too, through
+        // the combinations); the steps are the same.
+        agree(&batched[0], &single.reductions, 1e-12, 1e-20).unwrap_or_else(|e| panic!("{set:?}: {e}"));
+        assert!(
+            !same_bits(&single.reductions, &batched[0]),
+            "{set:?}: the group's arithmetic is not the single case's"
+        );
         assert_eq!(single.run, run, "{set:?}: the same steps, rejections and evaluations");
     }
 }
@@ -354,7 +363,8 @@ fn group_series_match_the_single_case_series() {
             assert!((a.1 - b.1).abs() <= 1e-7 * scale, "γ at t = {}: {} vs {}", a.0, a.1, b.1);
         }
     }
-    // A group of one samples exactly what the single case does.
+    // A group of one samples at the single case's times what it does, to
+    // rounding (its steps are the same).
     let mut one: Vec<(f64, f64, f64)> = Vec::new();
     {
         let mut sampler = GroupSampler::new(dt, |_, t, g, gd| one.push((t, g, gd)));
@@ -363,9 +373,14 @@ fn group_series_match_the_single_case_series() {
     let mut single: Vec<(f64, f64, f64)> = Vec::new();
     let mut sampler = Sampler::new(dt, |p| single.push((p.t, p.y[0], p.y[1])));
     simulate(&guns[0], &sim, &mut [&mut sampler]).unwrap();
-    assert!(one.iter().zip(&single).all(|(a, b)| a.0.to_bits() == b.0.to_bits()
-        && a.1.to_bits() == b.1.to_bits()
-        && a.2.to_bits() == b.2.to_bits()));
+    assert_eq!(one.len(), single.len());
+    let scale = single.iter().fold(0.0f64, |m, r| m.max(r.1.abs()));
+    let rate = single.iter().fold(0.0f64, |m, r| m.max(r.2.abs()));
+    for (a, b) in one.iter().zip(&single) {
+        assert_eq!(a.0.to_bits(), b.0.to_bits(), "the same sample times");
+        assert!((a.1 - b.1).abs() <= 1e-12 * scale, "γ at t = {}: {} vs {}", a.0, a.1, b.1);
+        assert!((a.2 - b.2).abs() <= 1e-12 * rate, "γ̇ at t = {}: {} vs {}", a.0, a.2, b.2);
+    }
 }
 
 #[test]

@@ -438,7 +438,7 @@ struct SharedSquares {
     n: usize,
 }
 
-/// `sa += (a·w)²`, `sb += (b·w)²`, elementwise (`sa = …`, `sb = …` for the
+/// `sa += (a·w)²`, `sb += (b·w)²`, elementwise (each a fused multiply-add) (`sa = …`, `sb = …` for the
 /// `FIRST` component); for the `LAST` one, then the shared terms `t` one
 /// at a time, in order (every lane adds them after its own components).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
@@ -474,7 +474,7 @@ fn squares<const FIRST: bool, const LAST: bool, const SH: usize>(
     let (sb, a, b, w) = (&mut sb[..n], &a[..n], &b[..n], &w[..n]);
     for i in 0..n {
         let (x, y) = (a[i] * w[i], b[i] * w[i]);
-        let (mut u, mut v) = if FIRST { (x * x, y * y) } else { (sa[i] + x * x, sb[i] + y * y) };
+        let (mut u, mut v) = if FIRST { (x * x, y * y) } else { (x.mul_add(x, sa[i]), y.mul_add(y, sb[i])) };
         if LAST {
             for k in 0..SH {
                 u += t.a[k];

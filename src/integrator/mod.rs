@@ -470,9 +470,13 @@ fn combine_slices<V: StateVec>(out: &mut V, base: Option<&[f64]>, ks: &[V], weig
     combine_kernel(o, base, terms);
 }
 
-/// The vector kernel of [`combine`], compiled for AVX-512 and AVX2 besides
-/// the baseline and chosen at run time. No floating-point contraction is
-/// allowed in Rust, so every version gives the same bits.
+/// The vector kernel of [`combine`] (a group's states), compiled for
+/// AVX-512 and AVX2+FMA besides the baseline and chosen at run time. Each
+/// term is one fused multiply-add (`mul_add`: in hardware where the target
+/// has FMA, libm's correctly rounded `fma` in the baseline) and no other
+/// contraction is allowed in Rust, so every version gives the same bits.
+/// (The single case's fixed-size loop multiplies and adds: its combinations
+/// agree with a group of one's to rounding, not to the bit.)
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 fn combine_kernel(o: &mut [f64], base: Option<&[f64]>, terms: &[(f64, &[f64])]) {
     // Wide blocks for the bulk, narrow ones for the rest (small subsets of a
@@ -482,7 +486,7 @@ fn combine_kernel(o: &mut [f64], base: Option<&[f64]>, terms: &[(f64, &[f64])]) 
     for c in i..o.len() {
         let mut acc = base.map_or(0.0, |b| b[c]);
         for &(w, k) in terms {
-            acc += w * k[c];
+            acc = w.mul_add(k[c], acc);
         }
         o[c] = acc;
     }
@@ -501,7 +505,7 @@ fn combine_blocks<const B: usize>(o: &mut [f64], base: Option<&[f64]>, terms: &[
         for &(w, k) in terms {
             let k = &k[i..i + B];
             for j in 0..B {
-                acc[j] += w * k[j];
+                acc[j] = w.mul_add(k[j], acc[j]);
             }
         }
         o[i..i + B].copy_from_slice(&acc);

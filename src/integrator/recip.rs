@@ -1,4 +1,4 @@
-//! Reciprocals without a double-precision division.
+//! Reciprocals without a double-precision division, for the vector kernels.
 //!
 //! A double division occupies the divider for about two cycles per value
 //! even in AVX-512 (one `vdivpd` per 8 values, 16 cycles), and the hot loops
@@ -9,22 +9,26 @@
 //!
 //! ```text
 //! r0 = 1/x in f32 (x rounded to f32)   relative error δ, |δ| ≤ 2⁻²³
-//! e  = 1 − x·r0                        = −δ + ε, |ε| ≤ 2⁻⁵³ (the product's
-//!                                        rounding; the difference is exact)
-//! r  = r0 + r0·(e + e²)                = (1/x)·(1 + ε + O(δ³)),  δ³ ≤ 2⁻⁶⁹
+//! e  = 1 − x·r0   (one fused multiply-add, so e is exact up to one rounding)
+//! r  = r0 + r0·(e + e²)   = (1/x)·(1 + O(2⁻⁵³) + O(δ³)),  δ³ ≤ 2⁻⁶⁹
 //! ```
 //!
-//! so `r` is 1/x within a few units in the last place (the roundings of the
-//! last products and sum). Every step is an IEEE operation with one rounding
-//! (no fused multiply-add), so the scalar and every vector build give the
-//! same bits, and the single-case path and a group of one stay identical.
+//! so `r` is 1/x within a unit in the last place (the tests bound it).
+//! Every step is one IEEE operation with one rounding; `mul_add` is fused in
+//! hardware in the kernels compiled for AVX-512 and AVX2+FMA, and libm's
+//! correctly rounded `fma` in the baseline build, so every build gives the
+//! same bits.
+//!
+//! It serves throughput, not latency: its chain is about three times a
+//! division's, so the single-case model, whose stages wait on each γ̈,
+//! keeps the division.
 //!
 //! The single-precision seed needs x in f32's normal range: [`recip`] takes
 //! an exact division outside [`FAST_MIN`, `FAST_MAX`] (and for 0, ∞, NaN),
 //! and the vector kernels compute [`recip_fast`] for every lane, note
 //! whether any lane was outside the range ([`fast_ok`]), and redo those
-//! lanes with [`recip`] afterwards, so every lane gets the same value as
-//! the scalar [`recip`] gives it.
+//! lanes with [`recip`] afterwards, so every lane gets the value the scalar
+//! [`recip`] gives it.
 
 /// Smallest magnitude [`recip_fast`] serves (2⁻¹⁰⁰, well inside f32's range).
 pub const FAST_MIN: f64 = 7.888609052210118e-31;
@@ -44,8 +48,8 @@ pub fn fast_ok(x: f64) -> bool {
 #[inline(always)]
 pub fn recip_fast(x: f64) -> f64 {
     let r0 = (1.0f32 / x as f32) as f64;
-    let e = 1.0 - x * r0;
-    r0 + r0 * (e + e * e)
+    let e = (-x).mul_add(r0, 1.0);
+    e.mul_add(e, e).mul_add(r0, r0)
 }
 
 /// 1/x within a few units in the last place, for every x: [`recip_fast`]
@@ -78,25 +82,27 @@ mod tests {
     }
 
     #[test]
-    fn a_reciprocal_is_within_two_ulps_of_the_division_over_the_whole_range() {
+    fn a_reciprocal_is_within_one_ulp_of_the_division_over_the_whole_range() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let mut worst = 0;
-        for _ in 0..2_000_000 {
+        let mut off = 0;
+        let n = 2_000_000;
+        for _ in 0..n {
             // Uniform in the exponent over the fast range and past it, both signs.
             let x = 2f64.powf(rng.random_range(-140.0..140.0)) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
             let (r, q) = (recip(x), 1.0 / x);
-            worst = worst.max(ulps(r, q));
-            assert!(ulps(r, q) <= 2, "1/{x:e}: {r:e} against {q:e}");
+            assert!(ulps(r, q) <= 1, "1/{x:e}: {r:e} against {q:e}");
+            off += (r != q) as usize;
         }
         // Values next to powers of two, where f32's rounding is worst.
         for k in -100..=100 {
             let p = 2f64.powi(k);
             for x in [p, p * (1.0 + f64::EPSILON), p * (1.0 - f64::EPSILON / 2.0), p * 1.5, p * 1.999_999_9] {
-                assert!(ulps(recip(x), 1.0 / x) <= 2, "1/{x:e}");
+                assert!(ulps(recip(x), 1.0 / x) <= 1, "1/{x:e}");
             }
         }
-        // The bound is not loose: most values are exact or one ulp off.
-        assert!(worst >= 1, "a seeded reciprocal that never differs from the division would be one");
+        println!("{off} of {n} reciprocals one ulp from the division");
+        // Nearly always the correctly rounded quotient.
+        assert!(off * 100 < n, "{off} of {n} reciprocals off by an ulp");
     }
 
     #[test]

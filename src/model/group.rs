@@ -6,9 +6,12 @@
 //! The group state is [`Lanes`] with the shared components `[s, v, X, V]`
 //! and per case `[γ, γ̇]`. Per right-hand-side call the kinematics (bore
 //! force, recoil force, their derivatives) are computed once; per case only
-//! J, J̇, Mo and γ̈, with the same operations in the same order as the
-//! single-case [`Model::rhs`], so a group of one gives the single-case
-//! numbers bit for bit.
+//! J, J̇, Mo and γ̈, with the single-case [`Model::rhs`]'s terms in its
+//! order. The kernel is bound by throughput where the single case is bound
+//! by latency, so it fuses its per-case multiply-adds and takes 1/J by a
+//! seeded reciprocal ([`recip`](crate::integrator::recip)), not a division:
+//! a group of one takes the single case's steps and agrees with its numbers
+//! to rounding (1e-14 to 1e-13 relative, a test), not to the bit.
 //!
 //! Like the rest of the model this knows nothing of the integrator beyond the
 //! state layout it is handed.
@@ -598,10 +601,13 @@ fn inertia_positive_lanes<R: RareAt>(bore: Bore, c: &Own<&[f64]>, r: R, big_m: f
 }
 
 /// dγ/dt = γ̇ into `dgamma` and γ̈ into `out` for every lane in the bore
-/// phase `bore`: γ̈ is the single-case [`Model::rhs`] term by term, over
-/// arrays (vectorised; compiled for AVX-512 and AVX2 besides the baseline,
-/// all giving the same bits). With the rare constants uniform, what depends
-/// on them alone is computed once.
+/// phase `bore`: γ̈ has the single-case [`Model::rhs`]'s terms, over arrays
+/// (vectorised; compiled for AVX-512 and AVX2+FMA besides the baseline, all
+/// giving the same bits). Throughput, not latency, bounds it, so the
+/// per-lane products are fused multiply-adds and 1/J is [`recip`]'s, not a
+/// division: it agrees with the single case's γ̈ to a few units in the last
+/// place, not to the bit. With the rare constants uniform, what depends on
+/// them alone is computed once.
 #[allow(clippy::too_many_arguments)]
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 fn gamma_ddot_lanes<R: RareAt>(
@@ -646,23 +652,24 @@ fn gamma_ddot<const IN: bool, R: RareAt>(
         ($i:expr) => {{
             let i = $i;
             let q = r.at(i);
-            let common = minus_m_vdot * d[i] + q.delta_m + weight_x;
+            let common = minus_m_vdot.mul_add(d[i], q.delta_m) + weight_x;
             let arm = q.x_r0 - x;
             let jdot_r = minus_2m_v * arm * vr;
             let (mo, jdot) = if IN {
                 let xp = q.x_p0 + s;
-                let mo = common + q.kappa_in * f * de[i] + q.m_over_rho * v * v * xp - m_g_cos * xp;
+                let mo = (q.kappa_in * f).mul_add(de[i], common) + q.m_over_rho * v * v * xp - m_g_cos * xp;
                 (mo, jdot_r + q.sigma_2m * xp * v)
             } else {
-                (common + q.kappa_out * f * de[i], jdot_r)
+                ((q.kappa_out * f).mul_add(de[i], common), jdot_r)
             };
             let j = inertia(bore, q, jout[i], big_m, s, x);
-            (mo - (jdot + cc[i]) * gamma_dot[i] - k[i] * gamma[i], j)
+            let num = (-(jdot + cc[i])).mul_add(gamma_dot[i], mo);
+            ((-k[i]).mul_add(gamma[i], num), j)
         }};
     }
     // 1/J by the fast reciprocal in every lane, then (in the rare group
     // with a J outside its range) every lane again by `recip`, which gives
-    // the others the same bits: each lane's γ̈ is the single case's.
+    // the others the same bits: a lane's γ̈ never depends on its group.
     let mut ok = true;
     for i in 0..n {
         let (num, j) = lane!(i);

@@ -3,8 +3,8 @@
 //! are roots of each case's γ̇ on the group's dense output.
 //!
 //! The state is kept as arrays over the lanes; each lane goes through the
-//! single-case reducer's steps in the same order, so a group of one reduces
-//! to the single-case numbers bit for bit.
+//! single-case reducer's steps in the same order, so a lane's reductions
+//! are what the single-case reducer makes of the same solution.
 
 use super::{bracket, rest_start, sign, sign_step, Bracketed, Extrema, GearStats, Reductions};
 use crate::integrator::{Lanes, PolyBatch};
