@@ -490,3 +490,63 @@ fn the_runner_cuts_a_kinematics_into_groups_of_cases_that_respond_alike() {
     // The point of the order: fewer steps for the same cases.
     assert!(lane_steps[0] < lane_steps[1], "lane order {} lane-steps, case order {}", lane_steps[0], lane_steps[1]);
 }
+
+/// The γ̈ kernel takes 1/J by a seeded reciprocal valid for 2^-100 ≤ J ≤
+/// 2^100 and by a division outside; a lane outside sends the whole group
+/// down the second path. Every lane's γ̈ is still what it is alone, to the
+/// bit, in the bore and after exit, so a case's numbers never depend on
+/// the cases grouped with it.
+#[test]
+fn a_lane_s_acceleration_does_not_depend_on_its_group() {
+    use backlash::model::group::{L_GAMMA, L_GAMMA_DOT};
+    // J = J_k0 at all times: the recoil locked, the projectile's inertia off.
+    let base = [("recoil.model", "locked".to_string()), ("projectile_inertia", "none".into())];
+    let with = |sets: &[(&str, &str)]| {
+        let mut v: Vec<(&str, String)> = base.to_vec();
+        v.extend(sets.iter().map(|(k, x)| (*k, x.to_string())));
+        gun(&v)
+    };
+    let guns = [
+        with(&[("d", "0.3")]),
+        with(&[("J_k0", "1e-35"), ("c", "1e-30")]),
+        with(&[("J_k0", "3e33"), ("zeta", "0.05")]),
+        with(&[("e", "-0.07"), ("d", "-0.2")]),
+    ];
+    let rhs_of = |gs: &[&Gun], bore_out: bool| -> Vec<f64> {
+        let group = Group::new(gs);
+        let mut y = group.initial_state();
+        for l in 0..gs.len() {
+            y.comp_mut(L_GAMMA)[l] = 1e-4 * (l as f64 + 1.0);
+            y.comp_mut(L_GAMMA_DOT)[l] = -2e-3 * (l as f64 + 0.5);
+        }
+        let p = group.lead.initial_phase();
+        let (phase, t) = if bore_out { (group.lead.after_exit(p), 0.02) } else { (p, 1e-3) };
+        let mut dy = group.zeros();
+        group.rhs(phase, t, &y, &mut dy);
+        dy.comp(L_GAMMA_DOT).to_vec()
+    };
+    for bore_out in [false, true] {
+        let all: Vec<&Gun> = guns.iter().collect();
+        let together = rhs_of(&all, bore_out);
+        for (l, g) in guns.iter().enumerate() {
+            // The same lane (same index, so the same γ, γ̇) among copies of
+            // the first gun: the fast path unless the lane itself is
+            // outside the range, and uniform constants where `together`
+            // has per-lane ones.
+            let mut mates: Vec<&Gun> = vec![&guns[0]; l + 1];
+            mates[l] = g;
+            let alone = rhs_of(&mates, bore_out);
+            assert_eq!(
+                together[l].to_bits(),
+                alone[l].to_bits(),
+                "lane {l} (exit {bore_out}): {} vs {}",
+                together[l],
+                alone[l]
+            );
+        }
+        // The fast-range lanes of a group without the extreme ones.
+        let ordinary = rhs_of(&[&guns[0]], bore_out);
+        assert_eq!(together[0].to_bits(), ordinary[0].to_bits());
+        assert!(together.iter().all(|x| x.is_finite() && *x != 0.0), "{together:?}");
+    }
+}

@@ -12,7 +12,7 @@
 //! so a group of one lane is tested exactly like a single state laid out as
 //! `[lane components, shared components]`.
 
-use super::{recip, Interpolant, StateVec, Stepper, System, MAX_STAGES};
+use super::{combine3_slices, recip, Interpolant, StateVec, Stepper, System, MAX_STAGES};
 
 /// Most shared components a group state may have.
 pub const MAX_SHARED: usize = 8;
@@ -266,6 +266,12 @@ impl StateVec for Lanes {
     #[inline]
     fn as_slice(&self) -> &[f64] {
         &self.data
+    }
+
+    /// One pass over the stages for all three (see [`combine3_slices`]).
+    #[inline]
+    fn combine3(outs: [&mut Self; 3], bases: [Option<&[f64]>; 3], ks: &[Self], weights: [&[f64]; 3], scales: [f64; 3]) {
+        combine3_slices(outs, bases, ks, weights, scales)
     }
 
     #[inline]

@@ -102,6 +102,18 @@ pub trait StateVec: Clone {
         combine_slices(out, base, ks, weights, scale)
     }
 
+    /// The three combinations that end a step, over the same stages:
+    /// `outs[m] = bases[m] + scales[m] · Σ_j weights[m][j] k_j`, each exactly
+    /// as [`StateVec::combine`] makes it alone (the same terms in the same
+    /// order, so the same bits); a state type may read each stage once for
+    /// all three.
+    #[inline]
+    fn combine3(outs: [&mut Self; 3], bases: [Option<&[f64]>; 3], ks: &[Self], weights: [&[f64]; 3], scales: [f64; 3]) {
+        for ((out, base), (w, scale)) in outs.into_iter().zip(bases).zip(weights.into_iter().zip(scales)) {
+            Self::combine(out, base, ks, w, scale);
+        }
+    }
+
     /// [`StateVec::max_over_cases`] when `rank` orders the cases as `f`
     /// does (a cheaper monotone surrogate, as a quotient `(num, den)` that a
     /// state type may take with [`recip::recip`]): `f` is then evaluated for
@@ -514,6 +526,89 @@ fn combine_blocks<const B: usize>(o: &mut [f64], base: Option<&[f64]>, terms: &[
     i
 }
 
+/// [`StateVec::combine3`] over the flat arrays of any state, reading each
+/// stage once: what [`combine_slices`] gives each output alone, to the bit
+/// (each output's nonzero terms, scaled as there, fused in stage order).
+pub(crate) fn combine3_slices<V: StateVec>(
+    outs: [&mut V; 3],
+    bases: [Option<&[f64]>; 3],
+    ks: &[V],
+    weights: [&[f64]; 3],
+    scales: [f64; 3],
+) {
+    let mut terms = [const { std::mem::MaybeUninit::<(&[f64], [f64; 3])>::uninit() }; MAX_STAGES];
+    let mut n = 0;
+    for (j, kj) in ks.iter().enumerate() {
+        let w: [f64; 3] = std::array::from_fn(|m| weights[m].get(j).map_or(0.0, |&w| w));
+        if w.iter().any(|&w| w != 0.0) {
+            terms[n].write((kj.as_slice(), std::array::from_fn(|m| if w[m] != 0.0 { w[m] * scales[m] } else { 0.0 })));
+            n += 1;
+        }
+    }
+    // SAFETY: slots 0 .. n were written just above.
+    let terms = unsafe { std::slice::from_raw_parts(terms.as_ptr().cast::<(&[f64], [f64; 3])>(), n) };
+    let [a, b, c] = outs;
+    combine3_kernel([a.as_mut_slice(), b.as_mut_slice(), c.as_mut_slice()], bases, terms);
+}
+
+/// The vector kernel of [`combine3_slices`] (as [`combine_kernel`], three
+/// sums per value; a zero weight is a term skipped, as there: fusing it
+/// would turn a −0 sum into +0).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn combine3_kernel(mut o: [&mut [f64]; 3], base: [Option<&[f64]>; 3], terms: &[(&[f64], [f64; 3])]) {
+    let len = o[0].len();
+    assert!(o.iter().all(|x| x.len() == len), "the three outputs have one length");
+    // Blocks as in `combine_kernel`.
+    let mut i = combine3_blocks::<32>(&mut o, base, terms, 0);
+    i = combine3_blocks::<8>(&mut o, base, terms, i);
+    let [o0, o1, o2] = o;
+    for c in i..len {
+        let mut acc: [f64; 3] = std::array::from_fn(|m| base[m].map_or(0.0, |b| b[c]));
+        for &(k, w) in terms {
+            for m in 0..3 {
+                if w[m] != 0.0 {
+                    acc[m] = w[m].mul_add(k[c], acc[m]);
+                }
+            }
+        }
+        (o0[c], o1[c], o2[c]) = (acc[0], acc[1], acc[2]);
+    }
+}
+
+/// [`combine3_kernel`] over whole blocks of `B` values from `i`; returns
+/// where the blocks end. Block by block, one output after the other: the
+/// block's stage values come from the cache the first output read them
+/// into.
+#[inline(always)]
+fn combine3_blocks<const B: usize>(
+    o: &mut [&mut [f64]; 3],
+    base: [Option<&[f64]>; 3],
+    terms: &[(&[f64], [f64; 3])],
+    mut i: usize,
+) -> usize {
+    let len = o[0].len();
+    while i + B <= len {
+        for m in 0..3 {
+            let mut acc = [0.0; B];
+            if let Some(b) = base[m] {
+                acc.copy_from_slice(&b[i..i + B]);
+            }
+            for &(k, w) in terms {
+                let w = w[m];
+                if w != 0.0 {
+                    let k = &k[i..i + B];
+                    for j in 0..B {
+                        acc[j] = w.mul_add(k[j], acc[j]);
+                    }
+                }
+            }
+            o[m][i..i + B].copy_from_slice(&acc);
+        }
+        i += B;
+    }
+    i
+}
+
 /// Like [`combine`] from a zero base.
 #[inline]
 fn combine0<V: StateVec>(out: &mut V, ks: &[V], weights: &[f64], scale: f64) {
@@ -643,25 +738,36 @@ impl<V: StateVec> Stepper<V> {
     /// Computes the stages of a step of size `h` from `(t, y)` into `k`,
     /// leaving the new state in `yi`. `k[0]` must hold `f(t, y)`. The last
     /// (FSAL) stage is evaluated at the new state, so `k[s-1] = f(t + h, y_new)`.
+    /// The error test's two combinations (`r5`, `r3`) are made with the new
+    /// state, in one pass over the stages they share with it.
     fn stages<F: System<V>>(&mut self, f: &mut F, h: f64) {
         let tab = self.tab;
+        let last = tab.stages() - 1;
         for i in 1..tab.stages() {
             let (done, rest) = self.k.split_at_mut(i);
-            combine(&mut self.yi, Some(self.y.as_slice()), done, tab.a[i], h);
+            match tab.error {
+                tableau::ErrorEstimate::Dop853 { e5, e3 } if i == last => V::combine3(
+                    [&mut self.yi, &mut self.r5, &mut self.r3],
+                    [Some(self.y.as_slice()), None, None],
+                    done,
+                    [tab.a[i], e5, e3],
+                    [h, 1.0, 1.0],
+                ),
+                _ => combine(&mut self.yi, Some(self.y.as_slice()), done, tab.a[i], h),
+            }
             f.rhs(self.t + tab.c[i] * h, &self.yi, &mut rest[0]);
         }
         self.stats.evaluations += tab.stages() as u64 - 1;
     }
 
-    /// The error norm of the step just computed (new state in `yi`): the
-    /// largest over the cases of the state.
+    /// The error norm of the step just computed (new state in `yi`, the
+    /// error combinations in `r5`, `r3`, as [`Stepper::stages`] leaves them):
+    /// the largest over the cases of the state.
     fn error_norm(&mut self, h: f64) -> f64 {
         let st = self.settings;
         Self::weights_into(&mut self.wk, self.y.as_slice(), self.yi.as_slice(), st.atol, st.rtol);
         match self.tab.error {
-            tableau::ErrorEstimate::Dop853 { e5, e3 } => {
-                combine0(&mut self.r5, &self.k, e5, 1.0);
-                combine0(&mut self.r3, &self.k, e3, 1.0);
+            tableau::ErrorEstimate::Dop853 { .. } => {
                 let deno = |err5: f64, err3: f64| {
                     let d = err5 + 0.01 * err3;
                     if d <= 0.0 {

@@ -40,7 +40,7 @@ pub const FAST_MAX: f64 = 1.2676506002282294e30;
 #[inline(always)]
 pub fn fast_ok(x: f64) -> bool {
     let a = x.abs();
-    a >= FAST_MIN && a <= FAST_MAX
+    (FAST_MIN..=FAST_MAX).contains(&a)
 }
 
 /// 1/x from a single-precision seed and one third-order Newton correction,
@@ -118,7 +118,7 @@ mod tests {
     #[test]
     fn the_seed_alone_would_not_do() {
         // The correction is what brings the 24 bits to 53.
-        let x = 2155.123_456_789_f64;
+        let x = 2_155.123_456_789_f64;
         let seed = (1.0f32 / x as f32) as f64;
         assert!(ulps(seed, 1.0 / x) > 1 << 20);
         assert!(ulps(recip_fast(x), 1.0 / x) <= 2);

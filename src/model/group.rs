@@ -678,9 +678,9 @@ fn gamma_ddot<const IN: bool, R: RareAt>(
         out[i] = num * recip_fast(j);
     }
     if !ok {
-        for i in 0..n {
+        for (i, o) in out.iter_mut().enumerate() {
             let (num, j) = lane!(i);
-            out[i] = num * recip(j);
+            *o = num * recip(j);
         }
     }
 }
