@@ -12,7 +12,7 @@
 //! so a group of one lane is tested exactly like a single state laid out as
 //! `[lane components, shared components]`.
 
-use super::{combine3_slices, recip, Interpolant, StateVec, Stepper, System, MAX_STAGES};
+use super::{combine_n_slices, recip, Interpolant, StateVec, Stepper, System, MAX_STAGES};
 
 /// Most shared components a group state may have.
 pub const MAX_SHARED: usize = 8;
@@ -268,10 +268,17 @@ impl StateVec for Lanes {
         &self.data
     }
 
-    /// One pass over the stages for all three (see [`combine3_slices`]).
+    /// One pass over the stages for all the outputs (see
+    /// [`combine_n_slices`]).
     #[inline]
-    fn combine3(outs: [&mut Self; 3], bases: [Option<&[f64]>; 3], ks: &[Self], weights: [&[f64]; 3], scales: [f64; 3]) {
-        combine3_slices(outs, bases, ks, weights, scales)
+    fn combine_n<const M: usize>(
+        outs: [&mut Self; M],
+        bases: [Option<&[f64]>; M],
+        ks: &[Self],
+        weights: [&[f64]; M],
+        scales: [f64; M],
+    ) {
+        combine_n_slices(outs, bases, ks, weights, scales)
     }
 
     #[inline]

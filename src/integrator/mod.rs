@@ -102,13 +102,20 @@ pub trait StateVec: Clone {
         combine_slices(out, base, ks, weights, scale)
     }
 
-    /// The three combinations that end a step, over the same stages:
+    /// Several combinations over the same stages (the step's new state and
+    /// its two error combinations; the dense output's rows):
     /// `outs[m] = bases[m] + scales[m] · Σ_j weights[m][j] k_j`, each exactly
     /// as [`StateVec::combine`] makes it alone (the same terms in the same
     /// order, so the same bits); a state type may read each stage once for
-    /// all three.
+    /// all of them.
     #[inline]
-    fn combine3(outs: [&mut Self; 3], bases: [Option<&[f64]>; 3], ks: &[Self], weights: [&[f64]; 3], scales: [f64; 3]) {
+    fn combine_n<const M: usize>(
+        outs: [&mut Self; M],
+        bases: [Option<&[f64]>; M],
+        ks: &[Self],
+        weights: [&[f64]; M],
+        scales: [f64; M],
+    ) {
         for ((out, base), (w, scale)) in outs.into_iter().zip(bases).zip(weights.into_iter().zip(scales)) {
             Self::combine(out, base, ks, w, scale);
         }
@@ -526,69 +533,67 @@ fn combine_blocks<const B: usize>(o: &mut [f64], base: Option<&[f64]>, terms: &[
     i
 }
 
-/// [`StateVec::combine3`] over the flat arrays of any state, reading each
+/// [`StateVec::combine_n`] over the flat arrays of any state, reading each
 /// stage once: what [`combine_slices`] gives each output alone, to the bit
 /// (each output's nonzero terms, scaled as there, fused in stage order).
-pub(crate) fn combine3_slices<V: StateVec>(
-    outs: [&mut V; 3],
-    bases: [Option<&[f64]>; 3],
+pub(crate) fn combine_n_slices<V: StateVec, const M: usize>(
+    outs: [&mut V; M],
+    bases: [Option<&[f64]>; M],
     ks: &[V],
-    weights: [&[f64]; 3],
-    scales: [f64; 3],
+    weights: [&[f64]; M],
+    scales: [f64; M],
 ) {
-    let mut terms = [const { std::mem::MaybeUninit::<(&[f64], [f64; 3])>::uninit() }; MAX_STAGES];
+    let mut terms = [const { std::mem::MaybeUninit::<(&[f64], [f64; M])>::uninit() }; MAX_STAGES];
     let mut n = 0;
     for (j, kj) in ks.iter().enumerate() {
-        let w: [f64; 3] = std::array::from_fn(|m| weights[m].get(j).map_or(0.0, |&w| w));
+        let w: [f64; M] = std::array::from_fn(|m| weights[m].get(j).map_or(0.0, |&w| w));
         if w.iter().any(|&w| w != 0.0) {
             terms[n].write((kj.as_slice(), std::array::from_fn(|m| if w[m] != 0.0 { w[m] * scales[m] } else { 0.0 })));
             n += 1;
         }
     }
     // SAFETY: slots 0 .. n were written just above.
-    let terms = unsafe { std::slice::from_raw_parts(terms.as_ptr().cast::<(&[f64], [f64; 3])>(), n) };
-    let [a, b, c] = outs;
-    combine3_kernel([a.as_mut_slice(), b.as_mut_slice(), c.as_mut_slice()], bases, terms);
+    let terms = unsafe { std::slice::from_raw_parts(terms.as_ptr().cast::<(&[f64], [f64; M])>(), n) };
+    combine_n_kernel(outs.map(|o| o.as_mut_slice()), bases, terms);
 }
 
-/// The vector kernel of [`combine3_slices`] (as [`combine_kernel`], three
+/// The vector kernel of [`combine_n_slices`] (as [`combine_kernel`], `M`
 /// sums per value; a zero weight is a term skipped, as there: fusing it
 /// would turn a −0 sum into +0).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn combine3_kernel(mut o: [&mut [f64]; 3], base: [Option<&[f64]>; 3], terms: &[(&[f64], [f64; 3])]) {
+fn combine_n_kernel<const M: usize>(mut o: [&mut [f64]; M], base: [Option<&[f64]>; M], terms: &[(&[f64], [f64; M])]) {
     let len = o[0].len();
-    assert!(o.iter().all(|x| x.len() == len), "the three outputs have one length");
+    assert!(o.iter().all(|x| x.len() == len), "the outputs have one length");
     // Blocks as in `combine_kernel`.
-    let mut i = combine3_blocks::<32>(&mut o, base, terms, 0);
-    i = combine3_blocks::<8>(&mut o, base, terms, i);
-    let [o0, o1, o2] = o;
+    let mut i = combine_n_blocks::<32, M>(&mut o, base, terms, 0);
+    i = combine_n_blocks::<8, M>(&mut o, base, terms, i);
     for c in i..len {
-        let mut acc: [f64; 3] = std::array::from_fn(|m| base[m].map_or(0.0, |b| b[c]));
-        for &(k, w) in terms {
-            for m in 0..3 {
+        for m in 0..M {
+            let mut acc = base[m].map_or(0.0, |b| b[c]);
+            for &(k, w) in terms {
                 if w[m] != 0.0 {
-                    acc[m] = w[m].mul_add(k[c], acc[m]);
+                    acc = w[m].mul_add(k[c], acc);
                 }
             }
+            o[m][c] = acc;
         }
-        (o0[c], o1[c], o2[c]) = (acc[0], acc[1], acc[2]);
     }
 }
 
-/// [`combine3_kernel`] over whole blocks of `B` values from `i`; returns
+/// [`combine_n_kernel`] over whole blocks of `B` values from `i`; returns
 /// where the blocks end. Block by block, one output after the other: the
 /// block's stage values come from the cache the first output read them
 /// into.
 #[inline(always)]
-fn combine3_blocks<const B: usize>(
-    o: &mut [&mut [f64]; 3],
-    base: [Option<&[f64]>; 3],
-    terms: &[(&[f64], [f64; 3])],
+fn combine_n_blocks<const B: usize, const M: usize>(
+    o: &mut [&mut [f64]; M],
+    base: [Option<&[f64]>; M],
+    terms: &[(&[f64], [f64; M])],
     mut i: usize,
 ) -> usize {
     let len = o[0].len();
     while i + B <= len {
-        for m in 0..3 {
+        for m in 0..M {
             let mut acc = [0.0; B];
             if let Some(b) = base[m] {
                 acc.copy_from_slice(&b[i..i + B]);
@@ -746,7 +751,7 @@ impl<V: StateVec> Stepper<V> {
         for i in 1..tab.stages() {
             let (done, rest) = self.k.split_at_mut(i);
             match tab.error {
-                tableau::ErrorEstimate::Dop853 { e5, e3 } if i == last => V::combine3(
+                tableau::ErrorEstimate::Dop853 { e5, e3 } if i == last => V::combine_n(
                     [&mut self.yi, &mut self.r5, &mut self.r3],
                     [Some(self.y.as_slice()), None, None],
                     done,
@@ -963,8 +968,17 @@ impl LastStep {
                 c2[i] = dy * 2.0 - (k0[i] + ks[i]) * h;
             }
         }
-        for (i, row) in tab.dense.d.iter().enumerate() {
-            combine0(&mut dense.coef[3 + i], k, row, h);
+        match tab.dense.d {
+            // DOP853's four rows over the same stages, in one pass.
+            [d0, d1, d2, d3] => {
+                let [_, _, _, c3, c4, c5, c6] = &mut dense.coef;
+                V::combine_n([c3, c4, c5, c6], [None; 4], k, [d0, d1, d2, d3], [h; 4]);
+            }
+            rows => {
+                for (i, row) in rows.iter().enumerate() {
+                    combine0(&mut dense.coef[3 + i], k, row, h);
+                }
+            }
         }
         dense.n_coef = 3 + tab.dense.d.len();
         dense.t0 = self.t_old;
