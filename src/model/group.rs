@@ -242,6 +242,8 @@ trait RareAt: Copy {
     /// Sliced to `n` lanes, so a loop over them needs no bounds tests.
     fn sliced(self, n: usize) -> Self;
     fn at(&self, i: usize) -> Rare<f64>;
+    /// The one value of every lane, when the constants are held so.
+    fn uniform(&self) -> Option<Rare<f64>>;
 }
 
 impl RareAt for Rare<&[f64]> {
@@ -260,6 +262,11 @@ impl RareAt for Rare<&[f64]> {
         }
         rare_fields!(at)
     }
+
+    #[inline(always)]
+    fn uniform(&self) -> Option<Rare<f64>> {
+        None
+    }
 }
 
 impl RareAt for Rare<f64> {
@@ -271,6 +278,11 @@ impl RareAt for Rare<f64> {
     #[inline(always)]
     fn at(&self, _: usize) -> Rare<f64> {
         *self
+    }
+
+    #[inline(always)]
+    fn uniform(&self) -> Option<Rare<f64>> {
+        Some(*self)
     }
 }
 
@@ -315,6 +327,9 @@ pub struct Group {
     uniform: Option<Rare<f64>>,
     /// −2M, as in J̇ of the single-case model.
     minus_2m: f64,
+    /// The smallest and largest per-case term of J after exit (a subset's
+    /// lie within), to test every lane's J for the fast reciprocal at once.
+    j_out_range: (f64, f64),
 }
 
 impl Group {
@@ -357,7 +372,9 @@ impl Group {
         }
         let minus_2m = -2.0 * lead.gun.M;
         let uniform = q.uniform();
-        Group { lead, info, own: l, rare: q, uniform, minus_2m }
+        let j_out_range =
+            l.j_out_term.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| (lo.min(x), hi.max(x)));
+        Group { lead, info, own: l, rare: q, uniform, minus_2m, j_out_range }
     }
 
     pub fn len(&self) -> usize {
@@ -474,6 +491,7 @@ impl Group {
             x,
             vr,
             m_g_cos: m.m_g_cos,
+            j_out_range: self.j_out_range,
         };
         let bore = phase.bore;
         match r {
@@ -572,6 +590,7 @@ struct Shared {
     x: f64,
     vr: f64,
     m_g_cos: f64,
+    j_out_range: (f64, f64),
 }
 
 /// J(t) of one lane (the single-case [`Model::inertia`], term by term).
@@ -644,7 +663,7 @@ fn gamma_ddot<const IN: bool, R: RareAt>(
     let r = r.sliced(n);
     let (k, cc, d, de, jout) = (&c.k[..n], &c.c[..n], &c.d[..n], &c.d_plus_e[..n], &c.j_out_term[..n]);
     let (gamma, gamma_dot) = (&gamma[..n], &gamma_dot[..n]);
-    let Shared { f, minus_m_vdot, weight_x, big_m, minus_2m_v, s, v, x, vr, m_g_cos } = *sh;
+    let Shared { f, minus_m_vdot, weight_x, big_m, minus_2m_v, s, v, x, vr, m_g_cos, j_out_range } = *sh;
     let bore = if IN { Bore::In } else { Bore::Out };
     // The lane's γ̈ times J, and J (a macro, so both loops below have it
     // inline: as a closure it was called, not vectorised).
@@ -667,9 +686,26 @@ fn gamma_ddot<const IN: bool, R: RareAt>(
             ((-k[i]).mul_add(gamma[i], num), j)
         }};
     }
-    // 1/J by the fast reciprocal in every lane, then (in the rare group
-    // with a J outside its range) every lane again by `recip`, which gives
-    // the others the same bits: a lane's γ̈ never depends on its group.
+    // With the constants uniform, whether every lane's J is in the fast
+    // reciprocal's range is known from the extremes: J is one value in the
+    // bore, and after exit J_i = (J_k0 + ΔJ_R) − term_i, monotone in the
+    // term (so is its rounding), between the values at the group's extreme
+    // terms. Then no lane needs testing.
+    let all_fast = r.uniform().is_some_and(|q| {
+        let (lo, hi) = (inertia(bore, q, j_out_range.1, big_m, s, x), inertia(bore, q, j_out_range.0, big_m, s, x));
+        fast_ok(lo) && fast_ok(hi) && (lo > 0.0) == (hi > 0.0)
+    });
+    if all_fast {
+        for i in 0..n {
+            let (num, j) = lane!(i);
+            dgamma[i] = gamma_dot[i];
+            out[i] = num * recip_fast(j);
+        }
+        return;
+    }
+    // Otherwise 1/J by the fast reciprocal in every lane, then (in the rare
+    // group with a J outside its range) every lane again by `recip`, which
+    // gives the others the same bits: a lane's γ̈ never depends on its group.
     let mut ok = true;
     for i in 0..n {
         let (num, j) = lane!(i);
