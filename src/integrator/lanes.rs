@@ -699,4 +699,69 @@ mod tests {
         assert_eq!(c.as_ptr() as usize % 64, 0);
         assert_eq!(&c[..], &v[..]);
     }
+
+    /// The fused pass gives each output what its own combination gives,
+    /// to the bit: for group sizes that exercise the wide blocks, the
+    /// narrow ones and the single values, with zero weights (a skipped
+    /// term, not a fused ±0) and −0 stage values among the terms.
+    #[test]
+    fn several_combinations_in_one_pass_are_each_combination_alone() {
+        use rand::rngs::ChaCha8Rng;
+        use rand::{RngExt, SeedableRng};
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for lanes in [1, 7, 8, 13, 32, 40, 77, 256, 261] {
+            let ks: Vec<Lanes> = (0..12)
+                .map(|_| {
+                    let mut k = Lanes::zeros(4, 2, lanes);
+                    for x in k.as_mut_slice() {
+                        *x = match rng.random_range(0..10) {
+                            0 => -0.0,
+                            1 => 0.0,
+                            _ => rng.random_range(-1e3..1e3),
+                        };
+                    }
+                    k
+                })
+                .collect();
+            // A stage some outputs weigh 0 holds an infinity: for them a
+            // term skipped leaves the sums finite, a fused 0·∞ would not.
+            let mut ks = ks;
+            let last = ks[4].as_slice().len() - 1;
+            ks[4].as_mut_slice()[last] = f64::INFINITY;
+            let base = {
+                let mut b = Lanes::zeros(4, 2, lanes);
+                b.as_mut_slice().iter_mut().for_each(|x| *x = rng.random_range(-1.0..1.0));
+                b
+            };
+            // Each output has its own zero weights: outputs 0 and 3 weigh
+            // stage 4 (which holds the ∞) 0, outputs 1 and 2 do not.
+            let weights: Vec<Vec<f64>> = (0..4)
+                .map(|m| {
+                    (0..12).map(|j| if (j + m % 3) % 3 == 1 { 0.0 } else { rng.random_range(-5.0..5.0) }).collect()
+                })
+                .collect();
+            let scales = [1e-3, 1.0, 0.37, 2.5];
+            let bases = [Some(base.as_slice()), None, Some(base.as_slice()), None];
+            let mut fused: Vec<Lanes> = (0..4).map(|_| Lanes::zeros(4, 2, lanes)).collect();
+            {
+                let [a, b, c, d] = &mut fused[..] else { unreachable!() };
+                Lanes::combine_n(
+                    [a, b, c, d],
+                    bases,
+                    &ks,
+                    [&weights[0], &weights[1], &weights[2], &weights[3]],
+                    scales,
+                );
+            }
+            for m in 0..4 {
+                let mut alone = Lanes::zeros(4, 2, lanes);
+                Lanes::combine(&mut alone, bases[m], &ks, &weights[m], scales[m]);
+                let same = fused[m].as_slice().iter().zip(alone.as_slice()).all(|(x, y)| x.to_bits() == y.to_bits());
+                assert!(same, "{lanes} lanes, output {m}");
+                if m == 0 || m == 3 {
+                    assert!(fused[m].as_slice().iter().all(|x| x.is_finite()), "{lanes} lanes, output {m}: ∞ skipped");
+                }
+            }
+        }
+    }
 }
