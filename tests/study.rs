@@ -89,7 +89,7 @@ fn string_axes_set_the_options() {
     );
     assert!(!p.columns[0].numeric);
     let c = p.case(2);
-    assert_eq!(c.values, [FieldValue::Str("gas_momentum".into()), FieldValue::Str("none".into())]);
+    assert_eq!(c.values[..], [FieldValue::Str("gas_momentum".into()), FieldValue::Str("none".into())]);
     assert_eq!(c.gun.unwrap().bore_moment, BoreMoment::GasMomentum);
     assert_eq!(p.variants()["bore_moment"], serde_json::json!(["paper", "gas_momentum"]));
     assert_eq!(p.variants()["recoil.model"], serde_json::json!(["hydraulic"]));

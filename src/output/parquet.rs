@@ -29,7 +29,7 @@ pub const META_TABLE: &str = "backlash.table";
 pub struct CaseRow {
     pub id: u64,
     /// Values of the plan's axis columns.
-    pub values: Vec<FieldValue>,
+    pub values: crate::study::plan::CaseValues,
     /// The reductions, or why the case failed.
     pub outcome: Result<Reductions, String>,
 }

@@ -121,12 +121,17 @@ enum ColumnSource {
     SampleRole,
 }
 
+/// A case's column values: inline for up to four columns (the usual k × ζ
+/// × e × d study), so making a case allocates nothing for them, and the
+/// writer thread frees nothing a worker allocated.
+pub type CaseValues = smallvec::SmallVec<[FieldValue; 4]>;
+
 /// One concrete case.
 #[derive(Debug, Clone)]
 pub struct Case {
     pub id: u64,
     /// Values of the plan's columns, in column order.
-    pub values: Vec<FieldValue>,
+    pub values: CaseValues,
     /// The validated gun, or why this case's gun is invalid.
     pub gun: Result<Gun, GunError>,
 }
