@@ -451,9 +451,10 @@ struct SharedSquares {
     n: usize,
 }
 
-/// `sa += (a·w)²`, `sb += (b·w)²`, elementwise (each a fused multiply-add) (`sa = …`, `sb = …` for the
-/// `FIRST` component); for the `LAST` one, then the shared terms `t` one
-/// at a time, in order (every lane adds them after its own components).
+/// `sa += (a·w)²`, `sb += (b·w)²`, elementwise, each a fused multiply-add
+/// (`sa = …`, `sb = …` for the `FIRST` component); for the `LAST` one,
+/// then the shared terms `t` one at a time, in order (every lane adds them
+/// after its own components).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 fn sum_squares<const FIRST: bool, const LAST: bool>(
     sa: &mut [f64],
