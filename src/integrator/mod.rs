@@ -559,7 +559,9 @@ pub(crate) fn combine_n_slices<V: StateVec, const M: usize>(
 
 /// The vector kernel of [`combine_n_slices`] (as [`combine_kernel`], `M`
 /// sums per value; a zero weight is a term skipped, as there: fusing it
-/// would turn a −0 sum into +0).
+/// would turn a −0 sum into +0 and a 0·∞ into NaN). [`combine_kernel`]
+/// stays apart for one output: without this kernel's test of each weight
+/// it takes 4 % fewer instructions in all (`cg20k`).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 fn combine_n_kernel<const M: usize>(mut o: [&mut [f64]; M], base: [Option<&[f64]>; M], terms: &[(&[f64], [f64; M])]) {
     let len = o[0].len();
