@@ -269,7 +269,7 @@ impl StateVec for Lanes {
     }
 
     /// One pass over the stages for all the outputs (see
-    /// [`combine_n_slices`]).
+    /// `combine_n_slices` in the integrator).
     #[inline]
     fn combine_n<const M: usize>(
         outs: [&mut Self; M],
