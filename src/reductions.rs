@@ -101,7 +101,15 @@ impl Reductions {
 
     /// The floating-point columns as (name, value), for comparisons.
     pub fn values(&self) -> [(&'static str, f64); 22] {
-        let v = [
+        let v = self.floats();
+        std::array::from_fn(|i| (Self::COLUMNS[i], v[i]))
+    }
+
+    /// Every column's value as a float, in [`Reductions::COLUMNS`] order
+    /// (what the cases table's writer reads, a row at a time).
+    #[inline]
+    pub fn floats(&self) -> [f64; 22] {
+        [
             self.gamma_max,
             self.t_gamma_max,
             self.gamma_min,
@@ -124,8 +132,7 @@ impl Reductions {
             self.gear_engagements as f64,
             self.engagement_speed_max,
             self.t_free,
-        ];
-        std::array::from_fn(|i| (Self::COLUMNS[i], v[i]))
+        ]
     }
 }
 

@@ -7,8 +7,8 @@ use std::path::Path;
 
 use anyhow::Context as _;
 use polars::prelude::{
-    BatchedWriter, Column, CompatLevel, DataFrame, DataType, KeyValueMetadata, NamedFrom, ParquetCompression,
-    ParquetReader, ParquetWriter, SerReader, Series, StatisticsOptions,
+    BatchedWriter, Column, CompatLevel, DataFrame, DataType, KeyValueMetadata, NamedFrom, NamedFromOwned,
+    ParquetCompression, ParquetReader, ParquetWriter, SerReader, Series, StatisticsOptions,
 };
 
 use polars_parquet::parquet::page::CompressedPage;
@@ -100,6 +100,142 @@ fn write_options() -> polars_parquet::write::WriteOptions {
         compression: compression().into(),
         data_page_size: None,
     }
+}
+
+/// The pages of a `Float64` column, plainly encoded, as polars' writer
+/// makes them with `options` but with their statistics computed here:
+/// polars' min/max kernel for floats is a scalar fold (7 ns a value, 1.7 %
+/// of `bench_1m`'s CPU); [`float_statistics`] gives the same values.
+fn float64_pages(
+    array: &dyn polars_arrow::array::Array,
+    type_: &polars_parquet::write::ParquetType,
+    options: polars_parquet::write::WriteOptions,
+) -> polars::prelude::PolarsResult<Vec<polars_parquet::write::Page>> {
+    use polars_arrow::array::PrimitiveArray;
+    use polars_parquet::parquet::page::{DataPage, DataPageHeader};
+    use polars_parquet::parquet::CowBuffer;
+    use polars_parquet::write::{array_to_columns, Encoding, Page};
+    let values: &PrimitiveArray<f64> = array.as_any().downcast_ref().expect("a Float64 array");
+    let bare = polars_parquet::write::WriteOptions {
+        statistics: StatisticsOptions {
+            min_value: false,
+            max_value: false,
+            distinct_count: false,
+            null_count: false,
+            ..options.statistics
+        },
+        ..options
+    };
+    let mut pages = Vec::new();
+    // Each page holds the next rows of the column (a long column is cut
+    // into several); its statistics are those of its own rows.
+    let mut first = 0;
+    for leaf in array_to_columns(array, type_.clone(), bare, &[Encoding::Plain])? {
+        for page in leaf {
+            let page = match page? {
+                Page::Data(mut p) if options.has_statistics() => {
+                    let rows = p.num_rows.expect("a flat column's page counts its rows");
+                    let stats = float_statistics(&values.clone().sliced(first, rows), &options.statistics);
+                    first += rows;
+                    let serialized = polars_parquet::parquet::statistics::PrimitiveStatistics::<f64> {
+                        primitive_type: p.descriptor.primitive_type.clone(),
+                        null_count: stats.null_count,
+                        distinct_count: None,
+                        min_value: stats.min,
+                        max_value: stats.max,
+                    }
+                    .serialize();
+                    let header = match p.header().clone() {
+                        DataPageHeader::V1(mut h) => {
+                            h.statistics = Some(serialized);
+                            DataPageHeader::V1(h)
+                        }
+                        DataPageHeader::V2(mut h) => {
+                            h.statistics = Some(serialized);
+                            DataPageHeader::V2(h)
+                        }
+                    };
+                    let buffer = std::mem::take(p.buffer_mut());
+                    Page::Data(DataPage::new(header, CowBuffer::Owned(buffer), p.descriptor.clone(), rows))
+                }
+                other => other,
+            };
+            pages.push(page);
+        }
+    }
+    Ok(pages)
+}
+
+/// A float page's statistics, as polars computes them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct FloatStatistics {
+    null_count: Option<i64>,
+    min: Option<f64>,
+    max: Option<f64>,
+}
+
+/// The statistics of `values` that `options` asks for, exactly as polars'
+/// writer gives them: over the valid values, the first NaN met (its bits
+/// as they are) as both minimum and maximum when there is one, otherwise
+/// the least and greatest value; then a zero minimum written as −0 and a
+/// zero maximum as +0, as Parquet asks. None without a valid value.
+fn float_statistics(values: &polars_arrow::array::PrimitiveArray<f64>, options: &StatisticsOptions) -> FloatStatistics {
+    use polars_arrow::array::Array as _;
+    let nulls = values.null_count();
+    let (min, max) = if nulls == 0 {
+        min_max(values.values())
+    } else {
+        // A page with failed cases: the plain fold over its valid values.
+        let mut valid = values.non_null_values_iter();
+        match valid.next() {
+            None => (None, None),
+            Some(first) => {
+                let (lo, hi) = valid.fold((first, first), |(lo, hi), x| {
+                    (if lo < x || lo.is_nan() { lo } else { x }, if hi > x || hi.is_nan() { hi } else { x })
+                });
+                (Some(lo), Some(hi))
+            }
+        }
+    };
+    let norm = |x: f64, zero: f64| if x == 0.0 { zero } else { x };
+    FloatStatistics {
+        null_count: options.null_count.then_some(nulls as i64),
+        min: min.filter(|_| options.min_value).map(|x| norm(x, -0.0)),
+        max: max.filter(|_| options.max_value).map(|x| norm(x, 0.0)),
+    }
+}
+
+/// The least and greatest of `xs` (the first NaN, if any, as both), in a
+/// loop the compiler vectorises: eight running minima and maxima, and a
+/// flag for a NaN, which is then looked up.
+fn min_max(xs: &[f64]) -> (Option<f64>, Option<f64>) {
+    if xs.is_empty() {
+        return (None, None);
+    }
+    const W: usize = 8;
+    let (mut lo, mut hi, mut nan) = ([f64::INFINITY; W], [f64::NEG_INFINITY; W], [false; W]);
+    let blocks = xs.chunks_exact(W);
+    let tail = blocks.remainder();
+    for b in blocks {
+        for i in 0..W {
+            let x = b[i];
+            lo[i] = if x < lo[i] { x } else { lo[i] };
+            hi[i] = if x > hi[i] { x } else { hi[i] };
+            nan[i] |= x.is_nan();
+        }
+    }
+    for (i, &x) in tail.iter().enumerate() {
+        lo[i] = if x < lo[i] { x } else { lo[i] };
+        hi[i] = if x > hi[i] { x } else { hi[i] };
+        nan[i] |= x.is_nan();
+    }
+    if nan.iter().any(|&n| n) {
+        let first = *xs.iter().find(|x| x.is_nan()).expect("a NaN was seen");
+        return (Some(first), Some(first));
+    }
+    let lo = lo.iter().fold(f64::INFINITY, |a, &x| if x < a { x } else { a });
+    let hi = hi.iter().fold(f64::NEG_INFINITY, |a, &x| if x > a { x } else { a });
+    (Some(lo), Some(hi))
 }
 
 /// The file under a [`TableWriter`], buffered: the Parquet writer writes
@@ -196,11 +332,17 @@ impl TableWriter {
             }
             // A column's pages, compressed (a flat column is one leaf).
             let encode = |(array, type_): (&polars::prelude::ArrayRef, &polars_parquet::write::ParquetType)| {
+                let mut pages = Vec::new();
+                if array.dtype() == &ArrowDataType::Float64 {
+                    for page in float64_pages(array.as_ref(), type_, options)? {
+                        pages.push(compress(page, Vec::new(), options.compression)?);
+                    }
+                    return PolarsResult::Ok(pages);
+                }
                 let encoding = match array.dtype() {
-                    ArrowDataType::Float64 | ArrowDataType::Float32 => vec![Encoding::Plain],
+                    ArrowDataType::Float32 => vec![Encoding::Plain],
                     other => get_dtype_encoding(other),
                 };
-                let mut pages = Vec::new();
                 for leaf in array_to_columns(array, type_.clone(), options, &encoding)? {
                     for page in leaf {
                         pages.push(compress(page?, Vec::new(), options.compression)?);
@@ -384,7 +526,9 @@ pub fn series_frame(r: &SeriesRows) -> anyhow::Result<DataFrame> {
 pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Result<DataFrame> {
     let n = rows.len();
     let mut cols = Vec::with_capacity(3 + axis_columns.len() + Reductions::COLUMNS.len());
-    cols.push(Column::new("case_id".into(), rows.iter().map(|r| r.id).collect::<Vec<u64>>()));
+    // Columns of plain values are handed to polars as they are
+    // (`Series::new` would copy them).
+    cols.push(owned("case_id", rows.iter().map(|r| r.id).collect::<Vec<u64>>()));
     for (j, c) in axis_columns.iter().enumerate() {
         let col = if c.index {
             let v: Vec<u32> = rows
@@ -394,7 +538,7 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
                     FieldValue::Str(_) => u32::MAX,
                 })
                 .collect();
-            Column::new(c.name.as_str().into(), v)
+            owned(&c.name, v)
         } else if c.numeric {
             let v: Vec<f64> = rows
                 .iter()
@@ -403,7 +547,7 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
                     FieldValue::Str(_) => f64::NAN,
                 })
                 .collect();
-            Column::new(c.name.as_str().into(), v)
+            owned(&c.name, v)
         } else {
             let v: Vec<String> = rows
                 .iter()
@@ -433,9 +577,9 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
     // without its capacity, and every column but one grow by copying).
     let mut values: Vec<Vec<f64>> = (0..Reductions::COLUMNS.len()).map(|_| Vec::with_capacity(n)).collect();
     for r in rows {
-        let v = r.outcome.as_ref().ok().map(Reductions::values);
-        for (k, col) in values.iter_mut().enumerate() {
-            col.push(v.as_ref().map_or(f64::NAN, |v| v[k].1));
+        match &r.outcome {
+            Ok(x) => values.iter_mut().zip(x.floats()).for_each(|(col, v)| col.push(v)),
+            Err(_) => values.iter_mut().for_each(|col| col.push(f64::NAN)),
         }
     }
     for (k, name) in Reductions::COLUMNS.iter().enumerate() {
@@ -445,6 +589,8 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
         } else if *name == "gear_engagements" {
             let v = rows.iter().map(|r| r.outcome.as_ref().ok().map(|x| x.gear_engagements));
             optional_column(name, all_ok, v)
+        } else if all_ok {
+            owned(name, std::mem::take(&mut values[k]))
         } else {
             let v = std::mem::take(&mut values[k]).into_iter().zip(rows).map(|(v, r)| r.outcome.is_ok().then_some(v));
             optional_column(name, all_ok, v)
@@ -452,6 +598,14 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
         cols.push(col);
     }
     Ok(DataFrame::new(n, cols)?)
+}
+
+/// A column that takes `values` as its buffer.
+fn owned<T>(name: &str, values: Vec<T>) -> Column
+where
+    Series: NamedFromOwned<Vec<T>>,
+{
+    Series::from_vec(name.into(), values).into()
 }
 
 /// A column of optional values; `none_missing` says that every value is
@@ -575,12 +729,26 @@ mod tests {
         let id: Vec<u64> = (0..n as u64).collect();
         let pos: Vec<u32> = (0..n as u32).map(|i| i % 4).collect();
         let status: Vec<&str> = (0..n).map(|i| if i % 11 == 0 { "failed" } else { "ok" }).collect();
+        // Floats whose statistics are computed here, not by polars: nulls,
+        // zeros of both signs, infinities, a NaN with other bits first.
+        let opt: Vec<Option<f64>> =
+            (0..n).map(|i| if i % 5 == 0 { None } else { Some([-0.0, 0.0, 3.5, -2.0][i % 4]) }).collect();
+        let zeros: Vec<f64> = (0..n).map(|i| [0.0, -0.0, 0.0][i % 3]).collect();
+        let odd_nan = f64::from_bits(0xfff8_0000_0000_0001);
+        let nan_first: Vec<f64> = (0..n).map(|i| if i == 0 { odd_nan } else { i as f64 }).collect();
+        let inf: Vec<f64> = (0..n).map(|i| [f64::INFINITY, -1.0, f64::NEG_INFINITY][i % 3]).collect();
+        let none: Vec<Option<f64>> = vec![None; n];
         let cols = vec![
             Column::new("case_id".into(), &id),
             Column::new("k".into(), &k),
             Column::new("k_index".into(), &pos),
             Column::new("status".into(), &status),
             Column::new("gamma_max".into(), &g),
+            Column::new("opt".into(), &opt),
+            Column::new("zeros".into(), &zeros),
+            Column::new("nan_first".into(), &nan_first),
+            Column::new("inf".into(), &inf),
+            Column::new("none".into(), &none),
         ];
         let df = DataFrame::new(n, cols).unwrap();
         let mut t = TableWriter::create(&path, vec![]).unwrap();
@@ -596,5 +764,61 @@ mod tests {
         pool.install(|| t.write_parallel(&df)).unwrap();
         t.finish(df.clear()).unwrap();
         assert!(std::fs::read(&par).unwrap() == polars, "the same bytes encoded in parallel");
+    }
+
+    #[test]
+    fn a_long_float_column_has_each_page_s_own_statistics() {
+        // 300 000 floats are cut into several pages; the NaN and the least
+        // value lie in the last, a null in the first.
+        let dir = tempfile::tempdir().unwrap();
+        let n = 300_000;
+        let x: Vec<f64> = (0..n).map(|i| if i == 250_000 { f64::NAN } else { (i as f64).cos() }).collect();
+        let y: Vec<Option<f64>> = (0..n).map(|i| if i == 3 { None } else { Some(-(i as f64)) }).collect();
+        let df = DataFrame::new(n, vec![Column::new("x".into(), &x), Column::new("y".into(), &y)]).unwrap();
+        let path = dir.path().join("t.parquet");
+        let mut t = TableWriter::create(&path, vec![]).unwrap();
+        t.write(&df).unwrap();
+        t.finish(df.clear()).unwrap();
+        let polars = written_by_polars(&df, &dir.path().join("p.parquet"));
+        let ours = std::fs::read(&path).unwrap();
+        let pages = RowGroups::open(&path).unwrap().encoded(0).unwrap().columns[0].len();
+        assert!(pages > 1, "the column is cut into pages ({pages})");
+        assert!(ours == polars, "the same bytes as polars' writer");
+    }
+
+    #[test]
+    fn float_minima_and_maxima_are_polars_fold_s() {
+        // Every length up to three blocks of the vectorised loop, a NaN or
+        // a zero at every position.
+        let fold = |xs: &[f64]| {
+            xs.iter().copied().map(|x| (x, x)).reduce(|(lo, hi), (x, _)| {
+                (if lo < x || lo.is_nan() { lo } else { x }, if hi > x || hi.is_nan() { hi } else { x })
+            })
+        };
+        for n in 0..27 {
+            for special in [None, Some(f64::NAN), Some(f64::from_bits(0x7ff0_0000_0000_0042)), Some(-0.0)] {
+                for at in 0..n.max(1) {
+                    let mut xs: Vec<f64> = (0..n).map(|i| ((i * 7919) % 23) as f64 - 11.0).collect();
+                    if let (Some(s), true) = (special, at < n) {
+                        xs[at] = s;
+                        // Another NaN after the first: the first one's bits count.
+                        if s.is_nan() && at + 1 < n {
+                            xs[n - 1] = f64::from_bits(0xfff8_0000_0000_0007);
+                        }
+                    }
+                    let want = fold(&xs);
+                    let got = min_max(&xs);
+                    let bits = |x: Option<f64>| x.map(f64::to_bits);
+                    match want {
+                        None => assert_eq!(got, (None, None)),
+                        Some((lo, hi)) if lo.is_nan() => {
+                            assert_eq!((bits(got.0), bits(got.1)), (Some(lo.to_bits()), Some(hi.to_bits())))
+                        }
+                        // Zeros of either sign are written as −0 and +0.
+                        Some((lo, hi)) => assert_eq!(got, (Some(lo), Some(hi)), "{xs:?}"),
+                    }
+                }
+            }
+        }
     }
 }
