@@ -489,8 +489,9 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             let mut n = Counts::default();
             for batch in rx {
                 // Each chunk is encoded once, into its part; the tables get
-                // the part's row groups as they are.
-                let k = match batch {
+                // the part's row groups as they are: as just encoded, or
+                // read back from the part of an earlier run.
+                match batch {
                     Batch::Solved(k, rows, srows) => {
                         let df = cases_frame(&plan.columns, &rows)?;
                         let sdf = if series.is_some() { Some(series_frame(&srows)?) } else { None };
@@ -499,18 +500,20 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                         // last chunk: the run waits for these alone.
                         let parallel = k + 2 >= last_chunk;
                         let write = || work.write_part(k, &df, sdf.as_ref(), &meta.pairs("part"), parallel);
-                        if parallel { workers.install(write) } else { write() }?;
+                        let (encoded, sencoded) = if parallel { workers.install(write) } else { write() }?;
                         n.add(&df)?;
-                        k
+                        Work::append(&mut cases, &encoded, &no_cases)?;
+                        if let (Some(w), Some(s)) = (series.as_mut(), sencoded) {
+                            n.series_rows += Work::append(w, &s, &no_series)?;
+                        }
                     }
                     Batch::Stored(k) => {
                         n.add(&work.read_part_cases(k)?)?;
-                        k
+                        work.copy_part("cases", k, &mut cases, &no_cases)?;
+                        if let Some(w) = series.as_mut() {
+                            n.series_rows += work.copy_part("series", k, w, &no_series)?;
+                        }
                     }
-                };
-                work.copy_part("cases", k, &mut cases, &no_cases)?;
-                if let Some(w) = series.as_mut() {
-                    n.series_rows += work.copy_part("series", k, w, &no_series)?;
                 }
             }
             cases.finish(no_cases)?;

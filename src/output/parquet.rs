@@ -307,17 +307,24 @@ impl TableWriter {
     /// was a fixed cost per float column and row group: 3 % of `bench_1m`'s
     /// CPU, 8 % of a one-case run (BENCHMARKS.md).
     pub fn write(&mut self, df: &DataFrame) -> anyhow::Result<()> {
-        self.write_encoded(df, false)
+        self.write_encoded(df, false).map(drop)
     }
 
     /// [`TableWriter::write`], each column encoded and compressed as a task
     /// of the current rayon pool: for a writer that would otherwise keep
     /// the run waiting, its workers being idle (a run's last chunks).
     pub fn write_parallel(&mut self, df: &DataFrame) -> anyhow::Result<()> {
-        self.write_encoded(df, true)
+        self.write_encoded(df, true).map(drop)
     }
 
-    fn write_encoded(&mut self, df: &DataFrame, parallel: bool) -> anyhow::Result<()> {
+    /// [`TableWriter::write`] (on the current rayon pool if `parallel`),
+    /// returning the row groups as encoded, for another table of the same
+    /// schema to take as they are ([`TableWriter::copy`]).
+    pub fn write_kept(&mut self, df: &DataFrame, parallel: bool) -> anyhow::Result<Vec<EncodedRowGroup>> {
+        self.write_encoded(df, parallel)
+    }
+
+    fn write_encoded(&mut self, df: &DataFrame, parallel: bool) -> anyhow::Result<Vec<EncodedRowGroup>> {
         use polars::prelude::{ArrowDataType, PolarsResult};
         use polars_parquet::write::{array_to_columns, compress, get_dtype_encoding, Encoding};
         use rayon::prelude::*;
@@ -326,6 +333,7 @@ impl TableWriter {
         let options = write_options();
         let w = self.writer.as_mut().expect("writer started");
         let fields = w.parquet_schema().fields().to_vec();
+        let mut written = Vec::new();
         for batch in df.iter_chunks(CompatLevel::newest(), false) {
             if batch.is_empty() {
                 continue;
@@ -355,10 +363,12 @@ impl TableWriter {
             } else {
                 batch.columns().iter().zip(&fields).map(encode).collect()
             };
-            w.write_row_group(batch.len() as u64, &columns.with_context(what)?).with_context(what)?;
+            let columns = columns.with_context(what)?;
+            w.write_row_group(batch.len() as u64, &columns).with_context(what)?;
+            written.push(EncodedRowGroup { rows: batch.len(), columns });
         }
         self.rows += df.height() as u64;
-        Ok(())
+        Ok(written)
     }
 
     /// Appends a row group encoded by another writer of the same schema

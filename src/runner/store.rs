@@ -25,7 +25,7 @@ use polars::prelude::DataFrame;
 use serde::{Deserialize, Serialize};
 
 use crate::error::InputError;
-use crate::output::parquet::{read, RowGroups, TableWriter};
+use crate::output::parquet::{read, EncodedRowGroup, RowGroups, TableWriter};
 use crate::output::write_atomic;
 use crate::study::Plan;
 
@@ -303,7 +303,9 @@ impl Work {
 
     /// Writes chunk `k`'s parts: series first, then cases, whose presence
     /// marks the chunk done. `parallel`: each column encoded as a task of
-    /// the current rayon pool ([`TableWriter::write_parallel`]).
+    /// the current rayon pool ([`TableWriter::write_parallel`]). Returns
+    /// the parts' row groups as encoded (cases, then series), for the
+    /// tables to take as they are, as [`Work::copy_part`] would read them.
     pub fn write_part(
         &self,
         k: usize,
@@ -311,17 +313,32 @@ impl Work {
         series: Option<&DataFrame>,
         meta: &[(String, String)],
         parallel: bool,
-    ) -> anyhow::Result<()> {
-        let write = |t: &mut TableWriter, df: &DataFrame| if parallel { t.write_parallel(df) } else { t.write(df) };
-        if let Some(s) = series {
-            let mut t = TableWriter::create(&self.part("series", k), meta.to_vec())?;
-            write(&mut t, s)?;
-            t.finish(s.clone())?;
-        }
+    ) -> anyhow::Result<(Vec<EncodedRowGroup>, Option<Vec<EncodedRowGroup>>)> {
+        let series = match series {
+            Some(s) => {
+                let mut t = TableWriter::create(&self.part("series", k), meta.to_vec())?;
+                let written = t.write_kept(s, parallel)?;
+                t.finish(s.clone())?;
+                Some(written)
+            }
+            None => None,
+        };
         let mut t = TableWriter::create(&self.part("cases", k), meta.to_vec())?;
-        write(&mut t, cases)?;
+        let written = t.write_kept(cases, parallel)?;
         t.finish(cases.clone())?;
-        Ok(())
+        Ok((written, series))
+    }
+
+    /// Appends row groups as encoded (those [`Work::write_part`] returns)
+    /// to `table`, skipping empty ones as [`Work::copy_part`] does; `like`
+    /// is an empty frame of the table's schema. Returns the rows added.
+    pub fn append(table: &mut TableWriter, groups: &[EncodedRowGroup], like: &DataFrame) -> anyhow::Result<u64> {
+        let mut rows = 0;
+        for rg in groups.iter().filter(|rg| rg.rows > 0) {
+            rows += rg.rows as u64;
+            table.copy(like, rg)?;
+        }
+        Ok(rows)
     }
 
     /// Appends chunk `k`'s `kind` part (`cases` or `series`) to `table` as
