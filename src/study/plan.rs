@@ -725,27 +725,39 @@ impl Plan {
         self.indices_into(id, idx);
         let idx = &*idx;
         let (g, set_error) = self.spec_at(idx);
-        let values = self
-            .columns
-            .iter()
-            .map(|c| match &c.source {
+        // A field's value read from the spec inline; the other sources in
+        // a call of their own (as one closure, the loop called it per value).
+        let mut values = CaseValues::new();
+        for c in &self.columns {
+            values.push(match &c.source {
                 ColumnSource::Field(f) | ColumnSource::Sampled(f) => f.get(&g).unwrap_or(FieldValue::Num(f64::NAN)),
-                ColumnSource::SampleRow => {
-                    let (s, k) = self.sample.as_ref().expect("a sample column has a sample");
-                    FieldValue::Num(s.base[idx[*k]] as f64)
-                }
-                ColumnSource::SampleRole => {
-                    let (s, k) = self.sample.as_ref().expect("a sample column has a sample");
-                    FieldValue::Str(s.role(idx[*k]))
-                }
-                ColumnSource::Sign(s) => {
-                    let axis =
-                        self.axes.iter().zip(idx).filter(|(a, _)| a.kind == AxisKind::Sign).nth(*s).expect("sign axis");
-                    axis.0.values[*axis.1][0].clone()
-                }
-            })
-            .collect();
+                other => self.value_of(other, idx),
+            });
+        }
         Case { id, values, gun: self.validated(&g, set_error) }
+    }
+
+    /// A column's value at axis positions `idx` for the sources other than
+    /// a field: a sample's row and role, an axis's sign.
+    #[cold]
+    #[inline(never)]
+    fn value_of(&self, source: &ColumnSource, idx: &[usize]) -> FieldValue {
+        match source {
+            ColumnSource::Field(_) | ColumnSource::Sampled(_) => unreachable!("a field's value is read from the spec"),
+            ColumnSource::SampleRow => {
+                let (s, k) = self.sample.as_ref().expect("a sample column has a sample");
+                FieldValue::Num(s.base[idx[*k]] as f64)
+            }
+            ColumnSource::SampleRole => {
+                let (s, k) = self.sample.as_ref().expect("a sample column has a sample");
+                FieldValue::Str(s.role(idx[*k]))
+            }
+            ColumnSource::Sign(s) => {
+                let axis =
+                    self.axes.iter().zip(idx).filter(|(a, _)| a.kind == AxisKind::Sign).nth(*s).expect("sign axis");
+                axis.0.values[*axis.1][0].clone()
+            }
+        }
     }
 
     /// Only the validated gun of case `id` (what checking a whole plan needs).
