@@ -185,17 +185,8 @@ fn float_statistics(values: &polars_arrow::array::PrimitiveArray<f64>, options: 
     let (min, max) = if nulls == 0 {
         min_max(values.values())
     } else {
-        // A page with failed cases: the plain fold over its valid values.
-        let mut valid = values.non_null_values_iter();
-        match valid.next() {
-            None => (None, None),
-            Some(first) => {
-                let (lo, hi) = valid.fold((first, first), |(lo, hi), x| {
-                    (if lo < x || lo.is_nan() { lo } else { x }, if hi > x || hi.is_nan() { hi } else { x })
-                });
-                (Some(lo), Some(hi))
-            }
-        }
+        // A page with failed cases: over its valid values, gathered.
+        min_max(&values.non_null_values_iter().collect::<Vec<f64>>())
     };
     let norm = |x: f64, zero: f64| if x == 0.0 { zero } else { x };
     FloatStatistics {
@@ -347,24 +338,16 @@ impl TableWriter {
     /// was a fixed cost per float column and row group: 3 % of `bench_1m`'s
     /// CPU, 8 % of a one-case run (BENCHMARKS.md).
     pub fn write(&mut self, df: &DataFrame) -> anyhow::Result<()> {
-        self.write_encoded(df, false).map(drop)
+        self.write_kept(df, false).map(drop)
     }
 
-    /// [`TableWriter::write`], each column encoded and compressed as a task
-    /// of the current rayon pool: for a writer that would otherwise keep
-    /// the run waiting, its workers being idle (a run's last chunks).
-    pub fn write_parallel(&mut self, df: &DataFrame) -> anyhow::Result<()> {
-        self.write_encoded(df, true).map(drop)
-    }
-
-    /// [`TableWriter::write`] (on the current rayon pool if `parallel`),
-    /// returning the row groups as encoded, for another table of the same
-    /// schema to take as they are ([`TableWriter::copy`]).
+    /// [`TableWriter::write`], returning the row groups as encoded, for
+    /// another table of the same schema to take as they are
+    /// ([`TableWriter::copy`]). With `parallel`, each column is encoded and
+    /// compressed as a task of the current rayon pool: for a writer that
+    /// would otherwise keep the run waiting, its workers being idle (a
+    /// run's last chunks).
     pub fn write_kept(&mut self, df: &DataFrame, parallel: bool) -> anyhow::Result<Vec<EncodedRowGroup>> {
-        self.write_encoded(df, parallel)
-    }
-
-    fn write_encoded(&mut self, df: &DataFrame, parallel: bool) -> anyhow::Result<Vec<EncodedRowGroup>> {
         use polars::prelude::{ArrowDataType, PolarsResult};
         use polars_parquet::write::{array_to_columns, compress, get_dtype_encoding, Encoding};
         use rayon::prelude::*;
@@ -810,7 +793,7 @@ mod tests {
         let par = dir.path().join("par.parquet");
         let mut t = TableWriter::create(&par, vec![]).unwrap();
         let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
-        pool.install(|| t.write_parallel(&df)).unwrap();
+        pool.install(|| t.write_kept(&df, true)).unwrap();
         t.finish(df.clear()).unwrap();
         assert!(std::fs::read(&par).unwrap() == polars, "the same bytes encoded in parallel");
     }

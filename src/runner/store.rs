@@ -303,7 +303,7 @@ impl Work {
 
     /// Writes chunk `k`'s parts: series first, then cases, whose presence
     /// marks the chunk done. `parallel`: each column encoded as a task of
-    /// the current rayon pool ([`TableWriter::write_parallel`]). Returns
+    /// the current rayon pool ([`TableWriter::write_kept`]). Returns
     /// the parts' row groups as encoded (cases, then series), for the
     /// tables to take as they are, as [`Work::copy_part`] would read them.
     pub fn write_part(
@@ -329,9 +329,10 @@ impl Work {
         Ok((written, series))
     }
 
-    /// Appends row groups as encoded (those [`Work::write_part`] returns)
-    /// to `table`, skipping empty ones as [`Work::copy_part`] does; `like`
-    /// is an empty frame of the table's schema. Returns the rows added.
+    /// Appends row groups as encoded (those [`Work::write_part`] returns,
+    /// or a part's, read back by [`Work::copy_part`]) to `table`, skipping
+    /// empty ones; `like` is an empty frame of the table's schema. Returns
+    /// the rows added.
     pub fn append(table: &mut TableWriter, groups: &[EncodedRowGroup], like: &DataFrame) -> anyhow::Result<u64> {
         let mut rows = 0;
         for rg in groups.iter().filter(|rg| rg.rows > 0) {
@@ -348,12 +349,9 @@ impl Work {
     pub fn copy_part(&self, kind: &str, k: usize, table: &mut TableWriter, like: &DataFrame) -> anyhow::Result<u64> {
         let part = RowGroups::open(&self.part(kind, k))?;
         let mut rows = 0;
+        // One row group read at a time: memory bounded by the largest.
         for i in 0..part.len() {
-            let rg = part.encoded(i)?;
-            if rg.rows > 0 {
-                rows += rg.rows as u64;
-                table.copy(like, &rg)?;
-            }
+            rows += Self::append(table, &[part.encoded(i)?], like)?;
         }
         Ok(rows)
     }
