@@ -29,7 +29,9 @@ run() {
     rm -rf "$out/o"
     t0=$(date +%s%N)
     if [ -x /usr/bin/time ]; then
-        rss=$(/usr/bin/time -f %M "$bin" run "studies/$study.json" -o "$out/o" --quiet --jobs "$jobs" 2>&1 >/dev/null | tail -1)
+        # time's figure to a file of its own: the run's errors stay on stderr.
+        /usr/bin/time -o "$out/rss" -f %M "$bin" run "studies/$study.json" -o "$out/o" --quiet --jobs "$jobs" >/dev/null
+        rss=$(cat "$out/rss")
     else
         "$bin" run "studies/$study.json" -o "$out/o" --quiet --jobs "$jobs" >/dev/null
         rss=NA
