@@ -429,7 +429,8 @@ pub fn thousands(x: f64) -> String {
 /// One chunk on its way to the writer thread: solved now, or done by an
 /// earlier run and read back from its parts.
 enum Batch {
-    Solved(usize, Vec<CaseRow>, SeriesRows),
+    /// A chunk just solved: its rows, and its cases' series in case order.
+    Solved(usize, Vec<CaseRow>, Vec<SeriesRows>),
     Stored(usize),
 }
 
@@ -492,9 +493,18 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                 // the part's row groups as they are: as just encoded, or
                 // read back from the part of an earlier run.
                 match batch {
-                    Batch::Solved(k, rows, srows) => {
+                    Batch::Solved(k, rows, case_series) => {
                         let df = cases_frame(&plan.columns, &rows)?;
-                        let sdf = if series.is_some() { Some(series_frame(&srows)?) } else { None };
+                        let sdf = match series {
+                            Some(_) => {
+                                let mut srows = SeriesRows::default();
+                                for mut s in case_series {
+                                    srows.append(&mut s);
+                                }
+                                Some(series_frame(&srows)?)
+                            }
+                            None => None,
+                        };
                         // The last two chunks' parts are encoded by the
                         // workers, who have nothing left to solve but the
                         // last chunk: the run waits for these alone.
@@ -522,41 +532,62 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             }
             Ok(n)
         });
-        let mut send_failed = false;
         let prepare = |c: &store::Chunk| Prepared::new(plan, c.whole.clone(), c.cases.clone());
-        // The next chunk to solve is prepared while this one is solved: a
-        // worker with no piece left takes it up instead of waiting for the
-        // chunk's last piece, and the grouping's serial steps run beside
-        // the other worker's pieces.
-        let mut ahead: Option<Prepared> = None;
-        for (idx, (c, stored)) in chunks.iter().zip(&done).enumerate() {
-            let k = c.index;
-            let batch = if *stored {
-                Batch::Stored(k)
-            } else {
-                let this = ahead.take().unwrap_or_else(|| workers.install(|| prepare(c)));
-                let next = chunks.iter().zip(&done).skip(idx + 1).find(|(_, d)| !**d).map(|(c, _)| c);
-                // Rows and series come apart as the workers assemble them:
-                // done here on one thread, both workers waited for it at
-                // every chunk.
-                let ((rows, series), prepared): ((Vec<CaseRow>, Vec<SeriesRows>), _) = workers.install(|| {
-                    rayon::join(|| this.solve(plan, plan.series_dt, &|n| bar.inc(n)), || next.map(prepare))
-                });
-                ahead = prepared;
-                let mut srows = SeriesRows::default();
-                if plan.series_dt.is_some() {
-                    for mut s in series {
-                        srows.append(&mut s);
+        // Hands a batch to the writer; false once the writer has stopped (on
+        // an error, reported below). It is called on a worker: a full channel
+        // is waited on by running other work of the pool, since the writer
+        // may itself be waiting on the pool to encode the last chunks.
+        let send = |mut batch: Batch| -> bool {
+            loop {
+                match tx.try_send(batch) {
+                    Ok(()) => return true,
+                    Err(mpsc::TrySendError::Disconnected(_)) => return false,
+                    Err(mpsc::TrySendError::Full(b)) => {
+                        batch = b;
+                        if !matches!(rayon::yield_now(), Some(rayon::Yield::Executed)) {
+                            std::thread::sleep(std::time::Duration::from_micros(50));
+                        }
                     }
                 }
-                Batch::Solved(k, rows, srows)
-            };
-            if tx.send(batch).is_err() {
-                // The writer stopped on an error; it is reported below.
-                send_failed = true;
-                break;
             }
-        }
+        };
+        // The chunk loop runs on a worker. Each chunk's pieces are offered to
+        // the pool before anything else is done for it; beside them, the
+        // chunk before is handed to the writer and the chunk after is
+        // prepared. So no thread outside the pool is woken, and no hand-over
+        // waited for, between one chunk's last piece and the next one's
+        // first: the writer's wake-up may preempt the worker that hands the
+        // chunk over, but not the pieces, which the other worker takes.
+        let sent_all = workers.install(|| -> bool {
+            let mut ahead: Option<Prepared> = None;
+            let mut solved: Option<Batch> = None;
+            for (idx, (c, stored)) in chunks.iter().zip(&done).enumerate() {
+                let k = c.index;
+                if *stored {
+                    if !solved.take().map_or(true, send) || !send(Batch::Stored(k)) {
+                        return false;
+                    }
+                    continue;
+                }
+                let this = ahead.take().unwrap_or_else(|| prepare(c));
+                let next = chunks.iter().zip(&done).skip(idx + 1).find(|(_, d)| !**d).map(|(c, _)| c);
+                let before = solved.take();
+                let ((sent, prepared), (rows, series)) = rayon::join(
+                    || match before.map_or(true, send) {
+                        true => (true, next.map(prepare)),
+                        false => (false, None),
+                    },
+                    || this.solve(plan, plan.series_dt, &|n| bar.inc(n)),
+                );
+                if !sent {
+                    return false;
+                }
+                ahead = prepared;
+                solved = Some(Batch::Solved(k, rows, series));
+            }
+            solved.map_or(true, send)
+        });
+        let send_failed = !sent_all;
         drop(tx);
         let counts = writer.join().map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
         anyhow::ensure!(!send_failed, "the writer stopped early");
