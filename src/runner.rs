@@ -319,7 +319,10 @@ impl Prepared {
         // that solved it.
         let offset = (self.keep.start - self.first) as usize;
         let mut slots: Vec<OnceLock<Solved>> = self.keep.clone().map(|_| OnceLock::new()).collect();
-        self.pieces.par_iter().for_each(|piece| {
+        // One piece a task: rayon would otherwise hand a worker a run of
+        // several pieces as one task, which the other worker cannot share,
+        // and the chunk's end would wait for the run (seen as 5 ms and more).
+        self.pieces.par_iter().with_max_len(1).for_each(|piece| {
             let guns: Vec<&Gun> = piece.iter().map(|&i| self.gun(i)).collect();
             solve_group(&guns, &plan.sim, dt, &mut |l, r| {
                 let i = piece[l];
