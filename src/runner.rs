@@ -12,7 +12,8 @@
 use std::collections::HashMap;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use std::sync::{mpsc, OnceLock};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{mpsc, Arc, OnceLock};
 use std::time::Instant;
 
 use anyhow::Context;
@@ -42,6 +43,10 @@ use store::{Start, Work};
 
 /// Cases per chunk (one Parquet row group) without series.
 const CHUNK: u64 = 8192;
+/// Chunks offered to the workers and not yet written, at most: one being
+/// written, one solved and waiting for the writer, one being solved while
+/// the next one's pieces begin.
+const MAX_IN_FLIGHT: usize = 3;
 /// Series rows per chunk, which bounds the chunk when series are asked for.
 const SERIES_ROWS_PER_CHUNK: u64 = 1 << 20;
 
@@ -312,26 +317,54 @@ impl Prepared {
         self.cases[i].gun.as_ref().expect("a grouped case is valid")
     }
 
+    /// An empty outcome slot for each kept case.
+    fn slots(&self) -> Vec<OnceLock<Solved>> {
+        self.keep.clone().map(|_| OnceLock::new()).collect()
+    }
+
+    /// Solves piece `j`: each kept case's outcome goes straight to its
+    /// slot, from the worker that solved it.
+    fn solve_piece(
+        &self,
+        j: usize,
+        plan: &Plan,
+        dt: Option<f64>,
+        slots: &[OnceLock<Solved>],
+        progress: &(dyn Fn(u64) + Sync),
+    ) {
+        let offset = (self.keep.start - self.first) as usize;
+        let piece = &self.pieces[j];
+        let guns: Vec<&Gun> = piece.iter().map(|&i| self.gun(i)).collect();
+        solve_group(&guns, &plan.sim, dt, &mut |l, r| {
+            let i = piece[l];
+            if self.kept(i) {
+                assert!(slots[i - offset].set(r).is_ok(), "a case is in one piece");
+            }
+        });
+        progress(piece.iter().filter(|&&i| self.kept(i)).count() as u64);
+    }
+
     /// Solves the pieces and returns the kept cases' rows and series in
     /// case order (as two vectors: the writer takes them apart).
     fn solve(self, plan: &Plan, dt: Option<f64>, progress: &(dyn Fn(u64) + Sync)) -> (Vec<CaseRow>, Vec<SeriesRows>) {
-        // Each outcome goes straight to its case's slot, from the worker
-        // that solved it.
-        let offset = (self.keep.start - self.first) as usize;
-        let mut slots: Vec<OnceLock<Solved>> = self.keep.clone().map(|_| OnceLock::new()).collect();
+        let slots = self.slots();
         // One piece a task: rayon would otherwise hand a worker a run of
-        // several pieces as one task, which the other worker cannot share,
-        // and the chunk's end would wait for the run (seen as 5 ms and more).
-        self.pieces.par_iter().with_max_len(1).for_each(|piece| {
-            let guns: Vec<&Gun> = piece.iter().map(|&i| self.gun(i)).collect();
-            solve_group(&guns, &plan.sim, dt, &mut |l, r| {
-                let i = piece[l];
-                if self.kept(i) {
-                    assert!(slots[i - offset].set(r).is_ok(), "a case is in one piece");
-                }
-            });
-            progress(piece.iter().filter(|&&i| self.kept(i)).count() as u64);
-        });
+        // several pieces as one task, which the other worker cannot share.
+        (0..self.pieces.len())
+            .into_par_iter()
+            .with_max_len(1)
+            .for_each(|j| self.solve_piece(j, plan, dt, &slots, progress));
+        self.assemble(slots, progress)
+    }
+
+    /// The kept cases' rows and series in case order, once every piece is
+    /// solved.
+    fn assemble(
+        self,
+        mut slots: Vec<OnceLock<Solved>>,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> (Vec<CaseRow>, Vec<SeriesRows>) {
+        let offset = (self.keep.start - self.first) as usize;
         // Assembled in parallel too: on 2 cores a sequential tail per chunk
         // showed as one worker busier than the other.
         let mine = slots.len();
@@ -356,6 +389,24 @@ impl Prepared {
                 (CaseRow { id: case.id, values: std::mem::take(&mut case.values), outcome }, series)
             })
             .unzip()
+    }
+}
+
+/// A chunk whose pieces are being solved, shared by its pieces' tasks: the
+/// task that drops the last reference assembles the chunk.
+struct Solving {
+    /// The chunk's place in the run's order of chunks.
+    pos: usize,
+    k: usize,
+    prepared: Prepared,
+    slots: Vec<OnceLock<Solved>>,
+}
+
+/// Waits a moment on a worker: runs one task of the pool if there is one,
+/// else sleeps briefly.
+fn wait_a_little() {
+    if !matches!(rayon::yield_now(), Some(rayon::Yield::Executed)) {
+        std::thread::sleep(std::time::Duration::from_micros(20));
     }
 }
 
@@ -432,9 +483,11 @@ pub fn thousands(x: f64) -> String {
 /// One chunk on its way to the writer thread: solved now, or done by an
 /// earlier run and read back from its parts.
 enum Batch {
-    /// A chunk just solved: its rows, and its cases' series in case order.
-    Solved(usize, Vec<CaseRow>, Vec<SeriesRows>),
-    Stored(usize),
+    /// A chunk just solved: its place in the run's order, its index, its
+    /// rows, and its cases' series in case order.
+    Solved(usize, usize, Vec<CaseRow>, Vec<SeriesRows>),
+    /// A chunk finished by an earlier run: its place and its index.
+    Stored(usize, usize),
 }
 
 /// Cases per chunk of a plan: every run and shard of a study cuts the same
@@ -476,7 +529,12 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
     let start = Instant::now();
     let workers = pool(opts.jobs)?;
     let (tx, rx) = mpsc::sync_channel::<Batch>(1);
+    // Chunks whose pieces have been offered and that the writer has not yet
+    // written: at most `MAX_IN_FLIGHT`, which bounds the memory whatever the
+    // order in which the workers take the pieces.
+    let in_flight = AtomicUsize::new(0);
     let counts = std::thread::scope(|scope| -> anyhow::Result<Counts> {
+        let in_flight = &in_flight;
         let work = &work;
         let meta = &meta;
         let workers = &workers;
@@ -491,44 +549,58 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             };
             let (no_cases, no_series) = (empty_cases(&plan.columns)?, empty_series()?);
             let mut n = Counts::default();
+            // Chunks may be solved out of their order (the next one's
+            // pieces begin while this one's last are still solved); they are
+            // written in order, a chunk that arrives early waiting here.
+            let mut early: std::collections::BTreeMap<usize, Batch> = Default::default();
+            let mut next = 0;
             for batch in rx {
-                // Each chunk is encoded once, into its part; the tables get
-                // the part's row groups as they are: as just encoded, or
-                // read back from the part of an earlier run.
-                match batch {
-                    Batch::Solved(k, rows, case_series) => {
-                        let df = cases_frame(&plan.columns, &rows)?;
-                        let sdf = match series {
-                            Some(_) => {
-                                let mut srows = SeriesRows::default();
-                                for mut s in case_series {
-                                    srows.append(&mut s);
+                let pos = match &batch {
+                    Batch::Solved(pos, ..) | Batch::Stored(pos, _) => *pos,
+                };
+                early.insert(pos, batch);
+                while let Some(batch) = early.remove(&next) {
+                    next += 1;
+                    // Each chunk is encoded once, into its part; the tables get
+                    // the part's row groups as they are: as just encoded, or
+                    // read back from the part of an earlier run.
+                    match batch {
+                        Batch::Solved(_, k, rows, case_series) => {
+                            let df = cases_frame(&plan.columns, &rows)?;
+                            let sdf = match series {
+                                Some(_) => {
+                                    let mut srows = SeriesRows::default();
+                                    for mut s in case_series {
+                                        srows.append(&mut s);
+                                    }
+                                    Some(series_frame(&srows)?)
                                 }
-                                Some(series_frame(&srows)?)
+                                None => None,
+                            };
+                            // The last two chunks' parts are encoded by the
+                            // workers, who have nothing left to solve but the
+                            // last chunk: the run waits for these alone.
+                            let parallel = k + 2 >= last_chunk;
+                            let write = || work.write_part(k, &df, sdf.as_ref(), &meta.pairs("part"), parallel);
+                            let (encoded, sencoded) = if parallel { workers.install(write) } else { write() }?;
+                            n.add(&df)?;
+                            Work::append(&mut cases, &encoded, &no_cases)?;
+                            if let (Some(w), Some(s)) = (series.as_mut(), sencoded) {
+                                n.series_rows += Work::append(w, &s, &no_series)?;
                             }
-                            None => None,
-                        };
-                        // The last two chunks' parts are encoded by the
-                        // workers, who have nothing left to solve but the
-                        // last chunk: the run waits for these alone.
-                        let parallel = k + 2 >= last_chunk;
-                        let write = || work.write_part(k, &df, sdf.as_ref(), &meta.pairs("part"), parallel);
-                        let (encoded, sencoded) = if parallel { workers.install(write) } else { write() }?;
-                        n.add(&df)?;
-                        Work::append(&mut cases, &encoded, &no_cases)?;
-                        if let (Some(w), Some(s)) = (series.as_mut(), sencoded) {
-                            n.series_rows += Work::append(w, &s, &no_series)?;
+                            in_flight.fetch_sub(1, Ordering::AcqRel);
                         }
-                    }
-                    Batch::Stored(k) => {
-                        n.add(&work.read_part_cases(k)?)?;
-                        work.copy_part("cases", k, &mut cases, &no_cases)?;
-                        if let Some(w) = series.as_mut() {
-                            n.series_rows += work.copy_part("series", k, w, &no_series)?;
+                        Batch::Stored(_, k) => {
+                            n.add(&work.read_part_cases(k)?)?;
+                            work.copy_part("cases", k, &mut cases, &no_cases)?;
+                            if let Some(w) = series.as_mut() {
+                                n.series_rows += work.copy_part("series", k, w, &no_series)?;
+                            }
                         }
                     }
                 }
             }
+            anyhow::ensure!(early.is_empty(), "a chunk did not reach the writer");
             cases.finish(no_cases)?;
             if let Some(w) = series {
                 w.finish(no_series)?;
@@ -540,57 +612,71 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
         // an error, reported below). It is called on a worker: a full channel
         // is waited on by running other work of the pool, since the writer
         // may itself be waiting on the pool to encode the last chunks.
-        let send = |mut batch: Batch| -> bool {
-            loop {
-                match tx.try_send(batch) {
-                    Ok(()) => return true,
-                    Err(mpsc::TrySendError::Disconnected(_)) => return false,
-                    Err(mpsc::TrySendError::Full(b)) => {
-                        batch = b;
-                        if !matches!(rayon::yield_now(), Some(rayon::Yield::Executed)) {
-                            std::thread::sleep(std::time::Duration::from_micros(50));
-                        }
-                    }
+        let stopped = AtomicBool::new(false);
+        let send = |mut batch: Batch| loop {
+            match tx.try_send(batch) {
+                Ok(()) => return,
+                Err(mpsc::TrySendError::Disconnected(_)) => return stopped.store(true, Ordering::Relaxed),
+                Err(mpsc::TrySendError::Full(b)) => {
+                    batch = b;
+                    wait_a_little();
                 }
             }
         };
-        // The chunk loop runs on a worker. Each chunk's pieces are offered to
-        // the pool before anything else is done for it; beside them, the
-        // chunk before is handed to the writer and the chunk after is
-        // prepared. So no thread outside the pool is woken, and no hand-over
-        // waited for, between one chunk's last piece and the next one's
-        // first: the writer's wake-up may preempt the worker that hands the
-        // chunk over, but not the pieces, which the other worker takes.
-        let sent_all = workers.install(|| -> bool {
-            let mut ahead: Option<Prepared> = None;
-            let mut solved: Option<Batch> = None;
-            for (idx, (c, stored)) in chunks.iter().zip(&done).enumerate() {
-                let k = c.index;
-                if *stored {
-                    if !solved.take().map_or(true, send) || !send(Batch::Stored(k)) {
-                        return false;
+        // The chunk loop runs on a worker. A chunk's pieces are tasks of one
+        // scope: the next chunk's pieces are offered while this chunk's last
+        // ones are solved, so no worker waits at a chunk's end, and the task
+        // that finishes a chunk's last piece assembles it and hands it to the
+        // writer. At most `MAX_IN_FLIGHT` chunks are in flight; the next one
+        // is prepared on this thread meanwhile.
+        let progress = |n| bar.inc(n);
+        workers.install(|| {
+            rayon::scope(|scope| {
+                let (send, stopped, progress) = (&send, &stopped, &progress);
+                let mut ahead: Option<Prepared> = None;
+                for (pos, (c, stored)) in chunks.iter().zip(&done).enumerate() {
+                    if stopped.load(Ordering::Relaxed) {
+                        return;
                     }
-                    continue;
+                    if *stored {
+                        send(Batch::Stored(pos, c.index));
+                        continue;
+                    }
+                    let this = ahead.take().unwrap_or_else(|| prepare(c));
+                    // (A writer that stopped on an error writes nothing more.)
+                    while in_flight.load(Ordering::Acquire) >= MAX_IN_FLIGHT {
+                        if writer.is_finished() {
+                            return stopped.store(true, Ordering::Relaxed);
+                        }
+                        wait_a_little();
+                    }
+                    in_flight.fetch_add(1, Ordering::AcqRel);
+                    let slots = this.slots();
+                    let pieces = this.pieces.len();
+                    let chunk = Arc::new(Solving { pos, k: c.index, prepared: this, slots });
+                    // The last reference dropped, by a piece's task or (a chunk
+                    // without pieces, or all solved already) by this thread,
+                    // assembles the chunk.
+                    let finish = move |chunk: Arc<Solving>| {
+                        if let Some(done) = Arc::into_inner(chunk) {
+                            let (rows, series) = done.prepared.assemble(done.slots, progress);
+                            send(Batch::Solved(done.pos, done.k, rows, series));
+                        }
+                    };
+                    for j in 0..pieces {
+                        let chunk = Arc::clone(&chunk);
+                        scope.spawn(move |_| {
+                            chunk.prepared.solve_piece(j, plan, plan.series_dt, &chunk.slots, progress);
+                            finish(chunk);
+                        });
+                    }
+                    finish(chunk);
+                    let next = chunks.iter().zip(&done).skip(pos + 1).find(|(_, d)| !**d).map(|(c, _)| c);
+                    ahead = next.map(prepare);
                 }
-                let this = ahead.take().unwrap_or_else(|| prepare(c));
-                let next = chunks.iter().zip(&done).skip(idx + 1).find(|(_, d)| !**d).map(|(c, _)| c);
-                let before = solved.take();
-                let ((sent, prepared), (rows, series)) = rayon::join(
-                    || match before.map_or(true, send) {
-                        true => (true, next.map(prepare)),
-                        false => (false, None),
-                    },
-                    || this.solve(plan, plan.series_dt, &|n| bar.inc(n)),
-                );
-                if !sent {
-                    return false;
-                }
-                ahead = prepared;
-                solved = Some(Batch::Solved(k, rows, series));
-            }
-            solved.map_or(true, send)
+            });
         });
-        let send_failed = !sent_all;
+        let send_failed = stopped.load(Ordering::Relaxed);
         drop(tx);
         let counts = writer.join().map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
         anyhow::ensure!(!send_failed, "the writer stopped early");
