@@ -625,13 +625,17 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
         };
         // The chunk loop runs on a worker. A chunk's pieces are tasks of one
         // scope: the next chunk's pieces are offered while this chunk's last
-        // ones are solved, so no worker waits at a chunk's end, and the task
+        // ones are solved, so no worker waits at a chunk's end. The scope is
+        // first in, first out: pieces are taken in the order offered, so
+        // chunks finish in order (taken last offered first, with one worker
+        // three chunks finished at once, and the writer waited, then the
+        // worker: `bench_50k` on one thread 9 % slower). The task
         // that finishes a chunk's last piece assembles it and hands it to the
         // writer. At most `MAX_IN_FLIGHT` chunks are in flight; the next one
         // is prepared on this thread meanwhile.
         let progress = |n| bar.inc(n);
         workers.install(|| {
-            rayon::scope(|scope| {
+            rayon::scope_fifo(|scope| {
                 let (send, stopped, progress) = (&send, &stopped, &progress);
                 let mut ahead: Option<Prepared> = None;
                 for (pos, (c, stored)) in chunks.iter().zip(&done).enumerate() {
@@ -665,7 +669,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                     };
                     for j in 0..pieces {
                         let chunk = Arc::clone(&chunk);
-                        scope.spawn(move |_| {
+                        scope.spawn_fifo(move |_| {
                             chunk.prepared.solve_piece(j, plan, plan.series_dt, &chunk.slots, progress);
                             finish(chunk);
                         });
