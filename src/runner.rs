@@ -402,6 +402,37 @@ struct Solving {
     slots: Vec<OnceLock<Solved>>,
 }
 
+/// Items numbered 0, 1, 2, … that arrive in any order, given back in order.
+#[derive(Debug)]
+struct InOrder<T> {
+    next: usize,
+    early: std::collections::BTreeMap<usize, T>,
+}
+
+impl<T> Default for InOrder<T> {
+    fn default() -> Self {
+        InOrder { next: 0, early: Default::default() }
+    }
+}
+
+impl<T> InOrder<T> {
+    fn push(&mut self, pos: usize, item: T) {
+        assert!(pos >= self.next && self.early.insert(pos, item).is_none(), "item {pos} arrived twice");
+    }
+
+    /// The next item in order, once it has arrived.
+    fn pop(&mut self) -> Option<T> {
+        let item = self.early.remove(&self.next)?;
+        self.next += 1;
+        Some(item)
+    }
+
+    /// Whether no item waits for an earlier one.
+    fn is_empty(&self) -> bool {
+        self.early.is_empty()
+    }
+}
+
 /// Waits a moment on a worker: runs one task of the pool if there is one,
 /// else sleeps briefly.
 fn wait_a_little() {
@@ -552,15 +583,13 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             // Chunks may be solved out of their order (the next one's
             // pieces begin while this one's last are still solved); they are
             // written in order, a chunk that arrives early waiting here.
-            let mut early: std::collections::BTreeMap<usize, Batch> = Default::default();
-            let mut next = 0;
+            let mut in_order = InOrder::default();
             for batch in rx {
                 let pos = match &batch {
                     Batch::Solved(pos, ..) | Batch::Stored(pos, _) => *pos,
                 };
-                early.insert(pos, batch);
-                while let Some(batch) = early.remove(&next) {
-                    next += 1;
+                in_order.push(pos, batch);
+                while let Some(batch) = in_order.pop() {
                     // Each chunk is encoded once, into its part; the tables get
                     // the part's row groups as they are: as just encoded, or
                     // read back from the part of an earlier run.
@@ -600,7 +629,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                     }
                 }
             }
-            anyhow::ensure!(early.is_empty(), "a chunk did not reach the writer");
+            anyhow::ensure!(in_order.is_empty(), "a chunk did not reach the writer");
             cases.finish(no_cases)?;
             if let Some(w) = series {
                 w.finish(no_series)?;
@@ -787,6 +816,32 @@ mod tests {
         // Ties keep case order.
         let pieces = cut_pieces(std::slice::from_ref(&big), |_| [7; 4], 1200);
         assert_eq!(pieces, big.chunks(GROUP_LANES).map(|p| p.to_vec()).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn chunks_that_arrive_out_of_order_are_given_back_in_order() {
+        let mut q = InOrder::default();
+        let mut out = Vec::new();
+        for pos in [2, 0, 1, 5, 3, 4] {
+            q.push(pos, pos * 10);
+            while let Some(x) = q.pop() {
+                out.push(x);
+            }
+        }
+        assert_eq!(out, [0, 10, 20, 30, 40, 50]);
+        assert!(q.is_empty());
+        q.push(7, 70);
+        assert_eq!(q.pop(), None, "6 has not arrived");
+        assert!(!q.is_empty());
+    }
+
+    #[test]
+    #[should_panic(expected = "arrived twice")]
+    fn a_chunk_that_arrives_twice_is_a_bug() {
+        let mut q = InOrder::default();
+        q.push(0, ());
+        assert!(q.pop().is_some());
+        q.push(0, ());
     }
 
     #[test]
