@@ -345,7 +345,7 @@ impl Prepared {
     }
 
     /// Solves the pieces and returns the kept cases' rows and series in
-    /// case order (as two vectors: the writer takes them apart).
+    /// case order, as two vectors (the writer joins the series).
     fn solve(self, plan: &Plan, dt: Option<f64>, progress: &(dyn Fn(u64) + Sync)) -> (Vec<CaseRow>, Vec<SeriesRows>) {
         let slots = self.slots();
         // One piece a task: rayon would otherwise hand a worker a run of
@@ -637,10 +637,11 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             Ok(n)
         });
         let prepare = |c: &store::Chunk| Prepared::new(plan, c.whole.clone(), c.cases.clone());
-        // Hands a batch to the writer; false once the writer has stopped (on
-        // an error, reported below). It is called on a worker: a full channel
-        // is waited on by running other work of the pool, since the writer
-        // may itself be waiting on the pool to encode the last chunks.
+        // Hands a batch to the writer, or sets `stopped` if the writer has
+        // stopped (on an error, reported below). It is called on a worker:
+        // a full channel is waited on by running other work of the pool,
+        // since the writer may itself be waiting on the pool to encode the
+        // last chunks.
         let stopped = AtomicBool::new(false);
         let send = |mut batch: Batch| loop {
             match tx.try_send(batch) {
