@@ -449,5 +449,5 @@ pub fn to_table(rows: &[Row]) -> String {
         row.push(r.error.clone().unwrap_or_default());
         out.push(row);
     }
-    crate::results::aligned(&out)
+    crate::table::aligned(&out)
 }

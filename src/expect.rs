@@ -7,7 +7,8 @@ use std::path::Path;
 
 use polars::prelude::{Column, DataFrame};
 
-use crate::gun::field::{group_rows, FieldValue};
+use crate::gun::field::FieldValue;
+use crate::table::group_rows;
 use crate::output::parquet::{axis_column, f64_column, ids_and_status, Metadata, TableWriter};
 use crate::reductions::sign;
 use crate::study::claims::{Aggregate, Check, Claim, Cond, Op};

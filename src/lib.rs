@@ -3,6 +3,7 @@
 //!
 //! Modules, in dependency order (each uses only those above it):
 //! - [`error`]: the bad-input error (exit code 2).
+//! - [`table`]: generic helpers for tables of rows (grouping, aligned text).
 //! - [`design`], [`analysis`]: sampling designs and the laws of sampled
 //!   parameters; Sobol'/Morris estimators and sample statistics. Both know
 //!   nothing of guns.
@@ -62,3 +63,4 @@ pub mod slurm;
 pub mod solve;
 pub mod statistics;
 pub mod study;
+pub mod table;

@@ -11,7 +11,8 @@ use polars::prelude::DataFrame;
 use crate::error::InputError;
 use crate::output::parquet::{empty_cases, empty_series, u64_column, Metadata, RowGroups, TableWriter};
 use crate::output::write_atomic;
-use crate::runner::store::{Shard, ShardManifest};
+use crate::runner::store::ShardManifest;
+use crate::study::Shard;
 use crate::runner::{chunk_size, judge};
 use crate::study::Plan;
 

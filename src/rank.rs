@@ -12,7 +12,8 @@ use anyhow::{bail, Context};
 use polars::prelude::{Column, DataFrame};
 use serde_json::{json, Map, Value};
 
-use crate::gun::field::{group_rows, FieldKey, FieldValue};
+use crate::gun::field::{FieldKey, FieldValue};
+use crate::table::group_rows;
 use crate::output::parquet::{
     axis_column, derived_metadata, f64_column, ids_and_status, read, value_column, TableWriter,
 };
@@ -351,7 +352,7 @@ pub fn to_table(ranked: &[Ranked], spec: &Spec) -> String {
         row.push(if r.pareto { "yes".into() } else { "".into() });
         rows.push(row);
     }
-    crate::results::aligned(&rows)
+    crate::table::aligned(&rows)
 }
 
 /// Ranks a results folder and writes `ranking.parquet` beside its cases.

@@ -33,12 +33,11 @@ use crate::reductions::{simulate, Reductions};
 use crate::series::{GroupSampler, Sampler};
 use crate::solve::group::GroupObserver;
 use crate::solve::{Observer, Simulation};
-use crate::study::{Case, Plan};
+use crate::study::{Case, Plan, Shard};
 
 pub mod store;
 
 use polars::prelude::DataFrame;
-pub use store::Shard;
 use store::{Start, Work};
 
 /// Cases per chunk (one Parquet row group) without series.

@@ -18,7 +18,8 @@ use serde_json::{json, Map, Value};
 use crate::analysis::morris::{self, Step};
 use crate::analysis::sobol_indices::{self, Bootstrap, Outputs};
 use crate::error::InputError;
-use crate::gun::field::{group_rows, FieldKey, FieldValue};
+use crate::gun::field::{FieldKey, FieldValue};
+use crate::table::group_rows;
 use crate::output::parquet::{
     axis_column, derived_metadata, f64_column, ids_and_status, read, u64_column, value_column, TableWriter,
 };
@@ -525,7 +526,7 @@ pub fn to_table(a: &Analysis) -> String {
         row.push(r.n_dropped.to_string());
         rows.push(row);
     }
-    let mut out = results::aligned(&rows);
+    let mut out = crate::table::aligned(&rows);
     if !a.pairs.is_empty() {
         let mut header: Vec<String> = a.per.clone();
         header.extend(["metric", "param_i", "param_j", "S2"].map(String::from));
@@ -536,7 +537,7 @@ pub fn to_table(a: &Analysis) -> String {
             rows.push(row);
         }
         out.push('\n');
-        out.push_str(&results::aligned(&rows));
+        out.push_str(&crate::table::aligned(&rows));
     }
     out
 }

@@ -11,7 +11,8 @@ use serde_json::{json, Map, Value};
 use crate::analysis::stats::{quantile_sorted, summary, wilson};
 use crate::analysis::z_value;
 use crate::error::InputError;
-use crate::gun::field::{group_rows, FieldKey, FieldValue};
+use crate::gun::field::{FieldKey, FieldValue};
+use crate::table::group_rows;
 use crate::output::parquet::{
     axis_column, derived_metadata, f64_column, ids_and_status, read, value_column, TableWriter,
 };
@@ -348,5 +349,5 @@ pub fn to_table(s: &Summary) -> String {
         }
         rows.push(row);
     }
-    results::aligned(&rows)
+    crate::table::aligned(&rows)
 }

@@ -5,7 +5,8 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::Outcome;
-use crate::runner::{self, RunOptions, Shard};
+use crate::runner::{self, RunOptions};
+use crate::study::Shard;
 use crate::study::Plan;
 
 #[derive(Args, Debug)]
@@ -81,7 +82,7 @@ pub fn describe_sample(plan: &Plan) -> String {
     let more = s.base.len().saturating_sub(SHOWN);
     let mut out =
         format!("sample: {}\n{} rows per combination of the other axes; the first:\n", s.describe(), s.base.len());
-    out.push_str(&crate::results::aligned(&rows));
+    out.push_str(&crate::table::aligned(&rows));
     if more > 0 {
         out.push_str(&format!("… and {more} more\n"));
     }

@@ -44,24 +44,6 @@ impl FieldValue {
     }
 }
 
-/// Rows grouped by `key(row)`, groups in order of their first row and rows
-/// in the order given.
-pub fn group_rows<K: std::hash::Hash + Eq>(
-    rows: impl IntoIterator<Item = usize>,
-    key: impl Fn(usize) -> K,
-) -> Vec<Vec<usize>> {
-    let mut index: std::collections::HashMap<K, usize> = std::collections::HashMap::new();
-    let mut groups: Vec<Vec<usize>> = Vec::new();
-    for r in rows {
-        let g = *index.entry(key(r)).or_insert_with(|| {
-            groups.push(Vec::new());
-            groups.len() - 1
-        });
-        groups[g].push(r);
-    }
-    groups
-}
-
 /// A top-level numeric field: read and write access.
 type Top = (fn(&GunSpec) -> f64, fn(&mut GunSpec) -> &mut f64);
 

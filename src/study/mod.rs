@@ -6,6 +6,8 @@ pub mod claims;
 pub mod locate;
 pub mod plan;
 pub mod sample;
+pub mod shard;
 pub mod spec;
 
 pub use plan::{Axis, AxisKind, Case, Cases, ColumnDef, Plan, StudyError};
+pub use shard::Shard;

@@ -35,7 +35,7 @@ pub fn recorded_axes(resolved: &Value) -> Vec<String> {
 #[derive(Debug, Clone, Copy)]
 pub enum Cases {
     All,
-    Shard(crate::runner::Shard),
+    Shard(super::Shard),
     None,
 }
 
