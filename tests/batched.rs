@@ -125,8 +125,8 @@ fn batched_against_single(sim: &Simulation, rel: f64, abs: f64) -> usize {
 
 #[test]
 fn every_case_of_a_large_group_agrees_with_its_single_solve() {
-    // At the study tolerances of the figures (rtol 1e-10): the bound
-    // as stated, 1e-7 relative or 1e-12 absolute, on every reduction.
+    // At the study tolerances of the figures (rtol 1e-10), the bound the docs
+    // state: 1e-7 relative or 1e-12 absolute, on every reduction.
     let tight = Simulation { rtol: 1e-10, atol: 1e-14, ..Simulation::default() };
     assert_eq!(batched_against_single(&tight, 1e-7, 1e-12), 384);
 }

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The batched solver's throughput target (issue 8, BENCHMARKS.md): runs
+# The batched solver's throughput target (BENCHMARKS.md): runs
 # `studies/bench_1m.json` and `studies/bench_50k.json` end to end (reductions
 # only, cases.parquet written) ROUNDS times each, in turn, and prints every
 # run's wall time and peak RSS, then per study the median, the spread, the

@@ -1,0 +1,154 @@
+#!/usr/bin/env bash
+# Measures the figures of BENCHMARKS.md, area by area, and prints each as a
+# median with its spread (min-max) over the runs made:
+#
+#   tests/bench/figures.sh [AREA ...]      (default: every area)
+#
+# Areas: solver (one case, one core), batched (the group solver alone),
+# throughput (studies end to end, 1 and 2 threads, peak RSS), series (a study
+# writing series.parquet), sampling (the Saltelli and tolerance studies,
+# sensitivity, stats), shards (4 shards + merge against one run), clearance
+# (the gear's free play against the linear gear). RUNS scales the number of
+# runs (default 5). Build first (`cargo build --release`); BACKLASH names
+# another binary. A benchmark, not a test: nothing is asserted, CI does not
+# run it. The machine's speed moves by up to 2x within an hour, so quote
+# medians taken together, never single runs.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+bin=${BACKLASH:-${CARGO_TARGET_DIR:-target}/release/backlash}
+[ -x "$bin" ] || { echo "no binary at $bin: run cargo build --release first (or set BACKLASH)" >&2; exit 2; }
+[ -x /usr/bin/time ] || { echo "needs /usr/bin/time (Debian package time)" >&2; exit 2; }
+runs=${RUNS:-5}
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+
+# median/min/max of the numbers on stdin: "median (min-max, n runs)".
+stats() {
+    sort -g | awk '{ v[NR] = $1 } END { if (NR == 0) { print "no runs"; exit }
+        m = (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2
+        printf "%.4g (%.4g-%.4g, %d runs)\n", m, v[1], v[NR], NR }'
+}
+
+# timed LABEL N CMD...: N runs of CMD; prints wall s and peak RSS MB.
+timed() {
+    local label=$1 n=$2
+    shift 2
+    : >"$work/w"
+    : >"$work/r"
+    for _ in $(seq "$n"); do
+        local t0 t1
+        t0=$(date +%s%N)
+        /usr/bin/time -o "$work/t" -f "%M" "$@" >/dev/null 2>"$work/err" || { cat "$work/err" >&2; return 1; }
+        t1=$(date +%s%N)
+        read -r rss <"$work/t"
+        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/w"
+        echo "$rss" | awk '{ print $1 / 1024 }' >>"$work/r"
+    done
+    printf '%-58s wall s %s\n' "$label" "$(stats <"$work/w")"
+    printf '%-58s peak RSS MB %s\n' "" "$(stats <"$work/r")"
+}
+
+# run_study LABEL N STUDY CASES [ARGS]: end to end, with cases/s at the median.
+run_study() {
+    local label=$1 n=$2 study=$3 cases=$4
+    shift 4
+    timed "$label" "$n" sh -c "rm -rf '$work/o'; exec '$bin' run 'studies/$study.json' -o '$work/o' --quiet $*"
+    sort -g "$work/w" | awk -v c="$cases" '{ v[NR] = $1 } END { m = (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2
+        printf "%-58s cases/s at the median %.0f\n", "", c / m }'
+}
+
+solver() {
+    echo "== solver: one case at a time, one thread (backlash bench --repeat 15)"
+    : >"$work/us"
+    for _ in $(seq "$runs"); do "$bin" bench --repeat 15 | tail -1 | tee -a "$work/bench.txt" | grep -oE '[0-9.]+ µs' | head -1 | cut -d' ' -f1 >>"$work/us"; done
+    printf '%-58s µs per case %s\n' "16 variants, median pass of 15" "$(stats <"$work/us")"
+    "$bin" bench --repeat 3 | tail -4
+    for r in 1e-7 1e-9 1e-10; do
+        printf 'rtol %s: ' "$r"
+        "$bin" bench --repeat 7 --rtol "$r" | tail -1
+    done
+}
+
+batched() {
+    echo "== batched: the group solver alone (backlash bench --batched --repeat 15)"
+    : >"$work/us"
+    for _ in $(seq "$runs"); do "$bin" bench --batched --repeat 15 | tail -1 | tee -a "$work/b.txt" | grep -oE '[0-9.]+ µs' | head -1 | cut -d' ' -f1 >>"$work/us"; done
+    printf '%-58s µs per case %s\n' "256 cases of k × ζ × e × d, groups of 256" "$(stats <"$work/us")"
+    tail -1 "$work/b.txt"
+}
+
+throughput() {
+    echo "== throughput: backlash run, reductions only, cases.parquet written"
+    run_study "bench_1m, 2 threads" "$runs" bench_1m 1000000 --jobs 2
+    run_study "bench_1m, 1 thread" 3 bench_1m 1000000 --jobs 1
+    run_study "bench_50k, 2 threads" $((2 * runs)) bench_50k 50000 --jobs 2
+    run_study "bench_50k, 1 thread" 3 bench_50k 50000 --jobs 1
+    run_study "bench_500k, 2 threads" 3 bench_500k 500000 --jobs 2
+    run_study "bench_kinematic (groups of 50), 2 threads" 3 bench_kinematic 50000 --jobs 2
+}
+
+series() {
+    echo "== series: a study writing series.parquet (10 000 cases, dt 1 ms)"
+    run_study "bench_series, 2 threads" 3 bench_series 10000 --jobs 2
+}
+
+sampling() {
+    echo "== sampling and sensitivity"
+    run_study "sensitivity.json (every case its own kinematics)" 3 sensitivity 40960 --jobs 2
+    run_study "tolerances.json (batched)" 3 tolerances 20000 --jobs 2
+    "$bin" run studies/sensitivity.json -o "$work/s" --quiet
+    "$bin" run studies/tolerances.json -o "$work/s" --quiet
+    timed "sensitivity (S1, ST, 1000 bootstrap resamples, figure)" "$runs" "$bin" sensitivity "$work/s/sensitivity"
+    timed "stats (20 000 cases, 2 metrics, quantiles, figure)" "$runs" "$bin" stats "$work/s/tolerances"
+}
+
+shards() {
+    echo "== shards: bench_1m as 4 shards one after the other + merge, against one run"
+    : >"$work/one"
+    : >"$work/four"
+    for _ in $(seq "$runs"); do
+        rm -rf "$work/one_o" "$work/four_o"
+        local t0 t1
+        t0=$(date +%s%N)
+        "$bin" run studies/bench_1m.json -o "$work/one_o" --quiet
+        t1=$(date +%s%N)
+        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/one"
+        t0=$(date +%s%N)
+        for i in 0 1 2 3; do "$bin" run studies/bench_1m.json -o "$work/four_o" --shard "$i/4" --quiet >/dev/null 2>&1; done
+        /usr/bin/time -o "$work/m" -f "%e %M" "$bin" merge "$work/four_o/bench_1m" >/dev/null
+        t1=$(date +%s%N)
+        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/four"
+        cut -d' ' -f1 "$work/m" >>"$work/merge"
+        cmp "$work/one_o/bench_1m/cases.parquet" "$work/four_o/bench_1m/cases.parquet"
+    done
+    printf '%-58s wall s %s\n' "unsharded" "$(stats <"$work/one")"
+    printf '%-58s wall s %s\n' "4 shards + merge" "$(stats <"$work/four")"
+    paste "$work/four" "$work/one" | awk '{ print $1 / $2 }' >"$work/ratio"
+    printf '%-58s ratio %s\n' "4 shards + merge / unsharded, run by run" "$(stats <"$work/ratio")"
+    printf '%-58s wall s %s\n' "merge alone" "$(stats <"$work/merge")"
+    echo "(every merged cases.parquet byte-identical to the unsharded one)"
+}
+
+clearance() {
+    echo "== clearance: bench's 16 variants, linear gear against clearance_up = 5e-4"
+    : >"$work/lin"
+    : >"$work/cl"
+    for _ in $(seq "$runs"); do
+        "$bin" bench --repeat 9 | tail -1 | grep -oE '[0-9.]+ µs' | head -1 | cut -d' ' -f1 >>"$work/lin"
+        "$bin" bench --repeat 9 --set clearance_up=5e-4 | tail -1 | grep -oE '[0-9.]+ µs' | head -1 | cut -d' ' -f1 >>"$work/cl"
+    done
+    printf '%-58s µs per case %s\n' "linear gear" "$(stats <"$work/lin")"
+    printf '%-58s µs per case %s\n' "clearance_up = 5e-4" "$(stats <"$work/cl")"
+    paste "$work/cl" "$work/lin" | awk '{ print $1 / $2 }' >"$work/ratio"
+    printf '%-58s ratio %s\n' "clearance / linear, run by run" "$(stats <"$work/ratio")"
+}
+
+areas=("$@")
+[ ${#areas[@]} -gt 0 ] || areas=(solver batched throughput series sampling shards clearance)
+echo "$("$bin" --version), $(nproc) CPUs, $(date -u +%Y-%m-%dT%H:%MZ)"
+for a in "${areas[@]}"; do
+    case $a in
+        solver | batched | throughput | series | sampling | shards | clearance) "$a" ;;
+        *) echo "unknown area $a" >&2; exit 2 ;;
+    esac
+done
