@@ -8,12 +8,12 @@ use std::path::Path;
 use polars::prelude::{Column, DataFrame};
 
 use crate::gun::field::FieldValue;
-use crate::table::group_rows;
 use crate::output::parquet::{axis_column, f64_column, ids_and_status, Metadata, TableWriter};
 use crate::reductions::sign;
 use crate::study::claims::{Aggregate, Check, Claim, Cond, Op};
 use crate::study::spec::Agg;
 use crate::study::ColumnDef;
+use crate::table::group_rows;
 
 /// The columns of a cases table that claims read.
 #[derive(Debug, Clone)]

@@ -7,6 +7,8 @@
 //! - [`design`], [`analysis`]: sampling designs and the laws of sampled
 //!   parameters; Sobol'/Morris estimators and sample statistics. Both know
 //!   nothing of guns.
+//! - [`search`]: least squares and constrained minimisation over a vector of
+//!   parameters (multistart, covariance, profiles); knows nothing of guns.
 //! - [`integrator`]: embedded Runge-Kutta with dense output and root finding,
 //!   one stepping loop for one case or a group of cases in lockstep
 //!   (`Lanes`); knows nothing of guns.
@@ -27,6 +29,8 @@
 //! - [`budget`]: the rows and bytes a run will write, checked before it starts.
 //! - [`runner`]: runs a plan in parallel, cases grouped by kinematic key and
 //!   solved batched, streaming rows to the tables, and judges its claims.
+//! - [`fit`]: a gun calibrated to firing-trial records (a fit file turned
+//!   into a least-squares problem for [`search`]).
 //! - [`boundary`]: where along a grid axis a result changes, refined by
 //!   bisection or Brent's method on solves made on demand.
 //! - [`merge`]: a study's shards joined into the tables of an unsharded run.
@@ -45,6 +49,7 @@ pub mod cli;
 pub mod design;
 pub mod error;
 pub mod expect;
+pub mod fit;
 pub mod gun;
 pub mod integrator;
 pub mod merge;
@@ -57,6 +62,7 @@ pub mod report;
 pub mod reproduce;
 pub mod results;
 pub mod runner;
+pub mod search;
 pub mod sensitivity;
 pub mod series;
 pub mod slurm;

@@ -12,9 +12,9 @@ use crate::error::InputError;
 use crate::output::parquet::{empty_cases, empty_series, u64_column, Metadata, RowGroups, TableWriter};
 use crate::output::write_atomic;
 use crate::runner::store::ShardManifest;
-use crate::study::Shard;
 use crate::runner::{chunk_size, judge};
 use crate::study::Plan;
+use crate::study::Shard;
 
 /// What a merge did.
 #[derive(Debug, Clone)]

@@ -247,12 +247,16 @@ impl Model {
     }
 
     /// Times where the right-hand side changes form and the integration must
-    /// stop: projectile exit t_g, and the nodes of a tabulated F_R(t).
+    /// stop: projectile exit t_g, the nodes of a tabulated F_R(t) and those
+    /// of a measured p(t) in the bore.
     pub fn breakpoints(&self) -> Vec<f64> {
         let mut b = vec![self.gun.t_g];
         if let Recoil::Table { t, .. } = &self.gun.recoil {
             b.extend(t.iter().copied().filter(|&x| x > 0.0));
         }
+        // A measured pressure's nodes in the bore (after t_g the
+        // after-effect law holds).
+        b.extend(self.gun.pressure.nodes().iter().copied().filter(|&x| x > 0.0 && x < self.gun.t_g));
         b.sort_by(f64::total_cmp);
         b.dedup();
         b
@@ -355,6 +359,14 @@ impl Model {
         let f = self.force(phase.bore, t);
         let m_vdot = self.recoil_force(phase, f, t, y);
         self.moment_from(phase.bore, f, m_vdot, y)
+    }
+
+    /// The recoil resistance F_R, N: what M·V̇ = F − F_R leaves of the bore
+    /// force in this phase (F itself while the recoiling part is held or the
+    /// gun is locked; the table's value for a tabulated law in motion).
+    pub fn recoil_resistance(&self, phase: Phase, t: f64, y: &State) -> f64 {
+        let f = self.force(phase.bore, t);
+        f - self.recoil_force(phase, f, t, y)
     }
 
     /// The right-hand side dy/dt in a phase.

@@ -13,12 +13,12 @@ use polars::prelude::{Column, DataFrame};
 use serde_json::{json, Map, Value};
 
 use crate::gun::field::{FieldKey, FieldValue};
-use crate::table::group_rows;
 use crate::output::parquet::{
     axis_column, derived_metadata, f64_column, ids_and_status, read, value_column, TableWriter,
 };
 use crate::reductions::Reductions;
 use crate::study::plan::recorded_axes;
+use crate::table::group_rows;
 
 /// How a layout's values over its cases are combined.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

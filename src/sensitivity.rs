@@ -19,11 +19,11 @@ use crate::analysis::morris::{self, Step};
 use crate::analysis::sobol_indices::{self, Bootstrap, Outputs};
 use crate::error::InputError;
 use crate::gun::field::{FieldKey, FieldValue};
-use crate::table::group_rows;
 use crate::output::parquet::{
     axis_column, derived_metadata, f64_column, ids_and_status, read, u64_column, value_column, TableWriter,
 };
 use crate::results;
+use crate::table::group_rows;
 
 /// What to analyse.
 #[derive(Debug, Clone)]

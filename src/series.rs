@@ -1,5 +1,6 @@
 //! Time series sampled every `dt` from the dense output (for plots and the
-//! `--series` file), streamed to a sink as the solution is produced.
+//! `--series` file), streamed to a sink as the solution is produced, and
+//! values probed at given times (what a fit compares with measured records).
 
 use crate::integrator::Lanes;
 use crate::model::group::{Group, L_GAMMA, L_GAMMA_DOT};
@@ -175,5 +176,122 @@ impl<F: FnMut(usize, f64, f64, f64)> GroupObserver for GroupSampler<F> {
             }
             self.next += 1;
         }
+    }
+}
+
+/// A quantity a [`Probe`] reads from the solution (`docs/model.md`,
+/// section 8): a state component, the moment Mo, the bore force F or the
+/// recoil resistance F_R.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    Gamma,
+    GammaDot,
+    S,
+    V,
+    X,
+    RecoilV,
+    Mo,
+    F,
+    FR,
+}
+
+impl Quantity {
+    /// Every quantity with its name in fit files and its unit.
+    pub const ALL: [(Quantity, &'static str, &'static str); 9] = [
+        (Quantity::Gamma, "gamma", "rad"),
+        (Quantity::GammaDot, "gamma_dot", "rad/s"),
+        (Quantity::S, "s", "m"),
+        (Quantity::V, "v", "m/s"),
+        (Quantity::X, "X", "m"),
+        (Quantity::RecoilV, "V", "m/s"),
+        (Quantity::Mo, "Mo", "N·m"),
+        (Quantity::F, "F", "N"),
+        (Quantity::FR, "F_R", "N"),
+    ];
+
+    pub fn parse(name: &str) -> Option<Quantity> {
+        Quantity::ALL.iter().find(|(_, n, _)| *n == name).map(|(q, _, _)| *q)
+    }
+
+    pub fn name(self) -> &'static str {
+        Quantity::ALL.iter().find(|(q, _, _)| *q == self).map_or("", |(_, n, _)| n)
+    }
+
+    pub fn unit(self) -> &'static str {
+        Quantity::ALL.iter().find(|(q, _, _)| *q == self).map_or("", |(_, _, u)| u)
+    }
+
+    fn read(self, model: &Model, phase: Phase, t: f64, y: &State) -> f64 {
+        use crate::model::{GAMMA, GAMMA_DOT, S, V, V_P, X};
+        match self {
+            Quantity::Gamma => y[GAMMA],
+            Quantity::GammaDot => y[GAMMA_DOT],
+            Quantity::S => y[S],
+            Quantity::V => y[V_P],
+            Quantity::X => y[X],
+            Quantity::RecoilV => y[V],
+            Quantity::Mo => model.moment(phase, t, y),
+            Quantity::F => model.force(phase.bore, t),
+            Quantity::FR => model.recoil_resistance(phase, t, y),
+        }
+    }
+}
+
+/// Reads quantities at given times (ascending, within [0, t_end]) from the
+/// dense output of the steps that hold them, exactly: never from a sampled
+/// curve. A time on a phase boundary belongs to the phase that ends there
+/// (so a time equal to t_g reads the bore's values), as for [`Sampler`].
+pub struct Probe<'a> {
+    /// `(quantity, times)` of each request; every request's times ascend.
+    requests: &'a [(Quantity, &'a [f64])],
+    /// The next time of each request.
+    next: Vec<usize>,
+    /// The values, one vector a request, in its times' order.
+    pub values: Vec<Vec<f64>>,
+}
+
+impl<'a> Probe<'a> {
+    pub fn new(requests: &'a [(Quantity, &'a [f64])]) -> Probe<'a> {
+        Probe {
+            requests,
+            next: vec![0; requests.len()],
+            values: requests.iter().map(|(_, t)| Vec::with_capacity(t.len())).collect(),
+        }
+    }
+
+    /// Whether every time was read (the solve reached them all).
+    pub fn complete(&self) -> bool {
+        self.requests.iter().zip(&self.next).all(|((_, t), &n)| n == t.len())
+    }
+
+    fn take(&mut self, until: f64, mut at: impl FnMut(Quantity, f64) -> f64) {
+        for (r, (q, times)) in self.requests.iter().enumerate() {
+            while let Some(&t) = times.get(self.next[r]) {
+                if t > until {
+                    break;
+                }
+                self.values[r].push(at(*q, t));
+                self.next[r] += 1;
+            }
+        }
+    }
+}
+
+impl Observer for Probe<'_> {
+    fn start(&mut self, model: &Model, phase: Phase, t: f64, y: &State) {
+        self.take(t, |q, _| q.read(model, phase, t, y));
+    }
+
+    fn wants_dense(&mut self, ends: &Ends) -> bool {
+        self.requests.iter().zip(&self.next).any(|((_, times), &n)| times.get(n).is_some_and(|&t| t <= ends.tb))
+    }
+
+    fn segment(&mut self, seg: &Segment) {
+        let (tb, yb) = (seg.ends.tb, seg.ends.yb);
+        let dense = seg.dense;
+        self.take(tb, |q, t| {
+            let y = if t == tb { *yb } else { dense.expect("the probe asked for dense output where it reads").eval(t) };
+            q.read(seg.model, seg.phase, t, &y)
+        });
     }
 }

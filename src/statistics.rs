@@ -12,11 +12,11 @@ use crate::analysis::stats::{quantile_sorted, summary, wilson};
 use crate::analysis::z_value;
 use crate::error::InputError;
 use crate::gun::field::{FieldKey, FieldValue};
-use crate::table::group_rows;
 use crate::output::parquet::{
     axis_column, derived_metadata, f64_column, ids_and_status, read, value_column, TableWriter,
 };
 use crate::results;
+use crate::table::group_rows;
 
 /// A limit a metric must keep, e.g. `abs_max<=2e-3` or `|gamma_exit|<1e-3`.
 #[derive(Debug, Clone, PartialEq)]

@@ -204,7 +204,9 @@ fn upward_imports(order: &[String], src_dir: &Path, files: &BTreeMap<PathBuf, St
                     "{}:{line}: `{user}` uses `{used}`, which comes after it in docs/architecture.md's order",
                     path.display()
                 )),
-                None => out.push(format!("{}:{line}: `{user}` uses `crate::{used}`, not a listed module", path.display())),
+                None => {
+                    out.push(format!("{}:{line}: `{user}` uses `crate::{used}`, not a listed module", path.display()))
+                }
             }
         }
     }
@@ -258,7 +260,8 @@ fn an_upward_import_is_caught_and_prose_is_not() {
 
 #[test]
 fn the_order_is_read_from_the_document() {
-    let doc = "# A\n\n## The order of the modules\n\n1. `error`: x\n2. `gun/`: y\n\ntext 3. `no`\n\n## Next\n4. `other`\n";
+    let doc =
+        "# A\n\n## The order of the modules\n\n1. `error`: x\n2. `gun/`: y\n\ntext 3. `no`\n\n## Next\n4. `other`\n";
     assert_eq!(documented_order(doc), vec!["error", "gun"]);
     assert!(documented_order(&architecture_doc()).len() > 20);
 }

@@ -289,9 +289,9 @@ fn the_kinematic_key_holds_exactly_the_fields_the_kinematics_depend_on() {
         assert_eq!(same_kinematics(&base, &g), !in_key, "`{f}`");
     }
     let mut zero = base.clone();
-    zero.pressure[5] = 0.0;
+    zero.pressure = poly_with_last(&zero.pressure, 0.0);
     let mut minus_zero = base.clone();
-    minus_zero.pressure[5] = -0.0;
+    minus_zero.pressure = poly_with_last(&minus_zero.pressure, -0.0);
     assert_eq!(kinematic_key(&zero), kinematic_key(&minus_zero));
     assert!(same_kinematics(&zero, &minus_zero));
     // A tabulated F_R is in the key by its values.
@@ -548,5 +548,17 @@ fn a_lane_s_acceleration_does_not_depend_on_its_group() {
         let ordinary = rhs_of(&[&guns[0]], bore_out);
         assert_eq!(together[0].to_bits(), ordinary[0].to_bits());
         assert!(together.iter().all(|x| x.is_finite() && *x != 0.0), "{together:?}");
+    }
+}
+
+/// The polynomial pressure with its last coefficient replaced.
+fn poly_with_last(p: &backlash::gun::Pressure, a5: f64) -> backlash::gun::Pressure {
+    match p {
+        backlash::gun::Pressure::Polynomial(a) => {
+            let mut a = *a;
+            a[5] = a5;
+            backlash::gun::Pressure::Polynomial(a)
+        }
+        other => other.clone(),
     }
 }

@@ -103,7 +103,7 @@ fn recoil_fields_and_presets_resolve() {
     );
     assert_eq!(p.n_cases, 8);
     let g = p.case(7).gun.unwrap();
-    assert_eq!(g.pressure[0], 6e7);
+    assert_eq!(g.pressure_at(0.0), 6e7);
     assert_eq!(g.zeta0(), 0.2);
     match g.recoil {
         backlash::gun::Recoil::Hydraulic { K_b, F_T, .. } => {

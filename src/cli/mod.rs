@@ -3,6 +3,7 @@
 
 mod bench;
 mod boundary;
+mod fit;
 mod merge;
 mod plot;
 mod rank;
@@ -47,8 +48,10 @@ enum Command {
     Merge(merge::MergeArgs),
     /// Write (and with --submit, submit) Slurm scripts that run a study as a job array.
     Slurm(slurm::SlurmArgs),
-    /// Print the JSON Schema of study files.
-    Schema,
+    /// Print the JSON Schema of study files (or of fit files, --fit).
+    Schema(SchemaArgs),
+    /// Calibrate a gun to firing-trial records: fitted fields with their uncertainty.
+    Fit(fit::FitArgs),
     /// Reproduce the paper's Figures 2-6, check its claims, write REPORT.md.
     Reproduce(reproduce::ReproduceArgs),
     /// Plot γ(t) of a study's results (needs `series`), or a regime map of a metric (--map X,Y).
@@ -61,6 +64,14 @@ enum Command {
     Stats(stats::StatsArgs),
     /// Time the solver on the default case and a spread of variants.
     Bench(bench::BenchArgs),
+}
+
+/// Which schema `backlash schema` prints.
+#[derive(Args, Debug)]
+pub struct SchemaArgs {
+    /// The schema of fit files (`backlash fit`) instead of study files.
+    #[arg(long)]
+    pub fit: bool,
 }
 
 /// Which gun: the `paper` preset, a file of overrides, then `--set`s.
@@ -123,10 +134,12 @@ fn run() -> anyhow::Result<Outcome> {
         Command::Merge(args) => merge::run(&args),
         Command::Boundary(args) => boundary::run(&args),
         Command::Slurm(args) => slurm::run(&args),
-        Command::Schema => {
-            println!("{}", serde_json::to_string_pretty(&crate::study::spec::json_schema())?);
+        Command::Schema(args) => {
+            let schema = if args.fit { crate::fit::spec::json_schema() } else { crate::study::spec::json_schema() };
+            println!("{}", serde_json::to_string_pretty(&schema)?);
             Ok(Outcome::Ok)
         }
+        Command::Fit(args) => fit::run(&args),
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Plot(args) => plot::run(&args),
         Command::Rank(args) => rank::run(&args),
@@ -176,6 +189,7 @@ pub fn main() -> ExitCode {
             let input = e.downcast_ref::<GunError>().is_some()
                 || e.downcast_ref::<SimulationError>().is_some()
                 || e.downcast_ref::<crate::study::StudyError>().is_some()
+                || e.downcast_ref::<crate::fit::plan::FitError>().is_some()
                 || e.downcast_ref::<InputError>().is_some();
             ExitCode::from(if input { EXIT_INPUT } else { 1 })
         }

@@ -6,8 +6,8 @@ use clap::Args;
 
 use super::Outcome;
 use crate::runner::{self, RunOptions};
-use crate::study::Shard;
 use crate::study::Plan;
+use crate::study::Shard;
 
 #[derive(Args, Debug)]
 pub struct RunArgs {
@@ -107,17 +107,22 @@ pub fn verdict_lines(verdicts: &[crate::expect::Verdict]) -> String {
     out
 }
 
+/// The worker threads `--jobs` asks for (default: every core).
+pub fn jobs(asked: Option<usize>) -> anyhow::Result<usize> {
+    match asked {
+        Some(0) => Err(super::InputError("--jobs must be ≥ 1".into()).into()),
+        Some(n) => Ok(n),
+        None => Ok(std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)),
+    }
+}
+
 pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
     // A shard checks its own cases; the other shards check theirs.
     let plan = match args.shard {
         Some(s) => Plan::from_file_checking(&args.study, crate::study::Cases::Shard(s))?,
         None => Plan::from_file(&args.study)?,
     };
-    let jobs = match args.jobs {
-        Some(0) => return Err(super::InputError("--jobs must be ≥ 1".into()).into()),
-        Some(n) => n,
-        None => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
-    };
+    let jobs = jobs(args.jobs)?;
     println!("study {}: {} cases ({})", plan.name, plan.n_cases, describe_axes(&plan));
     let cases = match args.shard {
         Some(s) => {

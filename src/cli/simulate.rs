@@ -27,6 +27,29 @@ pub struct SimulateArgs {
     /// Sampling interval of the series, s.
     #[arg(long, value_name = "SECONDS", default_value_t = 1e-4)]
     pub dt: f64,
+    /// Add seeded Gaussian noise of standard deviation SIGMA (SI units) to a
+    /// series column (gamma, gamma_dot, s, v, X, V, Mo), as a synthetic
+    /// record for `backlash fit`; repeatable.
+    #[arg(long, value_name = "COLUMN=SIGMA", value_parser = parse_noise)]
+    pub noise: Vec<(String, f64)>,
+    /// Seed of the noise (default 0).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// The series columns noise may be added to, in the CSV's order after t.
+const NOISY: [&str; 7] = ["gamma", "gamma_dot", "s", "v", "X", "V", "Mo"];
+
+fn parse_noise(s: &str) -> Result<(String, f64), String> {
+    let (c, v) = s.split_once('=').ok_or_else(|| format!("expected COLUMN=SIGMA (e.g. gamma=2e-5), got `{s}`"))?;
+    let c = c.trim();
+    if !NOISY.contains(&c) {
+        return Err(format!("`{c}` is not a series column; noise goes on one of {}", NOISY.join(", ")));
+    }
+    match v.trim().parse::<f64>() {
+        Ok(x) if x > 0.0 && x.is_finite() => Ok((c.to_string(), x)),
+        _ => Err(format!("the noise's standard deviation must be a number > 0 (SI units), got `{v}`")),
+    }
 }
 
 pub fn run(args: &SimulateArgs) -> anyhow::Result<Outcome> {
@@ -50,12 +73,19 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Outcome> {
         }
         None => None,
     };
+    if !args.noise.is_empty() && args.series.is_none() {
+        return Err(
+            super::InputError("--noise needs --series FILE.csv: it is added to the written series".into()).into()
+        );
+    }
+    let mut noise = Noise::new(&args.noise, args.seed);
     let mut write_error: Option<std::io::Error> = None;
     let result = {
         let mut sampler = file.as_mut().map(|f| {
             Sampler::new(args.dt, |p| {
                 if write_error.is_none() {
-                    if let Err(e) = csv::write_row(f.writer(), p) {
+                    let p = noise.apply(p);
+                    if let Err(e) = csv::write_row(f.writer(), &p) {
                         write_error = Some(e);
                     }
                 }
@@ -87,4 +117,46 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Outcome> {
         print!("{}", text::reductions_table(&result.reductions));
     }
     Ok(Outcome::Ok)
+}
+
+/// Seeded Gaussian noise on some series columns: each sample's value plus
+/// σ·Φ⁻¹(u), u uniform on (0, 1) from a ChaCha8 stream, the columns drawn
+/// in CSV order for every row (the same file for the same seed anywhere).
+struct Noise {
+    sigma: [f64; 7],
+    rng: rand::rngs::ChaCha8Rng,
+}
+
+impl Noise {
+    fn new(columns: &[(String, f64)], seed: u64) -> Noise {
+        use rand::SeedableRng;
+        let mut sigma = [0.0; 7];
+        for (c, s) in columns {
+            if let Some(i) = NOISY.iter().position(|n| n == c) {
+                sigma[i] = *s;
+            }
+        }
+        Noise { sigma, rng: rand::rngs::ChaCha8Rng::seed_from_u64(seed) }
+    }
+
+    fn apply(&mut self, p: &crate::series::Point) -> crate::series::Point {
+        use rand::RngExt;
+        use statrs::distribution::ContinuousCDF;
+        let mut q = *p;
+        let normal = statrs::distribution::Normal::standard();
+        for (i, &s) in self.sigma.iter().enumerate() {
+            if s > 0.0 {
+                // (0, 1): never exactly 0, whose quantile is −∞.
+                let u =
+                    (self.rng.random::<u64>() >> 11) as f64 * (1.0 / (1u64 << 53) as f64) + 0.5 / (1u64 << 53) as f64;
+                let z = normal.inverse_cdf(u);
+                if i < 6 {
+                    q.y[i] += s * z;
+                } else {
+                    q.moment += s * z;
+                }
+            }
+        }
+        q
+    }
 }

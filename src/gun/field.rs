@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::spec::{BoreMoment, GunSpec, ProjectileInertia, RecoilSpec};
+use super::spec::{BoreMoment, GunSpec, PressureSpec, ProjectileInertia, RecoilSpec};
 
 /// A value a study puts into a field: a number, or a name for the option
 /// fields (`bore_moment`, `projectile_inertia`, `recoil.model`).
@@ -151,7 +151,10 @@ impl Field {
             Access::Top((read, _)) => FieldValue::Num(read(gun)),
             Access::Zeta => FieldValue::Num(gun.zeta?),
             Access::C => FieldValue::Num(gun.c?),
-            Access::Pressure(i) => FieldValue::Num(gun.pressure[i]),
+            Access::Pressure(i) => match &gun.pressure {
+                PressureSpec::Polynomial(a) => FieldValue::Num(a[i]),
+                PressureSpec::Table(_) => return None,
+            },
             Access::Hydraulic(i) => match &gun.recoil {
                 RecoilSpec::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => {
                     FieldValue::Num([*F_f0, *k_f, *F_T, *K_b, *K_cb][i])
@@ -194,7 +197,15 @@ impl Field {
                 gun.c = Some(*x);
                 gun.zeta = None;
             }
-            (Access::Pressure(i), FieldValue::Num(x)) => gun.pressure[i] = *x,
+            (Access::Pressure(i), FieldValue::Num(x)) => match &mut gun.pressure {
+                PressureSpec::Polynomial(a) => a[i] = *x,
+                PressureSpec::Table(_) => {
+                    return Err(format!(
+                        "`{}` is a coefficient of the pressure polynomial, but the gun's pressure is a measured table",
+                        self.path
+                    ))
+                }
+            },
             (Access::Hydraulic(i), FieldValue::Num(x)) => match &mut gun.recoil {
                 RecoilSpec::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => *[F_f0, k_f, F_T, K_b, K_cb][i] = *x,
                 other => {

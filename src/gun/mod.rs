@@ -13,7 +13,7 @@ use std::path::Path;
 use serde_json::Value;
 use thiserror::Error;
 
-pub use spec::{BoreMoment, GunSpec, ProjectileInertia, RecoilSpec};
+pub use spec::{BoreMoment, GunSpec, PressureSpec, ProjectileInertia, RecoilSpec};
 
 /// A bad gun description. Every message names the field, the value and the fix.
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -40,6 +40,45 @@ pub enum Recoil {
     Table { t: Vec<f64>, F_R: Vec<f64> },
 }
 
+/// A validated bore pressure p(t), up to the projectile's exit.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Pressure {
+    /// p(t) = a0 + a1·t + … + a5·t⁵.
+    Polynomial([f64; 6]),
+    /// Measured: linear between the nodes, t_0 ≤ 0 < t_g ≤ t_n.
+    Table { t: Vec<f64>, p: Vec<f64> },
+}
+
+impl Pressure {
+    /// p(t), Pa.
+    #[inline]
+    pub fn at(&self, t: f64) -> f64 {
+        match self {
+            Pressure::Polynomial(a) => a.iter().rev().fold(0.0, |acc, a| acc * t + a),
+            Pressure::Table { t: tn, p } => {
+                let n = tn.len();
+                if t <= tn[0] {
+                    return p[0];
+                }
+                if t >= tn[n - 1] {
+                    return p[n - 1];
+                }
+                let i = tn.partition_point(|&x| x <= t) - 1;
+                let w = (t - tn[i]) / (tn[i + 1] - tn[i]);
+                p[i] + w * (p[i + 1] - p[i])
+            }
+        }
+    }
+
+    /// The table's nodes (none for the polynomial).
+    pub fn nodes(&self) -> &[f64] {
+        match self {
+            Pressure::Polynomial(_) => &[],
+            Pressure::Table { t, .. } => t,
+        }
+    }
+}
+
 /// A validated gun: every number finite, every positivity requirement met.
 #[allow(non_snake_case)]
 #[derive(Debug, Clone, PartialEq)]
@@ -56,7 +95,7 @@ pub struct Gun {
     pub k: f64,
     pub e: f64,
     pub d: f64,
-    pub pressure: [f64; 6],
+    pub pressure: Pressure,
     pub t_g: f64,
     pub damping: Damping,
     pub delta_M: f64,
@@ -156,10 +195,7 @@ impl Gun {
             (Some(z), None) => Damping::Zeta(non_negative("zeta", z, "the damping ratio")?),
             (None, Some(c)) => Damping::C(non_negative("c", c, "the friction coefficient (N·m·s/rad)")?),
         };
-        // Paths are formatted only for an error: this runs once per case.
-        if let Some(i) = s.pressure.iter().position(|a| !a.is_finite()) {
-            finite(&format!("pressure.{i}"), s.pressure[i])?;
-        }
+        let pressure = pressure(&s.pressure, s.t_g)?;
         let recoil = match &s.recoil {
             RecoilSpec::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => Recoil::Hydraulic {
                 F_f0: non_negative("recoil.F_f0", *F_f0, "the recuperator preload (N)")?,
@@ -209,7 +245,7 @@ impl Gun {
             k: positive("k", s.k, "the elevating-gear stiffness (N·m/rad)")?,
             e: finite("e", s.e)?,
             d: finite("d", s.d)?,
-            pressure: s.pressure,
+            pressure,
             t_g: positive("t_g", s.t_g, "the projectile exit time (s)")?,
             damping,
             delta_M: finite("delta_M", s.delta_M)?,
@@ -244,9 +280,10 @@ impl Gun {
         Ok(gun)
     }
 
-    /// The pressure polynomial p(t), Pa.
+    /// The bore pressure p(t), Pa (the polynomial or the measured table).
+    #[inline]
     pub fn pressure_at(&self, t: f64) -> f64 {
-        self.pressure.iter().rev().fold(0.0, |acc, a| acc * t + a)
+        self.pressure.at(t)
     }
 
     /// Trunnion friction coefficient c, N·m·s/rad (derived from ζ0 if given).
@@ -281,6 +318,63 @@ impl Gun {
     }
 }
 
+/// The validated pressure: finite coefficients, or a table with at least
+/// two nodes, strictly increasing finite times from t_0 ≤ 0 to t_n ≥ t_g,
+/// one finite pressure a time. (p(t_g) > 0 is checked with the whole gun.)
+fn pressure(s: &PressureSpec, t_g: f64) -> Result<Pressure, GunError> {
+    match s {
+        PressureSpec::Polynomial(a) => {
+            // Paths are formatted only for an error: this runs once per case.
+            if let Some(i) = a.iter().position(|x| !x.is_finite()) {
+                finite(&format!("pressure.{i}"), a[i])?;
+            }
+            Ok(Pressure::Polynomial(*a))
+        }
+        PressureSpec::Table(spec::PressureTableSpec { table }) => {
+            let (t, p) = (&table.t, &table.p);
+            if t.len() < 2 {
+                return Err(field("pressure.table.t", format!("needs at least 2 times, got {}", t.len())));
+            }
+            if t.len() != p.len() {
+                return Err(field(
+                    "pressure.table.p",
+                    format!("has {} values but pressure.table.t has {}; give one p (Pa) per time", p.len(), t.len()),
+                ));
+            }
+            for (i, x) in t.iter().enumerate() {
+                if !x.is_finite() {
+                    finite(&format!("pressure.table.t.{i}"), *x)?;
+                }
+                if i > 0 && *x <= t[i - 1] {
+                    return Err(field(
+                        &format!("pressure.table.t.{i}"),
+                        format!("times must increase strictly, got {} after {}", x, t[i - 1]),
+                    ));
+                }
+            }
+            if let Some(i) = p.iter().position(|x| !x.is_finite()) {
+                finite(&format!("pressure.table.p.{i}"), p[i])?;
+            }
+            if t[0] > 0.0 {
+                return Err(field(
+                    "pressure.table.t.0",
+                    format!("the table starts at t = {} s; it must start at or before the shot, t ≤ 0", t[0]),
+                ));
+            }
+            let last = t[t.len() - 1];
+            if t_g.is_finite() && last < t_g {
+                return Err(field(
+                    &format!("pressure.table.t.{}", t.len() - 1),
+                    format!(
+                        "the table ends at t = {last} s, before the projectile's exit t_g = {t_g} s; it must reach t_g"
+                    ),
+                ));
+            }
+            Ok(Pressure::Table { t: t.clone(), p: p.clone() })
+        }
+    }
+}
+
 /// Builds a gun the way the command line does: the `paper` preset, then an
 /// optional gun file of overrides, then `KEY=VALUE` settings in order.
 pub fn resolve(file: Option<&Path>, sets: &[(String, String)]) -> Result<(Value, Gun), GunError> {
@@ -289,12 +383,20 @@ pub fn resolve(file: Option<&Path>, sets: &[(String, String)]) -> Result<(Value,
         let shown = path.display().to_string();
         let text = std::fs::read_to_string(path)
             .map_err(|e| GunError::File { file: shown.clone(), msg: format!("cannot read it: {e}") })?;
-        let over: Value = serde_json::from_str(&text)
+        let mut over: Value = serde_json::from_str(&text)
             .map_err(|e| GunError::File { file: shown.clone(), msg: format!("not valid JSON: {e}") })?;
+        spec::read_tables(&mut over, path.parent().unwrap_or(Path::new(".")))
+            .map_err(|e| GunError::File { file: shown.clone(), msg: e.to_string() })?;
         spec::apply_overrides(&mut value, &over, &shown)?;
     }
     for (key, raw) in sets {
-        let v = spec::parse_value(key, raw)?;
+        let mut v = spec::parse_value(key, raw)?;
+        if key == "pressure" || key == "recoil" {
+            // A table from CSV, relative to where the command runs.
+            let mut wrapped = serde_json::json!({ key.as_str(): v });
+            spec::read_tables(&mut wrapped, Path::new("."))?;
+            v = wrapped[key.as_str()].take();
+        }
         spec::set_field(&mut value, key, v)?;
     }
     let gun = Gun::from_json(&value)?;

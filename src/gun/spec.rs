@@ -58,7 +58,9 @@ pub enum RecoilSpec {
     Hydraulic { F_f0: f64, k_f: f64, F_T: f64, K_b: f64, K_cb: f64 },
     /// No recoil: X = V = 0 always.
     Locked,
-    /// Measured F_R(t), interpolated linearly in time.
+    /// Measured F_R(t), interpolated linearly in time. (In a file it may
+    /// also be `{"model": "table", "csv": "FILE", "t": "COLUMN", "F_R":
+    /// "COLUMN"}`, FILE relative to the file that names it.)
     Table { t: Vec<f64>, F_R: Vec<f64> },
 }
 
@@ -70,6 +72,87 @@ impl RecoilSpec {
             RecoilSpec::Table { .. } => "table",
         }
     }
+}
+
+/// `pressure`: the bore pressure p(t) up to the projectile's exit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(untagged)]
+pub enum PressureSpec {
+    /// The six coefficients a0..a5 of p(t) = a0 + a1·t + … + a5·t⁵ (Pa,
+    /// Pa/s, …).
+    Polynomial([f64; 6]),
+    /// A measured p(t), linear between its nodes; every node before t_g is
+    /// a hard stop of the integrator. (In a file it may also be given as
+    /// `{"csv": "FILE", "t": "COLUMN", "p": "COLUMN"}`, FILE relative to the
+    /// file that names it; it is read into this form.)
+    Table(PressureTableSpec),
+}
+
+/// `{"table": {"t": [...], "p": [...]}}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PressureTableSpec {
+    pub table: PressureTable,
+}
+
+/// Times (s, strictly increasing, the first ≤ 0, the last ≥ t_g) and
+/// pressures (Pa) of a measured p(t).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PressureTable {
+    pub t: Vec<f64>,
+    pub p: Vec<f64>,
+}
+
+/// Schema only: the forms `pressure` takes in a file.
+#[allow(dead_code)]
+#[derive(JsonSchema)]
+#[serde(untagged)]
+enum PressureSchema {
+    /// The six coefficients a0..a5 of p(t) = a0 + a1·t + … + a5·t⁵ (Pa, Pa/s, …).
+    Polynomial([f64; 6]),
+    /// A measured p(t), linear between its nodes (t strictly increasing, the
+    /// first ≤ 0, the last ≥ t_g).
+    Table(PressureTableSpec),
+    /// A measured p(t) read from a CSV file (relative to the file naming it).
+    Csv(PressureCsvSchema),
+}
+
+#[allow(dead_code)]
+#[derive(JsonSchema)]
+#[serde(deny_unknown_fields)]
+struct PressureCsvSchema {
+    /// The CSV file, relative to the file that names it.
+    csv: String,
+    /// The column of times, s.
+    t: String,
+    /// The column of pressures, Pa.
+    p: String,
+}
+
+/// Schema only: the forms `recoil` takes in a file.
+#[allow(dead_code, non_snake_case)]
+#[derive(JsonSchema)]
+#[serde(untagged)]
+enum RecoilSchema {
+    Law(RecoilSpec),
+    /// A measured F_R(t) read from a CSV file (relative to the file naming it).
+    Csv {
+        model: RecoilTableName,
+        /// The CSV file, relative to the file that names it.
+        csv: String,
+        /// The column of times, s.
+        t: String,
+        /// The column of recoil forces, N.
+        F_R: String,
+    },
+}
+
+#[allow(dead_code)]
+#[derive(JsonSchema)]
+#[serde(rename_all = "lowercase")]
+enum RecoilTableName {
+    Table,
 }
 
 /// Every field of the gun JSON, SI units, symbol names as in the paper.
@@ -101,8 +184,10 @@ pub struct GunSpec {
     pub e: f64,
     /// Recoiling part's CG above the trunnion axis, m.
     pub d: f64,
-    /// Bore pressure polynomial a0..a5 (Pa, Pa/s, …, Pa/s⁵).
-    pub pressure: [f64; 6],
+    /// Bore pressure: the polynomial's coefficients a0..a5 (Pa, Pa/s, …,
+    /// Pa/s⁵), or a measured table.
+    #[schemars(with = "PressureSchema")]
+    pub pressure: PressureSpec,
     /// Projectile exit time t_g, s.
     pub t_g: f64,
     /// Initial damping ratio ζ0 (exclusive with `c`).
@@ -134,6 +219,7 @@ pub struct GunSpec {
     pub clearance_down: f64,
     pub bore_moment: BoreMoment,
     pub projectile_inertia: ProjectileInertia,
+    #[schemars(with = "RecoilSchema")]
     pub recoil: RecoilSpec,
 }
 
@@ -276,6 +362,12 @@ pub fn set_field(gun: &mut Value, path: &str, value: Value) -> Result<(), GunErr
                 path: path.to_string(),
                 msg: format!("`pressure` has the six coefficients a0..a5; use pressure.0 .. pressure.5, not `{index}`"),
             })?;
+            if !gun["pressure"].is_array() {
+                return Err(GunError::Field {
+                    path: path.to_string(),
+                    msg: "`pressure` is a measured table, which has no coefficients; set `pressure` as a whole (a list of six coefficients or a table)".into(),
+                });
+            }
             gun["pressure"][i] = value;
             Ok(())
         }
@@ -310,6 +402,9 @@ pub fn known_fields() -> String {
 
 /// Deserializes a full gun JSON object, naming the path of any bad field.
 pub fn parse(gun: &Value) -> Result<GunSpec, GunError> {
+    if let Some(p) = gun.get("pressure") {
+        check_pressure_form(p)?;
+    }
     serde_path_to_error::deserialize(gun).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner().to_string().replace("expected f64", "expected a number in SI units");
@@ -320,4 +415,111 @@ pub fn parse(gun: &Value) -> Result<GunSpec, GunError> {
         };
         GunError::Field { path: if path == "." { "gun".into() } else { path }, msg: format!("{inner}; {hint}") }
     })
+}
+
+const PRESSURE_FORMS: &str = "`pressure` is the six polynomial coefficients [a0, …, a5] (Pa, Pa/s, …), {\"table\": {\"t\": [s], \"p\": [Pa]}} or {\"csv\": \"FILE\", \"t\": \"COLUMN\", \"p\": \"COLUMN\"}";
+
+/// The pressure's form, checked before serde (whose message for an
+/// untagged enum names neither the path nor the fix).
+fn check_pressure_form(p: &Value) -> Result<(), GunError> {
+    let bad = |path: &str, msg: String| Err(GunError::Field { path: path.to_string(), msg });
+    let numbers = |path: &str, v: &Value| -> Result<(), GunError> {
+        match v.as_array() {
+            None => bad(path, format!("expected a list of numbers, got {v}")),
+            Some(a) => match a.iter().position(|x| !x.is_number()) {
+                Some(i) => bad(&format!("{path}.{i}"), format!("expected a number in SI units, got {}", a[i])),
+                None => Ok(()),
+            },
+        }
+    };
+    match p {
+        Value::Array(a) if a.len() == 6 => numbers("pressure", p),
+        Value::Array(a) => bad(
+            "pressure",
+            format!("the polynomial has the six coefficients a0..a5, got {} values; {PRESSURE_FORMS}", a.len()),
+        ),
+        Value::Object(o) if o.contains_key("csv") => bad(
+            "pressure.csv",
+            "a CSV table is read where the file naming it is read, relative to that file; give it in a gun, study or fit file, or with --set".into(),
+        ),
+        Value::Object(o) if o.len() == 1 && o.contains_key("table") => match o["table"].as_object() {
+            Some(t) => {
+                if let Some(k) = t.keys().find(|k| *k != "t" && *k != "p") {
+                    return bad(&format!("pressure.table.{k}"), "unknown key; a pressure table has `t` (s) and `p` (Pa)".into());
+                }
+                for k in ["t", "p"] {
+                    match t.get(k) {
+                        None => return bad(&format!("pressure.table.{k}"), "missing; a pressure table has `t` (s) and `p` (Pa)".to_string()),
+                        Some(v) => numbers(&format!("pressure.table.{k}"), v)?,
+                    }
+                }
+                Ok(())
+            }
+            None => bad("pressure.table", format!("expected {{\"t\": [s], \"p\": [Pa]}}, got {}", o["table"])),
+        },
+        other => bad("pressure", format!("got {other}; {PRESSURE_FORMS}")),
+    }
+}
+
+/// Reads the CSV forms of the measured tables in a gun object (a whole gun
+/// or an object of overrides) into their inline forms: `pressure`
+/// `{"csv", "t", "p"}` becomes `{"table": {"t", "p"}}`, and `recoil`
+/// `{"model": "table", "csv", "t", "F_R"}` becomes `{"model": "table", "t",
+/// "F_R"}`. FILE is relative to `dir`, the folder of the file that names it.
+pub fn read_tables(gun: &mut Value, dir: &std::path::Path) -> Result<(), GunError> {
+    let Some(obj) = gun.as_object_mut() else { return Ok(()) };
+    if let Some(p) = obj.get_mut("pressure") {
+        read_table(p, dir, "pressure", ["t", "p"], |t, v| json!({"table": {"t": t, "p": v}}))?;
+    }
+    if let Some(r) = obj.get_mut("recoil") {
+        read_table(r, dir, "recoil", ["t", "F_R"], |t, v| json!({"model": "table", "t": t, "F_R": v}))?;
+    }
+    Ok(())
+}
+
+fn read_table(
+    v: &mut Value,
+    dir: &std::path::Path,
+    field: &str,
+    cols: [&str; 2],
+    make: impl Fn(Vec<f64>, Vec<f64>) -> Value,
+) -> Result<(), GunError> {
+    let Some(o) = v.as_object() else { return Ok(()) };
+    let Some(file) = o.get("csv") else { return Ok(()) };
+    let err = |key: &str, msg: String| GunError::Field { path: format!("{field}.{key}"), msg };
+    let allowed: &[&str] = if field == "recoil" { &["model", "csv", "t", "F_R"] } else { &["csv", "t", "p"] };
+    if let Some(k) = o.keys().find(|k| !allowed.contains(&k.as_str())) {
+        return Err(err(k, format!("unknown key; a CSV table names the file and its columns: {}", allowed.join(", "))));
+    }
+    if field == "recoil" && o.get("model").is_some_and(|m| m != "table") {
+        return Err(err("csv", "a CSV recoil force is the `table` model: give \"model\": \"table\"".into()));
+    }
+    let file = file.as_str().ok_or_else(|| err("csv", format!("expected a file name, got {file}")))?;
+    let column = |key: &str| -> Result<String, GunError> {
+        match o.get(key) {
+            Some(Value::String(c)) => Ok(c.clone()),
+            Some(other) => Err(err(key, format!("expected the name of a column of `{file}`, got {other}"))),
+            None => Err(err(key, format!("missing: name the column of `{file}` that holds it"))),
+        }
+    };
+    let (ct, cv) = (column(cols[0])?, column(cols[1])?);
+    let path = dir.join(file);
+    let shown = path.display().to_string();
+    let table = crate::table::Csv::read(&path, &shown).map_err(|m| err("csv", m))?;
+    let t = table.column(&ct).map_err(|m| err(cols[0], m))?;
+    let x = table.column(&cv).map_err(|m| err(cols[1], m))?;
+    if let Some(i) = (1..t.len()).find(|&i| t[i] <= t[i - 1]) {
+        return Err(err(
+            cols[0],
+            format!(
+                "`{shown}` line {}: time {} does not follow {} (line {}); times must increase strictly",
+                table.line(i),
+                t[i],
+                t[i - 1],
+                table.line(i - 1)
+            ),
+        ));
+    }
+    *v = make(t, x);
+    Ok(())
 }

@@ -17,7 +17,7 @@
 //! state layout it is handed.
 
 use super::{Bore, Model, Phase, Rotation, State, S, V, V_P, X};
-use crate::gun::{Gun, Recoil};
+use crate::gun::{Gun, Pressure, Recoil};
 use crate::integrator::recip::{fast_ok, recip, recip_fast};
 use crate::integrator::{LaneSystem, Lanes, LineVec, System};
 
@@ -43,7 +43,7 @@ pub enum KinematicKey {
     /// Hydraulic or locked recoil: every bit in place (no allocation, as
     /// the key is taken once per case).
     Fixed([u64; 20]),
-    /// A tabulated F_R: the table's values too.
+    /// A tabulated F_R or a measured pressure: the tables' values too.
     Table(Vec<u64>),
 }
 
@@ -73,7 +73,11 @@ fn hydraulic(r: &Recoil) -> Option<[f64; 5]> {
 
 pub fn kinematic_key(g: &Gun) -> KinematicKey {
     let mut k = [0u64; 20];
-    for (slot, x) in k.iter_mut().zip(kinematic_fields(g).iter().chain(&g.pressure)) {
+    let coefficients = match &g.pressure {
+        Pressure::Polynomial(a) => a,
+        Pressure::Table { .. } => return table_key(g),
+    };
+    for (slot, x) in k.iter_mut().zip(kinematic_fields(g).iter().chain(coefficients)) {
         *slot = bits(*x);
     }
     match &g.recoil {
@@ -95,6 +99,32 @@ pub fn kinematic_key(g: &Gun) -> KinematicKey {
             KinematicKey::Table(v)
         }
     }
+}
+
+/// The key of a gun with a measured pressure: every value in order, each
+/// table with its length and a tag for its kind, after a first word no
+/// other key starts with (the bits of a NaN, which no valid gun has).
+fn table_key(g: &Gun) -> KinematicKey {
+    let mut v: Vec<u64> = vec![u64::MAX];
+    v.extend(kinematic_fields(g).iter().map(|&x| bits(x)));
+    if let Pressure::Table { t, p } = &g.pressure {
+        v.push(3);
+        v.push(t.len() as u64);
+        v.extend(t.iter().chain(p).map(|&x| bits(x)));
+    }
+    match &g.recoil {
+        Recoil::Hydraulic { .. } => {
+            v.push(1);
+            v.extend(hydraulic(&g.recoil).into_iter().flatten().map(bits));
+        }
+        Recoil::Locked => v.push(2),
+        Recoil::Table { t, F_R } => {
+            v.push(4);
+            v.push(t.len() as u64);
+            v.extend(t.iter().chain(F_R).map(|&x| bits(x)));
+        }
+    }
+    KinematicKey::Table(v)
 }
 
 /// Where a case goes when the cases of one kinematics are cut into groups:

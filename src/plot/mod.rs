@@ -5,9 +5,11 @@
 //! `series` builds the figure model of γ(t) curves; `render` draws a figure
 //! with plotters to SVG or PNG; `charts` draws bars, scatter and histograms,
 //! which `summary` builds from a sensitivity analysis or a sample's spread;
-//! `map` draws a metric over two axes (regime maps), with boundaries.
+//! `map` draws a metric over two axes (regime maps), with boundaries; `fit`
+//! draws a fit's data, model, residuals and profiles from its folder.
 
 pub mod charts;
+pub mod fit;
 pub mod map;
 pub mod render;
 pub mod series;

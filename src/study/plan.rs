@@ -175,7 +175,7 @@ impl Ctx<'_> {
     }
 }
 
-fn root() -> KeyPath {
+pub(crate) fn root() -> KeyPath {
     KeyPath::default()
 }
 
@@ -273,42 +273,58 @@ fn checked_values(ctx: &Ctx, path: &KeyPath, field: &Field, v: &Value) -> Result
 }
 
 fn load_base_gun(ctx: &Ctx, spec: &StudySpec, dir: &Path) -> Result<Value, StudyError> {
+    base_gun(&spec.gun, &spec.set, dir).map_err(|(path, msg)| ctx.err(&path, msg))
+}
+
+/// The base gun of a study or a fit file, as JSON: the `paper` preset, then
+/// `gun` (a preset name, a gun file path relative to `dir`, or an inline
+/// object of fields), then every `set` in order; measured tables given as
+/// CSV are read relative to the file that names them. An error gives the
+/// key path (`gun`, `set.<key>`) and the message.
+pub fn base_gun(gun_ref: &Value, set: &Map<String, Value>, dir: &Path) -> Result<Value, (KeyPath, String)> {
     let gun_path = root().key("gun");
+    let at_gun = |msg: String| (gun_path.clone(), msg);
     let mut gun = gunspec::paper();
-    match &spec.gun {
+    match gun_ref {
         Value::String(name) => {
             if let Some(preset) = gunspec::preset(name) {
                 gun = preset;
             } else {
                 let file: PathBuf = dir.join(name);
                 let text = std::fs::read_to_string(&file).map_err(|e| {
-                    ctx.err(
-                        &gun_path,
-                        format!(
-                            "`{name}` is neither a preset ({}) nor a readable gun file ({}: {e})",
-                            gunspec::PRESETS.join(", "),
-                            file.display()
-                        ),
-                    )
+                    at_gun(format!(
+                        "`{name}` is neither a preset ({}) nor a readable gun file ({}: {e})",
+                        gunspec::PRESETS.join(", "),
+                        file.display()
+                    ))
                 })?;
-                let over: Value = serde_json::from_str(&text)
-                    .map_err(|e| ctx.err(&gun_path, format!("gun file {}: not valid JSON: {e}", file.display())))?;
-                gunspec::apply_overrides(&mut gun, &over, name).map_err(|e| ctx.err(&gun_path, e.to_string()))?;
+                let mut over: Value = serde_json::from_str(&text)
+                    .map_err(|e| at_gun(format!("gun file {}: not valid JSON: {e}", file.display())))?;
+                gunspec::read_tables(&mut over, file.parent().unwrap_or(dir))
+                    .map_err(|e| at_gun(format!("gun file {}: {e}", file.display())))?;
+                gunspec::apply_overrides(&mut gun, &over, name).map_err(|e| at_gun(e.to_string()))?;
             }
         }
         Value::Object(_) => {
-            gunspec::apply_overrides(&mut gun, &spec.gun, "gun").map_err(|e| ctx.err(&gun_path, e.to_string()))?;
+            let mut over = gun_ref.clone();
+            gunspec::read_tables(&mut over, dir).map_err(|e| at_gun(e.to_string()))?;
+            gunspec::apply_overrides(&mut gun, &over, "gun").map_err(|e| at_gun(e.to_string()))?;
         }
         other => {
-            return Err(ctx.err(
-                &gun_path,
-                format!("expected a preset name, a gun file path or an object of gun fields, got {other}"),
-            ))
+            return Err(at_gun(format!(
+                "expected a preset name, a gun file path or an object of gun fields, got {other}"
+            )))
         }
     }
-    for (key, value) in &spec.set {
-        gunspec::set_field(&mut gun, key, value.clone())
-            .map_err(|e| ctx.err(&root().key("set").key(key), e.to_string()))?;
+    for (key, value) in set {
+        let at = root().key("set").key(key);
+        let mut value = value.clone();
+        if key == "pressure" || key == "recoil" {
+            let mut wrapped = json!({ key.as_str(): value });
+            gunspec::read_tables(&mut wrapped, dir).map_err(|e| (at.clone(), e.to_string()))?;
+            value = wrapped[key.as_str()].take();
+        }
+        gunspec::set_field(&mut gun, key, value).map_err(|e| (at.clone(), e.to_string()))?;
     }
     Ok(gun)
 }

@@ -78,7 +78,11 @@ pub struct Kinematics {
 
 impl Kinematics {
     pub fn of(g: &Gun) -> Kinematics {
-        Kinematics { a: g.pressure, area: g.A, t_g: g.t_g, b: g.b }
+        let a = match &g.pressure {
+            backlash::gun::Pressure::Polynomial(a) => *a,
+            backlash::gun::Pressure::Table { .. } => panic!("the closed forms are of the polynomial"),
+        };
+        Kinematics { a, area: g.A, t_g: g.t_g, b: g.b }
     }
 
     pub fn force(&self, t: f64) -> f64 {
