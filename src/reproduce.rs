@@ -17,8 +17,10 @@ use crate::report::{self, FigureSection, Sensitivity};
 use crate::runner::{self, RunOptions};
 use crate::study::Plan;
 
+mod calibration;
 mod clearance;
 mod maps;
+pub use calibration::{calibration_section, TRIAL_CSV, TRIAL_FIT, TRIAL_GUN};
 pub use clearance::{clearance_section, CLEARANCE};
 mod samples;
 pub use maps::{maps_section, BOUNDARY_E, MAP_ED};

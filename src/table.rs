@@ -103,11 +103,13 @@ impl Csv {
                     }
                     headers = Some(fields);
                 }
-                Some(h) if h.len() != fields.len() => return Err(format!(
+                Some(h) if h.len() != fields.len() => {
+                    return Err(format!(
                     "`{shown}` line {line} has {} fields where the header has {}; give every row one value a column",
                     fields.len(),
                     h.len()
-                )),
+                ))
+                }
                 Some(_) => records.push((fields, line)),
             }
         }

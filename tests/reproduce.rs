@@ -94,4 +94,7 @@ fn committed_schema_is_current() {
     let o = backlash().arg("schema").output().unwrap();
     let committed = std::fs::read_to_string(repo("studies/study.schema.json")).unwrap();
     assert_eq!(String::from_utf8_lossy(&o.stdout), committed, "run `backlash schema > studies/study.schema.json`");
+    let o = backlash().args(["schema", "--fit"]).output().unwrap();
+    let committed = std::fs::read_to_string(repo("studies/fit.schema.json")).unwrap();
+    assert_eq!(String::from_utf8_lossy(&o.stdout), committed, "run `backlash schema --fit > studies/fit.schema.json`");
 }
