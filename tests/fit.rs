@@ -597,3 +597,46 @@ fn the_cli_writes_every_output_and_its_json_matches_the_file() {
     assert_eq!(printed["params"], printed2["params"]);
     assert_eq!(printed["chi2"], printed2["chi2"]);
 }
+
+#[test]
+fn a_study_over_measured_tables_read_from_csv_batches_its_cases_and_agrees_with_simulate() {
+    let dir = tempfile::tempdir().unwrap();
+    let paper = Gun::paper();
+    let t: Vec<f64> = times(50, 181);
+    let p: Vec<f64> = t.iter().map(|&t| paper.pressure_at(t)).collect();
+    write_csv(&dir.path().join("p.csv"), &["t", "p"], &[&t, &p]);
+    write_csv(&dir.path().join("r.csv"), &["t", "F"], &[&[0.0, 0.01, 0.3], &[3e4, 8e4, 4e4]]);
+    std::fs::write(
+        dir.path().join("g.json"),
+        r#"{"pressure": {"csv": "p.csv", "t": "t", "p": "p"}, "recoil": {"model": "table", "csv": "r.csv", "t": "t", "F_R": "F"}}"#,
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("s.json"),
+        r#"{"name": "s", "gun": "g.json", "grid": {"k": [1.6e7, 1.8e7, 2e7], "e": [-0.03, 0.03]}}"#,
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let o = cli_util::run(&dir.path().join("s.json"), &out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let df = backlash::output::parquet::read(&out.join("s/cases.parquet")).unwrap();
+    let ge = backlash::output::parquet::f64_column(&df, "gamma_exit").unwrap();
+    // The study's resolved gun holds the tables inline.
+    let study: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("s/study.json")).unwrap()).unwrap();
+    assert_eq!(study["gun"]["pressure"]["table"]["t"].as_array().unwrap().len(), 182);
+    assert_eq!(study["gun"]["recoil"]["F_R"][1], 8e4);
+    for (row, (k, e)) in [1.6e7, 1.8e7, 2e7].iter().flat_map(|k| [(*k, -0.03), (*k, 0.03)]).enumerate() {
+        let (_, g) = backlash::gun::resolve(
+            Some(&dir.path().join("g.json")),
+            &[("k".into(), k.to_string()), ("e".into(), e.to_string())],
+        )
+        .unwrap();
+        let alone = simulate(&g, &Simulation::default(), &mut []).unwrap().reductions.gamma_exit;
+        let batched = ge[row].unwrap();
+        assert!(
+            (alone - batched).abs() <= 1e-7 * alone.abs(),
+            "k = {k}, e = {e}: {alone} alone, {batched} in the study"
+        );
+    }
+}
