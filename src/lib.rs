@@ -31,6 +31,8 @@
 //!   solved batched, streaming rows to the tables, and judges its claims.
 //! - [`fit`]: a gun calibrated to firing-trial records (a fit file turned
 //!   into a least-squares problem for [`search`]).
+//! - [`optimize`]: the best design under constraints and tolerances (an
+//!   optimisation file turned into a constrained problem for [`search`]).
 //! - [`boundary`]: where along a grid axis a result changes, refined by
 //!   bisection or Brent's method on solves made on demand.
 //! - [`merge`]: a study's shards joined into the tables of an unsharded run.
@@ -54,6 +56,7 @@ pub mod gun;
 pub mod integrator;
 pub mod merge;
 pub mod model;
+pub mod optimize;
 pub mod output;
 pub mod plot;
 pub mod rank;

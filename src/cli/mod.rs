@@ -5,6 +5,7 @@ mod bench;
 mod boundary;
 mod fit;
 mod merge;
+mod optimize;
 mod plot;
 mod rank;
 mod reproduce;
@@ -48,10 +49,12 @@ enum Command {
     Merge(merge::MergeArgs),
     /// Write (and with --submit, submit) Slurm scripts that run a study as a job array.
     Slurm(slurm::SlurmArgs),
-    /// Print the JSON Schema of study files (or of fit files, --fit).
+    /// Print the JSON Schema of study files (or of fit files, --fit, or optimisation files, --optimize).
     Schema(SchemaArgs),
     /// Calibrate a gun to firing-trial records: fitted fields with their uncertainty.
     Fit(fit::FitArgs),
+    /// The best design within constraints, worst case (or another aggregate) over tolerances.
+    Optimize(optimize::OptimizeArgs),
     /// Reproduce the paper's Figures 2-6, check its claims, write REPORT.md.
     Reproduce(reproduce::ReproduceArgs),
     /// Plot γ(t) of a study's results (needs `series`), or a regime map of a metric (--map X,Y).
@@ -72,6 +75,9 @@ pub struct SchemaArgs {
     /// The schema of fit files (`backlash fit`) instead of study files.
     #[arg(long)]
     pub fit: bool,
+    /// The schema of optimisation files (`backlash optimize`).
+    #[arg(long)]
+    pub optimize: bool,
 }
 
 /// Which gun: the `paper` preset, a file of overrides, then `--set`s.
@@ -135,11 +141,17 @@ fn run() -> anyhow::Result<Outcome> {
         Command::Boundary(args) => boundary::run(&args),
         Command::Slurm(args) => slurm::run(&args),
         Command::Schema(args) => {
-            let schema = if args.fit { crate::fit::spec::json_schema() } else { crate::study::spec::json_schema() };
+            let schema = match (args.fit, args.optimize) {
+                (true, true) => return Err(InputError("schema: give --fit or --optimize, not both".into()).into()),
+                (true, false) => crate::fit::spec::json_schema(),
+                (false, true) => crate::optimize::spec::json_schema(),
+                (false, false) => crate::study::spec::json_schema(),
+            };
             println!("{}", serde_json::to_string_pretty(&schema)?);
             Ok(Outcome::Ok)
         }
         Command::Fit(args) => fit::run(&args),
+        Command::Optimize(args) => optimize::run(&args),
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Plot(args) => plot::run(&args),
         Command::Rank(args) => rank::run(&args),
@@ -190,6 +202,7 @@ pub fn main() -> ExitCode {
                 || e.downcast_ref::<SimulationError>().is_some()
                 || e.downcast_ref::<crate::study::StudyError>().is_some()
                 || e.downcast_ref::<crate::fit::plan::FitError>().is_some()
+                || e.downcast_ref::<crate::optimize::plan::OptimizeError>().is_some()
                 || e.downcast_ref::<InputError>().is_some();
             ExitCode::from(if input { EXIT_INPUT } else { 1 })
         }

@@ -29,8 +29,9 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
     let (maps, f5b) = reproduce::maps_section(&opts)?;
     let clearance = reproduce::clearance_section(&opts)?;
     let calibration = reproduce::calibration_section(&opts)?;
-    let r =
-        reproduce::reproduce(&opts, &[layouts, sensitivity, tolerances, maps, clearance, calibration], &[(5, f5b)])?;
+    let optimum = reproduce::optimum_section(&opts)?;
+    let sections = [layouts, sensitivity, tolerances, maps, clearance, calibration, optimum];
+    let r = reproduce::reproduce(&opts, &sections, &[(5, f5b)])?;
     for (study, verdicts) in &r.verdicts {
         println!("{study}");
         print!("{}", super::run::verdict_lines(verdicts));

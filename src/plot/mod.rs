@@ -11,6 +11,7 @@
 pub mod charts;
 pub mod fit;
 pub mod map;
+pub mod optimize;
 pub mod render;
 pub mod series;
 pub mod summary;

@@ -9,6 +9,7 @@
 //! a log-scaled parameter, and bounds by a smooth transform, as MINUIT and
 //! lmfit do, so the unconstrained methods never step outside the box.
 
+pub mod constrained;
 pub mod coords;
 pub mod least_squares;
 

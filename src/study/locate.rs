@@ -25,6 +25,74 @@ impl KeyPath {
     }
 }
 
+impl KeyPath {
+    /// A displayed key path read back against the JSON it points into:
+    /// keys may hold dots (`sample.params.recoil.K_b`), so at each object
+    /// the longest run of dot-separated pieces that is one of its keys is
+    /// taken. What cannot be matched is kept as single keys.
+    pub fn parse_in(shown: &str, json: &serde_json::Value) -> KeyPath {
+        let mut pieces: Vec<Seg> = Vec::new();
+        for part in shown.split('.') {
+            let (key, rest) = part.split_once('[').map_or((part, ""), |(k, r)| (k, r));
+            if !key.is_empty() {
+                pieces.push(Seg::Key(key.to_string()));
+            }
+            for idx in rest.split('[').filter(|s| !s.is_empty()) {
+                if let Ok(n) = idx.trim_end_matches(']').parse() {
+                    pieces.push(Seg::Index(n));
+                }
+            }
+        }
+        let mut out = KeyPath::default();
+        let mut at = Some(json);
+        let mut i = 0;
+        while i < pieces.len() {
+            match (&pieces[i], at) {
+                (Seg::Key(_), Some(serde_json::Value::Object(o))) => {
+                    // The longest run of keys joined by dots that the object has.
+                    let mut best = None;
+                    let mut joined = String::new();
+                    for (j, p) in pieces[i..].iter().enumerate() {
+                        let Seg::Key(k) = p else { break };
+                        if j > 0 {
+                            joined.push('.');
+                        }
+                        joined.push_str(k);
+                        if o.contains_key(&joined) {
+                            best = Some((j, joined.clone()));
+                        }
+                    }
+                    match best {
+                        Some((j, k)) => {
+                            at = o.get(&k);
+                            out = out.key(&k);
+                            i += j + 1;
+                        }
+                        None => {
+                            if let Seg::Key(k) = &pieces[i] {
+                                out = out.key(k);
+                            }
+                            at = None;
+                            i += 1;
+                        }
+                    }
+                }
+                (Seg::Index(n), Some(serde_json::Value::Array(a))) => {
+                    at = a.get(*n);
+                    out = out.index(*n);
+                    i += 1;
+                }
+                (seg, _) => {
+                    out.0.push(seg.clone());
+                    at = None;
+                    i += 1;
+                }
+            }
+        }
+        out
+    }
+}
+
 impl std::fmt::Display for KeyPath {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         for (i, s) in self.0.iter().enumerate() {

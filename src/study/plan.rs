@@ -725,6 +725,32 @@ impl Plan {
         }
     }
 
+    /// This plan with some fields of the base gun set to other values, and
+    /// some fields of some axes given other values (one a position): the
+    /// same cases around another design, for evaluations in memory. Its
+    /// `resolved` and `portable` forms still describe the original study.
+    /// An error names a field that cannot take its value.
+    pub fn with_values(
+        &self,
+        base: &[(&Field, FieldValue)],
+        axes: &[(usize, usize, Vec<FieldValue>)],
+    ) -> Result<Plan, String> {
+        let mut p = self.clone();
+        for (f, v) in base {
+            f.set(&mut p.base, v)?;
+        }
+        for (a, f, values) in axes {
+            let axis = p.axes.get_mut(*a).ok_or_else(|| format!("no axis {a}"))?;
+            if values.len() != axis.values.len() {
+                return Err(format!("axis {a} has {} positions, not {}", axis.values.len(), values.len()));
+            }
+            for (row, v) in axis.values.iter_mut().zip(values) {
+                *row.get_mut(*f).ok_or_else(|| format!("axis {a} has no field {f}"))? = v.clone();
+            }
+        }
+        Ok(p)
+    }
+
     /// The concrete case `id`.
     pub fn case(&self, id: u64) -> Case {
         // The positions on the stack for the usual number of axes: this
