@@ -203,6 +203,33 @@ fn emit(mut df: DataFrame, out: &mut TableWriter) -> anyhow::Result<()> {
 /// Merges `dir/shards/*` into `dir`'s tables.
 pub fn merge(dir: &Path) -> anyhow::Result<Merged> {
     let start = Instant::now();
+    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let _lock = crate::output::lock::FolderLock::acquire(dir, &format!("the merge of study `{name}`"))?;
+    // No shard may be written while it is read: each one's lock too, taken
+    // before any is judged complete.
+    let mut _shard_locks = Vec::new();
+    if let Ok(entries) = std::fs::read_dir(dir.join("shards")) {
+        // Shard folders only (`<I>-of-<N>`): a stray folder is reported
+        // below, not written into.
+        let shard_like = |p: &Path| {
+            p.file_name().and_then(|n| n.to_str()).and_then(|n| n.split_once("-of-")).is_some_and(|(i, n)| {
+                !i.is_empty()
+                    && !n.is_empty()
+                    && i.chars().all(|c| c.is_ascii_digit())
+                    && n.chars().all(|c| c.is_ascii_digit())
+            })
+        };
+        let mut folders: Vec<PathBuf> =
+            entries.flatten().map(|e| e.path()).filter(|p| p.is_dir() && shard_like(p)).collect();
+        folders.sort();
+        for f in folders {
+            let shown = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            _shard_locks.push(crate::output::lock::FolderLock::acquire(
+                &f,
+                &format!("the merge of study `{name}` (shard {shown})"),
+            )?);
+        }
+    }
     let shards = shards(dir)?;
     let study = &shards[0].1.study;
     // Every shard validated all the cases of this study (same hash).

@@ -543,6 +543,13 @@ pub fn series_rows_per_case(t_end: f64, dt: f64) -> u64 {
 /// be resumed (`opts.resume`).
 pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
     let work = Work::new(plan, &opts.out_dir, opts.shard, chunk_size(plan));
+    // One writer per folder, from before the folder is touched (its stale
+    // temporaries removed, a partial run discarded) to the last rename.
+    let what = match opts.shard {
+        Some(s) => format!("study `{}`, shard {}", plan.name, s.name()),
+        None => format!("study `{}`", plan.name),
+    };
+    let _lock = crate::output::lock::FolderLock::acquire(&work.dir, &what)?;
     crate::budget::check_space(plan, work.range.end - work.range.start, &opts.out_dir)?;
     let done = match work.start(plan, opts.resume)? {
         Start::Complete => return completed(plan, &work),

@@ -119,11 +119,12 @@ fn cases_table_matches_simulate_for_every_row() {
     assert_eq!((ids[0], ids[301], t[0], t[300]), (Some(0), Some(1), Some(0.0), Some(0.3)));
     let gmax = col_f64(&df, "gamma_max")[0].unwrap();
     assert!(g[..301].iter().all(|x| x.unwrap() <= gmax * (1.0 + 1e-12)), "samples never exceed the located maximum");
-    // Nothing partial is left behind.
+    // Nothing partial is left behind (the folder's lock file stays: it is
+    // the lock, not data).
     let leftovers: Vec<_> = std::fs::read_dir(out.join("small"))
         .unwrap()
         .map(|e| e.unwrap().file_name())
-        .filter(|n| n.to_string_lossy().starts_with('.'))
+        .filter(|n| n.to_string_lossy().starts_with('.') && n != ".lock")
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }

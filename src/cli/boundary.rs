@@ -45,6 +45,10 @@ pub fn run(args: &BoundaryArgs) -> anyhow::Result<Outcome> {
         None => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
     };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
+    let _lock = crate::output::lock::FolderLock::acquire(
+        &args.out.join(&plan.name),
+        &format!("boundary of study `{}`", plan.name),
+    )?;
     let rows = pool.install(|| find(&plan, &opts))?;
     let path = write(&plan, &args.out, &rows)?;
     if args.json {

@@ -31,10 +31,11 @@ pub fn run(args: &FitArgs) -> anyhow::Result<Outcome> {
     let plan = FitPlan::from_file(&args.fit)?;
     let jobs = super::run::jobs(args.jobs)?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
+    let dir = args.out.join(&plan.name);
+    let _lock = crate::output::lock::FolderLock::acquire(&dir, &format!("fit `{}`", plan.name))?;
     let started = Instant::now();
     let report = pool.install(|| fit::run(&plan, &fit::FitOptions { profile: args.profile }))?;
     let wall = started.elapsed().as_secs_f64();
-    let dir = args.out.join(&plan.name);
     fit::write(&report, &dir)?;
     crate::plot::fit::write_figures(&dir, args.profile)?;
     if args.json {

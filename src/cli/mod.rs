@@ -33,6 +33,10 @@ pub const EXIT_CASE_FAILED: u8 = 3;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// When another backlash process is writing the results folder, wait
+    /// for it instead of stopping (every command that writes one).
+    #[arg(long, global = true)]
+    wait: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -121,6 +125,17 @@ fn parse_key_value(s: &str) -> Result<(String, String), String> {
 
 pub use crate::error::InputError;
 
+/// The lock of a study's results folder for a command that reads its
+/// tables and writes beside them; a folder that does not exist is left for
+/// the command to report (nothing is created).
+fn lock_results(dir: &std::path::Path, command: &str) -> anyhow::Result<Option<crate::output::lock::FolderLock>> {
+    if !dir.is_dir() {
+        return Ok(None);
+    }
+    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    crate::output::lock::FolderLock::acquire(dir, &format!("{command} of `{name}`")).map(Some)
+}
+
 /// What a command achieved, mapped to the exit code.
 pub enum Outcome {
     Ok,
@@ -129,6 +144,7 @@ pub enum Outcome {
 
 fn run() -> anyhow::Result<Outcome> {
     let cli = Cli::parse();
+    crate::output::lock::set_wait(cli.wait);
     match cli.command {
         Command::Simulate(args) => simulate::run(&args),
         Command::Gun(args) => {

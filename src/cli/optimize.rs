@@ -28,10 +28,11 @@ pub fn run(args: &OptimizeArgs) -> anyhow::Result<Outcome> {
     let plan = OptimizePlan::from_file(&args.file)?;
     let jobs = super::run::jobs(args.jobs)?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
+    let dir = args.out.join(&plan.name);
+    let _lock = crate::output::lock::FolderLock::acquire(&dir, &format!("optimize `{}`", plan.name))?;
     let started = Instant::now();
     let report = pool.install(|| optimize::run(&plan))?;
     let wall = started.elapsed().as_secs_f64();
-    let dir = args.out.join(&plan.name);
     optimize::write(&report, &plan, &dir)?;
     crate::plot::optimize::write_figures(&dir)?;
     if args.json {

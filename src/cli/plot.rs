@@ -38,6 +38,7 @@ pub struct PlotArgs {
 }
 
 pub fn run(args: &PlotArgs) -> anyhow::Result<Outcome> {
+    let _lock = super::lock_results(&args.results_dir, "plot")?;
     if let Some(xy) = &args.map {
         let (x, y) = xy
             .split_once(',')

@@ -69,6 +69,7 @@ pub fn spec(args: &RankArgs, axes: &[String]) -> anyhow::Result<Spec> {
 }
 
 pub fn run(args: &RankArgs) -> anyhow::Result<Outcome> {
+    let _lock = super::lock_results(&args.results_dir, "rank")?;
     let axes = study_axes(&args.results_dir).map_err(|e| InputError(format!("{e:#}")))?;
     let spec = spec(args, &axes)?;
     let ranked = rank_dir(&args.results_dir, &spec)?;

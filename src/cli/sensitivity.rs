@@ -49,6 +49,7 @@ pub fn run(args: &SensitivityArgs) -> anyhow::Result<Outcome> {
         per: args.per.as_deref().map(split),
         bootstrap: Bootstrap { resamples: args.bootstrap, confidence: args.confidence, seed: args.seed },
     };
+    let _lock = super::lock_results(&args.results_dir, "sensitivity")?;
     let analysis = analyze_dir(&args.results_dir, &opts)?;
     write(&args.results_dir, &analysis)?;
     let title = study_title(&study_json(&args.results_dir)?);

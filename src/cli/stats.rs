@@ -39,6 +39,7 @@ pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
         .collect::<Result<Vec<f64>, _>>()?;
     let limits = args.limits.iter().map(|l| Limit::parse(l)).collect::<anyhow::Result<Vec<_>>>()?;
     let opts = Options { metrics: split(&args.metric), per: args.per.as_deref().map(split), quantiles, limits };
+    let _lock = super::lock_results(&args.results_dir, "stats")?;
     let summary = summarize_dir(&args.results_dir, &opts)?;
     write(&args.results_dir, &summary)?;
     let title = study_title(&study_json(&args.results_dir)?);

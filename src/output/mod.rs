@@ -4,6 +4,7 @@
 //! name.
 
 pub mod csv;
+pub mod lock;
 pub mod parquet;
 pub mod text;
 
