@@ -255,7 +255,7 @@ pub fn merge(dir: &Path) -> anyhow::Result<Merged> {
         variants_json: serde_json::to_string(&plan.resolved["variants"])?,
     };
     // The merged tables replace whatever an earlier run or merge left.
-    for name in ["study.json", "cases.parquet", "series.parquet", "expectations.parquet"] {
+    for name in ["study.json", "cases.parquet", "series.parquet", "expectations.parquet", "accuracy.parquet"] {
         let p = dir.join(name);
         if p.exists() {
             std::fs::remove_file(&p).with_context(|| format!("cannot remove `{}`", p.display()))?;
@@ -292,7 +292,20 @@ pub fn merge(dir: &Path) -> anyhow::Result<Merged> {
         rows[t] = out.finish(empty)?;
     }
     let verdicts = judge(&plan, dir, &meta)?;
-    write_atomic(&dir.join("study.json"), serde_json::to_string_pretty(&plan.resolved)?.as_bytes())?;
+    // The shards' accuracy rows, joined in case order (each shard checked
+    // the sampled cases of its range).
+    let mut accuracy = None;
+    if plan.accuracy.is_some() {
+        let mut check = Vec::new();
+        for (path, _) in &shards {
+            check.extend(crate::runner::accuracy::read_rows(&path.join("accuracy.parquet"))?);
+        }
+        crate::runner::accuracy::write(&dir.join("accuracy.parquet"), &check, meta.pairs("accuracy"))?;
+        let failed = shards.iter().map(|(_, m)| m.failed_references).sum();
+        accuracy = crate::runner::accuracy::summary(&plan, &check, failed);
+    }
+    let study = crate::runner::store::with_check(&plan.resolved, accuracy.as_ref());
+    write_atomic(&dir.join("study.json"), serde_json::to_string_pretty(&study)?.as_bytes())?;
     Ok(Merged {
         shards: shards.len() as u64,
         rows: rows[0],

@@ -227,6 +227,44 @@ Study `studies/layouts.json` ({} cases); tables in `layouts/`, ranking in `layou
     Ok(out)
 }
 
+/// The accuracy check of every study in `out_dir` (each folder's
+/// `study.json`): its sampled cases, the worst deviation, where, and the
+/// verdict.
+fn accuracy_section(out_dir: &Path) -> anyhow::Result<String> {
+    use std::fmt::Write as _;
+    let mut rows = Vec::new();
+    let mut entries: Vec<PathBuf> =
+        std::fs::read_dir(out_dir)?.flatten().map(|e| e.path()).filter(|p| p.join("study.json").exists()).collect();
+    entries.sort();
+    for dir in entries {
+        let s: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("study.json"))?)?;
+        let Some(a) = s.get("accuracy") else { continue };
+        let w = &a["worst"];
+        rows.push(format!(
+            "| `{}` | {} | {} | {:.1e} | `{}` of case {} | {} |",
+            s["name"].as_str().unwrap_or(""),
+            s["n_cases"],
+            a["cases"],
+            w["deviation"].as_f64().unwrap_or(f64::NAN),
+            w["column"].as_str().unwrap_or("—"),
+            w["case_id"],
+            if a["accurate"] == Value::Bool(true) { "yes" } else { "**no**" }
+        ));
+    }
+    let mut out = String::new();
+    let _ = writeln!(out, "## Accuracy of every study\n");
+    let _ = writeln!(
+        out,
+        "Every run re-solves a seeded sample of its cases (max(16, 0.1 %), at most 1000) alone at 100× tighter tolerances and compares every reduction column (`accuracy.parquet` in each study's folder; the deviation is relative, or to the case's own scale of the quantity near 0: `docs/guide/studies.md`). The worst deviation of each committed study, against the bound of 1e-6:\n"
+    );
+    let _ = writeln!(out, "| study | cases | checked | worst deviation | where | within the bound |");
+    let _ = writeln!(out, "|---|---|---|---|---|---|");
+    for r in rows {
+        let _ = writeln!(out, "{r}");
+    }
+    Ok(out)
+}
+
 /// Runs the five studies into `out_dir`, draws `figN.svg`/`.png`, writes
 /// `REPORT.md`; `extra` sections are appended to the report.
 pub fn reproduce(opts: &Options, extra: &[String], notes: &[(u32, String)]) -> anyhow::Result<Reproduction> {
@@ -262,7 +300,9 @@ pub fn reproduce(opts: &Options, extra: &[String], notes: &[(u32, String)]) -> a
         first_plan.get_or_insert(plan);
     }
     let pre = preamble(first_plan.as_ref().expect("five studies"));
-    let text = report::render(&sections, &sens, &pre, extra);
+    let mut extra = extra.to_vec();
+    extra.push(accuracy_section(&opts.out_dir)?);
+    let text = report::render(&sections, &sens, &pre, &extra);
     let report = opts.out_dir.join("REPORT.md");
     write_atomic(&report, text.as_bytes())?;
     Ok(Reproduction { verdicts: all, report })

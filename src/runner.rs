@@ -35,6 +35,7 @@ use crate::solve::group::GroupObserver;
 use crate::solve::{Observer, Simulation};
 use crate::study::{Case, Plan, Shard};
 
+pub mod accuracy;
 pub mod store;
 
 use polars::prelude::DataFrame;
@@ -80,6 +81,10 @@ pub struct Summary {
     pub solved: u64,
     /// Verdicts of the study's expectations (empty without `expect`).
     pub verdicts: Vec<Verdict>,
+    /// The accuracy check's record (`study.json`'s `accuracy`), and a line
+    /// per deviation above its bound.
+    pub accuracy: Option<serde_json::Value>,
+    pub accuracy_warnings: Vec<String>,
 }
 
 impl Summary {
@@ -570,13 +575,14 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
     // written: at most `MAX_IN_FLIGHT`, which bounds the memory whatever the
     // order in which the workers take the pieces.
     let in_flight = AtomicUsize::new(0);
-    let counts = std::thread::scope(|scope| -> anyhow::Result<Counts> {
+    let (counts, sampled) = std::thread::scope(|scope| -> anyhow::Result<(Counts, accuracy::Sampled)> {
         let in_flight = &in_flight;
         let work = &work;
         let meta = &meta;
         let workers = &workers;
         let last_chunk = chunks.last().map_or(0, |c| c.index + 1);
-        let writer = scope.spawn(move || -> anyhow::Result<Counts> {
+        let mut sampled = accuracy::Sampled::new(plan, work.range.clone());
+        let writer = scope.spawn(move || -> anyhow::Result<(Counts, accuracy::Sampled)> {
             // A shard's tables are encoded as the merged ones will be: the
             // merge copies their row groups as they are.
             let mut cases = TableWriter::create(&work.table("cases.parquet"), meta.pairs("cases"))?;
@@ -601,6 +607,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                     // read back from the part of an earlier run.
                     match batch {
                         Batch::Solved(_, k, rows, case_series) => {
+                            sampled.rows(&rows);
                             let df = cases_frame(&plan.columns, &rows)?;
                             let sdf = match series {
                                 Some(_) => {
@@ -626,7 +633,9 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                             in_flight.fetch_sub(1, Ordering::AcqRel);
                         }
                         Batch::Stored(_, k) => {
-                            n.add(&work.read_part_cases(k)?)?;
+                            let part = work.read_part_cases(k)?;
+                            n.add(&part)?;
+                            sampled.frame(&part)?;
                             work.copy_part("cases", k, &mut cases, &no_cases)?;
                             if let Some(w) = series.as_mut() {
                                 n.series_rows += work.copy_part("series", k, w, &no_series)?;
@@ -640,7 +649,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             if let Some(w) = series {
                 w.finish(no_series)?;
             }
-            Ok(n)
+            Ok((n, sampled))
         });
         let prepare = |c: &store::Chunk| Prepared::new(plan, c.whole.clone(), c.cases.clone());
         // Hands a batch to the writer, or sets `stopped` if the writer has
@@ -718,16 +727,36 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
         });
         let send_failed = stopped.load(Ordering::Relaxed);
         drop(tx);
-        let counts = writer.join().map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
+        let done = writer.join().map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
         anyhow::ensure!(!send_failed, "the writer stopped early");
-        Ok(counts)
+        Ok(done)
     })?;
+    // The accuracy check: the sampled cases of this run's range, alone, at
+    // 100× tighter tolerances.
+    let (check, failed_references) = workers.install(|| sampled.check(plan));
+    let accuracy = accuracy::summary(plan, &check, failed_references.len());
+    if plan.accuracy.is_some() {
+        accuracy::write(&work.table("accuracy.parquet"), &check, meta.pairs("accuracy"))?;
+    }
+    let mut accuracy_warnings = accuracy::warnings(plan, &check);
+    for (id, e) in &failed_references {
+        accuracy_warnings.push(format!("accuracy: the reference solve of case {id} failed ({e}); it is not compared"));
+    }
     bar.finish_and_clear();
     let wall_seconds = start.elapsed().as_secs_f64();
     // A shard's claims are judged by the merge, on the whole table.
     let verdicts = if work.shard.is_none() { judge(plan, &work.dir, &meta)? } else { Vec::new() };
-    work.finish(plan, counts.ok + counts.failed, counts.series_rows, counts.ok, counts.failed)?;
-    Ok(Summary { dir: work.dir.clone(), ok: counts.ok, failed: counts.failed, wall_seconds, solved: todo, verdicts })
+    work.finish(plan, counts.ok + counts.failed, counts.series_rows, counts.ok, counts.failed, accuracy.as_ref())?;
+    Ok(Summary {
+        dir: work.dir.clone(),
+        ok: counts.ok,
+        failed: counts.failed,
+        wall_seconds,
+        solved: todo,
+        verdicts,
+        accuracy,
+        accuracy_warnings,
+    })
 }
 
 /// Rows, solved and failed cases, and series rows written.
@@ -770,7 +799,20 @@ fn completed(plan: &Plan, work: &Work) -> anyhow::Result<Summary> {
     } else {
         Vec::new()
     };
-    Ok(Summary { dir: work.dir.clone(), ok: n.ok, failed: n.failed, wall_seconds: 0.0, solved: 0, verdicts })
+    let accuracy = std::fs::read_to_string(work.table("study.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v.get("accuracy").cloned());
+    Ok(Summary {
+        dir: work.dir.clone(),
+        ok: n.ok,
+        failed: n.failed,
+        wall_seconds: 0.0,
+        solved: 0,
+        verdicts,
+        accuracy,
+        accuracy_warnings: Vec::new(),
+    })
 }
 
 /// Solves every case of a small plan in memory (no files, no series) and

@@ -143,6 +143,17 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
             print!("{}", describe_sample(&plan));
         }
         print!("{}", crate::budget::Output::of(&plan, cases).describe());
+        match &plan.accuracy {
+            Some(a) => {
+                let range = args.shard.map(|s| s.range(plan.n_cases)).unwrap_or(0..plan.n_cases);
+                let here = a.ids.iter().filter(|id| range.contains(id)).count();
+                println!(
+                    "accuracy check: {here} sampled case(s) re-solved alone at rtol {:e}, atol {:e} (100× tighter), deviations above {:e} flagged",
+                    a.reference.rtol, a.reference.atol, a.bound
+                );
+            }
+            None => println!("accuracy check: off (\"accuracy\": false)"),
+        }
         let (seconds, sample) = runner::estimate(&plan, jobs);
         let seconds = seconds * cases as f64 / plan.n_cases.max(1) as f64;
         println!(
@@ -168,6 +179,27 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
         );
     }
     print!("{}", verdict_lines(&s.verdicts));
+    if let Some(a) = &s.accuracy {
+        let worst = &a["worst"];
+        println!(
+            "accuracy: {} case(s) re-solved at 100× tighter tolerances: worst deviation {} (`{}`, case {}){}",
+            a["cases"],
+            match &worst["deviation"] {
+                serde_json::Value::Number(n) => format!("{:.2e}", n.as_f64().unwrap_or(f64::NAN)),
+                other => other.to_string(),
+            },
+            worst["column"].as_str().unwrap_or("—"),
+            worst["case_id"],
+            if a["accurate"] == serde_json::Value::Bool(true) {
+                String::new()
+            } else {
+                format!(", above the bound {}", a["bound"])
+            }
+        );
+    }
+    for w in &s.accuracy_warnings {
+        eprintln!("warning: {w}");
+    }
     if s.failed > 0 {
         eprintln!("{} case(s) failed; their reasons are in the `error` column of cases.parquet", s.failed);
         return Ok(Outcome::CaseFailed);

@@ -263,6 +263,9 @@ fn resolve(ctx: &Ctx, spec: &FitSpec, dir: &Path) -> Result<FitPlan, FitError> {
     let base_json = base_gun(&spec.gun, &spec.set, dir).map_err(|(p, m)| ctx.err(&p, m))?;
     let base: GunSpec = gunspec::parse(&base_json).map_err(|e| ctx.err(&root().key("set"), e.to_string()))?;
 
+    if spec.simulation.accuracy.is_some() {
+        return Err(ctx.err(&root().key("simulation").key("accuracy"), "the accuracy check is a study's; a fit solves at its own tolerances (rtol 1e-10 by default): set rtol and atol"));
+    }
     let defaults = default_simulation();
     let sim = Simulation {
         t_end: spec.simulation.t_end.unwrap_or(defaults.t_end),

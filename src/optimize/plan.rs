@@ -319,6 +319,12 @@ fn resolve(ctx: &Ctx, spec: &OptimizeSpec, raw: &Value, dir: &Path) -> Result<Op
     }
     let base_json = base_gun(&spec.gun, &spec.set, dir).map_err(|(p, m)| ctx.err(&p, m))?;
     let base: GunSpec = gunspec::parse(&base_json).map_err(|e| ctx.err(&root().key("set"), e.to_string()))?;
+    if spec.simulation.accuracy.is_some() {
+        return Err(ctx.err(
+            &root().key("simulation").key("accuracy"),
+            "the accuracy check is a study's: run `optimum_study.json` to check the optimum's cases",
+        ));
+    }
 
     // The variables.
     if spec.variables.is_empty() {

@@ -61,8 +61,32 @@ pub struct ShardManifest {
     /// Cases solved and failed.
     pub ok: u64,
     pub failed: u64,
+    /// Sampled cases of the accuracy check whose reference solve failed.
+    #[serde(default)]
+    pub failed_references: usize,
     /// The study, self-contained (the merge resolves the plan from it).
     pub study: serde_json::Value,
+}
+
+/// `study.json`: the resolved study, with the accuracy check's record and
+/// its verdict (`accurate`) when the check ran.
+pub fn with_check(resolved: &serde_json::Value, accuracy: Option<&serde_json::Value>) -> serde_json::Value {
+    let mut v = resolved.clone();
+    if let (Some(o), Some(a)) = (v.as_object_mut(), accuracy) {
+        o.insert("accurate".into(), a["accurate"].clone());
+        o.insert("accuracy".into(), a.clone());
+    }
+    v
+}
+
+/// A `study.json` without the check's record: the resolved study.
+pub fn without_check(study: &serde_json::Value) -> serde_json::Value {
+    let mut v = study.clone();
+    if let Some(o) = v.as_object_mut() {
+        o.remove("accurate");
+        o.remove("accuracy");
+    }
+    v
 }
 
 /// One chunk of the study: its index, all its cases, and those of this run.
@@ -172,7 +196,7 @@ impl Work {
         Ok(Some(if self.shard.is_some() {
             v["study_hash"].as_str() == Some(self.hash.as_str())
         } else {
-            v == plan.resolved
+            without_check(&v) == plan.resolved
         }))
     }
 
@@ -253,7 +277,14 @@ impl Work {
 
     /// Removes this run's final tables (the done mark first).
     fn clear_tables(&self) -> anyhow::Result<()> {
-        let names = ["study.json", "manifest.json", "cases.parquet", "series.parquet", "expectations.parquet"];
+        let names = [
+            "study.json",
+            "manifest.json",
+            "cases.parquet",
+            "series.parquet",
+            "expectations.parquet",
+            "accuracy.parquet",
+        ];
         for name in names {
             let p = self.dir.join(name);
             if p.exists() {
@@ -324,7 +355,15 @@ impl Work {
     }
 
     /// Writes the done mark and removes the parts: the run is complete.
-    pub fn finish(&self, plan: &Plan, rows: u64, series_rows: u64, ok: u64, failed: u64) -> anyhow::Result<()> {
+    pub fn finish(
+        &self,
+        plan: &Plan,
+        rows: u64,
+        series_rows: u64,
+        ok: u64,
+        failed: u64,
+        accuracy: Option<&serde_json::Value>,
+    ) -> anyhow::Result<()> {
         let mark = match self.shard {
             Some(s) => serde_json::to_string_pretty(&ShardManifest {
                 study_hash: self.hash.clone(),
@@ -337,9 +376,10 @@ impl Work {
                 series_rows,
                 ok,
                 failed,
+                failed_references: accuracy.and_then(|a| a["failed_references"].as_u64()).unwrap_or(0) as usize,
                 study: plan.portable.clone(),
             })?,
-            None => serde_json::to_string_pretty(&plan.resolved)?,
+            None => serde_json::to_string_pretty(&with_check(&plan.resolved, accuracy))?,
         };
         write_atomic(&self.done_mark(), mark.as_bytes())?;
         std::fs::remove_dir_all(&self.parts).with_context(|| format!("cannot remove `{}`", self.parts.display()))?;

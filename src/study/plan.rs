@@ -136,6 +136,40 @@ pub struct Case {
     pub gun: Result<Gun, GunError>,
 }
 
+/// The accuracy check of a study: the cases re-solved alone at 100×
+/// tighter tolerances and the deviation that passes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Accuracy {
+    /// The sampled case ids, ascending, drawn from the whole study.
+    pub ids: Vec<u64>,
+    pub bound: f64,
+    /// The reference solve's settings.
+    pub reference: Simulation,
+}
+
+/// Default bound of the accuracy check.
+pub const ACCURACY_BOUND: f64 = 1e-6;
+
+/// The sampled cases of a study of `n` cases: max(16, 0.1 %), at most
+/// 1000 and at most all of them, drawn without replacement from 0..n by a
+/// ChaCha8 stream of seed 0, ascending. A function of `n` alone, so every
+/// shard of a study samples the same cases.
+pub fn accuracy_sample(n: u64) -> Vec<u64> {
+    use rand::SeedableRng;
+    let k = (n.div_ceil(1000)).clamp(16, 1000).min(n);
+    if n <= u32::MAX as u64 {
+        let mut rng = rand::rngs::ChaCha8Rng::seed_from_u64(0);
+        let mut ids: Vec<u64> =
+            rand::seq::index::sample(&mut rng, n as usize, k as usize).into_iter().map(|i| i as u64).collect();
+        ids.sort_unstable();
+        ids
+    } else {
+        // Beyond u32 the crate's sampler changes algorithm; an even stride is
+        // as good a sample of a grid's row-major ids.
+        (0..k).map(|i| i * (n / k)).collect()
+    }
+}
+
 /// A validated study, ready to run.
 #[derive(Debug, Clone)]
 pub struct Plan {
@@ -147,6 +181,8 @@ pub struct Plan {
     pub sim: Simulation,
     /// Sampling interval of `series.parquet`, if asked for.
     pub series_dt: Option<f64>,
+    /// The accuracy check (`None`: turned off).
+    pub accuracy: Option<Accuracy>,
     pub n_cases: u64,
     /// Expectations checked after the run.
     pub claims: Vec<super::claims::Claim>,
@@ -541,6 +577,29 @@ impl Plan {
             ..d
         };
         sim.validate(0.0).map_err(|e| ctx.err(&root().key("simulation").key(e.name), e.msg))?;
+        let accuracy = match spec.simulation.accuracy {
+            Some(super::spec::AccuracySpec::On(false)) => None,
+            other => {
+                let bound = match other {
+                    Some(super::spec::AccuracySpec::Settings { bound }) => bound,
+                    _ => ACCURACY_BOUND,
+                };
+                if !(bound > 0.0 && bound.is_finite()) {
+                    return Err(ctx.err(
+                        &root().key("simulation").key("accuracy").key("bound"),
+                        format!("the bound must be a number > 0 (a relative deviation, e.g. 1e-6), got {bound}"),
+                    ));
+                }
+                // 100× tighter, within what double precision resolves.
+                let reference = Simulation {
+                    rtol: (sim.rtol / 100.0).max(1e-15),
+                    atol: sim.atol / 100.0,
+                    max_steps: sim.max_steps.saturating_mul(10),
+                    ..sim
+                };
+                Some(Accuracy { ids: accuracy_sample(n_cases), bound, reference })
+            }
+        };
         let series_dt = spec.series.as_ref().map(|s| s.dt);
         if let Some(dt) = series_dt {
             if !(dt > 0.0 && dt.is_finite() && dt <= sim.t_end) {
@@ -607,6 +666,7 @@ impl Plan {
             columns,
             sim,
             series_dt,
+            accuracy,
             n_cases,
             claims: Vec::new(),
             sample,
@@ -662,7 +722,13 @@ impl Plan {
             "columns": self.columns.iter().map(|c| c.name.clone()).collect::<Vec<_>>(),
             "axis_names": self.axis_names(),
             "n_cases": self.n_cases,
-            "simulation": {"t_end": self.sim.t_end, "rtol": self.sim.rtol, "atol": self.sim.atol, "method": "DOP853"},
+            "simulation": {
+                "t_end": self.sim.t_end, "rtol": self.sim.rtol, "atol": self.sim.atol, "method": "DOP853",
+                "accuracy": match &self.accuracy {
+                    Some(a) => json!({"bound": a.bound, "cases": a.ids.len()}),
+                    None => json!(false),
+                },
+            },
             "series": self.series_dt.map(|dt| json!({"dt": dt})),
             "sample": self.sample.as_ref().map(|(s, _)| s.resolved()),
             "variants": self.variants(),

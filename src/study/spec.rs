@@ -228,6 +228,24 @@ pub struct SimulationSpec {
     /// Absolute tolerance (default 1e-12).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub atol: Option<f64>,
+    /// The accuracy check (default on): a seeded sample of the cases
+    /// re-solved alone at 100× tighter tolerances, their deviations recorded.
+    /// `false` turns it off; `{"bound": 1e-6}` sets the deviation above which
+    /// a run is marked inaccurate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accuracy: Option<AccuracySpec>,
+}
+
+/// `simulation.accuracy`: on or off, or its bound.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(untagged)]
+pub enum AccuracySpec {
+    On(bool),
+    Settings {
+        /// The largest deviation (relative, or to the case's own scale near 0)
+        /// that passes (default 1e-6).
+        bound: f64,
+    },
 }
 
 /// Sampling of the time series.
