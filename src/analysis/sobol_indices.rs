@@ -1,7 +1,11 @@
-//! Sobol' indices from the outputs of a Saltelli design, with the
-//! estimators SALib uses: first order after Saltelli et al. (2010), total
-//! after Jansen (1999), second order after Saltelli (2002); confidence
-//! half-widths from a bootstrap over base rows.
+//! Sobol' indices from the outputs of a Saltelli design, as SALib's
+//! `sobol.analyze` computes them: the outputs standardised first, (Y −
+//! mean)/sd over every analysed row (A, B, AB and BA alike; sd of the
+//! population, numpy's default), which removes what the first- and
+//! second-order estimators would otherwise pick up from a large mean; then
+//! first order after Saltelli et al. (2010), total after Jansen (1999),
+//! second order after Saltelli (2002); confidence half-widths z · sd (n − 1)
+//! of the estimates over bootstrap resamples of the base rows.
 
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
@@ -66,9 +70,34 @@ fn estimate(o: &Outputs, rows: &[usize]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
     (s1, st, s2)
 }
 
+/// The outputs standardised as SALib does: (Y − mean)/sd over every value
+/// (sd of the population); left as they are when they are all equal.
+pub fn standardised(o: &Outputs) -> Outputs {
+    let all: Vec<f64> =
+        o.a.iter().chain(&o.b).chain(o.ab.iter().flatten()).chain(o.ba.iter().flatten().flatten()).copied().collect();
+    if all.is_empty() {
+        return o.clone();
+    }
+    let n = all.len() as f64;
+    let mean = all.iter().sum::<f64>() / n;
+    let sd = (all.iter().map(|y| (y - mean) * (y - mean)).sum::<f64>() / n).sqrt();
+    if !(sd > 0.0) {
+        return o.clone();
+    }
+    let f = |v: &Vec<f64>| v.iter().map(|y| (y - mean) / sd).collect::<Vec<f64>>();
+    Outputs {
+        a: f(&o.a),
+        b: f(&o.b),
+        ab: o.ab.iter().map(f).collect(),
+        ba: o.ba.as_ref().map(|ba| ba.iter().map(f).collect()),
+    }
+}
+
 /// Sobol' indices and their bootstrap confidence half-widths
-/// (z · standard deviation of the resampled estimates, as SALib reports).
+/// (z · standard deviation of the resampled estimates, as SALib reports),
+/// from the outputs standardised as SALib does ([`standardised`]).
 pub fn indices(o: &Outputs, boot: Bootstrap) -> Indices {
+    let o = &standardised(o);
     let n = o.a.len();
     let all: Vec<usize> = (0..n).collect();
     let (s1, st, s2) = estimate(o, &all);
