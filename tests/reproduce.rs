@@ -58,6 +58,109 @@ fn committed_report_is_what_the_engine_produces_now() {
     assert_eq!(col_str(&e, "id").len(), 6);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("F6c") && stdout.contains("REPORT.md"), "{stdout}");
+    // Every committed file of results/ is what reproduce writes now: the
+    // tables value by value with their metadata, the rest byte for byte.
+    let stale = stale_files(&repo("results"), &out);
+    assert!(
+        stale.is_empty(),
+        "committed results are stale; run `cargo run --release -- reproduce` and commit results/:\n{}",
+        stale.join("\n")
+    );
+}
+
+/// The files under `committed` (but the lock files) that differ from their
+/// counterparts under `now`, each with where it differs.
+fn stale_files(committed: &Path, now: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut stack = vec![committed.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+                continue;
+            }
+            let rel = p.strip_prefix(committed).unwrap();
+            if rel.file_name().is_some_and(|n| n == ".lock") {
+                continue;
+            }
+            let other = now.join(rel);
+            if !other.exists() {
+                out.push(format!("{}: no longer written", rel.display()));
+                continue;
+            }
+            if p.extension().is_some_and(|x| x == "parquet") {
+                if let Some(why) = parquet_difference(&p, &other) {
+                    out.push(format!("{}: {why}", rel.display()));
+                }
+            } else if std::fs::read(&p).unwrap() != std::fs::read(&other).unwrap() {
+                out.push(format!(
+                    "{}: {}",
+                    rel.display(),
+                    first_difference(
+                        &String::from_utf8_lossy(&std::fs::read(&p).unwrap()),
+                        &String::from_utf8_lossy(&std::fs::read(&other).unwrap())
+                    )
+                ));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Where two Parquet tables differ: their key-value metadata, their
+/// columns, or the first value of a column (floats by their bits), named.
+fn parquet_difference(a: &Path, b: &Path) -> Option<String> {
+    use backlash::output::parquet::read_metadata;
+    let (da, db) = (read(a).unwrap(), read(b).unwrap());
+    let (ca, cb): (Vec<String>, Vec<String>) = (
+        da.get_column_names().iter().map(|c| c.to_string()).collect(),
+        db.get_column_names().iter().map(|c| c.to_string()).collect(),
+    );
+    if ca != cb {
+        return Some(format!("columns {ca:?} are now {cb:?}"));
+    }
+    if da.height() != db.height() {
+        return Some(format!("{} rows are now {}", da.height(), db.height()));
+    }
+    for c in &ca {
+        let (sa, sb) = (da.column(c).unwrap().as_materialized_series(), db.column(c).unwrap().as_materialized_series());
+        if sa.dtype() != sb.dtype() {
+            return Some(format!("column `{c}` is {:?}, now {:?}", sa.dtype(), sb.dtype()));
+        }
+        for i in 0..sa.len() {
+            let (x, y) = (sa.get(i).unwrap(), sb.get(i).unwrap());
+            let same = match (x.extract::<f64>(), y.extract::<f64>()) {
+                (Some(p), Some(q)) if sa.dtype().is_float() => p.to_bits() == q.to_bits(),
+                _ => x == y,
+            };
+            if !same {
+                let show = |v: &polars::prelude::AnyValue| match v.extract::<f64>() {
+                    Some(f) if sa.dtype().is_float() => format!("{f:?}"),
+                    _ => v.to_string(),
+                };
+                return Some(format!("column `{c}`, row {i}: committed {}, now {}", show(&x), show(&y)));
+            }
+        }
+    }
+    let (ma, mb) = (read_metadata(a).unwrap(), read_metadata(b).unwrap());
+    for (k, v) in &ma {
+        match mb.iter().find(|(k2, _)| k2 == k) {
+            None => return Some(format!("key-value metadata `{k}` is no longer written")),
+            Some((_, v2)) if v2 != v => {
+                return Some(format!("key-value metadata `{k}` differs: {}", first_difference(v, v2)))
+            }
+            _ => {}
+        }
+    }
+    if let Some((k, _)) = mb.iter().find(|(k, _)| !ma.iter().any(|(k2, _)| k2 == k)) {
+        return Some(format!("key-value metadata `{k}` is new"));
+    }
+    if std::fs::read(a).unwrap() != std::fs::read(b).unwrap() {
+        return Some("the same values, encoded differently".into());
+    }
+    None
 }
 
 #[test]
