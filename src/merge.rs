@@ -9,6 +9,7 @@ use anyhow::Context;
 use polars::prelude::DataFrame;
 
 use crate::error::InputError;
+use crate::output::assemble::Assembler;
 use crate::output::parquet::{empty_cases, empty_series, u64_column, Metadata, RowGroups, TableWriter};
 use crate::output::write_atomic;
 use crate::runner::store::ShardManifest;
@@ -155,14 +156,19 @@ fn shards(dir: &Path) -> anyhow::Result<Vec<(PathBuf, ShardManifest)>> {
 
 /// Joins the rows of a chunk that two shards share into the one row group
 /// an unsharded run writes: rows of the cases `k·chunk ≤ case_id <
-/// (k+1)·chunk`, in case order.
+/// (k+1)·chunk`, in case order. Each joined group is encoded into a file
+/// of its own beside the table, appended, and removed.
 struct Rebatch {
     chunk: u64,
     pending: Option<DataFrame>,
+    /// Where the joined groups are encoded, and the key-value metadata
+    /// they are encoded with.
+    scratch: PathBuf,
+    meta: Vec<(String, String)>,
 }
 
 impl Rebatch {
-    fn push(&mut self, df: DataFrame, out: &mut TableWriter) -> anyhow::Result<()> {
+    fn push(&mut self, df: DataFrame, out: &mut Assembler) -> anyhow::Result<()> {
         let mut df = match self.pending.take() {
             Some(mut p) => {
                 p.vstack_mut(&df)?;
@@ -178,26 +184,32 @@ impl Rebatch {
                 self.pending = Some(df);
                 return Ok(());
             }
-            emit(df.slice(0, cut), out)?;
+            self.emit(df.slice(0, cut), out)?;
             df = df.slice(cut as i64, ids.len() - cut);
         }
         Ok(())
     }
 
-    fn flush(&mut self, out: &mut TableWriter) -> anyhow::Result<()> {
+    fn flush(&mut self, out: &mut Assembler) -> anyhow::Result<()> {
         match self.pending.take() {
-            Some(p) => emit(p, out),
+            Some(p) => self.emit(p, out),
             None => Ok(()),
         }
     }
-}
 
-fn emit(mut df: DataFrame, out: &mut TableWriter) -> anyhow::Result<()> {
-    if df.height() > 0 {
-        df.rechunk_mut();
-        out.write(&df)?;
+    fn emit(&self, mut df: DataFrame, out: &mut Assembler) -> anyhow::Result<()> {
+        if df.height() > 0 {
+            df.rechunk_mut();
+            let mut t = TableWriter::create(&self.scratch, self.meta.clone())?;
+            t.write(&df)?;
+            t.finish(df.clear())?;
+            let appended = out.append(&self.scratch);
+            std::fs::remove_file(&self.scratch)
+                .with_context(|| format!("cannot remove `{}`", self.scratch.display()))?;
+            appended?;
+        }
+        Ok(())
     }
-    Ok(())
 }
 
 /// Merges `dir/shards/*` into `dir`'s tables.
@@ -269,23 +281,29 @@ pub fn merge(dir: &Path) -> anyhow::Result<Merged> {
     }
     let mut rows = [0u64; 2];
     for (t, (name, empty)) in tables.into_iter().enumerate() {
-        let mut out = TableWriter::create(&dir.join(format!("{name}.parquet")), meta.pairs(name))?;
-        let mut shared = Rebatch { chunk, pending: None };
+        let mut out = Assembler::create(&dir.join(format!("{name}.parquet")), meta.pairs(name))?;
+        let scratch = dir.join(format!(".{name}-joined.partial-{}.parquet", std::process::id()));
+        let mut shared = Rebatch { chunk, pending: None, scratch, meta: meta.pairs(name) };
         for (path, m) in &shards {
             // Each row group of a shard is one chunk's rows (of the chunks
             // it has rows in); only a chunk cut by the shard's ends is
             // shared with a neighbour and must be joined and encoded again.
             // Every other row group is copied as encoded.
-            let groups = RowGroups::open(&path.join(format!("{name}.parquet")))?;
+            let table = path.join(format!("{name}.parquet"));
+            let groups = RowGroups::open(&table)?;
             let first_cut = m.first % chunk != 0;
             let last_cut = m.end % chunk != 0 && m.end != plan.n_cases;
-            for j in 0..groups.len() {
-                if (j == 0 && first_cut) || (j + 1 == groups.len() && last_cut) {
-                    shared.push(groups.read(j)?, &mut out)?;
-                } else {
-                    shared.flush(&mut out)?;
-                    out.copy(&empty, &groups.encoded(j)?)?;
-                }
+            let n = groups.len();
+            let cut = |j: usize| (j == 0 && first_cut) || (j + 1 == n && last_cut);
+            if n > 0 && cut(0) {
+                shared.push(groups.read(0)?, &mut out)?;
+            }
+            if (0..n).any(|j| !cut(j)) {
+                shared.flush(&mut out)?;
+                out.append_where(&table, |j, _| !cut(j))?;
+            }
+            if n > 1 && cut(n - 1) {
+                shared.push(groups.read(n - 1)?, &mut out)?;
             }
         }
         shared.flush(&mut out)?;

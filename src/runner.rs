@@ -24,9 +24,9 @@ use crate::expect::{evaluate, write_expectations, Table, Verdict};
 use crate::gun::Gun;
 use crate::model::group::{kinematic_key, lane_order, same_kinematics, Group, KinematicKey};
 use crate::model::{GAMMA, GAMMA_DOT};
+use crate::output::assemble::Assembler;
 use crate::output::parquet::{
     cases_frame, empty_cases, empty_series, ids_and_status, read, series_frame, CaseRow, Metadata, SeriesRows,
-    TableWriter,
 };
 use crate::reductions::group::reduce_group;
 use crate::reductions::{simulate, Reductions};
@@ -48,7 +48,7 @@ const CHUNK: u64 = 8192;
 /// the next one's pieces begin.
 const MAX_IN_FLIGHT: usize = 3;
 /// Series rows per chunk, which bounds the chunk when series are asked for.
-const SERIES_ROWS_PER_CHUNK: u64 = 1 << 20;
+const SERIES_ROWS_PER_CHUNK: u64 = 1 << 19;
 
 #[derive(Debug, Clone)]
 pub struct RunOptions {
@@ -585,9 +585,9 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
         let writer = scope.spawn(move || -> anyhow::Result<(Counts, accuracy::Sampled)> {
             // A shard's tables are encoded as the merged ones will be: the
             // merge copies their row groups as they are.
-            let mut cases = TableWriter::create(&work.table("cases.parquet"), meta.pairs("cases"))?;
+            let mut cases = Assembler::create(&work.table("cases.parquet"), meta.pairs("cases"))?;
             let mut series = match plan.series_dt {
-                Some(_) => Some(TableWriter::create(&work.table("series.parquet"), meta.pairs("series"))?),
+                Some(_) => Some(Assembler::create(&work.table("series.parquet"), meta.pairs("series"))?),
                 None => None,
             };
             let (no_cases, no_series) = (empty_cases(&plan.columns)?, empty_series()?);
@@ -624,11 +624,11 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                             // last chunk: the run waits for these alone.
                             let parallel = k + 2 >= last_chunk;
                             let write = || work.write_part(k, &df, sdf.as_ref(), &meta.pairs("part"), parallel);
-                            let (encoded, sencoded) = if parallel { workers.install(write) } else { write() }?;
+                            if parallel { workers.install(write) } else { write() }?;
                             n.add(&df)?;
-                            Work::append(&mut cases, &encoded, &no_cases)?;
-                            if let (Some(w), Some(s)) = (series.as_mut(), sencoded) {
-                                n.series_rows += Work::append(w, &s, &no_series)?;
+                            work.copy_part("cases", k, &mut cases)?;
+                            if let Some(w) = series.as_mut() {
+                                n.series_rows += work.copy_part("series", k, w)?;
                             }
                             in_flight.fetch_sub(1, Ordering::AcqRel);
                         }
@@ -636,9 +636,9 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                             let part = work.read_part_cases(k)?;
                             n.add(&part)?;
                             sampled.frame(&part)?;
-                            work.copy_part("cases", k, &mut cases, &no_cases)?;
+                            work.copy_part("cases", k, &mut cases)?;
                             if let Some(w) = series.as_mut() {
-                                n.series_rows += work.copy_part("series", k, w, &no_series)?;
+                                n.series_rows += work.copy_part("series", k, w)?;
                             }
                         }
                     }

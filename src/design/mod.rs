@@ -195,7 +195,7 @@ fn sobol_points(s: &Settings, dims: usize, rng: &mut ChaCha8Rng) -> Result<Vec<f
 /// {0, 1/(p−1), …, 1 − Δ}, then each parameter moved once by ±Δ in random
 /// order, Δ = p / (2(p − 1)), so every point stays on the p-level grid.
 fn morris(n: usize, d: usize, levels: u32, rng: &mut ChaCha8Rng) -> Result<Design, String> {
-    if levels < 2 || levels % 2 != 0 {
+    if levels < 2 || !levels.is_multiple_of(2) {
         return Err(format!("levels must be an even number ≥ 2 (4 is usual), got {levels}"));
     }
     let p = levels as usize;

@@ -623,7 +623,7 @@ mod tests {
 
     #[test]
     fn a_line_vec_stays_on_a_line_as_it_grows_and_holds_its_values() {
-        let on_line = |v: &LineVec| v.as_ptr() as usize % (LINE * 8) == 0;
+        let on_line = |v: &LineVec| (v.as_ptr() as usize).is_multiple_of(LINE * 8);
         for start in [0, 1, 5, 64] {
             let mut v = LineVec::with_capacity(start);
             for i in 0..1000 {
@@ -648,7 +648,8 @@ mod tests {
     }
 
     fn aligned(y: &Lanes) -> bool {
-        (0..y.width).all(|j| y.comp(j).as_ptr() as usize % 64 == 0) && y.as_slice().as_ptr() as usize % 64 == 0
+        (0..y.width).all(|j| (y.comp(j).as_ptr() as usize).is_multiple_of(64))
+            && (y.as_slice().as_ptr() as usize).is_multiple_of(64)
     }
 
     #[test]

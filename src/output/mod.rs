@@ -3,6 +3,7 @@
 //! interrupted or failed run never leaves a truncated file under the final
 //! name.
 
+pub mod assemble;
 pub mod csv;
 pub mod lock;
 pub mod parquet;

@@ -25,7 +25,8 @@ use polars::prelude::DataFrame;
 use serde::{Deserialize, Serialize};
 
 use crate::error::InputError;
-use crate::output::parquet::{read, EncodedRowGroup, RowGroups, TableWriter};
+use crate::output::assemble::Assembler;
+use crate::output::parquet::{read, TableWriter};
 use crate::output::write_atomic;
 use crate::study::{Plan, Shard};
 
@@ -296,9 +297,7 @@ impl Work {
 
     /// Writes chunk `k`'s parts: series first, then cases, whose presence
     /// marks the chunk done. `parallel`: each column encoded as a task of
-    /// the current rayon pool ([`TableWriter::write_kept`]). Returns
-    /// the parts' row groups as encoded (cases, then series), for the
-    /// tables to take as they are, as [`Work::copy_part`] would read them.
+    /// the current rayon pool ([`TableWriter::write_kept`]).
     pub fn write_part(
         &self,
         k: usize,
@@ -306,47 +305,24 @@ impl Work {
         series: Option<&DataFrame>,
         meta: &[(String, String)],
         parallel: bool,
-    ) -> anyhow::Result<(Vec<EncodedRowGroup>, Option<Vec<EncodedRowGroup>>)> {
-        let series = match series {
-            Some(s) => {
-                let mut t = TableWriter::create(&self.part("series", k), meta.to_vec())?;
-                let written = t.write_kept(s, parallel)?;
-                t.finish(s.clone())?;
-                Some(written)
-            }
-            None => None,
-        };
-        let mut t = TableWriter::create(&self.part("cases", k), meta.to_vec())?;
-        let written = t.write_kept(cases, parallel)?;
-        t.finish(cases.clone())?;
-        Ok((written, series))
-    }
-
-    /// Appends row groups as encoded (those [`Work::write_part`] returns,
-    /// or a part's, read back by [`Work::copy_part`]) to `table`, skipping
-    /// empty ones; `like` is an empty frame of the table's schema. Returns
-    /// the rows added.
-    pub fn append(table: &mut TableWriter, groups: &[EncodedRowGroup], like: &DataFrame) -> anyhow::Result<u64> {
-        let mut rows = 0;
-        for rg in groups.iter().filter(|rg| rg.rows > 0) {
-            rows += rg.rows as u64;
-            table.copy(like, rg)?;
+    ) -> anyhow::Result<()> {
+        if let Some(s) = series {
+            let mut t = TableWriter::create(&self.part("series", k), meta.to_vec())?;
+            t.write_kept(s, parallel)?;
+            t.finish(s.clone())?;
         }
-        Ok(rows)
+        let mut t = TableWriter::create(&self.part("cases", k), meta.to_vec())?;
+        t.write_kept(cases, parallel)?;
+        t.finish(cases.clone())?;
+        Ok(())
     }
 
     /// Appends chunk `k`'s `kind` part (`cases` or `series`) to `table` as
     /// it is encoded: a part is encoded exactly as the final table, so
-    /// every chunk is encoded once. `like` is an empty frame of the table's
-    /// schema. A part without rows adds nothing. Returns the rows added.
-    pub fn copy_part(&self, kind: &str, k: usize, table: &mut TableWriter, like: &DataFrame) -> anyhow::Result<u64> {
-        let part = RowGroups::open(&self.part(kind, k))?;
-        let mut rows = 0;
-        // One row group read at a time: memory bounded by the largest.
-        for i in 0..part.len() {
-            rows += Self::append(table, &[part.encoded(i)?], like)?;
-        }
-        Ok(rows)
+    /// every chunk is encoded once. A part without rows adds nothing.
+    /// Returns the rows added.
+    pub fn copy_part(&self, kind: &str, k: usize, table: &mut Assembler) -> anyhow::Result<u64> {
+        table.append(&self.part(kind, k))
     }
 
     /// Reads chunk `k`'s cases part back.

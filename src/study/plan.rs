@@ -20,6 +20,11 @@ use crate::solve::Simulation;
 /// Most cases one study may expand to.
 pub const MAX_CASES: u64 = 10_000_000_000;
 
+/// Most axis values a plan holds in memory, all axes together (a sample's
+/// rows × its parameters included): about 320 MB. The cases themselves are
+/// never held; only the values their axes are built from.
+pub const MAX_AXIS_VALUES: u64 = 10_000_000;
+
 /// The axes a resolved study (`study.json`) records, as [`Plan::axis_names`]
 /// gave them: what readers of the result tables group and plot by.
 pub fn recorded_axes(resolved: &Value) -> Vec<String> {
@@ -249,10 +254,11 @@ fn axis_values(ctx: &Ctx, path: &KeyPath, v: &Value) -> Result<Vec<FieldValue>, 
             if n == 0 {
                 return Err(ctx.err(&p.clone().index(2), format!("{kind} needs n ≥ 1, got 0")));
             }
-            if n > 100_000_000 {
-                return Err(
-                    ctx.err(&p.clone().index(2), format!("n = {n} is more values than one axis may have (10⁸)"))
-                );
+            if n > MAX_AXIS_VALUES {
+                return Err(ctx.err(
+                    &p.clone().index(2),
+                    format!("n = {n} is more values than one axis may have ({MAX_AXIS_VALUES:e}); split the study"),
+                ));
             }
             let log = kind == "logspace";
             if log && !(start > 0.0 && stop > 0.0) {
@@ -562,6 +568,10 @@ impl Plan {
             }
         }
 
+        let held: u64 = axes.iter().map(|a| a.len() as u64 * a.fields.len() as u64).sum();
+        if held > MAX_AXIS_VALUES {
+            return Err(ctx.err(&root(), format!("the axes hold {held} values together, more than the {MAX_AXIS_VALUES:e} a study may hold; split the study")));
+        }
         let mut n_cases: u64 = 1;
         for a in &axes {
             n_cases = n_cases.checked_mul(a.len() as u64).filter(|n| *n <= MAX_CASES).ok_or_else(|| {

@@ -261,6 +261,17 @@ pub(super) fn resolve(
     if rows > super::plan::MAX_CASES {
         return Err(ctx.err(&root.clone().key("n"), format!("the design has {rows} rows, more than a study may have")));
     }
+    let held = rows.saturating_mul(params.len().max(1) as u64);
+    if held > super::plan::MAX_AXIS_VALUES {
+        return Err(ctx.err(
+            &root.clone().key("n"),
+            format!(
+                "the design has {rows} rows of {} parameters, {held} values; at most {:e} are held: use a smaller n or several studies",
+                params.len(),
+                super::plan::MAX_AXIS_VALUES
+            ),
+        ));
+    }
     let unit = design::generate(&settings).map_err(|m| {
         let key = if m.starts_with("levels") { "levels" } else { "n" };
         ctx.err(&root.clone().key(key), m)
