@@ -338,16 +338,14 @@ impl TableWriter {
     /// was a fixed cost per float column and row group: 3 % of `bench_1m`'s
     /// CPU, 8 % of a one-case run (BENCHMARKS.md).
     pub fn write(&mut self, df: &DataFrame) -> anyhow::Result<()> {
-        self.write_kept(df, false).map(drop)
+        self.write_parallel(df, false)
     }
 
-    /// [`TableWriter::write`], returning the row groups as encoded, for
-    /// another table of the same schema to take as they are
-    /// ([`TableWriter::copy`]). With `parallel`, each column is encoded and
+    /// [`TableWriter::write`]; with `parallel`, each column is encoded and
     /// compressed as a task of the current rayon pool: for a writer that
     /// would otherwise keep the run waiting, its workers being idle (a
     /// run's last chunks).
-    pub fn write_kept(&mut self, df: &DataFrame, parallel: bool) -> anyhow::Result<Vec<EncodedRowGroup>> {
+    pub fn write_parallel(&mut self, df: &DataFrame, parallel: bool) -> anyhow::Result<()> {
         use polars::prelude::{ArrowDataType, PolarsResult};
         use polars_parquet::write::{array_to_columns, compress, get_dtype_encoding, Encoding};
         use rayon::prelude::*;
@@ -356,7 +354,6 @@ impl TableWriter {
         let options = write_options();
         let w = self.writer.as_mut().expect("writer started");
         let fields = w.parquet_schema().fields().to_vec();
-        let mut written = Vec::new();
         for batch in df.iter_chunks(CompatLevel::newest(), false) {
             if batch.is_empty() {
                 continue;
@@ -388,20 +385,8 @@ impl TableWriter {
             };
             let columns = columns.with_context(what)?;
             w.write_row_group(batch.len() as u64, &columns).with_context(what)?;
-            written.push(EncodedRowGroup { rows: batch.len(), columns });
         }
         self.rows += df.height() as u64;
-        Ok(written)
-    }
-
-    /// Appends a row group encoded by another writer of the same schema
-    /// (`like`, an empty frame of it), byte for byte.
-    pub fn copy(&mut self, like: &DataFrame, rg: &EncodedRowGroup) -> anyhow::Result<()> {
-        self.start(like)?;
-        let w = self.writer.as_mut().expect("writer started");
-        w.write_row_group(rg.rows as u64, &rg.columns)
-            .with_context(|| format!("cannot write `{}`", self.staged.tmp.display()))?;
-        self.rows += rg.rows as u64;
         Ok(())
     }
 
@@ -485,50 +470,6 @@ impl RowGroups {
             .finish()
             .with_context(|| format!("cannot read `{}` as Parquet", self.path.display()))
     }
-
-    /// Row group `i` as its encoded pages (not decompressed).
-    pub fn encoded(&self, i: usize) -> anyhow::Result<EncodedRowGroup> {
-        use std::io::{Read, Seek, SeekFrom};
-        let rg = &self.metadata.row_groups[i];
-        let mut file = File::open(&self.path).with_context(|| format!("cannot open `{}`", self.path.display()))?;
-        let mut columns = Vec::with_capacity(rg.parquet_columns().len());
-        for col in rg.parquet_columns() {
-            let range = col.byte_range();
-            let mut bytes = vec![0u8; (range.end - range.start) as usize];
-            file.seek(SeekFrom::Start(range.start))
-                .and_then(|_| file.read_exact(&mut bytes))
-                .with_context(|| format!("cannot read `{}`", self.path.display()))?;
-            let mut pages = polars_parquet::parquet::read::PageReader::new(
-                std::io::Cursor::new(polars_buffer::Buffer::from(bytes)),
-                col,
-                Vec::new(),
-                usize::MAX,
-            );
-            let mut out = Vec::new();
-            if let Some(dict) =
-                pages.read_dict().with_context(|| format!("`{}`: bad dictionary page", self.path.display()))?
-            {
-                out.push(CompressedPage::Dict(dict));
-            }
-            for page in pages {
-                let mut page = page.with_context(|| format!("`{}`: bad page", self.path.display()))?;
-                // A page read back does not know its rows; in these flat
-                // tables a row is a value.
-                if let CompressedPage::Data(d) = &mut page {
-                    d.num_rows = Some(d.num_values());
-                }
-                out.push(page);
-            }
-            columns.push(out);
-        }
-        Ok(EncodedRowGroup { rows: rg.num_rows(), columns })
-    }
-}
-
-/// One row group as the pages a writer encoded, per column.
-pub struct EncodedRowGroup {
-    pub rows: usize,
-    pub columns: Vec<Vec<CompressedPage>>,
 }
 
 /// The empty cases table of a plan's columns (a table with no rows still
@@ -793,7 +734,7 @@ mod tests {
         let par = dir.path().join("par.parquet");
         let mut t = TableWriter::create(&par, vec![]).unwrap();
         let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
-        pool.install(|| t.write_kept(&df, true)).unwrap();
+        pool.install(|| t.write_parallel(&df, true)).unwrap();
         t.finish(df.clear()).unwrap();
         assert!(std::fs::read(&par).unwrap() == polars, "the same bytes encoded in parallel");
     }
@@ -813,7 +754,12 @@ mod tests {
         t.finish(df.clear()).unwrap();
         let polars = written_by_polars(&df, &dir.path().join("p.parquet"));
         let ours = std::fs::read(&path).unwrap();
-        let pages = RowGroups::open(&path).unwrap().encoded(0).unwrap().columns[0].len();
+        // The pages of the first column, as its offset index lists them.
+        let c = &crate::output::assemble::footer(&path).unwrap().row_groups[0].columns[0];
+        let (at, len) = (c.offset_index_offset.unwrap() as usize, c.offset_index_length.unwrap() as usize);
+        let bytes = &ours[at..at + len];
+        let mut p = polars_parquet_format::thrift::protocol::TCompactInputProtocol::new(bytes, usize::MAX);
+        let pages = polars_parquet_format::OffsetIndex::read_from_in_protocol(&mut p).unwrap().page_locations.len();
         assert!(pages > 1, "the column is cut into pages ({pages})");
         assert!(ours == polars, "the same bytes as polars' writer");
     }

@@ -297,7 +297,7 @@ impl Work {
 
     /// Writes chunk `k`'s parts: series first, then cases, whose presence
     /// marks the chunk done. `parallel`: each column encoded as a task of
-    /// the current rayon pool ([`TableWriter::write_kept`]).
+    /// the current rayon pool ([`TableWriter::write_parallel`]).
     pub fn write_part(
         &self,
         k: usize,
@@ -308,11 +308,11 @@ impl Work {
     ) -> anyhow::Result<()> {
         if let Some(s) = series {
             let mut t = TableWriter::create(&self.part("series", k), meta.to_vec())?;
-            t.write_kept(s, parallel)?;
+            t.write_parallel(s, parallel)?;
             t.finish(s.clone())?;
         }
         let mut t = TableWriter::create(&self.part("cases", k), meta.to_vec())?;
-        t.write_kept(cases, parallel)?;
+        t.write_parallel(cases, parallel)?;
         t.finish(cases.clone())?;
         Ok(())
     }
