@@ -438,9 +438,10 @@ pub struct RowGroups {
 impl RowGroups {
     pub fn open(path: &Path) -> anyhow::Result<RowGroups> {
         let file = File::open(path).with_context(|| format!("cannot open `{}`", path.display()))?;
-        let mut reader = ParquetReader::new(file);
-        let metadata =
-            reader.get_metadata().with_context(|| format!("cannot read `{}` as Parquet", path.display()))?.clone();
+        let metadata = guarded(path, || {
+            let mut reader = ParquetReader::new(file);
+            Ok(reader.get_metadata().with_context(|| format!("cannot read `{}` as Parquet", path.display()))?.clone())
+        })?;
         Ok(RowGroups { path: path.to_path_buf(), metadata })
     }
 
@@ -463,12 +464,14 @@ impl RowGroups {
         let offset: usize = self.metadata.row_groups[..i].iter().map(|rg| rg.num_rows()).sum();
         let len = self.metadata.row_groups[i].num_rows();
         let file = File::open(&self.path).with_context(|| format!("cannot open `{}`", self.path.display()))?;
-        let mut reader = ParquetReader::new(file);
-        reader.set_metadata(self.metadata.clone());
-        reader
-            .with_slice(Some((offset, len)))
-            .finish()
-            .with_context(|| format!("cannot read `{}` as Parquet", self.path.display()))
+        guarded(&self.path, || {
+            let mut reader = ParquetReader::new(file);
+            reader.set_metadata(self.metadata.clone());
+            reader
+                .with_slice(Some((offset, len)))
+                .finish()
+                .with_context(|| format!("cannot read `{}` as Parquet", self.path.display()))
+        })
     }
 }
 
@@ -657,19 +660,68 @@ pub fn ids_and_status(df: &DataFrame) -> anyhow::Result<(Vec<u64>, Vec<bool>)> {
 /// Reads a Parquet table whole.
 pub fn read(path: &Path) -> anyhow::Result<DataFrame> {
     let file = File::open(path).with_context(|| format!("cannot open `{}`", path.display()))?;
-    ParquetReader::new(file).finish().with_context(|| format!("cannot read `{}` as Parquet", path.display()))
+    guarded(path, || {
+        ParquetReader::new(file).finish().with_context(|| format!("cannot read `{}` as Parquet", path.display()))
+    })
 }
 
 /// The file-level key-value metadata of a Parquet table.
 pub fn read_metadata(path: &Path) -> anyhow::Result<Vec<(String, String)>> {
     let file = File::open(path).with_context(|| format!("cannot open `{}`", path.display()))?;
-    let mut reader = ParquetReader::new(file);
-    let md = reader.get_metadata().with_context(|| format!("cannot read `{}` as Parquet", path.display()))?;
-    Ok(md
-        .key_value_metadata()
-        .as_ref()
-        .map(|kv| kv.iter().map(|k| (k.key.clone(), k.value.clone().unwrap_or_default())).collect())
-        .unwrap_or_default())
+    guarded(path, || {
+        let mut reader = ParquetReader::new(file);
+        let md = reader.get_metadata().with_context(|| format!("cannot read `{}` as Parquet", path.display()))?;
+        Ok(md
+            .key_value_metadata()
+            .as_ref()
+            .map(|kv| kv.iter().map(|k| (k.key.clone(), k.value.clone().unwrap_or_default())).collect())
+            .unwrap_or_default())
+    })
+}
+
+/// Reads of a table by polars in progress: a panic of polars' meanwhile is
+/// a corrupt file's (see [`guarded`]).
+static GUARDED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Runs `read`, a read of the table `path` by polars, turning a panic into
+/// an error. polars' Parquet reader trusts a file's metadata and pages: a
+/// corrupt or hostile table (a bad offset, a page shorter than it says)
+/// makes it index out of bounds, and it panics rather than failing. Found
+/// by fuzzing (`fuzz/`, target `parquet`); the inputs are in
+/// `tests/data/fuzz/parquet/`.
+pub fn guarded<T>(path: &Path, read: impl FnOnce() -> anyhow::Result<T>) -> anyhow::Result<T> {
+    use std::sync::atomic::Ordering;
+    install_panic_filter();
+    GUARDED.fetch_add(1, Ordering::SeqCst);
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(read));
+    GUARDED.fetch_sub(1, Ordering::SeqCst);
+    r.unwrap_or_else(|panic| {
+        let why = panic
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| panic.downcast_ref::<&str>().copied())
+            .unwrap_or("no reason given");
+        Err(anyhow::anyhow!(
+            "`{}` is not a readable Parquet table: it is corrupt ({why}); make it again with the command that wrote it",
+            path.display()
+        ))
+    })
+}
+
+/// Keeps a panic of polars' code during a [`guarded`] read off stderr (it
+/// becomes that read's error); every other panic goes to the hook there
+/// was before. Installed once, by the first guarded read.
+pub fn install_panic_filter() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let before = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            let in_polars = info.location().is_some_and(|l| l.file().contains("/polars"));
+            if !(in_polars && GUARDED.load(std::sync::atomic::Ordering::SeqCst) > 0) {
+                before(info);
+            }
+        }));
+    });
 }
 
 #[cfg(test)]
