@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Runs fuzz targets for a bounded time each: fuzz/run.sh SECONDS [TARGET...]
-# (all six by default), every crash, out-of-memory, oversized allocation
-# and hang saved under fuzz/artifacts/<target>/ and the run going on.
+# (all six by default). A crash, out-of-memory, oversized allocation or
+# hang stops that target's run and is saved under fuzz/artifacts/<target>/.
+# (libFuzzer's -fork mode, which goes on after a finding, stopped logging
+# and overran -max_total_time here.)
 # Needs `cargo fuzz` (cargo install cargo-fuzz); the build asks for
 # nightly features, given on the stable toolchain by RUSTC_BOOTSTRAP=1.
 # Each target's log is fuzz/logs/<target>.log; its last line says how many
@@ -19,11 +21,9 @@ cargo fuzz build -s none -O >/dev/null 2>&1 || cargo fuzz build -s none -O
 mkdir -p logs
 for t in "${targets[@]}"; do
     mkdir -p "artifacts/$t" "corpus/$t"
-    # -fork=1 with -ignore_*: a finding is saved and the fuzzing goes on.
     cargo fuzz run -s none -O "$t" "corpus/$t" -- \
-        -max_total_time="$seconds" -fork=1 -ignore_crashes=1 -ignore_timeouts=1 -ignore_ooms=1 \
-        -timeout=20 -rss_limit_mb=2048 -malloc_limit_mb=1024 -max_len=65536 \
-        -artifact_prefix="artifacts/$t/" > "logs/$t.log" 2>&1 || true
-    echo "$t: $(grep -E '^#[0-9]+' "logs/$t.log" | tail -1)"
+        -max_total_time="$seconds" -timeout=20 -rss_limit_mb=2048 -malloc_limit_mb=1024 -max_len=65536 \
+        -print_final_stats=1 -artifact_prefix="artifacts/$t/" > "logs/$t.log" 2>&1 || true
+    echo "$t: $(grep -E '^Done [0-9]+ runs' "logs/$t.log" | tail -1)"
     echo "$t: $(ls "artifacts/$t" | wc -l) findings in artifacts/$t"
 done

@@ -12,7 +12,7 @@
 use std::collections::HashMap;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc, OnceLock};
 use std::time::Instant;
 
@@ -62,14 +62,51 @@ pub struct RunOptions {
     pub shard: Option<Shard>,
     /// Keep the finished chunks of an interrupted run of the same study.
     pub resume: bool,
+    /// The caller's view of the run while it goes on (the Python package's
+    /// progress and Ctrl-C).
+    pub control: Option<Arc<Control>>,
 }
 
 impl RunOptions {
     /// A whole run, afresh.
     pub fn new(out_dir: PathBuf, jobs: usize, progress: bool) -> RunOptions {
-        RunOptions { out_dir, jobs, progress, shard: None, resume: false }
+        RunOptions { out_dir, jobs, progress, shard: None, resume: false, control: None }
     }
 }
+
+/// A run's link to a caller on another thread: the cases solved so far,
+/// and a request to stop.
+///
+/// A cancelled run offers no more chunks, drops those not yet written
+/// (their pieces not yet begun are skipped), and returns [`Cancelled`]
+/// without finishing its tables: the chunks written stay as parts, so
+/// `--resume` continues the run, and nothing is left under a final name.
+#[derive(Debug, Default)]
+pub struct Control {
+    cancel: AtomicBool,
+    done: AtomicU64,
+}
+
+impl Control {
+    /// Asks the run to stop as soon as it can.
+    pub fn cancel(&self) {
+        self.cancel.store(true, Ordering::SeqCst);
+    }
+
+    pub fn cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+
+    /// Cases solved so far by this run.
+    pub fn done(&self) -> u64 {
+        self.done.load(Ordering::Relaxed)
+    }
+}
+
+/// The error of a run stopped by [`Control::cancel`].
+#[derive(Debug, thiserror::Error)]
+#[error("the run was cancelled; `backlash run --resume` continues it")]
+pub struct Cancelled;
 
 #[derive(Debug, Clone)]
 pub struct Summary {
@@ -387,7 +424,9 @@ impl Prepared {
                         progress(1);
                         (Err(e.to_string()), SeriesRows::default())
                     }
-                    (None, Ok(_)) => unreachable!("every valid case is in a group"),
+                    // Every valid case is in a piece: one skipped by a
+                    // cancelled run (whose writer drops the chunk).
+                    (None, Ok(_)) => (Err("not solved: the run was cancelled".into()), SeriesRows::default()),
                 };
                 series.case_id = vec![case.id; series.t.len()];
                 (CaseRow { id: case.id, values: std::mem::take(&mut case.values), outcome }, series)
@@ -596,7 +635,16 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             // pieces begin while this one's last are still solved); they are
             // written in order, a chunk that arrives early waiting here.
             let mut in_order = InOrder::default();
+            let cancelled = || opts.control.as_ref().is_some_and(|c| c.cancelled());
             for batch in rx {
+                // A cancelled run writes nothing more (a chunk may have
+                // pieces it skipped).
+                if cancelled() {
+                    if let Batch::Solved(..) = batch {
+                        in_flight.fetch_sub(1, Ordering::AcqRel);
+                    }
+                    continue;
+                }
                 let pos = match &batch {
                     Batch::Solved(pos, ..) | Batch::Stored(pos, _) => *pos,
                 };
@@ -644,6 +692,10 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                     }
                 }
             }
+            if cancelled() {
+                // The tables' temporary files go with them; the parts stay.
+                return Err(Cancelled.into());
+            }
             anyhow::ensure!(in_order.is_empty(), "a chunk did not reach the writer");
             cases.finish(no_cases)?;
             if let Some(w) = series {
@@ -678,13 +730,19 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
         // that finishes a chunk's last piece assembles it and hands it to the
         // writer. At most `MAX_IN_FLIGHT` chunks are in flight; the next one
         // is prepared on this thread meanwhile.
-        let progress = |n| bar.inc(n);
+        let progress = |n| {
+            bar.inc(n);
+            if let Some(c) = &opts.control {
+                c.done.fetch_add(n, Ordering::Relaxed);
+            }
+        };
+        let cancelled = || opts.control.as_ref().is_some_and(|c| c.cancelled());
         workers.install(|| {
             rayon::scope_fifo(|scope| {
                 let (send, stopped, progress) = (&send, &stopped, &progress);
                 let mut ahead: Option<Prepared> = None;
                 for (pos, (c, stored)) in chunks.iter().zip(&done).enumerate() {
-                    if stopped.load(Ordering::Relaxed) {
+                    if stopped.load(Ordering::Relaxed) || cancelled() {
                         return;
                     }
                     if *stored {
@@ -694,7 +752,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                     let this = ahead.take().unwrap_or_else(|| prepare(c));
                     // (A writer that stopped on an error writes nothing more.)
                     while in_flight.load(Ordering::Acquire) >= MAX_IN_FLIGHT {
-                        if writer.is_finished() {
+                        if writer.is_finished() || cancelled() {
                             return stopped.store(true, Ordering::Relaxed);
                         }
                         wait_a_little();
@@ -715,7 +773,9 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                     for j in 0..pieces {
                         let chunk = Arc::clone(&chunk);
                         scope.spawn_fifo(move |_| {
-                            chunk.prepared.solve_piece(j, plan, plan.series_dt, &chunk.slots, progress);
+                            if !cancelled() {
+                                chunk.prepared.solve_piece(j, plan, plan.series_dt, &chunk.slots, progress);
+                            }
                             finish(chunk);
                         });
                     }
@@ -725,7 +785,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                 }
             });
         });
-        let send_failed = stopped.load(Ordering::Relaxed);
+        let send_failed = stopped.load(Ordering::Relaxed) && !cancelled();
         drop(tx);
         let done = writer.join().map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
         anyhow::ensure!(!send_failed, "the writer stopped early");

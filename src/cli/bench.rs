@@ -115,7 +115,7 @@ fn run_batched(args: &BenchArgs, sim: &Simulation) -> anyhow::Result<Outcome> {
     let lanes = args.lanes.unwrap_or(crate::runner::GROUP_LANES).max(1);
     let refs: Vec<&Gun> = guns.iter().collect();
     let groups: Vec<Group> = refs.chunks(lanes).map(Group::new).collect();
-    println!(
+    outln!(
         "backlash bench --batched: {} cases (k × ζ × e × d) in groups of ≤ {lanes}, rtol = {:e}, atol = {:e}, t_end = {} s, one thread",
         guns.len(),
         sim.rtol,
@@ -143,7 +143,7 @@ fn run_batched(args: &BenchArgs, sim: &Simulation) -> anyhow::Result<Outcome> {
         }
     }
     single_steps.sort_unstable();
-    println!(
+    outln!(
         "steps of each case alone: median {}, max {} (a group takes at every step the smallest step any of its cases needs)",
         single_steps[single_steps.len() / 2],
         single_steps[single_steps.len() - 1]
@@ -161,7 +161,7 @@ fn run_batched(args: &BenchArgs, sim: &Simulation) -> anyhow::Result<Outcome> {
     }
     per_case_us.sort_by(f64::total_cmp);
     let median = per_case_us[per_case_us.len() / 2];
-    println!(
+    outln!(
         "median {:.2} µs per case (passes: min {:.2}, max {:.2}); {:.1} steps and {:.0} f evals per group of {}; largest difference from the single-case path {:.1e} ({} of case {})",
         median,
         per_case_us[0],
@@ -183,23 +183,20 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<Outcome> {
     }
     let cases = variants_with(&args.sets)?;
     if !args.sets.is_empty() {
-        println!(
-            "every case with {}",
-            args.sets.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ")
-        );
+        outln!("every case with {}", args.sets.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", "));
     }
     for (_, g) in &cases {
         sim.validate(g.t_g)?;
     }
     let reference_sim = Simulation { rtol: sim.rtol * 1e-3, atol: sim.atol * 1e-3, ..sim };
-    println!(
+    outln!(
         "backlash bench: {} cases, rtol = {:e}, atol = {:e}, t_end = {} s, one thread",
         cases.len(),
         sim.rtol,
         sim.atol,
         sim.t_end
     );
-    println!("{:<58} {:>8} {:>8} {:>10} {:>12}", "case", "steps", "rejects", "f evals", "max rel err");
+    outln!("{:<58} {:>8} {:>8} {:>10} {:>12}", "case", "steps", "rejects", "f evals", "max rel err");
     let mut worst = ("", 0.0, String::new());
     let mut total_steps = 0u64;
     let mut total_evals = 0u64;
@@ -212,9 +209,14 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<Outcome> {
         }
         total_steps += r.run.stats.accepted;
         total_evals += r.run.stats.evaluations;
-        println!(
+        outln!(
             "{:<58} {:>8} {:>8} {:>10} {:>9.1e} {}",
-            name, r.run.stats.accepted, r.run.stats.rejected, r.run.stats.evaluations, err, col
+            name,
+            r.run.stats.accepted,
+            r.run.stats.rejected,
+            r.run.stats.evaluations,
+            err,
+            col
         );
     }
     let mut per_case_us = Vec::with_capacity(args.repeat);
@@ -230,7 +232,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<Outcome> {
     per_case_us.sort_by(f64::total_cmp);
     let median = per_case_us[per_case_us.len() / 2];
     let n = cases.len() as f64;
-    println!(
+    outln!(
         "median {:.1} µs per case (passes: min {:.1}, max {:.1}); {:.1} steps and {:.0} f evals per case; worst reduction error {:.1e} ({} in `{}`)",
         median,
         per_case_us[0],

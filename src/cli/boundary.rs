@@ -52,10 +52,10 @@ pub fn run(args: &BoundaryArgs) -> anyhow::Result<Outcome> {
     let rows = pool.install(|| find(&plan, &opts))?;
     let path = write(&plan, &args.out, &rows)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&to_json(&rows))?);
+        outln!("{}", serde_json::to_string_pretty(&to_json(&rows))?);
     } else {
-        print!("{}", to_table(&rows));
-        println!("-> {}", path.display());
+        out!("{}", to_table(&rows));
+        outln!("-> {}", path.display());
     }
     let failed = rows.iter().filter(|r| r.error.is_some()).count();
     if failed > 0 {

@@ -39,9 +39,9 @@ pub fn run(args: &FitArgs) -> anyhow::Result<Outcome> {
     fit::write(&report, &dir)?;
     crate::plot::fit::write_figures(&dir, args.profile)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report.json())?);
+        outln!("{}", serde_json::to_string_pretty(&report.json())?);
     } else {
-        println!(
+        outln!(
             "fit {}: {} parameters to {} residuals ({} datasets), {} starts, {:.2} s on {jobs} thread(s)",
             plan.name,
             plan.params.len(),
@@ -50,9 +50,9 @@ pub fn run(args: &FitArgs) -> anyhow::Result<Outcome> {
             plan.multistart,
             wall
         );
-        print!("{}", report.text());
+        out!("{}", report.text());
         let figures = if args.profile { "fit.svg, fit.png, profiles.svg" } else { "fit.svg, fit.png" };
-        println!("wrote {} (fit.json, fitted_gun.json, residuals.parquet, {figures})", dir.display());
+        outln!("wrote {} (fit.json, fitted_gun.json, residuals.parquet, {figures})", dir.display());
     }
     if report.ok() {
         Ok(Outcome::Ok)

@@ -15,7 +15,7 @@ pub struct MergeArgs {
 
 pub fn run(args: &MergeArgs) -> anyhow::Result<Outcome> {
     let m = merge(&args.results_dir)?;
-    println!(
+    outln!(
         "merged {} shards: {} cases ({} ok, {} failed), {} series rows in {:.3} s ({} rows/s) -> {}",
         m.shards,
         m.rows,
@@ -26,6 +26,6 @@ pub fn run(args: &MergeArgs) -> anyhow::Result<Outcome> {
         crate::runner::thousands((m.rows + m.series_rows) as f64 / m.seconds.max(1e-9)),
         args.results_dir.display()
     );
-    print!("{}", super::run::verdict_lines(&m.verdicts));
+    out!("{}", super::run::verdict_lines(&m.verdicts));
     Ok(if m.failed > 0 { Outcome::CaseFailed } else { Outcome::Ok })
 }

@@ -1,5 +1,26 @@
 //! The `backlash` command line: argument parsing, dispatch and exit codes.
 //! Each subcommand lives in its own file.
+//!
+//! What a command prints goes through [`outln!`] and [`out!`]: to stdout,
+//! or, for a command run in-process by [`run_in_process`] (the Python
+//! package), into the caller's buffer.
+
+/// `println!` to the command's output (stdout, or a capture).
+macro_rules! outln {
+    () => {
+        $crate::cli::write_out(format_args!("\n"))
+    };
+    ($($t:tt)*) => {
+        $crate::cli::write_out(format_args!("{}\n", format_args!($($t)*)))
+    };
+}
+
+/// `print!` to the command's output (stdout, or a capture).
+macro_rules! out {
+    ($($t:tt)*) => {
+        $crate::cli::write_out(format_args!($($t)*))
+    };
+}
 
 mod bench;
 mod boundary;
@@ -125,6 +146,85 @@ fn parse_key_value(s: &str) -> Result<(String, String), String> {
 
 pub use crate::error::InputError;
 
+thread_local! {
+    /// The output of a command run in-process on this thread.
+    static CAPTURE: std::cell::RefCell<Option<Vec<u8>>> = const { std::cell::RefCell::new(None) };
+    /// The caller's control of a `run` on this thread.
+    static CONTROL: std::cell::RefCell<Option<std::sync::Arc<crate::runner::Control>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Writes a command's output: into this thread's capture, or to stdout.
+pub fn write_out(args: std::fmt::Arguments) {
+    use std::io::Write;
+    CAPTURE.with(|c| match c.borrow_mut().as_mut() {
+        Some(buf) => {
+            let _ = buf.write_fmt(args);
+        }
+        None => {
+            let mut o = std::io::stdout().lock();
+            let _ = o.write_fmt(args);
+        }
+    })
+}
+
+/// The control that a `run` on this thread reports to, if its caller gave one.
+fn control() -> Option<std::sync::Arc<crate::runner::Control>> {
+    CONTROL.with(|c| c.borrow().clone())
+}
+
+/// A command run in-process: `argv` without the program's name, as the
+/// command line takes it. Returns whether every case solved (`false`:
+/// exit code 3) and what the command printed; `control` sees a `run`'s
+/// progress and may cancel it. Nothing is printed to stdout.
+pub fn run_in_process(
+    argv: &[String],
+    control: Option<std::sync::Arc<crate::runner::Control>>,
+) -> (anyhow::Result<bool>, String) {
+    let args = std::iter::once("backlash".to_string()).chain(argv.iter().cloned());
+    let result = match Cli::try_parse_from(args) {
+        Err(e) => Err(anyhow::Error::new(InputError(e.render().to_string().trim_end().to_string()))),
+        Ok(cli) => {
+            CAPTURE.with(|c| *c.borrow_mut() = Some(Vec::new()));
+            CONTROL.with(|c| *c.borrow_mut() = control);
+            let r = dispatch(cli).map(|o| matches!(o, Outcome::Ok));
+            CONTROL.with(|c| *c.borrow_mut() = None);
+            r
+        }
+    };
+    let printed = CAPTURE.with(|c| c.borrow_mut().take()).unwrap_or_default();
+    (result, String::from_utf8_lossy(&printed).into_owned())
+}
+
+/// Whether `e` is bad input (exit code 2): a gun, setting, study, fit or
+/// optimisation file, or command-line value that does not fit.
+pub fn is_input_error(e: &anyhow::Error) -> bool {
+    input_field(e).is_some() || e.downcast_ref::<InputError>().is_some()
+}
+
+/// The field or key path that bad input names (empty when it names none).
+pub fn input_field(e: &anyhow::Error) -> Option<String> {
+    if let Some(g) = e.downcast_ref::<GunError>() {
+        return Some(match g {
+            GunError::Field { path, .. } => path.clone(),
+            GunError::File { .. } => String::new(),
+        });
+    }
+    if let Some(s) = e.downcast_ref::<SimulationError>() {
+        return Some(s.name.to_string());
+    }
+    if let Some(s) = e.downcast_ref::<crate::study::StudyError>() {
+        return Some(s.path.clone());
+    }
+    if let Some(s) = e.downcast_ref::<crate::fit::plan::FitError>() {
+        return Some(s.path.clone());
+    }
+    if let Some(s) = e.downcast_ref::<crate::optimize::plan::OptimizeError>() {
+        return Some(s.path.clone());
+    }
+    None
+}
+
 /// The lock of a study's results folder for a command that reads its
 /// tables and writes beside them; a folder that does not exist is left for
 /// the command to report (nothing is created).
@@ -143,13 +243,16 @@ pub enum Outcome {
 }
 
 fn run() -> anyhow::Result<Outcome> {
-    let cli = Cli::parse();
+    dispatch(Cli::parse())
+}
+
+fn dispatch(cli: Cli) -> anyhow::Result<Outcome> {
     crate::output::lock::set_wait(cli.wait);
     match cli.command {
         Command::Simulate(args) => simulate::run(&args),
         Command::Gun(args) => {
             let (value, _) = crate::gun::resolve(args.gun.as_deref(), &args.sets)?;
-            println!("{}", serde_json::to_string_pretty(&value)?);
+            outln!("{}", serde_json::to_string_pretty(&value)?);
             Ok(Outcome::Ok)
         }
         Command::Run(args) => run::run(&args),
@@ -163,7 +266,7 @@ fn run() -> anyhow::Result<Outcome> {
                 (false, true) => crate::optimize::spec::json_schema(),
                 (false, false) => crate::study::spec::json_schema(),
             };
-            println!("{}", serde_json::to_string_pretty(&schema)?);
+            outln!("{}", serde_json::to_string_pretty(&schema)?);
             Ok(Outcome::Ok)
         }
         Command::Fit(args) => fit::run(&args),
@@ -214,13 +317,7 @@ pub fn main() -> ExitCode {
         Ok(Outcome::CaseFailed) => ExitCode::from(EXIT_CASE_FAILED),
         Err(e) => {
             eprintln!("error: {e:#}");
-            let input = e.downcast_ref::<GunError>().is_some()
-                || e.downcast_ref::<SimulationError>().is_some()
-                || e.downcast_ref::<crate::study::StudyError>().is_some()
-                || e.downcast_ref::<crate::fit::plan::FitError>().is_some()
-                || e.downcast_ref::<crate::optimize::plan::OptimizeError>().is_some()
-                || e.downcast_ref::<InputError>().is_some();
-            ExitCode::from(if input { EXIT_INPUT } else { 1 })
+            ExitCode::from(if is_input_error(&e) { EXIT_INPUT } else { 1 })
         }
     }
 }

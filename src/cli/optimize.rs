@@ -36,9 +36,9 @@ pub fn run(args: &OptimizeArgs) -> anyhow::Result<Outcome> {
     optimize::write(&report, &plan, &dir)?;
     crate::plot::optimize::write_figures(&dir)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report.json())?);
+        outln!("{}", serde_json::to_string_pretty(&report.json())?);
     } else {
-        println!(
+        outln!(
             "optimize {}: {} variables, {} uncertain cases a design, {} starts, {:.2} s on {jobs} thread(s) ({:.0} evaluations/s; {:.0} % of it solving cases)",
             plan.name,
             plan.variables.len(),
@@ -48,9 +48,9 @@ pub fn run(args: &OptimizeArgs) -> anyhow::Result<Outcome> {
             report.evaluations as f64 / wall,
             100.0 * report.solve_seconds / wall.max(1e-12)
         );
-        print!("{}", report.text(&plan));
+        out!("{}", report.text(&plan));
         let extra = if plan.variables.len() == 2 && plan.landscape >= 2 { ", landscape.parquet" } else { "" };
-        println!(
+        outln!(
             "wrote {} (optimum.json, optimal_gun.json, optimum_study.json, history.parquet{extra}, optimize.svg, optimize.png)",
             dir.display()
         );

@@ -61,7 +61,7 @@ pub fn run(args: &PlotArgs) -> anyhow::Result<Outcome> {
         };
         let map = plot::map::build(&args.results_dir, &opts)?;
         plot::map::write(&map, &out)?;
-        println!("wrote {}", out.display());
+        outln!("wrote {}", out.display());
         return Ok(Outcome::Ok);
     }
     let out = args.out.clone().unwrap_or_else(|| args.results_dir.join("plot.svg"));
@@ -71,6 +71,6 @@ pub fn run(args: &PlotArgs) -> anyhow::Result<Outcome> {
     let opts = plot::series::Options { color: args.color.clone(), panel: args.panel.clone(), title: None };
     let fig = plot::series::figure(&args.results_dir, &opts)?;
     plot::render::write(&fig, &out)?;
-    println!("wrote {}", out.display());
+    outln!("wrote {}", out.display());
     Ok(Outcome::Ok)
 }

@@ -76,12 +76,12 @@ pub fn run(args: &RankArgs) -> anyhow::Result<Outcome> {
     // With --per, --top applies within each group.
     let shown: Vec<Ranked> = ranked.iter().filter(|r| args.top.is_none_or(|n| r.rank <= n)).cloned().collect();
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&to_json(&shown, &spec))?);
+        outln!("{}", serde_json::to_string_pretty(&to_json(&shown, &spec))?);
     } else {
-        print!("{}", to_table(&shown, &spec));
+        out!("{}", to_table(&shown, &spec));
         let failed: usize = ranked.iter().map(|r| r.n_failed).sum();
         if failed > 0 {
-            println!("{failed} failed case(s): their layouts have no aggregate and rank last");
+            outln!("{failed} failed case(s): their layouts have no aggregate and rank last");
         }
     }
     Ok(Outcome::Ok)

@@ -33,9 +33,9 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
     let sections = [layouts, sensitivity, tolerances, maps, clearance, calibration, optimum];
     let r = reproduce::reproduce(&opts, &sections, &[(5, f5b)])?;
     for (study, verdicts) in &r.verdicts {
-        println!("{study}");
-        print!("{}", super::run::verdict_lines(verdicts));
+        outln!("{study}");
+        out!("{}", super::run::verdict_lines(verdicts));
     }
-    println!("wrote {} and fig2-fig6 (.svg, .png) in {}", r.report.display(), args.out.display());
+    outln!("wrote {} and fig2-fig6 (.svg, .png) in {}", r.report.display(), args.out.display());
     Ok(Outcome::Ok)
 }

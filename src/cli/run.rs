@@ -123,52 +123,48 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
         None => Plan::from_file(&args.study)?,
     };
     let jobs = jobs(args.jobs)?;
-    println!("study {}: {} cases ({})", plan.name, plan.n_cases, describe_axes(&plan));
+    outln!("study {}: {} cases ({})", plan.name, plan.n_cases, describe_axes(&plan));
     let cases = match args.shard {
         Some(s) => {
             let r = s.range(plan.n_cases);
-            println!(
-                "shard {}: cases {} to {} ({} cases)",
-                s.name(),
-                r.start,
-                r.end.saturating_sub(1),
-                r.end - r.start
-            );
+            outln!("shard {}: cases {} to {} ({} cases)", s.name(), r.start, r.end.saturating_sub(1), r.end - r.start);
             r.end - r.start
         }
         None => plan.n_cases,
     };
     if args.dry_run {
         if plan.sample.is_some() {
-            print!("{}", describe_sample(&plan));
+            out!("{}", describe_sample(&plan));
         }
-        print!("{}", crate::budget::Output::of(&plan, cases).describe());
+        out!("{}", crate::budget::Output::of(&plan, cases).describe());
         match &plan.accuracy {
             Some(a) => {
                 let range = args.shard.map(|s| s.range(plan.n_cases)).unwrap_or(0..plan.n_cases);
                 let here = a.ids.iter().filter(|id| range.contains(id)).count();
-                println!(
+                outln!(
                     "accuracy check: {here} sampled case(s) re-solved alone at rtol {:e}, atol {:e} (100× tighter), deviations above {:e} flagged",
                     a.reference.rtol, a.reference.atol, a.bound
                 );
             }
-            None => println!("accuracy check: off (\"accuracy\": false)"),
+            None => outln!("accuracy check: off (\"accuracy\": false)"),
         }
         let (seconds, sample) = runner::estimate(&plan, jobs);
         let seconds = seconds * cases as f64 / plan.n_cases.max(1) as f64;
-        println!(
-            "estimated {seconds:.2} s on {jobs} thread(s), from {sample} sampled cases; nothing written (dry run)"
-        );
+        outln!("estimated {seconds:.2} s on {jobs} thread(s), from {sample} sampled cases; nothing written (dry run)");
         return Ok(Outcome::Ok);
     }
-    let opts =
-        RunOptions { shard: args.shard, resume: args.resume, ..RunOptions::new(args.out.clone(), jobs, !args.quiet) };
+    let opts = RunOptions {
+        shard: args.shard,
+        resume: args.resume,
+        control: super::control(),
+        ..RunOptions::new(args.out.clone(), jobs, !args.quiet)
+    };
     let s = runner::run(&plan, &opts)?;
     let resumed = s.ok + s.failed - s.solved;
     if s.solved == 0 && resumed > 0 {
-        println!("already complete: ok {}, failed {} -> {}", s.ok, s.failed, s.dir.display());
+        outln!("already complete: ok {}, failed {} -> {}", s.ok, s.failed, s.dir.display());
     } else {
-        println!(
+        outln!(
             "ok {}, failed {}{}, wall {:.3} s, {:.0} cases/s on {jobs} thread(s) -> {}",
             s.ok,
             s.failed,
@@ -178,10 +174,10 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
             s.dir.display()
         );
     }
-    print!("{}", verdict_lines(&s.verdicts));
+    out!("{}", verdict_lines(&s.verdicts));
     if let Some(a) = &s.accuracy {
         let worst = &a["worst"];
-        println!(
+        outln!(
             "accuracy: {} case(s) re-solved at 100× tighter tolerances: worst deviation {} (`{}`, case {}){}",
             a["cases"],
             match &worst["deviation"] {

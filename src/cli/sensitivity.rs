@@ -56,12 +56,12 @@ pub fn run(args: &SensitivityArgs) -> anyhow::Result<Outcome> {
     let sheet = plot::summary::sensitivity(&analysis, &title);
     plot::charts::write_svg_png(&sheet, &args.results_dir, "sensitivity")?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&to_json(&analysis))?);
+        outln!("{}", serde_json::to_string_pretty(&to_json(&analysis))?);
     } else {
-        print!("{}", to_table(&analysis));
+        out!("{}", to_table(&analysis));
         let dropped: usize = analysis.rows.iter().filter(|r| r.param == analysis.params[0]).map(|r| r.n_dropped).sum();
         if dropped > 0 {
-            println!(
+            outln!(
                 "{dropped} base row(s) or trajectories dropped over all metrics for a failed case or a missing value"
             );
         }

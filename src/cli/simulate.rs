@@ -112,9 +112,9 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Outcome> {
         f.commit()?;
     }
     if args.json {
-        println!("{}", serde_json::to_string(&result.reductions)?);
+        outln!("{}", serde_json::to_string(&result.reductions)?);
     } else {
-        print!("{}", text::reductions_table(&result.reductions));
+        out!("{}", text::reductions_table(&result.reductions));
     }
     Ok(Outcome::Ok)
 }

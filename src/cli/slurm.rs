@@ -58,12 +58,12 @@ pub fn run(args: &SlurmArgs) -> anyhow::Result<Outcome> {
         cpus_per_task: args.cpus_per_task,
     };
     let (array, merge) = job.write()?;
-    println!("wrote {} ({} tasks) and {}", array.display(), args.shards, merge.display());
+    outln!("wrote {} ({} tasks) and {}", array.display(), args.shards, merge.display());
     if args.submit {
         let (a, m) = submit(&array, &merge)?;
-        println!("submitted array job {a} and merge job {m} (runs after every task of {a} succeeds)");
-        println!("array {a}");
-        println!("merge {m}");
+        outln!("submitted array job {a} and merge job {m} (runs after every task of {a} succeeds)");
+        outln!("array {a}");
+        outln!("merge {m}");
     }
     Ok(Outcome::Ok)
 }

@@ -46,9 +46,9 @@ pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
     let sheet = plot::summary::spread(&summary, &title, &opts.limits);
     plot::charts::write_svg_png(&sheet, &args.results_dir, "stats")?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&to_json(&summary))?);
+        outln!("{}", serde_json::to_string_pretty(&to_json(&summary))?);
     } else {
-        print!("{}", to_table(&summary));
+        out!("{}", to_table(&summary));
     }
     Ok(Outcome::Ok)
 }

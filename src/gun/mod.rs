@@ -378,7 +378,15 @@ fn pressure(s: &PressureSpec, t_g: f64) -> Result<Pressure, GunError> {
 /// Builds a gun the way the command line does: the `paper` preset, then an
 /// optional gun file of overrides, then `KEY=VALUE` settings in order.
 pub fn resolve(file: Option<&Path>, sets: &[(String, String)]) -> Result<(Value, Gun), GunError> {
-    let mut value = spec::paper();
+    resolve_preset("paper", file, sets)
+}
+
+/// [`resolve`] from the preset `name` (one of [`spec::PRESETS`]).
+pub fn resolve_preset(name: &str, file: Option<&Path>, sets: &[(String, String)]) -> Result<(Value, Gun), GunError> {
+    let mut value = spec::preset(name).ok_or_else(|| GunError::Field {
+        path: "preset".into(),
+        msg: format!("`{name}` is not a preset; the presets are {}", spec::PRESETS.join(", ")),
+    })?;
     if let Some(path) = file {
         let shown = path.display().to_string();
         let text = std::fs::read_to_string(path)
