@@ -1,0 +1,207 @@
+"""What a Python user expects: errors as exceptions of their kind, the GIL
+released while solving, Ctrl-C that stops a run and leaves it resumable,
+forked workers that do not hang, and a stub that matches the module."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import polars as pl
+import pytest
+from conftest import ROOT, cli, write_json
+from polars.testing import assert_frame_equal
+
+import backlash
+
+
+def test_input_errors_name_the_field_and_are_value_errors(tmp_path: Path) -> None:
+    with pytest.raises(backlash.InputError) as e:
+        backlash.simulate(k=-1)
+    assert e.value.field == "k"
+    assert "must be > 0" in str(e.value) and "-1" in str(e.value)
+    assert isinstance(e.value, ValueError) and isinstance(e.value, backlash.BacklashError)
+
+    with pytest.raises(backlash.InputError) as e:
+        backlash.run({"name": "bad", "grid": {"kk": [1, 2]}})
+    assert e.value.field == "grid.kk"
+    # The message names the dict, not the temporary file it was written to.
+    assert "<dict>" in str(e.value) or ".backlash-study-" not in str(e.value)
+
+    with pytest.raises(backlash.InputError) as e:
+        backlash.simulate(t_end=1e-3)
+    assert e.value.field == "t_end"
+
+    with pytest.raises(backlash.InputError):
+        backlash.gun(preset="nosuch")
+    with pytest.raises(backlash.InputError):
+        backlash.simulate(gun=42)  # type: ignore[arg-type]
+    with pytest.raises(backlash.InputError):
+        backlash.run({"name": "x", "grid": {"k": [2e7]}}, progress="yes")  # type: ignore[arg-type]
+    with pytest.raises(backlash.InputError):
+        backlash.rank(tmp_path / "nothing-here")
+
+
+def test_a_failed_case_raises_case_failed() -> None:
+    with pytest.raises(backlash.CaseFailed) as e:
+        backlash.simulate(J_k0=20)
+    assert isinstance(e.value, RuntimeError) and isinstance(e.value, backlash.BacklashError)
+    assert "J(t)" in str(e.value)
+
+
+def test_a_study_with_failed_cases_is_a_result() -> None:
+    results = backlash.run({"name": "fails", "grid": {"J_k0": [2155, 20, 3000]}}, progress=False)
+    assert results.cases.height == 3
+    assert results.cases["status"].to_list() == ["ok", "failed", "ok"]
+    assert "J(t)" in results.cases["error"][1]
+
+
+def test_other_errors_are_backlash_errors(tmp_path: Path) -> None:
+    (tmp_path / "r").mkdir()
+    (tmp_path / "r" / "study.json").write_text("{}")
+    (tmp_path / "r" / "cases.parquet").write_bytes(b"PAR1 not really")
+    with pytest.raises(backlash.BacklashError):
+        backlash.Results(tmp_path / "r")
+
+
+def loop(n: int) -> None:
+    for _ in range(n):
+        backlash.simulate()
+
+
+def test_two_threads_solve_in_parallel() -> None:
+    n = 150
+    loop(10)
+    ratios = []
+    # The best of three tries: the machine may be busy with something else.
+    for _ in range(3):
+        t0 = time.perf_counter()
+        loop(n)
+        one = time.perf_counter() - t0
+        threads = [threading.Thread(target=loop, args=(n,)) for _ in range(2)]
+        t0 = time.perf_counter()
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        two = time.perf_counter() - t0
+        ratios.append(two / one)
+        if ratios[-1] < 1.5:
+            break
+    assert min(ratios) < 1.5, f"two threads took {ratios} times one thread's time"
+
+
+CHILD = r"""
+import sys, backlash
+def progress(done, total):
+    print(done, total, flush=True)
+try:
+    backlash.run(sys.argv[1], out=sys.argv[2], progress=progress, jobs=2)
+    print("finished", flush=True)
+except KeyboardInterrupt:
+    print("interrupted", flush=True)
+"""
+
+
+def test_ctrl_c_stops_a_run_at_once_and_leaves_it_resumable(tmp_path: Path) -> None:
+    study = ROOT / "studies" / "bench_1m.json"
+    out = tmp_path / "out"
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(study), str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    assert child.stdout is not None
+    try:
+        # Wait until cases are being solved (at most 60 s).
+        deadline = time.monotonic() + 60
+        while True:
+            line = child.stdout.readline()
+            assert line, f"the run ended before it was interrupted: {child.stderr.read() if child.stderr else ''}"
+            done, total = map(int, line.split())
+            if 0 < done < total:
+                break
+            assert time.monotonic() < deadline
+        t0 = time.monotonic()
+        child.send_signal(signal.SIGINT)
+        rest, err = child.communicate(timeout=30)
+        elapsed = time.monotonic() - t0
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    assert rest.splitlines()[-1] == "interrupted", err
+    assert elapsed < 1.0, f"the run took {elapsed:.2f} s to stop"
+    folder = out / "bench_1m"
+    # Nothing under a final name: no tables, only the parts to resume from.
+    finals = {p.name for p in folder.iterdir()}
+    assert "cases.parquet" not in finals, finals
+    assert not [p for p in folder.rglob("*") if p.is_file() and ".partial" in p.name and p.parent == folder]
+    # Resumed, it ends with the tables a whole run writes.
+    resumed = backlash.run(study, out=out, resume=True, progress=False)
+    assert resumed.cases.height == 1_000_000
+    cli("run", study, "-o", tmp_path / "cli", "--quiet")
+    assert_frame_equal(resumed.cases, pl.read_parquet(tmp_path / "cli" / "bench_1m" / "cases.parquet"), check_exact=True)
+
+
+FORKS = r"""
+import multiprocessing, backlash
+
+def simulate(i):
+    return float(backlash.simulate(k=1.6e7 + i)["gamma_exit"])
+
+def run(i):
+    try:
+        return str(backlash.run({"name": f"f{i}", "grid": {"k": [1.6e7, 2e7]}}, progress=False).cases.height)
+    except backlash.BacklashError as e:
+        return str(e)
+
+if __name__ == "__main__":
+    fork = multiprocessing.get_context("fork")
+    # Workers forked before the parent touches a table run studies.
+    with fork.Pool(2) as pool:
+        assert pool.map_async(run, range(2)).get(timeout=120) == ["2", "2"]
+    # After it has (polars' threads are not copied by fork): simulate still
+    # runs, a study is refused at once with what to do instead.
+    backlash.run({"name": "parent", "grid": {"k": [1.6e7, 2e7]}}, progress=False)
+    expected = [simulate(i) for i in range(4)]
+    with fork.Pool(2) as pool:
+        assert pool.map_async(simulate, range(4)).get(timeout=120) == expected
+        refused = pool.map_async(run, range(2)).get(timeout=120)
+    assert all("forked from process" in r and "spawn" in r for r in refused), refused
+    # The remedy the message gives works.
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        assert pool.map_async(run, range(2)).get(timeout=120) == ["2", "2"]
+    print("ok")
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="fork is the default start method on Linux only")
+def test_forked_workers_do_not_hang(tmp_path: Path) -> None:
+    # In a fresh interpreter, whose parent has not used the engine yet.
+    script = tmp_path / "forks.py"
+    script.write_text(FORKS)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stdout + done.stderr
+
+
+def test_the_stub_matches_the_module(tmp_path: Path) -> None:
+    # (From outside python/, whose backlash/ has no compiled module: the
+    # installed package, stub and all, is checked.)
+    done = subprocess.run(
+        [sys.executable, "-m", "mypy.stubtest", "backlash._backlash"], capture_output=True, text=True, cwd=tmp_path
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_every_function_is_documented() -> None:
+    for name in backlash.__all__:
+        value = getattr(backlash, name)
+        if callable(value):
+            assert value.__doc__ and len(value.__doc__) > 40, name
