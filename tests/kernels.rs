@@ -82,7 +82,11 @@ fn probe(runner: &[&str]) -> (String, String) {
         .output()
         .unwrap_or_else(|e| panic!("cannot run the probe {runner:?}: {e}"));
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
-    assert!(out.status.success(), "the probe under {runner:?} failed:\n{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "the probe under {runner:?} failed:\n{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let line = text.lines().find(|l| l.starts_with("PROBE ")).unwrap_or_else(|| panic!("no probe line:\n{text}"));
     let (features, bits) = line["PROBE ".len()..].rsplit_once(" bits=").unwrap();
     (features.to_string(), bits.to_string())
