@@ -164,6 +164,54 @@ fn parquet_difference(a: &Path, b: &Path) -> Option<String> {
 }
 
 #[test]
+fn the_comparison_names_a_value_changed_in_its_last_digit() {
+    // A committed table with one float moved to its next representable
+    // value (and everything else kept, metadata too) is caught, with the
+    // table, column and row named; so is a changed metadata value.
+    let dir = tempfile::tempdir().unwrap();
+    let (committed, now) = (dir.path().join("committed"), dir.path().join("now"));
+    for d in [&committed, &now] {
+        std::fs::create_dir_all(d.join("fig4_e")).unwrap();
+    }
+    let original = repo("results/fig4_e/cases.parquet");
+    std::fs::copy(&original, committed.join("fig4_e/cases.parquet")).unwrap();
+    let mut df = read(&original).unwrap();
+    let column = df.column("gamma_exit").unwrap().f64().unwrap().clone();
+    let moved: Vec<f64> = column
+        .into_no_null_iter()
+        .enumerate()
+        .map(|(i, v)| if i == 2 { f64::from_bits(v.to_bits() + 1) } else { v })
+        .collect();
+    df.with_column(polars::prelude::Column::new("gamma_exit".into(), moved)).unwrap();
+    // (The writer adds polars' own ARROW:schema entry.)
+    let metadata: Vec<(String, String)> = backlash::output::parquet::read_metadata(&original)
+        .unwrap()
+        .into_iter()
+        .filter(|(k, _)| k != "ARROW:schema")
+        .collect();
+    assert!(!metadata.is_empty());
+    let write = |path: &Path, df: &polars::prelude::DataFrame, meta: &[(String, String)]| {
+        let mut w = backlash::output::parquet::TableWriter::create(path, meta.to_vec()).unwrap();
+        w.write(df).unwrap();
+        w.finish(df.clear()).unwrap();
+    };
+    write(&now.join("fig4_e/cases.parquet"), &df, &metadata);
+    let stale = stale_files(&committed, &now);
+    assert_eq!(stale.len(), 1, "{stale:?}");
+    assert!(stale[0].starts_with("fig4_e/cases.parquet: column `gamma_exit`, row 2: committed "), "{}", stale[0]);
+    // The values alone, rewritten unchanged, compare equal.
+    let same = read(&original).unwrap();
+    write(&now.join("fig4_e/cases.parquet"), &same, &metadata);
+    let stale = stale_files(&committed, &now);
+    assert!(stale.iter().all(|s| s.ends_with("encoded differently")), "{stale:?}");
+    let mut changed = metadata.clone();
+    changed[0].1.push(' ');
+    write(&now.join("fig4_e/cases.parquet"), &same, &changed);
+    let stale = stale_files(&committed, &now);
+    assert!(stale[0].contains("key-value metadata"), "{stale:?}");
+}
+
+#[test]
 fn plot_draws_any_study_with_series() {
     let dir = tempfile::tempdir().unwrap();
     let study = dir.path().join("s.json");
