@@ -211,3 +211,58 @@ fn schema_describes_study_files() {
         "gun fields are optional overrides"
     );
 }
+
+#[test]
+fn check_makes_a_failed_claim_fail_the_run() {
+    // e along both signs: abs_max falls then rises, so "increasing along e"
+    // fails every verdict; "decreasing along k" holds.
+    let dir = tempfile::tempdir().unwrap();
+    let failing = write_study(
+        dir.path(),
+        "claims",
+        r#"{"name": "claims", "set": {"d": 0.03}, "grid": {"e": [0.015, 0.1], "k": [1.6e7, 2e7]}, "signs": ["e"],
+            "simulation": {"t_end": 0.1},
+            "expect": [
+              {"id": "K", "claim": "amplitude falls with k", "check": {"relation": "decreasing", "metric": "abs_max", "axis": "k"}, "per": ["e"]},
+              {"id": "E", "claim": "amplitude grows with e", "check": {"relation": "increasing", "metric": "abs_max", "axis": "e"}, "per": ["k"]}
+            ]}"#,
+    );
+    let out = dir.path().join("out");
+    // Without --check a failed claim is a result: exit 0.
+    let o = run(&failing, &out, &[]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&failing, &out, &["--check"]);
+    assert_eq!(o.status.code(), Some(4), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("check: 2 of 6 verdict(s) do not hold"), "{err}");
+    // The failing verdicts are printed last, and only they.
+    let tail = err.rsplit("do not hold:").next().unwrap();
+    assert_eq!(tail.matches("FAILS").count(), 2, "{err}");
+    assert!(!tail.contains("HOLDS") && tail.contains(" E [k = "), "{err}");
+    // The tables are written as without --check.
+    assert!(out.join("claims/expectations.parquet").exists());
+
+    // All claims holding: exit 0 and said so.
+    let holding = write_study(
+        dir.path(),
+        "holds",
+        r#"{"name": "holds", "grid": {"k": [1.6e7, 2e7]}, "simulation": {"t_end": 0.1},
+            "expect": [{"id": "K", "claim": "amplitude falls with k", "check": {"relation": "decreasing", "metric": "abs_max", "axis": "k"}}]}"#,
+    );
+    let o = run(&holding, &out, &["--check"]);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("check: all 1 verdict(s) hold"));
+
+    // A shard judges no claims: --check goes to merge, which exits 4 too.
+    let o = run(&failing, &out, &["--check", "--shard", "0/2"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("give --check to `backlash merge`"));
+    let sharded = dir.path().join("sharded");
+    for i in 0..2 {
+        let shard = format!("{i}/2");
+        assert!(run(&failing, &sharded, &["--shard", shard.as_str()]).status.success());
+    }
+    let o = backlash().arg("merge").arg(sharded.join("claims")).arg("--check").output().unwrap();
+    assert_eq!(o.status.code(), Some(4), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("check: 2 of 6 verdict(s) do not hold"));
+}

@@ -11,6 +11,10 @@ use crate::merge::merge;
 pub struct MergeArgs {
     /// The study's results folder, DIR/<name>, holding shards/<I>-of-<N>/.
     pub results_dir: PathBuf,
+    /// Exit 4 when any claim of the study does not hold (or cannot be
+    /// judged), printing the failing verdicts last, as `run --check`.
+    #[arg(long)]
+    pub check: bool,
 }
 
 pub fn run(args: &MergeArgs) -> anyhow::Result<Outcome> {
@@ -27,5 +31,6 @@ pub fn run(args: &MergeArgs) -> anyhow::Result<Outcome> {
         args.results_dir.display()
     );
     out!("{}", super::run::verdict_lines(&m.verdicts));
-    Ok(if m.failed > 0 { Outcome::CaseFailed } else { Outcome::Ok })
+    let outcome = if m.failed > 0 { Outcome::CaseFailed } else { Outcome::Ok };
+    Ok(if args.check { super::run::check_claims(&m.verdicts, outcome) } else { outcome })
 }

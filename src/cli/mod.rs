@@ -48,6 +48,9 @@ use crate::solve::{Simulation, SimulationError};
 pub const EXIT_INPUT: u8 = 2;
 /// Exit code when a case ran but failed (tolerance not met, J ≤ 0).
 pub const EXIT_CASE_FAILED: u8 = 3;
+/// Exit code of `run --check` and `merge --check` when a claim does not
+/// hold (or cannot be judged).
+pub const EXIT_CLAIM_FAILED: u8 = 4;
 
 #[derive(Parser, Debug)]
 #[command(name = "backlash", version, about = "Backlash-angle vibration of a gun's elevating part during firing")]
@@ -240,6 +243,8 @@ fn lock_results(dir: &std::path::Path, command: &str) -> anyhow::Result<Option<c
 pub enum Outcome {
     Ok,
     CaseFailed,
+    /// `--check` and a claim that does not hold (exit 4).
+    ClaimFailed,
 }
 
 fn run() -> anyhow::Result<Outcome> {
@@ -315,6 +320,7 @@ pub fn main() -> ExitCode {
     match run() {
         Ok(Outcome::Ok) => ExitCode::SUCCESS,
         Ok(Outcome::CaseFailed) => ExitCode::from(EXIT_CASE_FAILED),
+        Ok(Outcome::ClaimFailed) => ExitCode::from(EXIT_CLAIM_FAILED),
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::from(if is_input_error(&e) { EXIT_INPUT } else { 1 })

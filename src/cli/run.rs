@@ -35,6 +35,12 @@ pub struct RunArgs {
     /// it did not finish (a finished run is left as it is).
     #[arg(long)]
     pub resume: bool,
+    /// Exit 4 when any claim of the study's `expect` does not hold (or
+    /// cannot be judged), printing the failing verdicts last: claims as a
+    /// CI gate. A failed case still exits 3 first. With --shard, the claims
+    /// are judged by `backlash merge --check`.
+    #[arg(long)]
+    pub check: bool,
 }
 
 fn parse_shard(s: &str) -> Result<Shard, String> {
@@ -116,7 +122,33 @@ pub fn jobs(asked: Option<usize>) -> anyhow::Result<usize> {
     }
 }
 
+/// What `--check` concludes from a run's verdicts: the failing ones printed
+/// last, and exit 4 if there are any. A failed case (exit 3) comes first.
+pub fn check_claims(verdicts: &[crate::expect::Verdict], outcome: Outcome) -> Outcome {
+    let failing: Vec<crate::expect::Verdict> = verdicts.iter().filter(|v| !v.holds).cloned().collect();
+    if failing.is_empty() {
+        if !verdicts.is_empty() {
+            outln!("check: all {} verdict(s) hold", verdicts.len());
+        }
+        return outcome;
+    }
+    eprintln!("check: {} of {} verdict(s) do not hold:", failing.len(), verdicts.len());
+    eprint!("{}", verdict_lines(&failing));
+    match outcome {
+        Outcome::Ok => Outcome::ClaimFailed,
+        other => other,
+    }
+}
+
 pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
+    if args.check && args.shard.is_some() {
+        return Err(super::InputError(
+            "--check judges the study's claims, which a shard does not: run the shards without it and give \
+             --check to `backlash merge`"
+                .into(),
+        )
+        .into());
+    }
     // A shard checks its own cases; the other shards check theirs.
     let plan = match args.shard {
         Some(s) => Plan::from_file_checking(&args.study, crate::study::Cases::Shard(s))?,
@@ -196,9 +228,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
     for w in &s.accuracy_warnings {
         eprintln!("warning: {w}");
     }
-    if s.failed > 0 {
+    let outcome = if s.failed > 0 {
         eprintln!("{} case(s) failed; their reasons are in the `error` column of cases.parquet", s.failed);
-        return Ok(Outcome::CaseFailed);
-    }
-    Ok(Outcome::Ok)
+        Outcome::CaseFailed
+    } else {
+        Outcome::Ok
+    };
+    Ok(if args.check { check_claims(&s.verdicts, outcome) } else { outcome })
 }
