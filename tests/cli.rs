@@ -213,3 +213,41 @@ fn inertia_reaching_zero_fails_the_case_with_exit_3_and_names_t_and_j() {
     assert!(err.contains("J") && err.contains("t = "), "{err}");
     assert!(!Path::new(&series).exists(), "a failed case leaves no series file");
 }
+
+#[test]
+fn a_recoil_field_the_model_lacks_is_refused_alike_by_simulate_gun_and_run() {
+    let why = "`recoil.K_b` is a hydraulic recoil parameter, but the gun's recoil model is locked";
+    for args in [
+        vec!["simulate", "--set", "recoil.model=locked", "--set", "recoil.K_b=1500"],
+        vec!["gun", "--set", "recoil.model=locked", "--set", "recoil.K_b=1500"],
+    ] {
+        let o = backlash().args(&args).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(stderr(&o).contains(why) && stderr(&o).contains("recoil.model=hydraulic"), "{}", stderr(&o));
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let gun = dir.path().join("g.json");
+    std::fs::write(&gun, r#"{"recoil": {"model": "table", "t": [0, 1], "F_R": [1e4, 1e4], "K_cb": 3}}"#).unwrap();
+    let o = backlash().args(["simulate", "--gun"]).arg(&gun).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("`recoil.K_cb` is a hydraulic recoil parameter, but the gun's recoil model is table"));
+    // A study says the same, in `set` and on an axis.
+    for study in [
+        r#"{"name": "x", "set": {"recoil.model": "locked", "recoil.K_b": 1500}, "grid": {"k": [2e7]}}"#,
+        r#"{"name": "x", "set": {"recoil.model": "locked"}, "grid": {"recoil.K_b": [1500]}}"#,
+    ] {
+        let path = dir.path().join("s.json");
+        std::fs::write(&path, study).unwrap();
+        let o = backlash().arg("run").arg(&path).arg("-o").arg(dir.path().join("o")).output().unwrap();
+        assert_eq!(o.status.code(), Some(2));
+        assert!(stderr(&o).contains(why), "{}", stderr(&o));
+        assert!(!dir.path().join("o").exists());
+    }
+    // The model changed after its field: the later --set wins, as before.
+    assert!(backlash()
+        .args(["simulate", "--set", "recoil.K_b=1500", "--set", "recoil.model=locked"])
+        .output()
+        .unwrap()
+        .status
+        .success());
+}

@@ -405,6 +405,9 @@ pub fn parse(gun: &Value) -> Result<GunSpec, GunError> {
     if let Some(p) = gun.get("pressure") {
         check_pressure_form(p)?;
     }
+    if let Some(r) = gun.get("recoil") {
+        check_recoil_fields(r)?;
+    }
     serde_path_to_error::deserialize(gun).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner().to_string().replace("expected f64", "expected a number in SI units");
@@ -415,6 +418,37 @@ pub fn parse(gun: &Value) -> Result<GunSpec, GunError> {
         };
         GunError::Field { path: if path == "." { "gun".into() } else { path }, msg: format!("{inner}; {hint}") }
     })
+}
+
+/// The fields of each recoil model (besides `model`).
+const RECOIL_FIELDS: [(&str, &[&str]); 3] =
+    [("hydraulic", &["F_f0", "k_f", "F_T", "K_b", "K_cb"]), ("locked", &[]), ("table", &["t", "F_R"])];
+
+/// A recoil field the model does not have is refused, with the message a
+/// study gives for it (serde would drop it silently for `locked`, whose
+/// variant has no fields): the gun file, `--set` and a study's `set` are
+/// checked alike.
+fn check_recoil_fields(r: &Value) -> Result<(), GunError> {
+    let (Some(obj), Some(model)) = (r.as_object(), r.get("model").and_then(Value::as_str)) else {
+        return Ok(()); // serde names what is missing or malformed
+    };
+    let Some((_, fields)) = RECOIL_FIELDS.iter().find(|(m, _)| *m == model) else {
+        return Ok(());
+    };
+    let hydraulic = RECOIL_FIELDS[0].1;
+    for key in obj.keys().filter(|k| k.as_str() != "model" && !fields.contains(&k.as_str())) {
+        let msg = if hydraulic.contains(&key.as_str()) {
+            format!(
+                "`recoil.{key}` is a hydraulic recoil parameter, but the gun's recoil model is {model}; remove it, or \
+                 set recoil.model=hydraulic"
+            )
+        } else {
+            let has = if fields.is_empty() { "no fields".to_string() } else { fields.join(", ") };
+            format!("`recoil.{key}` is not a field of the {model} recoil model (it has {has})")
+        };
+        return Err(GunError::Field { path: format!("recoil.{key}"), msg });
+    }
+    Ok(())
 }
 
 const PRESSURE_FORMS: &str = "`pressure` is the six polynomial coefficients [a0, …, a5] (Pa, Pa/s, …), {\"table\": {\"t\": [s], \"p\": [Pa]}} or {\"csv\": \"FILE\", \"t\": \"COLUMN\", \"p\": \"COLUMN\"}";
