@@ -436,7 +436,7 @@ fn check_recoil_fields(r: &Value) -> Result<(), GunError> {
         return Ok(());
     };
     let hydraulic = RECOIL_FIELDS[0].1;
-    for key in obj.keys().filter(|k| k.as_str() != "model" && !fields.contains(&k.as_str())) {
+    if let Some(key) = obj.keys().find(|k| k.as_str() != "model" && !fields.contains(&k.as_str())) {
         let msg = if hydraulic.contains(&key.as_str()) {
             format!(
                 "`recoil.{key}` is a hydraulic recoil parameter, but the gun's recoil model is {model}; remove it, or \
