@@ -181,3 +181,69 @@ fn bad_studies_name_the_key_and_position() {
         &["case 1", "t_g = 0.009", "t_end"],
     );
 }
+
+#[test]
+fn a_results_record_resolves_to_the_study_it_records() {
+    // Every committed study.json (grids, zips, signs, samples, series,
+    // claims, table recoil) is read as the study it records: the same
+    // resolved study, so the same hash and the same tables.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut seen = 0;
+    for entry in std::fs::read_dir(root.join("results")).unwrap().flatten() {
+        let record = entry.path().join("study.json");
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Ok(original) = backlash::study::Plan::from_file(&root.join("studies").join(format!("{name}.json"))) else {
+            continue;
+        };
+        let replayed = backlash::study::Plan::from_file(&record).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(replayed.hash(), original.hash(), "{name}");
+        assert_eq!(replayed.n_cases, original.n_cases, "{name}");
+        seen += 1;
+    }
+    assert!(seen >= 8, "only {seen} committed studies compared");
+}
+
+#[test]
+fn a_run_of_a_results_record_writes_the_same_tables() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = dir.path().join("s.json");
+    std::fs::write(
+        &study,
+        r#"{"name": "s", "set": {"d": 0.03}, "grid": {"e": {"linspace": [0.01, 0.06, 3]}},
+            "zip": [{"k": [1.6e7, 2e7], "zeta": [0.05, 0.2]}], "signs": ["d"],
+            "simulation": {"t_end": 0.2, "accuracy": {"bound": 1e-5}}, "series": {"dt": 1e-3},
+            "expect": [{"id": "A", "claim": "c", "check": {"relation": "increasing", "metric": "abs_max", "axis": "e"}}]}"#,
+    )
+    .unwrap();
+    let sampled = dir.path().join("m.json");
+    std::fs::write(
+        &sampled,
+        r#"{"name": "m", "sample": {"design": "saltelli", "n": 16, "seed": 4, "params": {"k": {"uniform": [1.6e7, 2e7]}, "e": {"normal": [0.03, 0.005]}}},
+            "simulation": {"t_end": 0.1, "accuracy": false}}"#,
+    )
+    .unwrap();
+    for (file, name, files) in [(&study, "s", 5), (&sampled, "m", 2)] {
+        let (first, second) = (dir.path().join("first"), dir.path().join("second"));
+        let ok = |args: &[&std::ffi::OsStr]| {
+            let o = assert_cmd::Command::cargo_bin("backlash").unwrap().args(args).output().unwrap();
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        };
+        ok(&["run".as_ref(), file.as_os_str(), "-o".as_ref(), first.as_os_str(), "--quiet".as_ref()]);
+        let record = first.join(name).join("study.json");
+        ok(&["run".as_ref(), record.as_os_str(), "-o".as_ref(), second.as_os_str(), "--quiet".as_ref()]);
+        let mut compared = 0;
+        for entry in std::fs::read_dir(first.join(name)).unwrap().flatten() {
+            let p = entry.path();
+            if p.is_file() && p.file_name().is_some_and(|n| n != ".lock") {
+                let other = second.join(name).join(p.file_name().unwrap());
+                assert_eq!(std::fs::read(&p).unwrap(), std::fs::read(&other).unwrap(), "{} differs", p.display());
+                compared += 1;
+            }
+        }
+        assert_eq!(compared, files, "files compared");
+        assert_eq!(
+            std::fs::read_dir(second.join(name)).unwrap().count(),
+            std::fs::read_dir(first.join(name)).unwrap().count()
+        );
+    }
+}

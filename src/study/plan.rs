@@ -413,6 +413,19 @@ impl Plan {
     }
 
     fn parse(text: &str, file: &str, dir: &Path, check_cases: Cases) -> Result<Plan, StudyError> {
+        // A results folder's study.json, the record of a run, is read as
+        // the study it records (and resolves to the same record, so a run
+        // of it writes the same tables).
+        let recorded = serde_json::from_str::<Value>(text).ok().as_ref().and_then(record_to_study);
+        let (converted, label);
+        let (text, file) = match recorded {
+            Some(study) => {
+                converted = serde_json::to_string_pretty(&study).unwrap_or_default();
+                label = format!("{file} (read as the study this results record records)");
+                (converted.as_str(), label.as_str())
+            }
+            None => (text, file),
+        };
         let ctx = Ctx { file: file.to_string(), text };
         let de = &mut serde_json::Deserializer::from_str(text);
         let spec: StudySpec = serde_path_to_error::deserialize(de).map_err(|e| {
@@ -1020,6 +1033,68 @@ impl Plan {
         }
         Ok(())
     }
+}
+
+/// The study a results record (`DIR/<name>/study.json`: it has `engine`
+/// and `axes`) records: its resolved gun, its axes as grid, zip and signs
+/// (in the plan's order: grids, zips, the sample, signs) and its sample,
+/// settings, series and claims. None for anything else (a study file).
+fn record_to_study(record: &Value) -> Option<Value> {
+    let r = record.as_object()?;
+    if !(r.contains_key("engine") && r.contains_key("axes")) {
+        return None;
+    }
+    let (mut grid, mut zip, mut signs) = (Map::new(), Vec::new(), Vec::new());
+    for a in r.get("axes")?.as_array()? {
+        match a.get("kind")?.as_str()? {
+            "grid" => grid.extend(a.get("values")?.as_object()?.clone()),
+            "zip" => zip.push(a.get("values")?.clone()),
+            "sign" => signs.extend(a.get("fields")?.as_array()?.iter().cloned()),
+            _ => {} // the sample's rows follow from `sample`
+        }
+    }
+    let mut s = Map::new();
+    s.insert("name".into(), r.get("name")?.clone());
+    for key in ["title", "description"] {
+        if let Some(v) = r.get(key).filter(|v| v.is_string()) {
+            s.insert(key.into(), v.clone());
+        }
+    }
+    s.insert("gun".into(), r.get("gun")?.clone());
+    if !grid.is_empty() {
+        s.insert("grid".into(), Value::Object(grid));
+    }
+    if !zip.is_empty() {
+        s.insert("zip".into(), Value::Array(zip));
+    }
+    if let Some(sample) = r.get("sample").and_then(Value::as_object) {
+        let mut sample = sample.clone();
+        sample.remove("rows");
+        s.insert("sample".into(), Value::Object(sample));
+    }
+    if !signs.is_empty() {
+        s.insert("signs".into(), Value::Array(signs));
+    }
+    let sim = r.get("simulation")?.as_object()?;
+    let mut simulation = Map::new();
+    for key in ["t_end", "rtol", "atol"] {
+        simulation.insert(key.into(), sim.get(key)?.clone());
+    }
+    simulation.insert(
+        "accuracy".into(),
+        match sim.get("accuracy") {
+            Some(Value::Object(a)) => json!({"bound": a.get("bound")?.clone()}),
+            _ => json!(false),
+        },
+    );
+    s.insert("simulation".into(), Value::Object(simulation));
+    if let Some(series) = r.get("series").filter(|v| !v.is_null()) {
+        s.insert("series".into(), series.clone());
+    }
+    if let Some(expect) = r.get("expect").filter(|v| v.as_array().is_some_and(|a| !a.is_empty())) {
+        s.insert("expect".into(), expect.clone());
+    }
+    Some(Value::Object(s))
 }
 
 #[cfg(test)]
