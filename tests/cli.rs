@@ -251,3 +251,39 @@ fn a_recoil_field_the_model_lacks_is_refused_alike_by_simulate_gun_and_run() {
         .status
         .success());
 }
+
+#[test]
+fn first_user_slips_get_pointed_messages() {
+    // A misspelt field gets its likely name.
+    let o = simulate(&["--set", "zeat=0.2"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no such gun field (did you mean `zeta`?)"), "{}", stderr(&o));
+    // An angle in degrees: the unit and the conversion.
+    let o = simulate(&["--set", "phi=45"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("angles are in radians: 45° is 0.785398 rad"), "{}", stderr(&o));
+    // A value far outside any gun runs, with a warning naming the unit.
+    let o = simulate(&["--set", "e=30", "--json"]);
+    assert!(o.status.success());
+    assert!(stderr(&o).contains("warning: `e` = 30 m is far outside what a gun has"), "{}", stderr(&o));
+    assert!(stderr(&simulate(&["--json"])).is_empty(), "the paper's gun warns of nothing");
+    let dir = tempfile::tempdir().unwrap();
+    let study = dir.path().join("s.json");
+    std::fs::write(&study, r#"{"name": "s", "grid": {"e": [0.03, 30]}, "simulation": {"t_end": 0.1}}"#).unwrap();
+    let o = backlash().arg("run").arg(&study).arg("-o").arg(dir.path().join("o")).arg("--quiet").output().unwrap();
+    assert!(o.status.success());
+    assert!(stderr(&o).contains("warning: on an axis: `e` = 30 m"), "{}", stderr(&o));
+    // A series file in a missing folder names the folder, not a temporary file.
+    let missing = dir.path().join("nodir").join("x.csv");
+    let o = backlash().args(["simulate", "--series"]).arg(&missing).output().unwrap();
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("does not exist") && !stderr(&o).contains(".partial"), "{}", stderr(&o));
+    // --shard 0/0 says what N is.
+    let o = backlash().arg("run").arg(&study).args(["--shard", "0/0"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("N is the number of shards and must be ≥ 1, e.g. 0/4 … 3/4"), "{}", stderr(&o));
+    // plot without series is a usage error (2), like an unknown axis.
+    let o = backlash().arg("plot").arg(dir.path().join("o/s")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("has no series.parquet"));
+}

@@ -257,6 +257,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<Outcome> {
         Command::Simulate(args) => simulate::run(&args),
         Command::Gun(args) => {
             let (value, _) = crate::gun::resolve(args.gun.as_deref(), &args.sets)?;
+            for w in crate::gun::implausible(&value) {
+                eprintln!("warning: {w}");
+            }
             outln!("{}", serde_json::to_string_pretty(&value)?);
             Ok(Outcome::Ok)
         }

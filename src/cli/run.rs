@@ -122,6 +122,29 @@ pub fn jobs(asked: Option<usize>) -> anyhow::Result<usize> {
     }
 }
 
+/// Warnings for values of a study's gun or axes far outside anything a gun
+/// has (a unit slip: `"e": [30]`), one per field.
+fn implausible_values(plan: &Plan) -> Vec<String> {
+    let mut out = crate::gun::implausible(&plan.resolved["gun"]);
+    for axis in &plan.resolved["axes"].as_array().cloned().unwrap_or_default() {
+        for (name, values) in axis["values"].as_object().cloned().unwrap_or_default() {
+            let worst = values.as_array().and_then(|v| {
+                v.iter()
+                    .filter_map(|x| x.as_f64())
+                    .find(|x| !crate::gun::implausible(&serde_json::json!({ name.as_str(): x })).is_empty())
+            });
+            if let Some(x) = worst {
+                out.extend(
+                    crate::gun::implausible(&serde_json::json!({ name.as_str(): x }))
+                        .into_iter()
+                        .map(|w| format!("on an axis: {w}")),
+                );
+            }
+        }
+    }
+    out
+}
+
 /// What `--check` concludes from a run's verdicts: the failing ones printed
 /// last, and exit 4 if there are any. A failed case (exit 3) comes first.
 pub fn check_claims(verdicts: &[crate::expect::Verdict], outcome: Outcome) -> Outcome {
@@ -155,6 +178,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
         None => Plan::from_file(&args.study)?,
     };
     let jobs = jobs(args.jobs)?;
+    for w in implausible_values(&plan) {
+        eprintln!("warning: {w}");
+    }
     outln!("study {}: {} cases ({})", plan.name, plan.n_cases, describe_axes(&plan));
     let cases = match args.shard {
         Some(s) => {

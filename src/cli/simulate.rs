@@ -53,7 +53,10 @@ fn parse_noise(s: &str) -> Result<(String, f64), String> {
 }
 
 pub fn run(args: &SimulateArgs) -> anyhow::Result<Outcome> {
-    let (_, gun) = crate::gun::resolve(args.gun.gun.as_deref(), &args.gun.sets)?;
+    let (value, gun) = crate::gun::resolve(args.gun.gun.as_deref(), &args.gun.sets)?;
+    for w in crate::gun::implausible(&value) {
+        eprintln!("warning: {w}");
+    }
     let sim = args.sim.simulation();
     sim.validate(gun.t_g)?;
     if !(args.dt > 0.0 && args.dt.is_finite()) {

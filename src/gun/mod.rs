@@ -265,7 +265,12 @@ impl Gun {
             recoil,
         };
         if gun.phi.abs() > std::f64::consts::FRAC_PI_2 {
-            return Err(field("phi", format!("the elevation must lie in [−π/2, π/2] rad, got {}", gun.phi)));
+            let degrees = if gun.phi.abs() <= 90.0 {
+                format!(" (angles are in radians: {}° is {:.6} rad)", gun.phi, gun.phi.to_radians())
+            } else {
+                String::new()
+            };
+            return Err(field("phi", format!("the elevation must lie in [−π/2, π/2] rad, got {}{degrees}", gun.phi)));
         }
         let p_g = gun.pressure_at(gun.t_g);
         if !(p_g > 0.0) {
@@ -379,6 +384,41 @@ fn pressure(s: &PressureSpec, t_g: f64) -> Result<Pressure, GunError> {
 /// optional gun file of overrides, then `KEY=VALUE` settings in order.
 pub fn resolve(file: Option<&Path>, sets: &[(String, String)]) -> Result<(Value, Gun), GunError> {
     resolve_preset("paper", file, sets)
+}
+
+/// The plausible range of some fields, SI units: a value outside it is
+/// allowed (the model does not need it) but is most likely a unit slip.
+const PLAUSIBLE: [(&str, f64, f64, &str, &str); 9] = [
+    ("e", -1.0, 1.0, "m", "offsets are read in metres: 30 mm is 0.03"),
+    ("d", -2.0, 2.0, "m", "offsets are read in metres: 30 mm is 0.03"),
+    ("k", 1e5, 1e10, "N·m/rad", "the gear stiffness is read in N·m/rad"),
+    ("zeta", 0.0, 1.0, "", "the damping ratio is a fraction: 10 % is 0.1"),
+    ("m", 0.01, 1000.0, "kg", "masses are read in kg"),
+    ("M", 10.0, 1e6, "kg", "masses are read in kg"),
+    ("J_k0", 1.0, 1e7, "kg·m²", "the inertia is read in kg·m²"),
+    ("t_g", 1e-4, 0.1, "s", "times are read in seconds: 9 ms is 0.009"),
+    ("b", 1e-4, 1.0, "s", "times are read in seconds"),
+];
+
+/// Warnings for fields of a resolved gun far outside anything a gun has,
+/// each naming the unit expected (`e = 30 m`).
+pub fn implausible(value: &Value) -> Vec<String> {
+    let show = |x: f64| if x != 0.0 && !(1e-3..1e4).contains(&x.abs()) { format!("{x:e}") } else { format!("{x}") };
+    PLAUSIBLE
+        .iter()
+        .filter_map(|&(name, lo, hi, unit, hint)| {
+            let x = value.get(name)?.as_f64()?;
+            let unit = if unit.is_empty() { String::new() } else { format!(" {unit}") };
+            (x < lo || x > hi).then(|| {
+                format!(
+                    "`{name}` = {}{unit} is far outside what a gun has ({} to {}{unit}); {hint}",
+                    show(x),
+                    show(lo),
+                    show(hi)
+                )
+            })
+        })
+        .collect()
 }
 
 /// [`resolve`] from the preset `name` (one of [`spec::PRESETS`]).

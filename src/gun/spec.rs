@@ -388,9 +388,23 @@ fn check_known(gun: &Value, key: &str, path: &str) -> Result<(), GunError> {
     } else {
         Err(GunError::Field {
             path: path.to_string(),
-            msg: format!("no such gun field; known fields: {}", known_fields()),
+            msg: format!("no such gun field{}; known fields: {}", did_you_mean(key), known_fields()),
         })
     }
+}
+
+/// `, did you mean `zeta`?` for a key a letter or two off a known field
+/// (`zeat`), else nothing.
+fn did_you_mean(key: &str) -> String {
+    let mut names: Vec<String> = paper().as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
+    names.push("c".into());
+    names
+        .iter()
+        .map(|n| (strsim::damerau_levenshtein(key, n), n))
+        .filter(|(d, n)| *d <= 2 && *d < n.len().max(key.len()) / 2 + 1)
+        .min_by_key(|(d, _)| *d)
+        .map(|(_, n)| format!(" (did you mean `{n}`?)"))
+        .unwrap_or_default()
 }
 
 /// The top-level gun fields, in documentation order.

@@ -57,6 +57,9 @@ pub struct AtomicFile {
 
 impl AtomicFile {
     pub fn create(dest: &Path) -> anyhow::Result<AtomicFile> {
+        if let Some(parent) = dest.parent().filter(|p| !p.as_os_str().is_empty() && !p.is_dir()) {
+            anyhow::bail!("cannot create `{}`: the folder `{}` does not exist", dest.display(), parent.display());
+        }
         let staged = Staged::new(dest);
         let file = File::create(&staged.tmp).with_context(|| format!("cannot create `{}`", staged.tmp.display()))?;
         Ok(AtomicFile { staged, writer: BufWriter::new(file) })

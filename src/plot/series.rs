@@ -41,17 +41,23 @@ pub fn figure(dir: &Path, opts: &Options) -> anyhow::Result<Figure> {
     .with_context(|| format!("`{}` is not JSON", study_path.display()))?;
     let series_path = dir.join("series.parquet");
     if !series_path.exists() {
-        bail!(
-            "`{}` has no series.parquet: add \"series\": {{\"dt\": 1e-4}} to the study and run it again",
+        return Err(crate::error::InputError(format!(
+            "`{}` has no series.parquet: add \"series\": {{\"dt\": 1e-4}} to the study and run it again \
+             (or draw a map of its cases: plot --map e,d)",
             dir.display()
-        );
+        ))
+        .into());
     }
     let cases = read(&dir.join("cases.parquet"))?;
     let series = read(&series_path)?;
     let axes = recorded_axes(&study);
     for a in opts.color.iter().chain(opts.panel.iter()) {
         if !axes.contains(a) {
-            bail!("`{a}` is not an axis of this study; its axes are {}", axes.join(", "));
+            return Err(crate::error::InputError(format!(
+                "`{a}` is not an axis of this study; its axes are {}",
+                axes.join(", ")
+            ))
+            .into());
         }
     }
     let panel_axis = opts.panel.clone().or_else(|| axes.iter().find(|a| *a == "bore_moment").cloned());

@@ -21,13 +21,11 @@ impl Shard {
             (Ok(i), Ok(n)) => (i, n),
             _ => return Err(format!("--shard takes I/N with whole numbers (e.g. 0/4), got `{s}`")),
         };
-        if count == 0 || index >= count {
-            return Err(format!(
-                "--shard {s}: I must be in 0..N (N ≥ 1), e.g. 0/{} … {}/{}",
-                count.max(1),
-                count.max(1) - 1,
-                count.max(1)
-            ));
+        if count == 0 {
+            return Err(format!("--shard {s}: N is the number of shards and must be ≥ 1, e.g. 0/4 … 3/4"));
+        }
+        if index >= count {
+            return Err(format!("--shard {s}: I counts from 0 to N − 1, e.g. 0/{count} … {}/{count}", count - 1));
         }
         Ok(Shard { index, count })
     }
