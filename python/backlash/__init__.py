@@ -265,6 +265,18 @@ def _progress(progress: Progress, total: int) -> tuple[Callable[[int], Any] | No
     raise InputError(f"progress: expected True, False, None or a callable(done, total), got {progress!r}", "progress")
 
 
+def _memory_folder(needs: float) -> str | None:
+    """Where a run in memory keeps its tables: /dev/shm (memory, not disk)
+    when it is there with room for the run twice over, else the system's
+    temporary folder."""
+    shm = "/dev/shm"
+    try:
+        free = shutil.disk_usage(shm).free
+    except OSError:
+        return None
+    return shm if os.access(shm, os.W_OK) and free > 2 * needs + (64 << 20) else None
+
+
 def run(
     study: Mapping[str, Any] | PathLike,
     *,
@@ -282,15 +294,15 @@ def run(
     run within a fraction of a second and raises KeyboardInterrupt; with
     ``out`` the folder is left for ``resume=True``."""
     keep: tempfile.TemporaryDirectory[str] | None = None
-    if out is None:
-        if resume:
-            raise InputError("resume: a run in memory (out=None) has nothing to resume; give out", "resume")
-        keep = tempfile.TemporaryDirectory(prefix="backlash-run-")
-        parent = keep.name
-    else:
-        parent = os.fspath(out)
     with _Input("study", study) as path:
-        name, total = _backlash.study_info(path)
+        name, total, needs = _backlash.study_info(path)
+        if out is None:
+            if resume:
+                raise InputError("resume: a run in memory (out=None) has nothing to resume; give out", "resume")
+            keep = tempfile.TemporaryDirectory(prefix="backlash-run-", dir=_memory_folder(needs))
+            parent = keep.name
+        else:
+            parent = os.fspath(out)
         argv = ["run", path, "-o", parent, "--quiet"]
         if jobs is not None:
             argv += ["--jobs", str(int(jobs))]

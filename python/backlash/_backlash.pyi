@@ -19,8 +19,8 @@ def simulate_dict(
 def version() -> str:
     """The engine's version."""
 
-def study_info(path: str) -> tuple[str, int]:
-    """A study file's name and number of cases."""
+def study_info(path: str) -> tuple[str, int, float]:
+    """A study file's name, number of cases and the bytes its run needs while it runs."""
 
 def file_name(command: str, path: str) -> str:
     """The name of a fit or optimisation file."""

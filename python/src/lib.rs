@@ -253,14 +253,16 @@ fn read_table(py: Python<'_>, path: PathBuf) -> PyResult<Table> {
     Ok(Table { df })
 }
 
-/// A study file's name (its results folder) and number of cases, read
-/// without checking its cases (the run checks them).
+/// A study file's name (its results folder), number of cases and the bytes
+/// its run needs on disk while it runs, read without checking its cases
+/// (the run checks them).
 #[pyfunction]
-fn study_info(py: Python<'_>, path: PathBuf) -> PyResult<(String, u64)> {
+fn study_info(py: Python<'_>, path: PathBuf) -> PyResult<(String, u64, f64)> {
     let plan = py
         .detach(|| backlash::study::Plan::from_file_checking(&path, backlash::study::plan::Cases::None))
         .map_err(|e| to_py(py, e.into()))?;
-    Ok((plan.name.clone(), plan.n_cases))
+    let bytes = backlash::budget::Output::of(&plan, plan.n_cases).peak_bytes();
+    Ok((plan.name.clone(), plan.n_cases, bytes))
 }
 
 /// The `name` of a fit or optimisation file (its results folder).

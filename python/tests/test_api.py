@@ -4,6 +4,7 @@ input: the same numbers, the same tables."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from pathlib import Path
 from typing import Any
@@ -90,6 +91,8 @@ def test_run_in_memory_equals_the_written_tables(tmp_path: Path, small_study: di
     written = backlash.run(small_study, out=tmp_path / "out", progress=False)
     memory = backlash.run(small_study, progress=False)
     assert memory.path is None
+    if os.access("/dev/shm", os.W_OK):
+        assert str(memory.folder).startswith("/dev/shm/"), memory.folder
     assert_frame_equal(memory.cases, written.cases, check_exact=True)
     assert memory.series is not None and written.series is not None
     assert_frame_equal(memory.series, written.series, check_exact=True)
