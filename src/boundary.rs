@@ -444,7 +444,13 @@ pub fn to_table(rows: &[Row]) -> String {
         row.extend([r.axis.clone(), r.metric.clone()]);
         row.push(r.level.map(|l| format!("{l:e}")).unwrap_or_else(|| "—".into()));
         row.extend([f(r.lower), f(r.upper), f(r.value)]);
-        row.extend([r.left, r.right].map(|x| opt(x).map(|v| format!("{v:.6e}")).unwrap_or_else(|| "—".into())));
+        // A discrete metric's sides are whole numbers (+1, −1); a
+        // continuous one's are values.
+        row.extend([r.left, r.right].map(|x| {
+            opt(x)
+                .map(|v| if v.fract() == 0.0 && v.abs() < 1e9 { format!("{v:+}") } else { format!("{v:.6e}") })
+                .unwrap_or_else(|| "—".into())
+        }));
         row.push(r.n_solves.to_string());
         row.push(r.error.clone().unwrap_or_default());
         out.push(row);

@@ -42,11 +42,16 @@ impl Limit {
     pub fn parse(s: &str) -> anyhow::Result<Limit> {
         let text: String = s.chars().filter(|c| !c.is_whitespace()).collect();
         let form = "write it as METRIC<=VALUE (or <, >=, >), e.g. 'abs_max<=2e-3', in SI units (angles in rad)";
-        let (at, op, len) = ["<=", ">=", "<", ">"]
-            .iter()
-            .find_map(|o| text.find(o).map(|i| (i, *o, o.len())))
-            .ok_or_else(|| InputError(format!("--limit `{s}` has no comparison; {form}")))?;
+        let (at, op, len) =
+            ["<=", ">=", "<", ">"].iter().find_map(|o| text.find(o).map(|i| (i, *o, o.len()))).ok_or_else(|| {
+                let hint = if text.contains('=') { " (`=` alone is not one: use <= or >=)" } else { "" };
+                InputError(format!("--limit `{s}` has no comparison{hint}; {form}"))
+            })?;
         let (lhs, rhs) = (&text[..at], &text[at + len..]);
+        // An operator written backwards (`=<`, `=>`) or a lone `=`.
+        if lhs.ends_with('=') || rhs.starts_with('=') {
+            return Err(InputError(format!("--limit `{s}`: the comparison must be one of <=, <, >=, >; {form}")).into());
+        }
         let (magnitude, metric) = match lhs.strip_prefix('|').and_then(|r| r.strip_suffix('|')) {
             Some(m) => (true, m),
             None => (false, lhs),

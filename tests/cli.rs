@@ -287,3 +287,65 @@ fn first_user_slips_get_pointed_messages() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("has no series.parquet"));
 }
+
+#[test]
+fn smaller_first_user_slips() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    // A limit's operator written backwards blames the operator, not --metric.
+    let o = backlash()
+        .arg("stats")
+        .arg(root.join("results/tolerances"))
+        .args(["--limit", "abs_max=<2e-3"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("the comparison must be one of <=, <, >=, >") && !stderr(&o).contains("--metric"),
+        "{}",
+        stderr(&o)
+    );
+    let o = backlash()
+        .arg("stats")
+        .arg(root.join("results/tolerances"))
+        .args(["--limit", "abs_max=2e-3"])
+        .output()
+        .unwrap();
+    assert!(stderr(&o).contains("`=` alone is not one"), "{}", stderr(&o));
+    // boundary: discrete sides as +1/−1, and a replaced table said so.
+    let study = dir.path().join("b.json");
+    std::fs::write(&study, r#"{"name": "b", "grid": {"e": [0.015], "d": [-0.3, 0.3]}, "simulation": {"t_end": 0.1}}"#)
+        .unwrap();
+    let boundary =
+        || backlash().arg("boundary").arg(&study).args(["--axis", "d", "-o"]).arg(dir.path()).output().unwrap();
+    let o = boundary();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(table.contains(" +1 ") && table.contains(" -1 ") && !table.contains("e0"), "{table}");
+    assert!(!stderr(&o).contains("replaced"));
+    let o = boundary();
+    assert!(stderr(&o).contains("replaced the boundary table that was there"), "{}", stderr(&o));
+    // merge reports cases/s, and series rows/s only with series.
+    let small = dir.path().join("m.json");
+    std::fs::write(&small, r#"{"name": "m", "grid": {"k": [1.6e7, 2e7]}, "simulation": {"t_end": 0.1}}"#).unwrap();
+    for i in 0..2 {
+        let shard = format!("{i}/2");
+        let o = backlash()
+            .arg("run")
+            .arg(&small)
+            .arg("-o")
+            .arg(dir.path())
+            .args(["--quiet", "--shard", &shard])
+            .output()
+            .unwrap();
+        assert!(o.status.success());
+    }
+    let o = backlash().arg("merge").arg(dir.path().join("m")).output().unwrap();
+    let said = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(said.contains("cases/s)") && !said.contains("rows/s"), "{said}");
+    // slurm into /tmp warns that it is node-local (scripts are still written).
+    let tmp = tempfile::Builder::new().tempdir_in("/tmp").unwrap();
+    let o = backlash().arg("slurm").arg(&small).args(["--shards", "2", "-o"]).arg(tmp.path()).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("local to each node"), "{}", stderr(&o));
+}

@@ -142,10 +142,6 @@ const PARQUET_STUDY: &str = r#"{"name": "p", "grid": {"e": [0.01, 0.03], "d": [0
 /// by `merge`, and its row groups assembled into another table.
 pub fn parquet(data: &[u8]) {
     let dir = tempfile::tempdir().expect("a temporary folder");
-    let out = dir.path().join("out");
-    let study_file = dir.path().join("p.json");
-    std::fs::write(&study_file, PARQUET_STUDY).expect("the study is written");
-    let plan = backlash::study::Plan::from_file(&study_file).expect("the fixed study is valid");
     let table = dir.path().join("t.parquet");
     std::fs::write(&table, data).expect("the table is written");
     let _ = backlash::output::parquet::read(&table);
@@ -166,17 +162,56 @@ pub fn parquet(data: &[u8]) {
             }
         }
     }
-    // As a results folder's cases table.
-    let opts = backlash::runner::RunOptions::new(out.clone(), 1, false);
-    backlash::runner::run(&plan, &opts).expect("the fixed study runs");
+    // As a results folder's cases table, and as a shard's table: a copy of
+    // the fixed study's results (run once per process) with the input in
+    // place of the table.
+    let out = dir.path().join("out");
+    copy_tree(parquet_template(), &out);
     std::fs::write(out.join("p/cases.parquet"), data).expect("cases.parquet is written");
     tables(&out.join("p"));
-    // As a shard's table.
-    let sh = backlash::runner::RunOptions {
-        shard: Some(backlash::study::Shard { index: 0, count: 1 }),
-        ..backlash::runner::RunOptions::new(out.clone(), 1, false)
-    };
-    backlash::runner::run(&plan, &sh).expect("the fixed shard runs");
+    copy_tree(parquet_template(), &out);
     std::fs::write(out.join("p/shards/0-of-1/cases.parquet"), data).expect("the shard table is written");
     let _ = backlash::merge::merge(&out.join("p"));
+}
+
+/// The fixed study run whole into `<template>/p/` and as shard 0/1 into
+/// `<template>/p/shards/0-of-1/`, once per process.
+fn parquet_template() -> &'static Path {
+    static TEMPLATE: std::sync::OnceLock<tempfile::TempDir> = std::sync::OnceLock::new();
+    TEMPLATE
+        .get_or_init(|| {
+            let dir = tempfile::tempdir().expect("a temporary folder");
+            let study_file = dir.path().join("p.json");
+            std::fs::write(&study_file, PARQUET_STUDY).expect("the study is written");
+            let plan = backlash::study::Plan::from_file(&study_file).expect("the fixed study is valid");
+            let out = dir.path().join("out");
+            let opts = backlash::runner::RunOptions::new(out.clone(), 1, false);
+            backlash::runner::run(&plan, &opts).expect("the fixed study runs");
+            let sh = backlash::runner::RunOptions {
+                shard: Some(backlash::study::Shard { index: 0, count: 1 }),
+                ..backlash::runner::RunOptions::new(out, 1, false)
+            };
+            backlash::runner::run(&plan, &sh).expect("the fixed shard runs");
+            dir
+        })
+        .path()
+}
+
+/// Copies the template's `out/` to `to` afresh (files and folders; the
+/// lock file included).
+fn copy_tree(template: &Path, to: &Path) {
+    let _ = std::fs::remove_dir_all(to);
+    let mut stack = vec![(template.join("out"), to.to_path_buf())];
+    while let Some((from, dest)) = stack.pop() {
+        std::fs::create_dir_all(&dest).expect("a folder is made");
+        for e in std::fs::read_dir(&from).expect("the template is read").flatten() {
+            let p = e.path();
+            let d = dest.join(e.file_name());
+            if p.is_dir() {
+                stack.push((p, d));
+            } else {
+                std::fs::copy(&p, &d).expect("a file is copied");
+            }
+        }
+    }
 }

@@ -50,7 +50,14 @@ pub fn run(args: &BoundaryArgs) -> anyhow::Result<Outcome> {
         &format!("boundary of study `{}`", plan.name),
     )?;
     let rows = pool.install(|| find(&plan, &opts))?;
+    let replaced = args.out.join(&plan.name).join("boundary.parquet").exists();
     let path = write(&plan, &args.out, &rows)?;
+    if replaced {
+        eprintln!(
+            "note: {} replaced the boundary table that was there (one per study: the last `boundary` run's)",
+            path.display()
+        );
+    }
     if args.json {
         outln!("{}", serde_json::to_string_pretty(&to_json(&rows))?);
     } else {

@@ -20,14 +20,19 @@ pub struct MergeArgs {
 pub fn run(args: &MergeArgs) -> anyhow::Result<Outcome> {
     let m = merge(&args.results_dir)?;
     outln!(
-        "merged {} shards: {} cases ({} ok, {} failed), {} series rows in {:.3} s ({} rows/s) -> {}",
+        "merged {} shards: {} cases ({} ok, {} failed), {} series rows in {:.3} s ({} cases/s{}) -> {}",
         m.shards,
         m.rows,
         m.ok,
         m.failed,
         m.series_rows,
         m.seconds,
-        crate::runner::thousands((m.rows + m.series_rows) as f64 / m.seconds.max(1e-9)),
+        crate::runner::thousands(m.rows as f64 / m.seconds.max(1e-9)),
+        if m.series_rows > 0 {
+            format!(", {} series rows/s", crate::runner::thousands(m.series_rows as f64 / m.seconds.max(1e-9)))
+        } else {
+            String::new()
+        },
         args.results_dir.display()
     );
     out!("{}", super::run::verdict_lines(&m.verdicts));

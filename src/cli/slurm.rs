@@ -46,6 +46,14 @@ pub fn run(args: &SlurmArgs) -> anyhow::Result<Outcome> {
         return Err(InputError("--cpus-per-task must be ≥ 1".into()).into());
     }
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create `{}`", args.out.display()))?;
+    if args.out.canonicalize().is_ok_and(|p| p.starts_with("/tmp")) {
+        eprintln!(
+            "warning: `{}` is under /tmp, which is local to each node on most clusters: the array's tasks \
+             and the merge must all see the results folder (use a shared filesystem, e.g. under your home or \
+             project space), unless this is a single-node cluster",
+            args.out.display()
+        );
+    }
     let abs = |p: &PathBuf| p.canonicalize().with_context(|| format!("cannot resolve `{}`", p.display()));
     let job = Job {
         exe: std::env::current_exe().context("cannot tell where this backlash binary is")?,
