@@ -20,6 +20,7 @@ use crate::table::group_rows;
 pub struct Table {
     pub n: usize,
     axes: Vec<(String, Vec<FieldValue>)>,
+    signs: Vec<(String, Vec<FieldValue>)>,
     metrics: BTreeMap<String, Vec<f64>>,
     ok: Vec<bool>,
 }
@@ -65,17 +66,25 @@ impl Table {
         for a in axes {
             axis_cols.push((a.clone(), axis_column(df, a)?));
         }
+        // The sign columns (`e_sign`), which `per` and `where` may name;
+        // not axes a relation holds fixed.
+        let mut signs = Vec::new();
+        for c in df.get_column_names() {
+            if c.ends_with("_sign") && !axes.iter().any(|a| a == c.as_str()) {
+                signs.push((c.to_string(), axis_column(df, c)?));
+            }
+        }
         let mut metrics = BTreeMap::new();
         for name in crate::reductions::Reductions::COLUMNS {
             metrics
                 .insert(name.to_string(), f64_column(df, name)?.into_iter().map(|v| v.unwrap_or(f64::NAN)).collect());
         }
         let (_, ok) = ids_and_status(df)?;
-        Ok(Table { n: df.height(), axes: axis_cols, metrics, ok })
+        Ok(Table { n: df.height(), axes: axis_cols, signs, metrics, ok })
     }
 
     fn axis(&self, name: &str) -> &[FieldValue] {
-        &self.axes.iter().find(|(a, _)| a == name).expect("claims name study axes").1
+        &self.axes.iter().chain(&self.signs).find(|(a, _)| a == name).expect("claims name study axes").1
     }
 
     fn metric(&self, name: &str) -> &[f64] {
@@ -147,24 +156,38 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
         }
     };
     match check {
-        Check::Monotone { metric, axis, increasing } => {
+        Check::Monotone { metric, axis, increasing, magnitude } => {
             let fixed = t.others(&[axis]);
             let mut all = true;
             let mut parts = Vec::new();
+            let along = |x: f64| if *magnitude { x.abs() } else { x };
+            let shown_axis = if *magnitude { format!("|{axis}|") } else { axis.clone() };
             for (key, g) in t.group(rows, &fixed) {
                 let mut pts: Vec<(f64, f64)> =
-                    g.iter().map(|&r| (num(&t.axis(axis)[r]), t.metric(metric)[r])).collect();
+                    g.iter().map(|&r| (along(num(&t.axis(axis)[r])), t.metric(metric)[r])).collect();
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                // (Along |axis| two cases of one magnitude and opposite
+                // signs tie: strictly monotone cannot hold, said below.)
                 let ok = pts.len() >= 2
-                    && pts.windows(2).all(|w| if *increasing { w[1].1 > w[0].1 } else { w[1].1 < w[0].1 });
+                    && pts
+                        .windows(2)
+                        .all(|w| w[1].0 > w[0].0 && if *increasing { w[1].1 > w[0].1 } else { w[1].1 < w[0].1 });
                 all &= ok;
                 let seq = pts
                     .iter()
-                    .map(|(x, m)| format!("{axis} = {}: {}", FieldValue::Num(*x), sig(*m)))
+                    .map(|(x, m)| format!("{shown_axis} = {}: {}", FieldValue::Num(*x), sig(*m)))
                     .collect::<Vec<_>>()
                     .join(", ");
                 let prefix = prefix(&fixed, &key);
-                parts.push(format!("{prefix}{metric} {seq}{}", if ok { "" } else { " (not strictly monotone)" }));
+                let tied = pts.windows(2).any(|w| w[1].0 == w[0].0);
+                let why = match (ok, tied) {
+                    (true, _) => String::new(),
+                    (false, true) => format!(
+                        " (not strictly monotone: {shown_axis} repeats; split the verdicts with \"per\": [\"{axis}_sign\"])"
+                    ),
+                    (false, false) => " (not strictly monotone)".to_string(),
+                };
+                parts.push(format!("{prefix}{metric} {seq}{why}"));
             }
             let word = if *increasing { "increasing" } else { "decreasing" };
             (all, format!("{word}? {}", parts.join("; ")))

@@ -143,3 +143,56 @@ fn bad_expectations_are_named() {
         "expect[1].id",
     );
 }
+
+#[test]
+fn sign_columns_split_and_filter_verdicts_and_magnitude_orders_by_size() {
+    // e on a sign axis runs -0.1, -0.03, 0.03, 0.1; the metric is 10·|e|
+    // (plus 1 for negative e): it falls then rises along e, rises along |e|
+    // on either side, and the two sides tie in |e| when pooled.
+    let study = |expect: &str| {
+        format!(r#"{{"name": "s", "grid": {{"e": [0.03, 0.1], "k": [1, 2]}}, "signs": ["e"], "expect": [{expect}]}}"#)
+    };
+    let f = |x: &[FieldValue]| {
+        let e = num(&x[0]);
+        Some(reductions(10.0 * e.abs() + if e < 0.0 { 1.0 } else { 0.0 }, 1))
+    };
+    let plain = judge(
+        &study(r#"{"id": "a", "claim": "c", "check": {"relation": "increasing", "metric": "abs_max", "axis": "e"}}"#),
+        f,
+    );
+    assert!(plain.iter().all(|r| !r.2), "along the signed axis it is not monotone: {plain:?}");
+    let per_sign = judge(
+        &study(
+            r#"{"id": "a", "claim": "c", "check": {"relation": "increasing", "metric": "abs_max", "axis": "e", "magnitude": true}, "per": ["e_sign"]}"#,
+        ),
+        f,
+    );
+    assert_eq!(per_sign.len(), 2, "a verdict per side: {per_sign:?}");
+    assert!(per_sign.iter().all(|r| r.2), "{per_sign:?}");
+    assert_eq!(per_sign[0].1, vec![("e_sign".to_string(), FieldValue::Num(1.0))]);
+    assert!(per_sign[0].3.contains("|e| = 0.03"), "{}", per_sign[0].3);
+    // Along |e| without splitting by side, |e| repeats: it cannot hold, and says why.
+    let pooled = judge(
+        &study(
+            r#"{"id": "a", "claim": "c", "check": {"relation": "increasing", "metric": "abs_max", "axis": "e", "magnitude": true}, "per": ["k"]}"#,
+        ),
+        f,
+    );
+    assert!(pooled.iter().all(|r| !r.2 && r.3.contains(r#"split the verdicts with "per": ["e_sign"]"#)), "{pooled:?}");
+    // `where` on the sign column keeps one side.
+    let side = judge(
+        &study(
+            r#"{"id": "g", "claim": "c", "check": {"relation": "greater", "left": {"metric": "abs_max", "agg": "min", "where": {"e_sign": -1}}, "right": {"metric": "abs_max", "agg": "min", "where": {"e_sign": 1}}}}"#,
+        ),
+        f,
+    );
+    assert!(side.iter().all(|r| r.2), "{side:?}");
+    // Without a sign axis there is no sign column to name.
+    let e = Plan::from_text(
+        r#"{"name": "s", "grid": {"e": [0.03, 0.1]}, "expect": [{"id": "a", "claim": "c", "check": {"relation": "increasing", "metric": "abs_max", "axis": "e"}, "per": ["e_sign"]}]}"#,
+        "s.json",
+        Path::new("."),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("`e_sign` is not an axis of this study"), "{e}");
+}

@@ -250,3 +250,109 @@ fn the_readme_keeps_both_set_up_commands() {
     assert!(readme.contains("cargo run --release -- reproduce"));
     assert!(readme.contains("cargo test --release"));
 }
+
+/// The ```json blocks of a Markdown text, each as the JSON values it holds
+/// (a fragment of keys, such as `"grid": …, "sample": …`, wrapped in braces).
+fn json_blocks(text: &str) -> Vec<Vec<serde_json::Value>> {
+    let mut out = Vec::new();
+    let mut block: Option<String> = None;
+    for line in text.lines() {
+        match (&mut block, line.trim_start()) {
+            (None, l) if l.starts_with("```json") => block = Some(String::new()),
+            (Some(b), l) if l.starts_with("```") => {
+                let values: Result<Vec<serde_json::Value>, _> =
+                    serde_json::Deserializer::from_str(b).into_iter::<serde_json::Value>().collect();
+                let values = values.or_else(|_| serde_json::from_str(&format!("{{{b}}}")).map(|v| vec![v]));
+                out.push(values.unwrap_or_else(|e| panic!("a ```json block is not JSON ({e}):\n{b}")));
+                block = None;
+            }
+            (Some(b), _) => {
+                b.push_str(line);
+                b.push('\n');
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+#[test]
+fn every_json_block_in_the_docs_is_a_valid_file_of_its_kind() {
+    // Study, fit, optimisation and gun blocks of README.md and docs/ are
+    // read as the engine reads those files (relative CSVs from
+    // studies/fits, where the fitting guide's trial lives).
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::copy(root().join("studies/fits/trial3.csv"), dir.path().join("trial3.csv")).unwrap();
+    let mut kinds = BTreeMap::new();
+    for (path, text) in markdown() {
+        for values in json_blocks(&text) {
+            for v in values {
+                let mut v = v;
+                let o = v.as_object_mut().expect("a block holds JSON objects");
+                o.remove("$schema");
+                let kind = if o.contains_key("variables") {
+                    "optimize"
+                } else if o.contains_key("params") && o.contains_key("data") {
+                    "fit"
+                } else if ["grid", "sample", "zip", "signs", "expect"].iter().any(|k| o.contains_key(*k)) {
+                    o.entry("name").or_insert("doc".into());
+                    "study"
+                } else {
+                    "gun"
+                };
+                let text = v.to_string();
+                let shown = path.strip_prefix(root()).unwrap_or(&path).display().to_string();
+                let file = format!("{shown} ({kind} block)");
+                let ok = match kind {
+                    "optimize" => backlash::optimize::plan::OptimizePlan::from_text(&text, &file, dir.path())
+                        .map(|_| ())
+                        .map_err(|e| e.to_string()),
+                    "fit" => backlash::fit::plan::FitPlan::from_text(&text, &file, dir.path())
+                        .map(|_| ())
+                        .map_err(|e| e.to_string()),
+                    "study" => backlash::study::Plan::from_text(&text, &file, dir.path())
+                        .map(|_| ())
+                        .map_err(|e| e.to_string()),
+                    _ if text.contains("\"csv\"") => Ok(()), // reads a CSV of the reader's own
+                    _ => {
+                        let gun = dir.path().join("gun.json");
+                        std::fs::write(&gun, &text).unwrap();
+                        backlash::gun::resolve(Some(&gun), &[]).map(|_| ()).map_err(|e| e.to_string())
+                    }
+                };
+                if let Err(e) = ok {
+                    panic!("{file} does not read:\n{e}\n{text}");
+                }
+                *kinds.entry(kind).or_insert(0) += 1;
+            }
+        }
+    }
+    for kind in ["study", "fit", "optimize", "gun"] {
+        assert!(kinds.get(kind).copied().unwrap_or(0) > 0, "no {kind} block found: {kinds:?}");
+    }
+}
+
+#[test]
+fn the_study_guides_example_runs_with_every_claim_holding() {
+    let text = std::fs::read_to_string(root().join("docs/guide/studies.md")).unwrap();
+    let example = json_blocks(&text).into_iter().next().expect("the guide's example study").remove(0);
+    assert!(example.get("signs").is_some() && example.get("expect").is_some(), "the example is the full study");
+    let dir = tempfile::tempdir().unwrap();
+    let study = dir.path().join("example.json");
+    std::fs::write(&study, example.to_string()).unwrap();
+    let o = assert_cmd::Command::cargo_bin("backlash")
+        .unwrap()
+        .arg("run")
+        .arg(&study)
+        .arg("-o")
+        .arg(dir.path())
+        .args(["--quiet", "--check"])
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{said}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        said.contains("HOLDS") && !said.contains("FAILS") && said.contains("check: all 2 verdict(s) hold"),
+        "{said}"
+    );
+}

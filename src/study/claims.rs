@@ -58,10 +58,25 @@ pub struct Aggregate {
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Check {
-    Monotone { metric: String, axis: String, increasing: bool },
-    SignEquals { metric: String, axis: String },
-    OppositeAtEnds { metric: String, axis: String },
-    Greater { left: Aggregate, right: Aggregate },
+    /// Strictly monotone along `axis` (along |axis| with `magnitude`).
+    Monotone {
+        metric: String,
+        axis: String,
+        increasing: bool,
+        magnitude: bool,
+    },
+    SignEquals {
+        metric: String,
+        axis: String,
+    },
+    OppositeAtEnds {
+        metric: String,
+        axis: String,
+    },
+    Greater {
+        left: Aggregate,
+        right: Aggregate,
+    },
 }
 
 impl Check {
@@ -181,27 +196,30 @@ fn aggregate(path: &KeyPath, a: &AggSpec, axes: &[String]) -> Result<Aggregate, 
     Ok(Aggregate { metric: metric(&path.clone().key("metric"), &a.metric)?, agg: a.agg, filter })
 }
 
-fn check(path: &KeyPath, r: &RelationSpec, axes: &[String]) -> Result<Check, Err> {
+fn check(path: &KeyPath, r: &RelationSpec, axes: &[String], named: &[String]) -> Result<Check, Err> {
     let m = |x: &str| metric(&path.clone().key("metric"), x);
     let a = |x: &str| axis(&path.clone().key("axis"), x, axes);
     Ok(match r {
-        RelationSpec::Increasing { metric, axis } => {
-            Check::Monotone { metric: m(metric)?, axis: a(axis)?, increasing: true }
+        RelationSpec::Increasing { metric, axis, magnitude } => {
+            Check::Monotone { metric: m(metric)?, axis: a(axis)?, increasing: true, magnitude: *magnitude }
         }
-        RelationSpec::Decreasing { metric, axis } => {
-            Check::Monotone { metric: m(metric)?, axis: a(axis)?, increasing: false }
+        RelationSpec::Decreasing { metric, axis, magnitude } => {
+            Check::Monotone { metric: m(metric)?, axis: a(axis)?, increasing: false, magnitude: *magnitude }
         }
         RelationSpec::SignEquals { metric, axis } => Check::SignEquals { metric: m(metric)?, axis: a(axis)? },
         RelationSpec::OppositeAtEnds { metric, axis } => Check::OppositeAtEnds { metric: m(metric)?, axis: a(axis)? },
         RelationSpec::Greater { left, right } => Check::Greater {
-            left: aggregate(&path.clone().key("left"), left, axes)?,
-            right: aggregate(&path.clone().key("right"), right, axes)?,
+            left: aggregate(&path.clone().key("left"), left, named)?,
+            right: aggregate(&path.clone().key("right"), right, named)?,
         },
     })
 }
 
-/// Validates the `expect` list against the study's axes (in axis order).
-pub fn resolve(specs: &[ExpectSpec], axes: &[String]) -> Result<Vec<Claim>, Err> {
+/// Validates the `expect` list against the study's axes (in axis order)
+/// and its sign columns (`e_sign` for `"signs": ["e"]`), which `per` and
+/// `where` may name: a verdict per sign, or the cases of one sign.
+pub fn resolve(specs: &[ExpectSpec], axes: &[String], signs: &[String]) -> Result<Vec<Claim>, Err> {
+    let named: Vec<String> = axes.iter().chain(signs).cloned().collect();
     let mut out: Vec<Claim> = Vec::new();
     for (i, e) in specs.iter().enumerate() {
         let path = KeyPath::default().key("expect").index(i);
@@ -213,7 +231,7 @@ pub fn resolve(specs: &[ExpectSpec], axes: &[String]) -> Result<Vec<Claim>, Err>
         }
         let mut checks = Vec::new();
         match &e.check {
-            super::spec::OneOrMany::One(r) => checks.push(check(&path.clone().key("check"), r, axes)?),
+            super::spec::OneOrMany::One(r) => checks.push(check(&path.clone().key("check"), r, axes, &named)?),
             super::spec::OneOrMany::Many(rs) => {
                 if rs.is_empty() {
                     return Err((
@@ -222,24 +240,34 @@ pub fn resolve(specs: &[ExpectSpec], axes: &[String]) -> Result<Vec<Claim>, Err>
                     ));
                 }
                 for (j, r) in rs.iter().enumerate() {
-                    checks.push(check(&path.clone().key("check").index(j), r, axes)?);
+                    checks.push(check(&path.clone().key("check").index(j), r, axes, &named)?);
                 }
             }
         }
-        let involved: Vec<String> = checks.iter().flat_map(Check::involved).collect();
+        // A sign column and its field are one axis: a check on one uses
+        // both, so neither splits its verdicts by default (a check along e
+        // may still be split by side, `"per": ["e_sign"]`).
+        let direct: Vec<String> = checks.iter().flat_map(Check::involved).collect();
+        let mut involved = direct.clone();
+        for a in direct.clone() {
+            match a.strip_suffix("_sign") {
+                Some(field) if signs.contains(&a) => involved.push(field.to_string()),
+                _ => involved.push(format!("{a}_sign")),
+            }
+        }
         let per = match &e.per {
             Some(p) => {
                 for (j, a) in p.iter().enumerate() {
                     let ap = path.clone().key("per").index(j);
-                    axis(&ap, a, axes)?;
-                    if involved.contains(a) {
+                    axis(&ap, a, &named)?;
+                    if direct.contains(a) {
                         return Err((
                             ap,
                             format!("`{a}` is used by the check itself, so it cannot also split the verdicts"),
                         ));
                     }
                 }
-                axes.iter().filter(|a| p.contains(a)).cloned().collect()
+                named.iter().filter(|a| p.contains(a)).cloned().collect()
             }
             None => axes.iter().filter(|a| !involved.contains(a)).cloned().collect(),
         };

@@ -696,7 +696,14 @@ impl Plan {
             resolved: Value::Null,
             portable: Value::Null,
         };
-        plan.claims = super::claims::resolve(&spec.expect, &plan.axis_names()).map_err(|(p, m)| ctx.err(&p, m))?;
+        let signs: Vec<String> = plan
+            .axes
+            .iter()
+            .filter(|a| a.kind == AxisKind::Sign)
+            .flat_map(|a| a.fields.iter().map(|f| format!("{}_sign", f.path)))
+            .collect();
+        plan.claims =
+            super::claims::resolve(&spec.expect, &plan.axis_names(), &signs).map_err(|(p, m)| ctx.err(&p, m))?;
         plan.portable = portable(spec, &base_json);
         plan.resolved = plan.resolve_json(spec, base_json);
         let range = match check_cases {

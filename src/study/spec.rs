@@ -176,10 +176,22 @@ impl<T> OneOrMany<T> {
 #[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "relation", rename_all = "snake_case", deny_unknown_fields)]
 pub enum RelationSpec {
-    /// `metric` strictly increases along `axis`, every other axis fixed.
-    Increasing { metric: String, axis: String },
-    /// `metric` strictly decreases along `axis`, every other axis fixed.
-    Decreasing { metric: String, axis: String },
+    /// `metric` strictly increases along `axis`, every other axis fixed;
+    /// with `magnitude`, along |axis| (a signed axis: "increasing in |e|").
+    Increasing {
+        metric: String,
+        axis: String,
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        magnitude: bool,
+    },
+    /// `metric` strictly decreases along `axis`, every other axis fixed;
+    /// with `magnitude`, along |axis|.
+    Decreasing {
+        metric: String,
+        axis: String,
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        magnitude: bool,
+    },
     /// The sign of `metric` equals the sign of the value of `axis`, in every case.
     SignEquals { metric: String, axis: String },
     /// `metric` has opposite, non-zero signs at the smallest and the largest
