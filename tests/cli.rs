@@ -349,3 +349,52 @@ fn smaller_first_user_slips() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("local to each node"), "{}", stderr(&o));
 }
+
+#[test]
+fn tables_of_a_replaced_run_are_removed_and_stale_ones_are_not_drawn() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    let study = |e: &str| {
+        let p = dir.path().join("m.json");
+        std::fs::write(
+            &p,
+            format!(r#"{{"name": "m", "grid": {{"e": {e}, "d": [-0.3, 0.3, 0.6]}}, "simulation": {{"t_end": 0.1}}}}"#),
+        )
+        .unwrap();
+        p
+    };
+    let ok = |cmd: &mut Command| {
+        let o = cmd.output().unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        o
+    };
+    let wide = study("[-0.1, 0.015, 0.1]");
+    ok(backlash().arg("run").arg(&wide).arg("-o").arg(&out).arg("--quiet"));
+    ok(backlash().arg("rank").arg(out.join("m")));
+    ok(backlash().arg("stats").arg(out.join("m")));
+    ok(backlash().arg("boundary").arg(&wide).args(["--axis", "d", "-o"]).arg(&out));
+    let folder = out.join("m");
+    for t in ["ranking.parquet", "stats.parquet", "boundary.parquet"] {
+        assert!(folder.join(t).exists(), "{t}");
+    }
+    // The same study again: its derived tables still hold, and stay.
+    ok(backlash().arg("run").arg(&wide).arg("-o").arg(&out).arg("--quiet"));
+    assert!(folder.join("ranking.parquet").exists() && folder.join("boundary.parquet").exists());
+    let stale = dir.path().join("stale-ranking.parquet");
+    std::fs::copy(folder.join("ranking.parquet"), &stale).unwrap();
+    // A narrower grid under the same name: the old tables go, said so.
+    let narrow = study("[0.015, 0.03]");
+    let o = ok(backlash().arg("run").arg(&narrow).arg("-o").arg(&out).arg("--quiet"));
+    for t in ["ranking.parquet", "stats.parquet", "boundary.parquet"] {
+        assert!(!folder.join(t).exists(), "{t} of the wide grid is still there");
+        assert!(stderr(&o).contains(&format!("removed {}", folder.join(t).display())), "{}", stderr(&o));
+    }
+    // A stale table put back is not drawn on the new map, with a warning.
+    std::fs::copy(&stale, folder.join("ranking.parquet")).unwrap();
+    let o = ok(backlash().arg("plot").arg(&folder).args(["--map", "e,d", "-o"]).arg(dir.path().join("map.svg")));
+    assert!(stderr(&o).contains("was made from another run of the study than its cases.parquet"), "{}", stderr(&o));
+    // Made again, it is drawn without a word.
+    ok(backlash().arg("rank").arg(&folder));
+    let o = ok(backlash().arg("plot").arg(&folder).args(["--map", "e,d", "-o"]).arg(dir.path().join("map.svg")));
+    assert!(!stderr(&o).contains("another run"), "{}", stderr(&o));
+}

@@ -615,6 +615,35 @@ pub fn value_column(name: &str, values: Vec<&FieldValue>) -> Column {
     }
 }
 
+/// The tables made from a study's cases or plan by the commands that add
+/// tables beside it (rank, stats, sensitivity, boundary).
+pub const DERIVED_TABLES: [&str; 5] =
+    ["ranking.parquet", "stats.parquet", "sensitivity.parquet", "sensitivity_s2.parquet", "boundary.parquet"];
+
+/// The hash of the resolved study a table was made from (SHA-256 of its
+/// `backlash.study` metadata, as `study::Plan::hash`), if it records one.
+pub fn study_hash(path: &Path) -> Option<String> {
+    use sha2::{Digest, Sha256};
+    let meta = read_metadata(path).ok()?;
+    let (_, study) = meta.iter().find(|(k, _)| k == META_STUDY)?;
+    Some(Sha256::digest(study.as_bytes()).iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// Whether the derived table `name` beside `dir/cases.parquet` was made from
+/// the same study as the cases; a warning to print when it was not.
+pub fn stale_derived(dir: &Path, name: &str) -> Option<String> {
+    let (mine, cases) = (study_hash(&dir.join(name)), study_hash(&dir.join("cases.parquet")));
+    match (mine, cases) {
+        (Some(a), Some(b)) if a != b => Some(format!(
+            "`{}` was made from another run of the study than its cases.parquet (the study changed since): \
+             not drawn; make it again (`backlash {}`)",
+            dir.join(name).display(),
+            if name.starts_with("boundary") { "boundary" } else { "rank" }
+        )),
+        _ => None,
+    }
+}
+
 /// The file-level metadata of `cases.parquet` for a table derived from it
 /// (`table` names it), plus `extra` pairs.
 pub fn derived_metadata(

@@ -212,6 +212,10 @@ fn axis_label(name: &str) -> String {
 fn boundary_points(dir: &Path, opts: &Options, panel: Option<&str>) -> anyhow::Result<Vec<(FieldValue, f64, f64)>> {
     let path = dir.join("boundary.parquet");
     let df = read(&path).with_context(|| format!("--boundary: no boundary table in `{}`", dir.display()))?;
+    if let Some(why) = crate::output::parquet::stale_derived(dir, "boundary.parquet") {
+        eprintln!("warning: {why}");
+        return Ok(Vec::new());
+    }
     let axis = axis_column(&df, "axis")?;
     let value = f64_column(&df, "value")?;
     let mut out = Vec::new();
@@ -241,6 +245,10 @@ type Ranked = (FieldValue, f64, f64, bool, bool);
 fn ranking_points(dir: &Path, opts: &Options, panel: Option<&str>) -> anyhow::Result<Vec<Ranked>> {
     let path = dir.join("ranking.parquet");
     if !path.exists() {
+        return Ok(Vec::new());
+    }
+    if let Some(why) = crate::output::parquet::stale_derived(dir, "ranking.parquet") {
+        eprintln!("warning: {why}");
         return Ok(Vec::new());
     }
     let df = read(&path)?;

@@ -292,6 +292,15 @@ impl Work {
                 std::fs::remove_file(&p).with_context(|| format!("cannot remove `{}`", p.display()))?;
             }
         }
+        // The tables made from the run this one replaces, when that was a
+        // run of another study (the same study gives the same tables again).
+        for name in crate::output::parquet::DERIVED_TABLES {
+            let p = self.dir.join(name);
+            if p.exists() && crate::output::parquet::study_hash(&p).as_deref() != Some(self.hash.as_str()) {
+                std::fs::remove_file(&p).with_context(|| format!("cannot remove `{}`", p.display()))?;
+                eprintln!("removed {}: it was made from the run this one replaces, of another study", p.display());
+            }
+        }
         Ok(())
     }
 

@@ -6,9 +6,12 @@
 #
 # Areas: solver (one case, one core), batched (the group solver alone),
 # throughput (studies end to end, 1 and 2 threads, peak RSS), series (a study
-# writing series.parquet), sampling (the Saltelli and tolerance studies,
-# sensitivity, stats), shards (4 shards + merge against one run), clearance
-# (the gear's free play against the linear gear). RUNS scales the number of
+# writing series.parquet), memory (peak RSS at 1M, 3M and 10M cases and of
+# series studies of 10 000 and 40 000 cases), accuracy (bench_1m with its
+# accuracy check against the same study without it, run by run), sampling
+# (the Saltelli and tolerance studies, sensitivity, stats), shards (4 shards
+# + merge against one run), clearance (the gear's free play against the
+# linear gear). RUNS scales the number of
 # runs (default 5). Build first (`cargo build --release`); BACKLASH names
 # another binary. A benchmark, not a test: nothing is asserted, CI does not
 # run it. The machine's speed moves by up to 2x within an hour, so quote
@@ -92,6 +95,56 @@ series() {
     run_study "bench_series, 2 threads" 3 bench_series 10000 --jobs 2
 }
 
+# variant NAME SED: studies/bench_1m.json (or bench_series.json for a name
+# starting with series) renamed NAME and edited by SED, in the work folder.
+variant() {
+    local from=studies/bench_1m.json
+    case $1 in series*) from=studies/bench_series.json ;; esac
+    sed -e "s/\"name\": \"[a-z_0-9]*\"/\"name\": \"$1\"/" -e "$2" "$from" >"$work/$1.json"
+    echo "$work/$1.json"
+}
+
+# run_file LABEL N FILE CASES [ARGS]: run_study for a study file anywhere.
+run_file() {
+    local label=$1 n=$2 file=$3 cases=$4
+    shift 4
+    timed "$label" "$n" sh -c "rm -rf '$work/o'; exec '$bin' run '$file' -o '$work/o' --quiet $*"
+    sort -g "$work/w" | awk -v c="$cases" '{ v[NR] = $1 } END { m = (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2
+        printf "%-58s cases/s at the median %.0f\n", "", c / m }'
+}
+
+memory() {
+    echo "== memory: peak RSS against the number of cases (2 threads)"
+    run_study "bench_1m (d × 100: 1 000 000 cases)" "$runs" bench_1m 1000000 --jobs 2
+    run_file "d × 300: 3 000 000 cases" 3 "$(variant bench_3m 's/0.6, 100]/0.6, 300]/')" 3000000 --jobs 2
+    run_file "d × 1000: 10 000 000 cases" 3 "$(variant bench_10m 's/0.6, 100]/0.6, 1000]/')" 10000000 --jobs 2
+    run_study "bench_series (10 000 cases, 5 010 000 series rows)" "$runs" bench_series 10000 --jobs 2
+    run_file "series, d × 40 (40 000 cases, 20 040 000 rows)" 3 "$(variant series_40k 's/0.6, 10]/0.6, 40]/')" 40000 --jobs 2
+}
+
+accuracy() {
+    echo "== accuracy: bench_1m with its default accuracy check against \"accuracy\": false, run by run"
+    local off
+    off=$(variant bench_1m_off 's/^  "grid": {/  "simulation": { "accuracy": false },\n  "grid": {/')
+    : >"$work/on"
+    : >"$work/off"
+    for _ in $(seq "$runs"); do
+        for w in on off; do
+            local f=studies/bench_1m.json t0 t1
+            [ "$w" = off ] && f=$off
+            rm -rf "$work/o"
+            t0=$(date +%s%N)
+            "$bin" run "$f" -o "$work/o" --quiet --jobs 2 >/dev/null 2>&1
+            t1=$(date +%s%N)
+            echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/$w"
+        done
+    done
+    printf '%-58s wall s %s\n' "with the check (default)" "$(stats <"$work/on")"
+    printf '%-58s wall s %s\n' "without it" "$(stats <"$work/off")"
+    paste "$work/on" "$work/off" | awk '{ print $1 / $2 }' >"$work/ratio"
+    printf '%-58s ratio %s\n' "with / without, run by run" "$(stats <"$work/ratio")"
+}
+
 sampling() {
     echo "== sampling and sensitivity"
     run_study "sensitivity.json (every case its own kinematics)" 3 sensitivity 40960 --jobs 2
@@ -144,11 +197,11 @@ clearance() {
 }
 
 areas=("$@")
-[ ${#areas[@]} -gt 0 ] || areas=(solver batched throughput series sampling shards clearance)
+[ ${#areas[@]} -gt 0 ] || areas=(solver batched throughput series memory accuracy sampling shards clearance)
 echo "$("$bin" --version), $(nproc) CPUs, $(date -u +%Y-%m-%dT%H:%MZ)"
 for a in "${areas[@]}"; do
     case $a in
-        solver | batched | throughput | series | sampling | shards | clearance) "$a" ;;
+        solver | batched | throughput | series | memory | accuracy | sampling | shards | clearance) "$a" ;;
         *) echo "unknown area $a" >&2; exit 2 ;;
     esac
 done
