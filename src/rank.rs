@@ -336,7 +336,11 @@ pub fn to_table(ranked: &[Ranked], spec: &Spec) -> String {
     header.extend(spec.group.iter().cloned());
     for o in &spec.by {
         let (_, unit) = o.display();
-        header.push(format!("{} {o} ({unit})", spec.agg.name()));
+        // The value shown is the metric's (|m| for a magnitude), so the
+        // header names it so; a maximised one says it is.
+        let shown = if o.magnitude { format!("|{}|", o.metric) } else { o.metric.clone() };
+        let goal = if o.maximise { ", maximised" } else { "" };
+        header.push(format!("{} {shown} ({unit}{goal})", spec.agg.name()));
     }
     header.extend(["cases", "failed", "pareto"].map(String::from));
     let mut rows = vec![header];

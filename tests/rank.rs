@@ -212,6 +212,16 @@ fn rank_command_end_to_end() {
         .unwrap();
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("worst |abs_max| (mrad)") && text.lines().count() == 5, "{text}");
+    // A maximised metric's column shows its value, and says it is maximised.
+    let o = Command::cargo_bin("backlash")
+        .unwrap()
+        .arg("rank")
+        .arg(&res)
+        .args(["--by=-frequency_hz", "--top", "1"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("worst frequency_hz (Hz, maximised)") && !text.contains("-frequency_hz"), "{text}");
     // Bad options name themselves.
     for (args, needle) in [
         (vec!["--group", "x"], "--group"),
