@@ -38,10 +38,80 @@ pub enum Op {
     Gt,
 }
 
+/// The units a limit may be written in, with their factor to SI, by the
+/// SI unit of the metric.
+const LIMIT_UNITS: [(&str, &[(&str, f64)]); 5] = [
+    ("rad", &[("rad", 1.0), ("mrad", 1e-3), ("µrad", 1e-6), ("urad", 1e-6)]),
+    ("rad/s", &[("rad/s", 1.0), ("mrad/s", 1e-3)]),
+    ("s", &[("s", 1.0), ("ms", 1e-3), ("µs", 1e-6), ("us", 1e-6)]),
+    ("m", &[("m", 1.0), ("mm", 1e-3), ("cm", 1e-2)]),
+    ("Hz", &[("Hz", 1.0)]),
+];
+
+/// The SI unit of a result column (what a plain number in a limit is in).
+fn si_unit(metric: &str) -> &'static str {
+    match crate::results::display(metric).1 {
+        "mrad" => "rad",
+        "mrad/s" => "rad/s",
+        "m/s" => "m/s",
+        other => other,
+    }
+}
+
+/// A limit's value in SI units: a plain number (SI), or a number with a
+/// unit of the metric's kind (`2mrad`, `1.5e-3rad`, `30ms`).
+fn limit_value(metric: &str, text: &str) -> Result<f64, String> {
+    // The longest prefix that is a number; the rest is the unit.
+    let cut = text
+        .char_indices()
+        .map(|(i, _)| i)
+        .chain([text.len()])
+        .rev()
+        .find(|&i| i > 0 && text[..i].parse::<f64>().is_ok())
+        .unwrap_or(0);
+    let (number, unit) = text.split_at(cut);
+    let x: f64 =
+        number.parse().ok().filter(|v: &f64| v.is_finite()).ok_or_else(|| format!("`{text}` is not a number"))?;
+    if unit.is_empty() {
+        return Ok(x);
+    }
+    let si = si_unit(metric);
+    match LIMIT_UNITS.iter().find(|(k, _)| *k == si) {
+        Some((_, units)) => match units.iter().find(|(u, _)| *u == unit) {
+            Some((_, f)) => Ok(x * f),
+            None => Err(format!(
+                "`{unit}` is not a unit of {metric}, which is in {si}; use {}",
+                units.iter().map(|(u, _)| *u).collect::<Vec<_>>().join(", ")
+            )),
+        },
+        None => Err(format!("{metric} takes a plain number ({})", if si.is_empty() { "it has no unit" } else { si })),
+    }
+}
+
 impl Limit {
+    /// The limit as the axis of `metric` shows it (`abs_max ≤ 2 mrad`).
+    pub fn label(&self) -> String {
+        let (f, unit) = crate::results::display(&self.metric);
+        let op = match self.op {
+            Op::Le => "≤",
+            Op::Lt => "<",
+            Op::Ge => "≥",
+            Op::Gt => ">",
+        };
+        let m = if self.magnitude { format!("|{}|", self.metric) } else { self.metric.clone() };
+        let v = self.value * f;
+        let v = if v != 0.0 && !(1e-3..1e5).contains(&v.abs()) { format!("{v:e}") } else { format!("{v}") };
+        if unit.is_empty() {
+            format!("{m} {op} {v}")
+        } else {
+            format!("{m} {op} {v} {unit}")
+        }
+    }
+
     pub fn parse(s: &str) -> anyhow::Result<Limit> {
         let text: String = s.chars().filter(|c| !c.is_whitespace()).collect();
-        let form = "write it as METRIC<=VALUE (or <, >=, >), e.g. 'abs_max<=2e-3', in SI units (angles in rad)";
+        let form = "write it as METRIC<=VALUE (or <, >=, >), e.g. 'abs_max<=2e-3' (SI units: angles in rad) \
+                    or with a unit, 'abs_max<=2mrad'";
         let (at, op, len) =
             ["<=", ">=", "<", ">"].iter().find_map(|o| text.find(o).map(|i| (i, *o, o.len()))).ok_or_else(|| {
                 let hint = if text.contains('=') { " (`=` alone is not one: use <= or >=)" } else { "" };
@@ -57,11 +127,7 @@ impl Limit {
             None => (false, lhs),
         };
         results::check_metric(metric).map_err(|e| InputError(format!("--limit `{s}`: {e}")))?;
-        let value: f64 = rhs
-            .parse()
-            .ok()
-            .filter(|v: &f64| v.is_finite())
-            .ok_or_else(|| InputError(format!("--limit `{s}`: `{rhs}` is not a number; {form}")))?;
+        let value = limit_value(metric, rhs).map_err(|why| InputError(format!("--limit `{s}`: {why}; {form}")))?;
         let op = match op {
             "<=" => Op::Le,
             "<" => Op::Lt,

@@ -398,3 +398,46 @@ fn tables_of_a_replaced_run_are_removed_and_stale_ones_are_not_drawn() {
     let o = ok(backlash().arg("plot").arg(&folder).args(["--map", "e,d", "-o"]).arg(dir.path().join("map.svg")));
     assert!(!stderr(&o).contains("another run"), "{}", stderr(&o));
 }
+
+#[test]
+fn limits_take_units_and_are_drawn_in_the_axis_unit() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let copy = dir.path().join("tol");
+    std::fs::create_dir_all(&copy).unwrap();
+    for f in ["cases.parquet", "study.json"] {
+        std::fs::copy(root.join("results/tolerances").join(f), copy.join(f)).unwrap();
+    }
+    let json = |limit: &str| {
+        let o = backlash()
+            .arg("stats")
+            .arg(&copy)
+            .args(["--metric", "abs_max,gamma_exit", "--limit", limit, "--json"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        rows.as_array().unwrap().iter().map(|r| r["n_break"].as_u64().unwrap_or(0)).sum::<u64>()
+    };
+    // The same limit in rad and in mrad breaks the same cases.
+    assert_eq!(json("abs_max<=2mrad"), json("abs_max<=2e-3"));
+    assert_eq!(json("|gamma_exit|<=0.9mrad"), json("|gamma_exit|<=0.9e-3rad"));
+    assert!(json("abs_max<=2mrad") > 0);
+    // A unit of another kind names the metric's.
+    let o = backlash().arg("stats").arg(&copy).args(["--limit", "abs_max<=2Hz"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("`Hz` is not a unit of abs_max, which is in rad; use rad, mrad"), "{}", stderr(&o));
+    // Drawn in mrad, a limit on |m| as two lines.
+    let o = backlash()
+        .arg("stats")
+        .arg(&copy)
+        .args(["--metric", "abs_max,gamma_exit", "--limit", "abs_max<=2mrad", "--limit", "|gamma_exit|<=0.9e-3rad"])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let svg = std::fs::read_to_string(copy.join("stats.svg")).unwrap();
+    let panels = 2; // one per formulation
+    assert_eq!(svg.matches("abs_max ≤ 2 mrad").count(), panels, "one line a panel");
+    assert_eq!(svg.matches("|gamma_exit| ≤ 0.9 mrad").count(), 2 * panels, "a line at ±0.9 mrad a panel");
+    assert!(!svg.contains("4e-3") && !svg.contains("<=2mrad"));
+}

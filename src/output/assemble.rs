@@ -25,7 +25,7 @@ use polars_parquet_format::thrift::protocol::{
     TCompactInputProtocol, TCompactOutputProtocol, TFieldIdentifier, TListIdentifier, TOutputProtocol,
     TStructIdentifier, TType,
 };
-use polars_parquet_format::{ColumnChunk, ColumnIndex, FileMetaData, KeyValue, OffsetIndex, RowGroup};
+use polars_parquet_format::{ColumnChunk, ColumnIndex, FileMetaData, KeyValue, OffsetIndex, PageHeader, RowGroup};
 
 use super::Staged;
 
@@ -67,6 +67,83 @@ pub fn footer(path: &Path) -> anyhow::Result<FileMetaData> {
     f.read_exact(&mut buf)?;
     FileMetaData::read_from_in_protocol(&mut input(&buf))
         .map_err(|e| anyhow::anyhow!("`{}`: its footer cannot be read: {e}", path.display()))
+}
+
+/// Largest page a table of ours holds, uncompressed (polars writes pages
+/// of about 1 MB).
+const MAX_PAGE: i32 = 1 << 30;
+
+/// Checks every page header of the Parquet file `path` against its row
+/// group before a reader decodes it: counts that are negative or exceed
+/// the row group's rows, and sizes past the column chunk, are refused
+/// with an error naming the file. (polars' decoder trusts a page's count:
+/// a negative one asks for 2⁶¹ bytes and aborts the process, which no
+/// panic guard can catch.) One small read a page.
+pub fn check_pages(path: &Path) -> anyhow::Result<()> {
+    let meta = footer(path)?;
+    let mut f = File::open(path).with_context(|| format!("cannot open `{}`", path.display()))?;
+    let size = f.metadata()?.len();
+    let bad = |what: String| anyhow::anyhow!("`{}` is not a table backlash can read: {what}", path.display());
+    for (g, rg) in meta.row_groups.iter().enumerate() {
+        let rows = rg.num_rows;
+        if rows < 0 {
+            return Err(bad(format!("row group {g} has {rows} rows")));
+        }
+        for c in &rg.columns {
+            let (start, end) = pages(c, size).map_err(|e| bad(format!("row group {g}: {e}")))?;
+            let mut at = start;
+            while at < end {
+                let want = (end - at).min(1 << 16) as usize;
+                let mut buf = vec![0u8; want.min(512)];
+                let (header, len) = loop {
+                    f.seek(SeekFrom::Start(at))?;
+                    f.read_exact(&mut buf)?;
+                    let mut cur = std::io::Cursor::new(&buf[..]);
+                    let mut p = TCompactInputProtocol::new(&mut cur, buf.len() * 8 + 4096);
+                    match PageHeader::read_from_in_protocol(&mut p) {
+                        Ok(h) => break (h, cur.position()),
+                        Err(_) if buf.len() < want => buf = vec![0u8; (buf.len() * 8).min(want)],
+                        Err(e) => {
+                            return Err(bad(format!("row group {g}: a page header at byte {at} cannot be read: {e}")))
+                        }
+                    }
+                };
+                let counts = [
+                    header.data_page_header.as_ref().map(|d| ("values", d.num_values)),
+                    header.data_page_header_v2.as_ref().map(|d| ("values", d.num_values)),
+                    header.data_page_header_v2.as_ref().map(|d| ("nulls", d.num_nulls)),
+                    header.data_page_header_v2.as_ref().map(|d| ("rows", d.num_rows)),
+                    header.dictionary_page_header.as_ref().map(|d| ("dictionary entries", d.num_values)),
+                ];
+                for (what, n) in counts.into_iter().flatten() {
+                    if n < 0 || n as i64 > rows {
+                        return Err(bad(format!("row group {g} of {rows} rows has a page of {n} {what}")));
+                    }
+                }
+                if let Some(v2) = &header.data_page_header_v2 {
+                    let levels = v2.definition_levels_byte_length as i64 + v2.repetition_levels_byte_length as i64;
+                    if v2.definition_levels_byte_length < 0
+                        || v2.repetition_levels_byte_length < 0
+                        || levels > header.compressed_page_size as i64
+                    {
+                        return Err(bad(format!(
+                            "row group {g}: a page's levels do not fit its {} bytes",
+                            header.compressed_page_size
+                        )));
+                    }
+                }
+                let (u, z) = (header.uncompressed_page_size, header.compressed_page_size);
+                if !(0..=MAX_PAGE).contains(&u) || z < 0 {
+                    return Err(bad(format!("row group {g}: a page of {z} bytes ({u} uncompressed)")));
+                }
+                at += len + z as u64;
+                if at > end {
+                    return Err(bad(format!("row group {g}: a page runs past its column chunk (byte {at} of {end})")));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Where a column chunk's pages start and end in a file of `size`

@@ -438,6 +438,7 @@ pub struct RowGroups {
 impl RowGroups {
     pub fn open(path: &Path) -> anyhow::Result<RowGroups> {
         let file = File::open(path).with_context(|| format!("cannot open `{}`", path.display()))?;
+        check_pages(path)?;
         let metadata = guarded(path, || {
             let mut reader = ParquetReader::new(file);
             Ok(reader.get_metadata().with_context(|| format!("cannot read `{}` as Parquet", path.display()))?.clone())
@@ -689,9 +690,16 @@ pub fn ids_and_status(df: &DataFrame) -> anyhow::Result<(Vec<u64>, Vec<bool>)> {
 /// Reads a Parquet table whole.
 pub fn read(path: &Path) -> anyhow::Result<DataFrame> {
     let file = File::open(path).with_context(|| format!("cannot open `{}`", path.display()))?;
+    check_pages(path)?;
     guarded(path, || {
         ParquetReader::new(file).finish().with_context(|| format!("cannot read `{}` as Parquet", path.display()))
     })
+}
+
+/// [`super::assemble::check_pages`] before a table is decoded: a hostile
+/// page count is an error, not an abort.
+fn check_pages(path: &Path) -> anyhow::Result<()> {
+    super::assemble::check_pages(path).with_context(|| format!("cannot read `{}` as Parquet", path.display()))
 }
 
 /// The file-level key-value metadata of a Parquet table.

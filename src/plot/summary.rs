@@ -84,7 +84,15 @@ pub fn spread(s: &Summary, study_title: &str, limits: &[Limit]) -> Sheet {
             metrics.push(&r.metric);
         }
         let (f, unit) = display(&r.metric);
-        let lines = limits.iter().filter(|l| l.metric == r.metric).map(|l| (l.text.clone(), l.value * f)).collect();
+        // Labelled in the axis's unit; a limit on |m| is a line at ±value.
+        let lines = limits
+            .iter()
+            .filter(|l| l.metric == r.metric)
+            .flat_map(|l| {
+                let both = if l.magnitude && l.value != 0.0 { vec![1.0, -1.0] } else { vec![1.0] };
+                both.into_iter().map(move |sign| (l.label(), sign * l.value * f))
+            })
+            .collect();
         let label = if unit.is_empty() { r.metric.clone() } else { format!("{} ({unit})", r.metric) };
         charts.push(Chart {
             title: format!("{} (n = {})", title(&r.metric, &r.per), r.n),
