@@ -25,5 +25,7 @@ for t in "${targets[@]}"; do
         -max_total_time="$seconds" -timeout=20 -rss_limit_mb=2048 -malloc_limit_mb=1024 -max_len=65536 \
         -print_final_stats=1 -artifact_prefix="artifacts/$t/" > "logs/$t.log" 2>&1 || true
     echo "$t: $(grep -E '^Done [0-9]+ runs' "logs/$t.log" | tail -1)"
-    echo "$t: $(ls "artifacts/$t" | wc -l) findings in artifacts/$t"
+    # crash-, oom-, timeout- and leak- files are findings; a slow- file is
+    # an input that took over 10 s (reported, not a failure).
+    echo "$t: $(find "artifacts/$t" -type f ! -name 'slow-*' | wc -l) findings, $(find "artifacts/$t" -type f -name 'slow-*' | wc -l) slow inputs in artifacts/$t"
 done
