@@ -17,7 +17,7 @@ import sys
 import tempfile
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
-from typing import Any, Union
+from typing import Any, TypeVar, Union
 
 import polars as pl
 
@@ -421,63 +421,78 @@ def boundary(
             keep.cleanup()
 
 
-class FitResult:
+class _Record:
+    """A command's JSON record (``_record``) whose keys read as attributes,
+    beside the result's own."""
+
+    _record: dict[str, Any]
+
+    def __getattr__(self, name: str) -> Any:
+        record = self.__dict__.get("_record", {})
+        if name in record:
+            return record[name]
+        raise AttributeError(name)
+
+    def __repr__(self) -> str:
+        return f"<backlash.{type(self).__name__} {self._record.get('name', '?')}>"
+
+
+class FitResult(_Record):
     """A calibration's outcome: ``fit`` (the fit.json object: estimates,
-    standard errors, intervals, covariance, identifiability), ``fitted_gun``
-    (the gun with the fitted fields), ``residuals`` (a DataFrame) and the
-    folder ``path`` (None when not kept)."""
+    standard errors, intervals, covariance, identifiability; its keys are
+    attributes too), ``fitted_gun`` (the gun with the fitted fields),
+    ``residuals`` (a DataFrame) and the folder ``path`` (None when not
+    kept)."""
 
     def __init__(self, folder: Path, keep: bool) -> None:
         self.fit: dict[str, Any] = json.loads((folder / "fit.json").read_text())
+        self._record = self.fit
         self.fitted_gun: dict[str, Any] = json.loads((folder / "fitted_gun.json").read_text())
         residuals = _table(folder / "residuals.parquet")
         self.residuals: pl.DataFrame = residuals if residuals is not None else pl.DataFrame()
         self.path: Path | None = folder if keep else None
 
-    def __getattr__(self, name: str) -> Any:
-        fit = self.__dict__.get("fit", {})
-        if name in fit:
-            return fit[name]
-        raise AttributeError(name)
 
-    def __repr__(self) -> str:
-        return f"<backlash.FitResult {self.fit.get('name', '?')}>"
-
-
-class OptimumResult:
-    """An optimisation's outcome: ``optimum`` (the optimum.json object),
-    ``optimal_gun``, ``history`` (a DataFrame of every design evaluated)
-    and the folder ``path`` (None when not kept)."""
+class OptimumResult(_Record):
+    """An optimisation's outcome: ``optimum`` (the optimum.json object; its
+    keys are attributes too), ``optimal_gun``, ``history`` (a DataFrame of
+    every design evaluated) and the folder ``path`` (None when not kept)."""
 
     def __init__(self, folder: Path, keep: bool) -> None:
         self.optimum: dict[str, Any] = json.loads((folder / "optimum.json").read_text())
+        self._record = self.optimum
         self.optimal_gun: dict[str, Any] = json.loads((folder / "optimal_gun.json").read_text())
         history = _table(folder / "history.parquet")
         self.history: pl.DataFrame = history if history is not None else pl.DataFrame()
         self.path: Path | None = folder if keep else None
 
-    def __getattr__(self, name: str) -> Any:
-        optimum = self.__dict__.get("optimum", {})
-        if name in optimum:
-            return optimum[name]
-        raise AttributeError(name)
 
-    def __repr__(self) -> str:
-        return f"<backlash.OptimumResult {self.optimum.get('name', '?')}>"
+_R = TypeVar("_R", bound=_Record)
 
 
 def _solve_file(
-    command: str, value: Mapping[str, Any] | PathLike, extra: list[str], out: PathLike | None, jobs: int | None
-) -> tuple[Path, bool, tempfile.TemporaryDirectory[str] | None]:
+    command: str,
+    value: Mapping[str, Any] | PathLike,
+    extra: list[str],
+    out: PathLike | None,
+    jobs: int | None,
+    result: Callable[[Path, bool], _R],
+) -> _R:
+    """Runs `fit` or `optimize` on a file or dict into ``out`` (a private
+    folder, removed after its outputs are read, when None)."""
     keep = tempfile.TemporaryDirectory(prefix=f"backlash-{command}-") if out is None else None
     parent = keep.name if keep is not None else os.fspath(out)  # type: ignore[arg-type]
-    with _Input(command, value) as path:
-        name = _backlash.file_name(command, path)
-        argv = [command, path, "-o", parent, "--json"] + extra
-        if jobs is not None:
-            argv += ["--jobs", str(int(jobs))]
-        _command(argv, allow_case_failure=True)
-    return Path(parent) / name, keep is None, keep
+    try:
+        with _Input(command, value) as path:
+            name = _backlash.file_name(command, path)
+            argv = [command, path, "-o", parent, "--json"] + extra
+            if jobs is not None:
+                argv += ["--jobs", str(int(jobs))]
+            _command(argv, allow_case_failure=True)
+        return result(Path(parent) / name, keep is None)
+    finally:
+        if keep is not None:
+            keep.cleanup()
 
 
 def fit(
@@ -490,12 +505,7 @@ def fit(
     """Calibrates a gun to firing-trial records (``backlash fit``); with
     ``profile``, profile-likelihood intervals too. Outputs go to
     ``out/<name>/`` (nowhere when out is None)."""
-    folder, kept, keep = _solve_file("fit", fit_file_or_dict, ["--profile"] if profile else [], out, jobs)
-    try:
-        return FitResult(folder, kept)
-    finally:
-        if keep is not None:
-            keep.cleanup()
+    return _solve_file("fit", fit_file_or_dict, ["--profile"] if profile else [], out, jobs, FitResult)
 
 
 def optimize(
@@ -506,12 +516,7 @@ def optimize(
 ) -> OptimumResult:
     """The best design within constraints over tolerances (``backlash
     optimize``). Outputs go to ``out/<name>/`` (nowhere when out is None)."""
-    folder, kept, keep = _solve_file("optimize", file_or_dict, [], out, jobs)
-    try:
-        return OptimumResult(folder, kept)
-    finally:
-        if keep is not None:
-            keep.cleanup()
+    return _solve_file("optimize", file_or_dict, [], out, jobs, OptimumResult)
 
 
 def plot(

@@ -55,9 +55,7 @@ timed() {
 run_study() {
     local label=$1 n=$2 study=$3 cases=$4
     shift 4
-    timed "$label" "$n" sh -c "rm -rf '$work/o'; exec '$bin' run 'studies/$study.json' -o '$work/o' --quiet $*"
-    sort -g "$work/w" | awk -v c="$cases" '{ v[NR] = $1 } END { m = (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2
-        printf "%-58s cases/s at the median %.0f\n", "", c / m }'
+    run_file "$label" "$n" "studies/$study.json" "$cases" "$@"
 }
 
 solver() {
@@ -105,6 +103,8 @@ variant() {
 }
 
 # run_file LABEL N FILE CASES [ARGS]: run_study for a study file anywhere.
+# (Defined below run_study, which calls it: bash looks functions up when
+# they are called.)
 run_file() {
     local label=$1 n=$2 file=$3 cases=$4
     shift 4
