@@ -4,6 +4,8 @@
 //! Modules, in dependency order (each uses only those above it):
 //! - [`error`]: the bad-input error (exit code 2).
 //! - [`table`]: generic helpers for tables of rows (grouping, aligned text).
+//! - [`decimal`]: exact decimals (linspace values, sampling times) rounded
+//!   once to the nearest f64.
 //! - [`design`], [`analysis`]: sampling designs and the laws of sampled
 //!   parameters; Sobol'/Morris estimators and sample statistics. Both know
 //!   nothing of guns.
@@ -48,6 +50,7 @@ pub mod analysis;
 pub mod boundary;
 pub mod budget;
 pub mod cli;
+pub mod decimal;
 pub mod design;
 pub mod error;
 pub mod expect;

@@ -2,6 +2,7 @@
 //! `--series` file), streamed to a sink as the solution is produced, and
 //! values probed at given times (what a fit compares with measured records).
 
+use crate::decimal::Multiples;
 use crate::integrator::Lanes;
 use crate::model::group::{Group, L_GAMMA, L_GAMMA_DOT};
 use crate::model::{Model, Phase, State};
@@ -23,7 +24,20 @@ pub const CSV_BYTES_PER_ROW: f64 = 180.0;
 
 /// Samples t = 0, dt, … ≤ t_end of one case (as f64: a request may exceed u64).
 pub fn samples_per_case(t_end: f64, dt: f64) -> f64 {
-    (t_end / dt).floor() + 1.0
+    let rough = (t_end / dt).floor();
+    if !(0.0..1e15).contains(&rough) {
+        return rough + 1.0;
+    }
+    // The samplers' own rule: the exact decimal k·dt ≤ t_end.
+    let times = Multiples::new(dt);
+    let mut k = rough as u64;
+    while k > 0 && times.time(k) > t_end {
+        k -= 1;
+    }
+    while times.time(k + 1) <= t_end {
+        k += 1;
+    }
+    (k + 1) as f64
 }
 
 /// Checks that one case's series stays within [`MAX_SAMPLES_PER_CASE`]; the
@@ -69,10 +83,11 @@ pub struct Point {
     pub moment: f64,
 }
 
-/// Samples t = 0, dt, 2dt, … ≤ t_end. A sample on a phase boundary belongs to
+/// Samples t = 0, dt, 2dt, … ≤ t_end, each time the f64 nearest the exact
+/// decimal k·dt. A sample on a phase boundary belongs to
 /// the phase that ends there (so the sample at t_g is still in the bore).
 pub struct Sampler<F: FnMut(&Point)> {
-    dt: f64,
+    times: Multiples,
     next: u64,
     sink: F,
 }
@@ -80,11 +95,12 @@ pub struct Sampler<F: FnMut(&Point)> {
 impl<F: FnMut(&Point)> Sampler<F> {
     pub fn new(dt: f64, sink: F) -> Self {
         assert!(dt > 0.0, "the sampling interval must be positive");
-        Sampler { dt, next: 0, sink }
+        Sampler { times: Multiples::new(dt), next: 0, sink }
     }
 
+    /// The f64 nearest the exact decimal k·dt (3 · 1e-4 = 0.0003).
     fn time(&self, k: u64) -> f64 {
-        k as f64 * self.dt
+        self.times.time(k)
     }
 }
 
@@ -105,11 +121,10 @@ impl<F: FnMut(&Point)> Observer for Sampler<F> {
         let (tb, yb) = (seg.ends.tb, seg.ends.yb);
         loop {
             let t = self.time(self.next);
-            // Times are multiples of dt; allow a rounding slack at the end.
-            if t > tb * (1.0 + 4.0 * f64::EPSILON) {
+            // Exact decimals: a sample on tb (t_end = 200 · 1e-4) is tb.
+            if t > tb {
                 break;
             }
-            let t = t.min(tb);
             let y = if t == tb { *yb } else { dense.eval(t) };
             (self.sink)(&Point { t, y, moment: seg.model.moment(seg.phase, t, &y) });
             self.next += 1;
@@ -121,7 +136,7 @@ impl<F: FnMut(&Point)> Observer for Sampler<F> {
 /// t = 0, dt, 2dt, … ≤ t_end, by the same rule, handing `(lane, t, γ, γ̇)`
 /// to the sink.
 pub struct GroupSampler<F: FnMut(usize, f64, f64, f64)> {
-    dt: f64,
+    times: Multiples,
     next: u64,
     sink: F,
 }
@@ -129,11 +144,12 @@ pub struct GroupSampler<F: FnMut(usize, f64, f64, f64)> {
 impl<F: FnMut(usize, f64, f64, f64)> GroupSampler<F> {
     pub fn new(dt: f64, sink: F) -> Self {
         assert!(dt > 0.0, "the sampling interval must be positive");
-        GroupSampler { dt, next: 0, sink }
+        GroupSampler { times: Multiples::new(dt), next: 0, sink }
     }
 
+    /// The f64 nearest the exact decimal k·dt (3 · 1e-4 = 0.0003).
     fn time(&self, k: u64) -> f64 {
-        k as f64 * self.dt
+        self.times.time(k)
     }
 }
 
@@ -159,11 +175,10 @@ impl<F: FnMut(usize, f64, f64, f64)> GroupObserver for GroupSampler<F> {
         let (mut g, mut gd) = (vec![0.0; n], vec![0.0; n]);
         loop {
             let t = self.time(self.next);
-            // Times are multiples of dt; allow a rounding slack at the end.
-            if t > tb * (1.0 + 4.0 * f64::EPSILON) {
+            // Exact decimals: a sample on tb (t_end = 200 · 1e-4) is tb.
+            if t > tb {
                 break;
             }
-            let t = t.min(tb);
             if t == tb {
                 g.copy_from_slice(yb.comp(L_GAMMA));
                 gd.copy_from_slice(yb.comp(L_GAMMA_DOT));

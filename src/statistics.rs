@@ -11,7 +11,7 @@ use serde_json::{json, Map, Value};
 use crate::analysis::stats::{quantile_sorted, summary, wilson};
 use crate::analysis::z_value;
 use crate::error::InputError;
-use crate::gun::field::{FieldKey, FieldValue};
+use crate::gun::field::{Field, FieldKey, FieldValue};
 use crate::output::parquet::{
     axis_column, derived_metadata, f64_column, ids_and_status, read, value_column, TableWriter,
 };
@@ -153,7 +153,9 @@ impl Limit {
 #[derive(Debug, Clone)]
 pub struct Options {
     pub metrics: Vec<String>,
-    /// Default: every grid and zip axis of the study.
+    /// Default: for a sampled study, every grid and zip axis; for a study
+    /// without a sample, its option axes (`bore_moment`,
+    /// `projectile_inertia`, `recoil.model`), the numeric axes pooled.
     pub per: Option<Vec<String>>,
     pub quantiles: Vec<f64>,
     pub limits: Vec<Limit>,
@@ -206,6 +208,13 @@ pub struct Summary {
     pub rows: Vec<Row>,
     /// Per row: the sorted values.
     pub values: Vec<Vec<f64>>,
+    /// The study's axes pooled into each row by the default `--per`.
+    pub pooled: Vec<String>,
+    /// Which rows the spread is computed from, when not every case's: a
+    /// Saltelli design's A and B rows.
+    pub rows_used: Option<String>,
+    /// Cautions for the reader (a Morris design is not a random sample).
+    pub notes: Vec<String>,
 }
 
 /// `q2.5` for 0.025: the percent, shortest form.
@@ -218,7 +227,14 @@ pub fn quantile_column(q: f64) -> String {
 pub fn summarize_dir(dir: &Path, opts: &Options) -> anyhow::Result<Summary> {
     let study = results::study_json(dir)?;
     let axes = results::axis_columns(&study, &["grid", "zip", "sign"]);
-    let per = opts.per.clone().unwrap_or_else(|| results::axis_columns(&study, &["grid", "zip"]));
+    let sampled = study.get("sample").is_some_and(|s| !s.is_null());
+    let (per, pooled) = match &opts.per {
+        Some(per) => (per.clone(), Vec::new()),
+        None if sampled => (results::axis_columns(&study, &["grid", "zip"]), Vec::new()),
+        // A grid without a sample: one row per case would be no spread at
+        // all, so only the option axes split and the numeric ones pool.
+        None => axes.iter().cloned().partition(|a| Field::resolve(a).is_some_and(|f| !f.is_numeric())),
+    };
     results::check_per(&per, &axes)?;
     let mut metrics = opts.metrics.clone();
     for l in &opts.limits {
@@ -238,16 +254,66 @@ pub fn summarize_dir(dir: &Path, opts: &Options) -> anyhow::Result<Summary> {
         }
     }
     let df = read(&dir.join("cases.parquet"))?;
-    summarize(&df, &per, &metrics, opts)
+    let design = study["sample"]["design"].as_str().unwrap_or("");
+    let (used, rows_used, notes) = sample_rows(&df, design)?;
+    let mut s = summarize(&df, used, &per, &metrics, opts)?;
+    s.pooled = pooled;
+    s.rows_used = rows_used;
+    s.notes = notes;
+    Ok(s)
 }
 
-fn summarize(df: &DataFrame, per: &[String], metrics: &[String], opts: &Options) -> anyhow::Result<Summary> {
-    let (ids, ok) = ids_and_status(df)?;
+/// The rows that form a random sample of the design's law: a Saltelli
+/// design's A and B rows (its AB and BA rows each copy all but one column of
+/// them, so they are not independent draws); every row otherwise. With the
+/// description of the choice and any caution.
+fn sample_rows(df: &DataFrame, design: &str) -> anyhow::Result<(Vec<usize>, Option<String>, Vec<String>)> {
+    let all: Vec<usize> = (0..df.height()).collect();
+    match design {
+        "saltelli" => {
+            let roles = axis_column(df, "sample_role")?;
+            let used: Vec<usize> =
+                all.into_iter().filter(|&r| matches!(&roles[r], FieldValue::Str(s) if s == "A" || s == "B")).collect();
+            let how = format!(
+                "the A and B rows of the Saltelli design ({} of {} cases): its AB and BA rows share all but one \
+                 column with them and are not a random sample",
+                used.len(),
+                df.height()
+            );
+            Ok((used, Some(how), Vec::new()))
+        }
+        "morris" => Ok((
+            all,
+            None,
+            vec!["a Morris design's trajectories are not a random sample: its quantiles, intervals and \
+                  shares describe the trajectory points, not the parameters' law (use a random, lhs or sobol \
+                  sample for the spread)"
+                .into()],
+        )),
+        _ => Ok((all, None, Vec::new())),
+    }
+}
+
+fn summarize(
+    df: &DataFrame,
+    used: Vec<usize>,
+    per: &[String],
+    metrics: &[String],
+    opts: &Options,
+) -> anyhow::Result<Summary> {
+    let (_, ok) = ids_and_status(df)?;
     let per_cols: Vec<Vec<FieldValue>> = per.iter().map(|a| axis_column(df, a)).collect::<anyhow::Result<_>>()?;
     let z = z_value(0.95);
-    let mut out =
-        Summary { per: per.to_vec(), quantiles: opts.quantiles.clone(), rows: Vec::new(), values: Vec::new() };
-    let groups = group_rows(0..ids.len(), |r| per_cols.iter().map(|c| c[r].key()).collect::<Vec<FieldKey>>());
+    let mut out = Summary {
+        per: per.to_vec(),
+        quantiles: opts.quantiles.clone(),
+        rows: Vec::new(),
+        values: Vec::new(),
+        pooled: Vec::new(),
+        rows_used: None,
+        notes: Vec::new(),
+    };
+    let groups = group_rows(used, |r| per_cols.iter().map(|c| c[r].key()).collect::<Vec<FieldKey>>());
     // Each metric's column read once, not once per combination.
     let columns: Vec<Vec<Option<f64>>> = metrics.iter().map(|m| f64_column(df, m)).collect::<anyhow::Result<_>>()?;
     for rows in groups {
@@ -347,7 +413,7 @@ pub fn frame(s: &Summary) -> anyhow::Result<DataFrame> {
 
 /// Writes `stats.parquet` beside the cases table.
 pub fn write(dir: &Path, s: &Summary) -> anyhow::Result<()> {
-    let how = json!({"per": s.per, "quantiles": s.quantiles}).to_string();
+    let how = json!({"per": s.per, "pooled": s.pooled, "rows": s.rows_used, "quantiles": s.quantiles}).to_string();
     let meta = derived_metadata(&dir.join("cases.parquet"), "stats", vec![("backlash.stats".into(), how)])?;
     let df = frame(s)?;
     let mut t = TableWriter::create(&dir.join("stats.parquet"), meta)?;
@@ -387,6 +453,24 @@ pub fn to_json(s: &Summary) -> Value {
             })
             .collect(),
     )
+}
+
+/// What a reader of the rows should know: the axes pooled, the rows used,
+/// cautions. One line each.
+pub fn notes(s: &Summary) -> Vec<String> {
+    let mut out = Vec::new();
+    if !s.pooled.is_empty() {
+        out.push(format!(
+            "pooled over {} (a study without a sample: each row is the spread over its grid; --per {} splits it)",
+            s.pooled.join(", "),
+            s.pooled[0]
+        ));
+    }
+    if let Some(how) = &s.rows_used {
+        out.push(format!("the spread uses {how}"));
+    }
+    out.extend(s.notes.iter().cloned());
+    out
 }
 
 /// The summary as an aligned table, in display units (angles in mrad).

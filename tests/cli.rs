@@ -19,6 +19,13 @@ fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// Runs `cmd`, which must succeed.
+fn ok(cmd: &mut Command) -> std::process::Output {
+    let o = cmd.output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    o
+}
+
 #[test]
 fn json_output_has_exactly_the_spec_columns() {
     let o = simulate(&["--json"]);
@@ -292,7 +299,8 @@ fn first_user_slips_get_pointed_messages() {
 fn smaller_first_user_slips() {
     let dir = tempfile::tempdir().unwrap();
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    // A limit's operator written backwards blames the operator, not --metric.
+    // A limit's operator written backwards blames the operator, not --metric
+    // (before any table is read: the committed folder has none).
     let o = backlash()
         .arg("stats")
         .arg(root.join("results/tolerances"))
@@ -363,11 +371,6 @@ fn tables_of_a_replaced_run_are_removed_and_stale_ones_are_not_drawn() {
         .unwrap();
         p
     };
-    let ok = |cmd: &mut Command| {
-        let o = cmd.output().unwrap();
-        assert!(o.status.success(), "{}", stderr(&o));
-        o
-    };
     let wide = study("[-0.1, 0.015, 0.1]");
     ok(backlash().arg("run").arg(&wide).arg("-o").arg(&out).arg("--quiet"));
     ok(backlash().arg("rank").arg(out.join("m")));
@@ -399,15 +402,23 @@ fn tables_of_a_replaced_run_are_removed_and_stale_ones_are_not_drawn() {
     assert!(!stderr(&o).contains("another run"), "{}", stderr(&o));
 }
 
+/// A small run of `studies/tolerances.json` (400 guns per formulation, the
+/// committed results keep only its derived tables), into `dir/tol`.
+fn small_tolerance_run(dir: &std::path::Path) -> std::path::PathBuf {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("studies/tolerances.json")).unwrap();
+    let text = text.replace("\"n\": 10000", "\"n\": 400").replace("\"name\": \"tolerances\"", "\"name\": \"tol\"");
+    assert!(text.contains("\"n\": 400"), "the tolerance study's sample size moved");
+    let study = dir.join("tol.json");
+    std::fs::write(&study, text).unwrap();
+    ok(backlash().arg("run").arg(&study).arg("-o").arg(dir).arg("--quiet"));
+    dir.join("tol")
+}
+
 #[test]
 fn limits_take_units_and_are_drawn_in_the_axis_unit() {
     let dir = tempfile::tempdir().unwrap();
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let copy = dir.path().join("tol");
-    std::fs::create_dir_all(&copy).unwrap();
-    for f in ["cases.parquet", "study.json"] {
-        std::fs::copy(root.join("results/tolerances").join(f), copy.join(f)).unwrap();
-    }
+    let copy = small_tolerance_run(dir.path());
     let json = |limit: &str| {
         let o = backlash()
             .arg("stats")
@@ -440,4 +451,96 @@ fn limits_take_units_and_are_drawn_in_the_axis_unit() {
     assert_eq!(svg.matches("abs_max ≤ 2 mrad").count(), panels, "one line a panel");
     assert_eq!(svg.matches("|gamma_exit| ≤ 0.9 mrad").count(), 2 * panels, "a line at ±0.9 mrad a panel");
     assert!(!svg.contains("4e-3") && !svg.contains("<=2mrad"));
+}
+
+#[test]
+fn linspace_values_and_series_times_are_the_decimals_meant() {
+    use backlash::output::parquet::{f64_column, read};
+    let dir = tempfile::tempdir().unwrap();
+    let study = dir.path().join("lin.json");
+    std::fs::write(
+        &study,
+        r#"{"name": "lin", "grid": {"e": {"linspace": [0.01, 0.06, 26]}, "k": {"logspace": [1e6, 1e9, 4]}},
+            "simulation": {"t_end": 0.02}, "series": {"dt": 1e-4}}"#,
+    )
+    .unwrap();
+    ok(backlash().arg("run").arg(&study).arg("-o").arg(dir.path()).arg("--quiet"));
+    let folder = dir.path().join("lin");
+    let cases = read(&folder.join("cases.parquet")).unwrap();
+    let e: Vec<f64> = f64_column(&cases, "e").unwrap().into_iter().map(Option::unwrap).collect();
+    // Value i is the decimal 0.01 + i·0.002, exactly as parsed from it
+    // (a + (b − a)·i/(n − 1) gives 0.028000000000000004 for i = 9).
+    for i in 0..26 {
+        let want: f64 = format!("{}e-3", 10 + 2 * i).parse().unwrap();
+        assert!(e.contains(&want), "e = {want} is not a value of the axis");
+    }
+    assert!(e.iter().all(|x| x.to_string().len() <= 5), "{e:?}");
+    let k: Vec<f64> = f64_column(&cases, "k").unwrap().into_iter().map(Option::unwrap).collect();
+    for want in [1e6, 1e7, 1e8, 1e9] {
+        assert!(k.contains(&want), "k = {want:e} is not a value of the logspace");
+    }
+    let series = read(&folder.join("series.parquet")).unwrap();
+    let t: Vec<f64> = f64_column(&series, "t").unwrap().into_iter().map(Option::unwrap).collect();
+    // t == 0.0003 matches rows (3 · 1e-4 as floats is 0.00030000000000000003).
+    assert_eq!(t.iter().filter(|&&x| x == 0.0003).count(), 26 * 4);
+    for k in 0..=20 {
+        let want: f64 = format!("{k}e-4").parse().unwrap();
+        assert!(t.contains(&want), "no sample at t = {want}: {:?}", &t[..30]);
+    }
+    // Printed as the decimals they are.
+    let o = ok(backlash().arg("rank").arg(&folder).args(["--top", "26", "--group", "e"]));
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(out.contains("0.028") && !out.contains("0.02800000"), "{out}");
+}
+
+#[test]
+fn stats_of_a_grid_pools_its_numeric_axes_and_of_a_saltelli_design_uses_a_and_b() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = dir.path().join("g.json");
+    std::fs::write(
+        &grid,
+        r#"{"name": "g", "grid": {"bore_moment": ["paper", "gas_momentum"], "e": [0.015, 0.03, 0.06],
+            "d": [0.03, 0.3]}, "signs": ["d"], "simulation": {"t_end": 0.05}}"#,
+    )
+    .unwrap();
+    ok(backlash().arg("run").arg(&grid).arg("-o").arg(dir.path()).arg("--quiet"));
+    let o = ok(backlash().arg("stats").arg(dir.path().join("g")).args(["--metric", "abs_max", "--json"]));
+    let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    // One row per formulation, each the spread over the 3 × 2 × 2 grid.
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    assert!(rows.iter().all(|r| r["n"] == 12 && r.get("e").is_none()), "{rows:?}");
+    assert!(stderr(&o).contains("note: pooled over e, d, d_sign"), "{}", stderr(&o));
+    // --per splits as asked, and says nothing of pooling.
+    let o = ok(backlash().arg("stats").arg(dir.path().join("g")).args(["--metric", "abs_max", "--per", "e", "--json"]));
+    let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 3);
+    assert!(!stderr(&o).contains("pooled"), "{}", stderr(&o));
+
+    // A Saltelli design: 64 base rows, 2 parameters → A, B, AB:k, AB:zeta.
+    let salt = dir.path().join("s.json");
+    std::fs::write(
+        &salt,
+        r#"{"name": "s", "sample": {"design": "saltelli", "n": 64, "seed": 1,
+            "params": {"k": {"uniform": [1.6e7, 2e7]}, "zeta": {"uniform": [0.05, 0.2]}}},
+            "simulation": {"t_end": 0.05}}"#,
+    )
+    .unwrap();
+    ok(backlash().arg("run").arg(&salt).arg("-o").arg(dir.path()).arg("--quiet"));
+    let o = ok(backlash().arg("stats").arg(dir.path().join("s")).args(["--metric", "abs_max", "--per", "", "--json"]));
+    let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(rows[0]["n"], 128, "the A and B rows only: {rows:?}");
+    assert!(stderr(&o).contains("the A and B rows of the Saltelli design (128 of 256 cases)"), "{}", stderr(&o));
+    // A Morris design is said not to be a random sample.
+    let morris = dir.path().join("m.json");
+    std::fs::write(
+        &morris,
+        r#"{"name": "m", "sample": {"design": "morris", "n": 8, "seed": 1,
+            "params": {"k": {"uniform": [1.6e7, 2e7]}, "zeta": {"uniform": [0.05, 0.2]}}},
+            "simulation": {"t_end": 0.05}}"#,
+    )
+    .unwrap();
+    ok(backlash().arg("run").arg(&morris).arg("-o").arg(dir.path()).arg("--quiet"));
+    let o = ok(backlash().arg("stats").arg(dir.path().join("m")).args(["--metric", "abs_max"]));
+    assert!(stderr(&o).contains("Morris design's trajectories are not a random sample"), "{}", stderr(&o));
 }

@@ -8,7 +8,7 @@ use clap::Args;
 use super::{InputError, Outcome};
 use crate::plot;
 use crate::results::{split, study_json, study_title};
-use crate::statistics::{summarize_dir, to_json, to_table, write, Limit, Options};
+use crate::statistics::{notes, summarize_dir, to_json, to_table, write, Limit, Options};
 
 #[derive(Args, Debug)]
 pub struct StatsArgs {
@@ -17,7 +17,9 @@ pub struct StatsArgs {
     /// Metrics, comma-separated.
     #[arg(long, value_name = "M,…", default_value = "abs_max,gamma_exit")]
     pub metric: String,
-    /// Axes summarised separately, comma-separated (default: every grid and zip axis).
+    /// Axes summarised separately, comma-separated (default: every grid and
+    /// zip axis of a sampled study; for a study without a sample, its option
+    /// axes, the numeric axes pooled; '' pools every axis).
     #[arg(long, value_name = "AXES")]
     pub per: Option<String>,
     /// Quantiles, comma-separated, in [0, 1].
@@ -42,6 +44,9 @@ pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
     let _lock = super::lock_results(&args.results_dir, "stats")?;
     let summary = summarize_dir(&args.results_dir, &opts)?;
     write(&args.results_dir, &summary)?;
+    for n in notes(&summary) {
+        eprintln!("note: {n}");
+    }
     let title = study_title(&study_json(&args.results_dir)?);
     let sheet = plot::summary::spread(&summary, &title, &opts.limits);
     plot::charts::write_svg_png(&sheet, &args.results_dir, "stats")?;

@@ -13,6 +13,7 @@ use thiserror::Error;
 
 use super::locate::{locate, KeyPath};
 use super::spec::StudySpec;
+use crate::decimal;
 use crate::gun::field::{Field, FieldValue};
 use crate::gun::{spec as gunspec, Gun, GunError, GunSpec};
 use crate::solve::Simulation;
@@ -264,31 +265,9 @@ fn axis_values(ctx: &Ctx, path: &KeyPath, v: &Value) -> Result<Vec<FieldValue>, 
             if log && !(start > 0.0 && stop > 0.0) {
                 return Err(ctx.err(&p, format!("logspace needs start and stop > 0 (they are the end values, not exponents), got {start}, {stop}")));
             }
-            let (a, b) = if log { (start.ln(), stop.ln()) } else { (start, stop) };
-            Ok((0..n)
-                .map(|i| {
-                    // Exact end points, whatever the rounding in between.
-                    let x = if i == 0 {
-                        a
-                    } else if i == n - 1 {
-                        b
-                    } else {
-                        a + (b - a) * (i as f64 / (n - 1) as f64)
-                    };
-                    let x = if log {
-                        if i == 0 {
-                            start
-                        } else if i == n - 1 {
-                            stop
-                        } else {
-                            x.exp()
-                        }
-                    } else {
-                        x
-                    };
-                    FieldValue::Num(x)
-                })
-                .collect())
+            // The decimals meant (0.028, not 0.028000000000000004), both ends exact.
+            let values = if log { decimal::logspace(start, stop, n) } else { decimal::linspace(start, stop, n) };
+            Ok(values.into_iter().map(FieldValue::Num).collect())
         }
         other => Err(ctx.err(path, format!("{FORMS}; got {other}"))),
     }
