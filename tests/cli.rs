@@ -544,3 +544,25 @@ fn stats_of_a_grid_pools_its_numeric_axes_and_of_a_saltelli_design_uses_a_and_b(
     let o = ok(backlash().arg("stats").arg(dir.path().join("m")).args(["--metric", "abs_max"]));
     assert!(stderr(&o).contains("Morris design's trajectories are not a random sample"), "{}", stderr(&o));
 }
+
+#[test]
+fn sign_columns_are_int8() {
+    use polars::prelude::DataType;
+    let dir = tempfile::tempdir().unwrap();
+    let study = dir.path().join("s.json");
+    std::fs::write(
+        &study,
+        r#"{"name": "s", "grid": {"e": [0.015, 0.03], "d": [0.03]}, "signs": ["e"], "simulation": {"t_end": 0.05}}"#,
+    )
+    .unwrap();
+    ok(backlash().arg("run").arg(&study).arg("-o").arg(dir.path()).arg("--quiet"));
+    let cases = backlash::output::parquet::read(&dir.path().join("s/cases.parquet")).unwrap();
+    let col = cases.column("e_sign").unwrap();
+    assert_eq!(col.dtype(), &DataType::Int8);
+    let signs: Vec<i8> = col.i8().unwrap().into_no_null_iter().collect();
+    assert_eq!(signs, [1, -1, 1, -1]);
+    // Read back as numbers by every reader: split per sign.
+    let o = ok(backlash().arg("stats").arg(dir.path().join("s")).args(["--per", "e_sign", "--metric", "abs_max"]));
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(out.lines().any(|l| l.trim_start().starts_with("-1 ")), "{out}");
+}

@@ -516,6 +516,15 @@ pub fn cases_frame(axis_columns: &[ColumnDef], rows: &[CaseRow]) -> anyhow::Resu
                 })
                 .collect();
             owned(&c.name, v)
+        } else if c.is_sign() {
+            let v: Vec<i8> = rows
+                .iter()
+                .map(|r| match &r.values[j] {
+                    FieldValue::Num(x) => x.signum() as i8,
+                    FieldValue::Str(_) => 0,
+                })
+                .collect();
+            owned(&c.name, v)
         } else if c.numeric {
             let v: Vec<f64> = rows
                 .iter()

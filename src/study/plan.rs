@@ -105,8 +105,8 @@ impl Axis {
 }
 
 /// An output column describing a case: a swept, sampled or signed field
-/// holding the value actually used, a sign axis (`<field>_sign`, ±1), or the
-/// sample's `sample_row` (u32) and `sample_role`.
+/// holding the value actually used, a sign axis (`<field>_sign`, ±1 as i8),
+/// or the sample's `sample_row` (u32) and `sample_role`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ColumnDef {
     pub name: String,
@@ -114,6 +114,13 @@ pub struct ColumnDef {
     /// Written as u32 (`sample_row`).
     pub index: bool,
     source: ColumnSource,
+}
+
+impl ColumnDef {
+    /// A sign axis's column (`e_sign`): written as i8.
+    pub fn is_sign(&self) -> bool {
+        matches!(self.source, ColumnSource::Sign(_))
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
