@@ -229,7 +229,7 @@ fn plot_draws_any_study_with_series() {
     let o = backlash().arg("plot").arg(out.join("s")).output().unwrap();
     assert!(o.status.success());
     let svg = std::fs::read_to_string(out.join("s/plot.svg")).unwrap();
-    assert!(svg.contains("zeta = 0.05, k = 1.6e7"), "the legend names the swept values");
+    assert!(svg.contains("zeta = 0.05, k = 1.6e7 N·m/rad"), "the legend names the swept values with units");
     // An unknown axis or a study without series is a clear error.
     let o = backlash().arg("plot").arg(out.join("s")).args(["--color", "e"]).output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("not an axis"));
@@ -238,6 +238,127 @@ fn plot_draws_any_study_with_series() {
     assert!(backlash().arg("run").arg(&bare).arg("-o").arg(&out).arg("--quiet").output().unwrap().status.success());
     let o = backlash().arg("plot").arg(out.join("b")).output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("series"));
+}
+
+/// `<text x=".." y="..">content</text>` elements of an SVG drawn by
+/// plotters: (x, y, content).
+fn svg_texts(svg: &str) -> Vec<(f64, f64, String)> {
+    let attr = |tag: &str, name: &str| -> Option<f64> {
+        let i = tag.find(&format!(" {name}=\""))? + name.len() + 3;
+        tag[i..].split('"').next()?.parse().ok()
+    };
+    let mut out = Vec::new();
+    let mut rest = svg;
+    while let Some(i) = rest.find("<text") {
+        let after = &rest[i..];
+        let open_end = after.find('>').unwrap();
+        let close = after.find("</text>").unwrap();
+        let tag = &after[..open_end];
+        out.push((attr(tag, "x").unwrap(), attr(tag, "y").unwrap(), after[open_end + 1..close].trim().to_string()));
+        rest = &after[close..];
+    }
+    out
+}
+
+fn svg_size(svg: &str) -> (f64, f64) {
+    let tag = &svg[svg.find("<svg").unwrap()..];
+    let get = |name: &str| -> f64 {
+        let i = tag.find(&format!("{name}=\"")).unwrap() + name.len() + 2;
+        tag[i..].split('"').next().unwrap().parse().unwrap()
+    };
+    (get("width"), get("height"))
+}
+
+#[test]
+fn plot_of_many_curves_colours_by_one_axis_and_panels_by_others_with_the_key_clear_of_the_axes() {
+    use backlash::plot::render::{layout, sequential};
+    use backlash::plot::{series, Key};
+    let dir = tempfile::tempdir().unwrap();
+    let study = dir.path().join("s.json");
+    std::fs::write(
+        &study,
+        r#"{"name": "many", "grid": {"k": [1.6e7, 1.8e7, 2e7], "zeta": [0.05, 0.1, 0.2], "e": [-0.03, 0.015, 0.03, 0.06]},
+            "simulation": {"t_end": 0.1}, "series": {"dt": 1e-3}}"#,
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    assert!(backlash().arg("run").arg(&study).arg("-o").arg(&out).arg("--quiet").output().unwrap().status.success());
+    let o = backlash().arg("plot").arg(out.join("many")).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // 36 curves: coloured by e (four values, the sequential map in their
+    // order), k across and ζ down, four curves a panel, one of each colour.
+    let fig = series::figure(&out.join("many"), &series::Options::default()).unwrap();
+    assert_eq!((fig.panels.len(), fig.columns), (9, 3));
+    let Key::Entries(entries) = &fig.key else { panic!("{:?}", fig.key) };
+    let labels: Vec<&str> = entries.iter().map(|(l, _)| l.as_str()).collect();
+    assert_eq!(labels, ["e = -0.03 m", "e = +0.015 m", "e = +0.03 m", "e = +0.06 m"]);
+    for (i, (_, c)) in entries.iter().enumerate() {
+        assert_eq!(*c, sequential(i as f64 / 3.0));
+    }
+    for p in &fig.panels {
+        let mut colors: Vec<_> = p.curves.iter().map(|c| c.color).collect();
+        colors.sort();
+        colors.dedup();
+        assert_eq!((p.curves.len(), colors.len()), (4, 4), "{}", p.title);
+    }
+    assert_eq!(fig.panels[0].title, "k = 1.6e7 N·m/rad, zeta = 0.05");
+    assert_eq!(fig.panels[5].title, "k = 2e7 N·m/rad, zeta = 0.1");
+    assert!(fig.note.is_none());
+
+    // The key lies outside every panel's cell (axes, ticks and axis titles),
+    // everything inside the image.
+    let lay = layout(&fig);
+    let key = lay.key.unwrap();
+    assert!(key.within(lay.size), "{key:?} in {:?}", lay.size);
+    for c in &lay.cells {
+        assert!(c.within(lay.size) && !c.overlaps(&key), "{c:?} and the key {key:?}");
+    }
+    // And the drawing follows the layout: every text inside the image, the
+    // legend's text inside the key, each panel's axis titles drawn.
+    let svg = std::fs::read_to_string(out.join("many/plot.svg")).unwrap();
+    let (w, h) = svg_size(&svg);
+    assert_eq!((w, h), (lay.size.0 as f64, lay.size.1 as f64));
+    let texts = svg_texts(&svg);
+    for (x, y, t) in &texts {
+        assert!((0.0..=w).contains(x) && (0.0..=h).contains(y), "`{t}` at ({x}, {y}) outside {w} × {h}");
+    }
+    for l in &labels {
+        let (x, y, _) = texts.iter().find(|(_, _, t)| t == l).unwrap_or_else(|| panic!("no legend entry `{l}`"));
+        assert!(*x > key.x as f64 && *x < key.right() as f64 && *y > key.y as f64 && *y < key.bottom() as f64);
+    }
+    assert_eq!(texts.iter().filter(|(_, _, t)| t == "t (s)").count(), 9);
+    assert_eq!(texts.iter().filter(|(_, _, t)| t == "γ (mrad)").count(), 9);
+    for (x, y, t) in texts.iter().filter(|(_, _, t)| t == "t (s)" || t == "γ (mrad)") {
+        assert!(
+            lay.cells
+                .iter()
+                .any(|c| (c.x as f64..c.right() as f64).contains(x) && (c.y as f64..c.bottom() as f64).contains(y)),
+            "`{t}` at ({x}, {y}) is in no panel"
+        );
+    }
+
+    // A numeric colour axis of many values draws a colour bar (log-scaled
+    // over two decades); an axis too many for the grid is said.
+    let wide = dir.path().join("w.json");
+    std::fs::write(
+        &wide,
+        r#"{"name": "wide", "grid": {"k": {"logspace": [1e7, 1e9, 20]}, "e": [0.015, 0.03], "d": [0.03, 0.3], "zeta": [0.1, 0.2]},
+            "simulation": {"t_end": 0.05}, "series": {"dt": 1e-3}}"#,
+    )
+    .unwrap();
+    assert!(backlash().arg("run").arg(&wide).arg("-o").arg(&out).arg("--quiet").output().unwrap().status.success());
+    let fig = series::figure(&out.join("wide"), &series::Options::default()).unwrap();
+    let Key::Bar { title, lo, hi, log } = &fig.key else { panic!("{:?}", fig.key) };
+    assert_eq!((title.as_str(), *lo, *hi, *log), ("k (N·m/rad)", 1e7, 1e9, true));
+    assert_eq!((fig.panels.len(), fig.columns), (4, 2));
+    assert_eq!(
+        fig.note.as_deref(),
+        Some("curves of one colour differ in zeta (choose the axes with --color and --panel)")
+    );
+    let lay = layout(&fig);
+    let key = lay.key.unwrap();
+    assert!(lay.cells.iter().all(|c| !c.overlaps(&key)) && key.within(lay.size));
 }
 
 #[test]

@@ -230,26 +230,6 @@ impl FitPlan {
     }
 }
 
-fn unit_of(path: &str) -> &'static str {
-    match path {
-        "m" | "M" | "omega" => "kg",
-        "A" => "m²",
-        "J_k0" => "kg·m²",
-        "rho" | "e" | "d" | "x_R0" | "x_p0" => "m",
-        "phi" | "gamma0" | "clearance_up" | "clearance_down" => "rad",
-        "gamma_dot0" => "rad/s",
-        "b" | "t_g" => "s",
-        "k" => "N·m/rad",
-        "c" => "N·m·s/rad",
-        "delta_M" => "N·m",
-        "g" => "m/s²",
-        "recoil.F_f0" | "recoil.F_T" => "N",
-        "recoil.k_f" => "N/m",
-        "recoil.K_b" | "recoil.K_cb" => "N·s²/m²",
-        _ => "",
-    }
-}
-
 fn resolve(ctx: &Ctx, spec: &FitSpec, dir: &Path) -> Result<FitPlan, FitError> {
     let name_ok = !spec.name.is_empty()
         && !spec.name.starts_with('.')
@@ -358,7 +338,7 @@ fn resolve(ctx: &Ctx, spec: &FitSpec, dir: &Path) -> Result<FitPlan, FitError> {
             target: Target::Gun(field),
             initial: ps.initial,
             coord: Coord::bounded(lo, hi, scale),
-            unit: unit_of(key).to_string(),
+            unit: crate::gun::field::unit(key).to_string(),
         });
     }
     if params.iter().any(|p| p.name == "zeta") && params.iter().any(|p| p.name == "c") {

@@ -44,6 +44,34 @@ impl FieldValue {
     }
 }
 
+/// The SI unit of a field by its dotted path, for labels (`e = +0.015 m`);
+/// empty for dimensionless fields (`zeta`, `phi1`) and options.
+pub fn unit(path: &str) -> &'static str {
+    match path {
+        "m" | "M" | "omega" => "kg",
+        "A" => "m²",
+        "J_k0" => "kg·m²",
+        "rho" | "e" | "d" | "x_R0" | "x_p0" => "m",
+        "phi" | "gamma0" | "clearance_up" | "clearance_down" => "rad",
+        "gamma_dot0" => "rad/s",
+        "b" | "t_g" => "s",
+        "k" => "N·m/rad",
+        "c" => "N·m·s/rad",
+        "delta_M" => "N·m",
+        "g" => "m/s²",
+        "recoil.F_f0" | "recoil.F_T" => "N",
+        "recoil.k_f" => "N/m",
+        "recoil.K_b" | "recoil.K_cb" => "N·s²/m²",
+        "pressure.0" => "Pa",
+        "pressure.1" => "Pa/s",
+        "pressure.2" => "Pa/s²",
+        "pressure.3" => "Pa/s³",
+        "pressure.4" => "Pa/s⁴",
+        "pressure.5" => "Pa/s⁵",
+        _ => "",
+    }
+}
+
 /// A top-level numeric field: read and write access.
 type Top = (fn(&GunSpec) -> f64, fn(&mut GunSpec) -> &mut f64);
 

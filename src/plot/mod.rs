@@ -16,29 +16,47 @@ pub mod render;
 pub mod series;
 pub mod summary;
 
+/// A colour, 8-bit RGB.
+pub type Rgb = (u8, u8, u8);
+
 /// One curve: a case's γ(t) in mrad against t in s.
 #[derive(Debug, Clone)]
 pub struct Curve {
-    pub label: String,
-    /// Index into the palette; curves with the same value share a color.
-    pub color: usize,
+    pub color: Rgb,
     pub points: Vec<(f64, f64)>,
 }
 
-/// One panel of a figure (one value of the panel axis).
+/// One panel of a figure (one value of the panel axes).
 #[derive(Debug, Clone)]
 pub struct Panel {
     pub title: String,
     pub curves: Vec<Curve>,
 }
 
-/// A figure: a title over side-by-side panels.
+/// What the colours mean, drawn beside the panels (never over them).
+#[derive(Debug, Clone)]
+pub enum Key {
+    /// Nothing to tell apart.
+    None,
+    /// Named colours: a legend of `(label, colour)`.
+    Entries(Vec<(String, Rgb)>),
+    /// A numeric axis with many values: a colour bar from `lo` to `hi`
+    /// (the sequential map of [`render::sequential`]), on a log scale when
+    /// `log`.
+    Bar { title: String, lo: f64, hi: f64, log: bool },
+}
+
+/// A figure: a title (and an optional note under it) over a grid of
+/// panels, `columns` wide, in row-major order, and one key for all of them.
 #[derive(Debug, Clone)]
 pub struct Figure {
     pub title: String,
+    pub note: Option<String>,
     pub x_label: String,
     pub y_label: String,
+    pub columns: usize,
     pub panels: Vec<Panel>,
+    pub key: Key,
 }
 
 /// Output formats, chosen by file extension.

@@ -8,8 +8,11 @@ use anyhow::{anyhow, Context};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::colors::colormaps::ViridisRGB;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::{Figure, Format};
+use super::{Figure, Format, Key, Rgb};
+use crate::gun::field::FieldValue;
 use crate::output::{write_atomic, Staged};
 
 const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
@@ -37,17 +40,130 @@ pub(super) fn register_font() {
     });
 }
 
-/// Width of the image for a figure with `panels` panels, px.
-fn size(panels: usize) -> (u32, u32) {
-    (560 * panels.max(1) as u32 + 40, 520)
+/// Colour `i` of the qualitative palette (Tableau-10), for names and
+/// options.
+pub fn qualitative(i: usize) -> Rgb {
+    let c = PALETTE[i % PALETTE.len()];
+    (c.0, c.1, c.2)
 }
 
-fn draw<DB: DrawingBackend>(fig: &Figure, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()>
+/// The sequential colour map (viridis, without its palest yellow, which
+/// vanishes on white) at `f` in [0, 1], for the values of a numeric axis.
+pub fn sequential(f: f64) -> Rgb {
+    let c = ViridisRGB.get_color_normalized((0.88 * f.clamp(0.0, 1.0)) as f32, 0.0, 1.0);
+    (c.0, c.1, c.2)
+}
+
+fn rgb(c: Rgb) -> RGBColor {
+    RGBColor(c.0, c.1, c.2)
+}
+
+/// A rectangle in pixels, top-left corner and size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rect {
+    pub x: i32,
+    pub y: i32,
+    pub w: u32,
+    pub h: u32,
+}
+
+impl Rect {
+    pub fn right(&self) -> i32 {
+        self.x + self.w as i32
+    }
+    pub fn bottom(&self) -> i32 {
+        self.y + self.h as i32
+    }
+    pub fn overlaps(&self, o: &Rect) -> bool {
+        self.x < o.right() && o.x < self.right() && self.y < o.bottom() && o.y < self.bottom()
+    }
+    pub fn within(&self, size: (u32, u32)) -> bool {
+        self.x >= 0 && self.y >= 0 && self.right() <= size.0 as i32 && self.bottom() <= size.1 as i32
+    }
+}
+
+/// Where a figure's parts go: each panel's cell (its axes, tick labels and
+/// axis titles all inside it) and the key, beside the grid of cells.
+#[derive(Debug, Clone)]
+pub struct Layout {
+    pub size: (u32, u32),
+    pub cells: Vec<Rect>,
+    pub key: Option<Rect>,
+    /// Entries per column of the key, and its columns' width.
+    pub key_rows: usize,
+    pub key_column_width: u32,
+}
+
+const LEFT: i32 = 20;
+const TITLE: i32 = 44;
+const NOTE: i32 = 22;
+const GAP: i32 = 14;
+const ENTRY: i32 = 20;
+/// The key starts level with the panels' plotting areas (below the captions).
+const KEY_TOP: i32 = 36;
+const KEY_FONT: u32 = 13;
+
+fn text_width(text: &str, size: u32) -> u32 {
+    (FAMILY, size).into_font().box_size(text).map(|(w, _)| w).unwrap_or(8 * text.chars().count() as u32)
+}
+
+/// The layout of a figure: panels in a grid of `fig.columns`, cells of
+/// 560 × 476 px on one row (460 × 360 on several), the key to the right of
+/// the grid, its entries in as many columns as the grid's height needs.
+pub fn layout(fig: &Figure) -> Layout {
+    register_font();
+    let n = fig.panels.len().max(1);
+    let cols = fig.columns.clamp(1, n);
+    let rows = n.div_ceil(cols);
+    let (cw, ch) = if rows == 1 { (560, 476) } else { (460, 360) };
+    let top = TITLE + if fig.note.is_some() { NOTE } else { 0 };
+    let cells = (0..fig.panels.len())
+        .map(|p| Rect { x: LEFT + (p % cols) as i32 * cw, y: top + (p / cols) as i32 * ch, w: cw as u32, h: ch as u32 })
+        .collect();
+    let (grid_w, grid_h) = (cols as i32 * cw, rows as i32 * ch);
+    let kx = LEFT + grid_w + GAP;
+    let (key, key_rows, key_column_width) = match &fig.key {
+        Key::None => (None, 0, 0),
+        Key::Entries(e) if e.is_empty() => (None, 0, 0),
+        Key::Entries(e) => {
+            let text = e.iter().map(|(l, _)| text_width(l, KEY_FONT)).max().unwrap_or(0);
+            let col_w = 12 + 22 + 8 + text + 10;
+            let per_col = ((grid_h - KEY_TOP - 20) / ENTRY).max(1) as usize;
+            let key_cols = e.len().div_ceil(per_col);
+            let key_rows = e.len().min(per_col);
+            let r =
+                Rect { x: kx, y: top + KEY_TOP, w: key_cols as u32 * col_w, h: (key_rows as i32 * ENTRY + 12) as u32 };
+            (Some(r), key_rows, col_w)
+        }
+        Key::Bar { title, .. } => {
+            let w = (text_width(title, KEY_FONT) + 12).max(120);
+            (Some(Rect { x: kx, y: top + KEY_TOP, w, h: (grid_h - KEY_TOP - 40).max(120) as u32 }), 0, 0)
+        }
+    };
+    let width = key.map_or(LEFT + grid_w + LEFT, |k| k.right() + LEFT);
+    let height = (top + grid_h + 8).max(key.map_or(0, |k| k.bottom() + 8));
+    Layout { size: (width as u32, height as u32), cells, key, key_rows, key_column_width }
+}
+
+/// A number for a colour bar's tick: three significant digits, shortest.
+fn tick(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let r: f64 = format!("{x:.2e}").parse().unwrap_or(x);
+    FieldValue::Num(r).to_string()
+}
+
+fn draw<DB: DrawingBackend>(fig: &Figure, lay: &Layout, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
 {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing failed: {e:?}");
-    let body = titled(root, &fig.title, 20).map_err(err)?;
+    titled(root, &fig.title, 20).map_err(err)?;
+    if let Some(note) = &fig.note {
+        root.draw(&Text::new(note.clone(), (LEFT, TITLE - 2), (FAMILY, 13).into_font().color(&BLACK.mix(0.7))))
+            .map_err(err)?;
+    }
     let (mut ymin, mut ymax, mut xmax) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
     for p in &fig.panels {
         for c in &p.curves {
@@ -60,12 +176,18 @@ where
             }
         }
     }
+    if !(ymax >= ymin) {
+        (ymin, ymax) = (-1.0, 1.0);
+    }
     let pad = 0.08 * (ymax - ymin).max(1e-9);
     let (ymin, ymax) = (ymin - pad, ymax + pad);
-    let areas = body.split_evenly((1, fig.panels.len().max(1)));
-    for (panel, area) in fig.panels.iter().zip(areas.iter()) {
-        let mut chart = ChartBuilder::on(area)
-            .caption(&panel.title, (FAMILY, 17))
+    // Many curves in a panel are drawn thinner.
+    let most = fig.panels.iter().map(|p| p.curves.len()).max().unwrap_or(0);
+    let width = if most > 8 { 1 } else { 2 };
+    for (panel, cell) in fig.panels.iter().zip(&lay.cells) {
+        let area = root.clone().shrink((cell.x, cell.y), (cell.w, cell.h));
+        let mut chart = ChartBuilder::on(&area)
+            .caption(&panel.title, (FAMILY, 16))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(56)
@@ -82,14 +204,56 @@ where
             .map_err(err)?;
         chart.draw_series(LineSeries::new([(0.0, 0.0), (xmax, 0.0)], BLACK.mix(0.35).stroke_width(1))).map_err(err)?;
         for c in &panel.curves {
-            let color = PALETTE[c.color % PALETTE.len()];
-            let series =
-                chart.draw_series(LineSeries::new(c.points.iter().copied(), color.stroke_width(2))).map_err(err)?;
-            if !c.label.is_empty() {
-                line_label(series, &c.label, color);
-            }
+            chart
+                .draw_series(LineSeries::new(c.points.iter().copied(), rgb(c.color).stroke_width(width)))
+                .map_err(err)?;
         }
-        legend(&mut chart, SeriesLabelPosition::UpperRight, 13).map_err(err)?;
+    }
+    if let Some(k) = lay.key {
+        match &fig.key {
+            Key::Entries(entries) => {
+                root.draw(&Rectangle::new([(k.x, k.y), (k.right(), k.bottom())], WHITE.filled())).map_err(err)?;
+                root.draw(&Rectangle::new([(k.x, k.y), (k.right(), k.bottom())], BLACK.mix(0.4).stroke_width(1)))
+                    .map_err(err)?;
+                let font = (FAMILY, KEY_FONT).into_font().color(&BLACK).pos(Pos::new(HPos::Left, VPos::Center));
+                for (i, (label, color)) in entries.iter().enumerate() {
+                    let (col, row) = ((i / lay.key_rows) as i32, (i % lay.key_rows) as i32);
+                    let x = k.x + 12 + col * lay.key_column_width as i32;
+                    let y = k.y + 6 + row * ENTRY + ENTRY / 2;
+                    root.draw(&PathElement::new(vec![(x, y), (x + 22, y)], rgb(*color).stroke_width(2)))
+                        .map_err(err)?;
+                    root.draw(&Text::new(label.clone(), (x + 30, y), font.clone())).map_err(err)?;
+                }
+            }
+            Key::Bar { title, lo, hi, log } => {
+                root.draw(&Text::new(title.clone(), (k.x, k.y), (FAMILY, KEY_FONT).into_font().color(&BLACK)))
+                    .map_err(err)?;
+                let (a, b) = if *log { (lo.log10(), hi.log10()) } else { (*lo, *hi) };
+                let (a, b) = if b > a { (a, b) } else { (a - 0.5, a + 0.5) };
+                let area = root.clone().shrink((k.x, k.y + 24), (k.w, k.h - 24));
+                let mut c = ChartBuilder::on(&area)
+                    .margin_top(8)
+                    .margin_bottom(8)
+                    .right_y_label_area_size(k.w.saturating_sub(28))
+                    .build_cartesian_2d(0.0..1.0, a..b)
+                    .map_err(err)?
+                    .set_secondary_coord(0.0..1.0, a..b);
+                let steps = 200;
+                c.draw_series((0..steps).map(|s| {
+                    let (y0, y1) = (a + (b - a) * s as f64 / steps as f64, a + (b - a) * (s + 1) as f64 / steps as f64);
+                    Rectangle::new([(0.0, y0), (1.0, y1)], rgb(sequential((0.5 * (y0 + y1) - a) / (b - a))).filled())
+                }))
+                .map_err(err)?;
+                let log = *log;
+                c.configure_secondary_axes()
+                    .y_labels(6)
+                    .y_label_formatter(&|v| tick(if log { 10f64.powf(*v) } else { *v }))
+                    .label_style((FAMILY, 12))
+                    .draw()
+                    .map_err(err)?;
+            }
+            Key::None => {}
+        }
     }
     root.present().map_err(err)?;
     Ok(())
@@ -165,6 +329,6 @@ pub(super) fn output(
 
 /// Writes the figure to `path` (SVG or PNG by extension), atomically.
 pub fn write(fig: &Figure, path: &Path) -> anyhow::Result<()> {
-    register_font();
-    output(path, size(fig.panels.len()), |root| draw(fig, root), |root| draw(fig, root))
+    let lay = layout(fig);
+    output(path, lay.size, |root| draw(fig, &lay, root), |root| draw(fig, &lay, root))
 }

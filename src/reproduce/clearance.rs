@@ -6,7 +6,8 @@ use std::fmt::Write as _;
 
 use super::{run_study, Options};
 use crate::output::parquet::{axis_column, f64_column, read, u64_column};
-use crate::plot::{self, Curve, Figure, Panel};
+use crate::plot::render::qualitative;
+use crate::plot::{self, Curve, Figure, Key, Panel};
 
 pub const CLEARANCE: &str = include_str!("../../studies/clearance.json");
 
@@ -64,6 +65,8 @@ pub fn clearance_section(opts: &Options) -> anyhow::Result<String> {
     // γ(t) of the preloaded gear at a few free plays, one panel per formulation.
     let series = read(&dir.join("series.parquet"))?;
     let (sid, t, g) = (u64_column(&series, "case_id")?, f64_column(&series, "t")?, f64_column(&series, "gamma")?);
+    let label =
+        |x: f64| if x == 0.0 { "no free play (linear)".to_string() } else { format!("free play {} mrad", mrad(x)) };
     let mut panels = Vec::new();
     for b in ["paper", "gas_momentum"] {
         let mut curves = Vec::new();
@@ -73,17 +76,18 @@ pub fn clearance_section(opts: &Options) -> anyhow::Result<String> {
                 .filter(|&i| sid[i] == r.id)
                 .map(|i| (t[i].unwrap_or(f64::NAN), g[i].unwrap_or(f64::NAN) * 1e3))
                 .collect();
-            let label =
-                if *x == 0.0 { "no free play (linear)".to_string() } else { format!("free play {} mrad", mrad(*x)) };
-            curves.push(Curve { label, color: k, points });
+            curves.push(Curve { color: qualitative(k), points });
         }
         panels.push(Panel { title: format!("bore_moment = {b}"), curves });
     }
     let fig = Figure {
         title: "γ(t) with free play in the elevating gear (lower flank preloaded)".into(),
+        note: None,
         x_label: "t (s)".into(),
         y_label: "γ (mrad)".into(),
+        columns: panels.len(),
         panels,
+        key: Key::Entries(DRAWN.iter().enumerate().map(|(k, x)| (label(*x), qualitative(k))).collect()),
     };
     for ext in ["svg", "png"] {
         plot::render::write(&fig, &dir.join(format!("clearance.{ext}")))?;
