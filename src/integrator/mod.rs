@@ -709,17 +709,16 @@ impl<V: StateVec> Stepper<V> {
         weight_kernel(wk.as_mut_slice(), a, b, atol, rtol)
     }
 
-    /// Hairer's starting-step heuristic (`hinit` in `dop853.f`), per case; a
-    /// state of several cases starts with the smallest.
+    /// Hairer's starting-step heuristic, exactly as `HINIT` in `dop853.f`
+    /// (sums of squares over the case's components, not means; the scales
+    /// from |y0| alone), per case; a state of several cases starts with the
+    /// smallest.
     fn initial_step<F: System<V>>(&mut self, f: &mut F, t_bound: f64) -> f64 {
         let st = self.settings;
         let span = (t_bound - self.t).abs();
         Self::weights_into(&mut self.wk, self.y.as_slice(), self.y.as_slice(), st.atol, st.rtol);
-        let first = |sf: f64, sy: f64, n: usize| {
-            let n = n as f64;
-            let dnf = (sf / n).sqrt();
-            let dny = (sy / n).sqrt();
-            let h = if dnf <= 1e-10 || dny <= 1e-10 { 1e-6 } else { 0.01 * dny / dnf };
+        let first = |dnf: f64, dny: f64, _n: usize| {
+            let h = if dnf <= 1e-10 || dny <= 1e-10 { 1e-6 } else { (dny / dnf).sqrt() * 0.01 };
             -h.min(st.h_max).min(span)
         };
         let h = -V::max_over_cases(&self.k[0], &self.y, &self.wk, first);
@@ -731,11 +730,9 @@ impl<V: StateVec> Stepper<V> {
             *d = a - b;
         }
         let order = self.tab.order as f64;
-        let second = |sd: f64, sf: f64, n: usize| {
-            let n = n as f64;
-            let dnf = (sf / n).sqrt();
-            let der2 = (sd / n).sqrt() / h;
-            let der12 = der2.abs().max(dnf);
+        let second = |der2: f64, dnf: f64, _n: usize| {
+            let der2 = der2.sqrt() / h;
+            let der12 = der2.abs().max(dnf.sqrt());
             let h1 = if der12 <= 1e-15 { (h * 1e-3).max(1e-6) } else { (0.01 / der12).powf(1.0 / order) };
             -(100.0 * h).min(h1).min(st.h_max).min(span)
         };
