@@ -26,6 +26,26 @@ pub struct Job {
     pub cpus_per_task: Option<u32>,
 }
 
+/// Quotes a path for an `#SBATCH` line: sbatch reads the line's words
+/// itself (not a shell), keeping a double-quoted word whole and taking a
+/// backslash as an escape; in a filename pattern `%` is a replacement
+/// symbol, `%%` a percent sign.
+fn sbatch_path(p: &Path) -> String {
+    let mut q = String::from("\"");
+    for c in p.display().to_string().chars() {
+        match c {
+            '"' | '\\' => {
+                q.push('\\');
+                q.push(c);
+            }
+            '%' => q.push_str("%%"),
+            _ => q.push(c),
+        }
+    }
+    q.push('"');
+    q
+}
+
 /// Quotes a word for a POSIX shell.
 fn sh(p: &Path) -> String {
     format!("'{}'", p.display().to_string().replace('\'', r"'\''"))
@@ -40,7 +60,9 @@ impl Job {
     fn header(&self, name: &str) -> String {
         let mut s = String::from("#!/bin/bash\n");
         s.push_str(&format!("#SBATCH --job-name=backlash-{}-{name}\n", self.name));
-        s.push_str(&format!("#SBATCH --output={}/%x-%A_%a.out\n", self.dir().display()));
+        // Quoted as a whole: the pattern's own symbols are in the quotes too.
+        let pattern = sbatch_path(&self.dir()).trim_end_matches('"').to_string() + "/%x-%A_%a.out\"";
+        s.push_str(&format!("#SBATCH --output={pattern}\n"));
         if let Some(p) = &self.partition {
             s.push_str(&format!("#SBATCH --partition={p}\n"));
         }
@@ -138,6 +160,25 @@ mod tests {
         assert!(a.contains(r#"exec '/opt/bin/backlash' run '/home/u/it'\''s/study.json' -o '/shared/results' --shard "$SLURM_ARRAY_TASK_ID/8" --resume --jobs "${SLURM_CPUS_PER_TASK:-1}""#), "{a}");
         let m = job.merge_script();
         assert!(m.contains("exec '/opt/bin/backlash' merge '/shared/results/s'\n"), "{m}");
-        assert!(m.contains("#SBATCH --output=/shared/results/s/slurm/%x-%A_%a.out"));
+        assert!(m.contains("#SBATCH --output=\"/shared/results/s/slurm/%x-%A_%a.out\"\n"));
+    }
+
+    #[test]
+    fn an_output_folder_with_spaces_quotes_and_percent_signs_is_one_sbatch_word() {
+        let job = Job {
+            exe: "/opt/bin/backlash".into(),
+            study: "/home/u/study.json".into(),
+            name: "s".into(),
+            out: r#"/shared/my results/100% "final" \ run"#.into(),
+            shards: 2,
+            partition: None,
+            time: None,
+            cpus_per_task: None,
+        };
+        let a = job.array_script();
+        let line = a.lines().find(|l| l.starts_with("#SBATCH --output=")).unwrap();
+        assert_eq!(line, r#"#SBATCH --output="/shared/my results/100%% \"final\" \\ run/s/slurm/%x-%A_%a.out""#);
+        // The task's own command is shell-quoted.
+        assert!(a.contains(r#"-o '/shared/my results/100% "final" \ run' --shard"#), "{a}");
     }
 }

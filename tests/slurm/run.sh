@@ -39,7 +39,10 @@ fi
 
 work=$(mktemp -d /tmp/backlash-slurm.XXXXXX)
 chmod 755 "$work"
-mkdir -p "$work/munge" "$work/slurm/state" "$work/slurm/spool" "$work/out"
+# The results go under a folder whose name has a space and a percent sign,
+# which the #SBATCH --output line must quote and escape.
+out="$work/out dir 5%"
+mkdir -p "$work/munge" "$work/slurm/state" "$work/slurm/spool" "$out"
 pids=()
 status_ok=0
 
@@ -64,7 +67,7 @@ cleanup() {
     local rc=$?
     stop_daemons
     if [ "$status_ok" != 1 ]; then
-        for f in "$work"/munge/munged.log "$work"/munge/munged.console "$work"/slurm/*.log "$work"/slurm/*.console "$work"/out/*/slurm/*.out; do
+        for f in "$work"/munge/munged.log "$work"/munge/munged.console "$work"/slurm/*.log "$work"/slurm/*.console "$out"/*/slurm/*.out; do
             [ -f "$f" ] || continue
             echo "----- $f (last 40 lines)"
             tail -40 "$f"
@@ -178,7 +181,7 @@ cat >"$study" <<'JSON'
 JSON
 
 cluster_start=$(date +%s.%N)
-submitted=$("$bin" slurm "$study" --shards 4 --cpus-per-task 1 -o "$work/out" --submit)
+submitted=$("$bin" slurm "$study" --shards 4 --cpus-per-task 1 -o "$out" --submit)
 echo "$submitted"
 array=$(echo "$submitted" | awk '$1 == "array" {print $2}')
 merge=$(echo "$submitted" | awk '$1 == "merge" {print $2}')
@@ -200,9 +203,12 @@ state=$(scontrol show job "$merge" | tr ' ' '\n' | awk -F= '$1 == "JobState" {pr
 
 "$bin" run "$study" -o "$work/single" --quiet >/dev/null
 for t in cases.parquet expectations.parquet study.json; do
-    cmp "$work/single/slurm_100k/$t" "$work/out/slurm_100k/$t" || { log "$t differs from the single-machine run"; exit 1; }
+    cmp "$work/single/slurm_100k/$t" "$out/slurm_100k/$t" || { log "$t differs from the single-machine run"; exit 1; }
 done
-[ ! -e "$work/out/slurm_100k/series.parquet" ]
+[ ! -e "$out/slurm_100k/series.parquet" ]
+# Each array task's log is where the quoted #SBATCH --output line put it.
+logs=$(find "$out/slurm_100k/slurm" -name 'backlash-slurm_100k-shards-*.out' | wc -l)
+[ "$logs" = 4 ] || { ls -la "$out/slurm_100k/slurm"; log "$logs task logs under the output folder, not 4"; exit 1; }
 
 end_time=$(date +%s.%N)
 elapsed() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", b - a }'; }
