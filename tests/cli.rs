@@ -566,3 +566,19 @@ fn sign_columns_are_int8() {
     let out = String::from_utf8(o.stdout).unwrap();
     assert!(out.lines().any(|l| l.trim_start().starts_with("-1 ")), "{out}");
 }
+
+#[test]
+fn slurm_refuses_zero_cpus_or_shards_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/fig2_stiffness.json");
+    for (args, says) in [
+        (&["--shards", "2", "--cpus-per-task", "0"][..], "--cpus-per-task must be ≥ 1"),
+        (&["--shards", "0"][..], "--shards must be between 1 and the study's 6 cases, got 0"),
+        (&["--shards", "7"][..], "--shards must be between 1 and the study's 6 cases, got 7"),
+    ] {
+        let o = backlash().arg("slurm").arg(&study).args(args).arg("-o").arg(dir.path()).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{args:?}: {}", stderr(&o));
+        assert!(!dir.path().join("fig2_stiffness").exists(), "{args:?} wrote scripts");
+    }
+}

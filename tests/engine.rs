@@ -37,8 +37,11 @@ fn default_gun_reproduces_the_spec_sanity_values() {
         ("gamma_dot_exit", r.gamma_dot_exit, 0.14582160),
         ("frequency_hz", r.frequency_hz, 12.697091),
     ];
+    // The values are given to 8 significant digits: 1e-7 relative is
+    // their own resolution with a margin (the engine meets them to 2e-8).
     for (name, got, want) in expected {
-        assert!(rel(got, want) <= 1e-5, "{name}: engine {got}, spec {want}");
+        eprintln!("{name}: engine {got}, spec {want}, relative {:.1e}", rel(got, want));
+        assert!(rel(got, want) <= 1e-7, "{name}: engine {got}, spec {want}");
     }
     assert_eq!(r.initial_direction, 1);
     assert_eq!(r.zeta0, 0.1);
@@ -134,10 +137,9 @@ fn inertia_reaching_zero_fails_the_case_with_t_and_j() {
             assert!(t > 0.0 && t <= g.t_g, "fails inside the bore, t = {t}");
             assert!(j <= 1e-9 * g.J_k0, "J = {j} is zero to working precision");
         }
-        Err(other) => {
-            let msg = other.to_string();
-            assert!(msg.contains("J = "), "{msg}");
-        }
+        // Only the inertia's own error will do: an integrator failure (whose
+        // message also names J) would hide the check that J stays positive.
+        Err(other) => panic!("J_k0 = 20 must fail with the inertia error, got {other}"),
         Ok(r) => panic!("J_k0 = 20 must fail, got {r:?}"),
     }
 }

@@ -230,6 +230,14 @@ fn plot_draws_any_study_with_series() {
     assert!(o.status.success());
     let svg = std::fs::read_to_string(out.join("s/plot.svg")).unwrap();
     assert!(svg.contains("zeta = 0.05, k = 1.6e7 N·m/rad"), "the legend names the swept values with units");
+    // A format by any other extension is bad input (exit 2) that writes
+    // nothing, for the curves and for a map alike.
+    for args in [&["-o", "p.pdf"][..], &["--map", "zeta,k", "-o", "p.pdf"][..]] {
+        let o = backlash().arg("plot").arg(out.join("s")).args(args).current_dir(dir.path()).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(String::from_utf8_lossy(&o.stderr).contains(".svg or .png"));
+        assert!(!dir.path().join("p.pdf").exists());
+    }
     // An unknown axis or a study without series is a clear error.
     let o = backlash().arg("plot").arg(out.join("s")).args(["--color", "e"]).output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("not an axis"));

@@ -66,7 +66,7 @@ pub fn run(args: &PlotArgs) -> anyhow::Result<Outcome> {
     }
     let out = args.out.clone().unwrap_or_else(|| args.results_dir.join("plot.svg"));
     if plot::Format::from_path(&out).is_none() {
-        anyhow::bail!("`{}`: choose the format by the extension, .svg or .png", out.display());
+        return Err(InputError(format!("`{}`: choose the format by the extension, .svg or .png", out.display())).into());
     }
     let opts = plot::series::Options { color: args.color.clone(), panel: args.panel.clone(), title: None };
     let fig = plot::series::figure(&args.results_dir, &opts)?;
