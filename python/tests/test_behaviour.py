@@ -72,31 +72,34 @@ def test_other_errors_are_backlash_errors(tmp_path: Path) -> None:
         backlash.Results(tmp_path / "r")
 
 
-def loop(n: int) -> None:
-    for _ in range(n):
-        backlash.simulate()
+def test_two_threads_solve_at_once_because_the_gil_is_released() -> None:
+    # One long call into the engine (a 50 000-case run) while a second
+    # thread calls simulate over and over. Were the GIL held for the run,
+    # the second thread could not enter Python, let alone the engine, until
+    # it returned: no simulate would end inside the run. Released, dozens
+    # do. A count, not a timing ratio, so a busy machine cannot fail it.
+    done: list[float] = []
+    stop = threading.Event()
 
+    def other() -> None:
+        while not stop.is_set():
+            backlash.simulate()
+            done.append(time.perf_counter())
 
-def test_two_threads_solve_in_parallel() -> None:
-    n = 150
-    loop(10)
-    ratios = []
-    # The best of three tries: the machine may be busy with something else.
-    for _ in range(3):
-        t0 = time.perf_counter()
-        loop(n)
-        one = time.perf_counter() - t0
-        threads = [threading.Thread(target=loop, args=(n,)) for _ in range(2)]
-        t0 = time.perf_counter()
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-        two = time.perf_counter() - t0
-        ratios.append(two / one)
-        if ratios[-1] < 1.5:
-            break
-    assert min(ratios) < 1.5, f"two threads took {ratios} times one thread's time"
+    t = threading.Thread(target=other)
+    t.start()
+    try:
+        while not done:
+            time.sleep(0.001)
+        start = time.perf_counter()
+        results = backlash.run(ROOT / "studies" / "bench_50k.json", progress=False)
+        end = time.perf_counter()
+    finally:
+        stop.set()
+        t.join()
+    assert results.cases.height == 50_000
+    inside = [x for x in done if start < x < end]
+    assert len(inside) >= 5, f"{len(inside)} simulate calls ended during the {end - start:.3f} s run"
 
 
 CHILD = r"""
