@@ -1,0 +1,493 @@
+//! An independent reference solution of the full model, written from
+//! `docs/model.md` alone: it calls nothing of the engine's model, phases,
+//! events, integrator or reductions (only the gun JSON preset, to read the
+//! same inputs). Classical fixed-step RK4 at 0.2 µs in the bore and 1 µs
+//! after, every phase boundary (recoil start and end, return to battery, the
+//! gear's flanks) located by bisection on the step length and stepped onto
+//! exactly, extrema as roots of γ̇ located the same way. The engine's
+//! reductions must agree within 1e-7 relative on the default gun and 13
+//! variants covering both formulations, the three `projectile_inertia`
+//! readings, the locked gun, ΔM, offsets of both signs, x_R0 and x_p0, a
+//! moving start, other φ, ζ0 and k, and gear clearance; the reference itself
+//! meets the specification's sanity values at 1e-7.
+//!
+//! (The tabulated recoil law is not in the reference: its phases with a
+//! table are not specified in `docs/model.md` beyond M·V̇ = F − F_R.)
+
+use backlash::gun::{spec, Gun};
+use backlash::reductions::simulate;
+use backlash::solve::Simulation;
+use serde_json::Value;
+
+const GAMMA: usize = 0;
+const GAMMA_DOT: usize = 1;
+const V: usize = 3;
+const X: usize = 4;
+const VX: usize = 5;
+
+type Y = [f64; 6];
+
+#[derive(Debug, Clone, Copy)]
+enum Recoil {
+    Locked,
+    Hydraulic { f0: f64, kf: f64, ft: f64, kb: f64, kcb: f64 },
+}
+
+/// The inputs, read from the resolved gun JSON.
+#[derive(Debug, Clone)]
+struct P {
+    m: f64,
+    mr: f64,
+    omega: f64,
+    a: f64,
+    j0: f64,
+    rho: f64,
+    phi: f64,
+    b: f64,
+    k: f64,
+    e: f64,
+    d: f64,
+    p: [f64; 6],
+    tg: f64,
+    c: f64,
+    dm: f64,
+    xr0: f64,
+    xp0: f64,
+    gamma0: f64,
+    gamma_dot0: f64,
+    g: f64,
+    up: f64,
+    down: f64,
+    gas: bool,
+    sigma: f64,
+    recoil: Recoil,
+}
+
+impl P {
+    fn from_json(v: &Value) -> P {
+        let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k}"));
+        let p: Vec<f64> = v["pressure"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        let (k, j0) = (f("k"), f("J_k0"));
+        // ζ0 = c/(2√(k·J_k0)).
+        let c = if v["zeta"].is_number() { 2.0 * f("zeta") * (k * j0).sqrt() } else { f("c") };
+        let r = &v["recoil"];
+        let recoil = match r["model"].as_str().unwrap() {
+            "locked" => Recoil::Locked,
+            "hydraulic" => {
+                let g = |k: &str| r[k].as_f64().unwrap();
+                Recoil::Hydraulic { f0: g("F_f0"), kf: g("k_f"), ft: g("F_T"), kb: g("K_b"), kcb: g("K_cb") }
+            }
+            other => panic!("the reference has no {other} recoil"),
+        };
+        P {
+            m: f("m"),
+            mr: f("M"),
+            omega: f("omega"),
+            a: f("A"),
+            j0,
+            rho: f("rho"),
+            phi: f("phi"),
+            b: f("b"),
+            k,
+            e: f("e"),
+            d: f("d"),
+            p: [p[0], p[1], p[2], p[3], p[4], p[5]],
+            tg: f("t_g"),
+            c,
+            dm: f("delta_M"),
+            xr0: f("x_R0"),
+            xp0: f("x_p0"),
+            gamma0: f("gamma0"),
+            gamma_dot0: f("gamma_dot0"),
+            g: f("g"),
+            up: f("clearance_up"),
+            down: f("clearance_down"),
+            gas: v["bore_moment"] == "gas_momentum",
+            sigma: match v["projectile_inertia"].as_str().unwrap() {
+                "paper" => -1.0,
+                "rigid_body" => 1.0,
+                _ => 0.0,
+            },
+            recoil,
+        }
+    }
+
+    /// The bore force: A·p(t) in the bore, A·p(t_g)·e^{−(t−t_g)/b} after.
+    fn force(&self, t: f64, bore: bool) -> f64 {
+        let poly = |t: f64| self.p.iter().rev().fold(0.0, |acc, c| acc * t + c);
+        if bore {
+            self.a * poly(t)
+        } else {
+            self.a * poly(self.tg) * (-(t - self.tg) / self.b).exp()
+        }
+    }
+
+    /// What the recoiling part must overcome to leave battery.
+    fn threshold(&self) -> f64 {
+        match self.recoil {
+            Recoil::Hydraulic { f0, ft, .. } => f0 + ft - self.mr * self.g * self.phi.sin(),
+            Recoil::Locked => f64::INFINITY,
+        }
+    }
+}
+
+/// The recoil phases of `docs/model.md` section 3.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    /// In battery before the recoil starts.
+    Waiting,
+    Recoil,
+    Counter,
+    /// Back in battery for good (or locked).
+    Home,
+}
+
+fn rhs(p: &P, t: f64, y: &Y, bore: bool, phase: Phase) -> Y {
+    let f = p.force(t, bore);
+    let (ds, dv) = if bore { (y[V], f / (p.m + p.omega / 2.0)) } else { (0.0, 0.0) };
+    let sin = p.phi.sin();
+    let (dx, dvx) = match (phase, p.recoil) {
+        (Phase::Recoil, Recoil::Hydraulic { f0, kf, ft, kb, .. }) => {
+            let fr = f0 + kf * y[X] + kb * y[VX] * y[VX] + ft - p.mr * p.g * sin;
+            (y[VX], (f - fr) / p.mr)
+        }
+        (Phase::Counter, Recoil::Hydraulic { f0, kf, ft, kcb, .. }) => {
+            let fr = f0 + kf * y[X] - kcb * y[VX] * y[VX] - ft - p.mr * p.g * sin;
+            (y[VX], (f - fr) / p.mr)
+        }
+        _ => (0.0, 0.0),
+    };
+    let xp = p.xp0 + y[2];
+    let arm = p.xr0 - y[X];
+    let dj_r = p.mr * (arm * arm - p.xr0 * p.xr0);
+    let (j, jdot) = if bore {
+        (
+            p.j0 + dj_r + p.sigma * p.m * (xp * xp - p.xp0 * p.xp0),
+            -2.0 * p.mr * arm * y[VX] + p.sigma * 2.0 * p.m * xp * y[V],
+        )
+    } else {
+        let de = p.d + p.e;
+        (p.j0 + dj_r - p.sigma * p.m * (p.xp0 * p.xp0 + de * de), -2.0 * p.mr * arm * y[VX])
+    };
+    let kappa = if p.gas {
+        1.0
+    } else if bore {
+        1.0 / (1.0 + p.omega / (2.0 * p.m))
+    } else {
+        0.0
+    };
+    let cos = p.phi.cos();
+    let mut mo = -p.mr * dvx * p.d + kappa * f * (p.d + p.e) + p.dm + p.mr * p.g * y[X] * cos;
+    if bore {
+        mo += p.m * y[V] * y[V] * xp / p.rho - p.m * p.g * xp * cos;
+    }
+    let gamma = y[GAMMA];
+    let gear = if gamma > p.up {
+        p.k * (gamma - p.up)
+    } else if gamma < -p.down {
+        p.k * (gamma + p.down)
+    } else {
+        0.0
+    };
+    assert!(j > 0.0, "J = {j} at t = {t}");
+    [y[GAMMA_DOT], (mo - (jdot + p.c) * y[GAMMA_DOT] - gear) / j, ds, dv, dx, dvx]
+}
+
+fn rk4(p: &P, t: f64, y: &Y, h: f64, bore: bool, phase: Phase) -> Y {
+    let add = |y: &Y, k: &Y, s: f64| -> Y { std::array::from_fn(|i| y[i] + s * k[i]) };
+    let k1 = rhs(p, t, y, bore, phase);
+    let k2 = rhs(p, t + h / 2.0, &add(y, &k1, h / 2.0), bore, phase);
+    let k3 = rhs(p, t + h / 2.0, &add(y, &k2, h / 2.0), bore, phase);
+    let k4 = rhs(p, t + h, &add(y, &k3, h), bore, phase);
+    std::array::from_fn(|i| y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
+}
+
+/// What the reference reports, as `docs/model.md` section 5 defines it.
+#[derive(Debug, Default, Clone)]
+struct Ref {
+    gamma_max: (f64, f64),
+    gamma_min: (f64, f64),
+    first: Option<(f64, f64)>,
+    maxima: Vec<f64>,
+    gamma_exit: f64,
+    gamma_dot_exit: f64,
+    muzzle_velocity: f64,
+    recoil_stop: Option<(f64, f64)>,
+}
+
+/// The event functions whose sign change ends a step early: the recoil
+/// phase's own, and the gear's two flanks.
+fn events(p: &P, t: f64, y: &Y, bore: bool, phase: Phase) -> [f64; 3] {
+    let recoil = match phase {
+        Phase::Waiting => p.force(t, bore) - p.threshold(),
+        Phase::Recoil => y[VX],
+        Phase::Counter => y[X],
+        Phase::Home => 1.0,
+    };
+    let (up, down) = if p.up > 0.0 || p.down > 0.0 { (y[GAMMA] - p.up, y[GAMMA] + p.down) } else { (1.0, 1.0) };
+    [recoil, up, down]
+}
+
+/// Bisection on the step length: the τ in (0, h] at which `g` of an RK4
+/// step of τ from (t, y) changes sign (g(0) and g(h) of opposite sign).
+fn locate(p: &P, t: f64, y: &Y, h: f64, bore: bool, phase: Phase, g: impl Fn(f64, &Y) -> f64) -> f64 {
+    let g0 = g(t, y);
+    let (mut lo, mut hi) = (0.0, h);
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        let ym = rk4(p, t, y, mid, bore, phase);
+        if (g(t + mid, &ym) > 0.0) == (g0 > 0.0) && g(t + mid, &ym) != 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    hi
+}
+
+fn solve(p: &P, t_end: f64) -> Ref {
+    let mut r = Ref::default();
+    let mut y: Y = [p.gamma0, p.gamma_dot0, 0.0, 0.0, 0.0, 0.0];
+    let mut phase = match p.recoil {
+        Recoil::Locked => Phase::Home,
+        _ if p.force(0.0, true) > p.threshold() => Phase::Recoil,
+        _ => Phase::Waiting,
+    };
+    r.gamma_max = (y[GAMMA], 0.0);
+    r.gamma_min = (y[GAMMA], 0.0);
+    // From rest γ moves first the way γ̈(0+) points.
+    let mut last_sign =
+        if p.gamma_dot0 != 0.0 { p.gamma_dot0.signum() } else { rhs(p, 0.0, &y, true, phase)[1].signum() };
+    let mut t = 0.0;
+    for (bore, t1, n) in [(true, p.tg, 45_000usize), (false, t_end, ((t_end - p.tg) / 1e-6).round() as usize)] {
+        let h = (t1 - t) / n as f64;
+        let t_start = t;
+        let mut i = 0;
+        while i < n {
+            let t_next = if i + 1 == n { t1 } else { t_start + (i + 1) as f64 * h };
+            let step = t_next - t;
+            let y1 = rk4(p, t, &y, step, bore, phase);
+            // The earliest event in the step, if any, ends it.
+            let (e0, e1) = (events(p, t, &y, bore, phase), events(p, t_next, &y1, bore, phase));
+            let mut tau = step;
+            let mut which = None;
+            for k in 0..3 {
+                // The recoil's events in their direction (V and X falling to
+                // 0, F rising past the threshold); the flanks either way,
+                // from strictly one side to strictly the other (a step that
+                // starts on a flank does not end on it again).
+                let crosses = match (k, phase) {
+                    (0, Phase::Waiting) => e0[k] <= 0.0 && e1[k] > 0.0,
+                    (0, _) => e0[k] > 0.0 && e1[k] <= 0.0,
+                    _ => (e0[k] > 0.0 && e1[k] < 0.0) || (e0[k] < 0.0 && e1[k] > 0.0),
+                };
+                if crosses {
+                    let tk = locate(p, t, &y, step, bore, phase, |tt, yy| events(p, tt, yy, bore, phase)[k]);
+                    if tk < tau || which.is_none() {
+                        tau = tau.min(tk);
+                        which = Some(k);
+                    }
+                }
+            }
+            let t_new = t + tau;
+            let mut y_new = if which.is_some() { rk4(p, t, &y, tau, bore, phase) } else { y1 };
+            // Extrema: γ̇ changing sign in [t, t_new].
+            if y_new[GAMMA_DOT] != 0.0 && y_new[GAMMA_DOT].signum() != last_sign {
+                let s0 = last_sign;
+                let root =
+                    locate(p, t, &y, tau, bore, phase, |_, yy| if yy[GAMMA_DOT] == 0.0 { -s0 } else { yy[GAMMA_DOT] });
+                let ye = rk4(p, t, &y, root, bore, phase);
+                let te = t + root;
+                let g = ye[GAMMA];
+                if r.first.is_none() {
+                    r.first = Some((te, g));
+                }
+                if s0 > 0.0 {
+                    r.maxima.push(te);
+                }
+                if g > r.gamma_max.0 {
+                    r.gamma_max = (g, te);
+                }
+                if g < r.gamma_min.0 {
+                    r.gamma_min = (g, te);
+                }
+                last_sign = y_new[GAMMA_DOT].signum();
+            } else if y_new[GAMMA_DOT] != 0.0 {
+                last_sign = y_new[GAMMA_DOT].signum();
+            }
+            match which {
+                Some(0) => match phase {
+                    Phase::Waiting => phase = Phase::Recoil,
+                    Phase::Recoil => {
+                        y_new[VX] = 0.0;
+                        r.recoil_stop.get_or_insert((t_new, y_new[X]));
+                        // The recoil force must be able to bring it back.
+                        let a = rhs(p, t_new, &y_new, bore, Phase::Counter)[VX];
+                        assert!(a < 0.0, "held away from battery: outside the reference");
+                        phase = Phase::Counter;
+                    }
+                    Phase::Counter => {
+                        y_new[X] = 0.0;
+                        y_new[VX] = 0.0;
+                        phase = Phase::Home;
+                    }
+                    Phase::Home => unreachable!(),
+                },
+                // A gear flank: the step ends on it, γ onto the boundary.
+                Some(1) => y_new[GAMMA] = p.up,
+                Some(2) => y_new[GAMMA] = -p.down,
+                _ => {}
+            }
+            t = t_new;
+            y = y_new;
+            if which.is_none() || t == t_next {
+                i += 1;
+            }
+        }
+        t = t1;
+        if bore {
+            r.gamma_exit = y[GAMMA];
+            r.gamma_dot_exit = y[GAMMA_DOT];
+            r.muzzle_velocity = y[V];
+        }
+    }
+    // The end of the interval is a candidate for the largest and smallest.
+    if y[GAMMA] > r.gamma_max.0 {
+        r.gamma_max = (y[GAMMA], t_end);
+    }
+    if y[GAMMA] < r.gamma_min.0 {
+        r.gamma_min = (y[GAMMA], t_end);
+    }
+    r
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    if a == b {
+        0.0
+    } else {
+        (a - b).abs() / a.abs().max(b.abs())
+    }
+}
+
+fn gun_json(sets: &[(&str, &str)]) -> Value {
+    let mut v = spec::paper();
+    for (k, val) in sets {
+        spec::set_field(&mut v, k, spec::parse_value(k, val).unwrap()).unwrap();
+    }
+    v
+}
+
+/// The reference's reductions by the engine's column names.
+fn columns(r: &Ref, p: &P) -> Vec<(&'static str, f64)> {
+    let n = r.maxima.len();
+    let freq = if n >= 2 { (n - 1) as f64 / (r.maxima[n - 1] - r.maxima[0]) } else { f64::NAN };
+    let (t_first, g_first) = r.first.unwrap_or((f64::NAN, f64::NAN));
+    // A locked gun reports recoil_length 0 and t_recoil NaN.
+    let (t_rec, x_rec) = match p.recoil {
+        Recoil::Locked => (f64::NAN, 0.0),
+        _ => r.recoil_stop.unwrap_or((f64::NAN, f64::NAN)),
+    };
+    vec![
+        ("gamma_max", r.gamma_max.0),
+        ("t_gamma_max", r.gamma_max.1),
+        ("gamma_min", r.gamma_min.0),
+        ("t_gamma_min", r.gamma_min.1),
+        ("gamma_first", g_first),
+        ("t_first", t_first),
+        ("gamma_exit", r.gamma_exit),
+        ("gamma_dot_exit", r.gamma_dot_exit),
+        ("frequency_hz", freq),
+        ("muzzle_velocity", r.muzzle_velocity),
+        ("recoil_length", x_rec),
+        ("t_recoil", t_rec),
+    ]
+}
+
+#[test]
+fn the_reference_meets_the_specification_s_sanity_values() {
+    let p = P::from_json(&spec::paper());
+    let got = columns(&solve(&p, 0.5), &p);
+    let get = |name: &str| got.iter().find(|(n, _)| *n == name).unwrap().1;
+    for (name, want) in [
+        ("muzzle_velocity", 712.79882),
+        ("recoil_length", 0.83223643),
+        ("t_recoil", 0.21632638),
+        ("gamma_max", 1.5015066e-3),
+        ("gamma_min", -4.7549404e-4),
+        ("gamma_exit", 5.9872255e-4),
+        ("gamma_dot_exit", 0.14582160),
+        ("frequency_hz", 12.697091),
+    ] {
+        eprintln!("{name}: reference {}, spec {want}, relative {:.1e}", get(name), rel(get(name), want));
+        assert!(rel(get(name), want) <= 1e-7, "{name}: reference {}, spec {want}", get(name));
+    }
+}
+
+#[test]
+fn the_engine_agrees_with_the_independent_reference_on_every_option() {
+    let cases: [&[(&str, &str)]; 14] = [
+        &[],
+        &[("bore_moment", "\"gas_momentum\"")],
+        &[("projectile_inertia", "\"rigid_body\"")],
+        &[("projectile_inertia", "\"none\""), ("bore_moment", "\"gas_momentum\"")],
+        &[("recoil.model", "\"locked\"")],
+        &[
+            ("recoil.model", "\"locked\""),
+            ("bore_moment", "\"gas_momentum\""),
+            ("projectile_inertia", "\"rigid_body\""),
+        ],
+        &[("delta_M", "2000")],
+        &[("e", "-0.03")],
+        &[("d", "0.3")],
+        &[("e", "0.06"), ("d", "-0.03"), ("bore_moment", "\"gas_momentum\"")],
+        &[("x_R0", "0.5"), ("x_p0", "1.2")],
+        &[("gamma0", "1e-4"), ("gamma_dot0", "0.01")],
+        &[("phi", "0.3"), ("zeta", "0.3"), ("k", "1.2e7"), ("recoil.K_b", "3000")],
+        &[("clearance_up", "5e-4"), ("bore_moment", "\"gas_momentum\"")],
+    ];
+    // At the default tolerance (rtol 1e-8) within 1e-7; 1000× tighter the
+    // two agree to 1e-9, so the reference is converged past the engine's
+    // default and the agreement is not a shared error.
+    let tight = Simulation { rtol: 1e-11, atol: 1e-15, ..Simulation::default() };
+    for (sim, bound) in [(Simulation::default(), 1e-7), (tight, 1e-9)] {
+        let mut worst: (f64, String) = (0.0, String::new());
+        for sets in cases {
+            let v = gun_json(sets);
+            let p = P::from_json(&v);
+            let reference = columns(&solve(&p, sim.t_end), &p);
+            let ref_first = reference[4].1;
+            let engine = simulate(&Gun::from_json(&v).unwrap(), &sim, &mut []).unwrap().reductions;
+            let values = engine.values();
+            for (name, want) in reference.iter().copied() {
+                let got = values.iter().find(|(n, _)| *n == name).unwrap().1;
+                if want.is_nan() {
+                    assert!(got.is_nan(), "{sets:?} {name}: engine {got}, reference NaN");
+                    continue;
+                }
+                let d = rel(got, want);
+                if d > worst.0 {
+                    worst = (d, format!("{sets:?} {name}"));
+                }
+                assert!(
+                    d <= bound,
+                    "rtol {:e}: {sets:?} {name}: engine {got}, reference {want}, relative {d:.2e}",
+                    sim.rtol
+                );
+            }
+            let sign = |x: f64| {
+                if x > 0.0 {
+                    1
+                } else if x < 0.0 {
+                    -1
+                } else {
+                    0
+                }
+            };
+            assert_eq!(engine.initial_direction, sign(ref_first), "{sets:?} initial_direction");
+        }
+        eprintln!("rtol {:e}: largest relative difference {:.2e} ({})", sim.rtol, worst.0, worst.1);
+    }
+}
