@@ -134,8 +134,9 @@ fn events_agree_with_a_brute_force_solve_of_the_non_smooth_equation() {
     // Recoil locked, so the only discontinuities are the exit (on the grid)
     // and the gear's kinks. Across a kink RK4's local error drops to about
     // h²·k·|Δγ|/J per step, so with h = 1 µs over 0.1 s (a handful of
-    // crossings) the brute force is good to about 1e-7 relative on the
-    // angles and to a step on the free-play time: the agreement asked for.
+    // crossings) the brute force could be off by 1e-7 relative on the
+    // angles; measured it agrees to 7e-10 (the kinks' errors partly cancel)
+    // and to about a step on the free-play time. Asserted at 3e-9.
     let t_end = 0.1;
     for (up, down) in [(5e-4, 0.0), (2.5e-4, 2.5e-4)] {
         let g = gun(&[("recoil.model", "locked".into()), ("clearance_up", up.into()), ("clearance_down", down.into())]);
@@ -149,9 +150,9 @@ fn events_agree_with_a_brute_force_solve_of_the_non_smooth_equation() {
             rel(r.gamma_min, gmin),
             (r.t_free - t_free).abs()
         );
-        assert!(rel(r.gamma_exit, exit) < 1e-6, "exit {} vs {exit}", r.gamma_exit);
-        assert!(rel(r.gamma_max, gmax) < 1e-6, "max {} vs {gmax}", r.gamma_max);
-        assert!(rel(r.gamma_min, gmin) < 1e-6, "min {} vs {gmin}", r.gamma_min);
+        assert!(rel(r.gamma_exit, exit) < 3e-9, "exit {} vs {exit}", r.gamma_exit);
+        assert!(rel(r.gamma_max, gmax) < 3e-9, "max {} vs {gmax}", r.gamma_max);
+        assert!(rel(r.gamma_min, gmin) < 3e-9, "min {} vs {gmin}", r.gamma_min);
         assert_eq!(r.gear_engagements, engagements);
         assert!((r.t_free - t_free).abs() < 2e-6 * (engagements as f64 + 2.0), "t_free {} vs {t_free}", r.t_free);
         assert!(engagements >= 1);
@@ -175,8 +176,12 @@ fn the_reductions_converge_as_the_tolerance_tightens() {
     };
     let errors: Vec<f64> = [1e-6, 1e-8, 1e-10].iter().map(|&t| err(&at(t))).collect();
     eprintln!("largest relative difference from rtol 1e-12 at rtol 1e-6, 1e-8, 1e-10: {errors:?}");
-    assert!(errors[2] < errors[0], "{errors:?}");
-    assert!(errors[2] < 1e-6, "{errors:?}");
+    // The figures the model's documentation states (6e-7, 1.2e-8, 3.7e-10),
+    // each asserted with a margin of 3, and falling.
+    for (e, stated) in errors.iter().zip([5.9e-7, 1.24e-8, 3.7e-10]) {
+        assert!(*e <= 3.0 * stated, "{errors:?} against {stated:e}");
+    }
+    assert!(errors[0] > errors[1] && errors[1] > errors[2], "{errors:?}");
     for rtol in [1e-6, 1e-8, 1e-10] {
         assert_eq!(at(rtol).gear_engagements, reference.gear_engagements);
     }

@@ -89,10 +89,10 @@ fn check(sets: &[(&str, &str)]) {
     for &(t, got, want) in &exact {
         // Against the amplitude everywhere, pointwise wherever γ is not near
         // one of its zero crossings.
-        assert!((got - want).abs() <= 1e-9 * peak, "{sets:?} t = {t}: engine {got:e}, eq. 19 {want:e}, peak {peak:e}");
+        assert!((got - want).abs() <= 2e-11 * peak, "{sets:?} t = {t}: engine {got:e}, eq. 19 {want:e}, peak {peak:e}");
         if want.abs() >= 1e-3 * peak {
             pointwise += 1;
-            assert!(((got - want) / want).abs() <= 1e-9, "{sets:?} t = {t}: engine {got:e}, eq. 19 {want:e}");
+            assert!(((got - want) / want).abs() <= 2e-11, "{sets:?} t = {t}: engine {got:e}, eq. 19 {want:e}");
         }
     }
     assert!(pointwise >= 40, "{sets:?}: only {pointwise} probe times away from zero crossings");
