@@ -27,6 +27,8 @@ pub struct Reductions {
     pub t_first: f64,
     pub gamma_exit: f64,
     pub gamma_dot_exit: f64,
+    /// (N − 1)/(t_N − t_1) over the N local maxima of γ above the noise
+    /// floor atol + rtol·|γ|max (`docs/model.md`, section 5); NaN for N < 2.
     pub frequency_hz: f64,
     pub f_n0_hz: f64,
     pub f_d0_hz: f64,
@@ -176,6 +178,14 @@ impl GearStats {
 
 /// The extrema of one case's γ found so far, and how they become the
 /// extremum columns: shared by the single-case and the group reducer.
+///
+/// An extremum counts (for the frequency, the first extremum and the
+/// largest and smallest γ) only when its swing to the extremum before it or
+/// to the one after it (the start and the end of the interval standing in
+/// at the ends) is above the solution's noise floor, atol + rtol·|γ|max:
+/// below it the "vibration" is the integrator's own error (a decayed γ of
+/// 1e-14 rad wanders by that much). Deciding needs the next extremum, so
+/// each waits one extremum, in constant memory.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Extrema {
     max: (f64, f64),
@@ -185,10 +195,28 @@ pub(crate) struct Extrema {
     maxima: u64,
     t_first_max: f64,
     t_last_max: f64,
+    /// The tolerances the floor is made of.
+    atol: f64,
+    rtol: f64,
+    /// The largest |γ| seen so far, every value counted.
+    amp: f64,
+    /// γ at the last extremum (or the start), whatever it counted for.
+    anchor: f64,
+    /// The extremum waiting for its next swing, with its swing before it.
+    pending: Option<Pending>,
 }
 
-impl Default for Extrema {
-    fn default() -> Self {
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    t: f64,
+    gamma: f64,
+    is_max: bool,
+    swing_before: f64,
+}
+
+impl Extrema {
+    /// No extremum yet, with the floor of the tolerances `atol`, `rtol`.
+    pub(crate) fn new(atol: f64, rtol: f64) -> Self {
         Extrema {
             max: (f64::NEG_INFINITY, f64::NAN),
             min: (f64::INFINITY, f64::NAN),
@@ -196,7 +224,17 @@ impl Default for Extrema {
             maxima: 0,
             t_first_max: f64::NAN,
             t_last_max: f64::NAN,
+            atol,
+            rtol,
+            amp: 0.0,
+            anchor: f64::NAN,
+            pending: None,
         }
+    }
+
+    /// The noise floor of γ now: atol + rtol·|γ|max.
+    fn floor(&self) -> f64 {
+        self.atol + self.rtol * self.amp
     }
 }
 
@@ -239,6 +277,14 @@ pub(crate) fn bracket(
 impl Extrema {
     /// A value of γ that may be the largest or smallest (start, end).
     pub(crate) fn candidate(&mut self, t: f64, gamma: f64) {
+        if self.anchor.is_nan() {
+            self.anchor = gamma;
+        }
+        self.amp = self.amp.max(gamma.abs());
+        self.value(t, gamma);
+    }
+
+    fn value(&mut self, t: f64, gamma: f64) {
         if gamma > self.max.0 {
             self.max = (gamma, t);
         }
@@ -247,8 +293,36 @@ impl Extrema {
         }
     }
 
+    /// A local extremum of γ, in time order: it waits for the next one (or
+    /// the end) to tell whether it is above the noise floor.
     pub(crate) fn extremum(&mut self, t: f64, gamma: f64, is_max: bool) {
+        self.amp = self.amp.max(gamma.abs());
+        let anchor = if self.anchor.is_nan() { gamma } else { self.anchor };
+        let swing = (gamma - anchor).abs();
+        if let Some(p) = self.pending.take() {
+            self.decide(p, swing);
+        }
+        self.pending = Some(Pending { t, gamma, is_max, swing_before: swing });
+        self.anchor = gamma;
+    }
+
+    /// The end of the interval, γ there: the last extremum's swing after it,
+    /// and a candidate for the largest and smallest.
+    pub(crate) fn end(&mut self, t: f64, gamma: f64) {
         self.candidate(t, gamma);
+        if let Some(p) = self.pending.take() {
+            self.decide(p, (gamma - p.gamma).abs());
+        }
+    }
+
+    fn decide(&mut self, p: Pending, swing_after: f64) {
+        if p.swing_before.max(swing_after) > self.floor() {
+            self.count(p.t, p.gamma, p.is_max);
+        }
+    }
+
+    fn count(&mut self, t: f64, gamma: f64, is_max: bool) {
+        self.value(t, gamma);
         if self.first_extremum.is_none() {
             self.first_extremum = Some((t, gamma, is_max));
         }
@@ -375,7 +449,7 @@ impl Extrema {
 }
 
 /// The observer that computes [`Reductions`] in constant memory.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct Reducer {
     extrema: Extrema,
     /// Sign of γ̇ at the last point where it was non-zero (0 before any).
@@ -389,6 +463,20 @@ pub struct Reducer {
 }
 
 impl Reducer {
+    /// A reducer for a solve at `sim`'s tolerances (the extrema's noise
+    /// floor).
+    pub fn new(sim: &Simulation) -> Reducer {
+        Reducer {
+            extrema: Extrema::new(sim.atol, sim.rtol),
+            last_sign: 0.0,
+            exit: None,
+            recoil_stop: None,
+            locked: false,
+            search: false,
+            gear: GearStats::default(),
+        }
+    }
+
     /// The reductions, given the gun they were computed for.
     pub fn finish_for(&self, gun: &Gun, model: &Model) -> Reductions {
         self.extrema.reductions(
@@ -460,7 +548,7 @@ impl Observer for Reducer {
     }
 
     fn finish(&mut self, t: f64, y: &State) {
-        self.extrema.candidate(t, y[GAMMA]);
+        self.extrema.end(t, y[GAMMA]);
         self.gear.finish(t);
     }
 }
@@ -573,7 +661,7 @@ pub struct CaseResult {
 /// see the same solution.
 pub fn simulate(gun: &Gun, sim: &Simulation, extra: &mut [&mut dyn Observer]) -> Result<CaseResult, CaseError> {
     let model = Model::new(gun);
-    let mut reducer = Reducer::default();
+    let mut reducer = Reducer::new(sim);
     let run = {
         let mut observers: Vec<&mut dyn Observer> = Vec::with_capacity(1 + extra.len());
         observers.push(&mut reducer);

@@ -209,6 +209,8 @@ struct Ref {
     gamma_min: (f64, f64),
     first: Option<(f64, f64)>,
     maxima: Vec<f64>,
+    /// Every local extremum (t, γ, is a maximum), in time order.
+    extrema: Vec<(f64, f64, bool)>,
     gamma_exit: f64,
     gamma_dot_exit: f64,
     muzzle_velocity: f64,
@@ -308,6 +310,7 @@ fn solve(p: &P, t_end: f64) -> Ref {
                 if s0 > 0.0 {
                     r.maxima.push(te);
                 }
+                r.extrema.push((te, g, s0 > 0.0));
                 if g > r.gamma_max.0 {
                     r.gamma_max = (g, te);
                 }
@@ -490,4 +493,49 @@ fn the_engine_agrees_with_the_independent_reference_on_every_option() {
         }
         eprintln!("rtol {:e}: largest relative difference {:.2e} ({})", sim.rtol, worst.0, worst.1);
     }
+}
+
+/// The frequency from the maxima above the noise floor alone, as
+/// `docs/model.md` section 5 defines it: an extremum counts when its swing
+/// to the extremum before or after it (the start and the end standing in)
+/// exceeds atol + rtol·|γ|max.
+fn significant_frequency(r: &Ref, gamma0: f64, gamma_end: f64, atol: f64, rtol: f64) -> (f64, usize) {
+    let amp = r.extrema.iter().map(|e| e.1.abs()).fold(gamma0.abs().max(gamma_end.abs()), f64::max);
+    let floor = atol + rtol * amp;
+    let values: Vec<f64> =
+        std::iter::once(gamma0).chain(r.extrema.iter().map(|e| e.1)).chain(std::iter::once(gamma_end)).collect();
+    let maxima: Vec<f64> = r
+        .extrema
+        .iter()
+        .enumerate()
+        .filter(|(i, e)| {
+            e.2 && (values[*i + 1] - values[*i]).abs().max((values[*i + 2] - values[*i + 1]).abs()) > floor
+        })
+        .map(|(_, e)| e.0)
+        .collect();
+    let n = maxima.len();
+    ((n - 1) as f64 / (maxima[n - 1] - maxima[0]), n)
+}
+
+#[test]
+fn the_frequency_counts_only_maxima_above_the_noise_floor() {
+    // By t ≈ 3 s γ has decayed below atol; the extrema after that are the
+    // integrator's noise and must not change the frequency.
+    let sim = |t_end: f64| Simulation { t_end, ..Simulation::default() };
+    let at = |t_end: f64| simulate(&Gun::paper(), &sim(t_end), &mut []).unwrap().reductions.frequency_hz;
+    let (f5, f10, f20) = (at(5.0), at(10.0), at(20.0));
+    eprintln!("frequency_hz at t_end 5, 10, 20 s: {f5}, {f10}, {f20}; at 0.5 s {}", at(0.5));
+    assert_eq!((f5, f10), (f10, f20), "the noise's maxima count");
+    // The reference's maxima above the engine's floor give the same value.
+    let p = P::from_json(&spec::paper());
+    let r = solve(&p, 5.0);
+    let s = Simulation::default();
+    let (f_ref, n) = significant_frequency(&r, 0.0, 0.0, s.atol, s.rtol);
+    eprintln!("reference: {n} significant maxima of {}, {f_ref} Hz", r.maxima.len());
+    assert!(r.maxima.len() > n + 10, "the reference resolves maxima far below the floor");
+    // The last maxima counted stand barely above the floor, where γ is good
+    // to atol only, so their times are known to about 1e-5 s: 1e-5
+    // relative. One maximum more or fewer would move the value by about
+    // 5e-3 (the late periods are shorter, J having returned to J_k0).
+    assert!(rel(f5, f_ref) <= 1e-5, "engine {f5}, reference from its significant maxima {f_ref}");
 }

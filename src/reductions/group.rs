@@ -38,9 +38,10 @@ pub struct GroupReducer {
 }
 
 impl GroupReducer {
-    pub fn new(lanes: usize) -> GroupReducer {
+    /// A reducer for `lanes` cases solved at `sim`'s tolerances.
+    pub fn new(lanes: usize, sim: &solve::Simulation) -> GroupReducer {
         GroupReducer {
-            extrema: vec![Extrema::default(); lanes],
+            extrema: vec![Extrema::new(sim.atol, sim.rtol); lanes],
             last_sign: vec![0.0; lanes],
             search: vec![false; lanes],
             any_search: false,
@@ -210,7 +211,7 @@ impl GroupObserver for GroupReducer {
 
     fn finish(&mut self, t: f64, y: &Lanes) {
         for l in 0..y.lanes() {
-            self.extrema[l].candidate(t, y.comp(L_GAMMA)[l]);
+            self.extrema[l].end(t, y.comp(L_GAMMA)[l]);
         }
     }
 }
@@ -296,7 +297,7 @@ pub fn reduce_group(
     sim: &solve::Simulation,
     extra: &mut [&mut dyn GroupObserver],
 ) -> Result<(GroupReducer, Run), GroupError> {
-    let mut reducer = GroupReducer::new(group.len());
+    let mut reducer = GroupReducer::new(group.len(), sim);
     let run = {
         let mut observers: Vec<&mut dyn GroupObserver> = Vec::with_capacity(1 + extra.len());
         observers.push(&mut reducer);
