@@ -195,5 +195,13 @@ fn negative_or_non_finite_clearances_are_bad_input() {
         let e = Gun::from_json(&j).unwrap_err().to_string();
         assert!(e.contains(k) && e.contains("≥ 0"), "{e}");
     }
+    // JSON has no NaN or infinity: they come from `--set`, and are refused
+    // there with the field named, before any solve.
+    for k in ["clearance_up", "clearance_down"] {
+        for v in ["inf", "-inf", "nan", "1e400"] {
+            let e = spec::parse_value(k, v).map(|_| ()).unwrap_err().to_string();
+            assert!(e.contains(k) && e.contains("non-finite") && e.contains(v), "{k}={v}: {e}");
+        }
+    }
     let _ = GAMMA_DOT;
 }

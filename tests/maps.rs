@@ -52,6 +52,27 @@ fn maps_aggregate_like_rank_and_carry_the_overlays() {
     let dir_map = build(&res, &Options { metric: "initial_direction".into(), ..opts.clone() }).unwrap();
     assert!(dir_map.discrete);
     assert!(dir_map.panels.iter().all(|p| p.z.iter().flatten().all(|v| *v == 1.0 || *v == -1.0)));
+    // The same in both k: each (e, d) cell's two cases share their
+    // direction, and the cell is it (so "worst" over k merges nothing).
+    let direction = common::col_i64(&cases, "initial_direction");
+    let k = col_f64(&cases, "k");
+    for (pi, p) in dir_map.panels.iter().enumerate() {
+        let name = ["paper", "gas_momentum"][pi];
+        for (j, &y) in p.ys.iter().enumerate() {
+            for (i, &x) in p.xs.iter().enumerate() {
+                let of = |kk: f64| {
+                    (0..cases.height())
+                        .find(|&r| {
+                            bm[r].as_deref() == Some(name) && e[r] == Some(x) && d[r] == Some(y) && k[r] == Some(kk)
+                        })
+                        .map(|r| direction[r].unwrap() as f64)
+                        .unwrap()
+                };
+                assert_eq!(of(1.6e7), of(2.0e7), "{name} ({x}, {y}): the direction differs with k");
+                assert_eq!(p.z[j][i], of(1.6e7), "{name} ({x}, {y})");
+            }
+        }
+    }
     // Overlays: the boundary in d, the ranking's best layout and Pareto set.
     let b =
         backlash().arg("boundary").arg(&study).args(["--axis", "d", "-o"]).arg(dir.path().join("b")).output().unwrap();

@@ -158,6 +158,32 @@ fn a_failed_case_is_a_row_and_the_study_goes_on() {
     assert!(gmax[0].is_some() && gmax[1].is_none() && gmax[2].is_some());
 }
 
+#[test]
+fn a_step_limit_failure_fails_its_case_in_simulate_and_in_run() {
+    // A gear 5 × 10^4 times stiffer than a gun's, resolved to atol 1e-22:
+    // the integrator needs more than its 10^6 steps. simulate exits 3 naming
+    // t and J; in a run the case is a failed row with the same reason and
+    // the other case is solved.
+    let o = backlash().args(["simulate", "--set", "k=1e15", "--atol", "1e-22", "--rtol", "1e-12"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(err.contains("more than 1000000 steps before t = ") && err.contains("J = "), "{err}");
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(
+        dir.path(),
+        "s",
+        r#"{"name": "s", "grid": {"k": [1.8e7, 1e15]}, "simulation": {"atol": 1e-22, "rtol": 1e-12, "t_end": 0.3}}"#,
+    );
+    let out = dir.path().join("out");
+    let o = run(&study, &out, &[]);
+    assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stderr));
+    let df = read(&out.join("s/cases.parquet")).unwrap();
+    assert_eq!(col_str(&df, "status"), [Some("ok".into()), Some("failed".into())]);
+    let e = col_str(&df, "error");
+    assert!(e[0].is_none() && e[1].as_ref().unwrap().starts_with("more than 1000000 steps before t = "), "{e:?}");
+    assert!(col_f64(&df, "gamma_max")[0].is_some());
+}
+
 fn assert_bad_study(text: &str, key: &str) {
     let dir = tempfile::tempdir().unwrap();
     let study = write_study(dir.path(), "bad", text);

@@ -321,9 +321,20 @@ fn sobol_indices_of_closed_form_metrics() {
             assert!((gt - st).abs() < 0.03 && (gt - st).abs() < 3.0 * ct, "ST of c for {p}: {gt} ± {ct}, exact {st}");
             assert_eq!(r["n_used"], 2048);
         }
-        // The displacement indices: d and e matter, the indices are fractions.
-        let d = get(bm, "abs_max", "d")["ST"].as_f64().unwrap();
-        assert!(d > 0.1 && d < 1.2, "{d}");
+        // The displacement indices: d and e matter, and the indices obey
+        // what any variance decomposition must, within their confidence:
+        // 0 ≤ S1 ≤ ST ≤ 1 for each, Σ S1 ≤ 1 ≤ Σ ST.
+        let (mut sum_s1, mut sum_st, mut slack) = (0.0, 0.0, 0.0);
+        for p in ["k", "zeta", "e", "d"] {
+            let r = get(bm, "abs_max", p);
+            let f = |k: &str| r[k].as_f64().unwrap();
+            let (s1, c1, st, ct) = (f("S1"), f("S1_conf"), f("ST"), f("ST_conf"));
+            assert!(s1 >= -3.0 * c1 && s1 <= st + 3.0 * (c1 + ct) && st <= 1.0 + 3.0 * ct, "{bm} abs_max {p}: {r}");
+            (sum_s1, sum_st, slack) = (sum_s1 + s1, sum_st + st, slack + 3.0 * (c1 + ct));
+        }
+        assert!(sum_s1 <= 1.0 + slack && sum_st >= 1.0 - slack, "{bm} abs_max: Σ S1 {sum_s1}, Σ ST {sum_st}");
+        let st_d = get(bm, "abs_max", "d")["ST"].as_f64().unwrap();
+        assert!(st_d > 0.1, "{bm} abs_max: ST of d {st_d}: the offset d drives the amplitude");
     }
     // Second order: S2(k, ζ) of c is what the first orders leave, 1 − S1_k − S1_ζ.
     let pairs = v["pairs"].as_array().unwrap();
@@ -539,4 +550,76 @@ fn stats_quantiles_and_limit_breaks_from_the_table() {
     let o = backlash().arg("sensitivity").arg(&results).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("backlash stats"));
+}
+
+#[test]
+fn sensitivity_seed_and_confidence_do_what_they_say_and_an_incomplete_design_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(dir.path(), "salt", SALTELLI);
+    let out = dir.path().join("out");
+    assert!(run(&study, &out, &[]).status.success());
+    let results = out.join("salt");
+    let json = |args: &[&str]| -> Vec<Value> {
+        let o = backlash()
+            .arg("sensitivity")
+            .arg(&results)
+            .args(["--metric", "abs_max", "--json"])
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+        v["rows"].as_array().unwrap().clone()
+    };
+    let f = |r: &Value, k: &str| r[k].as_f64().unwrap();
+    // The same seed, the same numbers; another seed, the same indices with
+    // other bootstrap half-widths.
+    let a = json(&["--seed", "3", "--bootstrap", "300"]);
+    assert_eq!(a, json(&["--seed", "3", "--bootstrap", "300"]));
+    let b = json(&["--seed", "4", "--bootstrap", "300"]);
+    assert!(a.iter().zip(&b).all(|(x, y)| f(x, "S1") == f(y, "S1") && f(x, "ST") == f(y, "ST")));
+    assert!(a.iter().zip(&b).any(|(x, y)| f(x, "S1_conf") != f(y, "S1_conf")));
+    // --confidence scales the half-widths by the normal quantiles' ratio,
+    // z(0.75)/z(0.975), on the same bootstrap.
+    let half = json(&["--seed", "3", "--bootstrap", "300", "--confidence", "0.5"]);
+    let ratio = 0.6744897501960817 / 1.959963984540054;
+    for (x, y) in a.iter().zip(&half) {
+        for k in ["S1_conf", "ST_conf"] {
+            assert!(
+                (f(y, k) - ratio * f(x, k)).abs() <= 1e-12 * f(x, k).max(1e-300),
+                "{k}: {} vs {}",
+                f(y, k),
+                f(x, k)
+            );
+        }
+    }
+    // Bad options are bad input.
+    for (args, says) in [
+        (&["--confidence", "1.5"][..], "--confidence must be between 0 and 1"),
+        (&["--metric", ""][..], "--metric needs at least one metric"),
+    ] {
+        let o = backlash().arg("sensitivity").arg(&results).args(args).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(String::from_utf8_lossy(&o.stderr).contains(says), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    // A cases table missing one AB case of a base row is not a Saltelli
+    // design: refused, naming the role, not analysed with the row skipped.
+    let table = results.join("cases.parquet");
+    let meta: Vec<(String, String)> = backlash::output::parquet::read_metadata(&table)
+        .unwrap()
+        .into_iter()
+        .filter(|(k, _)| k != "ARROW:schema")
+        .collect();
+    let df = read(&table).unwrap();
+    let roles = col_str(&df, "sample_role");
+    let drop = roles.iter().position(|r| r.as_deref() == Some("AB:k")).unwrap();
+    let keep: Vec<bool> = (0..df.height()).map(|i| i != drop).collect();
+    let df = df.filter(&keep.into_iter().collect::<polars::prelude::BooleanChunked>()).unwrap();
+    let mut w = backlash::output::parquet::TableWriter::create(&table, meta).unwrap();
+    w.write(&df).unwrap();
+    w.finish(df.clear()).unwrap();
+    let o = backlash().arg("sensitivity").arg(&results).args(["--metric", "abs_max"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("has no `AB:k` case") && err.contains("not a whole Saltelli design"), "{err}");
 }
