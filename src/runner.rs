@@ -593,8 +593,9 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
         Some(s) => format!("study `{}`, shard {}", plan.name, s.name()),
         None => format!("study `{}`", plan.name),
     };
-    let _lock = crate::output::lock::FolderLock::acquire(&work.dir, &what)?;
+    // A run that cannot fit is refused before anything is created.
     crate::budget::check_space(plan, work.range.end - work.range.start, &opts.out_dir)?;
+    let _lock = crate::output::lock::FolderLock::acquire(&work.dir, &what)?;
     let done = match work.start(plan, opts.resume)? {
         Start::Complete => return completed(plan, &work),
         Start::Fresh => vec![false; work.chunks().len()],

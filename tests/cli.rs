@@ -582,3 +582,30 @@ fn slurm_refuses_zero_cpus_or_shards_and_writes_nothing() {
         assert!(!dir.path().join("fig2_stiffness").exists(), "{args:?} wrote scripts");
     }
 }
+
+#[test]
+fn bench_times_the_solver_and_reports_its_accuracy() {
+    // One pass of each mode: the case set is solved (its steps and
+    // evaluations counted) and checked against a tighter solve.
+    let o = ok(backlash().args(["bench", "--repeat", "1"]));
+    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    let line = text.lines().find(|l| l.starts_with("median ")).unwrap_or_else(|| panic!("{text}"));
+    assert!(line.contains("µs per case") && line.contains("steps and") && line.contains("f evals per case"), "{line}");
+    let worst: f64 =
+        line.split("worst reduction error ").nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap();
+    assert!(worst > 0.0 && worst < 1e-7, "{line}");
+    let o = ok(backlash().args(["bench", "--repeat", "1", "--batched"]));
+    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    assert!(text.contains("256 cases (k × ζ × e × d)"), "{text}");
+    let line = text.lines().find(|l| l.starts_with("median ")).unwrap_or_else(|| panic!("{text}"));
+    let diff: f64 = line
+        .split("largest difference from the single-case path ")
+        .nth(1)
+        .unwrap()
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(diff < 1e-6, "{line}");
+}

@@ -375,3 +375,40 @@ fn slurm_scripts_run_each_shard_and_then_the_merge() {
     let o = backlash().args(["slurm"]).arg(&study).args(["--shards", "0"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn a_run_larger_than_the_free_space_is_refused_before_anything_is_written() {
+    // 10^6 cases with series at 10 µs: some 5·10^10 series rows, terabytes,
+    // more than any test machine has free. Refused at once (exit 2) with the
+    // size, the free space and the fix; no folder is created.
+    let dir = tempfile::tempdir().unwrap();
+    let study = write_study(
+        dir.path(),
+        "big",
+        r#"{"name": "big", "grid": {"k": {"linspace": [1.2e7, 3e7, 1000]}, "zeta": {"linspace": [0.05, 0.3, 1000]}},
+            "series": {"dt": 1e-5}}"#,
+    );
+    let out = dir.path().join("out");
+    let free = backlash::budget::free_bytes(dir.path()).expect("statvfs answers here");
+    if free > 2.4e12 {
+        // (The run would fit: only the check itself below is tested here.)
+        eprintln!("{free:e} bytes free: more than the run needs, its refusal is not tried");
+    } else {
+        refused(&study, &out);
+    }
+    // And the check itself: more than the free space is refused, less is not.
+    assert!(backlash::budget::check_free(free * 2.0 + 1e9, dir.path(), "x").is_err());
+    assert!(backlash::budget::check_free(1.0, dir.path(), "x").is_ok());
+}
+
+fn refused(study: &Path, out: &Path) {
+    let o = run(study, out, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("50001000000 series rows") && err.contains("TB, more than the") && err.contains("free at"),
+        "{err}"
+    );
+    assert!(err.contains("ask for less"), "{err}");
+    assert!(!out.exists(), "a refused run created {}", out.display());
+}

@@ -67,7 +67,9 @@ mod tests {
     fn effects(f: impl Fn(&[f64]) -> f64, d: usize, n: u32) -> Vec<Vec<f64>> {
         let design =
             generate(&Settings { kind: Kind::Morris { levels: 4 }, n, dims: d, seed: 5, scramble: false }).unwrap();
-        let delta = morris_delta(4);
+        // p/(2(p − 1)) for p = 4 levels, written out.
+        let delta = 2.0 / 3.0;
+        assert_eq!(morris_delta(4), delta);
         let mut trajectories = vec![Vec::new(); n as usize];
         for r in 0..design.rows() {
             if let Role::Move(i) = design.roles[r] {

@@ -83,9 +83,25 @@ mod tests {
         // (0.05236, 0.36041).
         let (lo, hi) = wilson(3, 20, 1.959963984540054);
         assert!((lo - 0.05236).abs() < 1e-4 && (hi - 0.36041).abs() < 1e-4, "{lo} {hi}");
+        // The bounds are the two π with (p − π)² = z²·π(1 − π)/n: solved
+        // here as that quadratic, a second way to the same numbers.
+        for (k, n, z) in [(3usize, 20usize, 1.959963984540054), (1, 7, 1.0), (17, 400, 2.5758293035489), (9, 10, 1.96)]
+        {
+            let (p, nf, z2) = (k as f64 / n as f64, n as f64, z * z);
+            // (1 + z²/n)·π² − (2p + z²/n)·π + p² = 0
+            let (a, b, c) = (1.0 + z2 / nf, -(2.0 * p + z2 / nf), p * p);
+            let root = (b * b - 4.0 * a * c).sqrt();
+            let (want_lo, want_hi) = ((-b - root) / (2.0 * a), (-b + root) / (2.0 * a));
+            let (lo, hi) = wilson(k, n, z);
+            assert!(
+                (lo - want_lo).abs() < 1e-14 && (hi - want_hi).abs() < 1e-14,
+                "{k}/{n}: ({lo}, {hi}) vs ({want_lo}, {want_hi})"
+            );
+        }
+        // No success: 0 and z²/(n + z²) exactly; all: 1.
         let (lo, hi) = wilson(0, 50, 1.96);
         assert_eq!(lo, 0.0);
+        assert!((hi - 1.96f64.powi(2) / (50.0 + 1.96f64.powi(2))).abs() < 1e-15, "{hi}");
         assert_eq!(wilson(300, 300, 1.96).1, 1.0);
-        assert!(hi > 0.0 && hi < 0.1);
     }
 }

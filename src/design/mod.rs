@@ -291,7 +291,9 @@ mod tests {
     #[test]
     fn morris_moves_each_parameter_once_by_delta() {
         let d = generate(&settings(Kind::Morris { levels: 4 }, 20, 5)).unwrap();
-        let delta = morris_delta(4);
+        // p/(2(p − 1)) for p = 4 levels, written out.
+        let delta = 2.0 / 3.0;
+        assert_eq!(morris_delta(4), delta);
         for r in 0..20 {
             let rows = r * 6;
             assert_eq!(d.roles[rows], Role::Base);
