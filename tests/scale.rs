@@ -412,3 +412,63 @@ fn refused(study: &Path, out: &Path) {
     assert!(err.contains("ask for less"), "{err}");
     assert!(!out.exists(), "a refused run created {}", out.display());
 }
+
+#[test]
+fn slurm_submit_parses_the_job_ids_chains_the_merge_and_reports_sbatch_s_failures() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let study = Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/fig2_stiffness.json");
+    // A stand-in sbatch: logs its arguments and answers as $FAKE_SBATCH says.
+    let bin = dir.path().join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let log = dir.path().join("sbatch.log");
+    let script = format!(
+        r#"#!/bin/sh
+echo "$*" >> '{log}'
+n=$(wc -l < '{log}')
+case "$FAKE_SBATCH" in
+  ok) if [ "$n" = 1 ]; then echo "4242;backlash-ci"; else echo "4243"; fi ;;
+  fail) echo "sbatch: error: Batch job submission failed: Invalid account" >&2; exit 1 ;;
+  garbage) echo "Submitted batch job 12" ;;
+esac
+"#,
+        log = log.display()
+    );
+    std::fs::write(bin.join("sbatch"), script).unwrap();
+    std::fs::set_permissions(bin.join("sbatch"), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default());
+    let submit = |mode: &str, path: &str| {
+        let _ = std::fs::remove_file(&log);
+        let out = dir.path().join(format!("out-{mode}"));
+        backlash()
+            .arg("slurm")
+            .arg(&study)
+            .args(["--shards", "2", "--submit", "-o"])
+            .arg(&out)
+            .env("FAKE_SBATCH", mode)
+            .env("PATH", path)
+            .output()
+            .unwrap()
+    };
+    let o = submit("ok", &path);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.contains("submitted array job 4242 and merge job 4243"), "{text}");
+    let calls = std::fs::read_to_string(&log).unwrap();
+    let calls: Vec<&str> = calls.lines().collect();
+    assert_eq!(calls.len(), 2, "{calls:?}");
+    assert!(calls[0].starts_with("--parsable ") && calls[0].ends_with("/slurm/array.sbatch"), "{calls:?}");
+    assert!(calls[1].starts_with("--parsable --dependency=afterok:4242 ") && calls[1].ends_with("/slurm/merge.sbatch"));
+    // sbatch's refusal is passed on; so is an answer that is no job id.
+    let o = submit("fail", &path);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("failed: sbatch: error: Batch job submission failed: Invalid account"), "{err}");
+    let o = submit("garbage", &path);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("printed `Submitted batch job 12`, not a job id"), "{err}");
+    // No sbatch at all: said, and the scripts are still written.
+    let o = submit("none", bin.join("nothing-here").to_str().unwrap());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("cannot run `sbatch`"), "{err}");
+    assert!(dir.path().join("out-none/fig2_stiffness/slurm/array.sbatch").exists());
+}
