@@ -102,7 +102,12 @@ fn maps_aggregate_like_rank_and_carry_the_overlays() {
             let text = String::from_utf8(bytes).unwrap();
             assert!(text.contains("bore_moment = paper") && text.contains("mrad"), "labelled panels and colour bar");
         } else {
+            // A whole PNG of the map's size: two 560 × 480 panels and the
+            // 110 px key (the IHDR chunk's width and height), ending in IEND.
             assert_eq!(&bytes[1..4], b"PNG");
+            let be = |i: usize| u32::from_be_bytes(bytes[i..i + 4].try_into().unwrap());
+            assert_eq!((&bytes[12..16], be(16), be(20)), (&b"IHDR"[..], 2 * 560 + 110, 480));
+            assert_eq!(&bytes[bytes.len() - 8..bytes.len() - 4], b"IEND");
         }
     }
     let o = backlash().arg("plot").arg(&res).args(["--map", "e,d"]).output().unwrap();

@@ -225,7 +225,18 @@ fn plot_draws_any_study_with_series() {
     let png = dir.path().join("p.png");
     let o = backlash().arg("plot").arg(out.join("s")).args(["--color", "zeta", "-o"]).arg(&png).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
+    // A whole PNG of the figure's laid-out size (IHDR), ending in IEND.
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..4], b"\x89PNG");
+    let fig = backlash::plot::series::figure(
+        &out.join("s"),
+        &backlash::plot::series::Options { color: Some("zeta".into()), ..Default::default() },
+    )
+    .unwrap();
+    let size = backlash::plot::render::layout(&fig).size;
+    let be = |i: usize| u32::from_be_bytes(bytes[i..i + 4].try_into().unwrap());
+    assert_eq!((&bytes[12..16], be(16), be(20)), (&b"IHDR"[..], size.0, size.1));
+    assert_eq!(&bytes[bytes.len() - 8..bytes.len() - 4], b"IEND");
     let o = backlash().arg("plot").arg(out.join("s")).output().unwrap();
     assert!(o.status.success());
     let svg = std::fs::read_to_string(out.join("s/plot.svg")).unwrap();

@@ -347,6 +347,17 @@ fn sobol_indices_of_closed_form_metrics() {
     for f in ["sensitivity.parquet", "sensitivity_s2.parquet", "sensitivity.svg", "sensitivity.png"] {
         assert!(results.join(f).exists(), "{f}");
     }
+    // The figure: a chart per formulation and metric, titled with its base
+    // rows, each parameter a category, S1 and ST in the legend.
+    let svg = std::fs::read_to_string(results.join("sensitivity.svg")).unwrap();
+    for bm in ["paper", "gas_momentum"] {
+        for m in ["c", "f_n0_hz", "abs_max"] {
+            assert!(svg.contains(&format!("{m} — bore_moment = {bm} (2048 used)")), "no chart of {m}, {bm}");
+        }
+    }
+    for needle in ["zeta", "S1 (first order)", "ST (total)", "(95 % confidence)"] {
+        assert!(svg.contains(needle), "{needle:?}");
+    }
     let t = read(&results.join("sensitivity.parquet")).unwrap();
     let names: Vec<String> = t.get_column_names().iter().map(|s| s.to_string()).collect();
     assert_eq!(names, ["bore_moment", "metric", "param", "S1", "S1_conf", "ST", "ST_conf", "n_used", "n_dropped"]);
@@ -499,7 +510,19 @@ fn stats_quantiles_and_limit_breaks_from_the_table() {
         assert_eq!(r["n_break"], broken, "{r}");
         let f = broken as f64 / 300.0;
         assert_eq!(r["break_fraction"].as_f64().unwrap(), f);
-        assert!(r["break_lo"].as_f64().unwrap() <= f && f <= r["break_hi"].as_f64().unwrap());
+        // The 95 % Wilson interval: the roots of (f − π)² = z²·π(1 − π)/n.
+        let (n, z2) = (300.0, 1.959963984540054f64.powi(2));
+        let (a, b, c) = (1.0 + z2 / n, -(2.0 * f + z2 / n), f * f);
+        let root = (b * b - 4.0 * a * c).sqrt();
+        // (At 0 and n breaks, the roots are 0 and z²/(n + z²), n/(n + z²) and
+        // 1, written out: the quadratic loses digits there.)
+        let (lo, hi) = match broken {
+            0 => (0.0, z2 / (n + z2)),
+            300 => (n / (n + z2), 1.0),
+            _ => ((-b - root) / (2.0 * a), (-b + root) / (2.0 * a)),
+        };
+        assert!((r["break_lo"].as_f64().unwrap() - lo).abs() < 1e-14, "{r}: lo {lo}");
+        assert!((r["break_hi"].as_f64().unwrap() - hi).abs() < 1e-14, "{r}: hi {hi}");
     }
     for f in ["stats.parquet", "stats.svg", "stats.png"] {
         assert!(results.join(f).exists(), "{f}");

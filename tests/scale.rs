@@ -462,7 +462,10 @@ esac
     // sbatch's refusal is passed on; so is an answer that is no job id.
     let o = submit("fail", &path);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("failed: sbatch: error: Batch job submission failed: Invalid account"), "{err}");
+    assert!(
+        !o.status.success() && err.contains("failed: sbatch: error: Batch job submission failed: Invalid account"),
+        "{err}"
+    );
     let o = submit("garbage", &path);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("printed `Submitted batch job 12`, not a job id"), "{err}");
