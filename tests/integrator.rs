@@ -444,3 +444,32 @@ fn propagated_solution_converges_at_order_8_on_nonlinear_problems() {
     eprintln!("the wrong digit is seen by {caught:?}");
     assert!(caught[0].1 && caught[2].1, "a wrong tableau digit passes: {caught:?}");
 }
+
+/// `HINIT` of `dop853.f`, written out for a linear problem y' = a·y: the
+/// first step the stepper takes.
+#[test]
+fn the_first_step_is_dop853_f_s_initial_step() {
+    let a = -1.3;
+    let y0 = S4::new(1.0, -0.5, 0.25, 2.0);
+    let (tol, x_end) = (1e-6, 10.0);
+    let f = |y: &S4| y * a;
+    // Its sums over the components (the norms are not divided by n).
+    let sk = y0.map(|v| tol + tol * v.abs());
+    let f0 = f(&y0);
+    let dnf: f64 = (0..4).map(|i| (f0[i] / sk[i]).powi(2)).sum();
+    let dny: f64 = (0..4).map(|i| (y0[i] / sk[i]).powi(2)).sum();
+    let h = if dnf <= 1e-10 || dny <= 1e-10 { 1e-6 } else { (dny / dnf).sqrt() * 0.01 }.min(x_end);
+    let f1 = f(&(y0 + f0 * h));
+    let der2 = (0..4).map(|i| ((f1[i] - f0[i]) / sk[i]).powi(2)).sum::<f64>().sqrt() / h;
+    let der12 = der2.abs().max(dnf.sqrt());
+    let h1 = if der12 <= 1e-15 { (h * 1e-3).max(1e-6) } else { (0.01 / der12).powf(1.0 / 8.0) };
+    let want = (100.0 * h).min(h1).min(x_end);
+    assert!(h1 < 100.0 * h, "the test must reach the h1 branch, where sums and means differ");
+    let mut sys = |_t: f64, y: &S4| f(y);
+    let settings = Settings { rtol: tol, atol: tol, ..Settings::default() };
+    let mut rk: Rk<4> = Rk::new(&DOP853, settings);
+    rk.restart(&mut sys, 0.0, y0, x_end).unwrap();
+    rk.step(&mut sys, x_end).unwrap();
+    assert_eq!(rk.stats().rejected, 0);
+    assert!((rk.t() - want).abs() <= 1e-15 * want, "first step {}, dop853.f's HINIT {want}", rk.t());
+}
