@@ -2,7 +2,9 @@
 //! starting from rest, γ first moves the way γ̈(0+) points, so on cases a
 //! hair's breadth either side of the d where γ̈(0+) changes sign,
 //! `initial_direction` must be that sign, even when the first extremum is a
-//! dip of 1e-15 rad a few microseconds after t = 0.
+//! dip of 1e-15 rad a few microseconds after t = 0 (or, 1e-8 m from the
+//! reversal, of 1e-27 rad within a nanosecond): far below the noise floor,
+//! yet counted, its swing to the next extremum being the vibration's.
 
 use backlash::gun::{BoreMoment, Gun};
 use backlash::model::{Model, GAMMA_DOT};
@@ -42,6 +44,7 @@ fn reversal(e: f64, bore: BoreMoment, mut lo: f64, mut hi: f64) -> f64 {
 fn initial_direction_is_the_sign_of_the_initial_acceleration_next_to_a_reversal() {
     let sim = Simulation::default();
     let mut checked = 0;
+    let mut dips = 0;
     let mut formulations = Vec::new();
     for bore in [BoreMoment::Paper, BoreMoment::GasMomentum] {
         for e in [0.015, 0.03, 0.06] {
@@ -81,9 +84,27 @@ fn initial_direction_is_the_sign_of_the_initial_acceleration_next_to_a_reversal(
             let g = gun(e, d0 + 1e-5, bore);
             let r = simulate(&g, &sim, &mut []).unwrap().reductions;
             assert!(r.gamma_first.abs() < 1e-9 && r.t_first < 1e-3, "{:e} at {:e} s", r.gamma_first, r.t_first);
+            // Closer still, on the side where γ̈(0+) points against the
+            // motion that follows, the first extremum is a dip far below the
+            // noise floor (atol 1e-12) within microseconds; it still counts,
+            // because its swing to the next extremum is the vibration's.
+            let mut here = 0;
+            for off in [1e-7, -1e-7, 1e-8, -1e-8] {
+                let g = gun(e, d0 + off, bore);
+                let want = gamma_ddot0(&g).signum() as i32;
+                let r = simulate(&g, &sim, &mut []).unwrap().reductions;
+                eprintln!("{bore:?} e = {e}, {off:+e} m: first extremum {:e} rad at {:e} s", r.gamma_first, r.t_first);
+                assert_eq!(r.initial_direction, want, "{bore:?} e = {e}, {off:+e} m from the reversal");
+                if r.gamma_first.abs() < 1e-12 && r.t_first < 1e-5 {
+                    here += 1;
+                }
+            }
+            assert!(here >= 2, "{bore:?} e = {e}: no microsecond dip next to the reversal");
+            dips += here;
         }
     }
     assert!(checked >= 60, "only {checked} cases next to a reversal");
+    assert!(dips >= 8, "only {dips} dips");
     assert_eq!(formulations.len(), 2, "a reversal under both formulations");
 }
 
