@@ -5,14 +5,13 @@
 //! after, every phase boundary (recoil start and end, return to battery, the
 //! gear's flanks) located by bisection on the step length and stepped onto
 //! exactly, extrema as roots of γ̇ located the same way. The engine's
-//! reductions must agree within 1e-7 relative on the default gun and 13
+//! reductions must agree within 1e-7 relative on the default gun and 15
 //! variants covering both formulations, the three `projectile_inertia`
-//! readings, the locked gun, ΔM, offsets of both signs, x_R0 and x_p0, a
-//! moving start, other φ, ζ0 and k, and gear clearance; the reference itself
+//! readings, the locked gun, a tabulated recoil force, ΔM, offsets of both
+//! signs, x_R0 and x_p0, a moving start, other φ, ζ0 and k, and gear
+//! clearance; the reference itself
 //! meets the specification's sanity values at 1e-7.
 //!
-//! (The tabulated recoil law is not in the reference: its phases with a
-//! table are not specified in `docs/model.md` beyond M·V̇ = F − F_R.)
 
 use backlash::gun::{spec, Gun};
 use backlash::reductions::simulate;
@@ -30,7 +29,31 @@ type Y = [f64; 6];
 #[derive(Debug, Clone, Copy)]
 enum Recoil {
     Locked,
-    Hydraulic { f0: f64, kf: f64, ft: f64, kb: f64, kcb: f64 },
+    Hydraulic {
+        f0: f64,
+        kf: f64,
+        ft: f64,
+        kb: f64,
+        kcb: f64,
+    },
+    /// F_R(t) at the nodes (t_i, F_i), linear between, constant beyond.
+    Table {
+        t: &'static [f64],
+        f: &'static [f64],
+    },
+}
+
+/// F_R(t) of a table.
+fn table_at(t: &[f64], f: &[f64], x: f64) -> f64 {
+    if x <= t[0] {
+        return f[0];
+    }
+    for i in 0..t.len() - 1 {
+        if x <= t[i + 1] {
+            return f[i] + (f[i + 1] - f[i]) * (x - t[i]) / (t[i + 1] - t[i]);
+        }
+    }
+    f[f.len() - 1]
 }
 
 /// The inputs, read from the resolved gun JSON.
@@ -77,6 +100,12 @@ impl P {
                 let g = |k: &str| r[k].as_f64().unwrap();
                 Recoil::Hydraulic { f0: g("F_f0"), kf: g("k_f"), ft: g("F_T"), kb: g("K_b"), kcb: g("K_cb") }
             }
+            "table" => {
+                let nums = |k: &str| -> &'static [f64] {
+                    Box::leak(r[k].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect::<Vec<_>>().into())
+                };
+                Recoil::Table { t: nums("t"), f: nums("F_R") }
+            }
             other => panic!("the reference has no {other} recoil"),
         };
         P {
@@ -122,10 +151,11 @@ impl P {
         }
     }
 
-    /// What the recoiling part must overcome to leave battery.
-    fn threshold(&self) -> f64 {
+    /// What the recoiling part must overcome to leave battery at t.
+    fn threshold(&self, t: f64) -> f64 {
         match self.recoil {
             Recoil::Hydraulic { f0, ft, .. } => f0 + ft - self.mr * self.g * self.phi.sin(),
+            Recoil::Table { t: tn, f } => table_at(tn, f, t),
             Recoil::Locked => f64::INFINITY,
         }
     }
@@ -155,6 +185,7 @@ fn rhs(p: &P, t: f64, y: &Y, bore: bool, phase: Phase) -> Y {
             let fr = f0 + kf * y[X] - kcb * y[VX] * y[VX] - ft - p.mr * p.g * sin;
             (y[VX], (f - fr) / p.mr)
         }
+        (Phase::Recoil | Phase::Counter, Recoil::Table { t: tn, f: fr }) => (y[VX], (f - table_at(tn, fr, t)) / p.mr),
         _ => (0.0, 0.0),
     };
     let xp = p.xp0 + y[2];
@@ -221,7 +252,7 @@ struct Ref {
 /// phase's own, and the gear's two flanks.
 fn events(p: &P, t: f64, y: &Y, bore: bool, phase: Phase) -> [f64; 3] {
     let recoil = match phase {
-        Phase::Waiting => p.force(t, bore) - p.threshold(),
+        Phase::Waiting => p.force(t, bore) - p.threshold(t),
         Phase::Recoil => y[VX],
         Phase::Counter => y[X],
         Phase::Home => 1.0,
@@ -255,7 +286,7 @@ fn solve(p: &P, t_end: f64) -> Ref {
     let mut y: Y = [p.gamma0, p.gamma_dot0, 0.0, 0.0, 0.0, 0.0];
     let mut phase = match p.recoil {
         Recoil::Locked => Phase::Home,
-        _ if p.force(0.0, true) > p.threshold() => Phase::Recoil,
+        _ if p.force(0.0, true) > p.threshold(0.0) => Phase::Recoil,
         _ => Phase::Waiting,
     };
     r.gamma_max = (y[GAMMA], 0.0);
@@ -378,10 +409,19 @@ fn rel(a: f64, b: f64) -> f64 {
 fn gun_json(sets: &[(&str, &str)]) -> Value {
     let mut v = spec::paper();
     for (k, val) in sets {
+        if *k == "recoil" {
+            // A whole recoil law, as a gun file gives it.
+            v["recoil"] = serde_json::from_str(val).unwrap();
+            continue;
+        }
         spec::set_field(&mut v, k, spec::parse_value(k, val).unwrap()).unwrap();
     }
     v
 }
+
+/// A measured-looking F_R(t), nodes on the reference's step grid.
+const TABLE: &str = r#"{"model": "table", "t": [0, 0.005, 0.009, 0.05, 0.1, 0.2, 0.3],
+    "F_R": [60000, 80000, 90000, 70000, 50000, 40000, 40000]}"#;
 
 /// The reference's reductions by the engine's column names.
 fn columns(r: &Ref, p: &P) -> Vec<(&'static str, f64)> {
@@ -431,7 +471,7 @@ fn the_reference_meets_the_specification_s_sanity_values() {
 
 #[test]
 fn the_engine_agrees_with_the_independent_reference_on_every_option() {
-    let cases: [&[(&str, &str)]; 14] = [
+    let cases: [&[(&str, &str)]; 16] = [
         &[],
         &[("bore_moment", "\"gas_momentum\"")],
         &[("projectile_inertia", "\"rigid_body\"")],
@@ -450,6 +490,8 @@ fn the_engine_agrees_with_the_independent_reference_on_every_option() {
         &[("gamma0", "1e-4"), ("gamma_dot0", "0.01")],
         &[("phi", "0.3"), ("zeta", "0.3"), ("k", "1.2e7"), ("recoil.K_b", "3000")],
         &[("clearance_up", "5e-4"), ("bore_moment", "\"gas_momentum\"")],
+        &[("recoil", TABLE)],
+        &[("recoil", TABLE), ("bore_moment", "\"gas_momentum\""), ("projectile_inertia", "\"none\"")],
     ];
     // At the default tolerance (rtol 1e-8) within 1e-7; 1000× tighter the
     // two agree to 1e-9, so the reference is converged past the engine's
