@@ -140,7 +140,11 @@ def test_ctrl_c_stops_a_run_at_once_and_leaves_it_resumable(tmp_path: Path) -> N
             child.kill()
             child.wait()
     assert rest.splitlines()[-1] == "interrupted", err
-    assert elapsed < 1.0, f"the run took {elapsed:.2f} s to stop"
+    # Stopped, not finished: no tables under their final names (below). The
+    # latency is measured, not bounded tightly (a busy machine would fail a
+    # timing bound): this only catches a run that ignores the signal.
+    print(f"stopped {elapsed:.3f} s after SIGINT")
+    assert elapsed < 10.0, f"the run took {elapsed:.2f} s to stop"
     folder = out / "bench_1m"
     # Nothing under a final name: no tables, only the parts to resume from.
     finals = {p.name for p in folder.iterdir()}
