@@ -152,6 +152,35 @@ fn gas_momentum_adds_the_after_effect_moment() {
     let gas = solve(&gun(&[("bore_moment", "gas_momentum")]), &Simulation::default());
     assert_eq!(paper.gamma_exit.signum(), gas.gamma_exit.signum());
     assert!(gas.gamma_max > paper.gamma_max, "{} vs {}", gas.gamma_max, paper.gamma_max);
+    // The moment itself: the gas momentum adds (1 − κ)·F·(d + e) in the bore,
+    // κ = 1/(1 + ω/2m), and the whole F·(d + e) after it, F from the
+    // pressure polynomial and the after-effect law written out here; every
+    // other term is the same in any state.
+    let (mp, mg) = (Model::new(&Gun::paper()), Model::new(&gun(&[("bore_moment", "gas_momentum")])));
+    let g = Gun::paper();
+    let a = [5.55e7, -8.56e10, 1.68e14, -5.54e16, 6.79e18, -2.88e20];
+    let p = |t: f64| a.iter().rev().fold(0.0, |acc, c| acc * t + c);
+    let (m, omega, de) = (15.6, 5.5, 0.06);
+    let phase = mp.initial_phase();
+    let mut y = mp.initial_state();
+    for (i, t) in [0.0, 0.002, 0.0071, 0.0125, 0.05, 0.2].into_iter().enumerate() {
+        // Any state will do: the difference does not depend on it.
+        y[S] = 0.3 * i as f64;
+        y[V] = 1.7 * i as f64;
+        y[X] = 0.05 * i as f64;
+        let (bore, extra) = if t < g.t_g {
+            (Bore::In, (1.0 - 1.0 / (1.0 + omega / (2.0 * m))) * 0.00785 * p(t) * de)
+        } else {
+            (Bore::Out, 0.00785 * p(0.009) * (-(t - 0.009) / 0.01f64).exp() * de)
+        };
+        let phase = backlash::model::Phase { bore, ..phase };
+        let (with, without) = (mg.moment(phase, t, &y), mp.moment(phase, t, &y));
+        let diff = with - without;
+        // To rounding of the moments themselves (late, the addition is 1e-8
+        // of them).
+        let tol = 1e-9 * extra.abs() + 4.0 * f64::EPSILON * with.abs().max(without.abs());
+        assert!((diff - extra).abs() <= tol, "t = {t}: the gas adds {diff}, expected {extra}");
+    }
 }
 
 #[test]
