@@ -69,3 +69,55 @@ fn without_standardising_the_outputs_first_order_would_differ_from_salib() {
         (0..4).map(|i| (raw[i] - salib["metrics"]["abs_max"]["S1"][i].as_f64().unwrap()).abs()).fold(0.0, f64::max);
     assert!(worst > 1e-4, "the raw estimator differs from SALib's by {worst}");
 }
+
+/// The Saltelli estimators' bootstrap half-widths are calibrated: over 400
+/// independent designs of Y = X1·X2 (X uniform on [0, 1]; S1 = 3/7 and
+/// ST = 4/7 for each, by symmetry), the 95 % intervals S ± conf hold the
+/// exact indices about 95 % of the time.
+#[test]
+fn the_sobol_confidence_intervals_cover_the_exact_indices() {
+    use backlash::analysis::sobol_indices::{indices, Bootstrap, Outputs};
+    // SplitMix64: independent uniform designs, one per seed.
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut uniform = move || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let f = |x: [f64; 2]| x[0] * x[1];
+    let (s1_exact, st_exact) = (3.0 / 7.0, 4.0 / 7.0);
+    let (reps, n) = (400, 512);
+    let (mut covered, mut total) = (0usize, 0usize);
+    for r in 0..reps {
+        let a: Vec<[f64; 2]> = (0..n).map(|_| [uniform(), uniform()]).collect();
+        let b: Vec<[f64; 2]> = (0..n).map(|_| [uniform(), uniform()]).collect();
+        let ab = |i: usize| -> Vec<f64> {
+            a.iter()
+                .zip(&b)
+                .map(|(x, y)| {
+                    let mut z = *x;
+                    z[i] = y[i];
+                    f(z)
+                })
+                .collect()
+        };
+        let o = Outputs {
+            a: a.iter().map(|x| f(*x)).collect(),
+            b: b.iter().map(|x| f(*x)).collect(),
+            ab: vec![ab(0), ab(1)],
+            ba: None,
+        };
+        let ix = indices(&o, Bootstrap { resamples: 300, confidence: 0.95, seed: r as u64 });
+        for i in 0..2 {
+            covered += ((ix.s1[i] - s1_exact).abs() <= ix.s1_conf[i]) as usize;
+            covered += ((ix.st[i] - st_exact).abs() <= ix.st_conf[i]) as usize;
+            total += 2;
+        }
+    }
+    let share = covered as f64 / total as f64;
+    eprintln!("95 % intervals covering the exact indices: {covered} of {total} ({:.1} %)", 100.0 * share);
+    // 1600 intervals: a binomial 95 % has sd 0.55 %; ±2 points is ±3.6 sd.
+    assert!((0.93..=0.97).contains(&share), "coverage {share}");
+}
