@@ -180,8 +180,14 @@ fn killed_at_any_moment_a_resumed_run_equals_an_uninterrupted_one() {
         ("cases table renamed", Box::new(|r: &Path| r.join("cases.parquet").exists())),
     ];
     let mut interrupted = Vec::new();
-    for (i, (name, reached)) in points.iter().enumerate() {
-        let out = dir.path().join(format!("k{i}"));
+    // Each point is tried until a kill lands there (a run may finish before
+    // the poll sees a late point; that try is still checked), at most 4 times.
+    for (i, (name, reached)) in points.iter().enumerate().flat_map(|p| std::iter::repeat_n(p, 4)) {
+        if interrupted.contains(name) {
+            continue;
+        }
+        let out = dir.path().join(format!("k{i}-{}", interrupted.len()));
+        let _ = std::fs::remove_dir_all(&out);
         let res = out.join("sharded");
         let mut child = Proc::new(&exe)
             .arg("run")
@@ -223,7 +229,11 @@ fn killed_at_any_moment_a_resumed_run_equals_an_uninterrupted_one() {
         assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
     }
     eprintln!("interrupted: {interrupted:?}");
-    assert!(interrupted.len() >= 5, "only {interrupted:?} of the kills landed during the run");
+    assert_eq!(
+        interrupted.len(),
+        points.len(),
+        "only {interrupted:?} of the kill points were reached before the run ended"
+    );
 }
 
 #[test]
