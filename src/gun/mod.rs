@@ -388,16 +388,16 @@ pub fn resolve(file: Option<&Path>, sets: &[(String, String)]) -> Result<(Value,
 
 /// The plausible range of some fields, SI units: a value outside it is
 /// allowed (the model does not need it) but is most likely a unit slip.
-const PLAUSIBLE: [(&str, f64, f64, &str, &str); 9] = [
-    ("e", -1.0, 1.0, "m", "offsets are read in metres: 30 mm is 0.03"),
-    ("d", -2.0, 2.0, "m", "offsets are read in metres: 30 mm is 0.03"),
-    ("k", 1e5, 1e10, "N·m/rad", "the gear stiffness is read in N·m/rad"),
-    ("zeta", 0.0, 1.0, "", "the damping ratio is a fraction: 10 % is 0.1"),
-    ("m", 0.01, 1000.0, "kg", "masses are read in kg"),
-    ("M", 10.0, 1e6, "kg", "masses are read in kg"),
-    ("J_k0", 1.0, 1e7, "kg·m²", "the inertia is read in kg·m²"),
-    ("t_g", 1e-4, 0.1, "s", "times are read in seconds: 9 ms is 0.009"),
-    ("b", 1e-4, 1.0, "s", "times are read in seconds"),
+const PLAUSIBLE: [(&str, f64, f64, &str); 9] = [
+    ("e", -1.0, 1.0, "offsets are read in metres: 30 mm is 0.03"),
+    ("d", -2.0, 2.0, "offsets are read in metres: 30 mm is 0.03"),
+    ("k", 1e5, 1e10, "the gear stiffness is read in N·m/rad"),
+    ("zeta", 0.0, 1.0, "the damping ratio is a fraction: 10 % is 0.1"),
+    ("m", 0.01, 1000.0, "masses are read in kg"),
+    ("M", 10.0, 1e6, "masses are read in kg"),
+    ("J_k0", 1.0, 1e7, "the inertia is read in kg·m²"),
+    ("t_g", 1e-4, 0.1, "times are read in seconds: 9 ms is 0.009"),
+    ("b", 1e-4, 1.0, "times are read in seconds"),
 ];
 
 /// Warnings for fields of a resolved gun far outside anything a gun has,
@@ -406,8 +406,9 @@ pub fn implausible(value: &Value) -> Vec<String> {
     let show = |x: f64| if x != 0.0 && !(1e-3..1e4).contains(&x.abs()) { format!("{x:e}") } else { format!("{x}") };
     PLAUSIBLE
         .iter()
-        .filter_map(|&(name, lo, hi, unit, hint)| {
+        .filter_map(|&(name, lo, hi, hint)| {
             let x = value.get(name)?.as_f64()?;
+            let unit = field::unit(name);
             let unit = if unit.is_empty() { String::new() } else { format!(" {unit}") };
             (x < lo || x > hi).then(|| {
                 format!(
