@@ -26,12 +26,12 @@ pub struct Job {
     pub cpus_per_task: Option<u32>,
 }
 
-/// Quotes a path for an `#SBATCH` line: sbatch reads the line's words
-/// itself (not a shell), keeping a double-quoted word whole and taking a
-/// backslash as an escape; in a filename pattern `%` is a replacement
-/// symbol, `%%` a percent sign.
-fn sbatch_path(p: &Path) -> String {
-    let mut q = String::from("\"");
+/// A path escaped for a double-quoted word of an `#SBATCH` line: sbatch
+/// reads the line's words itself (not a shell), keeping a double-quoted word
+/// whole and taking a backslash as an escape; in a filename pattern `%` is a
+/// replacement symbol, `%%` a percent sign.
+fn sbatch_escaped(p: &Path) -> String {
+    let mut q = String::new();
     for c in p.display().to_string().chars() {
         match c {
             '"' | '\\' => {
@@ -42,7 +42,6 @@ fn sbatch_path(p: &Path) -> String {
             _ => q.push(c),
         }
     }
-    q.push('"');
     q
 }
 
@@ -61,8 +60,7 @@ impl Job {
         let mut s = String::from("#!/bin/bash\n");
         s.push_str(&format!("#SBATCH --job-name=backlash-{}-{name}\n", self.name));
         // Quoted as a whole: the pattern's own symbols are in the quotes too.
-        let pattern = sbatch_path(&self.dir()).trim_end_matches('"').to_string() + "/%x-%A_%a.out\"";
-        s.push_str(&format!("#SBATCH --output={pattern}\n"));
+        s.push_str(&format!("#SBATCH --output=\"{}/%x-%A_%a.out\"\n", sbatch_escaped(&self.dir())));
         if let Some(p) = &self.partition {
             s.push_str(&format!("#SBATCH --partition={p}\n"));
         }
