@@ -291,14 +291,19 @@ pub fn figure(dir: &Path, opts: &Options) -> anyhow::Result<Figure> {
         None => {
             let ks: Vec<usize> = layout.labels.iter().map(|a| index(a).expect("a recorded axis")).collect();
             let label = |c: &Case| ks.iter().map(|&k| label_of(&names[k], &c.values[k])).collect::<Vec<_>>().join(", ");
+            // Each case's label, once: the distinct labels in case order, and
+            // each case's index among them.
             let mut labels: Vec<String> = Vec::new();
             let mut order: Vec<f64> = Vec::new();
+            let mut which = Vec::with_capacity(plotted.len());
             for c in &plotted {
                 let l = label(c);
-                if !labels.contains(&l) {
+                let i = labels.iter().position(|x| *x == l).unwrap_or_else(|| {
                     labels.push(l);
                     order.push(if let FieldValue::Num(x) = c.values[ks[0]] { x } else { f64::NAN });
-                }
+                    labels.len() - 1
+                });
+                which.push(i);
             }
             // One numeric axis: a sequential map in the order of its values.
             let single_numeric = ks.len() == 1 && axis(&names[ks[0]]).numeric;
@@ -316,8 +321,7 @@ pub fn figure(dir: &Path, opts: &Options) -> anyhow::Result<Figure> {
                 idx.sort_by(|&i, &j| order[i].total_cmp(&order[j]));
             }
             let entries = idx.iter().map(|&i| (labels[i].clone(), color_at(i))).collect();
-            let colors =
-                plotted.iter().map(|c| color_at(labels.iter().position(|l| *l == label(c)).unwrap_or(0))).collect();
+            let colors = which.iter().map(|&i| color_at(i)).collect();
             (colors, Key::Entries(entries))
         }
     };
