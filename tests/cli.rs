@@ -591,21 +591,16 @@ fn bench_times_the_solver_and_reports_its_accuracy() {
     let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
     let line = text.lines().find(|l| l.starts_with("median ")).unwrap_or_else(|| panic!("{text}"));
     assert!(line.contains("µs per case") && line.contains("steps and") && line.contains("f evals per case"), "{line}");
-    let worst: f64 =
-        line.split("worst reduction error ").nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap();
+    // The number printed after `marker` on a line.
+    let after = |line: &str, marker: &str| -> f64 {
+        line.split(marker).nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap()
+    };
+    let worst = after(line, "worst reduction error ");
     assert!(worst > 0.0 && worst < 1e-7, "{line}");
     let o = ok(backlash().args(["bench", "--repeat", "1", "--batched"]));
     let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
     assert!(text.contains("256 cases (k × ζ × e × d)"), "{text}");
     let line = text.lines().find(|l| l.starts_with("median ")).unwrap_or_else(|| panic!("{text}"));
-    let diff: f64 = line
-        .split("largest difference from the single-case path ")
-        .nth(1)
-        .unwrap()
-        .split_whitespace()
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
+    let diff = after(line, "largest difference from the single-case path ");
     assert!(diff < 1e-6, "{line}");
 }

@@ -348,8 +348,8 @@ fn solve(p: &P, t_end: f64) -> Ref {
                 if g < r.gamma_min.0 {
                     r.gamma_min = (g, te);
                 }
-                last_sign = y_new[GAMMA_DOT].signum();
-            } else if y_new[GAMMA_DOT] != 0.0 {
+            }
+            if y_new[GAMMA_DOT] != 0.0 {
                 last_sign = y_new[GAMMA_DOT].signum();
             }
             match which {
