@@ -14,6 +14,9 @@
 //! - [`integrator`]: embedded Runge-Kutta with dense output and root finding,
 //!   one stepping loop for one case or a group of cases in lockstep
 //!   (`Lanes`); knows nothing of guns.
+//! - [`ballistics`]: interior ballistics: the mean bore pressure of a charge
+//!   and the projectile's travel under it, solved once per charge; knows
+//!   nothing of the elevating part.
 //! - [`gun`]: the gun description: JSON input, presets, typed fields, validation.
 //! - [`model`]: the physics of `docs/model.md` for one case, and for a group
 //!   of cases sharing their kinematics (`model::group`, with the kinematic
@@ -47,6 +50,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod analysis;
+pub mod ballistics;
 pub mod boundary;
 pub mod budget;
 pub mod cli;

@@ -166,7 +166,7 @@ impl Model {
         let g = gun.clone();
         Model {
             rot: Rotation::of(&g),
-            f_exit: g.A * g.pressure_at(g.t_g),
+            f_exit: g.bore_force(g.t_g),
             inv_m_eff: 1.0 / (g.m * (1.0 + g.omega / (2.0 * g.m))),
             inv_big_m: 1.0 / g.M,
             m_g_cos: g.m * g.g * g.phi.cos(),
@@ -266,7 +266,7 @@ impl Model {
     #[inline]
     pub fn force(&self, bore: Bore, t: f64) -> f64 {
         match bore {
-            Bore::In => self.gun.A * self.gun.pressure_at(t),
+            Bore::In => self.gun.bore_force(t),
             Bore::Out => self.f_exit * (-(t - self.gun.t_g) / self.gun.b).exp(),
         }
     }

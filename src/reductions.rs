@@ -5,10 +5,10 @@ use serde::{Deserialize, Serialize};
 
 pub mod group;
 
-use crate::gun::Gun;
+use crate::gun::{Gun, PressureFigures};
 use crate::integrator::roots::{may_vanish, surely_not_vanishing};
 use crate::integrator::Poly;
-use crate::model::{Event, Gear, Model, Phase, State, GAMMA, GAMMA_DOT, V_P, X};
+use crate::model::{Event, Gear, Model, Phase, State, GAMMA, GAMMA_DOT, S, V_P, X};
 use crate::solve::{self, CaseError, Ends, Observer, Run, Segment, Simulation};
 
 /// The reduction columns of one case, SI units, named as in `docs/model.md` section 5.
@@ -27,6 +27,10 @@ pub struct Reductions {
     pub t_first: f64,
     pub gamma_exit: f64,
     pub gamma_dot_exit: f64,
+    /// The departure angle γ(t_g) + γ̇(t_g)·x_p(t_g)/v(t_g), rad
+    /// (`docs/model.md`, section 9), and its second term alone.
+    pub jump: f64,
+    pub jump_rate: f64,
     /// (N − 1)/(t_N − t_1) over the N local maxima of γ above the noise
     /// floor atol + rtol·|γ|max (`docs/model.md`, section 5); NaN for N < 2.
     pub frequency_hz: f64,
@@ -37,6 +41,16 @@ pub struct Reductions {
     pub muzzle_velocity: f64,
     pub recoil_length: f64,
     pub t_recoil: f64,
+    /// The bore pressure's figures (`docs/model.md`, section 10): its
+    /// largest value on [0, t_g] and when, at exit, the powders' burnt
+    /// share at exit, t_g, and the preliminary period (NaN without a
+    /// charge).
+    pub p_max: f64,
+    pub t_p_max: f64,
+    pub p_exit: f64,
+    pub psi_exit: f64,
+    pub t_exit: f64,
+    pub t_ignition: f64,
     /// Free play → flank transitions on (0, t_end] (0 without clearance).
     pub gear_engagements: u32,
     /// Largest |γ̇| at those transitions, rad/s (0 when none).
@@ -61,6 +75,8 @@ impl Reductions {
             t_first: n,
             gamma_exit: n,
             gamma_dot_exit: n,
+            jump: n,
+            jump_rate: n,
             frequency_hz: n,
             f_n0_hz: n,
             f_d0_hz: n,
@@ -69,6 +85,12 @@ impl Reductions {
             muzzle_velocity: n,
             recoil_length: n,
             t_recoil: n,
+            p_max: n,
+            t_p_max: n,
+            p_exit: n,
+            psi_exit: n,
+            t_exit: n,
+            t_ignition: n,
             gear_engagements: 0,
             engagement_speed_max: n,
             t_free: n,
@@ -76,7 +98,7 @@ impl Reductions {
     }
 
     /// The column names, in table order.
-    pub const COLUMNS: [&'static str; 22] = [
+    pub const COLUMNS: [&'static str; 30] = [
         "gamma_max",
         "t_gamma_max",
         "gamma_min",
@@ -88,6 +110,8 @@ impl Reductions {
         "t_first",
         "gamma_exit",
         "gamma_dot_exit",
+        "jump",
+        "jump_rate",
         "frequency_hz",
         "f_n0_hz",
         "f_d0_hz",
@@ -96,13 +120,19 @@ impl Reductions {
         "muzzle_velocity",
         "recoil_length",
         "t_recoil",
+        "p_max",
+        "t_p_max",
+        "p_exit",
+        "psi_exit",
+        "t_exit",
+        "t_ignition",
         "gear_engagements",
         "engagement_speed_max",
         "t_free",
     ];
 
     /// The floating-point columns as (name, value), for comparisons.
-    pub fn values(&self) -> [(&'static str, f64); 22] {
+    pub fn values(&self) -> [(&'static str, f64); 30] {
         let v = self.floats();
         std::array::from_fn(|i| (Self::COLUMNS[i], v[i]))
     }
@@ -110,7 +140,7 @@ impl Reductions {
     /// Every column's value as a float, in [`Reductions::COLUMNS`] order
     /// (what the cases table's writer reads, a row at a time).
     #[inline]
-    pub fn floats(&self) -> [f64; 22] {
+    pub fn floats(&self) -> [f64; 30] {
         [
             self.gamma_max,
             self.t_gamma_max,
@@ -123,6 +153,8 @@ impl Reductions {
             self.t_first,
             self.gamma_exit,
             self.gamma_dot_exit,
+            self.jump,
+            self.jump_rate,
             self.frequency_hz,
             self.f_n0_hz,
             self.f_d0_hz,
@@ -131,6 +163,12 @@ impl Reductions {
             self.muzzle_velocity,
             self.recoil_length,
             self.t_recoil,
+            self.p_max,
+            self.t_p_max,
+            self.p_exit,
+            self.psi_exit,
+            self.t_exit,
+            self.t_ignition,
             self.gear_engagements as f64,
             self.engagement_speed_max,
             self.t_free,
@@ -386,17 +424,21 @@ impl Extrema {
         }
     }
 
-    /// The reductions, given the values at exit `(γ, γ̇, v)`, the recoil
-    /// stop `(t, X)` if there was one, whether the recoil was locked, and the
-    /// case's constants `(f_n0, f_d0, ζ0, c)`.
+    /// The reductions, given the values at exit `(γ, γ̇, v, x_p)`, the
+    /// recoil stop `(t, X)` if there was one, whether the recoil was
+    /// locked, the case's constants `(f_n0, f_d0, ζ0, c)` and its
+    /// pressure's figures.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn reductions(
         &self,
-        (gamma_exit, gamma_dot_exit, muzzle_velocity): (f64, f64, f64),
+        (gamma_exit, gamma_dot_exit, muzzle_velocity, x_p_exit): (f64, f64, f64, f64),
         recoil_stop: Option<(f64, f64)>,
         locked: bool,
         (f_n0_hz, f_d0_hz, zeta0, c): (f64, f64, f64, f64),
         gear: GearStats,
+        pf: PressureFigures,
     ) -> Reductions {
+        let jump_rate = gamma_dot_exit * x_p_exit / muzzle_velocity;
         let (t_recoil, recoil_length) = match (recoil_stop, locked) {
             (Some((t, x)), _) => (t, x),
             (None, true) => (f64::NAN, 0.0),
@@ -433,6 +475,8 @@ impl Extrema {
             t_first,
             gamma_exit,
             gamma_dot_exit,
+            jump: gamma_exit + jump_rate,
+            jump_rate,
             frequency_hz,
             f_n0_hz,
             f_d0_hz,
@@ -441,6 +485,12 @@ impl Extrema {
             muzzle_velocity,
             recoil_length,
             t_recoil,
+            p_max: pf.p_max,
+            t_p_max: pf.t_p_max,
+            p_exit: pf.p_exit,
+            psi_exit: pf.psi_exit,
+            t_exit: pf.t_exit,
+            t_ignition: pf.t_ignition,
             gear_engagements: gear.engagements,
             engagement_speed_max: gear.speed_max,
             t_free: gear.t_free,
@@ -454,7 +504,8 @@ pub struct Reducer {
     extrema: Extrema,
     /// Sign of γ̇ at the last point where it was non-zero (0 before any).
     last_sign: f64,
-    exit: Option<(f64, f64, f64)>,
+    /// γ, γ̇, v and s at exit.
+    exit: Option<(f64, f64, f64, f64)>,
     recoil_stop: Option<(f64, f64)>,
     locked: bool,
     /// Whether the current piece may hold an extremum (see `wants_dense`).
@@ -479,12 +530,14 @@ impl Reducer {
 
     /// The reductions, given the gun they were computed for.
     pub fn finish_for(&self, gun: &Gun, model: &Model) -> Reductions {
+        let (g, gd, v, s) = self.exit.unwrap_or((f64::NAN, f64::NAN, f64::NAN, f64::NAN));
         self.extrema.reductions(
-            self.exit.unwrap_or((f64::NAN, f64::NAN, f64::NAN)),
+            (g, gd, v, gun.x_p0 + s),
             self.recoil_stop,
             self.locked,
             (gun.f_n0(), gun.f_d0(), gun.zeta0(), model.c()),
             self.gear,
+            gun.pressure_figures(),
         )
     }
 }
@@ -544,7 +597,7 @@ impl Observer for Reducer {
     }
 
     fn exit(&mut self, _t: f64, y: &State) {
-        self.exit = Some((y[GAMMA], y[GAMMA_DOT], y[V_P]));
+        self.exit = Some((y[GAMMA], y[GAMMA_DOT], y[V_P], y[S]));
     }
 
     fn finish(&mut self, t: f64, y: &State) {

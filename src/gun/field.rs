@@ -4,7 +4,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::spec::{BoreMoment, GunSpec, PressureSpec, ProjectileInertia, RecoilSpec};
+use super::spec::{
+    BoreMoment, GunSpec, PressureSpec, ProjectileInertia, RecoilSpec, TopSlot, CHARGE_FIELDS, IGNITER_FIELDS,
+    POWDER_FIELDS,
+};
 
 /// A value a study puts into a field: a number, or a name for the option
 /// fields (`bore_moment`, `projectile_inertia`, `recoil.model`).
@@ -68,6 +71,27 @@ pub fn unit(path: &str) -> &'static str {
         "pressure.3" => "Pa/s³",
         "pressure.4" => "Pa/s⁴",
         "pressure.5" => "Pa/s⁵",
+        _ => charge_unit(path),
+    }
+}
+
+/// The unit of a charge field (`pressure.interior_ballistics.…`).
+fn charge_unit(path: &str) -> &'static str {
+    let Some(rest) = path.strip_prefix("pressure.interior_ballistics.") else { return "" };
+    let leaf = rest.rsplit('.').next().unwrap_or("");
+    let igniter = rest.starts_with("igniter.");
+    match leaf {
+        "chamber_volume" => "m³",
+        "travel" => "m",
+        "shot_start_pressure" => "Pa",
+        "charge_temperature" | "T" | "T_p" => "K",
+        "pressure" if igniter => "Pa",
+        "f" => "J/kg",
+        "b" => "m³/kg",
+        "omega" => "kg",
+        "delta" => "kg/m³",
+        "I_e" => "Pa·s",
+        "k_I" | "k_f" => "1/K",
         _ => "",
     }
 }
@@ -85,6 +109,21 @@ enum Access {
     BoreMoment,
     ProjectileInertia,
     RecoilModel,
+    /// `t_g` and `omega`: given with a polynomial or a table, computed
+    /// from a charge.
+    Optional(usize),
+    Charge(ChargeAccess),
+}
+
+/// A field of the charge: of the charge itself ([`CHARGE_FIELDS`]), its
+/// igniter ([`IGNITER_FIELDS`]), or powder i ([`POWDER_FIELDS`], or its
+/// bundled name).
+#[derive(Debug, Clone, Copy)]
+enum ChargeAccess {
+    Top(usize),
+    Igniter(usize),
+    Powder(usize, usize),
+    PowderName(usize),
 }
 
 /// A resolved gun field (equal when the paths are).
@@ -116,7 +155,6 @@ macro_rules! top_fields {
 top_fields!(
     m,
     M,
-    omega,
     A,
     J_k0,
     rho,
@@ -126,7 +164,6 @@ top_fields!(
     k,
     e,
     d,
-    t_g,
     delta_M,
     x_R0,
     x_p0,
@@ -148,6 +185,22 @@ impl Field {
             ["recoil", "model"] => Access::RecoilModel,
             ["recoil", f] => Access::Hydraulic(HYDRAULIC.iter().position(|h| h == f)?),
             ["pressure", i] => Access::Pressure(i.parse().ok().filter(|i: &usize| *i < 6)?),
+            ["t_g"] => Access::Optional(0),
+            ["omega"] => Access::Optional(1),
+            ["pressure", "interior_ballistics", f] => {
+                Access::Charge(ChargeAccess::Top(CHARGE_FIELDS.iter().position(|c| c == f)?))
+            }
+            ["pressure", "interior_ballistics", "igniter", f] => {
+                Access::Charge(ChargeAccess::Igniter(IGNITER_FIELDS.iter().position(|c| c == f)?))
+            }
+            ["pressure", "interior_ballistics", "powders", i, f] => {
+                let i: usize = i.parse().ok().filter(|i| *i < crate::ballistics::MAX_POWDERS)?;
+                if *f == "powder" {
+                    Access::Charge(ChargeAccess::PowderName(i))
+                } else {
+                    Access::Charge(ChargeAccess::Powder(i, POWDER_FIELDS.iter().position(|c| c == f)?))
+                }
+            }
             [name] => Access::Top(top(name)?),
             _ => return None,
         };
@@ -156,7 +209,15 @@ impl Field {
 
     /// Whether the field holds a number (and so can take a sign).
     pub fn is_numeric(&self) -> bool {
-        !matches!(self.access, Access::BoreMoment | Access::ProjectileInertia | Access::RecoilModel)
+        !matches!(
+            self.access,
+            Access::BoreMoment | Access::ProjectileInertia | Access::RecoilModel | Access::Charge(ChargeAccess::PowderName(_))
+        )
+    }
+
+    /// Whether the field belongs to the charge (`pressure.interior_ballistics.…`).
+    pub fn is_charge_field(&self) -> bool {
+        matches!(self.access, Access::Charge(_))
     }
 
     /// The allowed names of an option field, for messages.
@@ -165,6 +226,7 @@ impl Field {
             Access::BoreMoment => &["paper", "gas_momentum"],
             Access::ProjectileInertia => &["paper", "rigid_body", "none"],
             Access::RecoilModel => &["hydraulic", "locked"],
+            Access::Charge(ChargeAccess::PowderName(_)) => &["18/1 tr", "14/7"],
             _ => &[],
         }
     }
@@ -181,8 +243,23 @@ impl Field {
             Access::C => FieldValue::Num(gun.c?),
             Access::Pressure(i) => match &gun.pressure {
                 PressureSpec::Polynomial(a) => FieldValue::Num(a[i]),
-                PressureSpec::Table(_) => return None,
+                _ => return None,
             },
+            Access::Optional(0) => FieldValue::Num(gun.t_g?),
+            Access::Optional(_) => FieldValue::Num(gun.omega?),
+            Access::Charge(c) => {
+                let PressureSpec::InteriorBallistics(ib) = &gun.pressure else { return None };
+                let mut ch = ib.interior_ballistics.clone();
+                match c {
+                    ChargeAccess::Top(i) => match ch.top(i) {
+                        TopSlot::Value(x) => FieldValue::Num(*x),
+                        TopSlot::Optional(x) => FieldValue::Num((*x)?),
+                    },
+                    ChargeAccess::Igniter(i) => FieldValue::Num(*ch.igniter.slot(i)),
+                    ChargeAccess::Powder(i, j) => FieldValue::Num(super::charge::powder_field(ch.powders.get(i)?, j)?),
+                    ChargeAccess::PowderName(i) => FieldValue::Str(ch.powders.get(i)?.powder.clone()?),
+                }
+            }
             Access::Hydraulic(i) => match &gun.recoil {
                 RecoilSpec::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => {
                     FieldValue::Num([*F_f0, *k_f, *F_T, *K_b, *K_cb][i])
@@ -227,13 +304,40 @@ impl Field {
             }
             (Access::Pressure(i), FieldValue::Num(x)) => match &mut gun.pressure {
                 PressureSpec::Polynomial(a) => a[i] = *x,
-                PressureSpec::Table(_) => {
+                other => {
+                    let kind = if matches!(other, PressureSpec::Table(_)) { "a measured table" } else { "computed from a charge" };
                     return Err(format!(
-                        "`{}` is a coefficient of the pressure polynomial, but the gun's pressure is a measured table",
+                        "`{}` is a coefficient of the pressure polynomial, but the gun's pressure is {kind}",
                         self.path
-                    ))
+                    ));
                 }
             },
+            (Access::Optional(i), FieldValue::Num(x)) => *[&mut gun.t_g, &mut gun.omega][i] = Some(*x),
+            (Access::Charge(c), value) => {
+                let PressureSpec::InteriorBallistics(ib) = &mut gun.pressure else {
+                    return Err(format!(
+                        "`{}` is a field of the charge, but the gun's pressure is not interior ballistics; give `pressure` as {{\"interior_ballistics\": …}}",
+                        self.path
+                    ));
+                };
+                let ch = &mut ib.interior_ballistics;
+                let n = ch.powders.len();
+                let missing = || format!("`{}`: the charge has {n} powder(s), numbered from 0", self.path);
+                match (c, value) {
+                    (ChargeAccess::Top(i), FieldValue::Num(x)) => match ch.top(i) {
+                        TopSlot::Value(v) => *v = *x,
+                        TopSlot::Optional(v) => *v = Some(*x),
+                    },
+                    (ChargeAccess::Igniter(i), FieldValue::Num(x)) => *ch.igniter.slot(i) = *x,
+                    (ChargeAccess::Powder(i, j), FieldValue::Num(x)) => {
+                        *ch.powders.get_mut(i).ok_or_else(missing)?.slot(j) = Some(*x)
+                    }
+                    (ChargeAccess::PowderName(i), FieldValue::Str(s)) => {
+                        ch.powders.get_mut(i).ok_or_else(missing)?.powder = Some(s.clone())
+                    }
+                    (_, v) => return self.check(v),
+                }
+            }
             (Access::Hydraulic(i), FieldValue::Num(x)) => match &mut gun.recoil {
                 RecoilSpec::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => *[F_f0, k_f, F_T, K_b, K_cb][i] = *x,
                 other => {

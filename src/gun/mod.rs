@@ -8,11 +8,15 @@
 pub mod field;
 pub mod spec;
 
+pub mod charge;
+
 use std::path::Path;
+use std::sync::Arc;
 
 use serde_json::Value;
 use thiserror::Error;
 
+use crate::ballistics::Trajectory;
 pub use spec::{BoreMoment, GunSpec, PressureSpec, ProjectileInertia, RecoilSpec};
 
 /// A bad gun description. Every message names the field, the value and the fix.
@@ -41,12 +45,40 @@ pub enum Recoil {
 }
 
 /// A validated bore pressure p(t), up to the projectile's exit.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub enum Pressure {
     /// p(t) = a0 + a1·t + … + a5·t⁵.
     Polynomial([f64; 6]),
     /// Measured: linear between the nodes, t_0 ≤ 0 < t_g ≤ t_n.
     Table { t: Vec<f64>, p: Vec<f64> },
+    /// Computed from the charge (interior ballistics), solved once per
+    /// charge and shared by every gun that fires it.
+    Charge(Arc<Trajectory>),
+}
+
+impl PartialEq for Pressure {
+    fn eq(&self, other: &Self) -> bool {
+        match (self, other) {
+            (Pressure::Polynomial(a), Pressure::Polynomial(b)) => a == b,
+            (Pressure::Table { t, p }, Pressure::Table { t: t2, p: p2 }) => t == t2 && p == p2,
+            (Pressure::Charge(a), Pressure::Charge(b)) => Arc::ptr_eq(a, b) || a.charge == b.charge,
+            _ => false,
+        }
+    }
+}
+
+/// The figures of a gun's pressure on [0, t_g] (`docs/model.md`, section
+/// 10): its largest value and when, the value at exit, the powders' burnt
+/// share at exit and the preliminary period (the last two NaN without a
+/// charge).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PressureFigures {
+    pub p_max: f64,
+    pub t_p_max: f64,
+    pub p_exit: f64,
+    pub psi_exit: f64,
+    pub t_exit: f64,
+    pub t_ignition: f64,
 }
 
 impl Pressure {
@@ -54,6 +86,7 @@ impl Pressure {
     #[inline]
     pub fn at(&self, t: f64) -> f64 {
         match self {
+            Pressure::Charge(c) => c.pressure(t),
             Pressure::Polynomial(a) => a.iter().rev().fold(0.0, |acc, a| acc * t + a),
             Pressure::Table { t: tn, p } => {
                 let n = tn.len();
@@ -70,13 +103,69 @@ impl Pressure {
         }
     }
 
-    /// The table's nodes (none for the polynomial).
+    /// Where p(t) is not smooth in the bore: the table's nodes, the
+    /// charge's form-function kinks (none for the polynomial).
     pub fn nodes(&self) -> &[f64] {
         match self {
             Pressure::Polynomial(_) => &[],
             Pressure::Table { t, .. } => t,
+            Pressure::Charge(c) => &c.kinks,
         }
     }
+
+    /// The pressure's figures up to the exit at `t_g`.
+    pub fn figures(&self, t_g: f64) -> PressureFigures {
+        let (p_max, t_p_max) = match self {
+            Pressure::Charge(c) => {
+                return PressureFigures {
+                    p_max: c.p_max,
+                    t_p_max: c.t_p_max,
+                    p_exit: c.p_exit,
+                    psi_exit: c.psi_exit,
+                    t_exit: c.t_exit,
+                    t_ignition: c.t_ignition,
+                }
+            }
+            Pressure::Polynomial(a) => polynomial_maximum(a, t_g),
+            Pressure::Table { t, p } => {
+                let mut best = (self.at(0.0), 0.0);
+                for (&ti, &pi) in t.iter().zip(p).filter(|(&ti, _)| ti > 0.0 && ti < t_g) {
+                    if pi > best.0 {
+                        best = (pi, ti);
+                    }
+                }
+                let at_exit = self.at(t_g);
+                if at_exit > best.0 {
+                    best = (at_exit, t_g);
+                }
+                best
+            }
+        };
+        PressureFigures { p_max, t_p_max, p_exit: self.at(t_g), psi_exit: f64::NAN, t_exit: t_g, t_ignition: f64::NAN }
+    }
+}
+
+/// The largest value of the polynomial with coefficients `a` on [0, t_g]
+/// and where: the ends, and every root of p′ (bracketed on 64 pieces and
+/// located by Brent's method) where p′ turns from + to −.
+fn polynomial_maximum(a: &[f64; 6], t_g: f64) -> (f64, f64) {
+    let p = |t: f64| a.iter().rev().fold(0.0, |acc, a| acc * t + a);
+    let dp = |t: f64| (1..6).rev().fold(0.0, |acc, i| acc * t + i as f64 * a[i]);
+    let mut best = if p(t_g) > p(0.0) { (p(t_g), t_g) } else { (p(0.0), 0.0) };
+    const PIECES: usize = 64;
+    let (mut ta, mut da) = (0.0, dp(0.0));
+    for k in 1..=PIECES {
+        let tb = if k == PIECES { t_g } else { t_g * (k as f64 / PIECES as f64) };
+        let db = dp(tb);
+        if da > 0.0 && db <= 0.0 {
+            let r = crate::integrator::roots::brent(dp, ta, da, tb, db, 1e-15 * t_g.max(1e-300));
+            if p(r) > best.0 {
+                best = (p(r), r);
+            }
+        }
+        (ta, da) = (tb, db);
+    }
+    best
 }
 
 /// A validated gun: every number finite, every positivity requirement met.
@@ -195,7 +284,45 @@ impl Gun {
             (Some(z), None) => Damping::Zeta(non_negative("zeta", z, "the damping ratio")?),
             (None, Some(c)) => Damping::C(non_negative("c", c, "the friction coefficient (N·m·s/rad)")?),
         };
-        let pressure = pressure(&s.pressure, s.t_g)?;
+        let m = positive("m", s.m, "the projectile mass (kg)")?;
+        let area = positive("A", s.A, "the bore area (m²)")?;
+        let phi1 = positive("phi1", s.phi1, "the secondary-work coefficient")?;
+        let (pressure, omega, t_g, b) = match &s.pressure {
+            PressureSpec::InteriorBallistics(ib) => {
+                let given: Vec<&str> = spec::COMPUTED_BY_CHARGE
+                    .iter()
+                    .zip([s.t_g, s.omega])
+                    .filter(|(_, v)| v.is_some())
+                    .map(|(k, _)| *k)
+                    .collect();
+                if let Some(first) = given.first() {
+                    return Err(field(
+                        first,
+                        format!(
+                            "`{}` and `pressure.interior_ballistics` are both given; with interior ballistics the exit time t_g and the charge mass ω are computed from the charge: remove `{}`",
+                            given.join("` and `"),
+                            given.join("` and `")
+                        ),
+                    ));
+                }
+                let ch = charge::charge(&ib.interior_ballistics, m, area, phi1)?;
+                let tr = charge::trajectory(&ch).map_err(|e| field("pressure.interior_ballistics", e.to_string()))?;
+                let b = match ib.interior_ballistics.after_effect_beta {
+                    Some(beta) => (beta - 0.5) * tr.omega * tr.v_exit / (tr.force_per_pressure() * tr.p_exit),
+                    None => s.b,
+                };
+                let (omega, t_g) = (tr.omega, tr.t_exit);
+                (Pressure::Charge(tr), omega, t_g, b)
+            }
+            _ => {
+                let missing = |k: &str, what: &str| {
+                    field(k, format!("missing: give {what}, or a charge as `pressure` = {{\"interior_ballistics\": …}}"))
+                };
+                let t_g = s.t_g.ok_or_else(|| missing("t_g", "the projectile exit time t_g (s)"))?;
+                let omega = s.omega.ok_or_else(|| missing("omega", "the propellant charge mass ω (kg)"))?;
+                (pressure(&s.pressure, t_g)?, omega, t_g, s.b)
+            }
+        };
         let recoil = match &s.recoil {
             RecoilSpec::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => Recoil::Hydraulic {
                 F_f0: non_negative("recoil.F_f0", *F_f0, "the recuperator preload (N)")?,
@@ -233,20 +360,20 @@ impl Gun {
             }
         };
         let gun = Gun {
-            m: positive("m", s.m, "the projectile mass (kg)")?,
+            m,
             M: positive("M", s.M, "the recoiling mass (kg)")?,
-            omega: positive("omega", s.omega, "the charge mass (kg)")?,
-            A: positive("A", s.A, "the bore area (m²)")?,
+            omega: positive("omega", omega, "the charge mass (kg)")?,
+            A: area,
             J_k0: positive("J_k0", s.J_k0, "the inertia about the trunnion (kg·m²)")?,
             rho: positive("rho", s.rho, "the bore curvature radius (m)")?,
             phi: finite("phi", s.phi)?,
-            phi1: positive("phi1", s.phi1, "the secondary-work coefficient")?,
-            b: positive("b", s.b, "the after-effect time constant (s)")?,
+            phi1,
+            b: positive("b", b, "the after-effect time constant (s)")?,
             k: positive("k", s.k, "the elevating-gear stiffness (N·m/rad)")?,
             e: finite("e", s.e)?,
             d: finite("d", s.d)?,
             pressure,
-            t_g: positive("t_g", s.t_g, "the projectile exit time (s)")?,
+            t_g: positive("t_g", t_g, "the projectile exit time (s)")?,
             damping,
             delta_M: finite("delta_M", s.delta_M)?,
             x_R0: finite("x_R0", s.x_R0)?,
@@ -285,10 +412,26 @@ impl Gun {
         Ok(gun)
     }
 
-    /// The bore pressure p(t), Pa (the polynomial or the measured table).
+    /// The bore pressure p(t), Pa (the polynomial, the measured table or
+    /// the charge's mean pressure).
     #[inline]
     pub fn pressure_at(&self, t: f64) -> f64 {
         self.pressure.at(t)
+    }
+
+    /// The bore force on the recoiling part in the bore, F(t), N: A·p(t),
+    /// or with a charge (m + ω/2)·v̇ = (m + ω/2)·A·p/(φ·m).
+    #[inline]
+    pub fn bore_force(&self, t: f64) -> f64 {
+        match &self.pressure {
+            Pressure::Charge(c) => c.force_per_pressure() * c.pressure(t),
+            p => self.A * p.at(t),
+        }
+    }
+
+    /// The pressure's figures up to the exit (`p_max`, `t_p_max`, …).
+    pub fn pressure_figures(&self) -> PressureFigures {
+        self.pressure.figures(self.t_g)
     }
 
     /// Trunnion friction coefficient c, N·m·s/rad (derived from ζ0 if given).
@@ -335,6 +478,7 @@ fn pressure(s: &PressureSpec, t_g: f64) -> Result<Pressure, GunError> {
             }
             Ok(Pressure::Polynomial(*a))
         }
+        PressureSpec::InteriorBallistics(_) => unreachable!("a charge is resolved in Gun::from_spec"),
         PressureSpec::Table(spec::PressureTableSpec { table }) => {
             let (t, p) = (&table.t, &table.p);
             if t.len() < 2 {

@@ -86,6 +86,241 @@ pub enum PressureSpec {
     /// `{"csv": "FILE", "t": "COLUMN", "p": "COLUMN"}`, FILE relative to the
     /// file that names it; it is read into this form.)
     Table(PressureTableSpec),
+    /// The pressure computed from the charge (`docs/model.md`, section 10).
+    InteriorBallistics(InteriorBallisticsSpec),
+}
+
+/// `{"interior_ballistics": {...}}`: the charge whose gas drives the
+/// projectile; t_g and ω follow from it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct InteriorBallisticsSpec {
+    pub interior_ballistics: ChargeSpec,
+}
+
+/// The charge and chamber (`docs/model.md`, section 10), SI units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ChargeSpec {
+    /// Chamber volume W0, m³.
+    pub chamber_volume: f64,
+    /// The projectile's travel to the muzzle L, m.
+    pub travel: f64,
+    /// Shot-start pressure p0, Pa (default 30e6).
+    #[serde(default = "default_shot_start_pressure")]
+    pub shot_start_pressure: f64,
+    /// Charge temperature T0, K (default 293.15).
+    #[serde(default = "default_charge_temperature")]
+    pub charge_temperature: f64,
+    /// The igniter gas (every field has a default).
+    #[serde(default)]
+    pub igniter: IgniterSpec,
+    /// One to three powders, each a bundled one by name (`{"powder": "14/7",
+    /// "omega": 5.5}`, any field overridden) or every field inline.
+    pub powders: Vec<PowderSpec>,
+    /// β of the after-effect relation b = (β − 0.5)·ω·v(t_g)/F(t_g); when
+    /// given it replaces the gun's `b`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub after_effect_beta: Option<f64>,
+}
+
+fn default_shot_start_pressure() -> f64 {
+    30e6
+}
+
+fn default_charge_temperature() -> f64 {
+    293.15
+}
+
+/// The igniter gas, SI units.
+#[allow(non_snake_case)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct IgniterSpec {
+    /// Igniter pressure p_ig in the chamber's free volume, Pa (default 1e6).
+    #[serde(default = "ig_pressure")]
+    pub pressure: f64,
+    /// Impetus f_ig, J/kg (default 260e3).
+    #[serde(default = "ig_f")]
+    pub f: f64,
+    /// Covolume b_ig, m³/kg (default 6e-4).
+    #[serde(default = "ig_b")]
+    pub b: f64,
+    /// Adiabatic index k_ig (default 1.22).
+    #[serde(default = "ig_k")]
+    pub k: f64,
+    /// Gas temperature T_ig, K (default 2427).
+    #[serde(default = "ig_t")]
+    pub T: f64,
+}
+
+fn ig_pressure() -> f64 {
+    1e6
+}
+fn ig_f() -> f64 {
+    260e3
+}
+fn ig_b() -> f64 {
+    6e-4
+}
+fn ig_k() -> f64 {
+    1.22
+}
+fn ig_t() -> f64 {
+    2427.0
+}
+
+impl Default for IgniterSpec {
+    fn default() -> Self {
+        IgniterSpec { pressure: ig_pressure(), f: ig_f(), b: ig_b(), k: ig_k(), T: ig_t() }
+    }
+}
+
+/// One powder: a bundled one by `powder` name with any field overridden,
+/// or every field given (ν defaults to 1; μ1, μ2, κ2, λ2, k_I, k_f to 0).
+#[allow(non_snake_case)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PowderSpec {
+    /// A bundled powder's name (`"14/7"`, `"18/1 tr"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub powder: Option<String>,
+    /// Mass ω_i, kg (always required).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub omega: Option<f64>,
+    /// Impetus at 293.15 K, J/kg.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub f: Option<f64>,
+    /// Covolume, m³/kg.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b: Option<f64>,
+    /// Density δ, kg/m³.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delta: Option<f64>,
+    /// Adiabatic index (> 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k: Option<f64>,
+    /// Flame temperature, K.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub T_p: Option<f64>,
+    /// Pressure impulse of burning at 293.15 K, Pa·s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub I_e: Option<f64>,
+    /// Burning-law exponent ν.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nu: Option<f64>,
+    /// Relative thickness at complete burning (≥ 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_e: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kappa_1: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lambda_1: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mu_1: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kappa_2: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lambda_2: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mu_2: Option<f64>,
+    /// Temperature coefficient of I_e, 1/K.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_I: Option<f64>,
+    /// Temperature coefficient of f, 1/K.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_f: Option<f64>,
+}
+
+/// The numeric fields of a powder, in [`PowderSpec`]'s order.
+pub const POWDER_FIELDS: [&str; 17] = [
+    "omega", "f", "b", "delta", "k", "T_p", "I_e", "nu", "z_e", "kappa_1", "lambda_1", "mu_1", "kappa_2", "lambda_2",
+    "mu_2", "k_I", "k_f",
+];
+
+/// The numeric fields of the charge itself and of its igniter.
+pub const CHARGE_FIELDS: [&str; 5] =
+    ["chamber_volume", "travel", "shot_start_pressure", "charge_temperature", "after_effect_beta"];
+pub const IGNITER_FIELDS: [&str; 5] = ["pressure", "f", "b", "k", "T"];
+
+impl PowderSpec {
+    /// The field [`POWDER_FIELDS`]`[i]`.
+    pub fn slot(&mut self, i: usize) -> &mut Option<f64> {
+        match i {
+            0 => &mut self.omega,
+            1 => &mut self.f,
+            2 => &mut self.b,
+            3 => &mut self.delta,
+            4 => &mut self.k,
+            5 => &mut self.T_p,
+            6 => &mut self.I_e,
+            7 => &mut self.nu,
+            8 => &mut self.z_e,
+            9 => &mut self.kappa_1,
+            10 => &mut self.lambda_1,
+            11 => &mut self.mu_1,
+            12 => &mut self.kappa_2,
+            13 => &mut self.lambda_2,
+            14 => &mut self.mu_2,
+            15 => &mut self.k_I,
+            _ => &mut self.k_f,
+        }
+    }
+
+    /// The value of [`POWDER_FIELDS`]`[i]` as given.
+    pub fn given(&self, i: usize) -> Option<f64> {
+        [
+            self.omega,
+            self.f,
+            self.b,
+            self.delta,
+            self.k,
+            self.T_p,
+            self.I_e,
+            self.nu,
+            self.z_e,
+            self.kappa_1,
+            self.lambda_1,
+            self.mu_1,
+            self.kappa_2,
+            self.lambda_2,
+            self.mu_2,
+            self.k_I,
+            self.k_f,
+        ][i]
+    }
+}
+
+impl ChargeSpec {
+    /// The field [`CHARGE_FIELDS`]`[i]` (the optional β as an option).
+    pub fn top(&mut self, i: usize) -> TopSlot<'_> {
+        match i {
+            0 => TopSlot::Value(&mut self.chamber_volume),
+            1 => TopSlot::Value(&mut self.travel),
+            2 => TopSlot::Value(&mut self.shot_start_pressure),
+            3 => TopSlot::Value(&mut self.charge_temperature),
+            _ => TopSlot::Optional(&mut self.after_effect_beta),
+        }
+    }
+}
+
+/// A charge field's place: always set, or optional.
+pub enum TopSlot<'a> {
+    Value(&'a mut f64),
+    Optional(&'a mut Option<f64>),
+}
+
+impl IgniterSpec {
+    /// The field [`IGNITER_FIELDS`]`[i]`.
+    pub fn slot(&mut self, i: usize) -> &mut f64 {
+        match i {
+            0 => &mut self.pressure,
+            1 => &mut self.f,
+            2 => &mut self.b,
+            3 => &mut self.k,
+            _ => &mut self.T,
+        }
+    }
 }
 
 /// `{"table": {"t": [...], "p": [...]}}`.
@@ -116,6 +351,8 @@ enum PressureSchema {
     Table(PressureTableSpec),
     /// A measured p(t) read from a CSV file (relative to the file naming it).
     Csv(PressureCsvSchema),
+    /// The pressure computed from the charge (interior ballistics).
+    InteriorBallistics(InteriorBallisticsSpec),
 }
 
 #[allow(dead_code)]
@@ -164,8 +401,10 @@ pub struct GunSpec {
     pub m: f64,
     /// Recoiling-part mass M, kg.
     pub M: f64,
-    /// Propellant charge mass ω, kg.
-    pub omega: f64,
+    /// Propellant charge mass ω, kg (computed from the charge, and not
+    /// given, with interior ballistics).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub omega: Option<f64>,
     /// Bore cross-section A, m².
     pub A: f64,
     /// Inertia of the elevating part about the trunnion at t = 0, kg·m².
@@ -188,8 +427,10 @@ pub struct GunSpec {
     /// Pa/s⁵), or a measured table.
     #[schemars(with = "PressureSchema")]
     pub pressure: PressureSpec,
-    /// Projectile exit time t_g, s.
-    pub t_g: f64,
+    /// Projectile exit time t_g, s (computed from the charge, and not
+    /// given, with interior ballistics).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t_g: Option<f64>,
     /// Initial damping ratio ζ0 (exclusive with `c`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub zeta: Option<f64>,
@@ -302,7 +543,25 @@ pub fn apply_overrides(gun: &mut Value, over: &Value, origin: &str) -> Result<()
             obj.insert(key.clone(), value.clone());
         }
     }
+    // A charge computes t_g and ω: the values a lower layer (the preset)
+    // gave go, and only ones this override gives itself stay (and are
+    // refused with the charge, naming both).
+    if over.get("pressure").is_some_and(is_interior_ballistics) {
+        for k in COMPUTED_BY_CHARGE {
+            if !over.contains_key(k) {
+                obj.remove(k);
+            }
+        }
+    }
     Ok(())
+}
+
+/// The gun fields a charge computes.
+pub const COMPUTED_BY_CHARGE: [&str; 2] = ["t_g", "omega"];
+
+/// Whether a `pressure` value is the interior-ballistics form.
+pub fn is_interior_ballistics(p: &Value) -> bool {
+    p.get("interior_ballistics").is_some()
 }
 
 fn merge_recoil(obj: &mut Map<String, Value>, over: &Value) -> Result<(), GunError> {
@@ -357,6 +616,50 @@ pub fn set_field(gun: &mut Value, path: &str, value: Value) -> Result<(), GunErr
             apply_overrides(gun, &json!({ *key: value }), path)
         }
         ["recoil", field] if !field.is_empty() => apply_overrides(gun, &json!({ "recoil": { *field: value } }), path),
+        ["pressure", "interior_ballistics", rest @ ..] if !rest.is_empty() => {
+            if super::field::Field::resolve(path).is_none() {
+                return Err(GunError::Field {
+                    path: path.to_string(),
+                    msg: format!(
+                        "no such charge field; the charge has {}, igniter.<{}> and powders.<i>.<powder, {}>",
+                        CHARGE_FIELDS.join(", "),
+                        IGNITER_FIELDS.join(", "),
+                        POWDER_FIELDS.join(", ")
+                    ),
+                });
+            }
+            let Some(mut at) = gun.get_mut("pressure").and_then(|p| p.get_mut("interior_ballistics")) else {
+                return Err(GunError::Field {
+                    path: path.to_string(),
+                    msg: "is a field of the charge, but the gun's pressure is not interior ballistics; set `pressure` to {\"interior_ballistics\": {...}} first".into(),
+                });
+            };
+            for (j, part) in rest.iter().enumerate() {
+                let last = j + 1 == rest.len();
+                let next = match at {
+                    Value::Array(a) => {
+                        let n = a.len();
+                        let i: usize = part.parse().ok().filter(|i| *i < n).ok_or_else(|| GunError::Field {
+                            path: path.to_string(),
+                            msg: format!("the charge has {n} powder(s): use powders.0 .. powders.{}", n.saturating_sub(1)),
+                        })?;
+                        &mut a[i]
+                    }
+                    Value::Object(o) => {
+                        if last {
+                            o.insert(part.to_string(), value);
+                            return Ok(());
+                        }
+                        o.entry(part.to_string()).or_insert_with(|| json!({}))
+                    }
+                    _ => {
+                        return Err(GunError::Field { path: path.to_string(), msg: "the charge is not an object here".into() })
+                    }
+                };
+                at = next;
+            }
+            Ok(())
+        }
         ["pressure", index] => {
             let i: usize = index.parse().ok().filter(|i| *i < 6).ok_or_else(|| GunError::Field {
                 path: path.to_string(),
@@ -382,7 +685,7 @@ pub fn set_field(gun: &mut Value, path: &str, value: Value) -> Result<(), GunErr
 }
 
 fn check_known(gun: &Value, key: &str, path: &str) -> Result<(), GunError> {
-    let known = gun.get(key).is_some() || key == "zeta" || key == "c";
+    let known = gun.get(key).is_some() || key == "zeta" || key == "c" || COMPUTED_BY_CHARGE.contains(&key);
     if known {
         Ok(())
     } else {
@@ -465,7 +768,7 @@ fn check_recoil_fields(r: &Value) -> Result<(), GunError> {
     Ok(())
 }
 
-const PRESSURE_FORMS: &str = "`pressure` is the six polynomial coefficients [a0, …, a5] (Pa, Pa/s, …), {\"table\": {\"t\": [s], \"p\": [Pa]}} or {\"csv\": \"FILE\", \"t\": \"COLUMN\", \"p\": \"COLUMN\"}";
+const PRESSURE_FORMS: &str = "`pressure` is the six polynomial coefficients [a0, …, a5] (Pa, Pa/s, …), {\"table\": {\"t\": [s], \"p\": [Pa]}}, {\"csv\": \"FILE\", \"t\": \"COLUMN\", \"p\": \"COLUMN\"} or {\"interior_ballistics\": {\"chamber_volume\": m³, \"travel\": m, \"powders\": [{\"powder\": \"14/7\", \"omega\": kg}]}}";
 
 /// The pressure's form, checked before serde (whose message for an
 /// untagged enum names neither the path nor the fix).
@@ -490,6 +793,16 @@ fn check_pressure_form(p: &Value) -> Result<(), GunError> {
             "pressure.csv",
             "a CSV table is read where the file naming it is read, relative to that file; give it in a gun, study or fit file, or with --set".into(),
         ),
+        Value::Object(o) if o.len() == 1 && o.contains_key("interior_ballistics") => {
+            serde_path_to_error::deserialize::<_, InteriorBallisticsSpec>(p).map(|_| ()).map_err(|e| {
+                let path = e.path().to_string();
+                let inner = e.into_inner().to_string().replace("expected f64", "expected a number in SI units");
+                GunError::Field {
+                    path: format!("pressure.{path}"),
+                    msg: format!("{inner}; the charge is described in docs/guide/guns.md, *Interior ballistics*"),
+                }
+            })
+        }
         Value::Object(o) if o.len() == 1 && o.contains_key("table") => match o["table"].as_object() {
             Some(t) => {
                 if let Some(k) = t.keys().find(|k| *k != "t" && *k != "p") {

@@ -75,7 +75,7 @@ pub fn kinematic_key(g: &Gun) -> KinematicKey {
     let mut k = [0u64; 20];
     let coefficients = match &g.pressure {
         Pressure::Polynomial(a) => a,
-        Pressure::Table { .. } => return table_key(g),
+        Pressure::Table { .. } | Pressure::Charge(_) => return table_key(g),
     };
     for (slot, x) in k.iter_mut().zip(kinematic_fields(g).iter().chain(coefficients)) {
         *slot = bits(*x);
@@ -107,10 +107,20 @@ pub fn kinematic_key(g: &Gun) -> KinematicKey {
 fn table_key(g: &Gun) -> KinematicKey {
     let mut v: Vec<u64> = vec![u64::MAX];
     v.extend(kinematic_fields(g).iter().map(|&x| bits(x)));
-    if let Pressure::Table { t, p } = &g.pressure {
-        v.push(3);
-        v.push(t.len() as u64);
-        v.extend(t.iter().chain(p).map(|&x| bits(x)));
+    match &g.pressure {
+        Pressure::Table { t, p } => {
+            v.push(3);
+            v.push(t.len() as u64);
+            v.extend(t.iter().chain(p).map(|&x| bits(x)));
+        }
+        Pressure::Charge(c) => {
+            // The charge's inputs determine its trajectory.
+            v.push(5);
+            let k = c.charge.key();
+            v.push(k.len() as u64);
+            v.extend(k);
+        }
+        Pressure::Polynomial(_) => {}
     }
     match &g.recoil {
         Recoil::Hydraulic { .. } => {
@@ -344,6 +354,7 @@ pub struct LaneInfo {
     pub zeta0: f64,
     pub c: f64,
     pub j_k0: f64,
+    pub x_p0: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -398,6 +409,7 @@ impl Group {
                 zeta0: g.zeta0(),
                 c: r.c,
                 j_k0: g.J_k0,
+                x_p0: g.x_p0,
             });
         }
         let minus_2m = -2.0 * lead.gun.M;

@@ -8,7 +8,8 @@
 
 use super::{bracket, rest_start, sign, sign_step, Bracketed, Extrema, GearStats, Reductions};
 use crate::integrator::{Lanes, PolyBatch};
-use crate::model::group::{Group, G_VP, G_X, L_GAMMA, L_GAMMA_DOT};
+use crate::gun::PressureFigures;
+use crate::model::group::{Group, G_S, G_VP, G_X, L_GAMMA, L_GAMMA_DOT};
 use crate::model::{Event, Motion, Phase};
 use crate::solve::group::{DenseNeed, GroupEnds, GroupError, GroupObserver, GroupSegment};
 use crate::solve::{self, Run};
@@ -33,6 +34,10 @@ pub struct GroupReducer {
     /// γ and γ̇ of each lane at exit; the muzzle velocity is shared.
     exit: Vec<(f64, f64)>,
     muzzle_velocity: Option<f64>,
+    /// The projectile's travel at exit (shared).
+    s_exit: f64,
+    /// The group's pressure figures (shared: one kinematics).
+    figures: Option<PressureFigures>,
     recoil_stop: Option<(f64, f64)>,
     locked: bool,
 }
@@ -52,6 +57,8 @@ impl GroupReducer {
             found: Found::default(),
             exit: vec![(f64::NAN, f64::NAN); lanes],
             muzzle_velocity: None,
+            s_exit: f64::NAN,
+            figures: None,
             recoil_stop: None,
             locked: false,
         }
@@ -61,20 +68,23 @@ impl GroupReducer {
     pub fn finish_lane(&self, group: &Group, l: usize) -> Reductions {
         let i = group.info(l);
         let (gamma_exit, gamma_dot_exit) = self.exit[l];
+        let figures = self.figures.unwrap_or_else(|| group.lead.gun.pressure_figures());
         self.extrema[l].reductions(
-            (gamma_exit, gamma_dot_exit, self.muzzle_velocity.unwrap_or(f64::NAN)),
+            (gamma_exit, gamma_dot_exit, self.muzzle_velocity.unwrap_or(f64::NAN), i.x_p0 + self.s_exit),
             self.recoil_stop,
             self.locked,
             (i.f_n0, i.f_d0, i.zeta0, i.c),
             // A group's cases have no clearance (solved alone otherwise).
             GearStats::default(),
+            figures,
         )
     }
 }
 
 impl GroupObserver for GroupReducer {
-    fn start(&mut self, _group: &Group, phase: Phase, t: f64, y: &Lanes) {
+    fn start(&mut self, group: &Group, phase: Phase, t: f64, y: &Lanes) {
         self.locked = phase.motion == Motion::Locked;
+        self.figures = Some(group.lead.gun.pressure_figures());
         for l in 0..y.lanes() {
             self.extrema[l].candidate(t, y.comp(L_GAMMA)[l]);
             self.last_sign[l] = sign(y.comp(L_GAMMA_DOT)[l]);
@@ -204,6 +214,7 @@ impl GroupObserver for GroupReducer {
 
     fn exit(&mut self, _t: f64, y: &Lanes) {
         self.muzzle_velocity = Some(y.shared()[G_VP]);
+        self.s_exit = y.shared()[G_S];
         for l in 0..y.lanes() {
             self.exit[l] = (y.comp(L_GAMMA)[l], y.comp(L_GAMMA_DOT)[l]);
         }

@@ -30,14 +30,14 @@ pub struct Row {
     pub deviation: f64,
 }
 
-const COLUMNS: [&str; 22] = Reductions::COLUMNS;
+const COLUMNS: [&str; 30] = Reductions::COLUMNS;
 
 fn index(name: &str) -> usize {
     COLUMNS.iter().position(|c| *c == name).expect("a reduction column")
 }
 
 /// The case's own scale of column `c` (see the module's doc).
-fn scale(c: &str, reference: &[f64; 22], t_end: f64) -> f64 {
+fn scale(c: &str, reference: &[f64; 30], t_end: f64) -> f64 {
     let abs_max = reference[index("abs_max")].abs();
     match c {
         "gamma_max" | "gamma_min" | "peak_to_peak" | "abs_max" | "gamma_first" | "gamma_exit" => abs_max,
@@ -51,7 +51,7 @@ fn scale(c: &str, reference: &[f64; 22], t_end: f64) -> f64 {
 }
 
 /// The deviation of `value` from `reference` in column `c`.
-pub fn deviation(c: &str, value: f64, reference: f64, reference_row: &[f64; 22], t_end: f64) -> f64 {
+pub fn deviation(c: &str, value: f64, reference: f64, reference_row: &[f64; 30], t_end: f64) -> f64 {
     match (value.is_nan(), reference.is_nan()) {
         (true, true) => 0.0,
         (true, false) | (false, true) => f64::INFINITY,
@@ -72,7 +72,7 @@ pub fn deviation(c: &str, value: f64, reference: f64, reference_row: &[f64; 22],
 pub struct Sampled {
     ids: Vec<u64>,
     /// The run's reductions of each id (`None`: the case failed or is not yet seen).
-    pub values: Vec<Option<[f64; 22]>>,
+    pub values: Vec<Option<[f64; 30]>>,
 }
 
 impl Sampled {
@@ -129,7 +129,7 @@ impl Sampled {
     /// order, and the cases whose reference failed.
     pub fn check(&self, plan: &Plan) -> (Vec<Row>, Vec<(u64, String)>) {
         let Some(acc) = plan.accuracy.as_ref() else { return (Vec::new(), Vec::new()) };
-        let refs: Vec<Option<Result<[f64; 22], String>>> = self
+        let refs: Vec<Option<Result<[f64; 30], String>>> = self
             .ids
             .par_iter()
             .zip(&self.values)
@@ -257,7 +257,7 @@ pub fn warnings(plan: &Plan, rows: &[Row]) -> Vec<String> {
 mod tests {
     #[test]
     fn a_deviation_is_relative_or_to_the_case_s_own_scale_near_0() {
-        let mut r = [1.0; 22];
+        let mut r = [1.0; 30];
         r[super::index("abs_max")] = 2e-3;
         r[super::index("f_n0_hz")] = 10.0;
         // Relative where the reference is large.

@@ -80,7 +80,7 @@ impl Kinematics {
     pub fn of(g: &Gun) -> Kinematics {
         let a = match &g.pressure {
             backlash::gun::Pressure::Polynomial(a) => *a,
-            backlash::gun::Pressure::Table { .. } => panic!("the closed forms are of the polynomial"),
+            _ => panic!("the closed forms are of the polynomial"),
         };
         Kinematics { a, area: g.A, t_g: g.t_g, b: g.b }
     }

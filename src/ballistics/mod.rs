@@ -1,0 +1,736 @@
+//! Interior ballistics (`docs/model.md`, section 10): the mean bore pressure
+//! of a charge by the lumped-parameter thermodynamic model (Résal's energy
+//! equation with the covolume, an igniter gas, powders burning by the
+//! two-stage form function and the law ż = p^ν/I), and the projectile's
+//! travel to the muzzle under it.
+//!
+//! This module owns the thermodynamics and knows no elevating part, no
+//! recoil and no gun file: it takes a validated [`Charge`] and solves it
+//! once, to a [`Trajectory`] that answers p(t), s(t), v(t), ψ(t) from the
+//! integrator's dense output, with the exit time and the form-function
+//! kinks. The gun makes it a pressure source; the model only reads it.
+
+use nalgebra::SVector;
+use thiserror::Error;
+
+use crate::integrator::{roots, Dense, IntegratorError, Rk, Settings, Stats, DOP853};
+
+pub mod powders;
+
+/// Most powders in one charge.
+pub const MAX_POWDERS: usize = 3;
+/// The state `[s, v, z_1, …, z_MAX]` (unused powders stay 0).
+const N: usize = 2 + MAX_POWDERS;
+type BState = SVector<f64, N>;
+const S: usize = 0;
+const V: usize = 1;
+const Z: usize = 2;
+
+/// The temperature the impetus and the burning-rate impulse are given at, K.
+pub const REFERENCE_TEMPERATURE: f64 = 293.15;
+
+/// The charge is solved to this relative tolerance whatever a study's own
+/// (the trajectory is shared by every case of the charge, so its cost is
+/// once per charge); the dense output then carries p(t) to about 1e-12.
+pub const RTOL: f64 = 1e-12;
+const ATOL: f64 = 1e-14;
+/// The longest preliminary period plus bore time that is searched, s.
+pub const T_MAX: f64 = 10.0;
+/// Absolute tolerance of located events and of the pressure maximum, s.
+const ROOT_TOL: f64 = 1e-15;
+/// Samples per step bracketing a turn of dp/dt.
+const SAMPLES: usize = 8;
+
+/// One powder of a charge, SI units (impetus and impulse at 293.15 K).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Powder {
+    /// Mass ω_i, kg.
+    pub omega: f64,
+    /// Impetus f_i at 293.15 K, J/kg.
+    pub f: f64,
+    /// Covolume b_i, m³/kg.
+    pub b: f64,
+    /// Density δ_i, kg/m³.
+    pub delta: f64,
+    /// Adiabatic index k_i.
+    pub k: f64,
+    /// Flame temperature T_p,i, K.
+    pub t_p: f64,
+    /// Pressure impulse of burning I_e,i at 293.15 K, Pa·s.
+    pub i_e: f64,
+    /// Burning-law exponent ν_i.
+    pub nu: f64,
+    /// Relative thickness at complete burning z_e,i (≥ 1).
+    pub z_e: f64,
+    pub kappa_1: f64,
+    pub lambda_1: f64,
+    pub mu_1: f64,
+    pub kappa_2: f64,
+    pub lambda_2: f64,
+    pub mu_2: f64,
+    /// Temperature coefficient of I_e, 1/K.
+    pub k_i: f64,
+    /// Temperature coefficient of f, 1/K.
+    pub k_f: f64,
+}
+
+/// The igniter gas.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Igniter {
+    /// Its pressure p_ig in the chamber's free volume, Pa.
+    pub pressure: f64,
+    /// Impetus f_ig, J/kg.
+    pub f: f64,
+    /// Covolume b_ig, m³/kg.
+    pub b: f64,
+    /// Adiabatic index k_ig.
+    pub k: f64,
+    /// Temperature T_ig, K.
+    pub t: f64,
+}
+
+/// A validated charge in its gun (every value finite, the chamber larger
+/// than the powders' own volume, k > 1, z_e ≥ 1, masses positive).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Charge {
+    /// Chamber volume W0, m³.
+    pub chamber_volume: f64,
+    /// Travel L to the muzzle, m.
+    pub travel: f64,
+    /// Shot-start pressure p0, Pa.
+    pub shot_start_pressure: f64,
+    /// Charge temperature T0, K.
+    pub charge_temperature: f64,
+    pub igniter: Igniter,
+    pub powders: Vec<Powder>,
+    /// The gun's bore area A (m²), projectile mass m (kg) and
+    /// secondary-work coefficient φ1.
+    pub area: f64,
+    pub m: f64,
+    pub phi1: f64,
+}
+
+impl Charge {
+    /// W0 − Σ ω_i/δ_i: the chamber's volume free of powder, m³.
+    pub fn free_volume(&self) -> f64 {
+        self.chamber_volume - self.powders.iter().map(|p| p.omega / p.delta).sum::<f64>()
+    }
+
+    /// Every input's bits, in a fixed order: the identity of the charge
+    /// (−0 as 0), for keys and caches.
+    pub fn key(&self) -> Vec<u64> {
+        let bits = |x: f64| if x == 0.0 { 0 } else { x.to_bits() };
+        let ig = &self.igniter;
+        let mut k: Vec<u64> = [
+            self.chamber_volume,
+            self.travel,
+            self.shot_start_pressure,
+            self.charge_temperature,
+            ig.pressure,
+            ig.f,
+            ig.b,
+            ig.k,
+            ig.t,
+            self.area,
+            self.m,
+            self.phi1,
+        ]
+        .iter()
+        .map(|&x| bits(x))
+        .collect();
+        k.push(self.powders.len() as u64);
+        for p in &self.powders {
+            k.extend(
+                [
+                    p.omega, p.f, p.b, p.delta, p.k, p.t_p, p.i_e, p.nu, p.z_e, p.kappa_1, p.lambda_1, p.mu_1,
+                    p.kappa_2, p.lambda_2, p.mu_2, p.k_i, p.k_f,
+                ]
+                .iter()
+                .map(|&x| bits(x)),
+            );
+        }
+        k
+    }
+}
+
+/// Why a valid charge cannot fire the projectile (bad input: the user's
+/// charge, not the solver, is at fault).
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum BallisticsError {
+    #[error(
+        "the charge burns out at p = {p_burnout:.6e} Pa < p0 = {p0:.6e} Pa, so the shot never starts; lower `shot_start_pressure`, or give more powder or a smaller `chamber_volume`"
+    )]
+    NeverStarts { p_burnout: f64, p0: f64 },
+    #[error(
+        "the projectile does not reach the muzzle: {why} at s = {s:.6} m of the travel L = {travel} m (t = {t:.6e} s after the shot start); shorten `travel` or give a stronger charge"
+    )]
+    NoExit { why: String, s: f64, travel: f64, t: f64 },
+}
+
+/// The constants of the right-hand side, derived once per charge.
+#[derive(Debug, Clone)]
+struct Constants {
+    n: usize,
+    w0: f64,
+    area: f64,
+    phi_m: f64,
+    p0: f64,
+    travel: f64,
+    e0: f64,
+    /// ω_ig·f_ig/T_ig, ω_ig·f_ig/(T_ig·(k_ig − 1)) and ω_ig·b_ig.
+    ig_nf: f64,
+    ig_c: f64,
+    ig_cov: f64,
+    /// Per powder: ω·f/T_p, f·ω/(k − 1), f·ω/(T_p·(k − 1)), ω/δ, ω·(1/δ − b),
+    /// 1/I (temperature-corrected f and I).
+    nf: [f64; MAX_POWDERS],
+    e: [f64; MAX_POWDERS],
+    c: [f64; MAX_POWDERS],
+    vol: [f64; MAX_POWDERS],
+    dvol: [f64; MAX_POWDERS],
+    inv_i: [f64; MAX_POWDERS],
+    powders: [Powder; MAX_POWDERS],
+}
+
+/// A powder's burning stage: the form function's first piece (z < 1), its
+/// second (1 ≤ z < z_e), or burnt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stage {
+    First,
+    Second,
+    Burnt,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Phase {
+    /// Whether the projectile moves (after the shot start).
+    moving: bool,
+    stages: [Stage; MAX_POWDERS],
+}
+
+/// ψ(z) of `p` in `stage` and dψ/dz, clipped to [0, 1] (`docs/model.md`,
+/// section 10).
+#[inline]
+fn form(p: &Powder, stage: Stage, z: f64) -> (f64, f64) {
+    let (psi, dpsi) = match stage {
+        Stage::First => (
+            p.kappa_1 * z * (1.0 + p.lambda_1 * z + p.mu_1 * z * z),
+            p.kappa_1 * (1.0 + 2.0 * p.lambda_1 * z + 3.0 * p.mu_1 * z * z),
+        ),
+        Stage::Second => {
+            let x = z - 1.0;
+            (
+                p.kappa_1 * (1.0 + p.lambda_1 + p.mu_1) + p.kappa_2 * x * (1.0 + p.lambda_2 * x + p.mu_2 * x * x),
+                p.kappa_2 * (1.0 + 2.0 * p.lambda_2 * x + 3.0 * p.mu_2 * x * x),
+            )
+        }
+        Stage::Burnt => (1.0, 0.0),
+    };
+    if psi >= 1.0 {
+        (1.0, 0.0)
+    } else if psi <= 0.0 {
+        (0.0, 0.0)
+    } else {
+        (psi, dpsi)
+    }
+}
+
+/// The mean pressure and what its rate needs, at one state.
+#[derive(Debug, Clone, Copy)]
+struct Gas {
+    p: f64,
+    /// Numerator terms Σ ψ·ω·f/T, energy, heat capacity and free volume.
+    nf: f64,
+    energy: f64,
+    cap: f64,
+    vol: f64,
+    psi: [f64; MAX_POWDERS],
+    dpsi: [f64; MAX_POWDERS],
+}
+
+impl Constants {
+    fn new(ch: &Charge) -> Constants {
+        let n = ch.powders.len();
+        let free0 = ch.free_volume();
+        let ig = &ch.igniter;
+        let omega_ig = ig.pressure / ig.f * free0 / (1.0 + ig.b * ig.pressure / ig.f);
+        let e0 = ig.pressure / (ig.k - 1.0) * (free0 - omega_ig * ig.b);
+        let omega = omega_ig + ch.powders.iter().map(|p| p.omega).sum::<f64>();
+        let phi = ch.phi1 + omega / (3.0 * ch.m);
+        let dt = ch.charge_temperature - REFERENCE_TEMPERATURE;
+        let unused = Powder { omega: 0.0, z_e: 1.0, ..powders::BUNDLED[0].powder };
+        let mut c = Constants {
+            n,
+            w0: ch.chamber_volume,
+            area: ch.area,
+            phi_m: phi * ch.m,
+            p0: ch.shot_start_pressure,
+            travel: ch.travel,
+            e0,
+            ig_nf: omega_ig * ig.f / ig.t,
+            ig_c: omega_ig * ig.f / (ig.t * (ig.k - 1.0)),
+            ig_cov: omega_ig * ig.b,
+            nf: [0.0; MAX_POWDERS],
+            e: [0.0; MAX_POWDERS],
+            c: [0.0; MAX_POWDERS],
+            vol: [0.0; MAX_POWDERS],
+            dvol: [0.0; MAX_POWDERS],
+            inv_i: [0.0; MAX_POWDERS],
+            powders: [unused; MAX_POWDERS],
+        };
+        for (i, p) in ch.powders.iter().enumerate() {
+            let f = p.f * (1.0 + p.k_f * dt);
+            let imp = p.i_e * (1.0 - p.k_i * dt);
+            c.nf[i] = p.omega * f / p.t_p;
+            c.e[i] = f * p.omega / (p.k - 1.0);
+            c.c[i] = f * p.omega / (p.t_p * (p.k - 1.0));
+            c.vol[i] = p.omega / p.delta;
+            c.dvol[i] = p.omega * (1.0 / p.delta - p.b);
+            c.inv_i[i] = 1.0 / imp;
+            c.powders[i] = *p;
+        }
+        c
+    }
+
+    /// The mean pressure at state `y` with the powders in `stages`.
+    #[inline]
+    fn gas(&self, stages: &[Stage; MAX_POWDERS], y: &BState) -> Gas {
+        let (mut nf, mut energy, mut cap, mut vol) =
+            (self.ig_nf, self.e0 - 0.5 * self.phi_m * y[V] * y[V], self.ig_c, self.w0 + self.area * y[S] - self.ig_cov);
+        let mut psi = [0.0; MAX_POWDERS];
+        let mut dpsi = [0.0; MAX_POWDERS];
+        for i in 0..self.n {
+            let (q, dq) = form(&self.powders[i], stages[i], y[Z + i]);
+            psi[i] = q;
+            dpsi[i] = dq;
+            nf += q * self.nf[i];
+            energy += q * self.e[i];
+            cap += q * self.c[i];
+            vol -= self.vol[i] - self.dvol[i] * q;
+        }
+        Gas { p: nf * (energy / cap) / vol, nf, energy, cap, vol, psi, dpsi }
+    }
+
+    #[inline]
+    fn rhs(&self, phase: Phase, y: &BState) -> BState {
+        let gas = self.gas(&phase.stages, y);
+        self.rhs_of(phase, y, &gas)
+    }
+
+    #[inline]
+    fn rhs_of(&self, phase: Phase, y: &BState, gas: &Gas) -> BState {
+        let mut dy = BState::zeros();
+        if phase.moving {
+            dy[S] = y[V];
+            dy[V] = self.area * gas.p / self.phi_m;
+        }
+        let p = gas.p.max(0.0);
+        for i in 0..self.n {
+            if phase.stages[i] != Stage::Burnt {
+                let nu = self.powders[i].nu;
+                dy[Z + i] = if nu == 1.0 { p } else { p.powf(nu) } * self.inv_i[i];
+            }
+        }
+        dy
+    }
+
+    /// dp/dt at state `y`: p·(Ṅ/N + Ė/E − Ċ/C − V̇/V).
+    fn pressure_rate(&self, phase: Phase, y: &BState) -> f64 {
+        let gas = self.gas(&phase.stages, y);
+        let dy = self.rhs_of(phase, y, &gas);
+        let (mut dn, mut de, mut dc, mut dv) = (0.0, -self.phi_m * y[V] * dy[V], 0.0, self.area * dy[S]);
+        for i in 0..self.n {
+            let dq = gas.dpsi[i] * dy[Z + i];
+            dn += dq * self.nf[i];
+            de += dq * self.e[i];
+            dc += dq * self.c[i];
+            dv += dq * self.dvol[i];
+        }
+        gas.p * (dn / gas.nf + de / gas.energy - dc / gas.cap - dv / gas.vol)
+    }
+
+    /// The powders' burnt mass share, ω-weighted.
+    fn psi_share(&self, gas: &Gas) -> f64 {
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in 0..self.n {
+            num += self.powders[i].omega * gas.psi[i];
+            den += self.powders[i].omega;
+        }
+        num / den
+    }
+}
+
+/// One accepted step of the motion: its dense output and the stages it
+/// was integrated in.
+#[derive(Debug, Clone)]
+struct Piece {
+    dense: Dense<N>,
+    stages: [Stage; MAX_POWDERS],
+}
+
+/// A solved charge: p(t), s(t), v(t) and ψ(t) from the shot start (t = 0)
+/// to the exit, from the integrator's dense output, and the figures of
+/// `docs/model.md` section 10.
+#[derive(Debug, Clone)]
+pub struct Trajectory {
+    pub charge: Charge,
+    c: Constants,
+    pieces: Vec<Piece>,
+    /// The length of the preliminary period (ignition to shot start), s.
+    pub t_ignition: f64,
+    /// Exit time t_g (s = L), s after the shot start.
+    pub t_exit: f64,
+    /// Projectile velocity at exit, m/s.
+    pub v_exit: f64,
+    /// Mean pressure at exit, Pa.
+    pub p_exit: f64,
+    /// Burnt share of the powders at exit, ω-weighted.
+    pub psi_exit: f64,
+    /// Largest mean pressure from the shot start, Pa, and when, s.
+    pub p_max: f64,
+    pub t_p_max: f64,
+    /// Igniter gas mass ω_ig and the whole charge ω = ω_ig + Σ ω_i, kg.
+    pub omega_ig: f64,
+    pub omega: f64,
+    /// Secondary-work coefficient φ = φ1 + ω/(3m).
+    pub phi: f64,
+    /// Times in (0, t_exit) where a powder reaches z = 1 or z_e: kinks of
+    /// p(t), where the model's integrator must stop.
+    pub kinks: Vec<f64>,
+    /// Steps of the solve (preliminary period and motion).
+    pub stats: Stats,
+}
+
+/// The event ending a phase of the charge's solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Event {
+    /// Powder i reaches z = 1 (first stage) or z_e (second).
+    Kink(usize),
+    ShotStart,
+    Exit,
+}
+
+impl Trajectory {
+    /// Solves `charge` from ignition to the projectile's exit.
+    pub fn solve(charge: &Charge) -> Result<Trajectory, BallisticsError> {
+        let c = Constants::new(charge);
+        let mut stages = [Stage::Burnt; MAX_POWDERS];
+        for s in stages.iter_mut().take(c.n) {
+            *s = Stage::First;
+        }
+        let mut phase = Phase { moving: false, stages };
+        let settings = Settings { rtol: RTOL, atol: ATOL, max_steps: 1_000_000, ..Settings::default() };
+        let mut rk: Rk<N> = Rk::new(&DOP853, settings);
+        let mut t = 0.0;
+        let mut y = BState::zeros();
+        let mut t_ignition = f64::NAN;
+        if c.gas(&phase.stages, &y).p >= c.p0 {
+            // The igniter alone starts the shot.
+            phase.moving = true;
+            t_ignition = 0.0;
+        }
+        let no_exit = |why: String, t: f64, y: &BState| BallisticsError::NoExit { why, s: y[S], travel: c.travel, t };
+        let integ = |e: IntegratorError, t: f64, y: &BState, moving: bool| {
+            if moving {
+                no_exit(format!("the solve stopped ({e})"), t, y)
+            } else {
+                BallisticsError::NoExit { why: format!("the preliminary period's solve stopped ({e})"), s: 0.0, travel: c.travel, t }
+            }
+        };
+        let mut pieces = Vec::new();
+        let mut kinks = Vec::new();
+        let mut best = (c.p0, 0.0);
+        let mut stats = Stats::default();
+        rk.restart(&mut |_t: f64, y: &BState| c.rhs(phase, y), t, y, T_MAX).map_err(|e| integ(e, t, &y, phase.moving))?;
+        loop {
+            let ph = phase;
+            let mut f = |_t: f64, y: &BState| c.rhs(ph, y);
+            rk.step(&mut f, T_MAX).map_err(|e| integ(e, rk.t(), rk.y(), ph.moving))?;
+            let (ta, ya) = (rk.t_old(), *rk.y_old());
+            let (mut tb, mut yb) = (rk.t(), *rk.y());
+            // The earliest event whose function (positive inside the phase,
+            // monotone in it) is ≤ 0 at the step's end.
+            let mut hit: Option<(Event, f64)> = None;
+            let events = Self::events(&c, ph);
+            for ev in events.iter().flatten() {
+                let g_b = Self::event_value(&c, ph, *ev, &yb);
+                if g_b > 0.0 {
+                    continue;
+                }
+                let g_a = Self::event_value(&c, ph, *ev, &ya);
+                let te = if g_a <= 0.0 {
+                    ta
+                } else {
+                    let dense = rk.dense(&mut f).clone();
+                    roots::brent(
+                        |t| if t == tb { g_b } else { Self::event_value(&c, ph, *ev, &dense.eval(t)) },
+                        ta,
+                        g_a,
+                        tb,
+                        g_b,
+                        ROOT_TOL,
+                    )
+                };
+                if hit.is_none_or(|(_, t)| te < t) {
+                    hit = Some((*ev, te));
+                }
+            }
+            if let Some((_, te)) = hit {
+                if te < tb && te > ta {
+                    rk.redo_to(&mut f, te).map_err(|e| integ(e, ta, &ya, ph.moving))?;
+                    tb = te;
+                    yb = *rk.y();
+                }
+            }
+            if ph.moving && tb > ta {
+                let dense = rk.dense(&mut f).clone();
+                Self::scan_maximum(&c, ph, &dense, (ta, &ya), (tb, &yb), &mut best);
+                pieces.push(Piece { dense, stages: ph.stages });
+            }
+            t = tb;
+            y = yb;
+            let p_now = c.gas(&ph.stages, &y).p;
+            if ph.moving && !(p_now > 0.0 && p_now.is_finite()) {
+                return Err(no_exit(format!("the mean pressure fell to {p_now:e} Pa"), t, &y));
+            }
+            match hit {
+                None => {}
+                Some((Event::Kink(i), _)) => {
+                    let pw = &c.powders[i];
+                    let (stage, z) = match phase.stages[i] {
+                        Stage::First if pw.z_e > 1.0 => (Stage::Second, 1.0),
+                        Stage::First => (Stage::Burnt, 1.0),
+                        _ => (Stage::Burnt, pw.z_e),
+                    };
+                    phase.stages[i] = stage;
+                    y[Z + i] = z;
+                    if phase.moving {
+                        kinks.push(t);
+                    }
+                }
+                Some((Event::ShotStart, _)) => {
+                    // The clock starts again at the shot start.
+                    t_ignition = t;
+                    phase.moving = true;
+                    stats = Self::add(stats, rk.stats());
+                    rk = Rk::new(&DOP853, settings);
+                    t = 0.0;
+                }
+                Some((Event::Exit, _)) => {
+                    y[S] = c.travel;
+                    break;
+                }
+            }
+            if !phase.moving && phase.stages.iter().all(|s| *s == Stage::Burnt) {
+                return Err(BallisticsError::NeverStarts { p_burnout: c.gas(&phase.stages, &y).p, p0: c.p0 });
+            }
+            if t >= T_MAX {
+                return Err(no_exit(format!("no exit within {T_MAX} s"), t, &y));
+            }
+            if hit.is_some() {
+                let ph = phase;
+                rk.restart(&mut |_t: f64, y: &BState| c.rhs(ph, y), t, y, T_MAX)
+                    .map_err(|e| integ(e, t, &y, ph.moving))?;
+            }
+        }
+        let stats = Self::add(stats, rk.stats());
+        let last = pieces.last().map(|p| p.stages).unwrap_or(phase.stages);
+        let gas = c.gas(&last, &y);
+        let traj = Trajectory {
+            charge: charge.clone(),
+            omega_ig: charge_omega_ig(charge),
+            omega: charge_omega_ig(charge) + charge.powders.iter().map(|p| p.omega).sum::<f64>(),
+            phi: c.phi_m / charge.m,
+            t_ignition,
+            t_exit: t,
+            v_exit: y[V],
+            p_exit: gas.p,
+            psi_exit: c.psi_share(&gas),
+            p_max: best.0,
+            t_p_max: best.1,
+            kinks,
+            stats,
+            c,
+            pieces,
+        };
+        Ok(traj)
+    }
+
+    fn add(a: Stats, b: Stats) -> Stats {
+        Stats {
+            accepted: a.accepted + b.accepted,
+            rejected: a.rejected + b.rejected,
+            evaluations: a.evaluations + b.evaluations,
+        }
+    }
+
+    /// The events that can end `phase`.
+    fn events(c: &Constants, phase: Phase) -> [Option<Event>; MAX_POWDERS + 1] {
+        let mut ev = [None; MAX_POWDERS + 1];
+        for (i, e) in ev.iter_mut().take(c.n).enumerate() {
+            if phase.stages[i] != Stage::Burnt {
+                *e = Some(Event::Kink(i));
+            }
+        }
+        ev[MAX_POWDERS] = Some(if phase.moving { Event::Exit } else { Event::ShotStart });
+        ev
+    }
+
+    /// An event's function: positive inside the phase it ends.
+    fn event_value(c: &Constants, phase: Phase, ev: Event, y: &BState) -> f64 {
+        match ev {
+            Event::Kink(i) => match phase.stages[i] {
+                Stage::First => 1.0 - y[Z + i],
+                _ => c.powders[i].z_e - y[Z + i],
+            },
+            Event::ShotStart => c.p0 - c.gas(&phase.stages, y).p,
+            Event::Exit => c.travel - y[S],
+        }
+    }
+
+    /// The largest pressure over one step: its ends, and every turn of
+    /// dp/dt from + to − on the dense output, located by Brent's method.
+    fn scan_maximum(c: &Constants, ph: Phase, dense: &Dense<N>, (ta, ya): (f64, &BState), (tb, yb): (f64, &BState), best: &mut (f64, f64)) {
+        let mut consider = |t: f64, y: &BState| {
+            let p = c.gas(&ph.stages, y).p;
+            if p > best.0 {
+                *best = (p, t);
+            }
+        };
+        consider(ta, ya);
+        consider(tb, yb);
+        let rate = |t: f64| {
+            let y = if t == tb { *yb } else { dense.eval(t) };
+            c.pressure_rate(ph, &y)
+        };
+        let (mut t_prev, mut r_prev) = (ta, c.pressure_rate(ph, ya));
+        for k in 1..=SAMPLES {
+            let t = if k == SAMPLES { tb } else { ta + (tb - ta) * (k as f64 / SAMPLES as f64) };
+            let r = rate(t);
+            if r_prev > 0.0 && r <= 0.0 {
+                let root = roots::brent(rate, t_prev, r_prev, t, r, ROOT_TOL);
+                let y = if root == tb { *yb } else { dense.eval(root) };
+                let p = c.gas(&ph.stages, &y).p;
+                if p > best.0 {
+                    *best = (p, root);
+                }
+            }
+            (t_prev, r_prev) = (t, r);
+        }
+    }
+
+    /// The step of the motion holding `t` (a time on a step's end belongs
+    /// to the step that ends there).
+    #[inline]
+    fn piece(&self, t: f64) -> &Piece {
+        let i = self.pieces.partition_point(|p| p.dense.t0 + p.dense.h < t);
+        &self.pieces[i.min(self.pieces.len() - 1)]
+    }
+
+    fn state(&self, t: f64) -> (BState, [Stage; MAX_POWDERS]) {
+        let p = self.piece(t.clamp(0.0, self.t_exit));
+        (p.dense.eval(t.clamp(0.0, self.t_exit)), p.stages)
+    }
+
+    /// The mean pressure p(t), Pa, for 0 ≤ t ≤ t_exit (the end values
+    /// outside).
+    #[inline]
+    pub fn pressure(&self, t: f64) -> f64 {
+        let (y, stages) = self.state(t);
+        self.c.gas(&stages, &y).p
+    }
+
+    /// Travel s(t) (m) and velocity v(t) (m/s) of the projectile.
+    pub fn motion(&self, t: f64) -> (f64, f64) {
+        let (y, _) = self.state(t);
+        (y[S], y[V])
+    }
+
+    /// The powders' burnt share ψ(t), ω-weighted, and each powder's z(t).
+    pub fn burnt(&self, t: f64) -> (f64, Vec<f64>) {
+        let (y, stages) = self.state(t);
+        let gas = self.c.gas(&stages, &y);
+        (self.c.psi_share(&gas), (0..self.c.n).map(|i| y[Z + i]).collect())
+    }
+
+    /// The bore force on the recoiling part per unit mean pressure,
+    /// (m + ω/2)·A/(φ·m), m²: F = (m + ω/2)·v̇ with φ·m·v̇ = A·p.
+    pub fn force_per_pressure(&self) -> f64 {
+        (self.charge.m + 0.5 * self.omega) * self.charge.area / (self.phi * self.charge.m)
+    }
+
+    /// The number of accepted steps of the motion (for benchmarks).
+    pub fn pieces(&self) -> usize {
+        self.pieces.len()
+    }
+}
+
+/// The igniter gas mass ω_ig = p_ig/f_ig · free0 / (1 + b_ig·p_ig/f_ig), kg.
+pub fn charge_omega_ig(ch: &Charge) -> f64 {
+    let ig = &ch.igniter;
+    ig.pressure / ig.f * ch.free_volume() / (1.0 + ig.b * ig.pressure / ig.f)
+}
+
+/// The pressure at a constant-volume state (the projectile at rest) with
+/// the powders' burnt shares `psi`: the closed vessel's law, for checks.
+pub fn closed_vessel_pressure(ch: &Charge, psi: &[f64]) -> f64 {
+    let c = Constants::new(ch);
+    let (mut nf, mut energy, mut cap, mut vol) = (c.ig_nf, c.e0, c.ig_c, c.w0 - c.ig_cov);
+    for (i, &q) in psi.iter().enumerate() {
+        nf += q * c.nf[i];
+        energy += q * c.e[i];
+        cap += q * c.c[i];
+        vol -= c.vol[i] - c.dvol[i] * q;
+    }
+    nf * (energy / cap) / vol
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn charge(powder: &str) -> Charge {
+        let mut p = powders::bundled(powder).unwrap().powder;
+        p.omega = 5.5;
+        Charge {
+            chamber_volume: 0.0125,
+            travel: 4.5,
+            shot_start_pressure: 30e6,
+            charge_temperature: 293.15,
+            igniter: Igniter { pressure: 1e6, f: 260e3, b: 6e-4, k: 1.22, t: 2427.0 },
+            powders: vec![p],
+            area: 0.00785,
+            m: 15.6,
+            phi1: 1.02,
+        }
+    }
+
+    #[test]
+    fn the_igniter_alone_gives_its_own_pressure() {
+        let ch = charge("14/7");
+        let p = closed_vessel_pressure(&ch, &[0.0]);
+        assert!((p - 1e6).abs() < 1e-6, "{p}");
+    }
+
+    #[test]
+    fn the_form_function_is_continuous_at_its_kinks() {
+        let p = powders::bundled("14/7").unwrap().powder;
+        let (a, _) = form(&p, Stage::First, 1.0);
+        let (b, _) = form(&p, Stage::Second, 1.0);
+        assert_eq!(a, b);
+        assert_eq!(form(&p, Stage::Burnt, 2.0).0, 1.0);
+    }
+
+    #[test]
+    fn the_pressure_rate_is_the_derivative_of_the_pressure() {
+        let ch = charge("14/7");
+        let t = Trajectory::solve(&ch).unwrap();
+        for &x in &[0.3e-3, 2e-3, 6e-3, 9e-3] {
+            let h = 1e-8;
+            let fd = (t.pressure(x + h) - t.pressure(x - h)) / (2.0 * h);
+            let (y, st) = t.state(x);
+            let r = t.c.pressure_rate(Phase { moving: true, stages: st }, &y);
+            assert!((fd - r).abs() < 1e-5 * r.abs().max(1e9), "t = {x}: {fd} vs {r}");
+        }
+    }
+}
