@@ -14,49 +14,82 @@ use crate::solve::{self, CaseError, Ends, Observer, Run, Segment, Simulation};
 /// The reduction columns of one case, SI units, named as in `docs/model.md` section 5.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Reductions {
+    #[serde(deserialize_with = "f64_or_nan")]
     pub gamma_max: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub t_gamma_max: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub gamma_min: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub t_gamma_min: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub peak_to_peak: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub abs_max: f64,
     pub initial_direction: i32,
     /// γ at the first local extremum after t = 0 (whose sign is
     /// `initial_direction`) and when; NaN when there is none.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub gamma_first: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub t_first: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub gamma_exit: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub gamma_dot_exit: f64,
     /// The departure angle γ(t_g) + γ̇(t_g)·x_p(t_g)/v(t_g), rad
     /// (`docs/model.md`, section 9), and its second term alone.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub jump: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub jump_rate: f64,
     /// (N − 1)/(t_N − t_1) over the N local maxima of γ above the noise
     /// floor atol + rtol·|γ|max (`docs/model.md`, section 5); NaN for N < 2.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub frequency_hz: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub f_n0_hz: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub f_d0_hz: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub zeta0: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub c: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub muzzle_velocity: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub recoil_length: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub t_recoil: f64,
     /// The bore pressure's figures (`docs/model.md`, section 10): its
     /// largest value on [0, t_g] and when, at exit, the powders' burnt
     /// share at exit, t_g, and the preliminary period (NaN without a
     /// charge).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub p_max: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub t_p_max: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub p_exit: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub psi_exit: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub t_exit: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub t_ignition: f64,
     /// Free play → flank transitions on (0, t_end] (0 without clearance).
     pub gear_engagements: u32,
     /// Largest |γ̇| at those transitions, rad/s (0 when none).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub engagement_speed_max: f64,
     /// Total time in the free play on [0, t_end], s.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub t_free: f64,
+}
+
+/// A float column read back from JSON, where NaN is written as `null`.
+fn f64_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 impl Reductions {

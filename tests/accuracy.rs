@@ -43,7 +43,7 @@ fn every_run_checks_a_seeded_sample_and_records_it() {
     let t = read(&out.join("acc/accuracy.parquet")).unwrap();
     let names: Vec<String> = t.get_column_names().iter().map(|c| c.to_string()).collect();
     assert_eq!(names, ["case_id", "column", "value", "reference", "deviation"]);
-    assert_eq!(t.height(), 20 * 22);
+    assert_eq!(t.height(), 20 * 30);
     let mut ids = u64_column(&t, "case_id").unwrap();
     ids.dedup();
     assert_eq!(ids, accuracy_sample(20_000));

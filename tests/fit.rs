@@ -308,9 +308,20 @@ fn a_pressure_table_of_the_polynomial_at_10_microseconds_gives_its_reductions_to
     let s = Simulation::default();
     let (a, b) = (simulate(&paper, &s, &mut []).unwrap().reductions, simulate(&table, &s, &mut []).unwrap().reductions);
     for ((name, x), (_, y)) in a.values().iter().zip(b.values().iter()) {
-        let scale = x.abs().max(if name.starts_with("t_") { 1e-3 } else { 1e-12 });
+        // A table's largest pressure is at one of its nodes, 10 µs apart:
+        // checked below against that spacing.
+        if *name == "p_max" || *name == "t_p_max" {
+            continue;
+        }
+        // The jump's terms are angles, on γ's scale.
+        let own = if name.starts_with("jump") { a.abs_max } else { x.abs() };
+        let scale = own.max(if name.starts_with("t_") { 1e-3 } else { 1e-12 });
         assert!((x - y).abs() <= 1e-6 * scale, "{name}: {x} against {y}");
     }
+    // The node nearest the maximum lies within 5 µs of it, where the
+    // quintic's curvature (p'' ≈ 1e13 Pa/s²) moves p by < 1.5e2 Pa.
+    assert!((a.t_p_max - b.t_p_max).abs() <= 5e-6, "t_p_max {} against {}", a.t_p_max, b.t_p_max);
+    assert!((a.p_max - b.p_max).abs() <= 1e-6 * a.p_max, "p_max {} against {}", a.p_max, b.p_max);
     // Every node in the bore is a stop: the table case takes more steps.
     let steps = |g: &Gun| simulate(g, &s, &mut []).unwrap().run.stats.accepted;
     assert!(steps(&table) > 900 && steps(&paper) < 200);

@@ -12,6 +12,15 @@
 //! clearance; the reference itself
 //! meets the specification's sanity values at 1e-7.
 //!
+//! With a charge (interior ballistics, `docs/model.md` section 10) the same
+//! solver carries the powders' burnt thickness z_i in its state and
+//! computes the mean pressure from Résal's equation at every stage: the
+//! preliminary period at constant volume by RK4 until p reaches p0
+//! (located by bisection), then the coupled motion, the form function's
+//! kinks z = 1 and z = z_e and the exit s = L located the same way, the
+//! after-effect from the bore force at exit. Over six charges (both
+//! bundled powders, two powders in one charge, cold and hot, a strong
+//! igniter, after_effect_beta) the engine agrees within 1e-7.
 
 use backlash::gun::{spec, Gun};
 use backlash::reductions::simulate;
@@ -23,8 +32,152 @@ const GAMMA_DOT: usize = 1;
 const V: usize = 3;
 const X: usize = 4;
 const VX: usize = 5;
+/// The powders' burnt thickness z_1, z_2 (a charge only).
+const Z: usize = 6;
 
-type Y = [f64; 6];
+type Y = [f64; 8];
+
+/// One powder as `docs/model.md` section 10 gives it (I and f already at
+/// the charge temperature).
+#[derive(Debug, Clone, Copy)]
+struct Grain {
+    omega: f64,
+    f: f64,
+    b: f64,
+    delta: f64,
+    k: f64,
+    tp: f64,
+    i: f64,
+    nu: f64,
+    ze: f64,
+    k1: f64,
+    l1: f64,
+    m1: f64,
+    k2: f64,
+    l2: f64,
+    m2: f64,
+}
+
+/// A charge: the chamber, the igniter gas and the powders, with the
+/// derived constants of section 10.
+#[derive(Debug, Clone)]
+struct Ch {
+    w0: f64,
+    travel: f64,
+    p0: f64,
+    omega_ig: f64,
+    e0: f64,
+    f_ig: f64,
+    b_ig: f64,
+    k_ig: f64,
+    t_ig: f64,
+    phi: f64,
+    grains: Vec<Grain>,
+    beta: Option<f64>,
+}
+
+/// The bundled powders of section 10's table.
+fn bundled(name: &str) -> [f64; 13] {
+    // I_e, f, k, T_p, δ, b, z_e, κ1, λ1, κ2, λ2, k_I, k_f
+    match name {
+        "18/1 tr" => [1.10e6, 1.008e6, 1.223, 2935.0, 1600.0, 1.006e-3, 1.0, 1.0, 0.0, 0.0, 0.0, 1.6e-3, 3.0e-4],
+        "14/7" => [9.6e5, 1.000e6, 1.227, 2865.0, 1600.0, 1.015e-3, 1.535, 0.728, 0.174, 0.54328, -0.934, 1.6e-3, 3.0e-4],
+        other => panic!("no bundled powder {other}"),
+    }
+}
+
+impl Ch {
+    fn from_json(v: &Value, m: f64, phi1: f64) -> Ch {
+        let f = |o: &Value, k: &str, d: f64| o.get(k).and_then(Value::as_f64).unwrap_or(d);
+        let t0 = f(v, "charge_temperature", 293.15);
+        let ig = v.get("igniter").cloned().unwrap_or(Value::Null);
+        let (p_ig, f_ig, b_ig, k_ig, t_ig) =
+            (f(&ig, "pressure", 1e6), f(&ig, "f", 260e3), f(&ig, "b", 6e-4), f(&ig, "k", 1.22), f(&ig, "T", 2427.0));
+        let grains: Vec<Grain> = v["powders"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|g| {
+                let t = bundled(g["powder"].as_str().unwrap());
+                let dt = t0 - 293.15;
+                Grain {
+                    omega: g["omega"].as_f64().unwrap(),
+                    f: f(g, "f", t[1]) * (1.0 + f(g, "k_f", t[12]) * dt),
+                    b: f(g, "b", t[5]),
+                    delta: f(g, "delta", t[4]),
+                    k: f(g, "k", t[2]),
+                    tp: f(g, "T_p", t[3]),
+                    i: f(g, "I_e", t[0]) * (1.0 - f(g, "k_I", t[11]) * dt),
+                    nu: f(g, "nu", 1.0),
+                    ze: f(g, "z_e", t[6]),
+                    k1: f(g, "kappa_1", t[7]),
+                    l1: f(g, "lambda_1", t[8]),
+                    m1: f(g, "mu_1", 0.0),
+                    k2: f(g, "kappa_2", t[9]),
+                    l2: f(g, "lambda_2", t[10]),
+                    m2: f(g, "mu_2", 0.0),
+                }
+            })
+            .collect();
+        let w0 = v["chamber_volume"].as_f64().unwrap();
+        let free0 = w0 - grains.iter().map(|g| g.omega / g.delta).sum::<f64>();
+        let omega_ig = p_ig / f_ig * free0 / (1.0 + b_ig * p_ig / f_ig);
+        let e0 = p_ig / (k_ig - 1.0) * (free0 - omega_ig * b_ig);
+        let omega = omega_ig + grains.iter().map(|g| g.omega).sum::<f64>();
+        Ch {
+            w0,
+            travel: v["travel"].as_f64().unwrap(),
+            p0: f(v, "shot_start_pressure", 30e6),
+            omega_ig,
+            e0,
+            f_ig,
+            b_ig,
+            k_ig,
+            t_ig,
+            phi: phi1 + omega / (3.0 * m),
+            grains,
+            beta: v.get("after_effect_beta").and_then(Value::as_f64),
+        }
+    }
+
+    fn omega(&self) -> f64 {
+        self.omega_ig + self.grains.iter().map(|g| g.omega).sum::<f64>()
+    }
+
+    /// ψ(z) of grain g in its form-function stage (0: z ≤ 1, 1: to z_e,
+    /// 2: burnt), clipped to [0, 1].
+    fn psi(g: &Grain, stage: u8, z: f64) -> f64 {
+        let v = match stage {
+            0 => g.k1 * z * (1.0 + g.l1 * z + g.m1 * z * z),
+            1 => g.k1 * (1.0 + g.l1 + g.m1) + g.k2 * (z - 1.0) * (1.0 + g.l2 * (z - 1.0) + g.m2 * (z - 1.0).powi(2)),
+            _ => 1.0,
+        };
+        v.clamp(0.0, 1.0)
+    }
+
+    /// The mean pressure of section 10 at travel s, velocity v and the
+    /// grains' z.
+    fn pressure(&self, stages: &[u8; 2], s: f64, v: f64, z: &[f64], area: f64, m: f64) -> f64 {
+        let mut num_t = self.e0 - self.phi * m * v * v / 2.0;
+        let mut den_t = self.omega_ig * self.f_ig / (self.t_ig * (self.k_ig - 1.0));
+        let mut num_p = self.omega_ig * self.f_ig / self.t_ig;
+        let mut vol = self.w0 + area * s - self.omega_ig * self.b_ig;
+        for (i, g) in self.grains.iter().enumerate() {
+            let psi = Self::psi(g, stages[i], z[i]);
+            num_t += g.f * g.omega * psi / (g.k - 1.0);
+            den_t += g.f * g.omega * psi / (g.tp * (g.k - 1.0));
+            num_p += psi * g.omega * g.f / g.tp;
+            vol -= g.omega * (1.0 / g.delta - (1.0 / g.delta - g.b) * psi);
+        }
+        num_p * (num_t / den_t) / vol
+    }
+
+    /// The powders' burnt share, ω-weighted.
+    fn psi_share(&self, stages: &[u8; 2], z: &[f64]) -> f64 {
+        let w: f64 = self.grains.iter().map(|g| g.omega).sum();
+        self.grains.iter().enumerate().map(|(i, g)| g.omega * Self::psi(g, stages[i], z[i])).sum::<f64>() / w
+    }
+}
 
 #[derive(Debug, Clone, Copy)]
 enum Recoil {
@@ -84,12 +237,21 @@ struct P {
     gas: bool,
     sigma: f64,
     recoil: Recoil,
+    /// The charge, its grains' stages and (once known) the bore force at
+    /// exit.
+    charge: Option<Ch>,
+    stages: [u8; 2],
+    f_exit: f64,
 }
 
 impl P {
     fn from_json(v: &Value) -> P {
         let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k}"));
-        let p: Vec<f64> = v["pressure"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        let charge = v["pressure"].get("interior_ballistics").map(|c| Ch::from_json(c, f("m"), f("phi1")));
+        let p: Vec<f64> = match &charge {
+            Some(_) => vec![0.0; 6],
+            None => v["pressure"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect(),
+        };
         let (k, j0) = (f("k"), f("J_k0"));
         // ζ0 = c/(2√(k·J_k0)).
         let c = if v["zeta"].is_number() { 2.0 * f("zeta") * (k * j0).sqrt() } else { f("c") };
@@ -111,7 +273,7 @@ impl P {
         P {
             m: f("m"),
             mr: f("M"),
-            omega: f("omega"),
+            omega: charge.as_ref().map_or_else(|| f("omega"), Ch::omega),
             a: f("A"),
             j0,
             rho: f("rho"),
@@ -121,7 +283,7 @@ impl P {
             e: f("e"),
             d: f("d"),
             p: [p[0], p[1], p[2], p[3], p[4], p[5]],
-            tg: f("t_g"),
+            tg: if charge.is_some() { f64::NAN } else { f("t_g") },
             c,
             dm: f("delta_M"),
             xr0: f("x_R0"),
@@ -138,12 +300,30 @@ impl P {
                 _ => 0.0,
             },
             recoil,
+            stages: [0, if charge.as_ref().is_some_and(|c| c.grains.len() > 1) { 0 } else { 2 }],
+            charge,
+            f_exit: f64::NAN,
         }
     }
 
-    /// The bore force: A·p(t) in the bore, A·p(t_g)·e^{−(t−t_g)/b} after.
-    fn force(&self, t: f64, bore: bool) -> f64 {
+    /// The charge's mean pressure at state y.
+    fn gas_pressure(&self, y: &Y) -> f64 {
+        let c = self.charge.as_ref().expect("a charge");
+        c.pressure(&self.stages, y[2], y[V], &y[Z..], self.a, self.m)
+    }
+
+    /// The bore force: A·p(t) in the bore, A·p(t_g)·e^{−(t−t_g)/b} after;
+    /// with a charge (m + ω/2)·v̇, φ·m·v̇ = A·p, in the bore and F(t_g)·
+    /// e^{−(t−t_g)/b} after.
+    fn force(&self, t: f64, y: &Y, bore: bool) -> f64 {
         let poly = |t: f64| self.p.iter().rev().fold(0.0, |acc, c| acc * t + c);
+        if let Some(c) = &self.charge {
+            return if bore {
+                (self.m + self.omega / 2.0) * self.a * self.gas_pressure(y) / (c.phi * self.m)
+            } else {
+                self.f_exit * (-(t - self.tg) / self.b).exp()
+            };
+        }
         if bore {
             self.a * poly(t)
         } else {
@@ -173,8 +353,18 @@ enum Phase {
 }
 
 fn rhs(p: &P, t: f64, y: &Y, bore: bool, phase: Phase) -> Y {
-    let f = p.force(t, bore);
+    let f = p.force(t, y, bore);
     let (ds, dv) = if bore { (y[V], f / (p.m + p.omega / 2.0)) } else { (0.0, 0.0) };
+    // The burning law ż = p^ν/I while a grain burns (in the bore).
+    let mut dz = [0.0; 2];
+    if let (Some(c), true) = (&p.charge, bore) {
+        let pr = p.gas_pressure(y);
+        for (i, g) in c.grains.iter().enumerate() {
+            if p.stages[i] < 2 {
+                dz[i] = pr.max(0.0).powf(g.nu) / g.i;
+            }
+        }
+    }
     let sin = p.phi.sin();
     let (dx, dvx) = match (phase, p.recoil) {
         (Phase::Recoil, Recoil::Hydraulic { f0, kf, ft, kb, .. }) => {
@@ -221,7 +411,7 @@ fn rhs(p: &P, t: f64, y: &Y, bore: bool, phase: Phase) -> Y {
         0.0
     };
     assert!(j > 0.0, "J = {j} at t = {t}");
-    [y[GAMMA_DOT], (mo - (jdot + p.c) * y[GAMMA_DOT] - gear) / j, ds, dv, dx, dvx]
+    [y[GAMMA_DOT], (mo - (jdot + p.c) * y[GAMMA_DOT] - gear) / j, ds, dv, dx, dvx, dz[0], dz[1]]
 }
 
 fn rk4(p: &P, t: f64, y: &Y, h: f64, bore: bool, phase: Phase) -> Y {
@@ -245,20 +435,135 @@ struct Ref {
     gamma_exit: f64,
     gamma_dot_exit: f64,
     muzzle_velocity: f64,
+    /// Travel at exit, the jump γ + γ̇·x_p/v there.
+    jump: f64,
     recoil_stop: Option<(f64, f64)>,
+    /// The charge's figures: the preliminary period, the exit time, the
+    /// pressure's maximum and when, at exit, the burnt share at exit.
+    t_ignition: f64,
+    t_exit: f64,
+    p_max: (f64, f64),
+    p_exit: f64,
+    psi_exit: f64,
 }
 
 /// The event functions whose sign change ends a step early: the recoil
 /// phase's own, and the gear's two flanks.
-fn events(p: &P, t: f64, y: &Y, bore: bool, phase: Phase) -> [f64; 3] {
+fn events(p: &P, t: f64, y: &Y, bore: bool, phase: Phase) -> [f64; 6] {
     let recoil = match phase {
-        Phase::Waiting => p.force(t, bore) - p.threshold(t),
+        Phase::Waiting => p.force(t, y, bore) - p.threshold(t),
         Phase::Recoil => y[VX],
         Phase::Counter => y[X],
         Phase::Home => 1.0,
     };
     let (up, down) = if p.up > 0.0 || p.down > 0.0 { (y[GAMMA] - p.up, y[GAMMA] + p.down) } else { (1.0, 1.0) };
-    [recoil, up, down]
+    // A charge: the grains' kinks (positive before them) and the exit.
+    let (mut kink, mut exit) = ([1.0; 2], 1.0);
+    if let (Some(c), true) = (&p.charge, bore) {
+        for (i, g) in c.grains.iter().enumerate() {
+            kink[i] = match p.stages[i] {
+                0 => 1.0 - y[Z + i],
+                1 => g.ze - y[Z + i],
+                _ => 1.0,
+            };
+        }
+        exit = c.travel - y[2];
+    }
+    [recoil, up, down, kink[0], kink[1], exit]
+}
+
+/// A grain's kink: into the second stage, or burnt (z_e = 1, or at z_e).
+fn next_stage(p: &mut P, i: usize, y: &mut Y) {
+    let g = p.charge.as_ref().unwrap().grains[i];
+    if p.stages[i] == 0 {
+        y[Z + i] = 1.0;
+        p.stages[i] = if g.ze > 1.0 { 1 } else { 2 };
+    } else {
+        y[Z + i] = g.ze;
+        p.stages[i] = 2;
+    }
+}
+
+/// The preliminary period at constant volume: z_i from 0 by RK4 at
+/// 0.2 µs until the mean pressure reaches p0 (bisection on the step), the
+/// kinks on the way located likewise. Returns its length and z at the
+/// shot start.
+fn preliminary(p: &mut P) -> (f64, [f64; 2]) {
+    let c = p.charge.clone().unwrap();
+    let pr = |p: &P, z: &[f64; 2]| c.pressure(&p.stages, 0.0, 0.0, z, p.a, p.m);
+    let dz = |p: &P, z: &[f64; 2]| -> [f64; 2] {
+        let q = pr(p, z);
+        std::array::from_fn(|i| if i < c.grains.len() && p.stages[i] < 2 { q.powf(c.grains[i].nu) / c.grains[i].i } else { 0.0 })
+    };
+    let step = |p: &P, z: &[f64; 2], h: f64| -> [f64; 2] {
+        let add = |z: &[f64; 2], k: &[f64; 2], s: f64| -> [f64; 2] { std::array::from_fn(|i| z[i] + s * k[i]) };
+        let k1 = dz(p, z);
+        let k2 = dz(p, &add(z, &k1, h / 2.0));
+        let k3 = dz(p, &add(z, &k2, h / 2.0));
+        let k4 = dz(p, &add(z, &k3, h));
+        std::array::from_fn(|i| z[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
+    };
+    // Event functions: p0 − p, then each grain's kink.
+    let ev = |p: &P, z: &[f64; 2]| -> [f64; 3] {
+        let mut e = [c.p0 - pr(p, z), 1.0, 1.0];
+        for (i, g) in c.grains.iter().enumerate() {
+            e[1 + i] = match p.stages[i] {
+                0 => 1.0 - z[i],
+                1 => g.ze - z[i],
+                _ => 1.0,
+            };
+        }
+        e
+    };
+    let (mut t, mut z) = (0.0, [0.0; 2]);
+    if ev(p, &z)[0] <= 0.0 {
+        return (0.0, z);
+    }
+    let h = 0.2e-6;
+    loop {
+        let z1 = step(p, &z, h);
+        let e1 = ev(p, &z1);
+        let which = (0..3).filter(|&k| e1[k] <= 0.0).min_by(|&a, &b| {
+            let at = |k: usize| {
+                let (mut lo, mut hi) = (0.0, h);
+                for _ in 0..80 {
+                    let mid = 0.5 * (lo + hi);
+                    if ev(p, &step(p, &z, mid))[k] > 0.0 {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                hi
+            };
+            at(a).total_cmp(&at(b))
+        });
+        let Some(k) = which else {
+            t += h;
+            z = z1;
+            assert!(t < 1.0, "the reference's charge never reaches p0");
+            continue;
+        };
+        let (mut lo, mut hi) = (0.0, h);
+        for _ in 0..80 {
+            let mid = 0.5 * (lo + hi);
+            if ev(p, &step(p, &z, mid))[k] > 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        t += hi;
+        z = step(p, &z, hi);
+        if k == 0 {
+            return (t, z);
+        }
+        let mut y = [0.0; 8];
+        y[Z] = z[0];
+        y[Z + 1] = z[1];
+        next_stage(p, k - 1, &mut y);
+        z = [y[Z], y[Z + 1]];
+    }
 }
 
 /// Bisection on the step length: the τ in (0, h] at which `g` of an RK4
@@ -282,11 +587,19 @@ fn locate(p: &P, t: f64, y: &Y, h: f64, bore: bool, phase: Phase, g: impl Fn(f64
 }
 
 fn solve(p: &P, t_end: f64) -> Ref {
+    let mut p = p.clone();
+    let p = &mut p;
     let mut r = Ref::default();
-    let mut y: Y = [p.gamma0, p.gamma_dot0, 0.0, 0.0, 0.0, 0.0];
+    let mut y: Y = [p.gamma0, p.gamma_dot0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    if p.charge.is_some() {
+        let (t_ign, z) = preliminary(p);
+        r.t_ignition = t_ign;
+        y[Z] = z[0];
+        y[Z + 1] = z[1];
+    }
     let mut phase = match p.recoil {
         Recoil::Locked => Phase::Home,
-        _ if p.force(0.0, true) > p.threshold(0.0) => Phase::Recoil,
+        _ if p.force(0.0, &y, true) > p.threshold(0.0) => Phase::Recoil,
         _ => Phase::Waiting,
     };
     r.gamma_max = (y[GAMMA], 0.0);
@@ -295,7 +608,18 @@ fn solve(p: &P, t_end: f64) -> Ref {
     let mut last_sign =
         if p.gamma_dot0 != 0.0 { p.gamma_dot0.signum() } else { rhs(p, 0.0, &y, true, phase)[1].signum() };
     let mut t = 0.0;
-    for (bore, t1, n) in [(true, p.tg, 45_000usize), (false, t_end, ((t_end - p.tg) / 1e-6).round() as usize)] {
+    // With a charge the bore's end is the exit event; its steps are 0.2 µs
+    // until then. The pressure's maximum: the vertex of the parabola
+    // through the three largest consecutive samples.
+    // (A maximum at a kink, where dp/dt jumps from + to −, is the sample.)
+    let mut pressures: Vec<(f64, f64)> = Vec::new();
+    let mut kink_times: Vec<f64> = Vec::new();
+    for bore in [true, false] {
+        let (t1, n) = match (bore, &p.charge) {
+            (true, None) => (p.tg, 45_000usize),
+            (true, Some(_)) => (1.0, 5_000_000),
+            (false, _) => (t_end, ((t_end - p.tg) / 1e-6).round() as usize),
+        };
         let h = (t1 - t) / n as f64;
         let t_start = t;
         let mut i = 0;
@@ -307,14 +631,14 @@ fn solve(p: &P, t_end: f64) -> Ref {
             let (e0, e1) = (events(p, t, &y, bore, phase), events(p, t_next, &y1, bore, phase));
             let mut tau = step;
             let mut which = None;
-            for k in 0..3 {
+            for k in 0..6 {
                 // The recoil's events in their direction (V and X falling to
                 // 0, F rising past the threshold); the flanks either way,
                 // from strictly one side to strictly the other (a step that
                 // starts on a flank does not end on it again).
                 let crosses = match (k, phase) {
                     (0, Phase::Waiting) => e0[k] <= 0.0 && e1[k] > 0.0,
-                    (0, _) => e0[k] > 0.0 && e1[k] <= 0.0,
+                    (0, _) | (3.., _) => e0[k] > 0.0 && e1[k] <= 0.0,
                     _ => (e0[k] > 0.0 && e1[k] < 0.0) || (e0[k] < 0.0 && e1[k] > 0.0),
                 };
                 if crosses {
@@ -373,20 +697,56 @@ fn solve(p: &P, t_end: f64) -> Ref {
                 // A gear flank: the step ends on it, γ onto the boundary.
                 Some(1) => y_new[GAMMA] = p.up,
                 Some(2) => y_new[GAMMA] = -p.down,
+                Some(k @ (3 | 4)) => {
+                    next_stage(p, k - 3, &mut y_new);
+                    kink_times.push(t_new);
+                }
                 _ => {}
             }
             t = t_new;
             y = y_new;
+            if p.charge.is_some() && bore {
+                pressures.push((t, p.gas_pressure(&y)));
+            }
+            if which == Some(5) {
+                break;
+            }
             if which.is_none() || t == t_next {
                 i += 1;
             }
         }
-        t = t1;
         if bore {
             r.gamma_exit = y[GAMMA];
             r.gamma_dot_exit = y[GAMMA_DOT];
             r.muzzle_velocity = y[V];
+            r.jump = y[GAMMA] + y[GAMMA_DOT] * (p.xp0 + y[2]) / y[V];
+            if let Some(c) = p.charge.clone() {
+                // The exit ends the bore; the after-effect starts from the
+                // bore force there, b from β when given.
+                p.tg = t;
+                r.t_exit = t;
+                let pe = p.gas_pressure(&y);
+                r.p_exit = pe;
+                r.psi_exit = c.psi_share(&p.stages, &y[Z..]);
+                p.f_exit = (p.m + p.omega / 2.0) * p.a * pe / (c.phi * p.m);
+                if let Some(beta) = c.beta {
+                    p.b = (beta - 0.5) * p.omega * y[V] / p.f_exit;
+                }
+                let k = (0..pressures.len()).max_by(|&a, &b| pressures[a].1.total_cmp(&pressures[b].1)).unwrap();
+                r.p_max = if k == 0 || k + 1 == pressures.len() || kink_times.contains(&pressures[k].0) {
+                    (pressures[k].1, pressures[k].0)
+                } else {
+                    let ((t0, p0), (t1, p1), (t2, p2)) = (pressures[k - 1], pressures[k], pressures[k + 1]);
+                    // The parabola through the three samples.
+                    let d01 = (p1 - p0) / (t1 - t0);
+                    let d12 = (p2 - p1) / (t2 - t1);
+                    let a2 = (d12 - d01) / (t2 - t0);
+                    let tv = 0.5 * (t0 + t1) - d01 / (2.0 * a2);
+                    (p1 + d01 * (tv - t1) + a2 * (tv - t0) * (tv - t1), tv)
+                };
+            }
         }
+        t = if bore { p.tg } else { t1 };
     }
     // The end of the interval is a candidate for the largest and smallest.
     if y[GAMMA] > r.gamma_max.0 {
@@ -425,6 +785,22 @@ const TABLE: &str = r#"{"model": "table", "t": [0, 0.005, 0.009, 0.05, 0.1, 0.2,
 
 /// The reference's reductions by the engine's column names.
 fn columns(r: &Ref, p: &P) -> Vec<(&'static str, f64)> {
+    let mut c = gun_columns(r, p);
+    c.push(("jump", r.jump));
+    if p.charge.is_some() {
+        c.extend([
+            ("t_ignition", r.t_ignition),
+            ("t_exit", r.t_exit),
+            ("p_max", r.p_max.0),
+            ("t_p_max", r.p_max.1),
+            ("p_exit", r.p_exit),
+            ("psi_exit", r.psi_exit),
+        ]);
+    }
+    c
+}
+
+fn gun_columns(r: &Ref, p: &P) -> Vec<(&'static str, f64)> {
     let n = r.maxima.len();
     let freq = if n >= 2 { (n - 1) as f64 / (r.maxima[n - 1] - r.maxima[0]) } else { f64::NAN };
     let (t_first, g_first) = r.first.unwrap_or((f64::NAN, f64::NAN));
@@ -580,4 +956,97 @@ fn the_frequency_counts_only_maxima_above_the_noise_floor() {
     // relative. One maximum more or fewer would move the value by about
     // 5e-3 (the late periods are shorter, J having returned to J_k0).
     assert!(rel(f5, f_ref) <= 1e-5, "engine {f5}, reference from its significant maxima {f_ref}");
+}
+
+/// The section-10 gun with the charge `charge` (JSON of
+/// `interior_ballistics`) and further `sets`.
+fn charged(charge: &str, sets: &[(&str, &str)]) -> Value {
+    let ib = format!(r#"{{"interior_ballistics": {charge}}}"#);
+    let mut all: Vec<(&str, &str)> = vec![("pressure", ib.as_str())];
+    all.extend_from_slice(sets);
+    gun_json(&all)
+}
+
+const C14: &str = r#"{"chamber_volume": 0.0125, "travel": 4.5, "powders": [{"powder": "14/7", "omega": 5.5}]}"#;
+
+#[test]
+fn the_reference_meets_the_interior_ballistics_sanity_values() {
+    let p = P::from_json(&charged(C14, &[]));
+    let got = columns(&solve(&p, 0.5), &p);
+    let get = |name: &str| got.iter().find(|(n, _)| *n == name).unwrap().1;
+    let c = p.charge.as_ref().unwrap();
+    assert!(rel(c.omega_ig, 0.034775518) <= 1e-7, "ω_ig {}", c.omega_ig);
+    assert!(rel(c.phi, 1.1382644341) <= 1e-9, "φ {}", c.phi);
+    for (name, want) in [
+        ("t_ignition", 7.2911751e-3),
+        ("t_exit", 1.16303579e-2),
+        ("muzzle_velocity", 864.04778),
+        ("p_max", 3.2637870e8),
+        ("t_p_max", 6.1958804e-3),
+        ("p_exit", 9.4842844e7),
+        ("psi_exit", 1.0),
+        ("gamma_max", 2.0917316e-3),
+        ("gamma_exit", 8.7780958e-4),
+        ("gamma_dot_exit", 0.21379670),
+        ("jump", 1.9912725e-3),
+        ("recoil_length", 1.0279000),
+        ("t_recoil", 0.21683942),
+        ("frequency_hz", 11.850057),
+    ] {
+        eprintln!("{name}: reference {}, spec {want}, relative {:.1e}", get(name), rel(get(name), want));
+        assert!(rel(get(name), want) <= 1e-7, "{name}: reference {}, spec {want}", get(name));
+    }
+    // γ_min to 1e-7 of the angles' scale, γ_max.
+    assert!((get("gamma_min") + 6.6142371e-4).abs() <= 1e-7 * 2.0917316e-3, "gamma_min {}", get("gamma_min"));
+}
+
+#[test]
+fn the_engine_agrees_with_the_independent_reference_on_charges() {
+    let two = r#"{"chamber_volume": 0.0125, "travel": 4.5,
+        "powders": [{"powder": "14/7", "omega": 3.5}, {"powder": "18/1 tr", "omega": 2.0}]}"#;
+    let c18 = r#"{"chamber_volume": 0.0125, "travel": 4.5, "powders": [{"powder": "18/1 tr", "omega": 5.5}]}"#;
+    let cold = r#"{"chamber_volume": 0.0125, "travel": 4.5, "charge_temperature": 233.15,
+        "powders": [{"powder": "14/7", "omega": 5.5}]}"#;
+    let hot = r#"{"chamber_volume": 0.0125, "travel": 4.5, "charge_temperature": 323.15,
+        "powders": [{"powder": "14/7", "omega": 5.5}]}"#;
+    let igniter = r#"{"chamber_volume": 0.0125, "travel": 4.5, "igniter": {"pressure": 5e6},
+        "powders": [{"powder": "14/7", "omega": 5.5}]}"#;
+    let beta = r#"{"chamber_volume": 0.0125, "travel": 4.5, "after_effect_beta": 1.5,
+        "powders": [{"powder": "14/7", "omega": 5.5}]}"#;
+    let cases: [(&str, &[(&str, &str)]); 7] = [
+        (C14, &[]),
+        (c18, &[("bore_moment", "\"gas_momentum\"")]),
+        (two, &[]),
+        (cold, &[("x_p0", "1.2"), ("projectile_inertia", "\"rigid_body\"")]),
+        (hot, &[("bore_moment", "\"gas_momentum\""), ("e", "-0.02")]),
+        (igniter, &[("recoil.K_b", "3000")]),
+        (beta, &[]),
+    ];
+    let tight = Simulation { rtol: 1e-11, atol: 1e-15, ..Simulation::default() };
+    for (sim, bound) in [(Simulation::default(), 1e-7), (tight, 1e-9)] {
+        let mut worst: (f64, String) = (0.0, String::new());
+        for (charge, sets) in cases {
+            let v = charged(charge, sets);
+            let p = P::from_json(&v);
+            let reference = columns(&solve(&p, sim.t_end), &p);
+            let engine = simulate(&Gun::from_json(&v).unwrap(), &sim, &mut []).unwrap().reductions;
+            let values = engine.values();
+            let scale = engine.abs_max;
+            for (name, want) in reference.iter().copied() {
+                let got = values.iter().find(|(n, _)| *n == name).unwrap().1;
+                // Angles to the case's own scale (γ_min, γ_first pass near 0
+                // in some cases); the rest relative.
+                let d = if name.starts_with("gamma") && name != "gamma_dot_exit" || name == "jump" {
+                    (got - want).abs() / scale
+                } else {
+                    rel(got, want)
+                };
+                if d > worst.0 {
+                    worst = (d, format!("{} {sets:?} {name}", &charge[..60.min(charge.len())]));
+                }
+                assert!(d <= bound, "rtol {:e}: {charge} {sets:?} {name}: engine {got}, reference {want}, {d:.2e}", sim.rtol);
+            }
+        }
+        eprintln!("charges, rtol {:e}: largest difference {:.2e} ({})", sim.rtol, worst.0, worst.1);
+    }
 }

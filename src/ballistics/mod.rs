@@ -376,6 +376,8 @@ pub struct Trajectory {
     pub charge: Charge,
     c: Constants,
     pieces: Vec<Piece>,
+    /// The preliminary period's steps, on the clock from ignition.
+    preliminary: Vec<Piece>,
     /// The length of the preliminary period (ignition to shot start), s.
     pub t_ignition: f64,
     /// Exit time t_g (s = L), s after the shot start.
@@ -411,15 +413,21 @@ enum Event {
 }
 
 impl Trajectory {
-    /// Solves `charge` from ignition to the projectile's exit.
+    /// Solves `charge` from ignition to the projectile's exit (at [`RTOL`]).
     pub fn solve(charge: &Charge) -> Result<Trajectory, BallisticsError> {
+        Self::solve_at(charge, RTOL)
+    }
+
+    /// [`Trajectory::solve`] at another relative tolerance (for convergence
+    /// checks; the absolute tolerance scales with it).
+    pub fn solve_at(charge: &Charge, rtol: f64) -> Result<Trajectory, BallisticsError> {
         let c = Constants::new(charge);
         let mut stages = [Stage::Burnt; MAX_POWDERS];
         for s in stages.iter_mut().take(c.n) {
             *s = Stage::First;
         }
         let mut phase = Phase { moving: false, stages };
-        let settings = Settings { rtol: RTOL, atol: ATOL, max_steps: 1_000_000, ..Settings::default() };
+        let settings = Settings { rtol, atol: ATOL * rtol / RTOL, max_steps: 1_000_000, ..Settings::default() };
         let mut rk: Rk<N> = Rk::new(&DOP853, settings);
         let mut t = 0.0;
         let mut y = BState::zeros();
@@ -438,6 +446,7 @@ impl Trajectory {
             }
         };
         let mut pieces = Vec::new();
+        let mut preliminary = Vec::new();
         let mut kinks = Vec::new();
         let mut best = (c.p0, 0.0);
         let mut stats = Stats::default();
@@ -461,7 +470,7 @@ impl Trajectory {
                 let te = if g_a <= 0.0 {
                     ta
                 } else {
-                    let dense = rk.dense(&mut f).clone();
+                    let dense = *rk.dense(&mut f);
                     roots::brent(
                         |t| if t == tb { g_b } else { Self::event_value(&c, ph, *ev, &dense.eval(t)) },
                         ta,
@@ -482,10 +491,14 @@ impl Trajectory {
                     yb = *rk.y();
                 }
             }
-            if ph.moving && tb > ta {
-                let dense = rk.dense(&mut f).clone();
-                Self::scan_maximum(&c, ph, &dense, (ta, &ya), (tb, &yb), &mut best);
-                pieces.push(Piece { dense, stages: ph.stages });
+            if tb > ta {
+                let dense = *rk.dense(&mut f);
+                if ph.moving {
+                    Self::scan_maximum(&c, ph, &dense, (ta, &ya), (tb, &yb), &mut best);
+                    pieces.push(Piece { dense, stages: ph.stages });
+                } else {
+                    preliminary.push(Piece { dense, stages: ph.stages });
+                }
             }
             t = tb;
             y = yb;
@@ -552,6 +565,7 @@ impl Trajectory {
             stats,
             c,
             pieces,
+            preliminary,
         };
         Ok(traj)
     }
@@ -657,6 +671,16 @@ impl Trajectory {
     /// (m + ω/2)·A/(φ·m), m²: F = (m + ω/2)·v̇ with φ·m·v̇ = A·p.
     pub fn force_per_pressure(&self) -> f64 {
         (self.charge.m + 0.5 * self.omega) * self.charge.area / (self.phi * self.charge.m)
+    }
+
+    /// The mean pressure and the powders' burnt share at time `t` of the
+    /// preliminary period, on its own clock from ignition (0 ≤ t ≤
+    /// `t_ignition`), from its dense output.
+    pub fn preliminary(&self, t: f64) -> Option<(f64, f64)> {
+        let i = self.preliminary.partition_point(|p| p.dense.t0 + p.dense.h < t);
+        let p = self.preliminary.get(i)?;
+        let gas = self.c.gas(&p.stages, &p.dense.eval(t));
+        Some((gas.p, self.c.psi_share(&gas)))
     }
 
     /// The number of accepted steps of the motion (for benchmarks).

@@ -11,6 +11,8 @@ use super::GunError;
 use crate::ballistics::{powders, BallisticsError, Charge, Igniter, Powder, Trajectory, MAX_POWDERS};
 
 const ROOT: &str = "pressure.interior_ballistics";
+/// The coldest charge temperature accepted, K.
+const MIN_TEMPERATURE: f64 = 173.15;
 
 fn err(path: &str, msg: String) -> GunError {
     GunError::Field { path: format!("{ROOT}.{path}"), msg }
@@ -37,16 +39,18 @@ pub fn charge(s: &ChargeSpec, m: f64, area: f64, phi1: f64) -> Result<Charge, Gu
     let travel = check("travel", s.travel, 0.0, false, "the projectile's travel to the muzzle L (m)")?;
     let shot_start_pressure =
         check("shot_start_pressure", s.shot_start_pressure, 0.0, false, "the shot-start pressure p0 (Pa)")?;
+    // Below −100 °C no charge is fired: such a value is a temperature in
+    // degrees Celsius.
     let charge_temperature = s.charge_temperature;
-    if !(charge_temperature.is_finite() && charge_temperature > 0.0) {
-        let hint = if charge_temperature.is_finite() && charge_temperature > -274.0 && charge_temperature < 100.0 {
+    if !(charge_temperature.is_finite() && charge_temperature >= MIN_TEMPERATURE) {
+        let hint = if charge_temperature.is_finite() && charge_temperature > -274.0 && charge_temperature < 150.0 {
             format!(" (temperatures are in kelvin: {charge_temperature} °C is {:.2} K)", charge_temperature + 273.15)
         } else {
             String::new()
         };
         return Err(err(
             "charge_temperature",
-            format!("the charge temperature T0 must be > 0 K, got {charge_temperature}{hint}"),
+            format!("the charge temperature T0 must be ≥ {MIN_TEMPERATURE} K (−100 °C), got {charge_temperature}{hint}"),
         ));
     }
     if let Some(beta) = s.after_effect_beta {
@@ -94,6 +98,29 @@ pub fn charge(s: &ChargeSpec, m: f64, area: f64, phi1: f64) -> Result<Charge, Gu
         ));
     }
     Ok(ch)
+}
+
+/// The solved charge `s` of a gun with `m`, `area`, `phi1`: checked and
+/// solved, or (a grid's next case, with the same charge) the last one this
+/// thread resolved, compared field by field: the same inputs give the same
+/// trajectory, so nothing is checked or looked up twice in a row.
+pub fn resolve(s: &ChargeSpec, m: f64, area: f64, phi1: f64) -> Result<Arc<Trajectory>, GunError> {
+    type Last = Option<(ChargeSpec, [u64; 3], Result<Arc<Trajectory>, GunError>)>;
+    thread_local! {
+        static LAST: std::cell::RefCell<Last> = const { std::cell::RefCell::new(None) };
+    }
+    let gun_bits = [m.to_bits(), area.to_bits(), phi1.to_bits()];
+    let hit = LAST.with(|l| match &*l.borrow() {
+        Some((spec, bits, r)) if *bits == gun_bits && spec == s => Some(r.clone()),
+        _ => None,
+    });
+    if let Some(r) = hit {
+        return r;
+    }
+    let r = charge(s, m, area, phi1)
+        .and_then(|ch| trajectory(&ch).map_err(|e| GunError::Field { path: ROOT.into(), msg: e.to_string() }));
+    LAST.with(|l| *l.borrow_mut() = Some((s.clone(), gun_bits, r.clone())));
+    r
 }
 
 /// The value of `POWDER_FIELDS[j]`: given, else the bundled powder's, else

@@ -305,8 +305,7 @@ impl Gun {
                         ),
                     ));
                 }
-                let ch = charge::charge(&ib.interior_ballistics, m, area, phi1)?;
-                let tr = charge::trajectory(&ch).map_err(|e| field("pressure.interior_ballistics", e.to_string()))?;
+                let tr = charge::resolve(&ib.interior_ballistics, m, area, phi1)?;
                 let b = match ib.interior_ballistics.after_effect_beta {
                     Some(beta) => (beta - 0.5) * tr.omega * tr.v_exit / (tr.force_per_pressure() * tr.p_exit),
                     None => s.b,
