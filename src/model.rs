@@ -285,6 +285,16 @@ impl Model {
         f_nodes[i] + w * (f_nodes[i + 1] - f_nodes[i])
     }
 
+    /// The mean bore pressure p(t) (Pa) and the powders' burnt share ψ in
+    /// the bore (ψ NaN without a charge); both NaN after exit.
+    pub fn bore_pressure(&self, bore: Bore, t: f64) -> (f64, f64) {
+        match (bore, &self.gun.pressure) {
+            (Bore::Out, _) => (f64::NAN, f64::NAN),
+            (Bore::In, crate::gun::Pressure::Charge(c)) => (c.pressure(t), c.burnt(t).0),
+            (Bore::In, p) => (p.at(t), f64::NAN),
+        }
+    }
+
     /// Recoil resistance F_R while moving rearward (and at rest, V = 0+), N.
     #[inline]
     fn resist_recoil(&self, t: f64, x: f64, v: f64) -> f64 {

@@ -38,7 +38,7 @@ pub struct Reductions {
     #[serde(deserialize_with = "f64_or_nan")]
     pub gamma_dot_exit: f64,
     /// The departure angle γ(t_g) + γ̇(t_g)·x_p(t_g)/v(t_g), rad
-    /// (`docs/model.md`, section 9), and its second term alone.
+    /// (`docs/model.md`, section 10), and its second term alone.
     #[serde(deserialize_with = "f64_or_nan")]
     pub jump: f64,
     #[serde(deserialize_with = "f64_or_nan")]
@@ -61,7 +61,7 @@ pub struct Reductions {
     pub recoil_length: f64,
     #[serde(deserialize_with = "f64_or_nan")]
     pub t_recoil: f64,
-    /// The bore pressure's figures (`docs/model.md`, section 10): its
+    /// The bore pressure's figures (`docs/model.md`, section 11): its
     /// largest value on [0, t_g] and when, at exit, the powders' burnt
     /// share at exit, t_g, and the preliminary period (NaN without a
     /// charge).

@@ -18,10 +18,12 @@ use crate::runner::{self, RunOptions};
 use crate::study::Plan;
 
 mod calibration;
+mod charge;
 mod clearance;
 mod maps;
 mod optimum;
 pub use calibration::{calibration_section, TRIAL_CSV, TRIAL_FIT, TRIAL_GUN};
+pub use charge::{charge_section, CHARGE_QUINTIC, CHARGE_TEMPERATURE};
 pub use clearance::{clearance_section, CLEARANCE};
 pub use optimum::{optimum_section, OPTIMIZE_LAYOUT};
 mod samples;

@@ -71,9 +71,8 @@ pub fn check_metric(m: &str) -> anyhow::Result<()> {
 pub fn display(metric: &str) -> (f64, &'static str) {
     match metric {
         "gamma_dot_exit" | "engagement_speed_max" => (1e3, "mrad/s"),
-        "gamma_max" | "gamma_min" | "gamma_exit" | "gamma_first" | "abs_max" | "peak_to_peak" | "jump" | "jump_rate" => {
-            (1e3, "mrad")
-        }
+        "gamma_max" | "gamma_min" | "gamma_exit" | "gamma_first" | "abs_max" | "peak_to_peak" | "jump"
+        | "jump_rate" => (1e3, "mrad"),
         "p_max" | "p_exit" => (1e-6, "MPa"),
         "frequency_hz" | "f_n0_hz" | "f_d0_hz" => (1.0, "Hz"),
         "muzzle_velocity" => (1.0, "m/s"),

@@ -154,6 +154,8 @@ fn solve_single(gun: &Gun, sim: &Simulation, dt: Option<f64>) -> (Result<Reducti
                 series.t.push(p.t);
                 series.gamma.push(p.y[GAMMA]);
                 series.gamma_dot.push(p.y[GAMMA_DOT]);
+                series.p.push(p.pressure);
+                series.psi.push(p.psi);
             });
             let mut extra: [&mut dyn Observer; 1] = [&mut sampler];
             simulate(gun, sim, &mut extra)
@@ -198,7 +200,15 @@ fn solve_group(guns: &[&Gun], sim: &Simulation, dt: Option<f64>, emit: &mut dyn 
                 s.gamma_dot.push(gd);
             });
             let mut extra: [&mut dyn GroupObserver; 1] = [&mut sampler];
-            reduce_group(&group, sim, &mut extra)
+            let r = reduce_group(&group, sim, &mut extra);
+            // Every lane is sampled at the same times: the group's p and ψ.
+            let pressure = std::mem::take(&mut sampler.pressure);
+            drop(sampler);
+            for s in &mut series {
+                s.p.extend(pressure.iter().map(|x| x.0));
+                s.psi.extend(pressure.iter().map(|x| x.1));
+            }
+            r
         }
         None => reduce_group(&group, sim, &mut []),
     };

@@ -18,9 +18,9 @@ pub const MAX_SAMPLES_PER_CASE: u64 = 10_000_000;
 /// committed figure studies (15.8 B), rounded up.
 pub const PARQUET_BYTES_PER_ROW: f64 = 16.0;
 
-/// Bytes a row of `simulate --series` CSV takes (9 columns of about 20
+/// Bytes a row of `simulate --series` CSV takes (10 columns of about 20
 /// characters).
-pub const CSV_BYTES_PER_ROW: f64 = 180.0;
+pub const CSV_BYTES_PER_ROW: f64 = 200.0;
 
 /// Samples t = 0, dt, … ≤ t_end of one case (as f64: a request may exceed u64).
 pub fn samples_per_case(t_end: f64, dt: f64) -> f64 {
@@ -75,12 +75,23 @@ pub fn human_bytes(b: f64) -> String {
     }
 }
 
-/// One sampled point: time, state and the moment Mo about the trunnion.
+/// One sampled point: time, state, the moment Mo about the trunnion, and
+/// the mean bore pressure p and the powders' burnt share ψ (in the bore;
+/// NaN after exit, and ψ NaN without a charge).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Point {
     pub t: f64,
     pub y: State,
     pub moment: f64,
+    pub pressure: f64,
+    pub psi: f64,
+}
+
+impl Point {
+    fn at(model: &Model, phase: Phase, t: f64, y: State) -> Point {
+        let (pressure, psi) = model.bore_pressure(phase.bore, t);
+        Point { t, y, moment: model.moment(phase, t, &y), pressure, psi }
+    }
 }
 
 /// Samples t = 0, dt, 2dt, … ≤ t_end, each time the f64 nearest the exact
@@ -107,7 +118,7 @@ impl<F: FnMut(&Point)> Sampler<F> {
 impl<F: FnMut(&Point)> Observer for Sampler<F> {
     fn start(&mut self, model: &Model, phase: Phase, t: f64, y: &State) {
         if self.time(self.next) <= t {
-            (self.sink)(&Point { t, y: *y, moment: model.moment(phase, t, y) });
+            (self.sink)(&Point::at(model, phase, t, *y));
             self.next += 1;
         }
     }
@@ -126,7 +137,7 @@ impl<F: FnMut(&Point)> Observer for Sampler<F> {
                 break;
             }
             let y = if t == tb { *yb } else { dense.eval(t) };
-            (self.sink)(&Point { t, y, moment: seg.model.moment(seg.phase, t, &y) });
+            (self.sink)(&Point::at(seg.model, seg.phase, t, y));
             self.next += 1;
         }
     }
@@ -134,17 +145,20 @@ impl<F: FnMut(&Point)> Observer for Sampler<F> {
 
 /// The group form of [`Sampler`]: samples every lane of a group at
 /// t = 0, dt, 2dt, … ≤ t_end, by the same rule, handing `(lane, t, γ, γ̇)`
-/// to the sink.
+/// to the sink; the mean bore pressure and ψ, the same in every lane (one
+/// kinematics), are kept once per sample time in `pressure`.
 pub struct GroupSampler<F: FnMut(usize, f64, f64, f64)> {
     times: Multiples,
     next: u64,
     sink: F,
+    /// (p, ψ) at every sample time, in order.
+    pub pressure: Vec<(f64, f64)>,
 }
 
 impl<F: FnMut(usize, f64, f64, f64)> GroupSampler<F> {
     pub fn new(dt: f64, sink: F) -> Self {
         assert!(dt > 0.0, "the sampling interval must be positive");
-        GroupSampler { times: Multiples::new(dt), next: 0, sink }
+        GroupSampler { times: Multiples::new(dt), next: 0, sink, pressure: Vec::new() }
     }
 
     /// The f64 nearest the exact decimal k·dt (3 · 1e-4 = 0.0003).
@@ -154,8 +168,9 @@ impl<F: FnMut(usize, f64, f64, f64)> GroupSampler<F> {
 }
 
 impl<F: FnMut(usize, f64, f64, f64)> GroupObserver for GroupSampler<F> {
-    fn start(&mut self, _group: &Group, _phase: Phase, t: f64, y: &Lanes) {
+    fn start(&mut self, group: &Group, phase: Phase, t: f64, y: &Lanes) {
         if self.time(self.next) <= t {
+            self.pressure.push(group.lead.bore_pressure(phase.bore, t));
             let (g, gd) = (y.comp(L_GAMMA), y.comp(L_GAMMA_DOT));
             for l in 0..y.lanes() {
                 (self.sink)(l, t, g[l], gd[l]);
@@ -186,6 +201,7 @@ impl<F: FnMut(usize, f64, f64, f64)> GroupObserver for GroupSampler<F> {
                 dense.eval_comp(t, L_GAMMA, &mut g);
                 dense.eval_comp(t, L_GAMMA_DOT, &mut gd);
             }
+            self.pressure.push(seg.group.lead.bore_pressure(seg.phase.bore, t));
             for l in 0..n {
                 (self.sink)(l, t, g[l], gd[l]);
             }

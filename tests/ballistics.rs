@@ -1,4 +1,4 @@
-//! Interior ballistics (`docs/model.md`, section 10): the specification's
+//! Interior ballistics (`docs/model.md`, section 11): the specification's
 //! sanity values, the closed vessel's closed form, convergence against a
 //! tight solve, the charge as a study's field, and every bad charge refused
 //! with its field named and nothing written.
@@ -35,7 +35,7 @@ fn solve(g: &Gun, sim: &Simulation) -> Reductions {
 }
 
 #[test]
-fn the_section_10_gun_meets_its_sanity_values() {
+fn the_reference_charge_meets_its_sanity_values() {
     let g = gun(C14, &[]);
     let c = charge(&g);
     let r = solve(&g, &Simulation::default());
@@ -152,7 +152,9 @@ fn the_charge_s_figures_converge_to_a_tight_solve() {
         ("jump", 9.8e-9),
     ];
     let mut worst = vec![0.0f64; bounds.len()];
-    for pressure in [C14.to_string(), C14.replace("14/7", "18/1 tr"), C14.replace("4.5", "4.5, \"charge_temperature\": 233.15")] {
+    for pressure in
+        [C14.to_string(), C14.replace("14/7", "18/1 tr"), C14.replace("4.5", "4.5, \"charge_temperature\": 233.15")]
+    {
         let g = gun(&pressure, &[]);
         let (a, b) = (solve(&g, &Simulation::default()), solve(&g, &tight));
         let (va, vb) = (a.values(), b.values());
@@ -169,7 +171,14 @@ fn the_charge_s_figures_converge_to_a_tight_solve() {
         let g = gun(&pressure, &[]);
         let c = charge(&g);
         let t = backlash::ballistics::Trajectory::solve_at(&c.charge, 1e-14).unwrap();
-        for (a, b) in [(c.t_exit, t.t_exit), (c.v_exit, t.v_exit), (c.p_max, t.p_max), (c.t_p_max, t.t_p_max), (c.p_exit, t.p_exit), (c.t_ignition, t.t_ignition)] {
+        for (a, b) in [
+            (c.t_exit, t.t_exit),
+            (c.v_exit, t.v_exit),
+            (c.p_max, t.p_max),
+            (c.t_p_max, t.t_p_max),
+            (c.p_exit, t.p_exit),
+            (c.t_ignition, t.t_ignition),
+        ] {
             own = own.max(rel(a, b));
         }
     }
@@ -240,7 +249,11 @@ fn every_bad_charge_exits_2_naming_the_field_and_the_fix() {
         &["pressure.interior_ballistics", "does not reach the muzzle", "shorten `travel`"],
     );
     refused(&with("\"omega\": 5.5", "\"omega\": -5.5"), "", &["pressure.interior_ballistics.powders.0.omega", "> 0"]);
-    refused(&with("\"omega\": 5.5", "\"omega\": 5.5, \"k\": 1"), "", &["pressure.interior_ballistics.powders.0.k", "> 1"]);
+    refused(
+        &with("\"omega\": 5.5", "\"omega\": 5.5, \"k\": 1"),
+        "",
+        &["pressure.interior_ballistics.powders.0.k", "> 1"],
+    );
     refused(
         &with("\"travel\": 4.5", "\"travel\": 4.5, \"igniter\": {\"k\": 0.9}"),
         "",
@@ -277,7 +290,11 @@ fn t_g_set_on_a_charged_gun_is_refused_and_a_charge_field_on_the_quintic_too() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("`t_g` and `pressure.interior_ballistics` are both given"));
     let o = backlash().args(["simulate", "--set", "pressure.interior_ballistics.travel=4"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("not interior ballistics"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("not interior ballistics"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 #[test]

@@ -99,8 +99,21 @@ fn series_file_samples_the_dense_output() {
     let r: Reductions = serde_json::from_slice(&o.stdout).unwrap();
     let text = std::fs::read_to_string(&file).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("t,gamma,gamma_dot,s,v,X,V,Mo"));
-    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
+    assert_eq!(lines.next(), Some("t,gamma,gamma_dot,s,v,X,V,Mo,p,psi"));
+    // p and ψ are empty after exit (ψ throughout without a charge).
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| if x.is_empty() { f64::NAN } else { x.parse().unwrap() }).collect())
+        .collect();
+    // In the bore p is the quintic at the sample's time; after exit none.
+    let paper = backlash::gun::Gun::paper();
+    for r in &rows {
+        if r[0] <= paper.t_g {
+            assert_eq!(r[8], paper.pressure_at(r[0]), "p at t = {}", r[0]);
+        } else {
+            assert!(r[8].is_nan(), "p after exit at t = {}", r[0]);
+        }
+        assert!(r[9].is_nan(), "ψ without a charge");
+    }
     assert_eq!(rows.len(), 501);
     assert_eq!(rows[0][0], 0.0);
     assert!((rows[500][0] - 0.5).abs() < 1e-12);

@@ -310,7 +310,7 @@ fn a_pressure_table_of_the_polynomial_at_10_microseconds_gives_its_reductions_to
     for ((name, x), (_, y)) in a.values().iter().zip(b.values().iter()) {
         // A table's largest pressure is at one of its nodes, 10 µs apart:
         // checked below against that spacing.
-        if *name == "p_max" || *name == "t_p_max" {
+        if *name == "p_max" || *name == "t_p_max" || (x.is_nan() && y.is_nan()) {
             continue;
         }
         // The jump's terms are angles, on γ's scale.

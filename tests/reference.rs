@@ -12,7 +12,7 @@
 //! clearance; the reference itself
 //! meets the specification's sanity values at 1e-7.
 //!
-//! With a charge (interior ballistics, `docs/model.md` section 10) the same
+//! With a charge (interior ballistics, `docs/model.md` section 11) the same
 //! solver carries the powders' burnt thickness z_i in its state and
 //! computes the mean pressure from Résal's equation at every stage: the
 //! preliminary period at constant volume by RK4 until p reaches p0
@@ -37,7 +37,7 @@ const Z: usize = 6;
 
 type Y = [f64; 8];
 
-/// One powder as `docs/model.md` section 10 gives it (I and f already at
+/// One powder as `docs/model.md` section 11 gives it (I and f already at
 /// the charge temperature).
 #[derive(Debug, Clone, Copy)]
 struct Grain {
@@ -59,7 +59,7 @@ struct Grain {
 }
 
 /// A charge: the chamber, the igniter gas and the powders, with the
-/// derived constants of section 10.
+/// derived constants of section 11.
 #[derive(Debug, Clone)]
 struct Ch {
     w0: f64,
@@ -76,12 +76,14 @@ struct Ch {
     beta: Option<f64>,
 }
 
-/// The bundled powders of section 10's table.
+/// The bundled powders of section 11's table.
 fn bundled(name: &str) -> [f64; 13] {
     // I_e, f, k, T_p, δ, b, z_e, κ1, λ1, κ2, λ2, k_I, k_f
     match name {
         "18/1 tr" => [1.10e6, 1.008e6, 1.223, 2935.0, 1600.0, 1.006e-3, 1.0, 1.0, 0.0, 0.0, 0.0, 1.6e-3, 3.0e-4],
-        "14/7" => [9.6e5, 1.000e6, 1.227, 2865.0, 1600.0, 1.015e-3, 1.535, 0.728, 0.174, 0.54328, -0.934, 1.6e-3, 3.0e-4],
+        "14/7" => {
+            [9.6e5, 1.000e6, 1.227, 2865.0, 1600.0, 1.015e-3, 1.535, 0.728, 0.174, 0.54328, -0.934, 1.6e-3, 3.0e-4]
+        }
         other => panic!("no bundled powder {other}"),
     }
 }
@@ -155,7 +157,7 @@ impl Ch {
         v.clamp(0.0, 1.0)
     }
 
-    /// The mean pressure of section 10 at travel s, velocity v and the
+    /// The mean pressure of section 11 at travel s, velocity v and the
     /// grains' z.
     fn pressure(&self, stages: &[u8; 2], s: f64, v: f64, z: &[f64], area: f64, m: f64) -> f64 {
         let mut num_t = self.e0 - self.phi * m * v * v / 2.0;
@@ -493,7 +495,13 @@ fn preliminary(p: &mut P) -> (f64, [f64; 2]) {
     let pr = |p: &P, z: &[f64; 2]| c.pressure(&p.stages, 0.0, 0.0, z, p.a, p.m);
     let dz = |p: &P, z: &[f64; 2]| -> [f64; 2] {
         let q = pr(p, z);
-        std::array::from_fn(|i| if i < c.grains.len() && p.stages[i] < 2 { q.powf(c.grains[i].nu) / c.grains[i].i } else { 0.0 })
+        std::array::from_fn(|i| {
+            if i < c.grains.len() && p.stages[i] < 2 {
+                q.powf(c.grains[i].nu) / c.grains[i].i
+            } else {
+                0.0
+            }
+        })
     };
     let step = |p: &P, z: &[f64; 2], h: f64| -> [f64; 2] {
         let add = |z: &[f64; 2], k: &[f64; 2], s: f64| -> [f64; 2] { std::array::from_fn(|i| z[i] + s * k[i]) };
@@ -958,7 +966,7 @@ fn the_frequency_counts_only_maxima_above_the_noise_floor() {
     assert!(rel(f5, f_ref) <= 1e-5, "engine {f5}, reference from its significant maxima {f_ref}");
 }
 
-/// The section-10 gun with the charge `charge` (JSON of
+/// The reference charge gun (`docs/model.md` section 11) with the charge `charge` (JSON of
 /// `interior_ballistics`) and further `sets`.
 fn charged(charge: &str, sets: &[(&str, &str)]) -> Value {
     let ib = format!(r#"{{"interior_ballistics": {charge}}}"#);
@@ -1044,7 +1052,11 @@ fn the_engine_agrees_with_the_independent_reference_on_charges() {
                 if d > worst.0 {
                     worst = (d, format!("{} {sets:?} {name}", &charge[..60.min(charge.len())]));
                 }
-                assert!(d <= bound, "rtol {:e}: {charge} {sets:?} {name}: engine {got}, reference {want}, {d:.2e}", sim.rtol);
+                assert!(
+                    d <= bound,
+                    "rtol {:e}: {charge} {sets:?} {name}: engine {got}, reference {want}, {d:.2e}",
+                    sim.rtol
+                );
             }
         }
         eprintln!("charges, rtol {:e}: largest difference {:.2e} ({})", sim.rtol, worst.0, worst.1);

@@ -113,7 +113,7 @@ fn cases_table_matches_simulate_for_every_row() {
 
     let s = read(&out.join("small/series.parquet")).unwrap();
     let names: Vec<String> = s.get_column_names().iter().map(|s| s.to_string()).collect();
-    assert_eq!(names, ["case_id", "t", "gamma", "gamma_dot"]);
+    assert_eq!(names, ["case_id", "t", "gamma", "gamma_dot", "p", "psi"]);
     assert_eq!(s.height(), 16 * 301);
     let (ids, t, g) = (col_i64(&s, "case_id"), col_f64(&s, "t"), col_f64(&s, "gamma"));
     assert_eq!((ids[0], ids[301], t[0], t[300]), (Some(0), Some(1), Some(0.0), Some(0.3)));

@@ -178,14 +178,18 @@ def series(
     **fields: Any,
 ) -> pl.DataFrame:
     """One case's time series every ``dt`` seconds from the integrator's
-    dense output: t, gamma, gamma_dot, s, v, X, V, Mo (SI units), as
-    ``backlash simulate --series`` writes them."""
+    dense output: t, gamma, gamma_dot, s, v, X, V, Mo, and the mean bore
+    pressure p and the powders' burnt share psi (null after exit; psi null
+    without a charge), SI units, as ``backlash simulate --series`` writes
+    them."""
     folder = tempfile.mkdtemp(prefix="backlash-series-")
     try:
         path = os.path.join(folder, "series.csv")
         argv = ["simulate", "--series", path, "--dt", _num(dt)] + _sim_args(rtol, atol, t_end) + _gun_args(gun, fields)
         _command(argv)
-        return pl.read_csv(path, infer_schema_length=None)
+        # p and psi are empty after exit (and psi throughout without a
+        # charge): floats, not the strings an empty column would infer.
+        return pl.read_csv(path, infer_schema_length=None, schema_overrides={"p": pl.Float64, "psi": pl.Float64})
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 

@@ -55,10 +55,26 @@ def test_simulate_is_the_command_lines() -> None:
 
 def test_series_is_the_command_lines(tmp_path: Path) -> None:
     cli("simulate", "--series", tmp_path / "s.csv", "--dt", "2e-4", "--set", "k=2e7")
-    expected = pl.read_csv(tmp_path / "s.csv")
+    expected = pl.read_csv(tmp_path / "s.csv", schema_overrides={"p": pl.Float64, "psi": pl.Float64})
     got = backlash.series(dt=2e-4, k=2e7)
-    assert got.columns == ["t", "gamma", "gamma_dot", "s", "v", "X", "V", "Mo"]
+    assert got.columns == ["t", "gamma", "gamma_dot", "s", "v", "X", "V", "Mo", "p", "psi"]
     assert_frame_equal(got, expected, check_exact=True)
+
+
+def test_a_charged_gun_gives_its_pressure_figures_and_series() -> None:
+    gun = ROOT / "studies" / "guns" / "charge_14_7.json"
+    py = backlash.simulate(gun)
+    same_json(py, cli_json("simulate", "--json", "--gun", gun))
+    # The reference charge's published figures (docs/model.md, section 11).
+    assert abs(py["muzzle_velocity"] / 864.04778 - 1) < 1e-7
+    assert abs(py["p_max"] / 3.2637870e8 - 1) < 1e-7
+    assert abs(py["jump"] / 1.9912725e-3 - 1) < 1e-6
+    s = backlash.series(gun, dt=1e-3, **{"pressure.interior_ballistics.charge_temperature": 253.15})
+    bore = s.filter(pl.col("p").is_not_null())
+    # Sampled in the bore only (t_g ≈ 12 ms): t = 0 … 12 ms, p from p0 = 30 MPa up.
+    assert bore["t"].max() < 0.013 < s["t"].max()
+    assert abs(bore["p"][0] - 30e6) < 1e-3 and bore["p"].max() > 2.5e8
+    assert bore["psi"].is_sorted() and 0 < bore["psi"].min() < bore["psi"].max() <= 1
 
 
 def read_folder(folder: Path) -> dict[str, pl.DataFrame]:

@@ -1,4 +1,4 @@
-//! Interior ballistics (`docs/model.md`, section 10): the mean bore pressure
+//! Interior ballistics (`docs/model.md`, section 11): the mean bore pressure
 //! of a charge by the lumped-parameter thermodynamic model (Résal's energy
 //! equation with the covolume, an igniter gas, powders burning by the
 //! two-stage form function and the law ż = p^ν/I), and the projectile's
@@ -209,7 +209,7 @@ struct Phase {
 }
 
 /// ψ(z) of `p` in `stage` and dψ/dz, clipped to [0, 1] (`docs/model.md`,
-/// section 10).
+/// section 11).
 #[inline]
 fn form(p: &Powder, stage: Stage, z: f64) -> (f64, f64) {
     let (psi, dpsi) = match stage {
@@ -370,7 +370,7 @@ struct Piece {
 
 /// A solved charge: p(t), s(t), v(t) and ψ(t) from the shot start (t = 0)
 /// to the exit, from the integrator's dense output, and the figures of
-/// `docs/model.md` section 10.
+/// `docs/model.md` section 11.
 #[derive(Debug, Clone)]
 pub struct Trajectory {
     pub charge: Charge,
@@ -442,7 +442,12 @@ impl Trajectory {
             if moving {
                 no_exit(format!("the solve stopped ({e})"), t, y)
             } else {
-                BallisticsError::NoExit { why: format!("the preliminary period's solve stopped ({e})"), s: 0.0, travel: c.travel, t }
+                BallisticsError::NoExit {
+                    why: format!("the preliminary period's solve stopped ({e})"),
+                    s: 0.0,
+                    travel: c.travel,
+                    t,
+                }
             }
         };
         let mut pieces = Vec::new();
@@ -450,7 +455,8 @@ impl Trajectory {
         let mut kinks = Vec::new();
         let mut best = (c.p0, 0.0);
         let mut stats = Stats::default();
-        rk.restart(&mut |_t: f64, y: &BState| c.rhs(phase, y), t, y, T_MAX).map_err(|e| integ(e, t, &y, phase.moving))?;
+        rk.restart(&mut |_t: f64, y: &BState| c.rhs(phase, y), t, y, T_MAX)
+            .map_err(|e| integ(e, t, &y, phase.moving))?;
         loop {
             let ph = phase;
             let mut f = |_t: f64, y: &BState| c.rhs(ph, y);
@@ -604,7 +610,14 @@ impl Trajectory {
 
     /// The largest pressure over one step: its ends, and every turn of
     /// dp/dt from + to − on the dense output, located by Brent's method.
-    fn scan_maximum(c: &Constants, ph: Phase, dense: &Dense<N>, (ta, ya): (f64, &BState), (tb, yb): (f64, &BState), best: &mut (f64, f64)) {
+    fn scan_maximum(
+        c: &Constants,
+        ph: Phase,
+        dense: &Dense<N>,
+        (ta, ya): (f64, &BState),
+        (tb, yb): (f64, &BState),
+        best: &mut (f64, f64),
+    ) {
         let mut consider = |t: f64, y: &BState| {
             let p = c.gas(&ph.stages, y).p;
             if p > best.0 {

@@ -1,4 +1,4 @@
-//! The bundled powder table (`docs/model.md`, section 10): published data
+//! The bundled powder table (`docs/model.md`, section 11): published data
 //! of real propellant grains, by name. Data, not code: a powder in a gun
 //! file names one of these and overrides any field.
 

@@ -30,7 +30,8 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
     let clearance = reproduce::clearance_section(&opts)?;
     let calibration = reproduce::calibration_section(&opts)?;
     let optimum = reproduce::optimum_section(&opts)?;
-    let sections = [layouts, sensitivity, tolerances, maps, clearance, calibration, optimum];
+    let charge = reproduce::charge_section(&opts)?;
+    let sections = [layouts, sensitivity, tolerances, maps, clearance, calibration, optimum, charge];
     let r = reproduce::reproduce(&opts, &sections, &[(5, f5b)])?;
     for (study, verdicts) in &r.verdicts {
         outln!("{study}");

@@ -50,7 +50,9 @@ pub fn charge(s: &ChargeSpec, m: f64, area: f64, phi1: f64) -> Result<Charge, Gu
         };
         return Err(err(
             "charge_temperature",
-            format!("the charge temperature T0 must be ≥ {MIN_TEMPERATURE} K (−100 °C), got {charge_temperature}{hint}"),
+            format!(
+                "the charge temperature T0 must be ≥ {MIN_TEMPERATURE} K (−100 °C), got {charge_temperature}{hint}"
+            ),
         ));
     }
     if let Some(beta) = s.after_effect_beta {
@@ -65,28 +67,12 @@ pub fn charge(s: &ChargeSpec, m: f64, area: f64, phi1: f64) -> Result<Charge, Gu
         t: check("igniter.T", ig.T, 0.0, false, "the igniter's temperature (K)")?,
     };
     if s.powders.is_empty() || s.powders.len() > MAX_POWDERS {
-        return Err(err(
-            "powders",
-            format!("a charge has 1 to {MAX_POWDERS} powders, got {}", s.powders.len()),
-        ));
+        return Err(err("powders", format!("a charge has 1 to {MAX_POWDERS} powders, got {}", s.powders.len())));
     }
-    let powders = s
-        .powders
-        .iter()
-        .enumerate()
-        .map(|(i, p)| powder(i, p, charge_temperature))
-        .collect::<Result<Vec<_>, _>>()?;
-    let ch = Charge {
-        chamber_volume,
-        travel,
-        shot_start_pressure,
-        charge_temperature,
-        igniter,
-        powders,
-        area,
-        m,
-        phi1,
-    };
+    let powders =
+        s.powders.iter().enumerate().map(|(i, p)| powder(i, p, charge_temperature)).collect::<Result<Vec<_>, _>>()?;
+    let ch =
+        Charge { chamber_volume, travel, shot_start_pressure, charge_temperature, igniter, powders, area, m, phi1 };
     let own: f64 = ch.powders.iter().map(|p| p.omega / p.delta).sum();
     if !(ch.free_volume() > 0.0) {
         return Err(err(

@@ -211,7 +211,10 @@ impl Field {
     pub fn is_numeric(&self) -> bool {
         !matches!(
             self.access,
-            Access::BoreMoment | Access::ProjectileInertia | Access::RecoilModel | Access::Charge(ChargeAccess::PowderName(_))
+            Access::BoreMoment
+                | Access::ProjectileInertia
+                | Access::RecoilModel
+                | Access::Charge(ChargeAccess::PowderName(_))
         )
     }
 
@@ -305,7 +308,11 @@ impl Field {
             (Access::Pressure(i), FieldValue::Num(x)) => match &mut gun.pressure {
                 PressureSpec::Polynomial(a) => a[i] = *x,
                 other => {
-                    let kind = if matches!(other, PressureSpec::Table(_)) { "a measured table" } else { "computed from a charge" };
+                    let kind = if matches!(other, PressureSpec::Table(_)) {
+                        "a measured table"
+                    } else {
+                        "computed from a charge"
+                    };
                     return Err(format!(
                         "`{}` is a coefficient of the pressure polynomial, but the gun's pressure is {kind}",
                         self.path

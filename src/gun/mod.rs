@@ -315,7 +315,10 @@ impl Gun {
             }
             _ => {
                 let missing = |k: &str, what: &str| {
-                    field(k, format!("missing: give {what}, or a charge as `pressure` = {{\"interior_ballistics\": …}}"))
+                    field(
+                        k,
+                        format!("missing: give {what}, or a charge as `pressure` = {{\"interior_ballistics\": …}}"),
+                    )
                 };
                 let t_g = s.t_g.ok_or_else(|| missing("t_g", "the projectile exit time t_g (s)"))?;
                 let omega = s.omega.ok_or_else(|| missing("omega", "the propellant charge mass ω (kg)"))?;

@@ -86,7 +86,7 @@ pub enum PressureSpec {
     /// `{"csv": "FILE", "t": "COLUMN", "p": "COLUMN"}`, FILE relative to the
     /// file that names it; it is read into this form.)
     Table(PressureTableSpec),
-    /// The pressure computed from the charge (`docs/model.md`, section 10).
+    /// The pressure computed from the charge (`docs/model.md`, section 11).
     InteriorBallistics(InteriorBallisticsSpec),
 }
 
@@ -98,7 +98,7 @@ pub struct InteriorBallisticsSpec {
     pub interior_ballistics: ChargeSpec,
 }
 
-/// The charge and chamber (`docs/model.md`, section 10), SI units.
+/// The charge and chamber (`docs/model.md`, section 11), SI units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ChargeSpec {
@@ -641,7 +641,10 @@ pub fn set_field(gun: &mut Value, path: &str, value: Value) -> Result<(), GunErr
                         let n = a.len();
                         let i: usize = part.parse().ok().filter(|i| *i < n).ok_or_else(|| GunError::Field {
                             path: path.to_string(),
-                            msg: format!("the charge has {n} powder(s): use powders.0 .. powders.{}", n.saturating_sub(1)),
+                            msg: format!(
+                                "the charge has {n} powder(s): use powders.0 .. powders.{}",
+                                n.saturating_sub(1)
+                            ),
                         })?;
                         &mut a[i]
                     }
@@ -653,7 +656,10 @@ pub fn set_field(gun: &mut Value, path: &str, value: Value) -> Result<(), GunErr
                         o.entry(part.to_string()).or_insert_with(|| json!({}))
                     }
                     _ => {
-                        return Err(GunError::Field { path: path.to_string(), msg: "the charge is not an object here".into() })
+                        return Err(GunError::Field {
+                            path: path.to_string(),
+                            msg: "the charge is not an object here".into(),
+                        })
                     }
                 };
                 at = next;

@@ -41,6 +41,10 @@ pub struct SeriesRows {
     pub t: Vec<f64>,
     pub gamma: Vec<f64>,
     pub gamma_dot: Vec<f64>,
+    /// The mean bore pressure (Pa) and the powders' burnt share (NaN after
+    /// exit; ψ NaN without a charge).
+    pub p: Vec<f64>,
+    pub psi: Vec<f64>,
 }
 
 impl SeriesRows {
@@ -57,6 +61,8 @@ impl SeriesRows {
         self.t.append(&mut other.t);
         self.gamma.append(&mut other.gamma);
         self.gamma_dot.append(&mut other.gamma_dot);
+        self.p.append(&mut other.p);
+        self.psi.append(&mut other.psi);
     }
 }
 
@@ -487,13 +493,15 @@ pub fn empty_series() -> anyhow::Result<DataFrame> {
     series_frame(&SeriesRows::default())
 }
 
-/// `case_id, t, gamma, gamma_dot` of a batch of series rows.
+/// `case_id, t, gamma, gamma_dot, p, psi` of a batch of series rows.
 pub fn series_frame(r: &SeriesRows) -> anyhow::Result<DataFrame> {
     let cols = vec![
         Column::new("case_id".into(), &r.case_id),
         Column::new("t".into(), &r.t),
         Column::new("gamma".into(), &r.gamma),
         Column::new("gamma_dot".into(), &r.gamma_dot),
+        Column::new("p".into(), &r.p),
+        Column::new("psi".into(), &r.psi),
     ];
     Ok(DataFrame::new(r.len(), cols)?)
 }

@@ -7,8 +7,8 @@
 //! are what the single-case reducer makes of the same solution.
 
 use super::{bracket, rest_start, sign, sign_step, Bracketed, Extrema, GearStats, Reductions};
-use crate::integrator::{Lanes, PolyBatch};
 use crate::gun::PressureFigures;
+use crate::integrator::{Lanes, PolyBatch};
 use crate::model::group::{Group, G_S, G_VP, G_X, L_GAMMA, L_GAMMA_DOT};
 use crate::model::{Event, Motion, Phase};
 use crate::solve::group::{DenseNeed, GroupEnds, GroupError, GroupObserver, GroupSegment};

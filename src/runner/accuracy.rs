@@ -40,9 +40,8 @@ fn index(name: &str) -> usize {
 fn scale(c: &str, reference: &[f64; 30], t_end: f64) -> f64 {
     let abs_max = reference[index("abs_max")].abs();
     match c {
-        "gamma_max" | "gamma_min" | "peak_to_peak" | "abs_max" | "gamma_first" | "gamma_exit" | "jump" | "jump_rate" => {
-            abs_max
-        }
+        "gamma_max" | "gamma_min" | "peak_to_peak" | "abs_max" | "gamma_first" | "gamma_exit" | "jump"
+        | "jump_rate" => abs_max,
         "gamma_dot_exit" | "engagement_speed_max" => {
             abs_max * 2.0 * std::f64::consts::PI * reference[index("f_n0_hz")].abs()
         }
