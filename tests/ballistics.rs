@@ -112,7 +112,7 @@ fn a_closed_vessel_burns_at_the_closed_form_pressure() {
         0.9 * p_final
     );
     let g = gun(&ib, &[]);
-    let c = charge(&g);
+    let c = &backlash::ballistics::Trajectory::solve_at(&charge(&g).charge, backlash::ballistics::RTOL, true).unwrap();
     assert!(rel(c.omega_ig, omega_ig) <= 1e-14);
     let mut worst: f64 = 0.0;
     let n = 400;
@@ -170,7 +170,7 @@ fn the_charge_s_figures_converge_to_a_tight_solve() {
     for pressure in [C14.to_string(), C14.replace("14/7", "18/1 tr")] {
         let g = gun(&pressure, &[]);
         let c = charge(&g);
-        let t = backlash::ballistics::Trajectory::solve_at(&c.charge, 1e-14).unwrap();
+        let t = backlash::ballistics::Trajectory::solve_at(&c.charge, 1e-14, false).unwrap();
         for (a, b) in [
             (c.t_exit, t.t_exit),
             (c.v_exit, t.v_exit),

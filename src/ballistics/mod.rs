@@ -415,12 +415,15 @@ enum Event {
 impl Trajectory {
     /// Solves `charge` from ignition to the projectile's exit (at [`RTOL`]).
     pub fn solve(charge: &Charge) -> Result<Trajectory, BallisticsError> {
-        Self::solve_at(charge, RTOL)
+        Self::solve_at(charge, RTOL, false)
     }
 
     /// [`Trajectory::solve`] at another relative tolerance (for convergence
-    /// checks; the absolute tolerance scales with it).
-    pub fn solve_at(charge: &Charge, rtol: f64) -> Result<Trajectory, BallisticsError> {
+    /// checks; the absolute tolerance scales with it), keeping the
+    /// preliminary period's dense output for [`Trajectory::preliminary`]
+    /// when `keep_preliminary` (a model needs only the motion's: a sampled
+    /// study holds a chunk's trajectories at once).
+    pub fn solve_at(charge: &Charge, rtol: f64, keep_preliminary: bool) -> Result<Trajectory, BallisticsError> {
         let c = Constants::new(charge);
         let mut stages = [Stage::Burnt; MAX_POWDERS];
         for s in stages.iter_mut().take(c.n) {
@@ -502,7 +505,7 @@ impl Trajectory {
                 if ph.moving {
                     Self::scan_maximum(&c, ph, &dense, (ta, &ya), (tb, &yb), &mut best);
                     pieces.push(Piece { dense, stages: ph.stages });
-                } else {
+                } else if keep_preliminary {
                     preliminary.push(Piece { dense, stages: ph.stages });
                 }
             }
@@ -553,6 +556,7 @@ impl Trajectory {
             }
         }
         let stats = Self::add(stats, rk.stats());
+        pieces.shrink_to_fit();
         let last = pieces.last().map(|p| p.stages).unwrap_or(phase.stages);
         let gas = c.gas(&last, &y);
         let traj = Trajectory {
@@ -631,6 +635,13 @@ impl Trajectory {
             c.pressure_rate(ph, &y)
         };
         let (mut t_prev, mut r_prev) = (ta, c.pressure_rate(ph, ya));
+        // A step falling at both ends and at its middle holds no maximum of
+        // p inside unless p turns twice within it, which the pressure of a
+        // burning charge, rising to one peak (or to a kink, a step's end)
+        // and falling after, does not.
+        if r_prev <= 0.0 && c.pressure_rate(ph, yb) <= 0.0 && rate(0.5 * (ta + tb)) <= 0.0 {
+            return;
+        }
         for k in 1..=SAMPLES {
             let t = if k == SAMPLES { tb } else { ta + (tb - ta) * (k as f64 / SAMPLES as f64) };
             let r = rate(t);
@@ -654,9 +665,16 @@ impl Trajectory {
         &self.pieces[i.min(self.pieces.len() - 1)]
     }
 
+    /// The state at `t` (the charge's own components only: s, v and its
+    /// powders' z, the unused ones left 0).
+    #[inline]
     fn state(&self, t: f64) -> (BState, [Stage; MAX_POWDERS]) {
-        let p = self.piece(t.clamp(0.0, self.t_exit));
-        (p.dense.eval(t.clamp(0.0, self.t_exit)), p.stages)
+        let t = t.clamp(0.0, self.t_exit);
+        let p = self.piece(t);
+        let mut y = BState::zeros();
+        let n = Z + self.c.n;
+        p.dense.eval_into(t, 0..n, &mut y.as_mut_slice()[..n]);
+        (y, p.stages)
     }
 
     /// The mean pressure p(t), Pa, for 0 ≤ t ≤ t_exit (the end values
@@ -688,7 +706,8 @@ impl Trajectory {
 
     /// The mean pressure and the powders' burnt share at time `t` of the
     /// preliminary period, on its own clock from ignition (0 ≤ t ≤
-    /// `t_ignition`), from its dense output.
+    /// `t_ignition`), from its dense output (None unless solved with
+    /// `keep_preliminary`).
     pub fn preliminary(&self, t: f64) -> Option<(f64, f64)> {
         let i = self.preliminary.partition_point(|p| p.dense.t0 + p.dense.h < t);
         let p = self.preliminary.get(i)?;

@@ -196,12 +196,39 @@ clearance() {
     printf '%-58s ratio %s\n' "clearance / linear, run by run" "$(stats <"$work/ratio")"
 }
 
+charge() {
+    echo "== charge: the quintic against the pressure from the charge (studies/guns/charge_14_7.json)"
+    local ib
+    ib=$(python3 -c 'import json; print(json.dumps(json.load(open("studies/guns/charge_14_7.json"))["pressure"]))')
+    : >"$work/q"
+    : >"$work/c"
+    for _ in $(seq "$runs"); do
+        t0=$(date +%s%N); "$bin" run studies/bench_1m.json -o "$work/o" --quiet >/dev/null; t1=$(date +%s%N)
+        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/q"
+        t0=$(date +%s%N); "$bin" run studies/bench_1m_charge.json -o "$work/o" --quiet >/dev/null; t1=$(date +%s%N)
+        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/c"
+    done
+    printf '%-58s wall s %s
+' "bench_1m (quintic)" "$(stats <"$work/q")"
+    printf '%-58s wall s %s
+' "bench_1m_charge" "$(stats <"$work/c")"
+    paste "$work/c" "$work/q" | awk '{ print $1 / $2 }' >"$work/ratio"
+    printf '%-58s ratio %s
+' "charge / quintic, run by run" "$(stats <"$work/ratio")"
+    : >"$work/cs"
+    for _ in $(seq "$runs"); do
+        "$bin" bench --repeat 9 --set "pressure=$ib" | tail -1 | grep -oE '[0-9.]+ µs' | head -1 | cut -d' ' -f1 >>"$work/cs"
+    done
+    printf '%-58s µs per case %s
+' "one case alone, charge (bench, one thread)" "$(stats <"$work/cs")"
+}
+
 areas=("$@")
-[ ${#areas[@]} -gt 0 ] || areas=(solver batched throughput series memory accuracy sampling shards clearance)
+[ ${#areas[@]} -gt 0 ] || areas=(solver batched throughput series memory accuracy sampling shards clearance charge)
 echo "$("$bin" --version), $(nproc) CPUs, $(date -u +%Y-%m-%dT%H:%MZ)"
 for a in "${areas[@]}"; do
     case $a in
-        solver | batched | throughput | series | memory | accuracy | sampling | shards | clearance) "$a" ;;
+        solver | batched | throughput | series | memory | accuracy | sampling | shards | clearance | charge) "$a" ;;
         *) echo "unknown area $a" >&2; exit 2 ;;
     esac
 done
