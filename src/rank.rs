@@ -63,8 +63,17 @@ pub struct Objective {
     pub maximise: bool,
 }
 
-const BY_MAGNITUDE: [&str; 7] =
-    ["gamma_max", "gamma_min", "gamma_exit", "gamma_dot_exit", "gamma_first", "abs_max", "peak_to_peak"];
+const BY_MAGNITUDE: [&str; 9] = [
+    "gamma_max",
+    "gamma_min",
+    "gamma_exit",
+    "gamma_dot_exit",
+    "gamma_first",
+    "abs_max",
+    "peak_to_peak",
+    "jump",
+    "jump_rate",
+];
 
 impl Objective {
     pub fn parse(s: &str) -> anyhow::Result<Objective> {

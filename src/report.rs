@@ -147,13 +147,17 @@ pub fn render(
         let _ = writeln!(out, "Study `studies/{}.json`; tables in `{}/`.\n", f.study, f.study);
         let _ = writeln!(out, "![Figure {}]({})\n", f.number, f.image);
         let mut header = f.axes.clone();
-        header.extend(["abs_max (mrad)", "gamma_exit (mrad)", "frequency (Hz)", "initial direction"].map(String::from));
+        header.extend(
+            ["abs_max (mrad)", "gamma_exit (mrad)", "jump (mrad)", "frequency (Hz)", "initial direction"]
+                .map(String::from),
+        );
         let _ = writeln!(out, "| {} |", header.join(" | "));
         let _ = writeln!(out, "|{}", "---|".repeat(header.len()));
         let axis_cols: Vec<Vec<String>> = f.axes.iter().map(|a| column(&f.cases, a)).collect();
-        let (am, ge, fr, dir) = (
+        let (am, ge, jump, fr, dir) = (
             floats(&f.cases, "abs_max"),
             floats(&f.cases, "gamma_exit"),
+            floats(&f.cases, "jump"),
             floats(&f.cases, "frequency_hz"),
             floats(&f.cases, "initial_direction"),
         );
@@ -161,6 +165,7 @@ pub fn render(
             let mut cells: Vec<String> = axis_cols.iter().map(|c| c[r].clone()).collect();
             cells.push(mrad(am[r]));
             cells.push(mrad(ge[r]));
+            cells.push(mrad(jump[r]));
             cells.push(fr[r].map(|x| format!("{x:.4}")).unwrap_or_else(|| "—".into()));
             cells.push(dir[r].map(|x| format!("{:+}", x as i32)).unwrap_or_else(|| "—".into()));
             let _ = writeln!(out, "| {} |", cells.join(" | "));

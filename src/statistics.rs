@@ -8,7 +8,7 @@ use anyhow::bail;
 use polars::prelude::{Column, DataFrame};
 use serde_json::{json, Map, Value};
 
-use crate::analysis::stats::{quantile_sorted, summary, wilson};
+use crate::analysis::stats::{quantile_sorted, sd_interval, summary, wilson, PE_PER_SD};
 use crate::analysis::z_value;
 use crate::error::InputError;
 use crate::gun::field::{Field, FieldKey, FieldValue};
@@ -159,6 +159,10 @@ pub struct Options {
     pub per: Option<Vec<String>>,
     pub quantiles: Vec<f64>,
     pub limits: Vec<Limit>,
+    /// Of the intervals (σ, PE and the limit-break shares; default 0.95).
+    pub confidence: f64,
+    /// A range R (m): the angle metrics' σ and PE also as σ·R and PE·R.
+    pub range: Option<f64>,
 }
 
 impl Default for Options {
@@ -168,6 +172,38 @@ impl Default for Options {
             per: None,
             quantiles: vec![0.01, 0.05, 0.5, 0.95, 0.99],
             limits: Vec::new(),
+            confidence: 0.95,
+            range: None,
+        }
+    }
+}
+
+/// The dispersion of one metric: σ (n − 1) and the probable error
+/// PE = Φ⁻¹(0.75)·σ, each with its chi-square interval at the summary's
+/// confidence, and both times the range for an angle metric.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Dispersion {
+    pub sd_lo: f64,
+    pub sd_hi: f64,
+    pub pe: f64,
+    pub pe_lo: f64,
+    pub pe_hi: f64,
+    /// σ·R and PE·R (m), for an angle metric with a range.
+    pub sd_at_range: Option<f64>,
+    pub pe_at_range: Option<f64>,
+}
+
+impl Dispersion {
+    fn of(sd: f64, n: usize, confidence: f64, range: Option<f64>) -> Dispersion {
+        let (sd_lo, sd_hi) = sd_interval(sd, n, confidence);
+        Dispersion {
+            sd_lo,
+            sd_hi,
+            pe: PE_PER_SD * sd,
+            pe_lo: PE_PER_SD * sd_lo,
+            pe_hi: PE_PER_SD * sd_hi,
+            sd_at_range: range.map(|r| sd * r),
+            pe_at_range: range.map(|r| PE_PER_SD * sd * r),
         }
     }
 }
@@ -196,6 +232,7 @@ pub struct Row {
     pub min: f64,
     pub max: f64,
     pub quantiles: Vec<f64>,
+    pub dispersion: Dispersion,
     pub breaks: Option<Breaks>,
 }
 
@@ -205,6 +242,9 @@ pub struct Row {
 pub struct Summary {
     pub per: Vec<String>,
     pub quantiles: Vec<f64>,
+    pub confidence: f64,
+    /// The range the at-range figures are for, m.
+    pub range: Option<f64>,
     pub rows: Vec<Row>,
     /// Per row: the sorted values.
     pub values: Vec<Vec<f64>>,
@@ -251,6 +291,14 @@ pub fn summarize_dir(dir: &Path, opts: &Options) -> anyhow::Result<Summary> {
     for &q in &opts.quantiles {
         if !(0.0..=1.0).contains(&q) {
             bail!(InputError(format!("--quantiles takes values in [0, 1] (0.05 for the 5th percentile), got {q}")));
+        }
+    }
+    if !(opts.confidence > 0.0 && opts.confidence < 1.0) {
+        bail!(InputError(format!("--confidence takes a level in (0, 1) (0.95 for 95 %), got {}", opts.confidence)));
+    }
+    if let Some(r) = opts.range {
+        if !(r > 0.0 && r.is_finite()) {
+            bail!(InputError(format!("--range takes the range in metres, > 0 (10 km is 10000), got {r}")));
         }
     }
     let df = read(&dir.join("cases.parquet"))?;
@@ -303,10 +351,12 @@ fn summarize(
 ) -> anyhow::Result<Summary> {
     let (_, ok) = ids_and_status(df)?;
     let per_cols: Vec<Vec<FieldValue>> = per.iter().map(|a| axis_column(df, a)).collect::<anyhow::Result<_>>()?;
-    let z = z_value(0.95);
+    let z = z_value(opts.confidence);
     let mut out = Summary {
         per: per.to_vec(),
         quantiles: opts.quantiles.clone(),
+        confidence: opts.confidence,
+        range: opts.range,
         rows: Vec::new(),
         values: Vec::new(),
         pooled: Vec::new(),
@@ -328,6 +378,9 @@ fn summarize(
             xs.sort_by(f64::total_cmp);
             let s = summary(&xs);
             let quantiles: Vec<f64> = opts.quantiles.iter().map(|&q| quantile_sorted(&xs, q)).collect();
+            // The at-range figures for the angles (shown in mrad) only.
+            let range = opts.range.filter(|_| results::display(metric).1 == "mrad");
+            let dispersion = Dispersion::of(s.sd, s.n, opts.confidence, range);
             let base = Row {
                 per: per_values.clone(),
                 metric: metric.clone(),
@@ -338,6 +391,7 @@ fn summarize(
                 min: s.min,
                 max: s.max,
                 quantiles,
+                dispersion,
                 breaks: None,
             };
             let limits: Vec<&Limit> = opts.limits.iter().filter(|l| l.metric == *metric).collect();
@@ -393,6 +447,12 @@ pub fn frame(s: &Summary) -> anyhow::Result<DataFrame> {
             rows.iter().map(|r| nullable(r.quantiles[k])).collect::<Vec<_>>(),
         ));
     }
+    for (name, get) in dispersion_columns(s.range.is_some()) {
+        cols.push(Column::new(
+            name.into(),
+            rows.iter().map(|r| get(&r.dispersion).and_then(nullable)).collect::<Vec<_>>(),
+        ));
+    }
     fn b(r: &Row) -> Option<&Breaks> {
         r.breaks.as_ref()
     }
@@ -411,9 +471,30 @@ pub fn frame(s: &Summary) -> anyhow::Result<DataFrame> {
     Ok(DataFrame::new(rows.len(), cols)?)
 }
 
+/// The dispersion columns, in table order: `sd_lo`, `sd_hi`, `pe`, `pe_lo`,
+/// `pe_hi`, and with a range `sd_at_range`, `pe_at_range` (m; null for a
+/// metric that is no angle).
+#[allow(clippy::type_complexity)]
+fn dispersion_columns(range: bool) -> Vec<(&'static str, fn(&Dispersion) -> Option<f64>)> {
+    let mut c: Vec<(&'static str, fn(&Dispersion) -> Option<f64>)> = vec![
+        ("sd_lo", |d| Some(d.sd_lo)),
+        ("sd_hi", |d| Some(d.sd_hi)),
+        ("pe", |d| Some(d.pe)),
+        ("pe_lo", |d| Some(d.pe_lo)),
+        ("pe_hi", |d| Some(d.pe_hi)),
+    ];
+    if range {
+        c.push(("sd_at_range", |d| d.sd_at_range));
+        c.push(("pe_at_range", |d| d.pe_at_range));
+    }
+    c
+}
+
 /// Writes `stats.parquet` beside the cases table.
 pub fn write(dir: &Path, s: &Summary) -> anyhow::Result<()> {
-    let how = json!({"per": s.per, "pooled": s.pooled, "rows": s.rows_used, "quantiles": s.quantiles}).to_string();
+    let how = json!({"per": s.per, "pooled": s.pooled, "rows": s.rows_used, "quantiles": s.quantiles,
+        "confidence": s.confidence, "range": s.range})
+    .to_string();
     let meta = derived_metadata(&dir.join("cases.parquet"), "stats", vec![("backlash.stats".into(), how)])?;
     let df = frame(s)?;
     let mut t = TableWriter::create(&dir.join("stats.parquet"), meta)?;
@@ -441,6 +522,9 @@ pub fn to_json(s: &Summary) -> Value {
                 }
                 for (q, x) in s.quantiles.iter().zip(&r.quantiles) {
                     o.insert(quantile_column(*q), f(*x));
+                }
+                for (name, get) in dispersion_columns(s.range.is_some()) {
+                    o.insert(name.into(), get(&r.dispersion).map_or(Value::Null, f));
                 }
                 if let Some(b) = &r.breaks {
                     o.insert("limit".into(), json!(b.limit));
@@ -476,9 +560,16 @@ pub fn notes(s: &Summary) -> Vec<String> {
 /// The summary as an aligned table, in display units (angles in mrad).
 pub fn to_table(s: &Summary) -> String {
     let mut header: Vec<String> = s.per.clone();
-    header.extend(["metric", "unit", "n", "failed", "mean", "sd", "min"].map(String::from));
+    header.extend(["metric", "unit", "n", "failed", "mean", "sd"].map(String::from));
+    header.push(format!("sd {:.0} % CI", 100.0 * s.confidence));
+    header.push("pe".into());
+    header.push("min".into());
     header.extend(s.quantiles.iter().map(|&q| quantile_column(q)));
     header.push("max".into());
+    if let Some(r) = s.range {
+        header.push(format!("sd at {} m (m)", r));
+        header.push(format!("pe at {} m (m)", r));
+    }
     let has_limits = s.rows.iter().any(|r| r.breaks.is_some());
     if has_limits {
         header.extend(["limit", "broken", "share (95 % CI)"].map(String::from));
@@ -489,9 +580,14 @@ pub fn to_table(s: &Summary) -> String {
         let num = |x: f64| if x.is_finite() { format!("{:.5}", x * f) } else { "null".into() };
         let mut row: Vec<String> = r.per.iter().map(|(_, v)| v.to_string().trim_matches('"').to_string()).collect();
         row.extend([r.metric.clone(), unit.to_string(), r.n.to_string(), r.n_failed.to_string()]);
-        row.extend([num(r.mean), num(r.sd), num(r.min)]);
+        let d = &r.dispersion;
+        row.extend([num(r.mean), num(r.sd), format!("{}–{}", num(d.sd_lo), num(d.sd_hi)), num(d.pe), num(r.min)]);
         row.extend(r.quantiles.iter().map(|&x| num(x)));
         row.push(num(r.max));
+        if s.range.is_some() {
+            let m = |x: Option<f64>| x.map_or(String::new(), |x| format!("{x:.4}"));
+            row.extend([m(d.sd_at_range), m(d.pe_at_range)]);
+        }
         if has_limits {
             match &r.breaks {
                 Some(b) => row.extend([

@@ -42,7 +42,10 @@ def test_pyarrow_takes_the_buffers_without_a_copy(table: _backlash.Table) -> Non
     assert len(chunks) == 1
     assert chunks[0].buffers()[1].address == address
     assert t.num_rows == table.height
-    assert t.equals(pa.table(pl.read_parquet(CASES)))
+    # Equal to the file's table (NaN columns, such as psi_exit without a
+    # charge, compared as equal: pyarrow's equals would not).
+    assert t.schema.equals(pa.table(pl.read_parquet(CASES)).schema)
+    assert_frame_equal(pl.from_arrow(t), pl.read_parquet(CASES))
 
 
 def test_a_results_table_is_the_stream_it_came_from() -> None:

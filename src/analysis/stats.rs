@@ -1,9 +1,31 @@
 //! Summary statistics of a sample: moments, quantiles by linear
 //! interpolation between order statistics (Hyndman and Fan's type 7,
-//! NumPy's default), and the fraction breaking a limit with its Wilson
+//! NumPy's default), the probable error and the chi-square interval of the
+//! standard deviation, and the fraction breaking a limit with its Wilson
 //! score interval.
 
+use statrs::distribution::{ChiSquared, ContinuousCDF};
+
 use super::{mean, sd};
+
+/// Φ⁻¹(0.75): a normal law's probable error (half its central 50 %) in
+/// standard deviations.
+pub const PE_PER_SD: f64 = 0.674_489_750_196_081_7;
+
+/// The two-sided `confidence` interval of a normal law's σ from a sample's
+/// standard deviation `s` (n − 1) over `n` values:
+/// [s·√((n − 1)/χ²₁₋α/₂), s·√((n − 1)/χ²α/₂)], χ² with n − 1 degrees of
+/// freedom (NaN for n < 2).
+pub fn sd_interval(s: f64, n: usize, confidence: f64) -> (f64, f64) {
+    if n < 2 || !s.is_finite() || !(confidence > 0.0 && confidence < 1.0) {
+        return (f64::NAN, f64::NAN);
+    }
+    let df = (n - 1) as f64;
+    let chi = ChiSquared::new(df).expect("n − 1 ≥ 1 degrees of freedom");
+    let alpha = 1.0 - confidence;
+    let (upper, lower) = (chi.inverse_cdf(1.0 - alpha / 2.0), chi.inverse_cdf(alpha / 2.0));
+    (s * (df / upper).sqrt(), s * (df / lower).sqrt())
+}
 
 /// Moments and extremes of a sample.
 #[derive(Debug, Clone, PartialEq)]
@@ -75,6 +97,22 @@ mod tests {
         let s = summary(&[1.0, 2.0, 3.0, 4.0]);
         assert_eq!((s.n, s.mean, s.min, s.max), (4, 2.5, 1.0, 4.0));
         assert!((s.sd - (5.0f64 / 3.0).sqrt()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_sd_interval_uses_the_chi_square_quantiles() {
+        // scipy.stats.chi2.ppf([0.025, 0.975], 9) = 2.7003895, 19.0227678;
+        // ppf([0.005, 0.995], 29) = 13.1211430, 52.3356177.
+        for (n, c, lo_q, hi_q) in [(10usize, 0.95, 2.700389522, 19.022767798), (30, 0.99, 13.121143, 52.335617)] {
+            let (lo, hi) = sd_interval(2.0, n, c);
+            let df = (n - 1) as f64;
+            assert!((lo - 2.0 * (df / hi_q).sqrt()).abs() < 1e-6 * lo, "{lo}");
+            assert!((hi - 2.0 * (df / lo_q).sqrt()).abs() < 1e-6 * hi, "{hi}");
+        }
+        assert!(sd_interval(1.0, 1, 0.95).0.is_nan());
+        // Φ(PE_PER_SD) = 0.75.
+        let phi = statrs::distribution::Normal::new(0.0, 1.0).unwrap().cdf(PE_PER_SD);
+        assert!((phi - 0.75).abs() < 1e-15, "{phi}");
     }
 
     #[test]

@@ -13,7 +13,7 @@ pub struct RankArgs {
     pub results_dir: PathBuf,
     /// One or two metrics, comma-separated. Angles rank by magnitude;
     /// `|m|` takes the magnitude of any metric, `-m` maximises it.
-    #[arg(long, value_name = "METRIC[,METRIC2]", default_value = "abs_max")]
+    #[arg(long, alias = "metric", value_name = "METRIC[,METRIC2]", default_value = "abs_max")]
     pub by: String,
     /// The layout axes; every other axis is aggregated over.
     #[arg(long, value_name = "AXES", default_value = "e,d")]

@@ -31,7 +31,8 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
     let calibration = reproduce::calibration_section(&opts)?;
     let optimum = reproduce::optimum_section(&opts)?;
     let charge = reproduce::charge_section(&opts)?;
-    let sections = [layouts, sensitivity, tolerances, maps, clearance, calibration, optimum, charge];
+    let firing = reproduce::firing_section(&opts)?;
+    let sections = [layouts, sensitivity, tolerances, maps, clearance, calibration, optimum, charge, firing];
     let r = reproduce::reproduce(&opts, &sections, &[(5, f5b)])?;
     for (study, verdicts) in &r.verdicts {
         outln!("{study}");

@@ -29,6 +29,14 @@ pub struct StatsArgs {
     /// |m| for a magnitude; SI units, angles in rad). Repeatable.
     #[arg(long = "limit", value_name = "EXPR")]
     pub limits: Vec<String>,
+    /// Confidence level of the intervals: σ and PE (chi-square) and the
+    /// limit-break shares (Wilson).
+    #[arg(long, value_name = "C", default_value_t = 0.95)]
+    pub confidence: f64,
+    /// A range R in metres: the angle metrics' σ and PE also as σ·R and
+    /// PE·R, metres at that range (the columns sd_at_range, pe_at_range).
+    #[arg(long, value_name = "METRES")]
+    pub range: Option<f64>,
     /// Print the rows as JSON instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -40,7 +48,14 @@ pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
         .map(|q| q.parse::<f64>().map_err(|_| InputError(format!("--quantiles: `{q}` is not a number (e.g. 0.05)"))))
         .collect::<Result<Vec<f64>, _>>()?;
     let limits = args.limits.iter().map(|l| Limit::parse(l)).collect::<anyhow::Result<Vec<_>>>()?;
-    let opts = Options { metrics: split(&args.metric), per: args.per.as_deref().map(split), quantiles, limits };
+    let opts = Options {
+        metrics: split(&args.metric),
+        per: args.per.as_deref().map(split),
+        quantiles,
+        limits,
+        confidence: args.confidence,
+        range: args.range,
+    };
     let _lock = super::lock_results(&args.results_dir, "stats")?;
     let summary = summarize_dir(&args.results_dir, &opts)?;
     write(&args.results_dir, &summary)?;

@@ -63,6 +63,16 @@ pub fn aggregate(a: &Aggregate, rows: &[Result<Reductions, String>]) -> f64 {
     if raw.is_empty() {
         return f64::NAN;
     }
+    if a.agg == Agg::Sd {
+        // The spread of the values as they are (not of the ranking score,
+        // whose magnitude would fold a sign change into the spread).
+        let read: Vec<f64> = if a.written.trim().trim_start_matches('-').starts_with('|') {
+            raw.iter().map(|x| x.abs()).collect()
+        } else {
+            raw
+        };
+        return if read.len() > 1 { crate::analysis::sd(&read) } else { 0.0 };
+    }
     if let Agg::Exceedance { above, limit } = a.agg {
         let read = |x: f64| if a.metric.magnitude { x.abs() } else { x };
         let n = raw.iter().filter(|&&x| if above { read(x) > limit } else { read(x) < limit }).count();
@@ -81,7 +91,7 @@ pub fn aggregate(a: &Aggregate, rows: &[Result<Reductions, String>]) -> f64 {
             let sd = if scores.len() > 1 { crate::analysis::sd(&scores) } else { 0.0 };
             crate::analysis::mean(&scores) + k * sd
         }
-        Agg::Exceedance { .. } => unreachable!("handled above"),
+        Agg::Exceedance { .. } | Agg::Sd => unreachable!("handled above"),
     };
     a.metric.value(score)
 }

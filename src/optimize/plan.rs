@@ -73,6 +73,10 @@ pub enum Agg {
     Best,
     Quantile(f64),
     MeanPlusSd(f64),
+    /// The standard deviation (n − 1) of the signed values (of the
+    /// magnitude when the metric is written `|m|`): the round-to-round
+    /// spread.
+    Sd,
     /// The share of the cases above (`true`) or below a limit.
     Exceedance {
         above: bool,
@@ -88,6 +92,7 @@ impl Agg {
             Agg::Best => "best",
             Agg::Quantile(_) => "quantile",
             Agg::MeanPlusSd(_) => "mean_plus_sd",
+            Agg::Sd => "sd",
             Agg::Exceedance { .. } => "exceedance",
         }
     }
@@ -287,9 +292,13 @@ fn metric(ctx: &Ctx, path: &KeyPath, a: &AggregateSpec, objective: bool) -> Resu
             }
             Agg::MeanPlusSd(k)
         }
+        AggName::Sd => {
+            only(&with(&[]))?;
+            Agg::Sd
+        }
         AggName::Exceedance => {
             if objective {
-                return Err(ctx.err(&path.clone().key("agg"), "`exceedance` is a share of cases, for constraints; the objective takes worst, mean, best, quantile or mean_plus_sd"));
+                return Err(ctx.err(&path.clone().key("agg"), "`exceedance` is a share of cases, for constraints; the objective takes worst, mean, best, quantile, mean_plus_sd or sd"));
             }
             only(&with(&["gt", "lt"]))?;
             match (a.gt, a.lt) {

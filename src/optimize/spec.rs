@@ -101,7 +101,9 @@ pub struct AggregateSpec {
     /// for the magnitude of any other, `-m` maximises (objective).
     pub metric: String,
     /// `worst`, `mean`, `best`, `quantile` (with `q`), `mean_plus_sd` (with
-    /// `k_sd`), and for constraints `exceedance` (with `gt` or `lt`).
+    /// `k_sd`), `sd` (the standard deviation, n − 1, of the signed values; of
+    /// the magnitude for `|m|`), and for constraints `exceedance` (with `gt`
+    /// or `lt`).
     pub agg: AggName,
     /// The quantile's level, in (0, 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -131,6 +133,8 @@ pub enum AggName {
     Best,
     Quantile,
     MeanPlusSd,
+    /// The standard deviation (n − 1): the spread over the uncertain cases.
+    Sd,
     Exceedance,
 }
 
@@ -142,6 +146,7 @@ impl AggName {
             AggName::Best => "best",
             AggName::Quantile => "quantile",
             AggName::MeanPlusSd => "mean_plus_sd",
+            AggName::Sd => "sd",
             AggName::Exceedance => "exceedance",
         }
     }

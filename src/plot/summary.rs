@@ -21,6 +21,13 @@ fn title(metric: &str, per: &[(String, FieldValue)]) -> String {
     }
 }
 
+/// A parameter's label on a chart: its dotted path, the charge's fields
+/// without their common `pressure.interior_ballistics.` (which would make
+/// every label overlap its neighbours).
+fn param_label(path: &str) -> String {
+    path.strip_prefix("pressure.interior_ballistics.").unwrap_or(path).to_string()
+}
+
 /// One chart per metric and combination of the `per` axes.
 pub fn sensitivity(a: &Analysis, study_title: &str) -> Sheet {
     let mut charts = Vec::new();
@@ -38,8 +45,8 @@ pub fn sensitivity(a: &Analysis, study_title: &str) -> Sheet {
             let points = block
                 .iter()
                 .map(|r| match r.values {
-                    Values::Morris { mu_star, sigma, .. } => (r.param.clone(), mu_star * f, sigma * f),
-                    Values::Sobol { .. } => (r.param.clone(), f64::NAN, f64::NAN),
+                    Values::Morris { mu_star, sigma, .. } => (param_label(&r.param), mu_star * f, sigma * f),
+                    Values::Sobol { .. } => (param_label(&r.param), f64::NAN, f64::NAN),
                 })
                 .collect();
             Body::Scatter(Scatter {
@@ -58,7 +65,7 @@ pub fn sensitivity(a: &Analysis, study_title: &str) -> Sheet {
                     .collect()
             };
             Body::Bars(Bars {
-                categories: block.iter().map(|r| r.param.clone()).collect(),
+                categories: block.iter().map(|r| param_label(&r.param)).collect(),
                 series: vec![("S1 (first order)".into(), pick(0)), ("ST (total)".into(), pick(1))],
                 y_label: format!("Sobol' index ({:.0} % confidence)", a.bootstrap.confidence * 100.0),
             })
