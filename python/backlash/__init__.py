@@ -381,14 +381,23 @@ def stats(
     metric: str | Iterable[str] | None = None,
     quantiles: Iterable[float] | None = None,
     limits: Iterable[str] | None = None,
+    confidence: float | None = None,
+    range: float | None = None,
 ) -> pl.DataFrame:
     """The spread of a study's results (``backlash stats --json``): moments,
-    quantiles, and the share of cases breaking each limit (``"abs_max<=2e-3"``)."""
+    σ with its interval and the probable error ``pe`` (at ``confidence``,
+    default 0.95), with ``range`` (m) σ and PE in metres at that range for
+    the angle metrics, quantiles, and the share of cases breaking each limit
+    (``"abs_max<=2e-3"``)."""
     argv = ["stats", _folder_of(results), "--json"]
     if metric is not None:
         argv += ["--metric", metric if isinstance(metric, str) else ",".join(metric)]
     if quantiles is not None:
         argv += ["--quantiles", ",".join(_num(q) for q in quantiles)]
+    if confidence is not None:
+        argv += [f"--confidence={_num(confidence)}"]
+    if range is not None:
+        argv += [f"--range={_num(range)}"]
     for limit in limits or ():
         argv += ["--limit", limit]
     return _rows(_command(argv))

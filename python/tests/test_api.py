@@ -146,6 +146,10 @@ def test_rank_stats_sensitivity_are_the_command_lines(tmp_path: Path, small_stud
         cli_json("stats", folder, "--metric", "abs_max,gamma_exit", "--quantiles", "0.1,0.9", "--limit", "abs_max<=6e-3", "--json")
     )
     assert_frame_equal(got, expected, check_exact=True)
+    got = backlash.stats(grid, metric="gamma_exit", confidence=0.9, range=10_000)
+    expected = pl.DataFrame(cli_json("stats", folder, "--metric", "gamma_exit", "--confidence", "0.9", "--range", "10000", "--json"))
+    assert_frame_equal(got, expected, check_exact=True)
+    assert {"pe", "sd_lo", "sd_hi", "sd_at_range", "pe_at_range"} <= set(got.columns)
 
     sobol = backlash.run(write_json(tmp_path / "sobol.json", saltelli_study), out=tmp_path / "o", progress=False)
     got = backlash.sensitivity(sobol, metric="abs_max", bootstrap=200, seed=3, confidence=0.9)

@@ -543,12 +543,13 @@ pub fn apply_overrides(gun: &mut Value, over: &Value, origin: &str) -> Result<()
             obj.insert(key.clone(), value.clone());
         }
     }
-    // A charge computes t_g and ω: the values a lower layer (the preset)
-    // gave go, and only ones this override gives itself stay (and are
-    // refused with the charge, naming both).
+    // A charge computes t_g and ω: the preset's values go; ones given
+    // explicitly (by this override, or by a lower layer with another value
+    // than the preset's) stay, and are refused with the charge, naming both.
     if over.get("pressure").is_some_and(is_interior_ballistics) {
+        let preset = paper();
         for k in COMPUTED_BY_CHARGE {
-            if !over.contains_key(k) {
+            if !over.contains_key(k) && obj.get(k) == preset.get(k) {
                 obj.remove(k);
             }
         }
