@@ -284,9 +284,7 @@ pub fn reproduce(opts: &Options, extra: &[String], notes: &[(u32, String)]) -> a
         let dir = opts.out_dir.join(&plan.name);
         // The study titles name the paper's figure.
         let fig = plot::series::figure(&dir, &plot::series::Options::default())?;
-        for ext in ["svg", "png"] {
-            plot::render::write(&fig, &opts.out_dir.join(format!("fig{}.{ext}", f.number)))?;
-        }
+        plot::render::write_svg_png(&fig, &opts.out_dir, &format!("fig{}", f.number))?;
         let resolved = &plan.resolved;
         sections.push(FigureSection {
             number: f.number,

@@ -290,7 +290,8 @@ fn t_g_set_on_a_charged_gun_is_refused_and_a_charge_field_on_the_quintic_too() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("`t_g` and `pressure.interior_ballistics` are both given"));
     // t_g given in a gun file, the charge by --set: still both.
     std::fs::write(&file, r#"{"t_g": 0.0095}"#).unwrap();
-    let o = backlash().args(["simulate", "--gun"]).arg(&file).arg("--set").arg(format!("pressure={C14}")).output().unwrap();
+    let o =
+        backlash().args(["simulate", "--gun"]).arg(&file).arg("--set").arg(format!("pressure={C14}")).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("`t_g` and `pressure.interior_ballistics` are both given"));
     let o = backlash().args(["simulate", "--set", "pressure.interior_ballistics.travel=4"]).output().unwrap();

@@ -531,36 +531,27 @@ fn preliminary(p: &mut P) -> (f64, [f64; 2]) {
     loop {
         let z1 = step(p, &z, h);
         let e1 = ev(p, &z1);
-        let which = (0..3).filter(|&k| e1[k] <= 0.0).min_by(|&a, &b| {
-            let at = |k: usize| {
-                let (mut lo, mut hi) = (0.0, h);
-                for _ in 0..80 {
-                    let mid = 0.5 * (lo + hi);
-                    if ev(p, &step(p, &z, mid))[k] > 0.0 {
-                        lo = mid;
-                    } else {
-                        hi = mid;
-                    }
+        // Where in the step event k's function reaches 0 (bisection).
+        let at = |p: &P, k: usize| {
+            let (mut lo, mut hi) = (0.0, h);
+            for _ in 0..80 {
+                let mid = 0.5 * (lo + hi);
+                if ev(p, &step(p, &z, mid))[k] > 0.0 {
+                    lo = mid;
+                } else {
+                    hi = mid;
                 }
-                hi
-            };
-            at(a).total_cmp(&at(b))
-        });
+            }
+            hi
+        };
+        let which = (0..3).filter(|&k| e1[k] <= 0.0).min_by(|&a, &b| at(p, a).total_cmp(&at(p, b)));
         let Some(k) = which else {
             t += h;
             z = z1;
             assert!(t < 1.0, "the reference's charge never reaches p0");
             continue;
         };
-        let (mut lo, mut hi) = (0.0, h);
-        for _ in 0..80 {
-            let mid = 0.5 * (lo + hi);
-            if ev(p, &step(p, &z, mid))[k] > 0.0 {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
+        let hi = at(p, k);
         t += hi;
         z = step(p, &z, hi);
         if k == 0 {

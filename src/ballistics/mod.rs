@@ -295,14 +295,21 @@ impl Constants {
     /// The mean pressure at state `y` with the powders in `stages`.
     #[inline]
     fn gas(&self, stages: &[Stage; MAX_POWDERS], y: &BState) -> Gas {
-        let (mut nf, mut energy, mut cap, mut vol) =
-            (self.ig_nf, self.e0 - 0.5 * self.phi_m * y[V] * y[V], self.ig_c, self.w0 + self.area * y[S] - self.ig_cov);
         let mut psi = [0.0; MAX_POWDERS];
         let mut dpsi = [0.0; MAX_POWDERS];
         for i in 0..self.n {
-            let (q, dq) = form(&self.powders[i], stages[i], y[Z + i]);
-            psi[i] = q;
-            dpsi[i] = dq;
+            (psi[i], dpsi[i]) = form(&self.powders[i], stages[i], y[Z + i]);
+        }
+        self.gas_of(psi, dpsi, y[S], y[V])
+    }
+
+    /// The mean pressure with the powders' burnt shares `psi` (and their
+    /// dψ/dz, `dpsi`), the projectile at travel `s` and velocity `v`.
+    #[inline]
+    fn gas_of(&self, psi: [f64; MAX_POWDERS], dpsi: [f64; MAX_POWDERS], s: f64, v: f64) -> Gas {
+        let (mut nf, mut energy, mut cap, mut vol) =
+            (self.ig_nf, self.e0 - 0.5 * self.phi_m * v * v, self.ig_c, self.w0 + self.area * s - self.ig_cov);
+        for (i, &q) in psi.iter().enumerate().take(self.n) {
             nf += q * self.nf[i];
             energy += q * self.e[i];
             cap += q * self.c[i];
@@ -730,15 +737,9 @@ pub fn charge_omega_ig(ch: &Charge) -> f64 {
 /// The pressure at a constant-volume state (the projectile at rest) with
 /// the powders' burnt shares `psi`: the closed vessel's law, for checks.
 pub fn closed_vessel_pressure(ch: &Charge, psi: &[f64]) -> f64 {
-    let c = Constants::new(ch);
-    let (mut nf, mut energy, mut cap, mut vol) = (c.ig_nf, c.e0, c.ig_c, c.w0 - c.ig_cov);
-    for (i, &q) in psi.iter().enumerate() {
-        nf += q * c.nf[i];
-        energy += q * c.e[i];
-        cap += q * c.c[i];
-        vol -= c.vol[i] - c.dvol[i] * q;
-    }
-    nf * (energy / cap) / vol
+    let mut shares = [0.0; MAX_POWDERS];
+    shares[..psi.len()].copy_from_slice(psi);
+    Constants::new(ch).gas_of(shares, [0.0; MAX_POWDERS], 0.0, 0.0).p
 }
 
 #[cfg(test)]

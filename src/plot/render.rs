@@ -332,3 +332,11 @@ pub fn write(fig: &Figure, path: &Path) -> anyhow::Result<()> {
     let lay = layout(fig);
     output(path, lay.size, |root| draw(fig, &lay, root), |root| draw(fig, &lay, root))
 }
+
+/// [`write`] as `dir/stem.svg` and `dir/stem.png`.
+pub fn write_svg_png(fig: &Figure, dir: &Path, stem: &str) -> anyhow::Result<()> {
+    for ext in ["svg", "png"] {
+        write(fig, &dir.join(format!("{stem}.{ext}")))?;
+    }
+    Ok(())
+}

@@ -125,9 +125,7 @@ pub fn charge_section(opts: &Options) -> anyhow::Result<String> {
         panels: vec![Panel { title: "pressure until the projectile leaves the muzzle".into(), curves }],
         key: Key::Entries(entries.clone()),
     };
-    for ext in ["svg", "png"] {
-        plot::render::write(&fig, &dir.join(format!("pressure.{ext}")))?;
-    }
+    plot::render::write_svg_png(&fig, &dir, "pressure")?;
     // γ(t) at every temperature, one panel per formulation.
     let mut panels = Vec::new();
     for b in ["paper", "gas_momentum"] {
@@ -149,9 +147,7 @@ pub fn charge_section(opts: &Options) -> anyhow::Result<String> {
         panels,
         key: Key::Entries(entries),
     };
-    for ext in ["svg", "png"] {
-        plot::render::write(&fig, &dir.join(format!("gamma.{ext}")))?;
-    }
+    plot::render::write_svg_png(&fig, &dir, "gamma")?;
 
     let mut out = String::new();
     let _ = writeln!(out, "## The pressure from the charge\n");

@@ -89,9 +89,7 @@ pub fn clearance_section(opts: &Options) -> anyhow::Result<String> {
         panels,
         key: Key::Entries(DRAWN.iter().enumerate().map(|(k, x)| (label(*x), qualitative(k))).collect()),
     };
-    for ext in ["svg", "png"] {
-        plot::render::write(&fig, &dir.join(format!("clearance.{ext}")))?;
-    }
+    plot::render::write_svg_png(&fig, &dir, "clearance")?;
     let mut out = String::new();
     let _ = writeln!(out, "## Free play in the elevating gear\n");
     let _ = writeln!(
