@@ -22,6 +22,19 @@ pub const V_P: usize = 3;
 pub const X: usize = 4;
 pub const V: usize = 5;
 
+/// The static deflection γ_s at which the gear holds the unbalanced moment
+/// ΔM at rest, on the flank ΔM presses (`docs/model.md`, section 12):
+/// δ_up + ΔM/k for ΔM > 0, −δ_down + ΔM/k for ΔM < 0, 0 for ΔM = 0.
+pub fn static_deflection(g: &Gun) -> f64 {
+    if g.delta_M > 0.0 {
+        g.clearance_up + g.delta_M / g.k
+    } else if g.delta_M < 0.0 {
+        -g.clearance_down + g.delta_M / g.k
+    } else {
+        0.0
+    }
+}
+
 /// Whether the projectile is still in the bore.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Bore {
@@ -118,6 +131,12 @@ pub struct Model {
     /// The gear's clearances δ_up, δ_down (both 0: linear gear).
     delta_up: f64,
     delta_down: f64,
+    /// The static deflection γ_s at which the gear holds ΔM at rest
+    /// (`docs/model.md`, section 12): the gear's moment is M_g(γ + γ_s).
+    gamma_s: f64,
+    /// ΔM as the right-hand side's moment carries it: 0 with the linear
+    /// gear, where M_g(γ + γ_s) = k·γ + ΔM cancels Mo's ΔM exactly.
+    rhs_delta_m: f64,
 }
 
 /// The constants of the rotation equation that the options and a case's
@@ -174,6 +193,8 @@ impl Model {
             big_m_g_sin: g.M * g.g * g.phi.sin(),
             delta_up: g.clearance_up,
             delta_down: g.clearance_down,
+            gamma_s: static_deflection(&g),
+            rhs_delta_m: if g.clearance_up > 0.0 || g.clearance_down > 0.0 { g.delta_M } else { 0.0 },
             gun: g,
         }
     }
@@ -211,7 +232,7 @@ impl Model {
         }
         let y = self.initial_state();
         let g = y[GAMMA];
-        let (up, down) = (self.delta_up, -self.delta_down);
+        let (up, down) = (self.gear_boundary(Event::EngagesUp).0, self.gear_boundary(Event::EngagesDown).0);
         if g > up {
             return Gear::Up;
         }
@@ -235,14 +256,17 @@ impl Model {
         }
     }
 
-    /// The gear's restoring moment M_g(γ) in a gear phase.
+    /// The gear's restoring moment M_g(γ + γ_s) in a gear phase, less the
+    /// ΔM the linear gear holds at rest (which cancels Mo's: see
+    /// `rhs_delta_m`).
     #[inline]
     pub fn gear_moment(&self, gear: Gear, gamma: f64) -> f64 {
+        let g = gamma + self.gamma_s;
         match gear {
             Gear::Linear => self.gun.k * gamma,
-            Gear::Up => self.gun.k * (gamma - self.delta_up),
+            Gear::Up => self.gun.k * (g - self.delta_up),
             Gear::Free => 0.0,
-            Gear::Down => self.gun.k * (gamma + self.delta_down),
+            Gear::Down => self.gun.k * (g + self.delta_down),
         }
     }
 
@@ -348,11 +372,12 @@ impl Model {
         }
     }
 
-    /// The moment Mo(t) about the trunnion, N·m, given M·V̇ and F.
+    /// The moment Mo(t) about the trunnion, N·m, given M·V̇ and F, with the
+    /// balancer moment `delta_m` (ΔM, or 0 where the gear cancels it).
     #[inline]
-    fn moment_from(&self, bore: Bore, f: f64, m_vdot: f64, y: &State) -> f64 {
+    fn moment_from(&self, bore: Bore, f: f64, m_vdot: f64, y: &State, delta_m: f64) -> f64 {
         let g = &self.gun;
-        let common = -m_vdot * g.d + g.delta_M + self.big_m_g_cos * y[X];
+        let common = -m_vdot * g.d + delta_m + self.big_m_g_cos * y[X];
         match bore {
             Bore::In => {
                 let xp = g.x_p0 + y[S];
@@ -368,7 +393,7 @@ impl Model {
     pub fn moment(&self, phase: Phase, t: f64, y: &State) -> f64 {
         let f = self.force(phase.bore, t);
         let m_vdot = self.recoil_force(phase, f, t, y);
-        self.moment_from(phase.bore, f, m_vdot, y)
+        self.moment_from(phase.bore, f, m_vdot, y, self.gun.delta_M)
     }
 
     /// The recoil resistance F_R, N: what M·V̇ = F − F_R leaves of the bore
@@ -384,7 +409,7 @@ impl Model {
     pub fn rhs(&self, phase: Phase, t: f64, y: &State) -> State {
         let f = self.force(phase.bore, t);
         let m_vdot = self.recoil_force(phase, f, t, y);
-        let mo = self.moment_from(phase.bore, f, m_vdot, y);
+        let mo = self.moment_from(phase.bore, f, m_vdot, y, self.rhs_delta_m);
         let (j, jdot) = self.inertia(phase.bore, y);
         let gamma_ddot = (mo - (jdot + self.rot.c) * y[GAMMA_DOT] - self.gear_moment(phase.gear, y[GAMMA])) / j;
         let (s_dot, v_dot) = match phase.bore {
@@ -414,13 +439,15 @@ impl Model {
         }
     }
 
-    /// A gear event's boundary b and sign s: its event function is s·(γ − b).
+    /// A gear event's boundary b and sign s: its event function is s·(γ − b),
+    /// where γ + γ_s crosses δ_up or −δ_down.
     pub fn gear_boundary(&self, event: Event) -> (f64, f64) {
+        let (up, down) = (self.delta_up - self.gamma_s, -self.delta_down - self.gamma_s);
         match event {
-            Event::EngagesUp => (self.delta_up, -1.0),
-            Event::EngagesDown => (-self.delta_down, 1.0),
-            Event::LeavesUp => (self.delta_up, 1.0),
-            Event::LeavesDown => (-self.delta_down, -1.0),
+            Event::EngagesUp => (up, -1.0),
+            Event::EngagesDown => (down, 1.0),
+            Event::LeavesUp => (up, 1.0),
+            Event::LeavesDown => (down, -1.0),
             _ => (f64::NAN, f64::NAN),
         }
     }

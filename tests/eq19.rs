@@ -51,9 +51,11 @@ fn duhamel(g: &Gun, t: f64) -> f64 {
         if tau <= g.t_g {
             let v = kin.i1(tau) / m_eff;
             let xp = g.x_p0 + kin.i2(tau) / m_eff;
-            kappa_in * f * de + g.delta_M + g.m * v * v * xp / g.rho - g.m * g.g * xp * g.phi.cos()
+            // ΔM is held by the gear at rest (model.md section 12): the
+            // linear gear's k·(γ + γ_s) = k·γ + ΔM cancels Mo's ΔM.
+            kappa_in * f * de + g.m * v * v * xp / g.rho - g.m * g.g * xp * g.phi.cos()
         } else {
-            kappa_out * f * de + g.delta_M
+            kappa_out * f * de
         }
     };
     let j = g.J_k0;

@@ -308,6 +308,17 @@ impl P {
         }
     }
 
+    /// The static deflection at which the gear holds ΔM at rest.
+    fn gamma_s(&self) -> f64 {
+        if self.dm > 0.0 {
+            self.up + self.dm / self.k
+        } else if self.dm < 0.0 {
+            -self.down + self.dm / self.k
+        } else {
+            0.0
+        }
+    }
+
     /// The charge's mean pressure at state y.
     fn gas_pressure(&self, y: &Y) -> f64 {
         let c = self.charge.as_ref().expect("a charge");
@@ -404,8 +415,12 @@ fn rhs(p: &P, t: f64, y: &Y, bore: bool, phase: Phase) -> Y {
     if bore {
         mo += p.m * y[V] * y[V] * xp / p.rho - p.m * p.g * xp * cos;
     }
-    let gamma = y[GAMMA];
-    let gear = if gamma > p.up {
+    // The gear's moment at γ + γ_s: at rest it already holds ΔM on the flank
+    // ΔM presses (model.md section 12); the linear gear's k·(γ + γ_s).
+    let gamma = y[GAMMA] + p.gamma_s();
+    let gear = if p.up == 0.0 && p.down == 0.0 {
+        p.k * gamma
+    } else if gamma > p.up {
         p.k * (gamma - p.up)
     } else if gamma < -p.down {
         p.k * (gamma + p.down)
@@ -458,7 +473,8 @@ fn events(p: &P, t: f64, y: &Y, bore: bool, phase: Phase) -> [f64; 6] {
         Phase::Counter => y[X],
         Phase::Home => 1.0,
     };
-    let (up, down) = if p.up > 0.0 || p.down > 0.0 { (y[GAMMA] - p.up, y[GAMMA] + p.down) } else { (1.0, 1.0) };
+    let gs = y[GAMMA] + p.gamma_s();
+    let (up, down) = if p.up > 0.0 || p.down > 0.0 { (gs - p.up, gs + p.down) } else { (1.0, 1.0) };
     // A charge: the grains' kinks (positive before them) and the exit.
     let (mut kink, mut exit) = ([1.0; 2], 1.0);
     if let (Some(c), true) = (&p.charge, bore) {
@@ -694,8 +710,8 @@ fn solve(p: &P, t_end: f64) -> Ref {
                     Phase::Home => unreachable!(),
                 },
                 // A gear flank: the step ends on it, γ onto the boundary.
-                Some(1) => y_new[GAMMA] = p.up,
-                Some(2) => y_new[GAMMA] = -p.down,
+                Some(1) => y_new[GAMMA] = p.up - p.gamma_s(),
+                Some(2) => y_new[GAMMA] = -p.down - p.gamma_s(),
                 Some(k @ (3 | 4)) => {
                     next_stage(p, k - 3, &mut y_new);
                     kink_times.push(t_new);
@@ -846,7 +862,7 @@ fn the_reference_meets_the_specification_s_sanity_values() {
 
 #[test]
 fn the_engine_agrees_with_the_independent_reference_on_every_option() {
-    let cases: [&[(&str, &str)]; 16] = [
+    let cases: [&[(&str, &str)]; 18] = [
         &[],
         &[("bore_moment", "\"gas_momentum\"")],
         &[("projectile_inertia", "\"rigid_body\"")],
@@ -867,6 +883,8 @@ fn the_engine_agrees_with_the_independent_reference_on_every_option() {
         &[("clearance_up", "5e-4"), ("bore_moment", "\"gas_momentum\"")],
         &[("recoil", TABLE)],
         &[("recoil", TABLE), ("bore_moment", "\"gas_momentum\""), ("projectile_inertia", "\"none\"")],
+        &[("delta_M", "-2000"), ("x_p0", "0.5")],
+        &[("clearance_up", "5e-4"), ("delta_M", "-2000")],
     ];
     // At the default tolerance (rtol 1e-8) within 1e-7; 1000× tighter the
     // two agree to 1e-9, so the reference is converged past the engine's
@@ -1052,4 +1070,61 @@ fn the_engine_agrees_with_the_independent_reference_on_charges() {
         }
         eprintln!("charges, rtol {:e}: largest difference {:.2e} ({})", sim.rtol, worst.0, worst.1);
     }
+}
+
+/// `docs/model.md` section 12: the gear holds ΔM at rest, so with the
+/// linear gear ΔM changes nothing, and with free play it is the preload
+/// holding the teeth on the flank it presses.
+#[test]
+fn the_reference_and_the_engine_meet_the_unbalanced_moment_s_sanity_values() {
+    let sim = Simulation::default();
+    let solve_both = |sets: &[(&str, &str)]| {
+        let v = gun_json(sets);
+        let p = P::from_json(&v);
+        (columns(&solve(&p, sim.t_end), &p), simulate(&Gun::from_json(&v).unwrap(), &sim, &mut []).unwrap().reductions)
+    };
+    // The linear gear: ΔM = −2000 N·m gives the reductions of ΔM = 0.
+    let (r0, e0) = solve_both(&[]);
+    let (r1, e1) = solve_both(&[("delta_M", "-2000")]);
+    let scale = e0.abs_max;
+    for ((name, a), (_, b)) in e0.values().iter().zip(e1.values().iter()) {
+        let d = if a.is_nan() && b.is_nan() { 0.0 } else { (a - b).abs() };
+        let own = if name.starts_with("t_") {
+            0.5
+        } else if name.starts_with("gamma") || name.starts_with("jump") || *name == "abs_max" || *name == "peak_to_peak"
+        {
+            scale
+        } else {
+            a.abs().max(1e-300)
+        };
+        assert!(d <= 1e-12 * own, "engine {name}: ΔM = 0 gives {a}, ΔM = −2000 gives {b}");
+    }
+    for ((name, a), (_, b)) in r0.iter().zip(&r1) {
+        assert!((a - b).abs() <= 1e-9 * a.abs().max(scale), "reference {name}: {a} against {b}");
+    }
+    // Free play above a lower flank held by ΔM = −2000 N·m.
+    let (r, e) = solve_both(&[("clearance_up", "5e-4"), ("delta_M", "-2000")]);
+    let get = |name: &str| r.iter().find(|(n, _)| *n == name).unwrap().1;
+    for (name, want, engine) in [
+        ("gamma_max", 1.9197730e-3, e.gamma_max),
+        ("gamma_min", -1.1722460e-4, e.gamma_min),
+        ("gamma_exit", 6.1067008e-4, e.gamma_exit),
+    ] {
+        eprintln!("{name}: reference {}, engine {engine}, spec {want}", get(name));
+        assert!((get(name) - want).abs() <= 1e-7 * 1.9197730e-3, "reference {name}: {} against {want}", get(name));
+        assert!((engine - want).abs() <= 1e-7 * 1.9197730e-3, "engine {name}: {engine} against {want}");
+    }
+    assert_eq!(e.gear_engagements, 3);
+    assert!(rel(e.t_free, 2.4905523e-2) <= 1e-7, "t_free {}", e.t_free);
+    // Without ΔM the same gear: the values section 12 states beside them.
+    let (_, e) = solve_both(&[("clearance_up", "5e-4")]);
+    for (name, want, got) in [
+        ("gamma_max", 1.9694638e-3, e.gamma_max),
+        ("gamma_min", -8.5416974e-5, e.gamma_min),
+        ("gamma_exit", 6.2606715e-4, e.gamma_exit),
+    ] {
+        assert!((got - want).abs() <= 1e-7 * 1.9694638e-3, "ΔM = 0 {name}: {got} against {want}");
+    }
+    assert_eq!(e.gear_engagements, 3);
+    assert!(rel(e.t_free, 3.1794980e-2) <= 1e-7, "t_free {}", e.t_free);
 }

@@ -399,7 +399,10 @@ impl Group {
             q.x_p0_sq.push(g.x_p0 * g.x_p0);
             q.sigma_m.push(r.sigma * g.m);
             q.sigma_2m.push(r.sigma * 2.0 * g.m);
-            q.delta_m.push(g.delta_M);
+            // A group's gear is linear (clearance is solved alone): the ΔM
+            // it holds at rest cancels Mo's exactly (`docs/model.md`,
+            // section 12), as in the single-case right-hand side.
+            q.delta_m.push(0.0);
             q.m_over_rho.push(r.m_over_rho);
             info.push(LaneInfo {
                 gamma0: g.gamma0,

@@ -94,7 +94,7 @@ pub fn clearance_section(opts: &Options) -> anyhow::Result<String> {
     let _ = writeln!(out, "## Free play in the elevating gear\n");
     let _ = writeln!(
         out,
-        "{}\n\nStudy `studies/clearance.json` ({} cases); tables in `clearance/`. The gear is a dead zone (`docs/model.md`, section 8): no gear moment inside the free play, k·(γ − δ_up) or k·(γ + δ_down) once a flank engages, each engagement and release an event located on the dense output. `gear_engagements` counts the free-play → flank transitions, `engagement_speed_max` is the largest |γ̇| at one (how hard the teeth meet), `t_free` the time spent in the free play.\n",
+        "{}\n\nStudy `studies/clearance.json` ({} cases); tables in `clearance/`. The gear is a dead zone (`docs/model.md`, section 8): no gear moment inside the free play, k·(γ + γ_s − δ_up) or k·(γ + γ_s + δ_down) once a flank engages (γ_s the static deflection at which the gear holds ΔM at rest, section 12), each engagement and release an event located on the dense output. `gear_engagements` counts the free-play → flank transitions, `engagement_speed_max` is the largest |γ̇| at one (how hard the teeth meet), `t_free` the time spent in the free play.\n",
         plan.resolved["description"].as_str().unwrap_or(""),
         plan.n_cases
     );
