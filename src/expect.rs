@@ -33,6 +33,45 @@ pub struct Verdict {
     pub per: Vec<(String, FieldValue)>,
     pub holds: bool,
     pub detail: String,
+    /// By how much it holds (> 0) or fails (≤ 0), relative: the claim's
+    /// tightest part (the smallest step of a monotone claim, the nearer-zero
+    /// end, the closest case to the wrong sign, the gap between two
+    /// aggregates), each over its own scale; NaN when it cannot be judged.
+    pub margin: f64,
+    /// Where the margin is set (the step, the end, the case), in words.
+    pub margin_at: String,
+}
+
+/// A check's margin: the relative size of its tightest part, and where.
+#[derive(Debug, Clone)]
+struct Margin {
+    value: f64,
+    at: String,
+}
+
+impl Margin {
+    fn none() -> Margin {
+        Margin { value: f64::INFINITY, at: String::new() }
+    }
+
+    /// Keeps the tighter of the two.
+    fn min(self, other: Margin) -> Margin {
+        if other.value < self.value || self.value.is_nan() {
+            other
+        } else {
+            self
+        }
+    }
+}
+
+/// (b − a) over the larger magnitude: a relative difference in [−2, 2].
+fn relative(a: f64, b: f64) -> f64 {
+    let scale = a.abs().max(b.abs());
+    if scale == 0.0 {
+        0.0
+    } else {
+        (b - a) / scale
+    }
 }
 
 fn num(v: &FieldValue) -> f64 {
@@ -137,8 +176,8 @@ fn describe_key(keys: &[String], values: &[FieldValue]) -> String {
     keys.iter().zip(values).map(|(k, v)| format!("{k} = {v}")).collect::<Vec<_>>().join(", ")
 }
 
-/// (holds, detail) of one check over `rows`.
-fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, String) {
+/// (holds, detail, margin) of one check over `rows`.
+fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, String, Margin) {
     // Axes fixed by the verdict's own group need not be repeated in its detail.
     let shown = |fixed: &[String], key: &[FieldValue]| {
         let pairs: Vec<(String, FieldValue)> =
@@ -162,6 +201,7 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
             let mut parts = Vec::new();
             let along = |x: f64| if *magnitude { x.abs() } else { x };
             let shown_axis = if *magnitude { format!("|{axis}|") } else { axis.clone() };
+            let mut margin = Margin::none();
             for (key, g) in t.group(rows, &fixed) {
                 let mut pts: Vec<(f64, f64)> =
                     g.iter().map(|&r| (along(num(&t.axis(axis)[r])), t.metric(metric)[r])).collect();
@@ -173,6 +213,21 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
                         .windows(2)
                         .all(|w| w[1].0 > w[0].0 && if *increasing { w[1].1 > w[0].1 } else { w[1].1 < w[0].1 });
                 all &= ok;
+                // Each step's relative change in the claimed direction.
+                let dir = if *increasing { 1.0 } else { -1.0 };
+                for w in pts.windows(2) {
+                    let step = if w[1].0 > w[0].0 { dir * relative(w[0].1, w[1].1) } else { 0.0 };
+                    let at = format!(
+                        "{}{shown_axis} {} → {}",
+                        prefix(&fixed, &key),
+                        FieldValue::Num(w[0].0),
+                        FieldValue::Num(w[1].0)
+                    );
+                    margin = margin.min(Margin { value: step, at });
+                }
+                if pts.len() < 2 {
+                    margin = margin.min(Margin { value: f64::NAN, at: "fewer than two values".into() });
+                }
                 let seq = pts
                     .iter()
                     .map(|(x, m)| format!("{shown_axis} = {}: {}", FieldValue::Num(*x), sig(*m)))
@@ -190,12 +245,13 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
                 parts.push(format!("{prefix}{metric} {seq}{why}"));
             }
             let word = if *increasing { "increasing" } else { "decreasing" };
-            (all, format!("{word}? {}", parts.join("; ")))
+            (all, format!("{word}? {}", parts.join("; ")), margin)
         }
         Check::OppositeAtEnds { metric, axis } => {
             let fixed = t.others(&[axis]);
             let mut all = true;
             let mut parts = Vec::new();
+            let mut margin = Margin::none();
             for (key, g) in t.group(rows, &fixed) {
                 let lo = g.iter().copied().min_by(|&a, &b| num(&t.axis(axis)[a]).total_cmp(&num(&t.axis(axis)[b])));
                 let hi = g.iter().copied().max_by(|&a, &b| num(&t.axis(axis)[a]).total_cmp(&num(&t.axis(axis)[b])));
@@ -203,6 +259,11 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
                 let (ml, mh) = (t.metric(metric)[lo], t.metric(metric)[hi]);
                 let ok = lo != hi && sign(ml) != 0.0 && sign(ml) == -sign(mh);
                 all &= ok;
+                // The nearer-zero end over the other: how far from a sign
+                // change (or, failing, from having one).
+                let small = ml.abs().min(mh.abs()) / ml.abs().max(mh.abs()).max(f64::MIN_POSITIVE);
+                let value = if ok { small } else { -small };
+                margin = margin.min(Margin { value, at: format!("{}the ends of {axis}", prefix(&fixed, &key)) });
                 let prefix = prefix(&fixed, &key);
                 parts.push(format!(
                     "{prefix}{metric} = {} at {axis} = {}, {} at {axis} = {}",
@@ -212,13 +273,22 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
                     t.axis(axis)[hi]
                 ));
             }
-            (all, format!("opposite at the ends? {}", parts.join("; ")))
+            (all, format!("opposite at the ends? {}", parts.join("; ")), margin)
         }
         Check::SignEquals { metric, axis } => {
             let bad: Vec<usize> =
                 rows.iter().copied().filter(|&r| sign(t.metric(metric)[r]) != sign(num(&t.axis(axis)[r]))).collect();
             let mut detail =
                 format!("sign({metric}) = sign({axis}) in {} of {} cases", rows.len() - bad.len(), rows.len());
+            // The case nearest the wrong sign: sign(axis)·metric over the
+            // largest |metric|.
+            let largest = rows.iter().map(|&r| t.metric(metric)[r].abs()).fold(0.0, f64::max);
+            let mut margin = Margin::none();
+            for &r in rows {
+                let v = sign(num(&t.axis(axis)[r])) * t.metric(metric)[r] / largest.max(f64::MIN_POSITIVE);
+                let key = describe_key(&t.others(&[]), &t.axes.iter().map(|(_, v)| v[r].clone()).collect::<Vec<_>>());
+                margin = margin.min(Margin { value: v, at: format!("[{key}]") });
+            }
             if !bad.is_empty() {
                 let shown: Vec<String> = bad
                     .iter()
@@ -231,13 +301,14 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
                     .collect();
                 detail.push_str(&format!("; not in {}", shown.join("; ")));
             }
-            (bad.is_empty() && !rows.is_empty(), detail)
+            (bad.is_empty() && !rows.is_empty(), detail, margin)
         }
         Check::Greater { left, right } => {
             let (l, ld) = aggregate(t, left, rows);
             let (r, rd) = aggregate(t, right, rows);
             let ok = l.is_finite() && r.is_finite() && l > r;
-            (ok, format!("{ld} = {} {} {rd} = {}", sig(l), if ok { ">" } else { "is not >" }, sig(r)))
+            let margin = Margin { value: relative(r, l), at: "left over right".into() };
+            (ok, format!("{ld} = {} {} {rd} = {}", sig(l), if ok { ">" } else { "is not >" }, sig(r)), margin)
         }
     }
 }
@@ -277,11 +348,18 @@ pub fn evaluate(claims: &[Claim], t: &Table) -> Vec<Verdict> {
     for c in claims {
         for (key, rows) in t.group(&all, &c.per) {
             let failed = rows.iter().filter(|&&r| !t.ok[r]).count();
-            let (holds, detail) = if failed > 0 {
-                (false, format!("cannot judge: {failed} of {} cases failed", rows.len()))
+            let (holds, detail, margin) = if failed > 0 {
+                (
+                    false,
+                    format!("cannot judge: {failed} of {} cases failed", rows.len()),
+                    Margin { value: f64::NAN, at: String::new() },
+                )
             } else {
-                let judged: Vec<(bool, String)> = c.checks.iter().map(|ch| judge(t, ch, &rows, &c.per)).collect();
-                (judged.iter().all(|j| j.0), judged.into_iter().map(|j| j.1).collect::<Vec<_>>().join(" AND "))
+                let judged: Vec<(bool, String, Margin)> =
+                    c.checks.iter().map(|ch| judge(t, ch, &rows, &c.per)).collect();
+                let holds = judged.iter().all(|j| j.0);
+                let margin = judged.iter().map(|j| j.2.clone()).fold(Margin::none(), Margin::min);
+                (holds, judged.into_iter().map(|j| j.1).collect::<Vec<_>>().join(" AND "), margin)
             };
             out.push(Verdict {
                 id: c.id.clone(),
@@ -289,6 +367,8 @@ pub fn evaluate(claims: &[Claim], t: &Table) -> Vec<Verdict> {
                 per: c.per.iter().cloned().zip(key).collect(),
                 holds,
                 detail,
+                margin: if margin.value.is_infinite() { f64::NAN } else { margin.value },
+                margin_at: margin.at,
             });
         }
     }
@@ -297,7 +377,8 @@ pub fn evaluate(claims: &[Claim], t: &Table) -> Vec<Verdict> {
 
 /// Writes `expectations.parquet`: `id`, `claim`, one column per axis that
 /// splits some claim's verdicts (null where a claim does not split by it),
-/// `holds`, `detail`.
+/// `holds`, `detail`, `margin` (relative: > 0 holds by that much, ≤ 0
+/// fails by it; null when it cannot be judged) and `margin_at`.
 pub fn write_expectations(
     dest: &Path,
     verdicts: &[Verdict],
@@ -335,6 +416,11 @@ pub fn write_expectations(
     }
     cols.push(Column::new("holds".into(), verdicts.iter().map(|v| v.holds).collect::<Vec<bool>>()));
     cols.push(Column::new("detail".into(), verdicts.iter().map(|v| v.detail.as_str()).collect::<Vec<_>>()));
+    cols.push(Column::new(
+        "margin".into(),
+        verdicts.iter().map(|v| v.margin.is_finite().then_some(v.margin)).collect::<Vec<Option<f64>>>(),
+    ));
+    cols.push(Column::new("margin_at".into(), verdicts.iter().map(|v| v.margin_at.as_str()).collect::<Vec<_>>()));
     let df = DataFrame::new(verdicts.len(), cols)?;
     let mut t = TableWriter::create(dest, meta.pairs("expectations"))?;
     t.write(&df)?;

@@ -47,6 +47,17 @@ fn formulation(v: &Verdict) -> String {
     v.per.iter().map(|(_, x)| value_text(x)).collect::<Vec<_>>().join(", ")
 }
 
+/// A verdict's margin as a signed percentage (+ holds by, − fails by).
+pub fn margin_text(m: f64) -> String {
+    if m.is_nan() {
+        "—".into()
+    } else if m.abs() < 1e-3 {
+        format!("{:+.2e} %", 100.0 * m)
+    } else {
+        format!("{:+.1} %", 100.0 * m)
+    }
+}
+
 fn verdict_word(holds: bool) -> &'static str {
     if holds {
         "holds"
@@ -171,15 +182,17 @@ pub fn render(
             let _ = writeln!(out, "| {} |", cells.join(" | "));
         }
         let _ = writeln!(out);
-        let _ = writeln!(out, "| claim | formulation | verdict | the numbers that decided it |");
-        let _ = writeln!(out, "|---|---|---|---|");
+        let _ = writeln!(out, "| claim | formulation | verdict | margin | where | the numbers that decided it |");
+        let _ = writeln!(out, "|---|---|---|---|---|---|");
         for v in &f.verdicts {
             let _ = writeln!(
                 out,
-                "| {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} |",
                 v.id,
                 formulation(v),
                 verdict_word(v.holds),
+                margin_text(v.margin),
+                v.margin_at.replace('|', "\\|"),
                 v.detail.replace('|', "\\|")
             );
         }

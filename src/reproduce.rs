@@ -21,6 +21,7 @@ mod calibration;
 mod charge;
 mod clearance;
 mod firing;
+mod headline;
 mod maps;
 mod optimum;
 pub use calibration::{calibration_section, TRIAL_CSV, TRIAL_FIT, TRIAL_GUN};
@@ -301,7 +302,11 @@ pub fn reproduce(opts: &Options, extra: &[String], notes: &[(u32, String)]) -> a
         all.push((plan.name.clone(), summary.verdicts));
         first_plan.get_or_insert(plan);
     }
-    let pre = preamble(first_plan.as_ref().expect("five studies"));
+    let pre = format!(
+        "{}\n\n{}",
+        preamble(first_plan.as_ref().expect("five studies")),
+        headline::headline(&opts.out_dir, &sections)?.trim_end()
+    );
     let mut extra = extra.to_vec();
     extra.push(accuracy_section(&opts.out_dir)?);
     let text = report::render(&sections, &sens, &pre, &extra);

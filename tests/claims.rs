@@ -196,3 +196,56 @@ fn sign_columns_split_and_filter_verdicts_and_magnitude_orders_by_size() {
     .unwrap_err();
     assert!(e.to_string().contains("`e_sign` is not an axis of this study"), "{e}");
 }
+
+#[test]
+fn every_verdict_carries_its_margin_known_by_hand() {
+    // paper: abs_max 1, 2, 3 along k; the smallest step 2 → 3 is (3 − 2)/3.
+    // gas_momentum: 5, 5, 4: the tie gives 0, the fall 5 → 4 gives −1/5
+    // (the worst), where it fails.
+    let plan = Plan::from_text(MONO, "claims.json", Path::new(".")).unwrap();
+    let rows: Vec<CaseRow> = (0..plan.n_cases)
+        .map(|id| {
+            let case = plan.case(id);
+            let k = num(&case.values[1]);
+            let paper = case.values[0] == FieldValue::Str("paper".into());
+            let m = if paper { k } else { [5.0, 5.0, 4.0][k as usize - 1] };
+            CaseRow { id, values: case.values, outcome: Ok(reductions(m, 1)) }
+        })
+        .collect();
+    let df = cases_frame(&plan.columns, &rows).unwrap();
+    let table = Table::from_frame(&df, &plan.axis_names()).unwrap();
+    let v = evaluate(&plan.claims, &table);
+    let margin = |id: &str, bm: &str| {
+        let x = v.iter().find(|x| x.id == id && x.per[0].1 == FieldValue::Str(bm.into())).unwrap();
+        (x.margin, x.margin_at.clone(), x.holds)
+    };
+    let (m, at, holds) = margin("inc", "paper");
+    assert!(holds && (m - 1.0 / 3.0).abs() < 1e-15, "{m} at {at}");
+    assert!(at.contains("k 2 → 3"), "{at}");
+    let (m, at, holds) = margin("inc", "gas_momentum");
+    assert!(!holds && (m + 1.0 / 5.0).abs() < 1e-15, "{m} at {at}");
+    assert!(at.contains("k 2 → 3"), "{at}");
+    // Decreasing along paper's 1, 2, 3: both steps go the wrong way; the
+    // worse is 1 → 2, (2 − 1)/2 against.
+    let (m, _, holds) = margin("dec", "paper");
+    assert!(!holds && (m + 0.5).abs() < 1e-15, "{m}");
+    // gas_momentum decreasing: the tie 5 → 5 is the tightest, 0: fails.
+    let (m, at, holds) = margin("dec", "gas_momentum");
+    assert!(!holds && m == 0.0 && at.contains("k 1 → 2"), "{m} at {at}");
+    // A greater: (left − right)/max(|left|, |right|).
+    let study = r#"{"name": "c", "grid": {"k": [1, 2, 4]}, "expect": [
+        {"id": "gt", "claim": "the largest beats twice the smallest", "check": {"relation": "greater",
+          "left": {"metric": "abs_max", "agg": "max"}, "right": {"metric": "abs_max", "agg": "mean"}}, "per": []}]}"#;
+    let plan = Plan::from_text(study, "claims.json", Path::new(".")).unwrap();
+    let rows: Vec<CaseRow> = (0..plan.n_cases)
+        .map(|id| {
+            let case = plan.case(id);
+            let k = num(&case.values[0]);
+            CaseRow { id, values: case.values, outcome: Ok(reductions(k, 1)) }
+        })
+        .collect();
+    let df = cases_frame(&plan.columns, &rows).unwrap();
+    let v = evaluate(&plan.claims, &Table::from_frame(&df, &plan.axis_names()).unwrap());
+    // max 4, mean 7/3: (4 − 7/3)/4 = 5/12.
+    assert!((v[0].margin - 5.0 / 12.0).abs() < 1e-15, "{}", v[0].margin);
+}

@@ -54,7 +54,7 @@ fn committed_report_is_what_the_engine_produces_now() {
     // Verdicts are also a table, one row per claim and formulation.
     let e = read(&out.join("fig6_signs/expectations.parquet")).unwrap();
     let names: Vec<String> = e.get_column_names().iter().map(|s| s.to_string()).collect();
-    assert_eq!(names, ["id", "claim", "bore_moment", "holds", "detail"]);
+    assert_eq!(names, ["id", "claim", "bore_moment", "holds", "detail", "margin", "margin_at"]);
     assert_eq!(col_str(&e, "id").len(), 6);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("F6c") && stdout.contains("REPORT.md"), "{stdout}");

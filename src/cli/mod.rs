@@ -108,10 +108,15 @@ pub struct SchemaArgs {
     pub optimize: bool,
 }
 
-/// Which gun: the `paper` preset, a file of overrides, then `--set`s.
+/// Which gun: a preset, a file of overrides, then `--set`s.
 #[derive(Args, Debug, Clone)]
 pub struct GunArgs {
-    /// JSON file of gun fields overriding the `paper` preset.
+    /// The preset the gun starts from: `paper` (the paper's Table 1 and its
+    /// formulation) or `physical` (the same numbers with the gas momentum
+    /// and the rigid-body projectile inertia).
+    #[arg(long, value_name = "NAME", default_value = "paper")]
+    pub preset: String,
+    /// JSON file of gun fields overriding the preset.
     #[arg(long, value_name = "FILE")]
     pub gun: Option<PathBuf>,
     /// Override one field, e.g. `k=2e7`, `recoil.K_b=1500`, `recoil.model=locked`,
@@ -256,7 +261,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<Outcome> {
     match cli.command {
         Command::Simulate(args) => simulate::run(&args),
         Command::Gun(args) => {
-            let (value, _) = crate::gun::resolve(args.gun.as_deref(), &args.sets)?;
+            let (value, _) = crate::gun::resolve_preset(&args.preset, args.gun.as_deref(), &args.sets)?;
             for w in crate::gun::implausible(&value) {
                 eprintln!("warning: {w}");
             }

@@ -101,8 +101,13 @@ pub fn verdict_lines(verdicts: &[crate::expect::Verdict]) -> String {
     for v in verdicts {
         let per = v.per.iter().map(|(a, x)| format!("{a} = {x}")).collect::<Vec<_>>().join(", ");
         let per = if per.is_empty() { String::new() } else { format!(" [{per}]") };
+        let margin = if v.margin.is_nan() {
+            String::new()
+        } else {
+            format!("\n    margin {} at {}", crate::report::margin_text(v.margin), v.margin_at)
+        };
         out.push_str(&format!(
-            "{} {}{}: {}\n    {}\n",
+            "{} {}{}: {}\n    {}{margin}\n",
             if v.holds { "HOLDS   " } else { "FAILS   " },
             v.id,
             per,

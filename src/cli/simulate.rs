@@ -53,7 +53,7 @@ fn parse_noise(s: &str) -> Result<(String, f64), String> {
 }
 
 pub fn run(args: &SimulateArgs) -> anyhow::Result<Outcome> {
-    let (value, gun) = crate::gun::resolve(args.gun.gun.as_deref(), &args.gun.sets)?;
+    let (value, gun) = crate::gun::resolve_preset(&args.gun.preset, args.gun.gun.as_deref(), &args.gun.sets)?;
     for w in crate::gun::implausible(&value) {
         eprintln!("warning: {w}");
     }

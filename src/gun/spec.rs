@@ -465,7 +465,7 @@ pub struct GunSpec {
 }
 
 /// Names of the built-in presets.
-pub const PRESETS: &[&str] = &["paper"];
+pub const PRESETS: &[&str] = &["paper", "physical"];
 
 /// The `paper` preset: Table 1 of the paper plus the stated assumptions
 /// (`docs/model.md`, section 4).
@@ -504,10 +504,25 @@ fn paper_hydraulic() -> Value {
     json!({"model": "hydraulic", "F_f0": 20000.0, "k_f": 40000.0, "F_T": 3000.0, "K_b": 2000.0, "K_cb": 20000.0})
 }
 
+/// The `physical` preset: the paper's numbers with the two readings a
+/// rigid-body model of the mount makes instead of the paper's
+/// (`docs/model.md`, section 2): the propellant gas's angular momentum
+/// included (`bore_moment = gas_momentum`, κ = 1: the classical couple
+/// F·e + F_R·d) and the projectile counted in the inertia like any rigid
+/// mass (`projectile_inertia = rigid_body`, σ = +1, where the paper's eq. 14
+/// subtracts it).
+pub fn physical() -> Value {
+    let mut v = paper();
+    v["bore_moment"] = json!("gas_momentum");
+    v["projectile_inertia"] = json!("rigid_body");
+    v
+}
+
 /// A preset by name, as a JSON object.
 pub fn preset(name: &str) -> Option<Value> {
     match name {
         "paper" => Some(paper()),
+        "physical" => Some(physical()),
         _ => None,
     }
 }
