@@ -31,7 +31,7 @@ pub use firing::{firing_section, DISPERSION, OPTIMIZE_DISPERSION};
 pub use optimum::{optimum_section, OPTIMIZE_LAYOUT};
 mod samples;
 pub use maps::{maps_section, BOUNDARY_E, MAP_ED};
-pub use samples::{sensitivity_section, tolerances_section, SENSITIVITY, TOLERANCES, TOLERANCE_LIMITS};
+pub use samples::{sensitivity_section, tolerances_section, SENSITIVITY, TOLERANCES, TOLERANCE_STEPS};
 
 /// One of the paper's figures and the study that reproduces it.
 pub struct FigureStudy {

@@ -1,7 +1,8 @@
 //! The report's optimisation section (`studies/optimize_layout.json`): the
-//! layout and stiffness with the smallest worst-case backlash angle at the
-//! muzzle under tolerances, under both moment formulations, with its
-//! constraints, beside the best layout `rank` finds on the layouts grid.
+//! trunnion's place and the gear stiffness with the smallest worst-case
+//! backlash angle at the muzzle under tolerances, under both moment
+//! formulations, with its constraints, beside the best trunnion place `rank`
+//! finds on the layouts grid at the same e.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -49,8 +50,21 @@ pub fn optimum_section(opts: &Options) -> anyhow::Result<String> {
     let _ = writeln!(out, "## The best layout under tolerances\n");
     let _ = writeln!(
         out,
-        "{}\n\nFile `studies/optimize_layout.json` (the gas momentum included), and the same with `bore_moment = \"paper\"`, as `backlash optimize studies/optimize_layout.json`: e ∈ [0.01, 0.08] m, d ∈ [0.02, 0.5] m, k ∈ [1.2e7, 3e7] N·m/rad (log scale), {} uncertain cases around every design (ζ0 ∈ {{0.05, 0.1, 0.2}} × a 64-point Latin hypercube of k·(1 + u), u uniform in ±5 %, and K_b), COBYLA from 8 starts. Tables in `optimize_layout/` and `optimize_layout_paper/`.\n",
+        "{}\n\nFile `studies/optimize_layout.json` (the gas momentum included), and the same with `bore_moment = \"paper\"`, as `backlash optimize studies/optimize_layout.json`: {}, {} uncertain cases around every design (ζ0 ∈ {{0.05, 0.1, 0.2}} × a 64-point Latin hypercube of k·(1 + u), u uniform in ±5 %, and K_b), COBYLA from 8 starts. A variable is *at a bound* when it lies within 1e-4 of its range (on its scale) of it. Tables in `optimize_layout/` and `optimize_layout_paper/`.\n",
         base["description"].as_str().unwrap_or(""),
+        base["variables"]
+            .as_object()
+            .map(|o| o
+                .iter()
+                .map(|(k, v)| {
+                    let b = |i: usize| crate::fit::fmt_num(v["bounds"][i].as_f64().unwrap_or(f64::NAN));
+                    let unit = crate::gun::field::unit(k);
+                    let log = if v["scale"] == "log" { " (log scale)" } else { "" };
+                    format!("{k} ∈ [{}, {}] {unit}{log}", b(0), b(1))
+                })
+                .collect::<Vec<_>>()
+                .join(", "))
+            .unwrap_or_default(),
         3 * 64
     );
     for (label, formulation, suffix) in
@@ -72,12 +86,18 @@ pub fn optimum_section(opts: &Options) -> anyhow::Result<String> {
         crate::plot::optimize::write_figures(&dir)?;
         let x: Vec<f64> = report.variables.iter().map(|(_, v)| *v).collect();
         let _ = writeln!(out, "### `bore_moment = \"{formulation}\"` ({label})\n");
+        let values: Vec<String> = report
+            .variables
+            .iter()
+            .map(|(n, v)| match crate::gun::field::unit(n) {
+                "" => format!("{n} = {}", crate::fit::fmt_num(*v)),
+                u => format!("{n} = {} {u}", crate::fit::fmt_num(*v)),
+            })
+            .collect();
         let _ = writeln!(
             out,
-            "Optimum: e = {:.5} m, d = {:.5} m, k = {:.5e} N·m/rad; worst |gamma_exit| = {} mrad over the {} cases ({} mrad without uncertainty). {} of {} starts reached it, in {} evaluations.\n",
-            x[0],
-            x[1],
-            x[2],
+            "Optimum: {}; worst |gamma_exit| = {} mrad over the {} cases ({} mrad without uncertainty). {} of {} starts reached it, in {} evaluations.\n",
+            values.join(", "),
             mrad(report.objective),
             report.cases_per_design,
             mrad(report.nominal_optimum.objective),
@@ -132,31 +152,54 @@ pub fn optimum_section(opts: &Options) -> anyhow::Result<String> {
                 )
             }
         );
-        // The best layout of the layouts grid by the same metric, and the
-        // same layout under this problem's tolerances at the optimum's k.
-        let best = ranked
-            .iter()
-            .find(|r| r.rank == 1 && matches!(&r.per[0].1, FieldValue::Str(s) if s == formulation))
-            .ok_or_else(|| anyhow::anyhow!("the layouts grid has no ranking for {formulation}"))?;
-        let num = |i: usize| match best.layout[i].1 {
-            FieldValue::Num(x) => x,
+        // The best trunnion place of the layouts grid at this problem's e,
+        // by the same metric, under this problem's tolerances at the
+        // optimum's k.
+        let e_set = base["set"]["e"].as_f64().unwrap_or(f64::NAN);
+        let num = |v: &FieldValue| match v {
+            FieldValue::Num(x) => *x,
             FieldValue::Str(_) => f64::NAN,
         };
-        let (e, d) = (num(0), num(1));
-        let designs = Designs::new(&plan);
-        let there = pool.install(|| designs.aggregates(&[e, d, x[2]]));
-        let inside = plan.variables[0].coord.lo <= e
-            && e <= plan.variables[0].coord.hi
-            && plan.variables[1].coord.lo <= d
-            && d <= plan.variables[1].coord.hi;
-        let _ = writeln!(
-            out,
-            "`rank` on the layouts grid (`studies/layouts.json`: the worst case over its k × ζ0, by |gamma_exit|) puts first e = {e} m, d = {d} m ({}inside this box), at {} mrad; under this problem's tolerances, at the optimum's k, that layout gives a worst |gamma_exit| of {} mrad, {} times the optimum's.\n",
-            if inside { "" } else { "not " },
-            mrad(best.objectives[0].unwrap_or(f64::NAN)),
-            mrad(there.objective),
-            format_args!("{:.2}", there.objective / report.objective)
-        );
+        let best = ranked
+            .iter()
+            .filter(|r| matches!(&r.per[0].1, FieldValue::Str(s) if s == formulation))
+            .filter(|r| num(&r.layout[0].1) == e_set)
+            .min_by_key(|r| r.rank);
+        if let (Some(best), [_, k]) = (best, x.as_slice()) {
+            let d = num(&best.layout[1].1);
+            let designs = Designs::new(&plan);
+            let there = pool.install(|| designs.aggregates(&[d, *k]));
+            // The constraints that layout breaks here (the grid judged none).
+            let broken: Vec<String> = report
+                .constraints
+                .iter()
+                .zip(&there.constraints)
+                .filter(|(c, &v)| if c.kind == "le" { v > c.limit } else { v < c.limit })
+                .map(|(c, &v)| {
+                    format!(
+                        "{} {} = {} against {} {}",
+                        c.agg,
+                        c.metric,
+                        shown(c, v),
+                        if c.kind == "le" { "≤" } else { "≥" },
+                        shown(c, c.limit)
+                    )
+                })
+                .collect();
+            let _ = writeln!(
+                out,
+                "`rank` on the layouts grid (`studies/layouts.json`: the worst case over its k × ζ0, by |gamma_exit|) puts first, at e = {e_set} m, d = {d} m{}, at {} mrad; under this problem's tolerances, at the optimum's k, that layout gives a worst |gamma_exit| of {} mrad, {} times the optimum's{}.\n",
+                if plan.variables[0].coord.lo <= d && d <= plan.variables[0].coord.hi { "" } else { " (outside this box)" },
+                mrad(best.objectives[0].unwrap_or(f64::NAN)),
+                mrad(there.objective),
+                format_args!("{:.2}", there.objective / report.objective),
+                if broken.is_empty() {
+                    ", and it keeps every constraint".to_string()
+                } else {
+                    format!(", but it breaks {}: the optimum is the best of the designs that keep them", broken.join(" and "))
+                }
+            );
+        }
         let _ = writeln!(out, "![convergence of every start]({}/optimize.svg)\n", plan.name);
     }
     Ok(out)

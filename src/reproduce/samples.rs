@@ -5,15 +5,18 @@
 use std::fmt::Write as _;
 
 use super::{run_study, Options};
+use crate::output::parquet::{axis_column, f64_column, read};
 use crate::plot;
 use crate::sensitivity::{self, Analysis, Values};
-use crate::statistics::{self, Limit, Summary};
+use crate::statistics::{self, Summary};
 
 pub const SENSITIVITY: &str = include_str!("../../studies/sensitivity.json");
 pub const TOLERANCES: &str = include_str!("../../studies/tolerances.json");
 
-/// The limits the tolerance study is judged by (its description states them).
-pub const TOLERANCE_LIMITS: [&str; 2] = ["|gamma_exit|<=0.65e-3", "abs_max<=1.6e-3"];
+/// The limits the tolerance study's exceedance is tabulated at, relative to
+/// the nominal gun's value of each metric (+2 % … +20 %); the curve spans
+/// 0 to 30 %.
+pub const TOLERANCE_STEPS: [f64; 4] = [0.02, 0.05, 0.10, 0.20];
 
 fn sobol(a: &Analysis, per: &str, metric: &str, param: &str) -> (f64, f64, f64, f64) {
     a.rows
@@ -142,26 +145,73 @@ fn spread_rows<'a>(s: &'a Summary, per: &str) -> Vec<&'a statistics::Row> {
         .collect()
 }
 
-/// Runs the tolerance study and writes its section.
+/// Runs the tolerance study and writes its section: the spread, and the
+/// share of guns whose |metric| exceeds the nominal gun's by more than a
+/// given fraction, as a curve over that fraction (a limit's place decides
+/// the share it reports, so the curve, not one number).
 pub fn tolerances_section(opts: &Options) -> anyhow::Result<String> {
     let (plan, dir) = run_study(TOLERANCES, "studies/tolerances.json", opts)?;
-    let limits: Vec<Limit> = TOLERANCE_LIMITS.iter().map(|l| Limit::parse(l)).collect::<anyhow::Result<_>>()?;
-    let stats_opts = statistics::Options { limits: limits.clone(), ..statistics::Options::default() };
+    // The nominal gun under both formulations (no tolerance).
+    let (_, ndir) = run_study(super::CHARGE_QUINTIC, "studies/charge_quintic.json", opts)?;
+    let stats_opts = statistics::Options::default();
     let s = statistics::summarize_dir(&dir, &stats_opts)?;
     statistics::write(&dir, &s)?;
-    let sheet = plot::summary::spread(&s, "studies/tolerances.json", &limits);
+    let sheet = plot::summary::spread(&s, "studies/tolerances.json", &[]);
     plot::charts::write_svg_png(&sheet, &dir, "stats")?;
     let (sample, _) = plan.sample.as_ref().expect("the tolerance study samples");
+    let cases = read(&dir.join("cases.parquet"))?;
+    let nominal = read(&ndir.join("cases.parquet"))?;
+    let bore = axis_column(&cases, "bore_moment")?;
+    let nbore = axis_column(&nominal, "bore_moment")?;
+    let text = |v: &crate::gun::field::FieldValue| v.to_string().trim_matches('"').to_string();
+    let metrics = ["gamma_exit", "abs_max"];
+    // (formulation, metric) → (|nominal|, the tolerance sample's |values|).
+    let mut sets: Vec<(String, &str, f64, Vec<f64>)> = Vec::new();
+    for b in ["paper", "gas_momentum"] {
+        for m in metrics {
+            let col = f64_column(&cases, m)?;
+            let xs: Vec<f64> =
+                (0..cases.height()).filter(|&r| text(&bore[r]) == b).filter_map(|r| col[r]).map(f64::abs).collect();
+            let ncol = f64_column(&nominal, m)?;
+            let nom = (0..nominal.height()).find(|&r| text(&nbore[r]) == b).and_then(|r| ncol[r]).map(f64::abs);
+            let nom = nom.ok_or_else(|| anyhow::anyhow!("no nominal {m} for {b}"))?;
+            sets.push((b.to_string(), m, nom, xs));
+        }
+    }
+    let share_above = |xs: &[f64], limit: f64| xs.iter().filter(|&&x| x > limit).count();
+    // The curve: 0 to 30 % above nominal in 0.5 % steps.
+    let mut curves = Vec::new();
+    let mut key = Vec::new();
+    for (k, (b, m, nom, xs)) in sets.iter().enumerate() {
+        let points: Vec<(f64, f64)> = (0..=60)
+            .map(|i| {
+                let r = i as f64 * 0.005;
+                (100.0 * r, 100.0 * share_above(xs, nom * (1.0 + r)) as f64 / xs.len() as f64)
+            })
+            .collect();
+        let colour = crate::plot::render::qualitative(k);
+        curves.push(crate::plot::Curve { color: colour, points });
+        key.push((format!("|{m}|, {b}"), colour));
+    }
+    let fig = crate::plot::Figure {
+        title: "Guns built to tolerance whose angle exceeds the nominal gun's by more than a margin".into(),
+        note: None,
+        x_label: "limit above the nominal gun's value (%)".into(),
+        y_label: "guns exceeding it (%)".into(),
+        columns: 1,
+        panels: vec![crate::plot::Panel { title: "studies/tolerances.json".into(), curves }],
+        key: crate::plot::Key::Entries(key),
+    };
+    plot::render::write_svg_png(&fig, &dir, "exceedance")?;
     let mut out = String::new();
     let _ = writeln!(out, "## Manufacturing tolerances: the spread of the backlash angle\n");
     let _ = writeln!(
         out,
-        "{}\n\nStudy `studies/tolerances.json` ({} cases: a {}-row Latin hypercube, seed {}, per formulation); statistics as `backlash stats results/tolerances {}`: sd with n − 1, quantiles interpolated between order statistics (NumPy's default), the share breaking each limit with its 95 % Wilson interval. The cases table is not committed (about 5 MB): `backlash reproduce` writes it again.\n",
+        "{}\n\nStudy `studies/tolerances.json` ({} cases: a {}-row Latin hypercube, seed {}, per formulation); statistics as `backlash stats results/tolerances`: sd with n − 1, quantiles interpolated between order statistics (NumPy's default). The cases table is not committed (about 5 MB): `backlash reproduce` writes it again.\n",
         plan.resolved["description"].as_str().unwrap_or(""),
         plan.n_cases,
         sample.settings.n,
         sample.settings.seed,
-        TOLERANCE_LIMITS.iter().map(|l| format!("--limit '{l}'")).collect::<Vec<_>>().join(" ")
     );
     let _ = writeln!(out, "![Spread over tolerances](tolerances/stats.svg)\n");
     let _ = writeln!(out, "| formulation | metric | mean (mrad) | sd | 1 % | 5 % | median | 95 % | 99 % | max |");
@@ -185,23 +235,25 @@ pub fn tolerances_section(opts: &Options) -> anyhow::Result<String> {
             );
         }
     }
-    let _ = writeln!(out, "\n| formulation | limit | guns breaking it | share (95 % Wilson interval) |");
-    let _ = writeln!(out, "|---|---|---|---|");
-    for per in &pers {
-        for r in s.rows.iter().filter(|r| formulations(&r.per) == *per) {
-            if let Some(b) = &r.breaks {
-                let _ = writeln!(
-                    out,
-                    "| `{per}` | `{}` | {} of {} | {:.2} % ({:.2}–{:.2} %) |",
-                    b.limit,
-                    b.n_break,
-                    r.n,
-                    b.fraction * 100.0,
-                    b.lo * 100.0,
-                    b.hi * 100.0
-                );
-            }
+    // The exceedance, relative to nominal: where a limit is put decides the
+    // share, so the share at several places and the curve over them.
+    let _ = writeln!(
+        out,
+        "\n![Exceedance over the limit](tolerances/exceedance.svg)\n\nA limit on an angle decides the share of guns it rejects by where it is put, so the share is given over the limit's place, relative to the nominal gun (`studies/charge_quintic.json`: no tolerance): a limit at +x % rejects the guns whose |angle| exceeds the nominal's by more than x %. Shares with their 95 % Wilson interval.\n"
+    );
+    let mut header = vec!["formulation".to_string(), "metric".into(), "nominal (mrad)".into()];
+    header.extend(TOLERANCE_STEPS.iter().map(|r| format!("above +{:.0} %", 100.0 * r)));
+    let _ = writeln!(out, "| {} |", header.join(" | "));
+    let _ = writeln!(out, "|{}", "---|".repeat(header.len()));
+    let z = crate::analysis::z_value(0.95);
+    for (b, m, nom, xs) in &sets {
+        let mut cells = vec![format!("`{b}`"), format!("\\|{m}\\|"), mrad(*nom)];
+        for r in TOLERANCE_STEPS {
+            let k = share_above(xs, nom * (1.0 + r));
+            let (lo, hi) = crate::analysis::stats::wilson(k, xs.len(), z);
+            cells.push(format!("{:.2} % ({:.2}–{:.2})", 100.0 * k as f64 / xs.len() as f64, 100.0 * lo, 100.0 * hi));
         }
+        let _ = writeln!(out, "| {} |", cells.join(" | "));
     }
     // The numbers in words, per formulation.
     let _ = writeln!(out);
