@@ -32,7 +32,13 @@ pub struct SimulateArgs {
     /// record for `backlash fit`; repeatable.
     #[arg(long, value_name = "COLUMN=SIGMA", value_parser = parse_noise)]
     pub noise: Vec<(String, f64)>,
-    /// Seed of the noise (default 0).
+    /// Add seeded 1/f ("pink") drift of this RMS (SI units) to a series
+    /// column, as a sensor's slow drift: 64 sinusoids at log-spaced
+    /// frequencies from 1/t_end to the Nyquist frequency 1/(2·dt), of equal
+    /// amplitude (equal power per octave) and seeded phases; repeatable.
+    #[arg(long, value_name = "COLUMN=RMS", value_parser = parse_noise)]
+    pub drift: Vec<(String, f64)>,
+    /// Seed of the noise and the drift (default 0).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
 }
@@ -76,18 +82,20 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Outcome> {
         }
         None => None,
     };
-    if !args.noise.is_empty() && args.series.is_none() {
-        return Err(
-            super::InputError("--noise needs --series FILE.csv: it is added to the written series".into()).into()
-        );
+    if (!args.noise.is_empty() || !args.drift.is_empty()) && args.series.is_none() {
+        return Err(super::InputError(
+            "--noise and --drift need --series FILE.csv: they are added to the written series".into(),
+        )
+        .into());
     }
     let mut noise = Noise::new(&args.noise, args.seed);
+    let drift = Drift::new(&args.drift, args.seed, sim.t_end, args.dt);
     let mut write_error: Option<std::io::Error> = None;
     let result = {
         let mut sampler = file.as_mut().map(|f| {
             Sampler::new(args.dt, |p| {
                 if write_error.is_none() {
-                    let p = noise.apply(p);
+                    let p = drift.apply(&noise.apply(p));
                     if let Err(e) = csv::write_row(f.writer(), &p) {
                         write_error = Some(e);
                     }
@@ -158,6 +166,52 @@ impl Noise {
                 } else {
                     q.moment += s * z;
                 }
+            }
+        }
+        q
+    }
+}
+
+/// Seeded 1/f drift on some series columns: Σ a·sin(2π f_j t + φ_j) over
+/// 64 frequencies log-spaced from 1/t_end to 1/(2·dt), all of amplitude
+/// a = RMS·√(2/64), so each octave carries the same power (a 1/f spectrum)
+/// and the drift's RMS over many phases is the one asked. The phases are
+/// drawn from their own seeded stream (seed + 1), before any sample.
+struct Drift {
+    /// Per column (in CSV order after t): (amplitude, [(2π f, φ)]).
+    columns: Vec<(usize, f64, Vec<(f64, f64)>)>,
+}
+
+impl Drift {
+    const TONES: usize = 64;
+
+    fn new(columns: &[(String, f64)], seed: u64, t_end: f64, dt: f64) -> Drift {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::ChaCha8Rng::seed_from_u64(seed.wrapping_add(1));
+        let (lo, hi) = (1.0 / t_end, 0.5 / dt);
+        let mut out = Vec::new();
+        for (c, rms) in columns {
+            let Some(i) = NOISY.iter().position(|n| n == c) else { continue };
+            let tones = (0..Self::TONES)
+                .map(|j| {
+                    let f = lo * (hi / lo).powf(j as f64 / (Self::TONES - 1) as f64);
+                    let phase = 2.0 * std::f64::consts::PI * rng.random::<f64>();
+                    (2.0 * std::f64::consts::PI * f, phase)
+                })
+                .collect();
+            out.push((i, rms * (2.0 / Self::TONES as f64).sqrt(), tones));
+        }
+        Drift { columns: out }
+    }
+
+    fn apply(&self, p: &crate::series::Point) -> crate::series::Point {
+        let mut q = *p;
+        for (i, a, tones) in &self.columns {
+            let d: f64 = tones.iter().map(|(w, phi)| a * (w * p.t + phi).sin()).sum();
+            if *i < 6 {
+                q.y[*i] += d;
+            } else {
+                q.moment += d;
             }
         }
         q

@@ -353,6 +353,31 @@ pub fn run(plan: &FitPlan, opts: &FitOptions) -> anyhow::Result<FitReport> {
             }
         }
     }
+    // Signs the model does not describe the data: a reduced χ² far above
+    // its sampling spread (1 ± √(2/dof)), and residuals correlated from one
+    // point to the next (noise would not be).
+    if u.dof > 0 && u.reduced_chi2 > 1.0 + 5.0 * (2.0 / u.dof as f64).sqrt() {
+        warnings.push(format!(
+            "reduced χ² = {:.1} is far above 1 (its spread for {} degrees of freedom is ±{:.2}): the residuals are {:.1}× the stated σ, so either σ is understated or the model does not describe the data{}",
+            u.reduced_chi2,
+            u.dof,
+            (2.0 / u.dof as f64).sqrt(),
+            u.reduced_chi2.sqrt(),
+            if plan.absolute_sigma { "" } else { "; the standard errors, scaled by it, then measure the misfit, not the parameters' uncertainty" }
+        ));
+    }
+    for (d, values) in plan.datasets.iter().zip(&eval.model) {
+        if let Dataset::Series(s) = d {
+            let r: Vec<f64> = values.iter().zip(&s.y).zip(&s.sigma).map(|((m, y), sg)| (m - y) / sg).collect();
+            let rho = lag1_autocorrelation(&r);
+            if r.len() >= 20 && rho > 0.5 {
+                warnings.push(format!(
+                    "the residuals of `{}` are correlated from one point to the next (lag-1 autocorrelation {rho:.2}): they are structured, not noise, a sign of a model error or a sensor drift the model does not have",
+                    s.name
+                ));
+            }
+        }
+    }
     let (mf, nf) = (m as f64, n as f64);
     let (aic, bic) = if plan.absolute_sigma {
         (chi2 + 2.0 * nf, chi2 + nf * mf.ln())
@@ -413,6 +438,18 @@ fn num(x: f64) -> Value {
     } else {
         Value::Null
     }
+}
+
+/// The lag-1 autocorrelation of a sequence, Σ (r_i − r̄)(r_{i+1} − r̄) /
+/// Σ (r_i − r̄)² (NaN for fewer than two values or none varying).
+pub fn lag1_autocorrelation(r: &[f64]) -> f64 {
+    if r.len() < 2 {
+        return f64::NAN;
+    }
+    let mean = r.iter().sum::<f64>() / r.len() as f64;
+    let den: f64 = r.iter().map(|x| (x - mean) * (x - mean)).sum();
+    let num: f64 = r.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum();
+    num / den
 }
 
 impl FitReport {

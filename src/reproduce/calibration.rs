@@ -12,6 +12,10 @@ use crate::fit::{self, plan::FitPlan, FitOptions};
 pub const TRIAL_FIT: &str = include_str!("../../studies/fits/trial_3.json");
 pub const TRIAL_CSV: &str = include_str!("../../studies/fits/trial3.csv");
 pub const TRIAL_GUN: &str = include_str!("../../studies/fits/trial_gun.json");
+/// The trial the fitted model cannot reproduce, its record and its gun.
+pub const MODEL_ERROR_FIT: &str = include_str!("../../studies/fits/trial_model_error.json");
+pub const MODEL_ERROR_CSV: &str = include_str!("../../studies/fits/trial_drift.csv");
+pub const MODEL_ERROR_GUN: &str = include_str!("../../studies/fits/trial_gun_charge.json");
 
 /// The true value of a fitted parameter (offsets: the record has none).
 fn truth(gun: &serde_json::Value, param: &str) -> Option<f64> {
@@ -111,7 +115,117 @@ pub fn calibration_section(opts: &Options) -> anyhow::Result<String> {
         );
     }
     let _ = writeln!(out, "\n![profile likelihood of each parameter]({}/profiles.svg)\n", plan.name);
+    out.push_str(&model_error_section(opts)?);
     Ok(out)
+}
+
+/// The fit with a model the trial does not follow (`studies/fits/
+/// trial_model_error.json`): what model error does to the estimates, the
+/// reduced χ², the residuals and the warnings. The clean fit above is the
+/// method's check; this one is what a real trial looks like to it.
+fn model_error_section(opts: &Options) -> anyhow::Result<String> {
+    let scratch = tempfile_dir()?;
+    std::fs::write(scratch.join("trial_drift.csv"), MODEL_ERROR_CSV)?;
+    let plan = FitPlan::from_text(MODEL_ERROR_FIT, "studies/fits/trial_model_error.json", &scratch)?;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.jobs.max(1)).build()?;
+    let report = pool.install(|| fit::run(&plan, &FitOptions { profile: true }))?;
+    let _ = std::fs::remove_dir_all(&scratch);
+    let dir = opts.out_dir.join(&plan.name);
+    fit::write(&report, &dir)?;
+    crate::plot::fit::write_figures(&dir, true)?;
+    let gun: serde_json::Value = serde_json::from_str(MODEL_ERROR_GUN)?;
+    // The residuals' structure, from the table the fit wrote.
+    let res = crate::output::parquet::read(&dir.join("residuals.parquet"))?;
+    let names = crate::output::parquet::axis_column(&res, "dataset")?;
+    let normalised = crate::output::parquet::f64_column(&res, "normalised")?;
+    let mut out = String::new();
+    let _ = writeln!(out, "### When the model is not the trial's\n");
+    let _ = writeln!(
+        out,
+        "{}\n\nThe record (`studies/fits/trial_drift.csv`, `studies/fits/README.md` gives the command) follows a model the fit does not have, as a real trial does: its pressure is the charge's, not the quintic, the gas's momentum acts, and the angle sensor drifts. `backlash fit studies/fits/trial_model_error.json --profile`; tables in `{}/`.\n",
+        plan.resolved["description"].as_str().unwrap_or(""),
+        plan.name
+    );
+    let _ = writeln!(out, "![data, fitted model and residuals]({}/fit.svg)\n", plan.name);
+    let _ = writeln!(out, "| parameter | truth | estimate | SE | profile 95 % | (estimate − truth)/SE |");
+    let _ = writeln!(out, "|---|---|---|---|---|---|");
+    for p in report.params.iter().filter(|p| !p.param.starts_with("offset:")) {
+        let t = truth(&gun, &p.param).unwrap_or(f64::NAN);
+        let (lo, hi) = p.profile.unwrap_or((None, None));
+        let show = |x: Option<f64>| x.map_or("open".to_string(), |x| format!("{x:.4e}"));
+        let _ = writeln!(
+            out,
+            "| `{}` | {} | {:.4e} | {:.2e} | [{}, {}] | {:+.1} |",
+            p.param,
+            fit::fmt_num(t),
+            p.estimate,
+            p.se,
+            show(lo),
+            show(hi),
+            (p.estimate - t) / p.se
+        );
+    }
+    let mut lines = Vec::new();
+    for d in &report.datasets {
+        match d.scalar {
+            Some((model, value, sigma)) => lines.push(format!(
+                "`{}`: the model's {} is {} against the record's {} ± {} {}: no parameter of this fit moves it",
+                d.dataset,
+                d.quantity,
+                g4(model),
+                fit::fmt_num(value),
+                fit::fmt_num(sigma),
+                d.unit
+            )),
+            None => {
+                let r: Vec<f64> = (0..res.height())
+                    .filter(|&i| names[i].to_string().trim_matches('"') == d.dataset)
+                    .filter_map(|i| normalised[i])
+                    .collect();
+                lines.push(format!(
+                    "`{}`: RMS residual {} {} against σ {}, lag-1 autocorrelation of the normalised residuals {:.3} (noise gives about 0)",
+                    d.dataset,
+                    g4(d.rms),
+                    d.unit,
+                    fit::fmt_num(plan.datasets.iter().find_map(|x| match x {
+                        fit::plan::Dataset::Series(s) if s.name == d.dataset => s.sigma.first().copied(),
+                        _ => None,
+                    }).unwrap_or(f64::NAN)),
+                    fit::lag1_autocorrelation(&r)
+                ));
+            }
+        }
+    }
+    let worst = report
+        .params
+        .iter()
+        .filter(|p| !p.param.starts_with("offset:"))
+        .map(|p| ((p.estimate - truth(&gun, &p.param).unwrap_or(f64::NAN)) / p.se).abs())
+        .fold(0.0, f64::max);
+    let _ = writeln!(
+        out,
+        "\nReduced χ² {:.1} for {} degrees of freedom; {} of {} starts reached the optimum. {}.\n\nThe estimates are biased, up to {:.0} standard errors from the truth, although every start agrees and the profiles are as tight and as nearly linear as the clean fit's: agreement of the starts and narrow intervals say the optimum is well determined, not that the model is right. What says it is not: the reduced χ² far above 1, the residuals' structure (correlated from point to point, where noise would not be), and the radar's muzzle velocity, which none of the fitted parameters can move. The fit says so in its warnings:\n",
+        report.reduced_chi2,
+        report.dof,
+        report.at_best.len(),
+        report.starts.len(),
+        lines.join("; "),
+        worst
+    );
+    for w in &report.warnings {
+        let _ = writeln!(out, "- {w}");
+    }
+    let _ = writeln!(out);
+    Ok(out)
+}
+
+/// Four significant digits.
+fn g4(x: f64) -> String {
+    if x != 0.0 && (x.abs() < 1e-2 || x.abs() >= 1e5) {
+        format!("{x:.3e}")
+    } else {
+        format!("{x:.4}")
+    }
 }
 
 /// A fresh scratch folder for the fit's record.

@@ -202,5 +202,40 @@ pub fn optimum_section(opts: &Options) -> anyhow::Result<String> {
         }
         let _ = writeln!(out, "![convergence of every start]({}/optimize.svg)\n", plan.name);
     }
+    // The same problem with e free too, in a box holding e = 0 and d < 0:
+    // where the moment arms vanish the angle does too.
+    let mut v = base.clone();
+    if let Some(set) = v["set"].as_object_mut() {
+        set.remove("e");
+    }
+    let mut vars = serde_json::Map::new();
+    vars.insert("e".into(), serde_json::json!({ "bounds": [-0.05, 0.08] }));
+    if let Some(o) = base["variables"].as_object() {
+        vars.extend(o.clone());
+    }
+    v["variables"] = serde_json::Value::Object(vars);
+    v["name"] = serde_json::json!("optimize_layout_free_e");
+    v["method"]["landscape"] = serde_json::json!(0);
+    let plan =
+        OptimizePlan::from_text(&serde_json::to_string(&v)?, "studies/optimize_layout.json", Path::new("studies"))?;
+    let report = pool.install(|| optimize::run(&plan))?;
+    let dir = opts.out_dir.join(&plan.name);
+    optimize::write(&report, &plan, &dir)?;
+    crate::plot::optimize::write_figures(&dir)?;
+    let sig =
+        |x: f64| if x != 0.0 && (x.abs() < 1e-2 || x.abs() >= 1e5) { format!("{x:.4e}") } else { format!("{x:.5}") };
+    let values: Vec<String> = report.variables.iter().map(|(n, x)| format!("{n} = {}", sig(*x))).collect();
+    let _ = writeln!(out, "### With e free too (`bore_moment = \"gas_momentum\"`)\n");
+    let _ = writeln!(
+        out,
+        "The same problem with e a variable in [-0.05, 0.08] m, a box holding e = 0 and d < 0 (tables in `{}/`): the optimum, {}, worst |gamma_exit| {} mrad, {} is where the bore axis passes through the recoiling part's CG and the trunnion, so the bore force and the recoil have no arm: the answer every moment balance gives, and one a mount can seldom build. {} of {} starts reached it (within 1e-6 of its objective), {}: near zero the objective is a narrow valley (|gamma_exit| ≈ 0 along a line of (e, d)), and the starts end along it. With e given, as above, the trunnion's place is a well-posed choice.\n",
+        plan.name,
+        values.join(", "),
+        format_args!("{:.2e}", report.objective * 1e3),
+        if report.feasible { "feasible," } else { "not feasible," },
+        report.at_best.len(),
+        report.starts.len(),
+        if report.at_best.len() * 2 > report.starts.len() { "most of them" } else { "not most of them" }
+    );
     Ok(out)
 }
