@@ -220,28 +220,7 @@ pub fn firing_section(opts: &Options) -> anyhow::Result<String> {
         mrad_sig(ends.0),
         mrad_sig(ends.1)
     );
-    let _ = writeln!(out, "| | optimum | at the box's centre | limit | active |");
-    let _ = writeln!(out, "|---|---|---|---|---|");
-    let _ = writeln!(
-        out,
-        "| σ jump (objective) | {} mrad | {} mrad | | |",
-        mrad_sig(report.objective),
-        mrad_sig(report.at_start.1.objective)
-    );
-    for (k, c) in report.constraints.iter().enumerate() {
-        let unit = |v: f64| if c.metric.contains("gamma") { format!("{} mrad", mrad(v)) } else { format!("{v:.4}") };
-        let _ = writeln!(
-            out,
-            "| {} {} | {} | {} | {} {} | {} |",
-            c.agg,
-            c.metric,
-            unit(c.value),
-            unit(report.at_start.1.constraints[k]),
-            if c.kind == "le" { "≤" } else { "≥" },
-            unit(c.limit),
-            if c.active { "**yes**" } else { "no" }
-        );
-    }
+    out.push_str(&super::optimum::optimum_table(&report, "σ jump (objective)", |v| format!("{} mrad", mrad_sig(v))));
     let place: Vec<String> = oplan
         .variables
         .iter()

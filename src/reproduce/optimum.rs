@@ -28,6 +28,29 @@ fn shown(c: &optimize::ConstraintResult, v: f64) -> String {
     }
 }
 
+/// The optimum's table: the objective and every constraint at the optimum
+/// and at the box's centre, with its limit and whether it is active.
+pub(super) fn optimum_table(report: &optimize::OptimumReport, objective: &str, show: impl Fn(f64) -> String) -> String {
+    let mut out = String::new();
+    let _ = writeln!(out, "| | optimum | at the box's centre | limit | active |");
+    let _ = writeln!(out, "|---|---|---|---|---|");
+    let _ = writeln!(out, "| {objective} | {} | {} | | |", show(report.objective), show(report.at_start.1.objective));
+    for (k, c) in report.constraints.iter().enumerate() {
+        let _ = writeln!(
+            out,
+            "| {} {} | {} | {} | {} {} | {} |",
+            c.agg,
+            c.metric,
+            shown(c, c.value),
+            shown(c, report.at_start.1.constraints[k]),
+            if c.kind == "le" { "≤" } else { "≥" },
+            shown(c, c.limit),
+            if c.active { "**yes**" } else { "no" }
+        );
+    }
+    out
+}
+
 /// Runs the optimisation under each formulation into `opts.out_dir`, draws
 /// its figures and returns the section. The layouts study must have been run
 /// into `opts.out_dir/layouts` (its ranking by the muzzle angle is made here
@@ -105,27 +128,7 @@ pub fn optimum_section(opts: &Options) -> anyhow::Result<String> {
             report.starts.len(),
             report.evaluations
         );
-        let _ = writeln!(out, "| | optimum | at the box's centre | limit | active |");
-        let _ = writeln!(out, "|---|---|---|---|---|");
-        let _ = writeln!(
-            out,
-            "| worst \\|gamma_exit\\| (objective) | {} mrad | {} mrad | | |",
-            mrad(report.objective),
-            mrad(report.at_start.1.objective)
-        );
-        for (k, c) in report.constraints.iter().enumerate() {
-            let _ = writeln!(
-                out,
-                "| {} {} | {} | {} | {} {} | {} |",
-                c.agg,
-                c.metric,
-                shown(c, c.value),
-                shown(c, report.at_start.1.constraints[k]),
-                if c.kind == "le" { "≤" } else { "≥" },
-                shown(c, c.limit),
-                if c.active { "**yes**" } else { "no" }
-            );
-        }
+        out.push_str(&optimum_table(&report, "worst \\|gamma_exit\\| (objective)", |v| format!("{} mrad", mrad(v))));
         let at_bounds: Vec<String> = plan
             .variables
             .iter()
