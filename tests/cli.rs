@@ -287,6 +287,24 @@ fn first_user_slips_get_pointed_messages() {
     assert!(o.status.success());
     assert!(stderr(&o).contains("warning: `e` = 30 m is far outside what a gun has"), "{}", stderr(&o));
     assert!(stderr(&simulate(&["--json"])).is_empty(), "the paper's gun warns of nothing");
+    // A stiffness per degree (1.8e7 N·m/rad is 3.14e5 N·m/deg) is named.
+    let o = simulate(&["--set", "k=3.14e5", "--json"]);
+    assert!(o.status.success());
+    assert!(
+        stderr(&o).contains("warning: `k` = 3.14e5 N·m/rad is far outside what a gun has (1e6 to 1e9 N·m/rad)")
+            && stderr(&o).contains("if 3.14e5 is N·m/deg, it is 1.79909e7 N·m/rad"),
+        "{}",
+        stderr(&o)
+    );
+    // Milliseconds typed as seconds: the unit, not the pressure there.
+    let o = simulate(&["--set", "t_g=9"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("gun field `t_g`: t_g = 9 s is far outside what a gun has")
+            && stderr(&o).contains("9 ms is 0.009"),
+        "{}",
+        stderr(&o)
+    );
     let dir = tempfile::tempdir().unwrap();
     let study = dir.path().join("s.json");
     std::fs::write(&study, r#"{"name": "s", "grid": {"e": [0.03, 30]}, "simulation": {"t_end": 0.1}}"#).unwrap();

@@ -403,6 +403,17 @@ impl Gun {
         }
         let p_g = gun.pressure_at(gun.t_g);
         if !(p_g > 0.0) {
+            // An exit time far past any bore (9 typed for 9 ms) is the
+            // likely cause: say so before the pressure it gives.
+            if gun.t_g > 0.1 && !matches!(gun.pressure, Pressure::Charge(_)) {
+                return Err(field(
+                    "t_g",
+                    format!(
+                        "t_g = {} s is far outside what a gun has (1e-4 to 0.1 s): times are read in seconds, 9 ms is 0.009 (the pressure there, p(t_g) = {p_g:.3e} Pa, is no bore pressure)",
+                        gun.t_g
+                    ),
+                ));
+            }
             return Err(field(
                 "pressure",
                 format!(
@@ -537,7 +548,7 @@ pub fn resolve(file: Option<&Path>, sets: &[(String, String)]) -> Result<(Value,
 const PLAUSIBLE: [(&str, f64, f64, &str); 9] = [
     ("e", -1.0, 1.0, "offsets are read in metres: 30 mm is 0.03"),
     ("d", -2.0, 2.0, "offsets are read in metres: 30 mm is 0.03"),
-    ("k", 1e5, 1e10, "the gear stiffness is read in N·m/rad"),
+    ("k", 1e6, 1e9, "the gear stiffness is read in N·m/rad"),
     ("zeta", 0.0, 1.0, "the damping ratio is a fraction: 10 % is 0.1"),
     ("m", 0.01, 1000.0, "masses are read in kg"),
     ("M", 10.0, 1e6, "masses are read in kg"),
@@ -557,8 +568,14 @@ pub fn implausible(value: &Value) -> Vec<String> {
             let unit = field::unit(name);
             let unit = if unit.is_empty() { String::new() } else { format!(" {unit}") };
             (x < lo || x > hi).then(|| {
+                // A stiffness per degree is 180/π times too small per radian.
+                let slip = if name == "k" && x > 0.0 && x * 180.0 / std::f64::consts::PI >= lo && x < lo {
+                    format!(": if {} is N·m/deg, it is {:.5e} N·m/rad", show(x), x * 180.0 / std::f64::consts::PI)
+                } else {
+                    String::new()
+                };
                 format!(
-                    "`{name}` = {}{unit} is far outside what a gun has ({} to {}{unit}); {hint}",
+                    "`{name}` = {}{unit} is far outside what a gun has ({} to {}{unit}); {hint}{slip}",
                     show(x),
                     show(lo),
                     show(hi)
