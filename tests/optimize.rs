@@ -327,3 +327,32 @@ fn the_committed_schema_is_current() {
     let o = backlash().args(["schema", "--optimize", "--fit"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn a_variable_at_its_bound_is_flagged_with_a_warning() {
+    // γ at the muzzle grows with e under the gas momentum: the optimum
+    // takes e's lower bound; k, which hardly moves γ at the muzzle, is
+    // checked the other way against the rule itself.
+    let text = r#"{
+      "name": "edge",
+      "set": { "bore_moment": "gas_momentum" },
+      "variables": { "e": { "bounds": [0.02, 0.08] }, "k": { "bounds": [1.2e7, 3.0e7], "scale": "log" } },
+      "uncertain": { "grid": { "zeta": [0.05, 0.2] } },
+      "objective": { "metric": "gamma_exit", "agg": "worst" },
+      "method": { "starts": 2, "seed": 1, "max_evaluations": 400, "landscape": 0 }
+    }"#;
+    let dir = tempfile::tempdir().unwrap();
+    let (o, out) = optimize(dir.path(), "edge", text, &[]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let opt = json(&out.join("edge/optimum.json"));
+    let e = opt["variables"]["e"].as_f64().unwrap();
+    assert!((e - 0.02).abs() <= 1e-4 * 0.06, "e = {e}");
+    assert_eq!(opt["at_bound"]["e"], true, "{}", opt["at_bound"]);
+    assert!(stdout.contains("warning: e ended at a bound (0.02 in [0.02, 0.08])"), "{stdout}");
+    // k: flagged exactly when within 1e-4 of its log range of a bound.
+    let k = opt["variables"]["k"].as_f64().unwrap();
+    let w = (k.ln() - 1.2e7f64.ln()) / (3.0e7f64.ln() - 1.2e7f64.ln());
+    let near = !(1e-4..=1.0 - 1e-4).contains(&w);
+    assert_eq!(opt["at_bound"]["k"], near, "k = {k} at {w} of its range");
+    assert_eq!(stdout.contains("warning: k ended at a bound"), near, "{stdout}");
+}

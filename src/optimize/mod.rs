@@ -222,6 +222,9 @@ pub struct OptimumReport {
     pub name: String,
     pub title: Option<String>,
     pub variables: Vec<(String, f64)>,
+    /// Per variable: whether the optimum lies at one of its bounds (within
+    /// 1e-4 of its range on its scale), where the box may bind it.
+    pub at_bound: Vec<bool>,
     pub objective: f64,
     pub constraints: Vec<ConstraintResult>,
     pub feasible: bool,
@@ -370,6 +373,7 @@ pub fn run(plan: &OptimizePlan) -> anyhow::Result<OptimumReport> {
         name: plan.name.clone(),
         title: plan.title.clone(),
         variables: plan.variables.iter().zip(&x).map(|(v, &x)| (v.name.clone(), x)).collect(),
+        at_bound: plan.variables.iter().zip(&x).map(|(v, &x)| v.coord.at_bound(x)).collect(),
         objective: agg.objective,
         constraints,
         feasible,
@@ -464,6 +468,7 @@ impl OptimumReport {
             "title": self.title,
             "engine": {"name": "backlash", "version": env!("CARGO_PKG_VERSION")},
             "variables": self.variables.iter().map(|(n, v)| (n.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
+            "at_bound": self.variables.iter().zip(&self.at_bound).map(|((n, _), b)| (n.clone(), json!(b))).collect::<serde_json::Map<_, _>>(),
             "objective": num(self.objective),
             "constraints": self.constraints.iter().map(|c| json!({
                 "metric": c.metric, "agg": c.agg, "column": c.column, "value": num(c.value), "limit": c.limit,
@@ -548,6 +553,17 @@ impl OptimumReport {
             ]);
         }
         out.push_str(&crate::table::aligned(&rows));
+        for ((v, x), spec) in self.variables.iter().zip(&self.at_bound).zip(&plan.variables) {
+            if *x {
+                out.push_str(&format!(
+                    "warning: {} ended at a bound ({} in [{}, {}]): the box binds the optimum there, and a wider range may move it; widen the bound if it is not a physical limit\n",
+                    v.0,
+                    short(v.1),
+                    short(spec.coord.lo),
+                    short(spec.coord.hi)
+                ));
+            }
+        }
         let _ = (f, unit);
         out.push_str(&format!(
             "{} evaluations ({} distinct designs of {} cases, {} scanned), {} of {} starts reached the best; {} cases solved in {:.2} s of solving\n",
@@ -564,6 +580,28 @@ impl OptimumReport {
             out.push_str(&format!("warning: {} of the optimum's cases failed to solve\n", self.failed_cases));
         }
         out
+    }
+}
+
+/// Six significant digits, trailing zeros dropped (0.02, 3e7, 1.84511e7).
+fn short(x: f64) -> String {
+    if !x.is_finite() {
+        return format!("{x}");
+    }
+    let trim = |m: String| {
+        if m.contains('.') {
+            m.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            m
+        }
+    };
+    if x != 0.0 && (x.abs() >= 1e5 || x.abs() < 1e-3) {
+        let s = format!("{x:.5e}");
+        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+        format!("{}e{e}", trim(m.to_string()))
+    } else {
+        let digits = if x == 0.0 { 0 } else { (5 - x.abs().log10().floor() as i32).max(0) as usize };
+        trim(format!("{x:.digits$}"))
     }
 }
 
