@@ -314,7 +314,7 @@ impl Model {
     pub fn bore_pressure(&self, bore: Bore, t: f64) -> (f64, f64) {
         match (bore, &self.gun.pressure) {
             (Bore::Out, _) => (f64::NAN, f64::NAN),
-            (Bore::In, crate::gun::Pressure::Charge(c)) => (c.pressure(t), c.burnt(t).0),
+            (Bore::In, crate::gun::Pressure::Charge(c)) => c.pressure_and_burnt(t),
             (Bore::In, p) => (p.at(t), f64::NAN),
         }
     }

@@ -171,6 +171,11 @@ pub enum BallisticsError {
 #[derive(Debug, Clone)]
 struct Constants {
     n: usize,
+    /// The igniter gas mass ω_ig and the whole charge ω = ω_ig + Σ ω_i, kg.
+    omega_ig: f64,
+    omega: f64,
+    /// The bore force per unit mean pressure, (m + ω/2)·A/(φ·m), m².
+    force_per_p: f64,
     w0: f64,
     area: f64,
     phi_m: f64,
@@ -261,6 +266,10 @@ impl Constants {
         let unused = Powder { omega: 0.0, z_e: 1.0, ..powders::BUNDLED[0].powder };
         let mut c = Constants {
             n,
+            omega_ig,
+            omega,
+            // φ as the trajectory reports it, φ·m/m (the same bits).
+            force_per_p: (ch.m + 0.5 * omega) * ch.area / ((phi * ch.m / ch.m) * ch.m),
             w0: ch.chamber_volume,
             area: ch.area,
             phi_m: phi * ch.m,
@@ -568,8 +577,8 @@ impl Trajectory {
         let gas = c.gas(&last, &y);
         let traj = Trajectory {
             charge: charge.clone(),
-            omega_ig: charge_omega_ig(charge),
-            omega: charge_omega_ig(charge) + charge.powders.iter().map(|p| p.omega).sum::<f64>(),
+            omega_ig: c.omega_ig,
+            omega: c.omega,
             phi: c.phi_m / charge.m,
             t_ignition,
             t_exit: t,
@@ -692,23 +701,19 @@ impl Trajectory {
         self.c.gas(&stages, &y).p
     }
 
-    /// Travel s(t) (m) and velocity v(t) (m/s) of the projectile.
-    pub fn motion(&self, t: f64) -> (f64, f64) {
-        let (y, _) = self.state(t);
-        (y[S], y[V])
-    }
-
-    /// The powders' burnt share ψ(t), ω-weighted, and each powder's z(t).
-    pub fn burnt(&self, t: f64) -> (f64, Vec<f64>) {
+    /// The mean pressure p(t) (Pa) and the powders' burnt share ψ(t),
+    /// ω-weighted, from one evaluation of the state.
+    pub fn pressure_and_burnt(&self, t: f64) -> (f64, f64) {
         let (y, stages) = self.state(t);
         let gas = self.c.gas(&stages, &y);
-        (self.c.psi_share(&gas), (0..self.c.n).map(|i| y[Z + i]).collect())
+        (gas.p, self.c.psi_share(&gas))
     }
 
     /// The bore force on the recoiling part per unit mean pressure,
     /// (m + ω/2)·A/(φ·m), m²: F = (m + ω/2)·v̇ with φ·m·v̇ = A·p.
+    #[inline]
     pub fn force_per_pressure(&self) -> f64 {
-        (self.charge.m + 0.5 * self.omega) * self.charge.area / (self.phi * self.charge.m)
+        self.c.force_per_p
     }
 
     /// The mean pressure and the powders' burnt share at time `t` of the
@@ -721,17 +726,6 @@ impl Trajectory {
         let gas = self.c.gas(&p.stages, &p.dense.eval(t));
         Some((gas.p, self.c.psi_share(&gas)))
     }
-
-    /// The number of accepted steps of the motion (for benchmarks).
-    pub fn pieces(&self) -> usize {
-        self.pieces.len()
-    }
-}
-
-/// The igniter gas mass ω_ig = p_ig/f_ig · free0 / (1 + b_ig·p_ig/f_ig), kg.
-pub fn charge_omega_ig(ch: &Charge) -> f64 {
-    let ig = &ch.igniter;
-    ig.pressure / ig.f * ch.free_volume() / (1.0 + ig.b * ig.pressure / ig.f)
 }
 
 /// The pressure at a constant-volume state (the projectile at rest) with

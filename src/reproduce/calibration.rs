@@ -31,17 +31,8 @@ fn truth(gun: &serde_json::Value, param: &str) -> Option<f64> {
 /// Runs the fit into `opts.out_dir/<name>/` (with profiles), draws its
 /// figures and returns the section.
 pub fn calibration_section(opts: &Options) -> anyhow::Result<String> {
-    // The fit's record beside its file, as in `studies/fits/`.
-    let scratch = tempfile_dir()?;
-    std::fs::write(scratch.join("trial3.csv"), TRIAL_CSV)?;
-    let plan = FitPlan::from_text(TRIAL_FIT, "studies/fits/trial_3.json", &scratch)?;
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.jobs.max(1)).build()?;
-    let report = pool.install(|| fit::run(&plan, &FitOptions { profile: true }))?;
-    let _ = std::fs::remove_dir_all(&scratch);
+    let (plan, report) = run_fit(opts, TRIAL_FIT, "studies/fits/trial_3.json", ("trial3.csv", TRIAL_CSV))?;
     anyhow::ensure!(report.ok(), "the committed fit did not converge cleanly:\n{}", report.text());
-    let dir = opts.out_dir.join(&plan.name);
-    fit::write(&report, &dir)?;
-    crate::plot::fit::write_figures(&dir, true)?;
     let gun: serde_json::Value = serde_json::from_str(TRIAL_GUN)?;
 
     let mut out = String::new();
@@ -124,15 +115,9 @@ pub fn calibration_section(opts: &Options) -> anyhow::Result<String> {
 /// reduced χ², the residuals and the warnings. The clean fit above is the
 /// method's check; this one is what a real trial looks like to it.
 fn model_error_section(opts: &Options) -> anyhow::Result<String> {
-    let scratch = tempfile_dir()?;
-    std::fs::write(scratch.join("trial_drift.csv"), MODEL_ERROR_CSV)?;
-    let plan = FitPlan::from_text(MODEL_ERROR_FIT, "studies/fits/trial_model_error.json", &scratch)?;
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.jobs.max(1)).build()?;
-    let report = pool.install(|| fit::run(&plan, &FitOptions { profile: true }))?;
-    let _ = std::fs::remove_dir_all(&scratch);
+    let (plan, report) =
+        run_fit(opts, MODEL_ERROR_FIT, "studies/fits/trial_model_error.json", ("trial_drift.csv", MODEL_ERROR_CSV))?;
     let dir = opts.out_dir.join(&plan.name);
-    fit::write(&report, &dir)?;
-    crate::plot::fit::write_figures(&dir, true)?;
     let gun: serde_json::Value = serde_json::from_str(MODEL_ERROR_GUN)?;
     // The residuals' structure, from the table the fit wrote.
     let res = crate::output::parquet::read(&dir.join("residuals.parquet"))?;
@@ -217,6 +202,27 @@ fn model_error_section(opts: &Options) -> anyhow::Result<String> {
     }
     let _ = writeln!(out);
     Ok(out)
+}
+
+/// Runs a committed fit (its `text`, named `file`, with its record
+/// `(name, contents)` laid beside it as in `studies/fits/`) with profiles
+/// into `opts.out_dir/<name>/`, and draws its figures.
+fn run_fit(
+    opts: &Options,
+    text: &str,
+    file: &str,
+    (csv, contents): (&str, &str),
+) -> anyhow::Result<(FitPlan, fit::FitReport)> {
+    let scratch = tempfile_dir()?;
+    std::fs::write(scratch.join(csv), contents)?;
+    let plan = FitPlan::from_text(text, file, &scratch)?;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.jobs.max(1)).build()?;
+    let report = pool.install(|| fit::run(&plan, &FitOptions { profile: true }))?;
+    let _ = std::fs::remove_dir_all(&scratch);
+    let dir = opts.out_dir.join(&plan.name);
+    fit::write(&report, &dir)?;
+    crate::plot::fit::write_figures(&dir, true)?;
+    Ok((plan, report))
 }
 
 /// Four significant digits.
