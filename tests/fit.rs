@@ -651,3 +651,153 @@ fn a_study_over_measured_tables_read_from_csv_batches_its_cases_and_agrees_with_
         );
     }
 }
+
+/// χ² of γ data `(t, y)` with σ against the gun `TRUTH` with `zeta` and
+/// `k` put in, computed here from `simulate` (not the fit's residuals).
+fn chi2_gamma(t: &[f64], y: &[f64], sigma: f64, zeta: f64, k: f64) -> f64 {
+    let g = gun(&format!(r#"{{"k": {k:e}, "zeta": {zeta:e}, "bore_moment": "gas_momentum", "recoil": {{"K_b": 2600}}}}"#));
+    let m = &exact(&g, t, &[Quantity::Gamma])[0];
+    m.iter().zip(y).map(|(m, y)| ((m - y) / sigma).powi(2)).sum()
+}
+
+/// min over k of χ²(ζ, k) by golden-section search in ln k on a bracket
+/// about the truth where χ²(k) has one minimum.
+fn profiled_over_k(t: &[f64], y: &[f64], sigma: f64, zeta: f64) -> f64 {
+    let f = |lk: f64| chi2_gamma(t, y, sigma, zeta, lk.exp());
+    let r = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut a, mut b) = (2.1e7f64.ln(), 2.5e7f64.ln());
+    let (mut c, mut d) = (b - r * (b - a), a + r * (b - a));
+    let (mut fc, mut fd) = (f(c), f(d));
+    while b - a > 1e-11 {
+        if fc < fd {
+            (b, d, fd) = (d, c, fc);
+            c = b - r * (b - a);
+            fc = f(c);
+        } else {
+            (a, c, fc) = (c, d, fd);
+            d = a + r * (b - a);
+            fd = f(d);
+        }
+    }
+    fc.min(fd)
+}
+
+/// Where the brute profile min_k χ²(ζ, k) − `chi2_min` crosses
+/// `threshold` between `inside` (below) and `outside` (above), by bisection.
+fn brute_end(t: &[f64], y: &[f64], sigma: f64, chi2_min: f64, threshold: f64, inside: f64, outside: f64) -> f64 {
+    let rise = |z: f64| profiled_over_k(t, y, sigma, z) - chi2_min - threshold;
+    assert!(rise(inside) < 0.0 && rise(outside) > 0.0, "the bracket [{inside}, {outside}] does not hold the end");
+    let (mut a, mut b) = (inside, outside);
+    for _ in 0..40 {
+        let m = 0.5 * (a + b);
+        if rise(m) < 0.0 {
+            a = m
+        } else {
+            b = m
+        }
+    }
+    0.5 * (a + b)
+}
+
+#[test]
+fn a_well_posed_profile_equals_a_brute_chi2_scan_with_and_without_absolute_sigma() {
+    let dir = tempfile::tempdir().unwrap();
+    trial(dir.path(), 2000, 1.0, 11);
+    let csv = std::fs::read_to_string(dir.path().join("trial.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = csv.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let t: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+    let y: Vec<f64> = rows.iter().map(|r| r[1]).collect();
+    let sigma = 2e-5;
+    for absolute in [true, false] {
+        let text = format!(
+            r#"{{"name": "w", "set": {{"bore_moment": "gas_momentum", "recoil.K_b": 2600}},
+            "params": {{"zeta": {{"initial": 0.12, "bounds": [0.01, 0.5]}},
+                        "k": {{"initial": 2.2e7, "bounds": [1e7, 4e7], "scale": "log"}}}},
+            "data": [{{"csv": "trial.csv", "t": "t", "column": "gamma", "quantity": "gamma", "sigma": {sigma}}}],
+            "absolute_sigma": {absolute}, "multistart": 1}}"#
+        );
+        std::fs::write(dir.path().join("w.json"), text).unwrap();
+        let plan = FitPlan::from_file(&dir.path().join("w.json")).unwrap();
+        let r = fit::run(&plan, &FitOptions { profile: true }).unwrap();
+        assert!(r.ok(), "{}", r.text());
+        let zeta = &r.params[0];
+        let (lo, hi) = zeta.profile.unwrap();
+        let (lo, hi) = (lo.expect("closed below"), hi.expect("closed above"));
+        // The brute scan's own minimum and threshold.
+        let chi2_min = r.chi2.min(profiled_over_k(&t, &y, sigma, zeta.estimate));
+        let dof = (t.len() - 2) as f64;
+        let threshold = if absolute { 3.841458820694124 } else { 3.841458820694124 * chi2_min / dof };
+        assert!((r.profiles[0].threshold - threshold).abs() <= 1e-9 * threshold, "{} against {threshold}", r.profiles[0].threshold);
+        let b_lo = brute_end(&t, &y, sigma, chi2_min, threshold, zeta.estimate, zeta.estimate - 4.0 * zeta.se);
+        let b_hi = brute_end(&t, &y, sigma, chi2_min, threshold, zeta.estimate, zeta.estimate + 4.0 * zeta.se);
+        let half = 0.5 * (b_hi - b_lo);
+        println!("absolute_sigma {absolute}: profile [{lo}, {hi}], brute [{b_lo}, {b_hi}]");
+        assert!((lo - b_lo).abs() <= 2e-4 * half, "absolute_sigma {absolute}: lower end {lo} against {b_lo}");
+        assert!((hi - b_hi).abs() <= 2e-4 * half, "absolute_sigma {absolute}: upper end {hi} against {b_hi}");
+    }
+}
+
+#[test]
+fn the_profile_of_a_preload_fitted_beside_the_friction_on_the_stroke_is_open_and_the_fit_exits_3() {
+    let dir = tempfile::tempdir().unwrap();
+    trial(dir.path(), 500, 1.0, 7);
+    let text = r#"{
+      "name": "u",
+      "set": {"bore_moment": "gas_momentum", "k": 2.3e7, "zeta": 0.14, "recoil.K_b": 2600},
+      "params": {
+        "recoil.F_f0": {"initial": 18000, "bounds": [5000, 40000]},
+        "recoil.F_T": {"initial": 4000, "bounds": [500, 10000]}
+      },
+      "data": [{"csv": "trial.csv", "t": "t", "column": "X", "quantity": "X", "sigma": 1e-3, "window": [0, 0.15]}],
+      "multistart": 1
+    }"#;
+    std::fs::write(dir.path().join("u.json"), text).unwrap();
+    let out = backlash()
+        .arg("fit")
+        .arg(dir.path().join("u.json"))
+        .arg("-o")
+        .arg(dir.path())
+        .args(["--profile", "--jobs", "2"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(3), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("u/fit.json")).unwrap()).unwrap();
+    for (i, name) in ["recoil.F_f0", "recoil.F_T"].iter().enumerate() {
+        let p = &report["params"][i];
+        assert_eq!(p["param"], *name);
+        assert!(p["profile_lo"].is_null() && p["profile_hi"].is_null(), "{name}: {p}");
+        assert_eq!(p["se_valid"], false, "{name}");
+        assert_eq!(p["determined"], false, "{name}");
+        assert!(stdout.contains(&format!("{name} is not determined by these data")), "{stdout}");
+        // F_f0's box is wider than the sum leaves room for: its profile rises
+        // where F_T reaches a bound. F_T's box lies inside: flat to its own.
+        let prof = &report["profiles"][i];
+        let why = if i == 0 { "other_at_bound" } else { "bound" };
+        assert_eq!(prof["lo_open"], why, "{name}: {prof}");
+        assert_eq!(prof["hi_open"], why, "{name}: {prof}");
+    }
+    assert!(stdout.contains("[open, open]"), "{stdout}");
+    for f in ["fitted_gun.json", "residuals.parquet", "fit.svg", "profiles.svg"] {
+        assert!(dir.path().join("u").join(f).exists(), "{f}");
+    }
+    // The brute check of flatness: F_f0 at 16 000 with the friction making
+    // up the sum fits as well as the optimum, within the threshold.
+    let csv = std::fs::read_to_string(dir.path().join("trial.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = csv.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let (t, x): (Vec<f64>, Vec<f64>) = rows.iter().filter(|r| r[0] <= 0.15).map(|r| (r[0], r[2])).unzip();
+    let sum = report["params"][0]["estimate"].as_f64().unwrap() + report["params"][1]["estimate"].as_f64().unwrap();
+    let chi2 = |f_f0: f64| {
+        let g = gun(&format!(
+            r#"{{"k": 2.3e7, "zeta": 0.14, "bore_moment": "gas_momentum", "recoil": {{"K_b": 2600, "F_f0": {f_f0}, "F_T": {}}}}}"#,
+            sum - f_f0
+        ));
+        let m = &exact(&g, &t, &[Quantity::X])[0];
+        m.iter().zip(&x).map(|(m, x)| ((m - x) / 1e-3).powi(2)).sum::<f64>()
+    };
+    let best = report["chi2"].as_f64().unwrap();
+    for f_f0 in [14000.0, 16000.0, 20000.0, 22000.0] {
+        assert!((chi2(f_f0) - best).abs() < 0.1 * report["profiles"][0]["threshold"].as_f64().unwrap(), "F_f0 {f_f0}");
+    }
+}

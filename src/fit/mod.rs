@@ -25,7 +25,7 @@ use statrs::distribution::{ChiSquared, ContinuousCDF, StudentsT};
 use crate::output::parquet::{TableWriter, META_TABLE, META_VERSION};
 use crate::output::write_atomic;
 use crate::reductions::{simulate, Reductions};
-use crate::search::least_squares::{self, Options, Outcome, Residuals, Uncertainty};
+use crate::search::least_squares::{self, Open, Options, Outcome, Residuals, Uncertainty};
 use crate::series::{Probe, Quantity};
 use plan::{Dataset, FitPlan, Target};
 
@@ -132,6 +132,9 @@ pub struct ParamResult {
     pub se: f64,
     pub ci: (f64, f64),
     pub at_bound: bool,
+    /// Whether the data determine it: not in a near-null direction of the
+    /// Jacobian, and (with `--profile`) its profile closed on a side.
+    pub determined: bool,
     /// Whether the SE and the interval mean anything: the parameter is
     /// identified, off its bounds, and the fit has degrees of freedom.
     pub se_valid: bool,
@@ -259,7 +262,8 @@ pub fn run(plan: &FitPlan, opts: &FitOptions) -> anyhow::Result<FitReport> {
             ));
         }
         let se = u.se[j];
-        let se_valid = se.is_finite() && !at_bound && !unidentified.contains(&j) && (u.dof > 0 || plan.absolute_sigma);
+        let determined = !unidentified.contains(&j);
+        let se_valid = se.is_finite() && !at_bound && determined && (u.dof > 0 || plan.absolute_sigma);
         params.push(ParamResult {
             param: p.name.clone(),
             unit: p.unit.clone(),
@@ -270,6 +274,7 @@ pub fn run(plan: &FitPlan, opts: &FitOptions) -> anyhow::Result<FitReport> {
             ci: (x[j] - t975 * se, x[j] + t975 * se),
             at_bound,
             se_valid,
+            determined,
             profile: None,
         });
     }
@@ -314,11 +319,37 @@ pub fn run(plan: &FitPlan, opts: &FitOptions) -> anyhow::Result<FitReport> {
                 } else {
                     c.typical
                 };
-                least_squares::profile(&model, &coords, &best_outcome, j, step, threshold, 24, &lm)
+                least_squares::profile(&model, &coords, &best_outcome, j, step, threshold, 40, &lm)
             })
             .collect();
         for (p, prof) in params.iter_mut().zip(&profiles) {
             p.profile = Some((prof.lo, prof.hi));
+            let why = |open: Option<Open>| match open {
+                Some(Open::OtherAtBound(i)) => {
+                    format!("rises only where {} reaches its bound", plan.params[i].name)
+                }
+                Some(Open::Bound) => "stays below it up to its bound".into(),
+                Some(Open::Points) => "stays below it over every point profiled".into(),
+                Some(Open::Failed) => "could not be re-fitted".into(),
+                None => String::new(),
+            };
+            if prof.flat() {
+                p.se_valid = false;
+                p.determined = false;
+                let (lo, hi) = (why(prof.lo_open), why(prof.hi_open));
+                let sides = if lo == hi { format!("on both sides {lo}") } else { format!("below {lo} and above {hi}") };
+                warnings.push(format!(
+                    "{} is not determined by these data: its profile's Δχ² does not reach {} on either side ({sides}); its interval and standard error are not valid — fix it or add the data that determine it",
+                    p.param,
+                    fmt_num(prof.threshold)
+                ));
+            } else if let Some(open) = [prof.lo_open, prof.hi_open].into_iter().flatten().find(|o| matches!(o, Open::OtherAtBound(_))) {
+                let Open::OtherAtBound(i) = open else { continue };
+                warnings.push(format!(
+                    "the profile of {} is open on one side: its Δχ² rises there only where {} reaches its bound",
+                    p.param, plan.params[i].name
+                ));
+            }
         }
     }
 
@@ -414,6 +445,16 @@ pub fn run(plan: &FitPlan, opts: &FitOptions) -> anyhow::Result<FitReport> {
     })
 }
 
+/// Why a profile's side is open, in `fit.json`.
+fn open_name(o: Open) -> &'static str {
+    match o {
+        Open::Bound => "bound",
+        Open::OtherAtBound(_) => "other_at_bound",
+        Open::Points => "points",
+        Open::Failed => "failed",
+    }
+}
+
 fn join_and(names: &[&str]) -> String {
     match names {
         [] => String::new(),
@@ -453,9 +494,10 @@ pub fn lag1_autocorrelation(r: &[f64]) -> f64 {
 }
 
 impl FitReport {
-    /// The exit status: a usable optimum (converged, nothing at a bound).
+    /// The exit status: a usable optimum (converged, nothing at a bound,
+    /// every parameter determined by the data).
     pub fn ok(&self) -> bool {
-        self.converged && !self.params.iter().any(|p| p.at_bound)
+        self.converged && !self.params.iter().any(|p| p.at_bound || !p.determined)
     }
 
     /// `fit.json`: the resolved fit file and everything printed.
@@ -476,6 +518,7 @@ impl FitReport {
                 "ci_hi": num(p.ci.1),
                 "at_bound": p.at_bound,
                 "se_valid": p.se_valid,
+                "determined": p.determined,
                 "initial": p.initial,
                 "bounds": [num(p.bounds.0), num(p.bounds.1)],
                 "profile_lo": p.profile.map(|(lo, _)| lo.map_or(Value::Null, num)),
@@ -520,6 +563,8 @@ impl FitReport {
                     "threshold": num(p.threshold),
                     "ci_lo": p.lo.map_or(Value::Null, num),
                     "ci_hi": p.hi.map_or(Value::Null, num),
+                    "lo_open": p.lo_open.map(open_name),
+                    "hi_open": p.hi_open.map(open_name),
                     "points": p.points.iter().map(|(v, c)| json!([num(*v), num(*c)])).collect::<Vec<_>>(),
                 })).collect())
             },

@@ -466,6 +466,20 @@ fn dropped_in(s: &[f64], kept: usize, norms: &[f64]) -> usize {
     (s.len() - kept).saturating_sub(zero_columns)
 }
 
+/// Why a profile's side ended without an interval end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Open {
+    /// The parameter's bound was reached below the threshold.
+    Bound,
+    /// The threshold was reached only where another parameter (its index)
+    /// was at its bound: the rise is the bound's, not the data's.
+    OtherAtBound(usize),
+    /// The points allowed ran out below the threshold.
+    Points,
+    /// A re-fit could not be evaluated.
+    Failed,
+}
+
 /// A profile of χ² along one parameter, the others re-fitted at each point.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Profile {
@@ -476,19 +490,43 @@ pub struct Profile {
     /// Δχ² that bounds the interval.
     pub threshold: f64,
     /// Where the profile's Δχ² first reaches the threshold below and above
-    /// the optimum (`None`: not before the bound, or a re-fit failed).
+    /// the optimum (`None`: the side is open, `lo_open`/`hi_open` say why).
     pub lo: Option<f64>,
     pub hi: Option<f64>,
+    pub lo_open: Option<Open>,
+    pub hi_open: Option<Open>,
     /// Model evaluations the re-fits made.
     pub evaluations: usize,
 }
 
-/// Profiles parameter `j` about the optimum `best`: steps of `step` (in
-/// the parameter's units) outwards on each side until Δχ² passes twice
-/// `threshold`, a bound is reached or `max_points` were taken; each point
-/// re-fits the others from the point before (continuation). The interval's
-/// ends are located by linear interpolation of Δχ² between the two points
-/// that bracket the threshold.
+impl Profile {
+    /// Neither side reaches the threshold: the data do not determine the
+    /// parameter (its χ² is flat, or rises only at bounds).
+    pub fn flat(&self) -> bool {
+        self.lo.is_none() && self.hi.is_none()
+    }
+}
+
+/// Largest rise of Δχ² from one profile point to the next, as a share of
+/// the threshold, before the step is shortened and the point taken again.
+const MAX_RISE: f64 = 0.25;
+/// Below this rise (share of the threshold) the next step doubles.
+const SMALL_RISE: f64 = 0.05;
+/// Re-fits allowed per side to locate the crossing once it is bracketed.
+const CROSSING_FITS: usize = 12;
+
+/// Profiles parameter `j` about the optimum `best` on each side, outwards
+/// from it, each point re-fitting the others from the point before
+/// (continuation). The step adapts to the curvature met: it starts at
+/// `step` (in the parameter's units), is shortened and the point taken again
+/// while Δχ² rises by more than a quarter of `threshold` in one step, and
+/// doubles while it rises by less than 5 %; so a flat direction is crossed
+/// in a few points and a steep one is resolved. A side ends when Δχ² passes
+/// twice `threshold` (for the figure), at the bound, after `max_points`, or
+/// when a re-fit fails. Where Δχ² first reaches the threshold, the end is
+/// located on the re-fitted profile itself (regula falsi, Illinois, to
+/// 0.1 % of the threshold); if another parameter sits at its bound there,
+/// the rise is that bound's and the side is reported open.
 #[allow(clippy::too_many_arguments)]
 pub fn profile(
     res: &dyn Residuals,
@@ -501,45 +539,101 @@ pub fn profile(
     opts: &Options,
 ) -> Profile {
     let c = coords[j];
-    let side = |dir: f64| -> (Vec<(f64, f64)>, Option<f64>, usize) {
+    let x_best = best.x[j];
+    let span = if c.is_bounded() { c.hi - c.lo } else { f64::INFINITY };
+    let h_min = 1e-9 * x_best.abs().max(c.typical).max(f64::MIN_POSITIVE);
+    let refit = |v: f64, from: &[f64], evaluations: &mut usize| -> Option<(f64, Vec<f64>)> {
+        let mut fixed = vec![None; coords.len()];
+        fixed[j] = Some(v);
+        let o = minimize(res, coords, from, &fixed, opts);
+        *evaluations += o.evaluations;
+        o.chi2.is_finite().then(|| ((o.chi2 - best.chi2).max(0.0), o.x))
+    };
+    let others_at_bound = |x: &[f64]| (0..coords.len()).find(|&i| i != j && coords[i].at_bound(x[i]));
+    let side = |dir: f64| -> (Vec<(f64, f64)>, Option<f64>, Option<Open>, usize) {
         let mut pts = Vec::new();
-        let mut crossing = None;
-        let mut x = best.x.clone();
         let mut evaluations = 0;
-        let (mut prev_v, mut prev_d) = (best.x[j], 0.0);
-        for k in 1..=max_points {
-            let v = (best.x[j] + dir * step * k as f64).clamp(c.lo, c.hi);
-            if v == prev_v {
+        let mut x = best.x.clone();
+        let (mut v0, mut d0) = (x_best, 0.0);
+        let mut h = step.abs().min(0.05 * span).max(h_min);
+        let mut open = Some(Open::Points);
+        let mut crossing = None;
+        let mut fits = 0;
+        while pts.len() < max_points && fits < 4 * max_points {
+            let v = (v0 + dir * h).clamp(c.lo, c.hi);
+            if v == v0 {
+                open = Some(Open::Bound);
                 break;
             }
-            let mut fixed = vec![None; coords.len()];
-            fixed[j] = Some(v);
-            let o = minimize(res, coords, &x, &fixed, opts);
-            evaluations += o.evaluations;
-            if !o.chi2.is_finite() {
+            fits += 1;
+            let Some((d, xv)) = refit(v, &x, &mut evaluations) else {
+                open = Some(Open::Failed);
                 break;
+            };
+            let rise = d - d0;
+            if crossing.is_none() && rise > MAX_RISE * threshold && (v - v0).abs() > h_min {
+                h = (v - v0).abs() * (MAX_RISE * threshold / rise).sqrt().clamp(0.1, 0.7);
+                continue;
             }
-            let d = (o.chi2 - best.chi2).max(0.0);
-            pts.push((v, o.chi2));
+            pts.push((v, best.chi2 + d));
             if crossing.is_none() && d >= threshold {
-                crossing = Some(prev_v + (threshold - prev_d) / (d - prev_d) * (v - prev_v));
+                // Bracketed in (v0, v]: locate Δχ² = threshold on the profile.
+                let (mut a, mut fa, mut xa) = (v0, d0 - threshold, x.clone());
+                let (mut b, mut fb, mut xb) = (v, d - threshold, xv.clone());
+                let mut side_kept = 0i8;
+                for _ in 0..CROSSING_FITS {
+                    if fb.abs() <= 1e-3 * threshold || (b - a).abs() <= h_min {
+                        break;
+                    }
+                    let m = b - fb * (b - a) / (fb - fa);
+                    let Some((dm, xm)) = refit(m, &xa, &mut evaluations) else { break };
+                    pts.push((m, best.chi2 + dm));
+                    let fm = dm - threshold;
+                    if fm >= 0.0 {
+                        (b, fb, xb) = (m, fm, xm);
+                        if side_kept == -1 {
+                            fa *= 0.5;
+                        }
+                        side_kept = -1;
+                    } else {
+                        (a, fa, xa) = (m, fm, xm);
+                        if side_kept == 1 {
+                            fb *= 0.5;
+                        }
+                        side_kept = 1;
+                    }
+                }
+                let (end, x_end) = if fa.abs() < fb.abs() { (a, &xa) } else { (b, &xb) };
+                match others_at_bound(x_end) {
+                    Some(i) => {
+                        open = Some(Open::OtherAtBound(i));
+                        break;
+                    }
+                    None => {
+                        crossing = Some(end);
+                        open = None;
+                    }
+                }
             }
             // On to twice the threshold, for the figure.
             if d >= 2.0 * threshold {
                 break;
             }
-            x = o.x;
-            prev_v = v;
-            prev_d = d;
+            if rise < SMALL_RISE * threshold {
+                h *= 2.0;
+            }
+            x = xv;
+            v0 = v;
+            d0 = d;
         }
-        (pts, crossing, evaluations)
+        (pts, crossing, open, evaluations)
     };
-    let ((mut below, lo, e1), (above, hi, e2)) = rayon::join(|| side(-1.0), || side(1.0));
-    below.reverse();
+    let ((below, lo, lo_open, e1), (above, hi, hi_open, e2)) = rayon::join(|| side(-1.0), || side(1.0));
     let mut points = below;
-    points.push((best.x[j], best.chi2));
+    points.push((x_best, best.chi2));
     points.extend(above);
-    Profile { param: j, points, threshold, lo, hi, evaluations: e1 + e2 }
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Profile { param: j, points, threshold, lo, hi, lo_open, hi_open, evaluations: e1 + e2 }
 }
 
 #[cfg(test)]
@@ -651,13 +745,43 @@ mod tests {
         let o = minimize(&res, &coords, &[0.0, 0.0], &[None, None], &Options::default());
         let r0 = res(&o.x).unwrap();
         let u = uncertainty(&jacobian(&res, &coords, &o.x, &r0, 1e-4).unwrap(), o.chi2, true);
-        let threshold = 3.841458820694124;
-        let p = profile(&res, &coords, &o, 1, u.se[1] / 4.0, threshold, 40, &Options::default());
+        let threshold: f64 = 3.841458820694124;
         let half = threshold.sqrt() * u.se[1];
-        let (lo, hi) = (p.lo.unwrap(), p.hi.unwrap());
-        // Linear interpolation of an exact parabola between points SE/4 apart.
-        assert!((lo - (o.x[1] - half)).abs() < 0.02 * u.se[1], "{lo} against {}", o.x[1] - half);
-        assert!((hi - (o.x[1] + half)).abs() < 0.02 * u.se[1], "{hi} against {}", o.x[1] + half);
+        // From a step 100× too long and 1000× too short alike, the ends are
+        // located on the profile, to the crossing's tolerance.
+        for step in [u.se[1] / 4.0, 100.0 * u.se[1], 1e-3 * u.se[1]] {
+            let p = profile(&res, &coords, &o, 1, step, threshold, 40, &Options::default());
+            let (lo, hi) = (p.lo.unwrap(), p.hi.unwrap());
+            assert!((lo - (o.x[1] - half)).abs() < 1e-3 * u.se[1], "step {step}: {lo} against {}", o.x[1] - half);
+            assert!((hi - (o.x[1] + half)).abs() < 1e-3 * u.se[1], "step {step}: {hi} against {}", o.x[1] + half);
+            assert!(p.points.windows(2).all(|w| w[0].0 <= w[1].0));
+            assert!(p.points.len() < 60, "step {step}: {} points", p.points.len());
+        }
+    }
+
+    #[test]
+    fn a_parameter_that_enters_only_in_a_sum_has_an_open_profile_on_both_sides() {
+        // y = (a + b)·t: a alone is not determined; its profile is flat
+        // until b reaches a bound, and that rise is b's bound, not data.
+        let (t, y, sigma) = linear();
+        let res = |x: &[f64]| -> Result<Vec<f64>, String> {
+            Ok(t.iter().zip(&y).map(|(t, y)| (1.5 + (x[0] + x[1]) * t - y) / sigma).collect())
+        };
+        let coords = [Coord::bounded(-10.0, 10.0, Scale::Linear), Coord::bounded(-2.0, 2.0, Scale::Linear)];
+        let o = minimize(&res, &coords, &[0.3, 0.3], &[None, None], &Options::default());
+        let p = profile(&res, &coords, &o, 0, 1e-6, 3.84, 40, &Options::default());
+        assert!(p.flat(), "{p:?}");
+        assert_eq!(p.lo_open, Some(Open::OtherAtBound(1)), "{p:?}");
+        assert_eq!(p.hi_open, Some(Open::OtherAtBound(1)), "{p:?}");
+        // b's box [-2, 2] holds a + b = 0.7 for a in [-1.3, 2.7]: the profile
+        // crossed that flat stretch.
+        assert!(p.points.first().unwrap().0 < -1.3 && p.points.last().unwrap().0 > 2.7, "{:?}", p.points);
+        // With b fixed, a's profile is determined and closed.
+        let coords1 = [coords[0]];
+        let res1 = |x: &[f64]| res(&[x[0], 0.2]);
+        let o1 = minimize(&res1, &coords1, &[0.0], &[None], &Options::default());
+        let p1 = profile(&res1, &coords1, &o1, 0, 1e-6, 3.84, 40, &Options::default());
+        assert!(p1.lo.is_some() && p1.hi.is_some(), "{p1:?}");
         assert!(p.points.windows(2).all(|w| w[0].0 < w[1].0));
     }
 }
