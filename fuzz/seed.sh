@@ -82,3 +82,8 @@ put parquet "$tmp/out/r/shards/0-of-1/cases.parquet"
 for t in study gun sample csv readback parquet; do
     echo "$t: $(ls "$corpus/$t" | wc -l) seeds"
 done
+
+# The regression corpora: crashers found before and the hand-written seeds.
+for t in study gun sample csv readback parquet; do
+    for f in tests/data/fuzz/$t/*; do [ -f "$f" ] && put "$t" "$f"; done
+done

@@ -239,6 +239,8 @@ fn the_preload_and_the_friction_enter_the_recoil_stroke_only_as_their_sum() {
     assert!(w.contains("recoil.F_f0 and recoil.F_T enter these data only together"), "{}", r.text());
     assert!(r.params.iter().all(|p| !p.se_valid), "{}", r.text());
     assert!(r.condition_number > 1e8, "{}", r.condition_number);
+    // An arbitrary split is not a usable optimum: the command exits 3.
+    assert!(!r.ok() && r.params.iter().all(|p| !p.determined), "{}", r.text());
     // Their sum is pinned down: the fit found the valley.
     let sum: f64 = r.params.iter().map(|p| p.estimate).sum();
     assert!((sum - 23000.0).abs() < 300.0, "F_f0 + F_T = {sum}");
@@ -249,6 +251,7 @@ fn the_preload_and_the_friction_enter_the_recoil_stroke_only_as_their_sum() {
     let r = fit::run(&plan, &FitOptions::default()).unwrap();
     assert!(r.warnings.iter().all(|w| !w.contains("only together")), "{}", r.text());
     assert!(r.params.iter().all(|p| p.se_valid), "{}", r.text());
+    assert!(r.ok(), "{}", r.text());
 }
 
 /// k alone, from far below the truth, on a lightly damped gun (ζ = 0.03)
