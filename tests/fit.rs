@@ -193,28 +193,15 @@ fn coverage(count: u64, first_seed: u64) -> Vec<(String, f64, f64)> {
         .collect()
 }
 
+/// Over 2000 realisations (about 13 s), what docs/guide/fitting.md and
+/// BENCHMARKS.md state: coverage 93-97 % and the estimates' spread equal to
+/// their mean SE to 2 % (the seeds are fixed, so the figures are too).
 #[test]
-fn over_200_noise_realisations_the_95_percent_intervals_are_calibrated() {
-    for (name, covered, ratio) in coverage(200, 1000) {
-        println!("{name}: coverage {covered:.3}, sd of the estimates / mean SE {ratio:.3}");
-        assert!(
-            (0.91..=0.99).contains(&covered),
-            "{name}: the 95 % intervals hold the truth in {:.1} %",
-            100.0 * covered
-        );
-        assert!((ratio - 1.0).abs() <= 0.15, "{name}: sd of the estimates is {ratio:.3} × the mean SE");
-    }
-}
-
-/// The same over 2000 realisations (about a minute): `cargo test --release
-/// --test fit -- --ignored --nocapture`, reported in BENCHMARKS.md.
-#[test]
-#[ignore]
 fn over_2000_noise_realisations_the_95_percent_intervals_are_calibrated() {
     for (name, covered, ratio) in coverage(2000, 50_000) {
         println!("{name}: coverage {covered:.4}, sd of the estimates / mean SE {ratio:.4}");
-        assert!((0.93..=0.97).contains(&covered), "{name}: {:.2} %", 100.0 * covered);
-        assert!((ratio - 1.0).abs() <= 0.05, "{name}: {ratio:.3}");
+        assert!((0.93..=0.97).contains(&covered), "{name}: the 95 % intervals hold the truth in {:.2} %", 100.0 * covered);
+        assert!((ratio - 1.0).abs() <= 0.02, "{name}: sd of the estimates is {ratio:.4} × the mean SE");
     }
 }
 
