@@ -568,20 +568,54 @@ fn the_cli_writes_every_output_and_its_json_matches_the_file() {
     for f in ["fitted_gun.json", "residuals.parquet", "fit.svg", "fit.png", "profiles.svg"] {
         assert!(folder.join(f).exists(), "{f}");
     }
-    // The fitted gun is a gun file: simulate takes it and finds the fit's γ.
+    // The fitted gun is a gun file: simulate takes it (at the fit's
+    // tolerances) and finds the fit's model γ at every point of the record.
+    let series = dir.path().join("fitted.csv");
     let sim = backlash()
-        .args(["simulate", "--json", "--rtol", "1e-10", "--atol", "1e-14", "--gun"])
+        .args(["simulate", "--rtol", "1e-10", "--atol", "1e-14", "--dt", "0.001", "--series"])
+        .arg(&series)
+        .arg("--gun")
         .arg(folder.join("fitted_gun.json"))
         .output()
         .unwrap();
-    assert_eq!(sim.status.code(), Some(0));
-    let k = file["params"][1]["estimate"].as_f64().unwrap();
-    assert_eq!(file["gun"]["k"].as_f64().unwrap(), k);
+    assert_eq!(sim.status.code(), Some(0), "{}", String::from_utf8_lossy(&sim.stderr));
+    let fitted: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(folder.join("fitted_gun.json")).unwrap()).unwrap();
+    for (j, key) in [(0, "zeta"), (1, "k")] {
+        assert_eq!(fitted[key].as_f64(), file["params"][j]["estimate"].as_f64(), "fitted_gun.json {key}");
+    }
+    let text = std::fs::read_to_string(&series).unwrap();
+    let head: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let (it, ig) = (head.iter().position(|h| *h == "t").unwrap(), head.iter().position(|h| *h == "gamma").unwrap());
+    let simulated: Vec<(f64, f64)> = text
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            (v[it].parse().unwrap(), v[ig].parse().unwrap())
+        })
+        .collect();
     // The residual table: one row a point, its normalised column (model − data)/σ.
     let df = backlash::output::parquet::read(&folder.join("residuals.parquet")).unwrap();
     assert_eq!(df.height(), 501 + 301);
     for c in ["dataset", "t", "observed", "model", "residual", "normalised"] {
         assert!(df.column(c).is_ok(), "residuals.parquet has no `{c}`");
+    }
+    let (ds, tc, mc) = (
+        df.column("dataset").unwrap().str().unwrap(),
+        df.column("t").unwrap().f64().unwrap(),
+        df.column("model").unwrap().f64().unwrap(),
+    );
+    let angle: Vec<(f64, f64)> = (0..df.height())
+        .filter(|&i| ds.get(i) == Some("angle"))
+        .map(|i| (tc.get(i).unwrap(), mc.get(i).unwrap()))
+        .collect();
+    assert_eq!(angle.len(), 501);
+    let scale = angle.iter().fold(0.0f64, |a, p| a.max(p.1.abs()));
+    for (i, (t, m)) in angle.iter().enumerate() {
+        let (ts, g) = simulated[i];
+        assert!((ts - t).abs() <= 1e-15, "row {i}: simulate's t {ts} against {t}");
+        assert!((g - m).abs() <= 1e-9 * scale, "t = {t}: simulate's γ {g} against the fit's model {m}");
     }
     let meta = backlash::output::parquet::read_metadata(&folder.join("residuals.parquet")).unwrap();
     assert!(meta.iter().any(|(k, _)| k == "backlash.fit") && meta.iter().any(|(k, _)| k == "backlash.version"));
