@@ -132,6 +132,16 @@ fn a_constraint_that_cuts_the_optimum_off_holds_to_1e_6_of_its_limit_and_is_acti
     assert_eq!(c["active"], true);
     assert_eq!(c["satisfied"], true);
     assert_eq!(opt["feasible"], true);
+    // The constraint recomputed from the optimum's cases run by `run`, not
+    // the value the optimiser reports.
+    let o = cli_util::run(&out.join("two/optimum_study.json"), &out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let df = read(&out.join("two_optimum/cases.parquet")).unwrap();
+    assert_eq!(df.height(), 9);
+    let worst = f64_column(&df, "abs_max").unwrap().into_iter().map(|v| v.unwrap().abs()).fold(0.0, f64::max);
+    assert!(worst <= 1.3e-3 * (1.0 + 1e-6), "run of the optimum: worst abs_max {worst}");
+    assert!((worst - 1.3e-3).abs() <= 1e-4 * 1.3e-3, "run of the optimum: the constraint binds, {worst}");
+    assert!((worst - value).abs() <= 1e-12 * value, "run gives {worst} against the reported {value}");
     // It cut the unconstrained optimum off: the objective is worse.
     let (_, free) = optimize(dir.path(), "free", &TWO.replace("\"two\"", "\"free\""), &[]);
     let free = json(&free.join("free/optimum.json"));
@@ -149,11 +159,20 @@ fn an_infeasible_problem_exits_3_with_its_least_violating_design() {
     assert_eq!(opt["feasible"], false);
     assert_eq!(opt["constraints"][0]["satisfied"], false);
     // The least violating design: the smallest worst abs_max the box has,
-    // found as the best of a scan of the box would find it (no design of
-    // the history violates less).
-    let h = read(&out.join("two/history.parquet")).unwrap();
-    let least = f64_column(&h, "worst_abs_max").unwrap().into_iter().flatten().fold(f64::INFINITY, f64::min);
-    assert!(opt["constraints"][0]["value"].as_f64().unwrap() <= least * (1.0 + 1e-12));
+    // against brute force, a 201 × 201 grid of the box solved by `run`.
+    let value = opt["constraints"][0]["value"].as_f64().unwrap();
+    let (e, d) = (opt["variables"]["e"].as_f64().unwrap(), opt["variables"]["d"].as_f64().unwrap());
+    let brute = r#"{ "name": "brute", "set": { "bore_moment": "paper" },
+      "grid": { "e": {"linspace": [0.01, 0.08, 201]}, "d": {"linspace": [0.02, 0.5, 201]},
+                "k": [1.6e7, 1.8e7, 2.0e7], "zeta": [0.05, 0.1, 0.2] } }"#;
+    let study = cli_util::write_study(dir.path(), "brute", brute);
+    assert!(cli_util::run(&study, &out, &[]).status.success());
+    let grid = worst_by_layout(&out.join("brute/cases.parquet"), "abs_max");
+    let best = grid.iter().copied().min_by(|a, b| a.2.total_cmp(&b.2)).unwrap();
+    println!("least violation {value} at ({e}, {d}); the grid's {} at ({}, {})", best.2, best.0, best.1);
+    assert!(value <= best.2 * (1.0 + 1e-9), "the reported design violates more ({value}) than the grid's best {best:?}");
+    let (de, dd) = ((0.08 - 0.01) / 200.0, (0.5 - 0.02) / 200.0);
+    assert!((e - best.0).abs() <= 2.0 * de && (d - best.1).abs() <= 2.0 * dd, "({e}, {d}) against the grid's {best:?}");
 }
 
 #[test]
@@ -219,7 +238,8 @@ fn a_relative_tolerance_scales_with_the_variable_and_keeps_its_draws() {
         .arg(dir.path().join("o"))
         .output()
         .unwrap();
-    assert!(matches!(o.status.code(), Some(0) | Some(3)), "{}", String::from_utf8_lossy(&o.stderr));
+    // A feasible optimum (k ends at its upper bound, which warns, not fails).
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(dir.path().join("o/rel/optimum.json").exists());
 }
 
