@@ -37,6 +37,7 @@ use crate::study::{Case, Plan, Shard};
 
 pub mod accuracy;
 pub mod store;
+pub mod pause;
 
 use polars::prelude::DataFrame;
 use store::{Start, Work};
@@ -611,6 +612,8 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
         Start::Fresh => vec![false; work.chunks().len()],
         Start::Resume(done) => done,
     };
+    let pause = pause::Pause::from_env();
+    pause::Pause::at(&pause, "started");
     let meta = Metadata {
         study_json: serde_json::to_string(&plan.resolved)?,
         variants_json: serde_json::to_string(&plan.resolved["variants"])?,
@@ -630,6 +633,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
         let work = &work;
         let meta = &meta;
         let workers = &workers;
+        let pause = &pause;
         let last_chunk = chunks.last().map_or(0, |c| c.index + 1);
         let mut sampled = accuracy::Sampled::new(plan, work.range.clone());
         let writer = scope.spawn(move || -> anyhow::Result<(Counts, accuracy::Sampled)> {
@@ -646,6 +650,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             // pieces begin while this one's last are still solved); they are
             // written in order, a chunk that arrives early waiting here.
             let mut in_order = InOrder::default();
+            let mut written = 0u64;
             let cancelled = || opts.control.as_ref().is_some_and(|c| c.cancelled());
             for batch in rx {
                 // A cancelled run writes nothing more (a chunk may have
@@ -690,6 +695,8 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                                 n.series_rows += work.copy_part("series", k, w)?;
                             }
                             in_flight.fetch_sub(1, Ordering::AcqRel);
+                            written += 1;
+                            pause::Pause::at(pause, &format!("part-{written}"));
                         }
                         Batch::Stored(_, k) => {
                             let part = work.read_part_cases(k)?;
@@ -708,7 +715,9 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                 return Err(Cancelled.into());
             }
             anyhow::ensure!(in_order.is_empty(), "a chunk did not reach the writer");
+            pause::Pause::at(pause, "tables");
             cases.finish(no_cases)?;
+            pause::Pause::at(pause, "cases");
             if let Some(w) = series {
                 w.finish(no_series)?;
             }
