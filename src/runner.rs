@@ -36,8 +36,8 @@ use crate::solve::{Observer, Simulation};
 use crate::study::{Case, Plan, Shard};
 
 pub mod accuracy;
-pub mod store;
 pub mod pause;
+pub mod store;
 
 use polars::prelude::DataFrame;
 use store::{Start, Work};

@@ -200,7 +200,11 @@ fn coverage(count: u64, first_seed: u64) -> Vec<(String, f64, f64)> {
 fn over_2000_noise_realisations_the_95_percent_intervals_are_calibrated() {
     for (name, covered, ratio) in coverage(2000, 50_000) {
         println!("{name}: coverage {covered:.4}, sd of the estimates / mean SE {ratio:.4}");
-        assert!((0.93..=0.97).contains(&covered), "{name}: the 95 % intervals hold the truth in {:.2} %", 100.0 * covered);
+        assert!(
+            (0.93..=0.97).contains(&covered),
+            "{name}: the 95 % intervals hold the truth in {:.2} %",
+            100.0 * covered
+        );
         assert!((ratio - 1.0).abs() <= 0.02, "{name}: sd of the estimates is {ratio:.4} × the mean SE");
     }
 }
@@ -679,7 +683,8 @@ fn a_study_over_measured_tables_read_from_csv_batches_its_cases_and_agrees_with_
 /// χ² of γ data `(t, y)` with σ against the gun `TRUTH` with `zeta` and
 /// `k` put in, computed here from `simulate` (not the fit's residuals).
 fn chi2_gamma(t: &[f64], y: &[f64], sigma: f64, zeta: f64, k: f64) -> f64 {
-    let g = gun(&format!(r#"{{"k": {k:e}, "zeta": {zeta:e}, "bore_moment": "gas_momentum", "recoil": {{"K_b": 2600}}}}"#));
+    let g =
+        gun(&format!(r#"{{"k": {k:e}, "zeta": {zeta:e}, "bore_moment": "gas_momentum", "recoil": {{"K_b": 2600}}}}"#));
     let m = &exact(&g, t, &[Quantity::Gamma])[0];
     m.iter().zip(y).map(|(m, y)| ((m - y) / sigma).powi(2)).sum()
 }
@@ -751,7 +756,11 @@ fn a_well_posed_profile_equals_a_brute_chi2_scan_with_and_without_absolute_sigma
         let chi2_min = r.chi2.min(profiled_over_k(&t, &y, sigma, zeta.estimate));
         let dof = (t.len() - 2) as f64;
         let threshold = if absolute { 3.841458820694124 } else { 3.841458820694124 * chi2_min / dof };
-        assert!((r.profiles[0].threshold - threshold).abs() <= 1e-9 * threshold, "{} against {threshold}", r.profiles[0].threshold);
+        assert!(
+            (r.profiles[0].threshold - threshold).abs() <= 1e-9 * threshold,
+            "{} against {threshold}",
+            r.profiles[0].threshold
+        );
         let b_lo = brute_end(&t, &y, sigma, chi2_min, threshold, zeta.estimate, zeta.estimate - 4.0 * zeta.se);
         let b_hi = brute_end(&t, &y, sigma, chi2_min, threshold, zeta.estimate, zeta.estimate + 4.0 * zeta.se);
         let half = 0.5 * (b_hi - b_lo);

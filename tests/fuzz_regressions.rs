@@ -18,7 +18,12 @@ fn each_input(target: &str, run: fn(&[u8])) {
     let entries = std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("the corpus `{}`: {e}", dir.display()));
     let mut inputs: Vec<_> = entries.flatten().map(|e| e.path()).collect();
     inputs.sort();
-    assert!(inputs.len() >= 3, "the corpus `{}` holds {} inputs; keep the crashers and a few seeds", dir.display(), inputs.len());
+    assert!(
+        inputs.len() >= 3,
+        "the corpus `{}` holds {} inputs; keep the crashers and a few seeds",
+        dir.display(),
+        inputs.len()
+    );
     for input in inputs {
         let data = std::fs::read(&input).unwrap();
         let r = std::panic::catch_unwind(|| run(&data));

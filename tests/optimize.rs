@@ -170,7 +170,10 @@ fn an_infeasible_problem_exits_3_with_its_least_violating_design() {
     let grid = worst_by_layout(&out.join("brute/cases.parquet"), "abs_max");
     let best = grid.iter().copied().min_by(|a, b| a.2.total_cmp(&b.2)).unwrap();
     println!("least violation {value} at ({e}, {d}); the grid's {} at ({}, {})", best.2, best.0, best.1);
-    assert!(value <= best.2 * (1.0 + 1e-9), "the reported design violates more ({value}) than the grid's best {best:?}");
+    assert!(
+        value <= best.2 * (1.0 + 1e-9),
+        "the reported design violates more ({value}) than the grid's best {best:?}"
+    );
     let (de, dd) = ((0.08 - 0.01) / 200.0, (0.5 - 0.02) / 200.0);
     assert!((e - best.0).abs() <= 2.0 * de && (d - best.1).abs() <= 2.0 * dd, "({e}, {d}) against the grid's {best:?}");
 }

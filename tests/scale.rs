@@ -4,7 +4,7 @@
 
 mod cli_util;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command as Proc, Stdio};
 use std::time::{Duration, Instant};
 
@@ -150,10 +150,30 @@ fn no_partial_or_stale(dir: &Path, reference: &Path) {
 }
 
 /// Parts (finished chunks) in a run's folder.
-fn parts_done(res: &Path) -> usize {
-    std::fs::read_dir(res.join(".parts"))
-        .map(|d| d.flatten().filter(|e| e.file_name().to_string_lossy().starts_with("cases-")).count())
-        .unwrap_or(0)
+/// A `run --jobs 1` of `study` into `out` held at `point` by the runner's
+/// test hook (`BACKLASH_TEST_PAUSE`), returned once it is there; with no
+/// file at `gate` it waits there until killed.
+fn spawn_paused(study: &Path, out: &Path, point: &str, gate: &Path) -> std::process::Child {
+    let mut child = Proc::new(assert_cmd::cargo::cargo_bin("backlash"))
+        .arg("run")
+        .arg(study)
+        .arg("-o")
+        .arg(out)
+        .args(["--quiet", "--jobs", "1"])
+        .env(backlash::runner::pause::VAR, format!("{point}:{}", gate.display()))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let reached = PathBuf::from(format!("{}.reached", gate.display()));
+    // 60 s is a hang guard: the run stays at its point once there.
+    let t0 = Instant::now();
+    while !reached.exists() {
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before `{point}`");
+        assert!(t0.elapsed() < Duration::from_secs(60), "the run did not reach `{point}`");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    child
 }
 
 #[test]
@@ -165,57 +185,19 @@ fn killed_at_any_moment_a_resumed_run_equals_an_uninterrupted_one() {
     let reference = dir.path().join("ref");
     ok(&run(&study, &reference, &[]));
     let reference = reference.join("sharded");
-    let exe = assert_cmd::cargo::cargo_bin("backlash");
-    // Kill when the run has got this far: its first temporary table, some
-    // chunks done, every chunk done (assembling), the cases table renamed
-    // (series, claims and study.json still to come).
-    type Reached = Box<dyn Fn(&Path) -> bool>;
-    let points: Vec<(&str, Reached)> = vec![
-        ("started", Box::new(|r: &Path| r.join(".parts/run.json").exists())),
-        ("1 chunk", Box::new(|r: &Path| parts_done(r) >= 1)),
-        ("3 chunks", Box::new(|r: &Path| parts_done(r) >= 3)),
-        ("6 chunks", Box::new(|r: &Path| parts_done(r) >= 6)),
-        ("9 chunks", Box::new(|r: &Path| parts_done(r) >= 9)),
-        ("all chunks", Box::new(|r: &Path| parts_done(r) >= 10)),
-        ("cases table renamed", Box::new(|r: &Path| r.join("cases.parquet").exists())),
-    ];
-    let mut interrupted = Vec::new();
-    // Each point is tried until a kill lands there (a run may finish before
-    // the poll sees a late point; that try is still checked), at most 4 times.
-    for (i, (name, reached)) in points.iter().enumerate().flat_map(|p| std::iter::repeat_n(p, 4)) {
-        if interrupted.contains(name) {
-            continue;
-        }
-        let out = dir.path().join(format!("k{i}-{}", interrupted.len()));
-        let _ = std::fs::remove_dir_all(&out);
+    // Killed (SIGKILL) where the run's test hook holds it: its record
+    // written, 1, 3, 6 and 9 of the 10 chunks done, every chunk done (the
+    // tables assembling), the cases table renamed (series, claims and
+    // study.json still to come). Each point is met exactly, not raced.
+    let points = ["started", "part-1", "part-3", "part-6", "part-9", "tables", "cases"];
+    for (i, point) in points.iter().enumerate() {
+        let out = dir.path().join(format!("k{i}"));
         let res = out.join("sharded");
-        let mut child = Proc::new(&exe)
-            .arg("run")
-            .arg(&study)
-            .arg("-o")
-            .arg(&out)
-            .args(["--quiet", "--jobs", "1"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let t0 = Instant::now();
-        let mut finished = false;
-        while t0.elapsed() < Duration::from_secs(60) {
-            if child.try_wait().unwrap().is_some() {
-                finished = true;
-                break;
-            }
-            if reached(&res) {
-                break;
-            }
-            std::thread::sleep(Duration::from_micros(200));
-        }
+        // No gate file: the run would wait there for ever.
+        let gate = dir.path().join(format!("gate-{i}"));
+        let mut child = spawn_paused(&study, &out, point, &gate);
         let _ = child.kill(); // SIGKILL
         let _ = child.wait();
-        if !finished {
-            interrupted.push(*name);
-        }
         no_partial_or_stale(&res, &reference);
         let s = ok(&run(&study, &out, &["--resume"]));
         assert!(!s.contains("discarding"), "{s}");
@@ -228,12 +210,6 @@ fn killed_at_any_moment_a_resumed_run_equals_an_uninterrupted_one() {
             .collect();
         assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
     }
-    eprintln!("interrupted: {interrupted:?}");
-    assert_eq!(
-        interrupted.len(),
-        points.len(),
-        "only {interrupted:?} of the kill points were reached before the run ended"
-    );
 }
 
 #[test]
@@ -246,30 +222,11 @@ fn resuming_a_changed_study_is_refused_and_a_fresh_run_discards_the_partial_one(
     ok(&run(&study, &out, &[]));
     let parts = res.join(".parts");
     std::fs::create_dir_all(&parts).unwrap();
-    // Rerun under a kill to leave real parts.
-    let exe = assert_cmd::cargo::cargo_bin("backlash");
-    let mut child = Proc::new(&exe).arg("run").arg(&study).arg("-o").arg(&out).arg("--quiet").spawn().unwrap();
-    let t0 = Instant::now();
-    while t0.elapsed() < Duration::from_secs(20) {
-        let n = std::fs::read_dir(&parts)
-            .map(|d| d.flatten().filter(|e| e.file_name().to_string_lossy().starts_with("cases-")).count())
-            .unwrap_or(0);
-        if n >= 1 || child.try_wait().unwrap().is_some() {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
+    // Rerun, killed after its first chunk, to leave real parts.
+    let mut child = spawn_paused(&study, &out, "part-1", &dir.path().join("gate"));
     let _ = child.kill();
     let _ = child.wait();
-    if !parts.join("run.json").exists() {
-        // The run finished before the kill: make a partial one by hand.
-        std::fs::create_dir_all(&parts).unwrap();
-        std::fs::write(
-            parts.join("run.json"),
-            r#"{"study_hash": "x", "version": "v", "first": 0, "end": 20000, "chunk": 8192, "series": false}"#,
-        )
-        .unwrap();
-    }
+    assert!(parts.join("run.json").exists());
     let changed = write_study(dir.path(), "large", &LARGE.replace("\"t_end\": 0.1", "\"t_end\": 0.12"));
     let o = run(&changed, &out, &["--resume"]);
     let err = String::from_utf8_lossy(&o.stderr);
@@ -325,8 +282,18 @@ fn requests_for_more_output_than_can_be_written_are_refused_up_front() {
         write_study(dir.path(), "huge", r#"{"name": "huge", "grid": {"e": [0.01, 0.02]}, "series": {"dt": 1e-12}}"#);
     let out = dir.path().join("out");
     for extra in [&[][..], &["--dry-run"][..]] {
-        let start = Instant::now();
-        let o = run(&study, &out, extra);
+        // Refused up front: the run never reaches its first point (the
+        // hook would hold it there, and say so).
+        let gate = dir.path().join("gate");
+        let o = backlash()
+            .arg("run")
+            .arg(&study)
+            .arg("-o")
+            .arg(&out)
+            .args(extra)
+            .env(backlash::runner::pause::VAR, format!("started:{}", gate.display()))
+            .output()
+            .unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{err}");
         assert!(
@@ -334,7 +301,7 @@ fn requests_for_more_output_than_can_be_written_are_refused_up_front() {
             "{err}"
         );
         assert!(err.contains("use dt ≥"), "{err}");
-        assert!(start.elapsed() < Duration::from_secs(20));
+        assert!(!PathBuf::from(format!("{}.reached", gate.display())).exists(), "the run began");
         assert!(!out.exists());
     }
     let csv = dir.path().join("s.csv");

@@ -72,34 +72,43 @@ def test_other_errors_are_backlash_errors(tmp_path: Path) -> None:
         backlash.Results(tmp_path / "r")
 
 
-def test_two_threads_solve_at_once_because_the_gil_is_released() -> None:
-    # One long call into the engine (a 50 000-case run) while a second
-    # thread calls simulate over and over. Were the GIL held for the run,
-    # the second thread could not enter Python, let alone the engine, until
-    # it returned: no simulate would end inside the run. Released, dozens
-    # do. A count, not a timing ratio, so a busy machine cannot fail it.
-    done: list[float] = []
-    stop = threading.Event()
+GIL = r"""
+import os, sys, threading, backlash
+study, out, gate = sys.argv[1], sys.argv[2], sys.argv[3]
+# The run is held by the runner's test hook after its first chunk, inside
+# the engine, while the gate file exists.
+os.environ["BACKLASH_TEST_PAUSE"] = "part-1:" + gate
+open(gate, "w").close()
+rows = []
+t = threading.Thread(target=lambda: rows.append(backlash.run(study, out=out, progress=False).cases.height))
+t.start()
+# Were the GIL held for the run, this thread could not run Python, let alone
+# enter the engine, until the run returned, and the run never returns while
+# the gate exists: the process would hang (the test's 120 s guard).
+while not os.path.exists(gate + ".reached"):
+    t.join(0.002)
+gamma = backlash.simulate()["gamma_exit"]
+os.remove(gate)
+t.join()
+print(rows[0], gamma)
+"""
 
-    def other() -> None:
-        while not stop.is_set():
-            backlash.simulate()
-            done.append(time.perf_counter())
 
-    t = threading.Thread(target=other)
-    t.start()
-    try:
-        while not done:
-            time.sleep(0.001)
-        start = time.perf_counter()
-        results = backlash.run(ROOT / "studies" / "bench_50k.json", progress=False)
-        end = time.perf_counter()
-    finally:
-        stop.set()
-        t.join()
-    assert results.cases.height == 50_000
-    inside = [x for x in done if start < x < end]
-    assert len(inside) >= 5, f"{len(inside)} simulate calls ended during the {end - start:.3f} s run"
+def test_two_threads_solve_at_once_because_the_gil_is_released(tmp_path: Path) -> None:
+    # One call into the engine (a 50 000-case run), held inside it by the
+    # runner's test hook, while a second thread calls simulate: it can only
+    # return if the run released the GIL. Synchronised, not timed.
+    study = ROOT / "studies" / "bench_50k.json"
+    done = subprocess.run(
+        [sys.executable, "-c", GIL, str(study), str(tmp_path / "out"), str(tmp_path / "gate")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    rows, gamma = done.stdout.split()
+    assert int(rows) == 50_000
+    assert float(gamma) == backlash.simulate()["gamma_exit"]
 
 
 CHILD = r"""
@@ -117,34 +126,38 @@ except KeyboardInterrupt:
 def test_ctrl_c_stops_a_run_at_once_and_leaves_it_resumable(tmp_path: Path) -> None:
     study = ROOT / "studies" / "bench_1m.json"
     out = tmp_path / "out"
+    # The run is held by the runner's test hook after its first chunk (while
+    # the gate file exists); SIGINT is sent there, then the run let go: it
+    # must stop, not finish, writing at most the chunks already in flight
+    # (three) after the one held. Synchronised, not timed.
+    gate = tmp_path / "gate"
+    gate.touch()
+    env = dict(os.environ, BACKLASH_TEST_PAUSE=f"part-1:{gate}")
     child = subprocess.Popen(
-        [sys.executable, "-c", CHILD, str(study), str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [sys.executable, "-c", CHILD, str(study), str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
     )
-    assert child.stdout is not None
     try:
-        # Wait until cases are being solved (at most 60 s).
-        deadline = time.monotonic() + 60
-        while True:
-            line = child.stdout.readline()
-            assert line, f"the run ended before it was interrupted: {child.stderr.read() if child.stderr else ''}"
-            done, total = map(int, line.split())
-            if 0 < done < total:
-                break
-            assert time.monotonic() < deadline
-        t0 = time.monotonic()
+        reached = Path(f"{gate}.reached")
+        deadline = time.monotonic() + 120  # a hang guard, not a timing bound
+        while not reached.exists():
+            assert child.poll() is None, child.stderr.read() if child.stderr else ""
+            assert time.monotonic() < deadline, "the run did not reach its first chunk"
+            time.sleep(0.002)
         child.send_signal(signal.SIGINT)
-        rest, err = child.communicate(timeout=30)
-        elapsed = time.monotonic() - t0
+        gate.unlink()
+        rest, err = child.communicate(timeout=120)
     finally:
         if child.poll() is None:
             child.kill()
             child.wait()
     assert rest.splitlines()[-1] == "interrupted", err
-    # Stopped, not finished: no tables under their final names (below). The
-    # latency is measured, not bounded tightly (a busy machine would fail a
-    # timing bound): this only catches a run that ignores the signal.
-    print(f"stopped {elapsed:.3f} s after SIGINT")
-    assert elapsed < 10.0, f"the run took {elapsed:.2f} s to stop"
+    parts = list((out / "bench_1m" / ".parts").glob("cases-*"))
+    print(f"{len(parts)} of 123 chunks written when stopped")
+    assert 1 <= len(parts) <= 4, len(parts)
     folder = out / "bench_1m"
     # Nothing under a final name: no tables, only the parts to resume from.
     finals = {p.name for p in folder.iterdir()}

@@ -343,7 +343,9 @@ pub fn run(plan: &FitPlan, opts: &FitOptions) -> anyhow::Result<FitReport> {
                     p.param,
                     fmt_num(prof.threshold)
                 ));
-            } else if let Some(open) = [prof.lo_open, prof.hi_open].into_iter().flatten().find(|o| matches!(o, Open::OtherAtBound(_))) {
+            } else if let Some(open) =
+                [prof.lo_open, prof.hi_open].into_iter().flatten().find(|o| matches!(o, Open::OtherAtBound(_)))
+            {
                 let Open::OtherAtBound(i) = open else { continue };
                 warnings.push(format!(
                     "the profile of {} is open on one side: its Δχ² rises there only where {} reaches its bound",
