@@ -101,7 +101,8 @@ fn batched_against_single(sim: &Simulation, rel: f64, abs: f64) -> usize {
     let refs: Vec<&Gun> = guns.iter().collect();
     let mut checked = 0;
     let mut failures = Vec::new();
-    for chunk in refs.chunks(64) {
+    // In groups of the runner's largest size, 256 lanes (and the 128 left).
+    for chunk in refs.chunks(backlash::runner::GROUP_LANES) {
         let (batched, _) = simulate_group(&Group::new(chunk), sim, &mut []).unwrap();
         for (g, b) in chunk.iter().zip(&batched) {
             let single = simulate(g, sim, &mut []).unwrap().reductions;

@@ -66,20 +66,40 @@ fn saltelli_rows_come_in_salib_order_and_every_grid_value_gets_them() {
 
 #[test]
 fn unscrambled_sobol_rows_are_the_joe_kuo_points_after_the_origin() {
-    let p = plan(
-        r#"{"name": "s", "sample": {"design": "sobol", "n": 4, "scramble": false,
-            "params": {"k": {"uniform": [1.0e7, 2.0e7]}, "e": {"uniform": [0.0, 0.1]}}}}"#,
-    );
+    // 8 parameters over boxes whose ends and widths are powers of two, so
+    // each value is lo + u·w exactly and u is recovered exactly.
+    let boxes: [(&str, f64, f64); 8] = [
+        ("k", 16777216.0, 33554432.0),
+        ("zeta", 0.0625, 0.125),
+        ("e", 0.0, 0.0625),
+        ("d", 0.0, 0.125),
+        ("J_k0", 2048.0, 4096.0),
+        ("rho", 512.0, 1024.0),
+        ("m", 16.0, 32.0),
+        ("recoil.K_b", 2048.0, 4096.0),
+    ];
+    let params: Vec<String> = boxes.iter().map(|(n, lo, hi)| format!(r#""{n}": {{"uniform": [{lo}, {hi}]}}"#)).collect();
+    let p = plan(&format!(
+        r#"{{"name": "s", "sample": {{"design": "sobol", "n": 1024, "scramble": false, "params": {{{}}}}}}}"#,
+        params.join(", ")
+    ));
     let num = |v: &backlash::gun::field::FieldValue| match v {
         backlash::gun::field::FieldValue::Num(x) => *x,
         _ => panic!(),
     };
-    // Points 1..4 of the sequence: (0.5, 0.5), (0.75, 0.25), (0.25, 0.75), (0.375, 0.375).
-    let want = [(0.5, 0.5), (0.75, 0.25), (0.25, 0.75), (0.375, 0.375)];
-    for (i, (u, w)) in want.iter().enumerate() {
+    // SciPy's points 1..1024 from the Joe-Kuo direction numbers
+    // (tests/data/sobol/joe_kuo.py writes them).
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sobol/joe_kuo_8x1024.csv")).unwrap();
+    let rows: Vec<Vec<f64>> =
+        text.lines().filter(|l| !l.starts_with('#')).map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 1024);
+    assert_eq!(p.n_cases, 1024);
+    for (i, want) in rows.iter().enumerate() {
         let c = p.case(i as u64);
-        assert_eq!(num(&c.values[0]), 1.0e7 + u * 1.0e7);
-        assert!((num(&c.values[1]) - w * 0.1).abs() < 1e-17);
+        for (j, (name, lo, hi)) in boxes.iter().enumerate() {
+            let u = (num(&c.values[j]) - lo) / (hi - lo);
+            assert_eq!(u, want[j], "row {i} {name}: u = {u}, Joe-Kuo {}", want[j]);
+        }
     }
     // No role column outside saltelli and morris.
     assert!(!p.columns.iter().any(|c| c.name == "sample_role"));
@@ -496,13 +516,22 @@ fn stats_quantiles_and_limit_breaks_from_the_table() {
             .collect();
         xs.sort_by(f64::total_cmp);
         assert_eq!(r["n"], 300);
-        // 300 values: the median is halfway between the 150th and 151st.
-        assert!((r["q50"].as_f64().unwrap() - 0.5 * (xs[149] + xs[150])).abs() < 1e-15);
-        // q2.5: h = 299 · 0.025 = 7.475.
-        assert!((r["q2.5"].as_f64().unwrap() - (xs[7] + 0.475 * (xs[8] - xs[7]))).abs() < 1e-15);
+        // Every quantile asked for, as NumPy's linear interpolation: at
+        // h = (n − 1)·q, x[⌊h⌋] + (h − ⌊h⌋)·(x[⌊h⌋ + 1] − x[⌊h⌋]).
+        for (key, q) in [("q2.5", 0.025), ("q50", 0.5), ("q97.5", 0.975)] {
+            let h = 299.0 * q;
+            let i = h.floor() as usize;
+            let want = xs[i] + (h - i as f64) * (xs[(i + 1).min(299)] - xs[i]);
+            let got = r[key].as_f64().unwrap_or_else(|| panic!("{metric}: no `{key}` in {r}"));
+            assert!((got - want).abs() <= 1e-15 * want.abs().max(1e-3), "{metric} {key}: {got} against {want}");
+        }
         assert_eq!(r["min"].as_f64().unwrap(), xs[0]);
+        assert_eq!(r["max"].as_f64().unwrap(), xs[299]);
         let mean = xs.iter().sum::<f64>() / 300.0;
         assert!((r["mean"].as_f64().unwrap() - mean).abs() < 1e-15);
+        // The sample standard deviation (n − 1).
+        let sd = (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / 299.0).sqrt();
+        assert!((r["sd"].as_f64().unwrap() - sd).abs() <= 1e-12 * sd, "{metric} sd: {} against {sd}", r["sd"]);
         let broken = match metric {
             "abs_max" => xs.iter().filter(|&&x| x > 1.9e-3).count(),
             _ => xs.iter().filter(|&&x| x.abs() >= 1e-3).count(),
