@@ -92,16 +92,22 @@ fn a_study_at_a_loose_tolerance_is_flagged_with_its_case_and_column() {
         s["accuracy"]["worst"]["column"].as_str().unwrap().to_string(),
         s["accuracy"]["worst"]["case_id"].as_u64().unwrap(),
     );
-    let (rtol, atol) = (
-        s["accuracy"]["reference"]["rtol"].as_f64().unwrap(),
-        s["accuracy"]["reference"]["atol"].as_f64().unwrap(),
-    );
+    let (rtol, atol) =
+        (s["accuracy"]["reference"]["rtol"].as_f64().unwrap(), s["accuracy"]["reference"]["atol"].as_f64().unwrap());
     assert_eq!(rtol, 1e-5, "100× tighter than 1e-3");
-    let line = err.lines().find(|l| l.contains(&format!("`{column}` of case {id} "))).unwrap_or_else(|| panic!("{err}"));
+    let line =
+        err.lines().find(|l| l.contains(&format!("`{column}` of case {id} "))).unwrap_or_else(|| panic!("{err}"));
     assert!(line.contains(&format!("{worst:.2e}")), "{line}");
     let t = read(&out.join("acc/accuracy.parquet")).unwrap();
-    let cols: Vec<String> =
-        t.column("column").unwrap().as_materialized_series().str().unwrap().iter().map(|c| c.unwrap().to_string()).collect();
+    let cols: Vec<String> = t
+        .column("column")
+        .unwrap()
+        .as_materialized_series()
+        .str()
+        .unwrap()
+        .iter()
+        .map(|c| c.unwrap().to_string())
+        .collect();
     let ids = u64_column(&t, "case_id").unwrap();
     let row = (0..t.height()).find(|&i| ids[i] == id && cols[i] == column).expect("the worst row is in the table");
     let (value, reference, deviation) = (
@@ -126,13 +132,19 @@ fn a_study_at_a_loose_tolerance_is_flagged_with_its_case_and_column() {
     // |value − reference| over max(|reference|, the case's own scale).
     let abs_max = alone["abs_max"].as_f64().unwrap().abs();
     let scale = match column.as_str() {
-        "gamma_max" | "gamma_min" | "peak_to_peak" | "abs_max" | "gamma_first" | "gamma_exit" | "jump" | "jump_rate" => abs_max,
-        "gamma_dot_exit" | "engagement_speed_max" => abs_max * 2.0 * std::f64::consts::PI * alone["f_n0_hz"].as_f64().unwrap(),
+        "gamma_max" | "gamma_min" | "peak_to_peak" | "abs_max" | "gamma_first" | "gamma_exit" | "jump"
+        | "jump_rate" => abs_max,
+        "gamma_dot_exit" | "engagement_speed_max" => {
+            abs_max * 2.0 * std::f64::consts::PI * alone["f_n0_hz"].as_f64().unwrap()
+        }
         c if c.starts_with("t_") => 0.2,
         _ => 0.0,
     };
     let expected = (value - want).abs() / want.abs().max(scale);
-    assert!((deviation - expected).abs() <= 1e-9 * expected, "{column} of case {id}: deviation {deviation} against {expected}");
+    assert!(
+        (deviation - expected).abs() <= 1e-9 * expected,
+        "{column} of case {id}: deviation {deviation} against {expected}"
+    );
     // The bound can be raised past it, and the check turned off.
     let study = write_study(
         dir.path(),

@@ -4,17 +4,23 @@
 //! solution against a brute-force solve of the non-smooth equation; and the
 //! reductions converging as the tolerance tightens.
 
+mod refmodel;
+
 use backlash::gun::{spec, Gun};
-use backlash::model::{Bore, Gear, Model, Phase, State, GAMMA, GAMMA_DOT};
+use backlash::model::{Gear, Model, GAMMA_DOT};
 use backlash::reductions::{simulate, Reductions};
 use backlash::solve::Simulation;
 
-fn gun(sets: &[(&str, serde_json::Value)]) -> Gun {
+fn gun_value(sets: &[(&str, serde_json::Value)]) -> serde_json::Value {
     let mut v = spec::paper();
     for (k, x) in sets {
         spec::set_field(&mut v, k, x.clone()).unwrap();
     }
-    Gun::from_json(&v).unwrap()
+    v
+}
+
+fn gun(sets: &[(&str, serde_json::Value)]) -> Gun {
+    Gun::from_json(&gun_value(sets)).unwrap()
 }
 
 fn solve(g: &Gun, sim: &Simulation) -> Reductions {
@@ -79,52 +85,50 @@ fn the_starting_phase_is_the_one_the_motion_enters() {
     assert_eq!(Model::new(&engaged).initial_phase().gear, Gear::Up);
 }
 
-/// The gear phase that γ is in, without any event logic.
-fn gear_of(g: &Gun, gamma: f64) -> Gear {
-    if gamma > g.clearance_up {
-        Gear::Up
-    } else if gamma < -g.clearance_down {
-        Gear::Down
+/// Where γ is, without any event logic: on a flank (+1 up, −1 down) or in
+/// the free play (0).
+fn flank_of(p: &refmodel::P, gamma: f64) -> i8 {
+    if gamma > p.up {
+        1
+    } else if gamma < -p.down {
+        -1
     } else {
-        Gear::Free
+        0
     }
 }
 
 /// Brute force: classic RK4 with a small fixed step on the non-smooth
-/// right-hand side, the gear phase taken pointwise from γ (no events), the
-/// muzzle exit on the step grid. Returns (γ at exit, largest and smallest γ
-/// on the grid, engagements counted on the grid, time in the free play).
-fn brute_force(g: &Gun, t_end: f64, steps_to_exit: usize) -> (f64, f64, f64, u32, f64) {
-    let m = Model::new(g);
-    let h = g.t_g / steps_to_exit as f64;
-    let mut y = m.initial_state();
+/// right-hand side of the independent reference (`tests/refmodel`, written
+/// from `docs/model.md`, not the engine's `rhs`), whose gear moment is taken
+/// pointwise from γ (no events), the muzzle exit on the step grid, the
+/// recoil locked. Returns (γ at exit, largest and smallest γ on the grid,
+/// engagements counted on the grid, time in the free play).
+fn brute_force(v: &serde_json::Value, t_end: f64, steps_to_exit: usize) -> (f64, f64, f64, u32, f64) {
+    let p = refmodel::P::from_json(v);
+    assert!(matches!(p.recoil, refmodel::Recoil::Locked));
+    let h = p.tg / steps_to_exit as f64;
+    let mut y: refmodel::Y = [p.gamma0, p.gamma_dot0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     let mut t = 0.0;
-    let motion = m.initial_phase().motion;
-    let (mut gmax, mut gmin, mut exit, mut engagements, mut t_free) = (y[GAMMA], y[GAMMA], f64::NAN, 0u32, 0.0);
-    let mut gear = gear_of(g, y[GAMMA]);
+    let (mut gmax, mut gmin, mut exit, mut engagements, mut t_free) = (y[0], y[0], f64::NAN, 0u32, 0.0);
+    let mut flank = flank_of(&p, y[0]);
     let n = (t_end / h).round() as usize;
     for k in 0..n {
-        let bore = if k < steps_to_exit { Bore::In } else { Bore::Out };
-        let f = |t: f64, y: &State| m.rhs(Phase { bore, motion, gear: gear_of(g, y[GAMMA]) }, t, y);
-        let k1 = f(t, &y);
-        let k2 = f(t + h / 2.0, &(y + k1 * (h / 2.0)));
-        let k3 = f(t + h / 2.0, &(y + k2 * (h / 2.0)));
-        let k4 = f(t + h, &(y + k3 * h));
-        let before = gear;
-        y += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+        let bore = k < steps_to_exit;
+        let before = flank;
+        y = refmodel::rk4(&p, t, &y, h, bore, refmodel::Phase::Home);
         t = (k + 1) as f64 * h;
-        if before == Gear::Free {
+        if before == 0 {
             t_free += h;
         }
-        gear = gear_of(g, y[GAMMA]);
-        if before == Gear::Free && gear != Gear::Free {
+        flank = flank_of(&p, y[0]);
+        if before == 0 && flank != 0 {
             engagements += 1;
         }
         if k + 1 == steps_to_exit {
-            exit = y[GAMMA];
+            exit = y[0];
         }
-        gmax = gmax.max(y[GAMMA]);
-        gmin = gmin.min(y[GAMMA]);
+        gmax = gmax.max(y[0]);
+        gmin = gmin.min(y[0]);
     }
     (exit, gmax, gmin, engagements, t_free)
 }
@@ -139,10 +143,11 @@ fn events_agree_with_a_brute_force_solve_of_the_non_smooth_equation() {
     // and to about a step on the free-play time. Asserted at 3e-9.
     let t_end = 0.1;
     for (up, down) in [(5e-4, 0.0), (2.5e-4, 2.5e-4)] {
-        let g = gun(&[("recoil.model", "locked".into()), ("clearance_up", up.into()), ("clearance_down", down.into())]);
+        let sets = [("recoil.model", "locked".into()), ("clearance_up", up.into()), ("clearance_down", down.into())];
+        let g = gun(&sets);
         let sim = Simulation { t_end, rtol: 1e-11, atol: 1e-15, ..Simulation::default() };
         let r = solve(&g, &sim);
-        let (exit, gmax, gmin, engagements, t_free) = brute_force(&g, t_end, 9000);
+        let (exit, gmax, gmin, engagements, t_free) = brute_force(&gun_value(&sets), t_end, 9000);
         eprintln!(
             "δ = ({up}, {down}): exit {:.1e}, max {:.1e}, min {:.1e} relative; t_free {:.1e} s; {engagements} engagements",
             rel(r.gamma_exit, exit),

@@ -6,8 +6,9 @@
 //! reversal, of 1e-27 rad within a nanosecond): far below the noise floor,
 //! yet counted, its swing to the next extremum being the vibration's.
 
+mod refmodel;
+
 use backlash::gun::{BoreMoment, Gun};
-use backlash::model::{Model, GAMMA_DOT};
 use backlash::reductions::simulate;
 use backlash::solve::Simulation;
 
@@ -19,10 +20,21 @@ fn gun(e: f64, d: f64, bore: BoreMoment) -> Gun {
     g
 }
 
-/// γ̈(0+) of the equation as stated: the right-hand side at the start.
+/// γ̈(0+) of the equation as stated: the right-hand side at the start, by
+/// the independent reference's equation (`tests/refmodel`), not the
+/// engine's.
 fn gamma_ddot0(g: &Gun) -> f64 {
-    let m = Model::new(g);
-    m.rhs(m.initial_phase(), 0.0, &m.initial_state())[GAMMA_DOT]
+    let bore = match g.bore_moment {
+        BoreMoment::Paper => "\"paper\"",
+        BoreMoment::GasMomentum => "\"gas_momentum\"",
+    };
+    let v = refmodel::gun_json(&[("e", &format!("{:e}", g.e)), ("d", &format!("{:e}", g.d)), ("bore_moment", bore)]);
+    let p = refmodel::P::from_json(&v);
+    assert_eq!((p.e, p.d), (g.e, g.d), "the reference reads the same offsets");
+    let y: refmodel::Y = [p.gamma0, p.gamma_dot0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let phase =
+        if p.force(0.0, &y, true) > p.threshold(0.0) { refmodel::Phase::Recoil } else { refmodel::Phase::Waiting };
+    refmodel::rhs(&p, 0.0, &y, true, phase)[refmodel::GAMMA_DOT]
 }
 
 /// The d in [lo, hi] where γ̈(0+) changes sign, by bisection to 1e-15 m.

@@ -78,7 +78,8 @@ fn unscrambled_sobol_rows_are_the_joe_kuo_points_after_the_origin() {
         ("m", 16.0, 32.0),
         ("recoil.K_b", 2048.0, 4096.0),
     ];
-    let params: Vec<String> = boxes.iter().map(|(n, lo, hi)| format!(r#""{n}": {{"uniform": [{lo}, {hi}]}}"#)).collect();
+    let params: Vec<String> =
+        boxes.iter().map(|(n, lo, hi)| format!(r#""{n}": {{"uniform": [{lo}, {hi}]}}"#)).collect();
     let p = plan(&format!(
         r#"{{"name": "s", "sample": {{"design": "sobol", "n": 1024, "scramble": false, "params": {{{}}}}}}}"#,
         params.join(", ")
@@ -89,9 +90,13 @@ fn unscrambled_sobol_rows_are_the_joe_kuo_points_after_the_origin() {
     };
     // SciPy's points 1..1024 from the Joe-Kuo direction numbers
     // (tests/data/sobol/joe_kuo.py writes them).
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sobol/joe_kuo_8x1024.csv")).unwrap();
-    let rows: Vec<Vec<f64>> =
-        text.lines().filter(|l| !l.starts_with('#')).map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sobol/joe_kuo_8x1024.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
     assert_eq!(rows.len(), 1024);
     assert_eq!(p.n_cases, 1024);
     for (i, want) in rows.iter().enumerate() {
