@@ -834,3 +834,54 @@ fn the_profile_of_a_preload_fitted_beside_the_friction_on_the_stroke_is_open_and
         assert!((chi2(f_f0) - best).abs() < 0.1 * report["profiles"][0]["threshold"].as_f64().unwrap(), "F_f0 {f_f0}");
     }
 }
+
+#[test]
+fn the_committed_trial_s_estimates_covariance_and_correlation_are_scipy_curve_fit_s() {
+    // tests/scipy/curve_fit_trial_3.py ran SciPy's curve_fit on the same
+    // residuals (the model through the Python package) and committed what
+    // it found; `backlash fit` must find the same to 1e-6.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scipy: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root.join("tests/data/scipy/trial_3.json")).unwrap()).unwrap();
+    let plan = FitPlan::from_file(&root.join("studies/fits/trial_3.json")).unwrap();
+    let r = fit::run(&plan, &FitOptions::default()).unwrap();
+    let names: Vec<&str> = r.params.iter().map(|p| p.param.as_str()).collect();
+    let theirs: Vec<&str> = scipy["params"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    assert_eq!(names, theirs);
+    let num = |v: &serde_json::Value| v.as_f64().unwrap();
+    let cov = &r.uncertainty.cov;
+    let (mut worst_x, mut worst_cov, mut worst_corr) = (0.0f64, 0.0f64, 0.0f64);
+    for i in 0..names.len() {
+        let x = num(&scipy["estimate"][i]);
+        let se = num(&scipy["covariance"][i][i]).sqrt();
+        // Relative, or against the SE for an estimate near 0 (the offset).
+        let dx = (r.params[i].estimate - x).abs() / x.abs().max(se);
+        worst_x = worst_x.max(dx);
+        assert!(dx <= 1e-6, "{}: {} against curve_fit's {x}", names[i], r.params[i].estimate);
+        for j in 0..names.len() {
+            let scale = (num(&scipy["covariance"][i][i]) * num(&scipy["covariance"][j][j])).sqrt();
+            let dc = (cov[(i, j)] - num(&scipy["covariance"][i][j])).abs() / scale;
+            let dr = (r.correlation[i][j] - num(&scipy["correlation"][i][j])).abs();
+            worst_cov = worst_cov.max(dc);
+            worst_corr = worst_corr.max(dr);
+            assert!(
+                dc <= 1e-6,
+                "cov[{}, {}]: {} against {}",
+                names[i],
+                names[j],
+                cov[(i, j)],
+                scipy["covariance"][i][j]
+            );
+            assert!(
+                dr <= 1e-6,
+                "corr[{}, {}]: {} against {}",
+                names[i],
+                names[j],
+                r.correlation[i][j],
+                scipy["correlation"][i][j]
+            );
+        }
+    }
+    assert!((r.chi2 - num(&scipy["chi2"])).abs() <= 1e-9 * r.chi2);
+    println!("against curve_fit: estimates {worst_x:.1e}, covariance {worst_cov:.1e} (of √(c_ii·c_jj)), correlation {worst_corr:.1e}");
+}
