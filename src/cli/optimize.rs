@@ -39,14 +39,13 @@ pub fn run(args: &OptimizeArgs) -> anyhow::Result<Outcome> {
         outln!("{}", serde_json::to_string_pretty(&report.json())?);
     } else {
         outln!(
-            "optimize {}: {} variables, {} uncertain cases a design, {} starts, {:.2} s on {jobs} thread(s) ({:.0} evaluations/s; {:.0} % of it solving cases)",
+            "optimize {}: {} variables, {} uncertain cases a design, {} starts, {:.2} s on {jobs} thread(s) ({:.0} evaluations/s)",
             plan.name,
             plan.variables.len(),
             plan.cases.n_cases,
             plan.starts,
             wall,
             report.evaluations as f64 / wall,
-            100.0 * report.solve_seconds / wall.max(1e-12)
         );
         out!("{}", report.text(&plan));
         let extra = if plan.variables.len() == 2 && plan.landscape >= 2 { ", landscape.parquet" } else { "" };

@@ -346,7 +346,6 @@ pub fn run(plan: &OptimizePlan) -> anyhow::Result<OptimumReport> {
     let nominal_start = designs.nominal(&x_start);
     let calls = search.calls();
     let designs_solved = search.solved();
-    let (cases_solved, solve_seconds) = designs.solved();
 
     let landscape = if plan.variables.len() == 2 && plan.landscape >= 2 {
         let n = plan.landscape;
@@ -369,6 +368,8 @@ pub fn run(plan: &OptimizePlan) -> anyhow::Result<OptimumReport> {
     } else {
         None
     };
+    // Every solve counted, the landscape's included.
+    let (cases_solved, solve_seconds) = designs.solved();
     Ok(OptimumReport {
         name: plan.name.clone(),
         title: plan.title.clone(),
@@ -566,7 +567,7 @@ impl OptimumReport {
         }
         let _ = (f, unit);
         out.push_str(&format!(
-            "{} evaluations ({} distinct designs of {} cases, {} scanned), {} of {} starts reached the best; {} cases solved in {:.2} s of solving\n",
+            "{} evaluations ({} distinct designs of {} cases, {} scanned), {} of {} starts reached the best; {} cases solved in {:.2} s of solving{}\n",
             self.evaluations,
             self.designs,
             self.cases_per_design,
@@ -574,7 +575,11 @@ impl OptimumReport {
             self.at_best.len(),
             self.starts.len(),
             self.cases_solved,
-            self.solve_seconds
+            self.solve_seconds,
+            match &self.landscape {
+                Some(l) => format!(" (the landscape's {} designs included)", l.xs.len() * l.ys.len()),
+                None => String::new(),
+            }
         ));
         if self.failed_cases > 0 {
             out.push_str(&format!("warning: {} of the optimum's cases failed to solve\n", self.failed_cases));

@@ -11,7 +11,8 @@
 # accuracy check against the same study without it, run by run), sampling
 # (the Saltelli and tolerance studies, sensitivity, stats), shards (4 shards
 # + merge against one run), clearance (the gear's free play against the
-# linear gear). RUNS scales the number of
+# linear gear), charge (the pressure from a charge against the quintic),
+# optimize (the committed optimize_layout at --jobs 2 against --jobs 1). RUNS scales the number of
 # runs (default 5). Build first (`cargo build --release`); BACKLASH names
 # another binary. A benchmark, not a test: nothing is asserted, CI does not
 # run it. The machine's speed moves by up to 2x within an hour, so quote
@@ -196,6 +197,22 @@ clearance() {
     printf '%-58s ratio %s\n' "clearance / linear, run by run" "$(stats <"$work/ratio")"
 }
 
+optimize() {
+    echo "== optimize: studies/optimize_layout.json at --jobs 2 against --jobs 1, run by run"
+    : >"$work/j2"
+    : >"$work/j1"
+    for _ in $(seq "$runs"); do
+        t0=$(date +%s%N); "$bin" optimize studies/optimize_layout.json -o "$work/o2" --jobs 2 >/dev/null; t1=$(date +%s%N)
+        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/j2"
+        t0=$(date +%s%N); "$bin" optimize studies/optimize_layout.json -o "$work/o1" --jobs 1 >/dev/null; t1=$(date +%s%N)
+        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/j1"
+    done
+    printf '%-58s wall s %s\n' "optimize_layout --jobs 2" "$(stats <"$work/j2")"
+    printf '%-58s wall s %s\n' "optimize_layout --jobs 1" "$(stats <"$work/j1")"
+    paste "$work/j2" "$work/j1" | awk '{ print $1 / $2 }' >"$work/ratio"
+    printf '%-58s ratio %s\n' "--jobs 2 / --jobs 1, run by run" "$(stats <"$work/ratio")"
+}
+
 charge() {
     echo "== charge: the quintic against the pressure from the charge (studies/guns/charge_14_7.json)"
     local ib
@@ -224,11 +241,11 @@ charge() {
 }
 
 areas=("$@")
-[ ${#areas[@]} -gt 0 ] || areas=(solver batched throughput series memory accuracy sampling shards clearance charge)
+[ ${#areas[@]} -gt 0 ] || areas=(solver batched throughput series memory accuracy sampling shards clearance charge optimize)
 echo "$("$bin" --version), $(nproc) CPUs, $(date -u +%Y-%m-%dT%H:%MZ)"
 for a in "${areas[@]}"; do
     case $a in
-        solver | batched | throughput | series | memory | accuracy | sampling | shards | clearance | charge) "$a" ;;
+        solver | batched | throughput | series | memory | accuracy | sampling | shards | clearance | charge | optimize) "$a" ;;
         *) echo "unknown area $a" >&2; exit 2 ;;
     esac
 done
