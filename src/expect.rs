@@ -32,7 +32,11 @@ pub struct Verdict {
     pub claim: String,
     pub per: Vec<(String, FieldValue)>,
     pub holds: bool,
+    /// What was compared, bounded for printing: long sequences elided and,
+    /// over many groups, the count that hold with the failing ones.
     pub detail: String,
+    /// The same in full (every group, every value), `expectations.parquet`'s.
+    pub full_detail: String,
     /// By how much it holds (> 0) or fails (≤ 0), relative: the claim's
     /// tightest part (the smallest step of a monotone claim, the nearer-zero
     /// end, the closest case to the wrong sign, the gap between two
@@ -92,6 +96,46 @@ fn sig(x: f64) -> String {
     } else {
         format!("{x:.4e}")
     }
+}
+
+/// Values of one group a printed detail shows before eliding the middle.
+const SHOWN_VALUES: usize = 8;
+/// Groups a printed detail shows before counting the rest.
+const SHOWN_GROUPS: usize = 3;
+
+/// `items` joined, the middle elided past [`SHOWN_VALUES`].
+fn bounded(items: &[String]) -> String {
+    if items.len() <= SHOWN_VALUES {
+        items.join(", ")
+    } else {
+        format!("{}, … {} values in all …, {}", items[..3].join(", "), items.len(), items[items.len() - 2..].join(", "))
+    }
+}
+
+/// One group's part of a detail: whether it holds, in full and bounded.
+struct Part {
+    ok: bool,
+    full: String,
+    short: String,
+}
+
+/// The parts of a check over its groups, in full and bounded: beyond a few
+/// groups, how many hold and the failing ones (or the first and last).
+fn parts_detail(parts: &[Part]) -> (String, String) {
+    let full = parts.iter().map(|p| p.full.as_str()).collect::<Vec<_>>().join("; ");
+    if parts.len() <= SHOWN_GROUPS + 1 {
+        return (parts.iter().map(|p| p.short.as_str()).collect::<Vec<_>>().join("; "), full);
+    }
+    let holding = parts.iter().filter(|p| p.ok).count();
+    let failing: Vec<&str> = parts.iter().filter(|p| !p.ok).map(|p| p.short.as_str()).collect();
+    let shown = if failing.is_empty() {
+        format!("first and last: {}; {}", parts[0].short, parts[parts.len() - 1].short)
+    } else if failing.len() > SHOWN_GROUPS {
+        format!("the first {SHOWN_GROUPS} failing: {}", failing[..SHOWN_GROUPS].join("; "))
+    } else {
+        format!("failing: {}", failing.join("; "))
+    };
+    (format!("{holding} of {} groups hold; {shown} (every group in expectations.parquet)", parts.len()), full)
 }
 
 fn cases(n: usize) -> String {
@@ -176,8 +220,8 @@ fn describe_key(keys: &[String], values: &[FieldValue]) -> String {
     keys.iter().zip(values).map(|(k, v)| format!("{k} = {v}")).collect::<Vec<_>>().join(", ")
 }
 
-/// (holds, detail, margin) of one check over `rows`.
-fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, String, Margin) {
+/// (holds, detail bounded, detail in full, margin) of one check over `rows`.
+fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, String, String, Margin) {
     // Axes fixed by the verdict's own group need not be repeated in its detail.
     let shown = |fixed: &[String], key: &[FieldValue]| {
         let pairs: Vec<(String, FieldValue)> =
@@ -228,24 +272,28 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
                 if pts.len() < 2 {
                     margin = margin.min(Margin { value: f64::NAN, at: "fewer than two values".into() });
                 }
-                let seq = pts
-                    .iter()
-                    .map(|(x, m)| format!("{shown_axis} = {}: {}", FieldValue::Num(*x), sig(*m)))
-                    .collect::<Vec<_>>()
-                    .join(", ");
+                let items: Vec<String> =
+                    pts.iter().map(|(x, m)| format!("{shown_axis} = {}: {}", FieldValue::Num(*x), sig(*m))).collect();
                 let prefix = prefix(&fixed, &key);
                 let tied = pts.windows(2).any(|w| w[1].0 == w[0].0);
+                let sign_column = format!("{axis}_sign");
                 let why = match (ok, tied) {
                     (true, _) => String::new(),
-                    (false, true) => format!(
-                        " (not strictly monotone: {shown_axis} repeats; split the verdicts with \"per\": [\"{axis}_sign\"])"
+                    (false, true) if t.signs.iter().any(|(c, _)| *c == sign_column) => format!(
+                        " (not strictly monotone: {shown_axis} repeats; split the verdicts with \"per\": [\"{sign_column}\"])"
                     ),
+                    (false, true) => format!(" (not strictly monotone: {shown_axis} repeats within the group)"),
                     (false, false) => " (not strictly monotone)".to_string(),
                 };
-                parts.push(format!("{prefix}{metric} {seq}{why}"));
+                parts.push(Part {
+                    ok,
+                    full: format!("{prefix}{metric} {}{why}", items.join(", ")),
+                    short: format!("{prefix}{metric} {}{why}", bounded(&items)),
+                });
             }
             let word = if *increasing { "increasing" } else { "decreasing" };
-            (all, format!("{word}? {}", parts.join("; ")), margin)
+            let (short, full) = parts_detail(&parts);
+            (all, format!("{word}? {short}"), format!("{word}? {full}"), margin)
         }
         Check::OppositeAtEnds { metric, axis } => {
             let fixed = t.others(&[axis]);
@@ -265,15 +313,17 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
                 let value = if ok { small } else { -small };
                 margin = margin.min(Margin { value, at: format!("{}the ends of {axis}", prefix(&fixed, &key)) });
                 let prefix = prefix(&fixed, &key);
-                parts.push(format!(
+                let text = format!(
                     "{prefix}{metric} = {} at {axis} = {}, {} at {axis} = {}",
                     sig(ml),
                     t.axis(axis)[lo],
                     sig(mh),
                     t.axis(axis)[hi]
-                ));
+                );
+                parts.push(Part { ok, full: text.clone(), short: text });
             }
-            (all, format!("opposite at the ends? {}", parts.join("; ")), margin)
+            let (short, full) = parts_detail(&parts);
+            (all, format!("opposite at the ends? {short}"), format!("opposite at the ends? {full}"), margin)
         }
         Check::SignEquals { metric, axis } => {
             let bad: Vec<usize> =
@@ -301,14 +351,15 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
                     .collect();
                 detail.push_str(&format!("; not in {}", shown.join("; ")));
             }
-            (bad.is_empty() && !rows.is_empty(), detail, margin)
+            (bad.is_empty() && !rows.is_empty(), detail.clone(), detail, margin)
         }
         Check::Greater { left, right } => {
             let (l, ld) = aggregate(t, left, rows);
             let (r, rd) = aggregate(t, right, rows);
             let ok = l.is_finite() && r.is_finite() && l > r;
             let margin = Margin { value: relative(r, l), at: "left over right".into() };
-            (ok, format!("{ld} = {} {} {rd} = {}", sig(l), if ok { ">" } else { "is not >" }, sig(r)), margin)
+            let detail = format!("{ld} = {} {} {rd} = {}", sig(l), if ok { ">" } else { "is not >" }, sig(r));
+            (ok, detail.clone(), detail, margin)
         }
     }
 }
@@ -348,18 +399,18 @@ pub fn evaluate(claims: &[Claim], t: &Table) -> Vec<Verdict> {
     for c in claims {
         for (key, rows) in t.group(&all, &c.per) {
             let failed = rows.iter().filter(|&&r| !t.ok[r]).count();
-            let (holds, detail, margin) = if failed > 0 {
-                (
-                    false,
-                    format!("cannot judge: {failed} of {} cases failed", rows.len()),
-                    Margin { value: f64::NAN, at: String::new() },
-                )
+            let (holds, detail, full_detail, margin) = if failed > 0 {
+                let d = format!("cannot judge: {failed} of {} cases failed", rows.len());
+                (false, d.clone(), d, Margin { value: f64::NAN, at: String::new() })
             } else {
-                let judged: Vec<(bool, String, Margin)> =
+                let judged: Vec<(bool, String, String, Margin)> =
                     c.checks.iter().map(|ch| judge(t, ch, &rows, &c.per)).collect();
                 let holds = judged.iter().all(|j| j.0);
-                let margin = judged.iter().map(|j| j.2.clone()).fold(Margin::none(), Margin::min);
-                (holds, judged.into_iter().map(|j| j.1).collect::<Vec<_>>().join(" AND "), margin)
+                let margin = judged.iter().map(|j| j.3.clone()).fold(Margin::none(), Margin::min);
+                let join = |f: fn(&(bool, String, String, Margin)) -> &str| {
+                    judged.iter().map(f).collect::<Vec<_>>().join(" AND ")
+                };
+                (holds, join(|j| j.1.as_str()), join(|j| j.2.as_str()), margin)
             };
             out.push(Verdict {
                 id: c.id.clone(),
@@ -367,6 +418,7 @@ pub fn evaluate(claims: &[Claim], t: &Table) -> Vec<Verdict> {
                 per: c.per.iter().cloned().zip(key).collect(),
                 holds,
                 detail,
+                full_detail,
                 margin: if margin.value.is_infinite() { f64::NAN } else { margin.value },
                 margin_at: margin.at,
             });
@@ -415,7 +467,7 @@ pub fn write_expectations(
         cols.push(col);
     }
     cols.push(Column::new("holds".into(), verdicts.iter().map(|v| v.holds).collect::<Vec<bool>>()));
-    cols.push(Column::new("detail".into(), verdicts.iter().map(|v| v.detail.as_str()).collect::<Vec<_>>()));
+    cols.push(Column::new("detail".into(), verdicts.iter().map(|v| v.full_detail.as_str()).collect::<Vec<_>>()));
     cols.push(Column::new(
         "margin".into(),
         verdicts.iter().map(|v| v.margin.is_finite().then_some(v.margin)).collect::<Vec<Option<f64>>>(),

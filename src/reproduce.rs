@@ -108,7 +108,7 @@ fn sensitivity(f: &FigureStudy, jobs: usize) -> anyhow::Result<Vec<Sensitivity>>
         };
         let rows = runner::run_in_memory(&plan, jobs)?;
         let df = cases_frame(&plan.columns, &rows)?;
-        let table = Table::from_frame(&df, &plan.axis_names())?;
+        let table = Table::from_frame(&df, &plan.claim_axes())?;
         out.push(Sensitivity { variant: label.to_string(), verdicts: evaluate(&plan.claims, &table) });
     }
     Ok(out)

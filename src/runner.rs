@@ -863,7 +863,7 @@ pub fn judge(plan: &Plan, dir: &Path, meta: &Metadata) -> anyhow::Result<Vec<Ver
     if plan.claims.is_empty() {
         return Ok(Vec::new());
     }
-    let table = Table::from_frame(&read(&dir.join("cases.parquet"))?, &plan.axis_names())?;
+    let table = Table::from_frame(&read(&dir.join("cases.parquet"))?, &plan.claim_axes())?;
     let verdicts = evaluate(&plan.claims, &table);
     write_expectations(&dir.join("expectations.parquet"), &verdicts, &plan.columns, meta)?;
     Ok(verdicts)
@@ -875,7 +875,7 @@ fn completed(plan: &Plan, work: &Work) -> anyhow::Result<Summary> {
     let mut n = Counts::default();
     n.add(&df)?;
     let verdicts = if work.shard.is_none() && !plan.claims.is_empty() {
-        evaluate(&plan.claims, &Table::from_frame(&df, &plan.axis_names())?)
+        evaluate(&plan.claims, &Table::from_frame(&df, &plan.claim_axes())?)
     } else {
         Vec::new()
     };

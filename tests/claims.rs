@@ -26,7 +26,7 @@ fn judge(study: &str, f: impl Fn(&[FieldValue]) -> Option<Reductions>) -> Vec<Ro
         })
         .collect();
     let df = cases_frame(&plan.columns, &rows).unwrap();
-    let table = Table::from_frame(&df, &plan.axis_names()).unwrap();
+    let table = Table::from_frame(&df, &plan.claim_axes()).unwrap();
     evaluate(&plan.claims, &table).into_iter().map(|v| (v.id, v.per, v.holds, v.detail)).collect()
 }
 
@@ -213,7 +213,7 @@ fn every_verdict_carries_its_margin_known_by_hand() {
         })
         .collect();
     let df = cases_frame(&plan.columns, &rows).unwrap();
-    let table = Table::from_frame(&df, &plan.axis_names()).unwrap();
+    let table = Table::from_frame(&df, &plan.claim_axes()).unwrap();
     let v = evaluate(&plan.claims, &table);
     let margin = |id: &str, bm: &str| {
         let x = v.iter().find(|x| x.id == id && x.per[0].1 == FieldValue::Str(bm.into())).unwrap();
@@ -248,4 +248,84 @@ fn every_verdict_carries_its_margin_known_by_hand() {
     let v = evaluate(&plan.claims, &Table::from_frame(&df, &plan.axis_names()).unwrap());
     // max 4, mean 7/3: (4 − 7/3)/4 = 5/12.
     assert!((v[0].margin - 5.0 / 12.0).abs() < 1e-15, "{}", v[0].margin);
+}
+
+/// Every verdict of `study` on a table whose metric is `f(values)`.
+fn verdicts(study: &str, f: impl Fn(&[FieldValue]) -> Option<Reductions>) -> Vec<backlash::expect::Verdict> {
+    let plan = Plan::from_text(study, "claims.json", Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let rows: Vec<CaseRow> = (0..plan.n_cases)
+        .map(|id| {
+            let case = plan.case(id);
+            CaseRow { id, values: case.values.clone(), outcome: f(&case.values).ok_or_else(|| "failed".to_string()) }
+        })
+        .collect();
+    let df = cases_frame(&plan.columns, &rows).unwrap();
+    evaluate(&plan.claims, &Table::from_frame(&df, &plan.claim_axes()).unwrap())
+}
+
+#[test]
+fn a_claim_along_a_grid_axis_beside_a_sample_is_judged_per_sample_row_with_a_bounded_detail() {
+    // k on a grid of 3, e sampled 200 times: abs_max = e + 1/k falls with k
+    // for every sampled gun, though not over the pooled cases (a gun with
+    // a larger e at a larger k has a larger value).
+    let study = |expect: &str| {
+        format!(
+            r#"{{"name": "s", "grid": {{"k": [1, 2, 3]}},
+               "sample": {{"design": "lhs", "n": 200, "seed": 2, "params": {{"e": {{"uniform": [0, 1]}}}}}},
+               "expect": [{expect}]}}"#
+        )
+    };
+    let claim = r#"{"id": "f", "claim": "falls with k", "check": {"relation": "decreasing", "metric": "abs_max", "axis": "k"}}"#;
+    let at = |x: &[FieldValue]| (num(&x[0]), num(&x[1]));
+    let f = |x: &[FieldValue]| {
+        let (k, e) = at(x);
+        Some(reductions(e + 1.0 / k, 1))
+    };
+    let pooled = verdicts(&study(claim), f);
+    assert_eq!(pooled.len(), 1, "one verdict over the sample by default");
+    let v = &pooled[0];
+    assert!(v.holds, "{}", v.detail);
+    assert!(
+        v.detail.starts_with("decreasing? 200 of 200 groups hold; first and last: [sample_row = 0]"),
+        "{}",
+        v.detail
+    );
+    assert!(v.detail.contains("(every group in expectations.parquet)") && v.detail.len() < 600, "{}", v.detail);
+    // In full, every sampled gun's sequence.
+    assert_eq!(v.full_detail.matches("[sample_row = ").count(), 200);
+    // A verdict per sampled gun, on request.
+    let per_row = verdicts(&study(&claim.replace(r#""check""#, r#""per": ["sample_row"], "check""#)), f);
+    assert_eq!(per_row.len(), 200);
+    assert!(per_row.iter().all(|v| v.holds));
+    assert_eq!(per_row[7].per, vec![("sample_row".to_string(), FieldValue::Num(7.0))]);
+    // One gun where it rises (the one with the largest e): the pooled
+    // verdict fails, and its printed detail names that gun alone.
+    let plan = Plan::from_text(&study(claim), "c.json", Path::new(".")).unwrap();
+    let e_max = (0..plan.n_cases).map(|id| at(&plan.case(id).values).1).fold(f64::MIN, f64::max);
+    let bad = |x: &[FieldValue]| {
+        let (k, e) = at(x);
+        Some(reductions(if e == e_max { e + k } else { e + 1.0 / k }, 1))
+    };
+    let v = &verdicts(&study(claim), bad)[0];
+    assert!(!v.holds);
+    assert!(v.detail.starts_with("decreasing? 199 of 200 groups hold; failing: [sample_row = "), "{}", v.detail);
+    assert_eq!(v.detail.matches("[sample_row = ").count(), 1, "{}", v.detail);
+    // A long sequence along the axis is elided in print, whole in full.
+    let long = verdicts(
+        &format!(
+            r#"{{"name": "s", "grid": {{"k": {{"linspace": [1, 40, 40]}}}},
+               "expect": [{claim}]}}"#
+        ),
+        |x: &[FieldValue]| Some(reductions(1.0 / num(&x[0]), 1)),
+    );
+    assert!(long[0].holds && long[0].detail.contains("… 40 values in all …"), "{}", long[0].detail);
+    assert_eq!(long[0].full_detail.matches("k = ").count(), 40);
+    // No relation runs along the sample's row number.
+    let e = Plan::from_text(
+        &study(r#"{"id": "r", "claim": "c", "check": {"relation": "decreasing", "metric": "abs_max", "axis": "sample_row"}}"#),
+        "s.json",
+        Path::new("."),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("`sample_row` is not an axis"), "{e}");
 }

@@ -215,11 +215,16 @@ fn check(path: &KeyPath, r: &RelationSpec, axes: &[String], named: &[String]) ->
     })
 }
 
-/// Validates the `expect` list against the study's axes (in axis order)
-/// and its sign columns (`e_sign` for `"signs": ["e"]`), which `per` and
-/// `where` may name: a verdict per sign, or the cases of one sign.
-pub fn resolve(specs: &[ExpectSpec], axes: &[String], signs: &[String]) -> Result<Vec<Claim>, Err> {
-    let named: Vec<String> = axes.iter().chain(signs).cloned().collect();
+/// Validates the `expect` list against the study's axes (in axis order),
+/// its sign columns (`e_sign` for `"signs": ["e"]`), which `per` and
+/// `where` may name: a verdict per sign, or the cases of one sign; and with
+/// a sample `sample_row`, which `per` and `where` may name too (a verdict
+/// per sampled gun) but no relation runs along. A relation along a grid
+/// axis always holds the sample row fixed (it compares one gun's cases),
+/// and by default one verdict pools every row.
+pub fn resolve(specs: &[ExpectSpec], axes: &[String], signs: &[String], sampled: bool) -> Result<Vec<Claim>, Err> {
+    let extra: Vec<String> = if sampled { vec!["sample_row".to_string()] } else { Vec::new() };
+    let named: Vec<String> = axes.iter().chain(signs).chain(&extra).cloned().collect();
     let mut out: Vec<Claim> = Vec::new();
     for (i, e) in specs.iter().enumerate() {
         let path = KeyPath::default().key("expect").index(i);

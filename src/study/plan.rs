@@ -688,8 +688,8 @@ impl Plan {
             .filter(|a| a.kind == AxisKind::Sign)
             .flat_map(|a| a.fields.iter().map(|f| format!("{}_sign", f.path)))
             .collect();
-        plan.claims =
-            super::claims::resolve(&spec.expect, &plan.axis_names(), &signs).map_err(|(p, m)| ctx.err(&p, m))?;
+        plan.claims = super::claims::resolve(&spec.expect, &plan.axis_names(), &signs, plan.sample.is_some())
+            .map_err(|(p, m)| ctx.err(&p, m))?;
         plan.portable = portable(spec, &base_json);
         plan.resolved = plan.resolve_json(spec, base_json);
         let range = match check_cases {
@@ -947,6 +947,16 @@ impl Plan {
     /// the `_sign` columns, nor sampled fields), in column order.
     pub fn axis_names(&self) -> Vec<String> {
         self.columns.iter().filter(|c| matches!(c.source, ColumnSource::Field(_))).map(|c| c.name.clone()).collect()
+    }
+
+    /// The columns claims group by: the axes, and with a sample its
+    /// `sample_row` (a relation along an axis holds it fixed).
+    pub fn claim_axes(&self) -> Vec<String> {
+        let mut a = self.axis_names();
+        if self.sample.is_some() {
+            a.push("sample_row".into());
+        }
+        a
     }
 
     /// `name = value` pairs of a case's columns, for messages.
