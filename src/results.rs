@@ -87,3 +87,28 @@ pub fn display(metric: &str) -> (f64, &'static str) {
 pub fn split(s: &str) -> Vec<String> {
     s.split(',').map(|x| x.trim().to_string()).filter(|x| !x.is_empty()).collect()
 }
+
+/// Significant digits a number keeps in a label ([`number`]).
+const DIGITS: i32 = 10;
+
+/// `x` for a label (a limit, a note, a figure's tick through
+/// `plot::ticks`): rounded to ten
+/// significant digits and printed shortest, so 0.65 reads 0.65; scientific
+/// below 1e-3 and from 1e5.
+pub fn number(x: f64) -> String {
+    if x == 0.0 {
+        return "0".into();
+    }
+    if !x.is_finite() {
+        return format!("{x}");
+    }
+    let e = x.abs().log10().floor() as i32;
+    let q = 10f64.powi(e - DIGITS + 1);
+    let r = (x / q).round() * q;
+    let shortest: f64 = format!("{r:.*e}", (DIGITS - 1) as usize).parse().unwrap_or(r);
+    if (1e-3..1e5).contains(&shortest.abs()) {
+        format!("{shortest}")
+    } else {
+        format!("{shortest:e}")
+    }
+}

@@ -99,8 +99,7 @@ impl Limit {
             Op::Gt => ">",
         };
         let m = if self.magnitude { format!("|{}|", self.metric) } else { self.metric.clone() };
-        let v = self.value * f;
-        let v = if v != 0.0 && !(1e-3..1e5).contains(&v.abs()) { format!("{v:e}") } else { format!("{v}") };
+        let v = results::number(self.value * f);
         if unit.is_empty() {
             format!("{m} {op} {v}")
         } else {

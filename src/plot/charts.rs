@@ -9,7 +9,10 @@ use anyhow::anyhow;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
 use super::render::{legend, line_label, output, register_font, titled, FAMILY, PALETTE};
+use super::ticks::{number, Axis};
 
 /// Bars per category, one series each, with a whisker of ± the half-width.
 #[derive(Debug, Clone)]
@@ -106,6 +109,7 @@ where
                 let (ylo, yhi) = range(lo, hi, true);
                 let mut c = builder(area).build_cartesian_2d(-0.5..n as f64 - 0.5, ylo..yhi).map_err(err)?;
                 let names = bars.categories.clone();
+                let ty = Axis::new(ylo, yhi);
                 c.configure_mesh()
                     .disable_x_mesh()
                     .x_labels(n + 1)
@@ -117,7 +121,8 @@ where
                             String::new()
                         }
                     })
-                    .y_desc(bars.y_label.as_str())
+                    .y_label_formatter(&|v| ty.fmt(*v))
+                    .y_desc(ty.label(&bars.y_label))
                     .label_style((FAMILY, 12))
                     .axis_desc_style((FAMILY, 13))
                     .light_line_style(WHITE)
@@ -163,9 +168,12 @@ where
                 let (ylo, yhi) =
                     range(ys.clone().fold(f64::INFINITY, f64::min), ys.fold(f64::NEG_INFINITY, f64::max), true);
                 let mut c = builder(area).build_cartesian_2d(xlo..xhi * 1.15, ylo..yhi).map_err(err)?;
+                let (tx, ty) = (Axis::new(xlo, xhi * 1.15), Axis::new(ylo, yhi));
                 c.configure_mesh()
-                    .x_desc(s.x_label.as_str())
-                    .y_desc(s.y_label.as_str())
+                    .x_label_formatter(&|v| tx.fmt(*v))
+                    .y_label_formatter(&|v| ty.fmt(*v))
+                    .x_desc(tx.label(&s.x_label))
+                    .y_desc(ty.label(&s.y_label))
                     .label_style((FAMILY, 12))
                     .axis_desc_style((FAMILY, 13))
                     .light_line_style(WHITE)
@@ -185,13 +193,12 @@ where
                 }
             }
             Body::Histogram(h) => {
+                // The axis spans the values; a limit beyond them is noted
+                // at the edge with an arrow, not drawn by stretching the
+                // axis until the histogram is one bar.
                 let finite: Vec<f64> = h.values.iter().copied().filter(|x| x.is_finite()).collect();
                 let mut lo = finite.iter().copied().fold(f64::INFINITY, f64::min);
                 let mut hi = finite.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                for (_, x) in &h.lines {
-                    lo = lo.min(*x);
-                    hi = hi.max(*x);
-                }
                 if !(hi > lo) {
                     let m = if lo.is_finite() { lo } else { 0.0 };
                     (lo, hi) = (m - 0.5 * m.abs().max(1e-12), m + 0.5 * m.abs().max(1e-12));
@@ -202,13 +209,26 @@ where
                 for x in &finite {
                     counts[(((x - lo) / width) as usize).min(bins - 1)] += 1;
                 }
-                let top = counts.iter().copied().max().unwrap_or(1).max(1) as f64 * 1.1;
                 let pad = 0.03 * (hi - lo);
-                let mut c = builder(area).build_cartesian_2d(lo - pad..hi + pad, 0.0..top).map_err(err)?;
+                let (xa, xb) = (lo - pad, hi + pad);
+                // Room above the bars for the notes of limits beyond them.
+                let notes = h.lines.iter().filter(|(_, x)| *x < xa || *x > xb).count();
+                let top = counts.iter().copied().max().unwrap_or(1).max(1) as f64
+                    * if notes > 0 { 1.2 + 0.08 * notes as f64 } else { 1.1 };
+                let mut c = builder(area).build_cartesian_2d(xa..xb, 0.0..top).map_err(err)?;
+                let tx = Axis::new(xa, xb);
                 c.configure_mesh()
-                    .x_desc(h.x_label.as_str())
+                    .x_label_formatter(&|v| tx.fmt(*v))
+                    .x_desc(tx.label(&h.x_label))
                     .y_desc("cases")
-                    .y_label_formatter(&|y| format!("{y:.0}"))
+                    // Counts are whole: a fractional tick is left blank.
+                    .y_label_formatter(&|y| {
+                        if (y - y.round()).abs() < 1e-9 {
+                            tx.fmt(y.round())
+                        } else {
+                            String::new()
+                        }
+                    })
                     .label_style((FAMILY, 12))
                     .axis_desc_style((FAMILY, 13))
                     .light_line_style(WHITE)
@@ -219,17 +239,47 @@ where
                     Rectangle::new([(x, 0.0), (x + width, k as f64)], PALETTE[0].mix(0.75).filled())
                 }))
                 .map_err(err)?;
-                for (i, (label, x)) in h.lines.iter().enumerate() {
+                // One colour and one legend entry a limit (a limit on |m|
+                // is two lines at ±value).
+                let mut labels: Vec<&str> = Vec::new();
+                let mut beyond: Vec<(String, bool, RGBColor)> = Vec::new();
+                let mut drawn: Vec<&str> = Vec::new();
+                for (label, x) in &h.lines {
+                    if !labels.contains(&label.as_str()) {
+                        labels.push(label);
+                    }
+                    let i = labels.iter().position(|l| *l == label.as_str()).unwrap_or(0);
                     let color = PALETTE[(3 + i) % PALETTE.len()];
+                    if *x < xa || *x > xb {
+                        beyond.push((
+                            format!("{label}: {} at {}", if *x > xb { "→" } else { "←" }, number(*x)),
+                            *x > xb,
+                            color,
+                        ));
+                        continue;
+                    }
                     let line = c
                         .draw_series(std::iter::once(PathElement::new(
                             vec![(*x, 0.0), (*x, top)],
                             color.stroke_width(2),
                         )))
                         .map_err(err)?;
-                    line_label(line, label, color);
+                    if !drawn.contains(&label.as_str()) {
+                        line_label(line, label, color);
+                        drawn.push(label);
+                    }
                 }
-                if !h.lines.is_empty() {
+                for (k, (text, right, color)) in beyond.iter().enumerate() {
+                    let (x, pos) = if *right { (xb, HPos::Right) } else { (xa, HPos::Left) };
+                    let y = top * (0.96 - 0.06 * k as f64);
+                    c.draw_series(std::iter::once(Text::new(
+                        text.clone(),
+                        (x, y),
+                        (FAMILY, 12).into_font().color(color).pos(Pos::new(pos, VPos::Center)),
+                    )))
+                    .map_err(err)?;
+                }
+                if !drawn.is_empty() {
                     legend(&mut c, SeriesLabelPosition::UpperRight, 12).map_err(err)?;
                 }
             }

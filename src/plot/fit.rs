@@ -12,6 +12,7 @@ use plotters::prelude::*;
 use serde_json::Value;
 
 use super::render::{legend, line_label, output, register_font, titled, FAMILY, PALETTE};
+use super::ticks::Axis;
 use crate::output::parquet::{f64_column, read};
 
 /// One time series of a fit, in display units.
@@ -132,8 +133,11 @@ where
             .y_label_area_size(64)
             .build_cartesian_2d(t0..t1, y0..y1)
             .map_err(err)?;
+        let (tt, ty) = (Axis::new(t0, t1), Axis::new(y0, y1));
         c.configure_mesh()
-            .y_desc(format!("{} ({})", s.title.split(": ").nth(1).unwrap_or(""), s.unit))
+            .x_label_formatter(&|v| tt.fmt(*v))
+            .y_label_formatter(&|v| ty.fmt(*v))
+            .y_desc(ty.label(&format!("{} ({})", s.title.split(": ").nth(1).unwrap_or(""), s.unit)))
             .label_style((FAMILY, 12))
             .axis_desc_style((FAMILY, 13))
             .light_line_style(RGBColor(246, 246, 246))
@@ -159,9 +163,12 @@ where
             .y_label_area_size(64)
             .build_cartesian_2d(t0..t1, r0..r1)
             .map_err(err)?;
+        let tr = Axis::new(r0, r1);
         r.configure_mesh()
-            .x_desc("t (s)")
-            .y_desc("residual / σ")
+            .x_label_formatter(&|v| tt.fmt(*v))
+            .y_label_formatter(&|v| tr.fmt(*v))
+            .x_desc(tt.label("t (s)"))
+            .y_desc(tr.label("residual / σ"))
             .label_style((FAMILY, 12))
             .axis_desc_style((FAMILY, 13))
             .light_line_style(RGBColor(246, 246, 246))
@@ -190,11 +197,17 @@ fn draw_profiles(dir: &Path, fit: &Value) -> anyhow::Result<()> {
         return Ok(());
     }
     let chi2 = fit["chi2"].as_f64().unwrap_or(0.0);
-    let estimates: Vec<(String, f64)> = fit["params"]
+    let estimates: Vec<(String, f64, String)> = fit["params"]
         .as_array()
         .into_iter()
         .flatten()
-        .map(|p| (p["param"].as_str().unwrap_or("").to_string(), p["estimate"].as_f64().unwrap_or(f64::NAN)))
+        .map(|p| {
+            (
+                p["param"].as_str().unwrap_or("").to_string(),
+                p["estimate"].as_f64().unwrap_or(f64::NAN),
+                p["unit"].as_str().unwrap_or("").to_string(),
+            )
+        })
         .collect();
     let cols = profiles.len().min(3);
     let rows = profiles.len().div_ceil(cols);
@@ -216,7 +229,7 @@ fn draw_profile_sheet<DB: DrawingBackend>(
     title: &str,
     profiles: &[&Value],
     chi2: f64,
-    estimates: &[(String, f64)],
+    estimates: &[(String, f64, String)],
     rows: usize,
     cols: usize,
 ) -> anyhow::Result<()>
@@ -237,16 +250,21 @@ where
             .collect();
         let (x0, x1) = bounds(pts.iter().map(|q| q.0));
         let (_, y1) = bounds(pts.iter().map(|q| q.1).chain([0.0, 1.5 * threshold]));
+        let unit = estimates.iter().find(|(n, _, _)| n == name).map_or("", |(_, _, u)| u.as_str());
         let mut c = ChartBuilder::on(area)
             .caption(name, (FAMILY, 15))
             .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(56)
+            .x_label_area_size(44)
+            .y_label_area_size(64)
             .build_cartesian_2d(x0..x1, 0.0..y1)
             .map_err(err)?;
+        let (tx, ty) = (Axis::new(x0, x1), Axis::new(0.0, y1));
+        let x_label = if unit.is_empty() { name.to_string() } else { format!("{name} ({unit})") };
         c.configure_mesh()
-            .x_desc(name)
-            .y_desc("Δχ²")
+            .x_label_formatter(&|v| tx.fmt(*v))
+            .y_label_formatter(&|v| ty.fmt(*v))
+            .x_desc(tx.label(&x_label))
+            .y_desc(ty.label("Δχ²"))
             .x_labels(5)
             .label_style((FAMILY, 12))
             .axis_desc_style((FAMILY, 13))
@@ -263,7 +281,7 @@ where
         for end in [p["ci_lo"].as_f64(), p["ci_hi"].as_f64()].into_iter().flatten() {
             c.draw_series(LineSeries::new([(end, 0.0), (end, threshold)], PALETTE[3].mix(0.6))).map_err(err)?;
         }
-        if let Some((_, e)) = estimates.iter().find(|(n, _)| n == name) {
+        if let Some((_, e, _)) = estimates.iter().find(|(n, _, _)| n == name) {
             c.draw_series(LineSeries::new([(*e, 0.0), (*e, y1)], BLACK.mix(0.3))).map_err(err)?;
         }
         legend(&mut c, SeriesLabelPosition::UpperMiddle, 12).map_err(err)?;

@@ -5,6 +5,7 @@
 //! (`initial_direction`). Boundaries found by `backlash boundary` and the
 //! best layout and Pareto set of a ranking beside the cases are overlaid.
 
+use super::ticks::Axis;
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -378,11 +379,14 @@ where
             .y_label_area_size(56)
             .build_cartesian_2d(ex[0]..ex[ex.len() - 1], ey[0]..ey[ey.len() - 1])
             .map_err(err)?;
+        let (tx, ty) = (Axis::new(ex[0], ex[ex.len() - 1]), Axis::new(ey[0], ey[ey.len() - 1]));
         chart
             .configure_mesh()
             .disable_mesh()
-            .x_desc(map.x_label.as_str())
-            .y_desc(map.y_label.as_str())
+            .x_label_formatter(&|v| tx.fmt(*v))
+            .y_label_formatter(&|v| ty.fmt(*v))
+            .x_desc(tx.label(&map.x_label))
+            .y_desc(ty.label(&map.y_label))
             .label_style((FAMILY, 12))
             .axis_desc_style((FAMILY, 13))
             .draw()
@@ -476,8 +480,10 @@ where
             Rectangle::new([(0.0, a), (1.0, b)], color(0.5 * (a + b)).filled())
         }))
         .map_err(err)?;
+        let tz = Axis::new(zlo, zhi);
         c.configure_secondary_axes()
-            .y_desc(map.z_label.as_str())
+            .y_label_formatter(&|v| tz.fmt(*v))
+            .y_desc(tz.label(&map.z_label))
             .label_style((FAMILY, 12))
             .axis_desc_style((FAMILY, 12))
             .draw()

@@ -15,6 +15,7 @@ pub mod optimize;
 pub mod render;
 pub mod series;
 pub mod summary;
+pub mod ticks;
 
 /// A colour, 8-bit RGB.
 pub type Rgb = (u8, u8, u8);

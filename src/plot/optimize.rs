@@ -13,11 +13,15 @@ use serde_json::Value;
 
 use super::map::contour;
 use super::render::{legend, line_label, output, register_font, titled, FAMILY, PALETTE};
+use super::ticks::{number, Axis};
 use crate::output::parquet::{f64_column, read};
 
 struct Landscape {
+    /// The variables' names with their units, as the axes show them.
     x_name: String,
     y_name: String,
+    /// The objective with its unit, as the colour bar shows it.
+    z_label: String,
     xs: Vec<f64>,
     ys: Vec<f64>,
     /// Objective in display units, row-major in y.
@@ -117,9 +121,15 @@ fn build(dir: &Path) -> anyhow::Result<Figure> {
         }
         let ox = opt["variables"][&variables[0]].as_f64().unwrap_or(f64::NAN);
         let oy = opt["variables"][&variables[1]].as_f64().unwrap_or(f64::NAN);
+        let with_unit = |v: &str| match crate::gun::field::unit(v) {
+            "" => v.to_string(),
+            u => format!("{v} ({u})"),
+        };
+        let shown_unit = if unit.is_empty() { String::new() } else { format!(" ({unit})") };
         Some(Landscape {
-            x_name: variables[0].clone(),
-            y_name: variables[1].clone(),
+            x_name: with_unit(&variables[0]),
+            y_name: with_unit(&variables[1]),
+            z_label: format!("{agg} {metric}{shown_unit}"),
             z: grid(&z, factor),
             xs,
             ys,
@@ -134,6 +144,9 @@ fn build(dir: &Path) -> anyhow::Result<Figure> {
     let unit = if unit.is_empty() { String::new() } else { format!(" ({unit})") };
     Ok(Figure { title, y_label: format!("best feasible {agg} {metric}{unit}"), progress, landscape })
 }
+
+/// Width of the landscape's colour bar, px.
+const BAR: i32 = 150;
 
 fn draw<DB: DrawingBackend>(fig: &Figure, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()>
 where
@@ -169,11 +182,20 @@ where
         .y_label_area_size(70)
         .build_cartesian_2d(0.0..xmax, ya..yb)
         .map_err(err)?;
-    let label_of = |v: &f64| if log { format!("{:.3}", 10f64.powf(*v)) } else { format!("{v:.3}") };
+    let (tx, tyy) = (Axis::new(0.0, xmax), Axis::new(ya, yb));
+    let label_of = |v: &f64| {
+        if log {
+            let x = 10f64.powf(*v);
+            number(format!("{x:.2e}").parse().unwrap_or(x))
+        } else {
+            tyy.fmt(*v)
+        }
+    };
     c.configure_mesh()
+        .x_label_formatter(&|v| tx.fmt(*v))
         .y_label_formatter(&label_of)
-        .x_desc("evaluations of the start")
-        .y_desc(fig.y_label.as_str())
+        .x_desc(tx.label("evaluations of the start"))
+        .y_desc(if log { fig.y_label.clone() } else { tyy.label(&fig.y_label) })
         .label_style((FAMILY, 12))
         .axis_desc_style((FAMILY, 13))
         .light_line_style(RGBColor(246, 246, 246))
@@ -193,17 +215,22 @@ where
         let (y0, y1) = (l.ys[0], l.ys[l.ys.len() - 1]);
         let finite: Vec<f64> = l.z.iter().flatten().copied().filter(|v| v.is_finite()).collect();
         let (zlo, zhi) = finite.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-        let mut m = ChartBuilder::on(&panels[1])
-            .caption("objective over the box, constraints' boundaries, paths", (FAMILY, 16))
+        let (plot, bar) = panels[1].split_horizontally(panels[1].dim_in_pixel().0 as i32 - BAR);
+        let mut m = ChartBuilder::on(&plot)
+            .caption("objective over the box, constraints, paths", (FAMILY, 16))
             .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
+            .x_label_area_size(44)
+            .y_label_area_size(64)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(err)?;
+        let (tx, ty) = (Axis::new(x0, x1), Axis::new(y0, y1));
         m.configure_mesh()
             .disable_mesh()
-            .x_desc(l.x_name.as_str())
-            .y_desc(l.y_name.as_str())
+            .x_labels(6)
+            .x_label_formatter(&|v| tx.fmt(*v))
+            .y_label_formatter(&|v| ty.fmt(*v))
+            .x_desc(tx.label(&l.x_name))
+            .y_desc(ty.label(&l.y_name))
             .label_style((FAMILY, 12))
             .axis_desc_style((FAMILY, 13))
             .draw()
@@ -234,6 +261,23 @@ where
             )
             .map_err(err)?;
         }
+        // The infeasible side of the constraints washed out: where any
+        // scaled constraint is above 0.
+        let infeasible = |i: usize, j: usize| l.cons.iter().any(|g| g[j][i] > 0.0);
+        let shaded = m
+            .draw_series((0..l.ys.len()).flat_map(|j| {
+                (0..l.xs.len()).filter(move |&i| infeasible(i, j)).map(move |i| {
+                    let (xa, xb) = half(&l.xs, i);
+                    let (ya, yb) = half(&l.ys, j);
+                    Rectangle::new([(xa, ya), (xb, yb)], WHITE.mix(0.6).filled())
+                })
+            }))
+            .map_err(err)?;
+        if !l.cons.is_empty() {
+            shaded
+                .label("infeasible (washed out)")
+                .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], RGBColor(200, 200, 200).filled()));
+        }
         for (k, g) in l.cons.iter().enumerate() {
             let s = m
                 .draw_series(
@@ -257,6 +301,34 @@ where
             .label("optimum")
             .legend(|(x, y)| TriangleMarker::new((x + 10, y), 7, RED.filled()));
         legend(&mut m, SeriesLabelPosition::LowerRight, 12).map_err(err)?;
+        // The colour bar of the objective.
+        let (za, zb) = if zhi > zlo { (zlo, zhi) } else { (zlo - 0.5, zlo + 0.5) };
+        let mut c = ChartBuilder::on(&bar)
+            .margin_top(40)
+            .margin_bottom(56)
+            .margin_left(16)
+            .margin_right(12)
+            .y_label_area_size(0)
+            .right_y_label_area_size(BAR as u32 - 84)
+            .build_cartesian_2d(0.0..1.0, za..zb)
+            .map_err(err)?
+            .set_secondary_coord(0.0..1.0, za..zb);
+        let steps = 200;
+        c.draw_series((0..steps).map(|k| {
+            let (a, b) = (za + (zb - za) * k as f64 / steps as f64, za + (zb - za) * (k + 1) as f64 / steps as f64);
+            let color = ViridisRGB.get_color_normalized((0.5 * (a + b)) as f32, za as f32, zb as f32);
+            Rectangle::new([(0.0, a), (1.0, b)], color.filled())
+        }))
+        .map_err(err)?;
+        let tz = Axis::new(za, zb);
+        c.configure_secondary_axes()
+            .y_labels(6)
+            .y_label_formatter(&|v| tz.fmt(*v))
+            .y_desc(tz.label(&l.z_label))
+            .label_style((FAMILY, 12))
+            .axis_desc_style((FAMILY, 12))
+            .draw()
+            .map_err(err)?;
     }
     root.present().map_err(err)?;
     Ok(())
@@ -266,7 +338,7 @@ where
 pub fn write_figures(dir: &Path) -> anyhow::Result<()> {
     register_font();
     let fig = build(dir)?;
-    let dims = if fig.landscape.is_some() { (1160, 560) } else { (900, 520) };
+    let dims = if fig.landscape.is_some() { (1260, 560) } else { (900, 520) };
     for ext in ["svg", "png"] {
         output(&dir.join(format!("optimize.{ext}")), dims, |r| draw(&fig, r), |r| draw(&fig, r))?;
     }

@@ -11,8 +11,8 @@ use plotters::prelude::*;
 use plotters::style::colors::colormaps::ViridisRGB;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
+use super::ticks::{number, Axis};
 use super::{Figure, Format, Key, Rgb};
-use crate::gun::field::FieldValue;
 use crate::output::{write_atomic, Staged};
 
 const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
@@ -145,13 +145,15 @@ pub fn layout(fig: &Figure) -> Layout {
     Layout { size: (width as u32, height as u32), cells, key, key_rows, key_column_width }
 }
 
-/// A number for a colour bar's tick: three significant digits, shortest.
-fn tick(x: f64) -> String {
-    if x == 0.0 || !x.is_finite() {
-        return format!("{x}");
+/// A colour bar's tick at `v` on its axis (log10 of the value on a log
+/// bar): three significant digits on a log bar, the axis's own otherwise.
+fn bar_tick(v: f64, log: bool, axis: &Axis) -> String {
+    if log {
+        let x = 10f64.powf(v);
+        number(format!("{x:.2e}").parse().unwrap_or(x))
+    } else {
+        axis.fmt(v)
     }
-    let r: f64 = format!("{x:.2e}").parse().unwrap_or(x);
-    FieldValue::Num(r).to_string()
 }
 
 fn draw<DB: DrawingBackend>(fig: &Figure, lay: &Layout, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()>
@@ -193,10 +195,13 @@ where
             .y_label_area_size(56)
             .build_cartesian_2d(0.0..xmax.max(1e-9), ymin..ymax)
             .map_err(err)?;
+        let (tx, ty) = (Axis::new(0.0, xmax), Axis::new(ymin, ymax));
         chart
             .configure_mesh()
-            .x_desc(fig.x_label.as_str())
-            .y_desc(fig.y_label.as_str())
+            .x_label_formatter(&|v| tx.fmt(*v))
+            .y_label_formatter(&|v| ty.fmt(*v))
+            .x_desc(tx.label(&fig.x_label))
+            .y_desc(ty.label(&fig.y_label))
             .label_style((FAMILY, 13))
             .axis_desc_style((FAMILY, 14))
             .light_line_style(RGBColor(246, 246, 246))
@@ -226,10 +231,10 @@ where
                 }
             }
             Key::Bar { title, lo, hi, log } => {
-                root.draw(&Text::new(title.clone(), (k.x, k.y), (FAMILY, KEY_FONT).into_font().color(&BLACK)))
-                    .map_err(err)?;
                 let (a, b) = if *log { (lo.log10(), hi.log10()) } else { (*lo, *hi) };
                 let (a, b) = if b > a { (a, b) } else { (a - 0.5, a + 0.5) };
+                let shown = if *log { title.clone() } else { Axis::new(a, b).label(title) };
+                root.draw(&Text::new(shown, (k.x, k.y), (FAMILY, KEY_FONT).into_font().color(&BLACK))).map_err(err)?;
                 let area = root.clone().shrink((k.x, k.y + 24), (k.w, k.h - 24));
                 let mut c = ChartBuilder::on(&area)
                     .margin_top(8)
@@ -245,9 +250,10 @@ where
                 }))
                 .map_err(err)?;
                 let log = *log;
+                let axis = Axis::new(a, b);
                 c.configure_secondary_axes()
                     .y_labels(6)
-                    .y_label_formatter(&|v| tick(if log { 10f64.powf(*v) } else { *v }))
+                    .y_label_formatter(&|v| bar_tick(*v, log, &axis))
                     .label_style((FAMILY, 12))
                     .draw()
                     .map_err(err)?;
