@@ -80,8 +80,12 @@ impl Csv {
     /// skipped here rather than by the reader, so every line number is the
     /// line's in the file.
     pub fn parse(bytes: &[u8], shown: &str) -> Result<Csv, String> {
-        let mut reader =
-            csv::ReaderBuilder::new().has_headers(false).trim(csv::Trim::All).flexible(true).from_reader(bytes);
+        let mut reader = csv::ReaderBuilder::new()
+            .has_headers(false)
+            .delimiter(delimiter(bytes))
+            .trim(csv::Trim::All)
+            .flexible(true)
+            .from_reader(bytes);
         let mut headers: Option<Vec<String>> = None;
         let mut records = Vec::new();
         for r in reader.records() {
@@ -158,6 +162,11 @@ impl Csv {
                         "`{}` line {line}, column `{name}`: {x} is not a finite number; remove the row or give its value",
                         self.file
                     )),
+                    Err(_) if raw.contains(',') && raw.replacen(',', ".", 1).parse::<f64>().is_ok() => Err(format!(
+                        "`{}` line {line}, column `{name}`: `{raw}` has a decimal comma; write `{}` (`.` is the decimal point)",
+                        self.file,
+                        raw.replacen(',', ".", 1)
+                    )),
                     Err(_) => Err(format!(
                         "`{}` line {line}, column `{name}`: `{raw}` is not a number (SI units, `.` as the decimal point)",
                         self.file
@@ -165,6 +174,21 @@ impl Csv {
                 }
             })
             .collect()
+    }
+}
+
+/// The field delimiter: `,`, or `;` or a tab when the header line (the
+/// first line that is neither blank nor a comment) has no comma but one of
+/// those, as spreadsheets in many locales and tab-separated exports write.
+fn delimiter(bytes: &[u8]) -> u8 {
+    let header = bytes
+        .split(|&b| b == b'\n')
+        .map(|l| l.strip_suffix(b"\r").unwrap_or(l))
+        .find(|l| !l.iter().all(u8::is_ascii_whitespace) && !l.trim_ascii_start().starts_with(b"#"));
+    match header {
+        Some(h) if !h.contains(&b',') && h.contains(&b';') => b';',
+        Some(h) if !h.contains(&b',') && h.contains(&b'\t') => b'\t',
+        _ => b',',
     }
 }
 
@@ -180,6 +204,18 @@ fn csv_message(e: &csv::Error) -> String {
 #[cfg(test)]
 mod csv_tests {
     use super::Csv;
+
+    #[test]
+    fn semicolons_and_tabs_delimit_a_header_without_commas_and_a_decimal_comma_is_named() {
+        for text in ["time_s;gamma_rad;X_m\n0;1e-4;0.5\n0.001;2e-4;0.6\n", "time_s\tgamma_rad\tX_m\n0\t1e-4\t0.5\n0.001\t2e-4\t0.6\n"] {
+            let c = Csv::parse(text.as_bytes(), "t.csv").unwrap();
+            assert_eq!(c.headers(), ["time_s", "gamma_rad", "X_m"]);
+            assert_eq!(c.column("X_m").unwrap(), [0.5, 0.6]);
+        }
+        let c = Csv::parse(b"t;p\n0;0,5\n", "t.csv").unwrap();
+        let e = c.column("p").unwrap_err();
+        assert!(e.contains("line 2") && e.contains("decimal comma") && e.contains("`0.5`"), "{e}");
+    }
 
     #[test]
     fn columns_are_read_by_name_with_comments_and_blanks_trimmed() {

@@ -178,7 +178,7 @@ fn bad_studies_name_the_key_and_position() {
     );
     bad(
         r#"{"name": "t", "simulation": {"t_end": 0.005}, "grid": {"t_g": [0.004, 0.009]}}"#,
-        &["case 1", "t_g = 0.009", "t_end"],
+        &["`simulation.t_end` (line 1, column", "case 1", "t_g = 0.009", "bore time"],
     );
 }
 

@@ -718,18 +718,22 @@ fn check_known(gun: &Value, key: &str, path: &str) -> Result<(), GunError> {
     }
 }
 
-/// `, did you mean `zeta`?` for a key a letter or two off a known field
+/// ` (did you mean `zeta`?)` for a key a letter or two off a known field
 /// (`zeat`), else nothing.
 fn did_you_mean(key: &str) -> String {
     let mut names: Vec<String> = paper().as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
     names.push("c".into());
+    crate::error::did_you_mean(key, names.iter().map(String::as_str))
+}
+
+/// Every gun field path a sweep, `set` or fit may name, for a suggestion:
+/// the top-level fields, `recoil.<field>` and `pressure.<0-5>`.
+pub fn field_paths() -> Vec<String> {
+    let mut names: Vec<String> = paper().as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
+    names.push("c".into());
+    names.extend(["F_f0", "k_f", "F_T", "K_b", "K_cb", "model"].iter().map(|f| format!("recoil.{f}")));
+    names.extend((0..6).map(|i| format!("pressure.{i}")));
     names
-        .iter()
-        .map(|n| (strsim::damerau_levenshtein(key, n), n))
-        .filter(|(d, n)| *d <= 2 && *d < n.len().max(key.len()) / 2 + 1)
-        .min_by_key(|(d, _)| *d)
-        .map(|(_, n)| format!(" (did you mean `{n}`?)"))
-        .unwrap_or_default()
 }
 
 /// The top-level gun fields, in documentation order.
@@ -783,7 +787,8 @@ fn check_recoil_fields(r: &Value) -> Result<(), GunError> {
             )
         } else {
             let has = if fields.is_empty() { "no fields".to_string() } else { fields.join(", ") };
-            format!("`recoil.{key}` is not a field of the {model} recoil model (it has {has})")
+            let hint = crate::error::did_you_mean(key, fields.iter().copied());
+            format!("`recoil.{key}` is not a field of the {model} recoil model{hint} (it has {has})")
         };
         return Err(GunError::Field { path: format!("recoil.{key}"), msg });
     }

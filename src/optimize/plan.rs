@@ -193,7 +193,7 @@ impl OptimizePlan {
             let inner = e.into_inner();
             let at = (inner.line() > 0).then(|| (inner.line(), inner.column()));
             let msg = inner.to_string();
-            let msg = msg.split(" at line ").next().unwrap_or(&msg).to_string();
+            let msg = crate::error::json_message(&path, msg.split(" at line ").next().unwrap_or(&msg));
             OptimizeError { file: file.to_string(), path: if path == "." { String::new() } else { path }, at, msg }
         })?;
         let raw: Value = serde_json::from_str(text).unwrap_or(Value::Null);
@@ -355,7 +355,8 @@ fn resolve(ctx: &Ctx, spec: &OptimizeSpec, raw: &Value, dir: &Path) -> Result<Op
             ctx.err(
                 &path,
                 format!(
-                    "unknown gun field `{key}`; fields are {} and recoil.<F_f0|k_f|F_T|K_b|K_cb>, pressure.<0-5>",
+                    "unknown gun field `{key}`{}; fields are {} and recoil.<F_f0|k_f|F_T|K_b|K_cb>, pressure.<0-5>",
+                    crate::error::did_you_mean(key, gunspec::field_paths().iter().map(String::as_str)),
                     gunspec::known_fields()
                 ),
             )

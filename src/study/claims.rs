@@ -119,7 +119,14 @@ fn metric(path: &KeyPath, m: &str) -> Result<String, Err> {
     if Reductions::COLUMNS.contains(&m) {
         Ok(m.to_string())
     } else {
-        Err((path.clone(), format!("unknown metric `{m}`; the result columns are {}", Reductions::COLUMNS.join(", "))))
+        Err((
+            path.clone(),
+            format!(
+                "unknown metric `{m}`{}; the result columns are {}",
+                crate::error::did_you_mean(m, Reductions::COLUMNS),
+                Reductions::COLUMNS.join(", ")
+            ),
+        ))
     }
 }
 

@@ -285,7 +285,8 @@ fn resolve_field(ctx: &Ctx, path: &KeyPath, name: &str) -> Result<Field, StudyEr
         ctx.err(
             path,
             format!(
-                "unknown gun field `{name}`; fields are {} and the nested recoil.<F_f0|k_f|F_T|K_b|K_cb|model>, pressure.<0-5>",
+                "unknown gun field `{name}`{}; fields are {} and the nested recoil.<F_f0|k_f|F_T|K_b|K_cb|model>, pressure.<0-5>",
+                crate::error::did_you_mean(name, gunspec::field_paths().iter().map(String::as_str)),
                 gunspec::known_fields()
             ),
         )
@@ -420,7 +421,7 @@ impl Plan {
             let at = (inner.line() > 0).then(|| (inner.line(), inner.column()));
             let msg = inner.to_string();
             // serde_json appends the position itself; keep the message short.
-            let msg = msg.split(" at line ").next().unwrap_or(&msg).to_string();
+            let msg = crate::error::json_message(&path, msg.split(" at line ").next().unwrap_or(&msg));
             StudyError { file: file.to_string(), path: if path == "." { String::new() } else { path }, at, msg }
         })?;
         Plan::from_spec(&ctx, &spec, dir, check_cases)
@@ -937,7 +938,9 @@ impl Plan {
         match set_error {
             Some(e) => Err(e),
             None => Gun::from_spec(g).and_then(|gun| {
-                self.sim.validate(gun.t_g).map_err(|e| GunError::Field { path: e.name.to_string(), msg: e.msg })?;
+                self.sim
+                    .validate(gun.t_g)
+                    .map_err(|e| GunError::Field { path: format!("simulation.{}", e.name), msg: e.msg })?;
                 Ok(gun)
             }),
         }
@@ -1031,6 +1034,16 @@ impl Plan {
             let case = self.case(id);
             if let Err(e) = &case.gun {
                 let at = if self.columns.is_empty() { String::new() } else { format!(" ({})", self.describe(&case)) };
+                // A horizon shorter than a case's bore time is the study's
+                // `simulation.t_end`, not a gun field: named there, once.
+                if let GunError::Field { path, msg } = e {
+                    if let Some(name) = path.strip_prefix("simulation.") {
+                        return Err(ctx.err(
+                            &root().key("simulation").key(name),
+                            format!("{msg} (the bore time of case {id}{at}); every case is simulated at least until its projectile leaves the bore"),
+                        ));
+                    }
+                }
                 return Err(ctx.err(&root(), format!("case {id}{at} is invalid: {e}")));
             }
         }
