@@ -138,6 +138,17 @@ fn parts_detail(parts: &[Part]) -> (String, String) {
     (format!("{holding} of {} groups hold; {shown} (every group in expectations.parquet)", parts.len()), full)
 }
 
+/// A metric's value as the tables show it: in its display unit (angles in
+/// mrad), the unit written.
+fn shown_value(metric: &str, x: f64) -> String {
+    let (f, unit) = crate::results::display(metric);
+    if unit.is_empty() {
+        sig(x * f)
+    } else {
+        format!("{} {unit}", sig(x * f))
+    }
+}
+
 fn cases(n: usize) -> String {
     format!("{n} case{}", if n == 1 { "" } else { "s" })
 }
@@ -273,7 +284,7 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
                     margin = margin.min(Margin { value: f64::NAN, at: "fewer than two values".into() });
                 }
                 let items: Vec<String> =
-                    pts.iter().map(|(x, m)| format!("{shown_axis} = {}: {}", FieldValue::Num(*x), sig(*m))).collect();
+                    pts.iter().map(|(x, m)| format!("{shown_axis} = {}: {}", FieldValue::Num(*x), shown_value(metric, *m))).collect();
                 let prefix = prefix(&fixed, &key);
                 let tied = pts.windows(2).any(|w| w[1].0 == w[0].0);
                 let sign_column = format!("{axis}_sign");
@@ -315,9 +326,9 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
                 let prefix = prefix(&fixed, &key);
                 let text = format!(
                     "{prefix}{metric} = {} at {axis} = {}, {} at {axis} = {}",
-                    sig(ml),
+                    shown_value(metric, ml),
                     t.axis(axis)[lo],
-                    sig(mh),
+                    shown_value(metric, mh),
                     t.axis(axis)[hi]
                 );
                 parts.push(Part { ok, full: text.clone(), short: text });
@@ -346,7 +357,7 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
                     .map(|&r| {
                         let key =
                             describe_key(&t.others(&[]), &t.axes.iter().map(|(_, v)| v[r].clone()).collect::<Vec<_>>());
-                        format!("[{key}] {metric} = {}", sig(t.metric(metric)[r]))
+                        format!("[{key}] {metric} = {}", shown_value(metric, t.metric(metric)[r]))
                     })
                     .collect();
                 detail.push_str(&format!("; not in {}", shown.join("; ")));
@@ -358,7 +369,12 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
             let (r, rd) = aggregate(t, right, rows);
             let ok = l.is_finite() && r.is_finite() && l > r;
             let margin = Margin { value: relative(r, l), at: "left over right".into() };
-            let detail = format!("{ld} = {} {} {rd} = {}", sig(l), if ok { ">" } else { "is not >" }, sig(r));
+            let detail = format!(
+                "{ld} = {} {} {rd} = {}",
+                shown_value(&left.metric, l),
+                if ok { ">" } else { "is not >" },
+                shown_value(&right.metric, r)
+            );
             (ok, detail.clone(), detail, margin)
         }
     }

@@ -90,7 +90,8 @@ fn sign_opposite_and_greater_relations() {
     assert_eq!(get("ends").len(), 2);
     assert!(get("ends").iter().all(|r| r.2));
     assert!(get("gt")[0].2, "{:?}", get("gt"));
-    assert!(get("gt")[0].3.contains("= 3 >") && get("gt")[0].3.contains("= 1"), "{}", get("gt")[0].3);
+    // Values in the tables' unit: abs_max in mrad.
+    assert!(get("gt")[0].3.contains("= 3000 mrad >") && get("gt")[0].3.contains("= 1000 mrad"), "{}", get("gt")[0].3);
     // 3 > mean(1); spread 2 > min 1.
     assert!(get("flt")[0].2, "{:?}", get("flt"));
 }

@@ -103,6 +103,9 @@ fn refused(o: &std::process::Output, holder: u32) {
     assert!(err.contains("is being written by another backlash process"), "{err}");
     assert!(err.contains(&format!("pid {holder}")), "the holder is named: {err}");
     assert!(err.contains("--wait") && err.contains("-o"), "{err}");
+    // Refused before it announces anything.
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.is_empty(), "a refused command printed: {out}");
 }
 
 #[test]

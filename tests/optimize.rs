@@ -58,6 +58,16 @@ fn the_optimum_beats_a_201_by_201_grid_lies_within_two_steps_of_its_best_and_run
     let dir = tempfile::tempdir().unwrap();
     let (o, out) = optimize(dir.path(), "two", TWO, &[]);
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    // The optimum printed with its units, to six significant digits.
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let line = stdout.lines().find(|l| l.starts_with("feasible optimum")).unwrap();
+    for part in line.split(": ").nth(1).unwrap().split(", ") {
+        let (name, value) = part.split_once(" = ").unwrap();
+        let (number, unit) = value.split_once(' ').unwrap_or((value, ""));
+        assert_eq!(unit, "m", "{name} in {line}");
+        let digits = number.trim_start_matches('-').replace('.', "").trim_start_matches('0').len();
+        assert!(digits <= 6, "{name} = {number}: {digits} digits in {line}");
+    }
     let opt = json(&out.join("two/optimum.json"));
     let (e, d, objective) = (
         opt["variables"]["e"].as_f64().unwrap(),

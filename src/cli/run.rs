@@ -186,6 +186,19 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
     for w in implausible_values(&plan) {
         eprintln!("warning: {w}");
     }
+    if !args.dry_run {
+        // A folder another process is writing is refused before anything
+        // is announced.
+        let dir = match args.shard {
+            Some(s) => args.out.join(&plan.name).join("shards").join(s.name()),
+            None => args.out.join(&plan.name),
+        };
+        let what = match args.shard {
+            Some(s) => format!("study `{}`, shard {}", plan.name, s.name()),
+            None => format!("study `{}`", plan.name),
+        };
+        crate::output::lock::ensure_free(&dir, &what)?;
+    }
     outln!("study {}: {} cases ({})", plan.name, plan.n_cases, describe_axes(&plan));
     let cases = match args.shard {
         Some(s) => {

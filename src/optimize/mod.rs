@@ -441,8 +441,16 @@ pub fn study_at(plan: &OptimizePlan, designs: &Designs, x: &[f64]) -> anyhow::Re
 }
 
 /// Shortest exact decimal; scientific for very large or small values.
-fn fmt(x: f64) -> String {
-    crate::fit::fmt_num(x)
+/// What the printed table adds to a constraint's value: ` (violated)`, or
+/// for a value past its limit by less than the feasibility tolerance (so
+/// satisfied) ` (≈ the limit, within 1e-6)`, not a bare `15.000012 ≤ 15`.
+fn constraint_note(c: &ConstraintResult) -> String {
+    let past = (c.kind == "le" && c.value > c.limit) || (c.kind == "ge" && c.value < c.limit);
+    match (c.satisfied, past) {
+        (false, _) => " (violated)".to_string(),
+        (true, true) => format!(" (≈ the limit, within {FEASIBILITY:e})"),
+        (true, false) => String::new(),
+    }
 }
 
 fn num(x: f64) -> Value {
@@ -521,7 +529,14 @@ impl OptimumReport {
             "{} optimum ({}): {}\n",
             if self.feasible { "feasible" } else { "NO FEASIBLE DESIGN; the least violating" },
             plan.objective.column(),
-            self.variables.iter().map(|(n, v)| format!("{n} = {}", fmt(*v))).collect::<Vec<_>>().join(", ")
+            self.variables
+                .iter()
+                .map(|(n, v)| match crate::gun::field::unit(n) {
+                    "" => format!("{n} = {}", short(*v)),
+                    u => format!("{n} = {} {u}", short(*v)),
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
         ));
         let mut rows = vec![vec![
             "".to_string(),
@@ -545,7 +560,7 @@ impl OptimumReport {
             let a = &plan.constraints[k].aggregate;
             rows.push(vec![
                 c.column.clone(),
-                format!("{}{}", show(c.value, a), if c.satisfied { "" } else { " (violated)" }),
+                format!("{}{}", show(c.value, a), constraint_note(c)),
                 show(self.at_start.1.constraints[k], a),
                 show(self.nominal_optimum.constraints[k], a),
                 show(self.nominal_start.constraints[k], a),
@@ -722,4 +737,27 @@ pub fn constraint_columns(plan: &OptimizePlan) -> Vec<String> {
             }
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_constraint_past_its_limit_within_the_tolerance_reads_as_at_the_limit() {
+        let c = |value: f64, kind: &'static str, satisfied: bool| ConstraintResult {
+            metric: "f_n0_hz".into(),
+            agg: "worst".into(),
+            column: "worst_f_n0_hz".into(),
+            value,
+            limit: 15.0,
+            kind,
+            active: true,
+            satisfied,
+        };
+        assert_eq!(constraint_note(&c(15.000012, "le", true)), " (≈ the limit, within 1e-6)");
+        assert_eq!(constraint_note(&c(14.9, "le", true)), "");
+        assert_eq!(constraint_note(&c(14.99, "ge", true)), " (≈ the limit, within 1e-6)");
+        assert_eq!(constraint_note(&c(16.0, "le", false)), " (violated)");
+    }
 }

@@ -102,6 +102,24 @@ impl FolderLock {
     }
 }
 
+/// Refuses at once, as [`FolderLock::acquire`] would, when another process
+/// holds `dir`'s lock, without taking it or creating anything: a command
+/// checks before it prints what it is about to do (with `--wait` it goes
+/// on, to wait where it takes the lock).
+pub fn ensure_free(dir: &Path, what: &str) -> anyhow::Result<()> {
+    let path = dir.join(LOCK_FILE);
+    let Ok(mut file) = OpenOptions::new().read(true).write(true).open(&path) else { return Ok(()) };
+    match file.try_lock() {
+        Err(TryLockError::WouldBlock) if !WAIT.load(Ordering::Relaxed) => Err(InputError(format!(
+            "{what}: the results folder `{}` is being written by another backlash process ({}); wait for it to finish (or pass --wait to wait here), or write elsewhere with -o",
+            dir.display(),
+            holder(&mut file)
+        ))
+        .into()),
+        _ => Ok(()),
+    }
+}
+
 /// What the lock file says of its holder.
 fn holder(file: &mut File) -> String {
     let mut s = String::new();
