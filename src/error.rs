@@ -38,9 +38,7 @@ mod tests {
 /// (a constraint's).
 pub fn json_message(path: &str, msg: &str) -> String {
     if msg.starts_with("expected value") {
-        return format!(
-            "{msg}: JSON has no NaN or Infinity (and no trailing comma); give a number there"
-        );
+        return format!("{msg}: JSON has no NaN or Infinity (and no trailing comma); give a number there");
     }
     if let Some(rest) = msg.strip_prefix("unknown variant `") {
         let (word, tail) = rest.split_once('`').unwrap_or((rest, ""));
@@ -57,7 +55,8 @@ pub fn json_message(path: &str, msg: &str) -> String {
             _ => did_you_mean(word, variants.iter().copied()),
         };
         let list = variants.iter().map(|v| format!("`{v}`")).collect::<Vec<_>>().join(", ");
-        let extra = if path.ends_with("objective.agg") { " (`exceedance`, a share of cases, is for constraints)" } else { "" };
+        let extra =
+            if path.ends_with("objective.agg") { " (`exceedance`, a share of cases, is for constraints)" } else { "" };
         return format!("unknown `{word}`{hint}; expected one of {list}{extra}");
     }
     msg.to_string()

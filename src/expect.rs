@@ -283,8 +283,10 @@ fn judge(t: &Table, check: &Check, rows: &[usize], per: &[String]) -> (bool, Str
                 if pts.len() < 2 {
                     margin = margin.min(Margin { value: f64::NAN, at: "fewer than two values".into() });
                 }
-                let items: Vec<String> =
-                    pts.iter().map(|(x, m)| format!("{shown_axis} = {}: {}", FieldValue::Num(*x), shown_value(metric, *m))).collect();
+                let items: Vec<String> = pts
+                    .iter()
+                    .map(|(x, m)| format!("{shown_axis} = {}: {}", FieldValue::Num(*x), shown_value(metric, *m)))
+                    .collect();
                 let prefix = prefix(&fixed, &key);
                 let tied = pts.windows(2).any(|w| w[1].0 == w[0].0);
                 let sign_column = format!("{axis}_sign");

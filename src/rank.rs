@@ -89,7 +89,10 @@ impl Objective {
         if !Reductions::COLUMNS.contains(&name) || name == "initial_direction" {
             bail!(
                 "`{name}` is not a metric to rank by{}; use one of {}",
-                crate::error::did_you_mean(name, Reductions::COLUMNS.iter().copied().filter(|c| *c != "initial_direction")),
+                crate::error::did_you_mean(
+                    name,
+                    Reductions::COLUMNS.iter().copied().filter(|c| *c != "initial_direction")
+                ),
                 Reductions::COLUMNS
                     .iter()
                     .filter(|c| **c != "initial_direction")

@@ -207,7 +207,10 @@ mod csv_tests {
 
     #[test]
     fn semicolons_and_tabs_delimit_a_header_without_commas_and_a_decimal_comma_is_named() {
-        for text in ["time_s;gamma_rad;X_m\n0;1e-4;0.5\n0.001;2e-4;0.6\n", "time_s\tgamma_rad\tX_m\n0\t1e-4\t0.5\n0.001\t2e-4\t0.6\n"] {
+        for text in [
+            "time_s;gamma_rad;X_m\n0;1e-4;0.5\n0.001;2e-4;0.6\n",
+            "time_s\tgamma_rad\tX_m\n0\t1e-4\t0.5\n0.001\t2e-4\t0.6\n",
+        ] {
             let c = Csv::parse(text.as_bytes(), "t.csv").unwrap();
             assert_eq!(c.headers(), ["time_s", "gamma_rad", "X_m"]);
             assert_eq!(c.column("X_m").unwrap(), [0.5, 0.6]);

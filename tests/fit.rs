@@ -885,3 +885,30 @@ fn the_committed_trial_s_estimates_covariance_and_correlation_are_scipy_curve_fi
     assert!((r.chi2 - num(&scipy["chi2"])).abs() <= 1e-9 * r.chi2);
     println!("against curve_fit: estimates {worst_x:.1e}, covariance {worst_cov:.1e} (of √(c_ii·c_jj)), correlation {worst_corr:.1e}");
 }
+
+#[test]
+fn records_in_milliradians_against_a_sigma_in_radians_are_named_as_a_unit_slip() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = times(1000, 500);
+    let v = exact(&gun(TRUTH), &t, &[Quantity::Gamma]);
+    let mrad: Vec<f64> = v[0].iter().map(|x| 1000.0 * x).collect();
+    write_csv(&dir.path().join("trial.csv"), &["t", "gamma"], &[&t, &mrad]);
+    let text = r#"{"name": "u", "set": {"bore_moment": "gas_momentum", "recoil.K_b": 2600, "zeta": 0.14},
+        "params": {"k": {"initial": 2.2e7, "bounds": [1e7, 4e7], "scale": "log"}},
+        "data": [{"name": "angle", "csv": "trial.csv", "t": "t", "column": "gamma", "quantity": "gamma", "sigma": 2e-5}],
+        "multistart": 1}"#;
+    std::fs::write(dir.path().join("u.json"), text).unwrap();
+    let out = backlash().arg("fit").arg(dir.path().join("u.json")).arg("-o").arg(dir.path()).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let first = stdout.lines().find(|l| l.starts_with("warning")).unwrap_or_else(|| panic!("{stdout}"));
+    assert!(
+        first.contains("the data of `angle` are about ")
+            && first.contains("× the model")
+            && first.contains("are they in mrad?"),
+        "{stdout}"
+    );
+    // The same data in rad get no such warning.
+    write_csv(&dir.path().join("trial.csv"), &["t", "gamma"], &[&t, &v[0]]);
+    let out = backlash().arg("fit").arg(dir.path().join("u.json")).arg("-o").arg(dir.path()).output().unwrap();
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("are they in"));
+}

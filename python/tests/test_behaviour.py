@@ -64,6 +64,13 @@ def test_a_study_with_failed_cases_is_a_result() -> None:
     assert "J(t)" in results.cases["error"][1]
 
 
+def test_a_missing_gun_file_names_the_gun_argument(tmp_path: Path) -> None:
+    with pytest.raises(backlash.InputError) as e:
+        backlash.simulate(tmp_path / "missing.json")
+    assert e.value.field == "gun"
+    assert "missing.json" in str(e.value) and "cannot read it" in str(e.value)
+
+
 def test_other_errors_are_backlash_errors(tmp_path: Path) -> None:
     (tmp_path / "r").mkdir()
     (tmp_path / "r" / "study.json").write_text("{}")

@@ -215,7 +215,8 @@ pub fn input_field(e: &anyhow::Error) -> Option<String> {
     if let Some(g) = e.downcast_ref::<GunError>() {
         return Some(match g {
             GunError::Field { path, .. } => path.clone(),
-            GunError::File { .. } => String::new(),
+            // The gun file itself: the `gun` argument (`--gun`).
+            GunError::File { .. } => "gun".into(),
         });
     }
     if let Some(s) = e.downcast_ref::<SimulationError>() {

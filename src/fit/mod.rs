@@ -386,6 +386,39 @@ pub fn run(plan: &FitPlan, opts: &FitOptions) -> anyhow::Result<FitReport> {
             }
         }
     }
+    // Records in the wrong unit (mrad or mm where rad or m are read): the
+    // data a thousand times the model's size, the fit hopeless. Said
+    // first, as the likely cause of everything else it warns about.
+    let mut unit_warnings = Vec::new();
+    for (d, values) in plan.datasets.iter().zip(&eval.model) {
+        if let Dataset::Series(s) = d {
+            let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
+            let (data, model) = (rms(&s.y), rms(values));
+            let ratio = data / model;
+            let misfit = values.iter().zip(&s.y).zip(&s.sigma).map(|((m, y), sg)| ((m - y) / sg).powi(2)).sum::<f64>()
+                / s.y.len().max(1) as f64;
+            let unit = s.quantity.unit();
+            let (small, factor) = match unit {
+                "rad" => ("mrad", 1000.0),
+                "m" => ("mm", 1000.0),
+                "rad/s" => ("mrad/s", 1000.0),
+                "m/s" => ("mm/s", 1000.0),
+                _ => ("", 1000.0),
+            };
+            if misfit > 100.0 && ratio.is_finite() && (factor / 3.0..factor * 3.0).contains(&ratio) && !small.is_empty()
+            {
+                unit_warnings.push(format!(
+                    "the data of `{}` are about {}× the model (RMS {} against {} {unit}, σ {}): are they in {small}? records are read in SI units ({unit}); divide the column by 1000",
+                    s.name,
+                    g3(ratio),
+                    g3(data),
+                    g3(model),
+                    g3(s.sigma.first().copied().unwrap_or(f64::NAN))
+                ));
+            }
+        }
+    }
+    warnings.splice(0..0, unit_warnings);
     // Signs the model does not describe the data: a reduced χ² far above
     // its sampling spread (1 ± √(2/dof)), and residuals correlated from one
     // point to the next (noise would not be).
