@@ -635,3 +635,38 @@ fn bench_times_the_solver_and_reports_its_accuracy() {
     let diff = after(line, "largest difference from the single-case path ");
     assert!(diff < 1e-6, "{line}");
 }
+
+/// A file refused with exit 2 by `backlash COMMAND FILE`; its stderr.
+fn refused_file(command: &str, text: &str) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("f.json");
+    std::fs::write(&f, text).unwrap();
+    let o = backlash().arg(command).arg(&f).arg("-o").arg(dir.path().join("o")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!dir.path().join("o").exists(), "nothing written");
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn near_misses_get_their_spelling_and_json_slips_their_fix() {
+    // A recoil field, a grid axis and a metric a letter off.
+    let e = stderr(&simulate(&["--set", "recoil.Kb=3"]));
+    assert!(e.contains("`recoil.Kb`") && e.contains("(did you mean `K_b`?)"), "{e}");
+    let e = refused_file("run", r#"{"name": "t", "grid": {"kk": [2e7]}}"#);
+    assert!(e.contains("`grid.kk` (line 1") && e.contains("(did you mean `k`?)"), "{e}");
+    let optimize = |objective: &str| {
+        format!(
+            r#"{{"name": "o", "variables": {{"d": {{"bounds": [0.02, 0.5]}}}}, "uncertain": {{"grid": {{"zeta": [0.05, 0.1]}}}}, "objective": {objective}}}"#
+        )
+    };
+    let e = refused_file("optimize", &optimize(r#"{"metric": "absmax", "agg": "worst"}"#));
+    assert!(e.contains("`objective.metric`") && e.contains("(did you mean `abs_max`?)"), "{e}");
+    // An objective's agg: the largest is `worst`, and `exceedance` (a
+    // constraint's) is not offered.
+    let e = refused_file("optimize", &optimize(r#"{"metric": "abs_max", "agg": "max"}"#));
+    assert!(e.contains("`objective.agg`") && e.contains("the largest is `worst`"), "{e}");
+    assert!(!e.contains("`exceedance`,") && e.contains("is for constraints"), "{e}");
+    // JSON has no NaN: said, with the key.
+    let e = refused_file("run", r#"{"name": "t", "grid": {"k": [NaN]}}"#);
+    assert!(e.contains("`grid.k[0]`") && e.contains("JSON has no NaN"), "{e}");
+}

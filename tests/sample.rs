@@ -524,7 +524,7 @@ fn stats_quantiles_and_limit_breaks_from_the_table() {
         // Every quantile asked for, as NumPy's linear interpolation: at
         // h = (n − 1)·q, x[⌊h⌋] + (h − ⌊h⌋)·(x[⌊h⌋ + 1] − x[⌊h⌋]).
         for (key, q) in [("q2.5", 0.025), ("q50", 0.5), ("q97.5", 0.975)] {
-            let h = 299.0 * q;
+            let h: f64 = 299.0 * q;
             let i = h.floor() as usize;
             let want = xs[i] + (h - i as f64) * (xs[(i + 1).min(299)] - xs[i]);
             let got = r[key].as_f64().unwrap_or_else(|| panic!("{metric}: no `{key}` in {r}"));
