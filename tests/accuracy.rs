@@ -17,6 +17,11 @@ const STUDY: &str = r#"{
   "simulation": { "t_end": 0.2 }
 }"#;
 
+/// The `column` column of `accuracy.parquet`.
+fn column_names(t: &polars::prelude::DataFrame) -> Vec<String> {
+    t.column("column").unwrap().as_materialized_series().str().unwrap().iter().map(|c| c.unwrap().to_string()).collect()
+}
+
 fn study_json(p: &std::path::Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
@@ -50,15 +55,7 @@ fn every_run_checks_a_seeded_sample_and_records_it() {
     // The values are the cases table's.
     let cases = read(&out.join("acc/cases.parquet")).unwrap();
     let gmax = f64_column(&cases, "gamma_max").unwrap();
-    let cols: Vec<String> = t
-        .column("column")
-        .unwrap()
-        .as_materialized_series()
-        .str()
-        .unwrap()
-        .iter()
-        .map(|c| c.unwrap().to_string())
-        .collect();
+    let cols = column_names(&t);
     let values = f64_column(&t, "value").unwrap();
     let ids = u64_column(&t, "case_id").unwrap();
     for i in (0..t.height()).filter(|&i| cols[i] == "gamma_max") {
@@ -99,15 +96,7 @@ fn a_study_at_a_loose_tolerance_is_flagged_with_its_case_and_column() {
         err.lines().find(|l| l.contains(&format!("`{column}` of case {id} "))).unwrap_or_else(|| panic!("{err}"));
     assert!(line.contains(&format!("{worst:.2e}")), "{line}");
     let t = read(&out.join("acc/accuracy.parquet")).unwrap();
-    let cols: Vec<String> = t
-        .column("column")
-        .unwrap()
-        .as_materialized_series()
-        .str()
-        .unwrap()
-        .iter()
-        .map(|c| c.unwrap().to_string())
-        .collect();
+    let cols = column_names(&t);
     let ids = u64_column(&t, "case_id").unwrap();
     let row = (0..t.height()).find(|&i| ids[i] == id && cols[i] == column).expect("the worst row is in the table");
     let (value, reference, deviation) = (

@@ -665,7 +665,7 @@ fn near_misses_get_their_spelling_and_json_slips_their_fix() {
     // constraint's) is not offered.
     let e = refused_file("optimize", &optimize(r#"{"metric": "abs_max", "agg": "max"}"#));
     assert!(e.contains("`objective.agg`") && e.contains("the largest is `worst`"), "{e}");
-    assert!(!e.contains("`exceedance`,") && e.contains("is for constraints"), "{e}");
+    assert!(!e.contains("`sd`, `exceedance`") && e.contains("is for constraints"), "{e}");
     // JSON has no NaN: said, with the key.
     let e = refused_file("run", r#"{"name": "t", "grid": {"k": [NaN]}}"#);
     assert!(e.contains("`grid.k[0]`") && e.contains("JSON has no NaN"), "{e}");

@@ -209,20 +209,24 @@ fn over_2000_noise_realisations_the_95_percent_intervals_are_calibrated() {
     }
 }
 
+/// F_f0 and F_T fitted to X(t) over the recoil stroke alone (0 to 0.15 s),
+/// where they act only as their sum.
+const STROKE_FIT: &str = r#"{
+  "name": "t",
+  "set": {"bore_moment": "gas_momentum", "k": 2.3e7, "zeta": 0.14, "recoil.K_b": 2600},
+  "params": {
+    "recoil.F_f0": {"initial": 18000, "bounds": [5000, 40000]},
+    "recoil.F_T": {"initial": 4000, "bounds": [500, 10000]}
+  },
+  "data": [{"csv": "trial.csv", "t": "t", "column": "X", "quantity": "X", "sigma": 1e-3, "window": [0, 0.15]}],
+  "multistart": 1
+}"#;
+
 #[test]
 fn the_preload_and_the_friction_enter_the_recoil_stroke_only_as_their_sum() {
     let dir = tempfile::tempdir().unwrap();
     trial(dir.path(), 500, 1.0, 7);
-    let text = r#"{
-      "name": "t",
-      "set": {"bore_moment": "gas_momentum", "k": 2.3e7, "zeta": 0.14, "recoil.K_b": 2600},
-      "params": {
-        "recoil.F_f0": {"initial": 18000, "bounds": [5000, 40000]},
-        "recoil.F_T": {"initial": 4000, "bounds": [500, 10000]}
-      },
-      "data": [{"csv": "trial.csv", "t": "t", "column": "X", "quantity": "X", "sigma": 1e-3, "window": [0, 0.15]}],
-      "multistart": 1
-    }"#;
+    let text = STROKE_FIT;
     std::fs::write(dir.path().join("fit.json"), text).unwrap();
     let plan = FitPlan::from_file(&dir.path().join("fit.json")).unwrap();
     let r = fit::run(&plan, &FitOptions::default()).unwrap();
@@ -774,16 +778,7 @@ fn a_well_posed_profile_equals_a_brute_chi2_scan_with_and_without_absolute_sigma
 fn the_profile_of_a_preload_fitted_beside_the_friction_on_the_stroke_is_open_and_the_fit_exits_3() {
     let dir = tempfile::tempdir().unwrap();
     trial(dir.path(), 500, 1.0, 7);
-    let text = r#"{
-      "name": "u",
-      "set": {"bore_moment": "gas_momentum", "k": 2.3e7, "zeta": 0.14, "recoil.K_b": 2600},
-      "params": {
-        "recoil.F_f0": {"initial": 18000, "bounds": [5000, 40000]},
-        "recoil.F_T": {"initial": 4000, "bounds": [500, 10000]}
-      },
-      "data": [{"csv": "trial.csv", "t": "t", "column": "X", "quantity": "X", "sigma": 1e-3, "window": [0, 0.15]}],
-      "multistart": 1
-    }"#;
+    let text = &STROKE_FIT.replace(r#""name": "t""#, r#""name": "u""#);
     std::fs::write(dir.path().join("u.json"), text).unwrap();
     let out = backlash()
         .arg("fit")

@@ -324,7 +324,10 @@ fn every_kind_of_bad_optimisation_file_is_refused_naming_the_key() {
     refused(&file(D, "", r#"{"metric": "abs_max", "agg": "quantile", "q": 1.5}"#, ""), &["objective.q", "(0, 1)"]);
     refused(&file(D, "", r#"{"metric": "abs_max", "agg": "worst", "le": 1}"#, ""), &["objective.le", "has no limit"]);
     refused(&file(D, "", r#"{"metric": "abs_max", "agg": "mean_plus_sd"}"#, ""), &["objective.k_sd"]);
-    refused(&file(D, "", r#"{"metric": "abs_max", "agg": "worst_case"}"#, ""), &["objective.agg", "unknown variant"]);
+    refused(
+        &file(D, "", r#"{"metric": "abs_max", "agg": "worst_case"}"#, ""),
+        &["objective.agg", "unknown `worst_case`"],
+    );
     refused(&file(D, "", WORST, r#"{"metric": "abs_max", "agg": "worst"}"#), &["constraints[0]", "needs a limit"]);
     refused(
         &file(D, "", WORST, r#"{"metric": "abs_max", "agg": "exceedance", "le": 0.01}"#),

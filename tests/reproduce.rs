@@ -1,6 +1,7 @@
 //! `backlash reproduce` and `backlash plot`: the committed REPORT.md and
 //! figures are what the engine produces now.
 
+mod cli_util;
 mod common;
 
 use std::path::{Path, PathBuf};
@@ -259,24 +260,9 @@ fn plot_draws_any_study_with_series() {
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("series"));
 }
 
-/// `<text x=".." y="..">content</text>` elements of an SVG drawn by
-/// plotters: (x, y, content).
+/// `<text>` elements of an SVG drawn by plotters: (x, y, content).
 fn svg_texts(svg: &str) -> Vec<(f64, f64, String)> {
-    let attr = |tag: &str, name: &str| -> Option<f64> {
-        let i = tag.find(&format!(" {name}=\""))? + name.len() + 3;
-        tag[i..].split('"').next()?.parse().ok()
-    };
-    let mut out = Vec::new();
-    let mut rest = svg;
-    while let Some(i) = rest.find("<text") {
-        let after = &rest[i..];
-        let open_end = after.find('>').unwrap();
-        let close = after.find("</text>").unwrap();
-        let tag = &after[..open_end];
-        out.push((attr(tag, "x").unwrap(), attr(tag, "y").unwrap(), after[open_end + 1..close].trim().to_string()));
-        rest = &after[close..];
-    }
-    out
+    cli_util::svg::texts(svg).into_iter().map(|t| (t.x, t.y, t.content)).collect()
 }
 
 fn svg_size(svg: &str) -> (f64, f64) {

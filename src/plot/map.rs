@@ -14,7 +14,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::colors::colormaps::ViridisRGB;
 
-use super::render::{legend, output, register_font, titled, FAMILY};
+use super::render::{bands, legend, output, register_font, titled, FAMILY};
 use crate::error::InputError;
 use crate::gun::field::{FieldKey, FieldValue};
 use crate::output::parquet::{axis_column, f64_column, ids_and_status, read};
@@ -473,13 +473,8 @@ where
             .build_cartesian_2d(0.0..1.0, zlo..zhi)
             .map_err(err)?
             .set_secondary_coord(0.0..1.0, zlo..zhi);
-        let steps = 200;
-        c.draw_series((0..steps).map(|k| {
-            let (a, b) =
-                (zlo + (zhi - zlo) * k as f64 / steps as f64, zlo + (zhi - zlo) * (k + 1) as f64 / steps as f64);
-            Rectangle::new([(0.0, a), (1.0, b)], color(0.5 * (a + b)).filled())
-        }))
-        .map_err(err)?;
+        c.draw_series(bands(zlo, zhi).map(|(a, b, m)| Rectangle::new([(0.0, a), (1.0, b)], color(m).filled())))
+            .map_err(err)?;
         let tz = Axis::new(zlo, zhi);
         c.configure_secondary_axes()
             .y_label_formatter(&|v| tz.fmt(*v))

@@ -12,7 +12,7 @@ use plotters::prelude::*;
 use serde_json::Value;
 
 use super::map::contour;
-use super::render::{legend, line_label, output, register_font, titled, FAMILY, PALETTE};
+use super::render::{bands, legend, line_label, output, register_font, titled, FAMILY, PALETTE};
 use super::ticks::{number, Axis};
 use crate::output::parquet::{f64_column, read};
 
@@ -313,11 +313,11 @@ where
             .build_cartesian_2d(0.0..1.0, za..zb)
             .map_err(err)?
             .set_secondary_coord(0.0..1.0, za..zb);
-        let steps = 200;
-        c.draw_series((0..steps).map(|k| {
-            let (a, b) = (za + (zb - za) * k as f64 / steps as f64, za + (zb - za) * (k + 1) as f64 / steps as f64);
-            let color = ViridisRGB.get_color_normalized((0.5 * (a + b)) as f32, za as f32, zb as f32);
-            Rectangle::new([(0.0, a), (1.0, b)], color.filled())
+        c.draw_series(bands(za, zb).map(|(a, b, m)| {
+            Rectangle::new(
+                [(0.0, a), (1.0, b)],
+                ViridisRGB.get_color_normalized(m as f32, za as f32, zb as f32).filled(),
+            )
         }))
         .map_err(err)?;
         let tz = Axis::new(za, zb);

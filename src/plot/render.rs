@@ -145,6 +145,15 @@ pub fn layout(fig: &Figure) -> Layout {
     Layout { size: (width as u32, height as u32), cells, key, key_rows, key_column_width }
 }
 
+/// The bands a colour bar over `[a, b]` is drawn in: (lower, upper, middle).
+pub(super) fn bands(a: f64, b: f64) -> impl Iterator<Item = (f64, f64, f64)> {
+    const STEPS: usize = 200;
+    (0..STEPS).map(move |k| {
+        let (y0, y1) = (a + (b - a) * k as f64 / STEPS as f64, a + (b - a) * (k + 1) as f64 / STEPS as f64);
+        (y0, y1, 0.5 * (y0 + y1))
+    })
+}
+
 /// A colour bar's tick at `v` on its axis (log10 of the value on a log
 /// bar): three significant digits on a log bar, the axis's own otherwise.
 fn bar_tick(v: f64, log: bool, axis: &Axis) -> String {
@@ -243,10 +252,8 @@ where
                     .build_cartesian_2d(0.0..1.0, a..b)
                     .map_err(err)?
                     .set_secondary_coord(0.0..1.0, a..b);
-                let steps = 200;
-                c.draw_series((0..steps).map(|s| {
-                    let (y0, y1) = (a + (b - a) * s as f64 / steps as f64, a + (b - a) * (s + 1) as f64 / steps as f64);
-                    Rectangle::new([(0.0, y0), (1.0, y1)], rgb(sequential((0.5 * (y0 + y1) - a) / (b - a))).filled())
+                c.draw_series(bands(a, b).map(|(y0, y1, m)| {
+                    Rectangle::new([(0.0, y0), (1.0, y1)], rgb(sequential((m - a) / (b - a))).filled())
                 }))
                 .map_err(err)?;
                 let log = *log;

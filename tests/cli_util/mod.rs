@@ -2,6 +2,8 @@
 //! file written to a folder, and `backlash run` on it.
 #![allow(dead_code)]
 
+pub mod svg;
+
 use std::path::{Path, PathBuf};
 
 use assert_cmd::Command;
