@@ -116,12 +116,12 @@ fn a_limit_beyond_the_data_is_noted_not_drawn_by_stretching_the_axis_and_named_o
     );
     let out = dir.path().join("out");
     assert!(run(&study, &out, &[]).status.success());
-    // |gamma_exit| ≤ 0.65 mrad as the user types it, 6.5e-4 rad: its
+    // |gamma_exit| ≤ 0.65 mrad as the user types it: 0.65e-3 rad, whose
     // product with 1000 is 0.6500000000000001.
     let o = backlash()
         .arg("stats")
         .arg(out.join("tol"))
-        .args(["--limit", "|gamma_exit|<=6.5e-4", "--limit", "abs_max<=1e-1"])
+        .args(["--limit", "|gamma_exit|<=0.65mrad", "--limit", "abs_max<=1e-1"])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
