@@ -86,34 +86,49 @@ study, out, gate = sys.argv[1], sys.argv[2], sys.argv[3]
 # the engine, while the gate file exists.
 os.environ["BACKLASH_TEST_PAUSE"] = "part-1:" + gate
 open(gate, "w").close()
-rows = []
-t = threading.Thread(target=lambda: rows.append(backlash.run(study, out=out, progress=False).cases.height))
+rows, errors = [], []
+def run():
+    try:
+        rows.append(backlash.run(study, out=out, progress=False).cases.height)
+    except BaseException as e:
+        errors.append(repr(e))
+t = threading.Thread(target=run)
 t.start()
 # Were the GIL held for the run, this thread could not run Python, let alone
 # enter the engine, until the run returned, and the run never returns while
 # the gate exists: the process would hang (the test's 120 s guard).
-while not os.path.exists(gate + ".reached"):
+while not os.path.exists(gate + ".reached") and t.is_alive():
     t.join(0.002)
+print("held" if os.path.exists(gate + ".reached") else f"the run ended first: {errors}", file=sys.stderr, flush=True)
 gamma = backlash.simulate()["gamma_exit"]
+print("simulated while held", file=sys.stderr, flush=True)
 os.remove(gate)
 t.join()
-print(rows[0], gamma)
+print(rows[0] if rows else errors, gamma)
 """
 
 
 def test_two_threads_solve_at_once_because_the_gil_is_released(tmp_path: Path) -> None:
     # One call into the engine (a 50 000-case run), held inside it by the
     # runner's test hook, while a second thread calls simulate: it can only
-    # return if the run released the GIL. Synchronised, not timed.
+    # return if the run released the GIL. Synchronised, not timed (120 s is
+    # a hang guard; what the child had reached is printed if it is hit).
     study = ROOT / "studies" / "bench_50k.json"
-    done = subprocess.run(
+    child = subprocess.Popen(
         [sys.executable, "-c", GIL, str(study), str(tmp_path / "out"), str(tmp_path / "gate")],
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
-        timeout=120,
     )
-    assert done.returncode == 0, done.stderr
-    rows, gamma = done.stdout.split()
+    try:
+        out, err = child.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        out, err = child.communicate()
+        pytest.fail(f"the child hung; it had printed: {err!r} {out!r}")
+    assert child.returncode == 0, err
+    assert "held" in err and "simulated while held" in err, err
+    rows, gamma = out.split()
     assert int(rows) == 50_000
     assert float(gamma) == backlash.simulate()["gamma_exit"]
 
