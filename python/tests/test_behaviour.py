@@ -82,9 +82,9 @@ def test_other_errors_are_backlash_errors(tmp_path: Path) -> None:
 GIL = r"""
 import os, sys, threading, backlash
 study, out, gate = sys.argv[1], sys.argv[2], sys.argv[3]
-# The run is held by the runner's test hook after its first chunk, inside
-# the engine, while the gate file exists.
-os.environ["BACKLASH_TEST_PAUSE"] = "part-1:" + gate
+# The run is held by the runner's test hook once it has begun (its folder
+# locked, nothing solved yet), inside the engine, while the gate file exists.
+os.environ["BACKLASH_TEST_PAUSE"] = "started:" + gate
 open(gate, "w").close()
 rows, errors = [], []
 def run():
