@@ -256,7 +256,7 @@ pub fn run(plan: &FitPlan, opts: &FitOptions) -> anyhow::Result<FitReport> {
             warnings.push(format!(
                 "{} ended at a bound ({} in [{}, {}]); the optimum may lie beyond it: its interval is not valid — widen the bounds or fix the parameter",
                 p.name,
-                fmt_num(x[j]),
+                crate::results::number(x[j]),
                 fmt_num(p.coord.lo),
                 fmt_num(p.coord.hi)
             ));

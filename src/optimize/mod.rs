@@ -513,6 +513,19 @@ impl OptimumReport {
         })
     }
 
+    /// The optimum's variables as printed: six significant digits, each
+    /// with its unit (`d = -0.0734645 m, k = 1.94881e7 N·m/rad`).
+    pub fn shown_variables(&self) -> String {
+        self.variables
+            .iter()
+            .map(|(n, v)| match crate::gun::field::unit(n) {
+                "" => format!("{n} = {}", short(*v)),
+                u => format!("{n} = {} {u}", short(*v)),
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
     /// The printed summary.
     pub fn text(&self, plan: &OptimizePlan) -> String {
         let (f, unit) = plan.objective.metric.display();
@@ -529,14 +542,7 @@ impl OptimumReport {
             "{} optimum ({}): {}\n",
             if self.feasible { "feasible" } else { "NO FEASIBLE DESIGN; the least violating" },
             plan.objective.column(),
-            self.variables
-                .iter()
-                .map(|(n, v)| match crate::gun::field::unit(n) {
-                    "" => format!("{n} = {}", short(*v)),
-                    u => format!("{n} = {} {u}", short(*v)),
-                })
-                .collect::<Vec<_>>()
-                .join(", ")
+            self.shown_variables()
         ));
         let mut rows = vec![vec![
             "".to_string(),

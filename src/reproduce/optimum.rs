@@ -109,18 +109,10 @@ pub fn optimum_section(opts: &Options) -> anyhow::Result<String> {
         crate::plot::optimize::write_figures(&dir)?;
         let x: Vec<f64> = report.variables.iter().map(|(_, v)| *v).collect();
         let _ = writeln!(out, "### `bore_moment = \"{formulation}\"` ({label})\n");
-        let values: Vec<String> = report
-            .variables
-            .iter()
-            .map(|(n, v)| match crate::gun::field::unit(n) {
-                "" => format!("{n} = {}", crate::fit::fmt_num(*v)),
-                u => format!("{n} = {} {u}", crate::fit::fmt_num(*v)),
-            })
-            .collect();
         let _ = writeln!(
             out,
             "Optimum: {}; worst |gamma_exit| = {} mrad over the {} cases ({} mrad without uncertainty). {} of {} starts reached it, in {} evaluations.\n",
-            values.join(", "),
+            report.shown_variables(),
             mrad(report.objective),
             report.cases_per_design,
             mrad(report.nominal_optimum.objective),
@@ -138,7 +130,7 @@ pub fn optimum_section(opts: &Options) -> anyhow::Result<String> {
                 format!(
                     "{} = {} (its {} bound)",
                     v.name,
-                    crate::fit::fmt_num(x),
+                    crate::results::number(x),
                     if (x - v.coord.lo).abs() < (x - v.coord.hi).abs() { "lower" } else { "upper" }
                 )
             })
