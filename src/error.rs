@@ -19,18 +19,6 @@ pub fn did_you_mean<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str
         .unwrap_or_default()
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn a_near_miss_is_suggested_and_a_far_one_is_not() {
-        let fields = ["k", "zeta", "K_b", "abs_max", "gamma_exit"];
-        assert_eq!(super::did_you_mean("Kb", fields), " (did you mean `K_b`?)");
-        assert_eq!(super::did_you_mean("absmax", fields), " (did you mean `abs_max`?)");
-        assert_eq!(super::did_you_mean("zeat", fields), " (did you mean `zeta`?)");
-        assert_eq!(super::did_you_mean("pressure", fields), "");
-    }
-}
-
 /// A serde_json message for a key of a study, fit or optimisation file,
 /// made to name the fix: `expected value` (a NaN, an Infinity or a stray
 /// comma, which JSON does not have) says so; an unknown variant gets its
@@ -49,7 +37,7 @@ pub fn json_message(path: &str, msg: &str) -> String {
             variants
         };
         // An aggregate by its meaning: the largest is the worst.
-        let hint = match (word, path.ends_with(".agg") || path.ends_with("agg")) {
+        let hint = match (word, path.ends_with("agg")) {
             ("max", true) if variants.contains(&"worst") => " (the largest is `worst`)".to_string(),
             ("min", true) if variants.contains(&"best") => " (the smallest is `best`)".to_string(),
             _ => did_you_mean(word, variants.iter().copied()),
@@ -60,4 +48,16 @@ pub fn json_message(path: &str, msg: &str) -> String {
         return format!("unknown `{word}`{hint}; expected one of {list}{extra}");
     }
     msg.to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_near_miss_is_suggested_and_a_far_one_is_not() {
+        let fields = ["k", "zeta", "K_b", "abs_max", "gamma_exit"];
+        assert_eq!(super::did_you_mean("Kb", fields), " (did you mean `K_b`?)");
+        assert_eq!(super::did_you_mean("absmax", fields), " (did you mean `abs_max`?)");
+        assert_eq!(super::did_you_mean("zeat", fields), " (did you mean `zeta`?)");
+        assert_eq!(super::did_you_mean("pressure", fields), "");
+    }
 }

@@ -590,6 +590,21 @@ pub fn series_rows_per_case(t_end: f64, dt: f64) -> u64 {
     crate::series::samples_per_case(t_end, dt) as u64
 }
 
+/// How a run of `plan` (or of its `shard`) names itself as a folder's writer.
+fn writer(plan: &Plan, shard: Option<Shard>) -> String {
+    match shard {
+        Some(s) => format!("study `{}`, shard {}", plan.name, s.name()),
+        None => format!("study `{}`", plan.name),
+    }
+}
+
+/// Refuses at once, as [`run`] would, a run whose results folder another
+/// process is writing, before anything is announced or created.
+pub fn ensure_free(plan: &Plan, out_dir: &Path, shard: Option<Shard>) -> anyhow::Result<()> {
+    let work = Work::new(plan, out_dir, shard, chunk_size(plan));
+    crate::output::lock::ensure_free(&work.dir, &writer(plan, shard))
+}
+
 /// Runs every case of `plan` (or of one shard), writing `cases.parquet`,
 /// `series.parquet` (when asked), `expectations.parquet` (with claims) and
 /// `study.json` into `out_dir/<name>/` (a shard: its tables and
@@ -598,15 +613,11 @@ pub fn series_rows_per_case(t_end: f64, dt: f64) -> u64 {
 /// be resumed (`opts.resume`).
 pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
     let work = Work::new(plan, &opts.out_dir, opts.shard, chunk_size(plan));
-    // One writer per folder, from before the folder is touched (its stale
-    // temporaries removed, a partial run discarded) to the last rename.
-    let what = match opts.shard {
-        Some(s) => format!("study `{}`, shard {}", plan.name, s.name()),
-        None => format!("study `{}`", plan.name),
-    };
     // A run that cannot fit is refused before anything is created.
     crate::budget::check_space(plan, work.range.end - work.range.start, &opts.out_dir)?;
-    let _lock = crate::output::lock::FolderLock::acquire(&work.dir, &what)?;
+    // One writer per folder, from before the folder is touched (its stale
+    // temporaries removed, a partial run discarded) to the last rename.
+    let _lock = crate::output::lock::FolderLock::acquire(&work.dir, &writer(plan, opts.shard))?;
     let done = match work.start(plan, opts.resume)? {
         Start::Complete => return completed(plan, &work),
         Start::Fresh => vec![false; work.chunks().len()],
@@ -696,7 +707,9 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                             }
                             in_flight.fetch_sub(1, Ordering::AcqRel);
                             written += 1;
-                            pause::Pause::at(pause, &format!("part-{written}"));
+                            if pause.is_some() {
+                                pause::Pause::at(pause, &format!("part-{written}"));
+                            }
                         }
                         Batch::Stored(_, k) => {
                             let part = work.read_part_cases(k)?;

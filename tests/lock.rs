@@ -11,9 +11,8 @@ mod cli_util;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command as Proc, Stdio};
-use std::time::{Duration, Instant};
 
-use cli_util::{backlash, run, write_study};
+use cli_util::{backlash, reached, run, spawn_run, until, write_study};
 
 /// 30 000 cases: four chunks.
 const STUDY: &str = r#"{
@@ -23,16 +22,7 @@ const STUDY: &str = r#"{
 }"#;
 
 fn spawn(study: &Path, out: &Path, extra: &[&str]) -> Child {
-    spawn_with(study, out, extra, None)
-}
-
-fn spawn_with(study: &Path, out: &Path, extra: &[&str], pause: Option<String>) -> Child {
-    let mut c = Proc::new(assert_cmd::cargo::cargo_bin("backlash"));
-    c.arg("run").arg(study).arg("-o").arg(out).args(["--quiet", "--jobs", "1"]).args(extra);
-    if let Some(p) = pause {
-        c.env(backlash::runner::pause::VAR, p);
-    }
-    c.stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap()
+    spawn_run(study, out, extra, None)
 }
 
 /// A run paused at `point` of its progress: it has got there and waits
@@ -41,27 +31,9 @@ fn paused(study: &Path, out: &Path, extra: &[&str], point: &str, gates: &Path) -
     std::fs::create_dir_all(gates).unwrap();
     let gate = gates.join(format!("gate-{}-{}", point, std::fs::read_dir(gates).unwrap().count()));
     std::fs::write(&gate, "").unwrap();
-    let mut child = spawn_with(study, out, extra, Some(format!("{point}:{}", gate.display())));
-    let reached = PathBuf::from(format!("{}.reached", gate.display()));
-    assert!(until(&mut child, || reached.exists()), "the run did not reach `{point}`");
+    let mut child = spawn_run(study, out, extra, Some((point, &gate)));
+    assert!(until(&mut child, || reached(&gate).exists()), "the run did not reach `{point}`");
     (child, gate)
-}
-
-/// Waits until `cond` holds or the child ends; whether it held (60 s is a
-/// hang guard, not a timing bound: the conditions waited for are a paused
-/// run's, which stays there).
-fn until(child: &mut Child, cond: impl Fn() -> bool) -> bool {
-    let t0 = Instant::now();
-    while t0.elapsed() < Duration::from_secs(60) {
-        if cond() {
-            return true;
-        }
-        if child.try_wait().unwrap().is_some() {
-            return false;
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    false
 }
 
 /// Every file under `dir` (the lock and the temporaries included) with its
@@ -154,9 +126,8 @@ fn a_killed_holder_leaves_the_folder_resumable_at_once() {
     let gates = dir.path().join("gates");
     std::fs::create_dir_all(&gates).unwrap();
     let gate = gates.join("never");
-    let mut first = spawn_with(&study, &out, &[], Some(format!("part-2:{}", gate.display())));
-    let reached = PathBuf::from(format!("{}.reached", gate.display()));
-    assert!(until(&mut first, || reached.exists()), "the run did not get under way");
+    let mut first = spawn_run(&study, &out, &[], Some(("part-2", &gate)));
+    assert!(until(&mut first, || reached(&gate).exists()), "the run did not get under way");
     first.kill().unwrap(); // SIGKILL: no chance to unlock
     first.wait().unwrap();
     let o = run(&study, &out, &["--resume"]);

@@ -5,8 +5,6 @@
 mod cli_util;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command as Proc, Stdio};
-use std::time::{Duration, Instant};
 
 use cli_util::{backlash, run, write_study};
 
@@ -149,30 +147,12 @@ fn no_partial_or_stale(dir: &Path, reference: &Path) {
     }
 }
 
-/// Parts (finished chunks) in a run's folder.
 /// A `run --jobs 1` of `study` into `out` held at `point` by the runner's
 /// test hook (`BACKLASH_TEST_PAUSE`), returned once it is there; with no
 /// file at `gate` it waits there until killed.
 fn spawn_paused(study: &Path, out: &Path, point: &str, gate: &Path) -> std::process::Child {
-    let mut child = Proc::new(assert_cmd::cargo::cargo_bin("backlash"))
-        .arg("run")
-        .arg(study)
-        .arg("-o")
-        .arg(out)
-        .args(["--quiet", "--jobs", "1"])
-        .env(backlash::runner::pause::VAR, format!("{point}:{}", gate.display()))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let reached = PathBuf::from(format!("{}.reached", gate.display()));
-    // 60 s is a hang guard: the run stays at its point once there.
-    let t0 = Instant::now();
-    while !reached.exists() {
-        assert!(child.try_wait().unwrap().is_none(), "the run ended before `{point}`");
-        assert!(t0.elapsed() < Duration::from_secs(60), "the run did not reach `{point}`");
-        std::thread::sleep(Duration::from_millis(2));
-    }
+    let mut child = cli_util::spawn_run(study, out, &[], Some((point, gate)));
+    assert!(cli_util::until(&mut child, || cli_util::reached(gate).exists()), "the run did not reach `{point}`");
     child
 }
 

@@ -189,15 +189,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
     if !args.dry_run {
         // A folder another process is writing is refused before anything
         // is announced.
-        let dir = match args.shard {
-            Some(s) => args.out.join(&plan.name).join("shards").join(s.name()),
-            None => args.out.join(&plan.name),
-        };
-        let what = match args.shard {
-            Some(s) => format!("study `{}`, shard {}", plan.name, s.name()),
-            None => format!("study `{}`", plan.name),
-        };
-        crate::output::lock::ensure_free(&dir, &what)?;
+        runner::ensure_free(&plan, &args.out, args.shard)?;
     }
     outln!("study {}: {} cases ({})", plan.name, plan.n_cases, describe_axes(&plan));
     let cases = match args.shard {

@@ -343,10 +343,10 @@ pub fn run(plan: &FitPlan, opts: &FitOptions) -> anyhow::Result<FitReport> {
                     p.param,
                     fmt_num(prof.threshold)
                 ));
-            } else if let Some(open) =
-                [prof.lo_open, prof.hi_open].into_iter().flatten().find(|o| matches!(o, Open::OtherAtBound(_)))
-            {
-                let Open::OtherAtBound(i) = open else { continue };
+            } else if let Some(i) = [prof.lo_open, prof.hi_open].into_iter().find_map(|o| match o {
+                Some(Open::OtherAtBound(i)) => Some(i),
+                _ => None,
+            }) {
                 warnings.push(format!(
                     "the profile of {} is open on one side: its Δχ² rises there only where {} reaches its bound",
                     p.param, plan.params[i].name
@@ -386,39 +386,6 @@ pub fn run(plan: &FitPlan, opts: &FitOptions) -> anyhow::Result<FitReport> {
             }
         }
     }
-    // Records in the wrong unit (mrad or mm where rad or m are read): the
-    // data a thousand times the model's size, the fit hopeless. Said
-    // first, as the likely cause of everything else it warns about.
-    let mut unit_warnings = Vec::new();
-    for (d, values) in plan.datasets.iter().zip(&eval.model) {
-        if let Dataset::Series(s) = d {
-            let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
-            let (data, model) = (rms(&s.y), rms(values));
-            let ratio = data / model;
-            let misfit = values.iter().zip(&s.y).zip(&s.sigma).map(|((m, y), sg)| ((m - y) / sg).powi(2)).sum::<f64>()
-                / s.y.len().max(1) as f64;
-            let unit = s.quantity.unit();
-            let (small, factor) = match unit {
-                "rad" => ("mrad", 1000.0),
-                "m" => ("mm", 1000.0),
-                "rad/s" => ("mrad/s", 1000.0),
-                "m/s" => ("mm/s", 1000.0),
-                _ => ("", 1000.0),
-            };
-            if misfit > 100.0 && ratio.is_finite() && (factor / 3.0..factor * 3.0).contains(&ratio) && !small.is_empty()
-            {
-                unit_warnings.push(format!(
-                    "the data of `{}` are about {}× the model (RMS {} against {} {unit}, σ {}): are they in {small}? records are read in SI units ({unit}); divide the column by 1000",
-                    s.name,
-                    g3(ratio),
-                    g3(data),
-                    g3(model),
-                    g3(s.sigma.first().copied().unwrap_or(f64::NAN))
-                ));
-            }
-        }
-    }
-    warnings.splice(0..0, unit_warnings);
     // Signs the model does not describe the data: a reduced χ² far above
     // its sampling spread (1 ± √(2/dof)), and residuals correlated from one
     // point to the next (noise would not be).
@@ -432,6 +399,10 @@ pub fn run(plan: &FitPlan, opts: &FitOptions) -> anyhow::Result<FitReport> {
             if plan.absolute_sigma { "" } else { "; the standard errors, scaled by it, then measure the misfit, not the parameters' uncertainty" }
         ));
     }
+    // Records in the wrong unit (mrad or mm where rad or m are read): the
+    // data a thousand times the model's size, the fit hopeless. Said
+    // first, as the likely cause of everything else it warns about.
+    let mut unit_warnings = Vec::new();
     for (d, values) in plan.datasets.iter().zip(&eval.model) {
         if let Dataset::Series(s) = d {
             let r: Vec<f64> = values.iter().zip(&s.y).zip(&s.sigma).map(|((m, y), sg)| (m - y) / sg).collect();
@@ -442,8 +413,33 @@ pub fn run(plan: &FitPlan, opts: &FitOptions) -> anyhow::Result<FitReport> {
                     s.name
                 ));
             }
+            let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
+            let (data, model) = (rms(&s.y), rms(values));
+            let ratio = data / model;
+            let unit = s.quantity.unit();
+            let smaller = match unit {
+                "rad" => Some("mrad"),
+                "m" => Some("mm"),
+                "rad/s" => Some("mrad/s"),
+                "m/s" => Some("mm/s"),
+                _ => None,
+            };
+            // The mean square of the normalised residuals far above 1, the
+            // ratio within a factor 3 of 1000.
+            let hopeless = rms(&r) > 10.0;
+            if let (Some(small), true, true) = (smaller, hopeless, (1000.0 / 3.0..3000.0).contains(&ratio)) {
+                unit_warnings.push(format!(
+                    "the data of `{}` are about {}× the model (RMS {} against {} {unit}, σ {}): are they in {small}? records are read in SI units ({unit}); divide the column by 1000",
+                    s.name,
+                    g3(ratio),
+                    g3(data),
+                    g3(model),
+                    g3(s.sigma.first().copied().unwrap_or(f64::NAN))
+                ));
+            }
         }
     }
+    warnings.splice(0..0, unit_warnings);
     let (mf, nf) = (m as f64, n as f64);
     let (aic, bic) = if plan.absolute_sigma {
         (chi2 + 2.0 * nf, chi2 + nf * mf.ln())

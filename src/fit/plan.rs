@@ -272,16 +272,7 @@ fn resolve(ctx: &Ctx, spec: &FitSpec, dir: &Path) -> Result<FitPlan, FitError> {
                 format!("{e}; a parameter is {{\"initial\": x, \"bounds\": [lo, hi], \"scale\": \"linear\"|\"log\"}}"),
             )
         })?;
-        let field = Field::resolve(key).ok_or_else(|| {
-            ctx.err(
-                &path,
-                format!(
-                    "unknown gun field `{key}`{}; fields are {} and the nested recoil.<F_f0|k_f|F_T|K_b|K_cb>, pressure.<0-5>",
-                    crate::error::did_you_mean(key, gunspec::field_paths().iter().map(String::as_str)),
-                    gunspec::known_fields()
-                ),
-            )
-        })?;
+        let field = Field::resolve(key).ok_or_else(|| ctx.err(&path, gunspec::unknown_field(key, false)))?;
         if !field.is_numeric() {
             return Err(ctx.err(
                 &path,

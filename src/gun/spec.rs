@@ -726,9 +726,21 @@ fn did_you_mean(key: &str) -> String {
     crate::error::did_you_mean(key, names.iter().map(String::as_str))
 }
 
+/// The message for a field path a study, fit or optimisation file names
+/// that no gun has: the nearest spelling and the fields there are
+/// (`recoil.model` among them only where a non-numeric field is allowed).
+pub fn unknown_field(name: &str, with_model: bool) -> String {
+    format!(
+        "unknown gun field `{name}`{}; fields are {} and the nested recoil.<F_f0|k_f|F_T|K_b|K_cb{}>, pressure.<0-5>",
+        crate::error::did_you_mean(name, field_paths().iter().map(String::as_str)),
+        known_fields(),
+        if with_model { "|model" } else { "" }
+    )
+}
+
 /// Every gun field path a sweep, `set` or fit may name, for a suggestion:
 /// the top-level fields, `recoil.<field>` and `pressure.<0-5>`.
-pub fn field_paths() -> Vec<String> {
+fn field_paths() -> Vec<String> {
     let mut names: Vec<String> = paper().as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
     names.push("c".into());
     names.extend(["F_f0", "k_f", "F_T", "K_b", "K_cb", "model"].iter().map(|f| format!("recoil.{f}")));

@@ -74,14 +74,7 @@ impl FolderLock {
                 eprintln!("waiting for `{}`: {}", dir.display(), holder(&mut file));
                 file.lock().with_context(|| format!("cannot lock `{}`", path.display()))?;
             }
-            Err(TryLockError::WouldBlock) => {
-                return Err(InputError(format!(
-                    "{what}: the results folder `{}` is being written by another backlash process ({}); wait for it to finish (or pass --wait to wait here), or write elsewhere with -o",
-                    dir.display(),
-                    holder(&mut file)
-                ))
-                .into())
-            }
+            Err(TryLockError::WouldBlock) => return Err(busy(what, dir, &mut file)),
             Err(TryLockError::Error(e)) => {
                 return Err(e).with_context(|| format!("cannot lock `{}`", path.display()));
             }
@@ -110,14 +103,19 @@ pub fn ensure_free(dir: &Path, what: &str) -> anyhow::Result<()> {
     let path = dir.join(LOCK_FILE);
     let Ok(mut file) = OpenOptions::new().read(true).write(true).open(&path) else { return Ok(()) };
     match file.try_lock() {
-        Err(TryLockError::WouldBlock) if !WAIT.load(Ordering::Relaxed) => Err(InputError(format!(
-            "{what}: the results folder `{}` is being written by another backlash process ({}); wait for it to finish (or pass --wait to wait here), or write elsewhere with -o",
-            dir.display(),
-            holder(&mut file)
-        ))
-        .into()),
+        Err(TryLockError::WouldBlock) if !WAIT.load(Ordering::Relaxed) => Err(busy(what, dir, &mut file)),
         _ => Ok(()),
     }
+}
+
+/// The refusal of a writer for `what` to a folder another process holds.
+fn busy(what: &str, dir: &Path, lock: &mut File) -> anyhow::Error {
+    InputError(format!(
+        "{what}: the results folder `{}` is being written by another backlash process ({}); wait for it to finish (or pass --wait to wait here), or write elsewhere with -o",
+        dir.display(),
+        holder(lock)
+    ))
+    .into()
 }
 
 /// What the lock file says of its holder.

@@ -132,7 +132,7 @@ pub fn firing_section(opts: &Options) -> anyhow::Result<String> {
     let _ = writeln!(out, "|{}", "---|".repeat(header.len()));
     let mut leading: Vec<(String, f64)> = Vec::new();
     for per in &combos {
-        let mut cells = per.iter().map(|c| format!("{c}")).collect::<Vec<_>>();
+        let mut cells = per.iter().map(|c| c.to_string()).collect::<Vec<_>>();
         cells[0] = format!("`{}`", cells[0]);
         let mut best = (String::new(), f64::NEG_INFINITY);
         for p in &params {

@@ -550,7 +550,14 @@ pub fn profile(
         o.chi2.is_finite().then(|| ((o.chi2 - best.chi2).max(0.0), o.x))
     };
     let others_at_bound = |x: &[f64]| (0..coords.len()).find(|&i| i != j && coords[i].at_bound(x[i]));
-    let side = |dir: f64| -> (Vec<(f64, f64)>, Option<f64>, Option<Open>, usize) {
+    // One side's points, its end (or why it is open) and the evaluations.
+    struct Side {
+        points: Vec<(f64, f64)>,
+        end: Option<f64>,
+        open: Option<Open>,
+        evaluations: usize,
+    }
+    let side = |dir: f64| -> Side {
         let mut pts = Vec::new();
         let mut evaluations = 0;
         let mut x = best.x.clone();
@@ -626,14 +633,23 @@ pub fn profile(
             v0 = v;
             d0 = d;
         }
-        (pts, crossing, open, evaluations)
+        Side { points: pts, end: crossing, open, evaluations }
     };
-    let ((below, lo, lo_open, e1), (above, hi, hi_open, e2)) = rayon::join(|| side(-1.0), || side(1.0));
-    let mut points = below;
+    let (below, above) = rayon::join(|| side(-1.0), || side(1.0));
+    let mut points = below.points;
     points.push((x_best, best.chi2));
-    points.extend(above);
+    points.extend(above.points);
     points.sort_by(|a, b| a.0.total_cmp(&b.0));
-    Profile { param: j, points, threshold, lo, hi, lo_open, hi_open, evaluations: e1 + e2 }
+    Profile {
+        param: j,
+        points,
+        threshold,
+        lo: below.end,
+        hi: above.end,
+        lo_open: below.open,
+        hi_open: above.open,
+        evaluations: below.evaluations + above.evaluations,
+    }
 }
 
 #[cfg(test)]

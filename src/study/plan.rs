@@ -281,16 +281,7 @@ fn axis_values(ctx: &Ctx, path: &KeyPath, v: &Value) -> Result<Vec<FieldValue>, 
 }
 
 fn resolve_field(ctx: &Ctx, path: &KeyPath, name: &str) -> Result<Field, StudyError> {
-    Field::resolve(name).ok_or_else(|| {
-        ctx.err(
-            path,
-            format!(
-                "unknown gun field `{name}`{}; fields are {} and the nested recoil.<F_f0|k_f|F_T|K_b|K_cb|model>, pressure.<0-5>",
-                crate::error::did_you_mean(name, gunspec::field_paths().iter().map(String::as_str)),
-                gunspec::known_fields()
-            ),
-        )
-    })
+    Field::resolve(name).ok_or_else(|| ctx.err(path, gunspec::unknown_field(name, true)))
 }
 
 fn checked_values(ctx: &Ctx, path: &KeyPath, field: &Field, v: &Value) -> Result<Vec<FieldValue>, StudyError> {
