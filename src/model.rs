@@ -10,6 +10,8 @@ use nalgebra::SVector;
 
 use crate::gun::{BoreMoment, Gun, ProjectileInertia, Recoil};
 
+pub mod ensemble;
+pub mod exp;
 pub mod group;
 
 /// State `[γ, γ̇, s, v, X, V]`.
@@ -291,7 +293,7 @@ impl Model {
     pub fn force(&self, bore: Bore, t: f64) -> f64 {
         match bore {
             Bore::In => self.gun.bore_force(t),
-            Bore::Out => self.f_exit * (-(t - self.gun.t_g) / self.gun.b).exp(),
+            Bore::Out => self.f_exit * exp::exp(-(t - self.gun.t_g) / self.gun.b),
         }
     }
 

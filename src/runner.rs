@@ -23,16 +23,17 @@ use rayon::prelude::*;
 use crate::expect::{evaluate, write_expectations, Table, Verdict};
 use crate::gun::Gun;
 use crate::model::group::{kinematic_key, lane_order, same_kinematics, Group, KinematicKey};
-use crate::model::{GAMMA, GAMMA_DOT};
+use crate::model::{ensemble, Model, GAMMA, GAMMA_DOT};
 use crate::output::assemble::Assembler;
 use crate::output::parquet::{
     cases_frame, empty_cases, empty_series, ids_and_status, read, series_frame, CaseRow, Metadata, SeriesRows,
 };
 use crate::reductions::group::reduce_group;
-use crate::reductions::{simulate, Reductions};
+use crate::reductions::{simulate, Reducer, Reductions};
 use crate::series::{GroupSampler, Sampler};
+use crate::solve::ensemble::run_ensemble;
 use crate::solve::group::GroupObserver;
-use crate::solve::{Observer, Simulation};
+use crate::solve::{CaseError, Observer, Run, Simulation};
 use crate::study::{Case, Plan, Shard};
 
 pub mod accuracy;
@@ -225,6 +226,28 @@ fn solve_group(guns: &[&Gun], sim: &Simulation, dt: Option<f64>, emit: &mut dyn 
     }
 }
 
+/// Groups smaller than this are solved in ensemble lanes (when their
+/// structure allows): measured on `bench_kinematic` (BENCHMARKS.md).
+pub const ENSEMBLE_BELOW: usize = 32;
+/// Lanes of an ensemble.
+pub const ENSEMBLE_LANES: usize = 256;
+/// Cases of one ensemble task: lanes refill from them, so the lanes idle
+/// only at the task's end.
+const ENSEMBLE_TASK: usize = 2048;
+
+/// Solves cases that fit an ensemble lane ([`ensemble::fits_gun`]) each in
+/// a lane of its own, and hands each case's outcome to `emit` as it ends:
+/// the same numbers as [`solve_single`] gives (to the bit), faster.
+fn solve_ensemble(guns: &[&Gun], sim: &Simulation, dt: Option<f64>, emit: &mut dyn FnMut(usize, Solved)) {
+    assert!(dt.is_none(), "series are solved on the group and single-case paths");
+    let mut case = |i: usize| (Model::new(guns[i]), Reducer::new(sim));
+    let mut ended = |i: usize, model: Model, reducer: Reducer, outcome: Result<Run, CaseError>| {
+        let r = outcome.map(|_| reducer.finish_for(guns[i], &model)).map_err(|e| e.to_string());
+        emit(i, (r, SeriesRows::default()));
+    };
+    run_ensemble(sim, ENSEMBLE_LANES, guns.len(), &mut case, &mut ended);
+}
+
 /// The valid cases (`guns`, `None` for an invalid case) grouped by
 /// kinematic key, groups in order of their first case and cases in order.
 /// Runs of equal kinematics (the usual study, where no kinematic field varies
@@ -332,15 +355,17 @@ struct Prepared {
     first: u64,
     keep: std::ops::Range<u64>,
     cases: Vec<Case>,
-    /// Indices into `cases`, each piece in case order.
+    /// Indices into `cases`, each piece in case order: the groups, then
+    /// (from `ensembles` on) the ensemble tasks.
     pieces: Vec<Vec<usize>>,
+    ensembles: usize,
 }
 
 impl Prepared {
     fn new(plan: &Plan, chunk: std::ops::Range<u64>, keep: std::ops::Range<u64>) -> Prepared {
         let first = chunk.start;
         let cases: Vec<Case> = chunk.into_par_iter().map(|id| plan.case(id)).collect();
-        let mut p = Prepared { first, keep, cases, pieces: Vec::new() };
+        let mut p = Prepared { first, keep, cases, pieces: Vec::new(), ensembles: 0 };
         let cases = &p.cases;
         // A case with gear clearance has gear events of its own: it is
         // solved alone, on the single-case path.
@@ -355,7 +380,17 @@ impl Prepared {
         }
         let mut pieces = cut_pieces(&groups, |i| sortable(lane_order(p.gun(i))), cases.len());
         pieces.retain(|piece| piece.iter().any(|&i| p.kept(i)));
-        p.pieces = pieces;
+        // Cases whose group is small are solved in ensemble lanes, each
+        // with its own kinematics; their numbers are their own alone, so
+        // only the kept ones are solved.
+        let (shared, own): (Vec<_>, Vec<_>) = pieces
+            .into_iter()
+            .partition(|piece| piece.len() >= ENSEMBLE_BELOW || !piece.iter().all(|&i| ensemble::fits_gun(p.gun(i))));
+        let mut lone: Vec<usize> = own.into_iter().flatten().filter(|&i| p.kept(i)).collect();
+        lone.sort_unstable();
+        p.ensembles = shared.len();
+        p.pieces = shared;
+        p.pieces.extend(lone.chunks(ENSEMBLE_TASK).map(|c| c.to_vec()));
         p
     }
 
@@ -387,7 +422,8 @@ impl Prepared {
         let offset = (self.keep.start - self.first) as usize;
         let piece = &self.pieces[j];
         let guns: Vec<&Gun> = piece.iter().map(|&i| self.gun(i)).collect();
-        solve_group(&guns, &plan.sim, dt, &mut |l, r| {
+        let solve = if j >= self.ensembles && dt.is_none() { solve_ensemble } else { solve_group };
+        solve(&guns, &plan.sim, dt, &mut |l, r| {
             let i = piece[l];
             if self.kept(i) {
                 assert!(slots[i - offset].set(r).is_ok(), "a case is in one piece");

@@ -7,6 +7,7 @@
 
 use thiserror::Error;
 
+pub mod ensemble;
 pub mod group;
 
 use crate::integrator::{roots, Dense, IntegratorError, Rk, Settings, Stats, DOP853};

@@ -13,6 +13,7 @@
 //! step is accepted only when every case passes it, so no case of a group is
 //! solved less accurately than it would be alone.
 
+pub mod ensemble;
 pub mod lanes;
 pub mod recip;
 pub mod roots;

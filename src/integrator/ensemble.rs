@@ -1,0 +1,591 @@
+//! [`Ensemble`]: many independent cases stepped side by side, each with its
+//! own time, step size, error control and state, their stage arithmetic run
+//! in one vectorised pass (the design of ensemble ODE solvers on GPUs).
+//!
+//! Every *slot* (lane) holds one case's step as [`Stepper`] holds it for a
+//! fixed-size state, and its arithmetic is the fixed-size stepper's,
+//! operation for operation: the same stage sums in stage order with zero
+//! weights skipped, the same products `(a·h)·k` (not fused), the same error
+//! sums and controller. A lane therefore takes exactly the steps the case
+//! takes alone and ends with exactly its bits, whatever its neighbours, its
+//! slot, or the instruction set the kernels were compiled for (the
+//! right-hand side must keep that promise too: [`EnsembleSystem`]).
+//!
+//! What is vectorised is what every lane does at every attempt: the stages
+//! and the error sums ([`Ensemble::attempt_all`]). What only some lanes do
+//! at some steps (the dense output, re-taking a step to end at an event, a
+//! restart) is done lane by lane with the same arithmetic.
+//!
+//! The module owns stepping only: the caller decides when a lane starts, is
+//! restarted, stops, and which case it holds next (refill).
+
+use nalgebra::SVector;
+
+use super::{recip, root, Dense, IntegratorError, Interpolant, Settings, Stats, Stepper, Tableau, MAX_STAGES};
+
+/// Values per 64-byte line: a row's length is a multiple of it.
+const LINE: usize = 8;
+
+/// `N` components × `cap` lanes, component-major (row `c` holds component
+/// `c` of every lane).
+#[derive(Clone)]
+pub struct Rows<const N: usize> {
+    cap: usize,
+    data: super::LineVec,
+}
+
+impl<const N: usize> Rows<N> {
+    fn new(cap: usize) -> Rows<N> {
+        let mut data = super::LineVec::with_capacity(N * cap);
+        data.resize(N * cap, 0.0);
+        Rows { cap, data }
+    }
+
+    /// Component `c` of every lane.
+    #[inline]
+    pub fn row(&self, c: usize) -> &[f64] {
+        &self.data[c * self.cap..(c + 1) * self.cap]
+    }
+
+    #[inline]
+    pub fn row_mut(&mut self, c: usize) -> &mut [f64] {
+        &mut self.data[c * self.cap..(c + 1) * self.cap]
+    }
+
+    /// Every row at once, mutable.
+    #[inline]
+    pub fn rows_mut(&mut self) -> [&mut [f64]; N] {
+        let mut rest: &mut [f64] = &mut self.data[..N * self.cap];
+        std::array::from_fn(|_| {
+            let (row, tail) = std::mem::take(&mut rest).split_at_mut(self.cap);
+            rest = tail;
+            row
+        })
+    }
+
+    /// Lane `l`'s components.
+    #[inline]
+    pub fn lane(&self, l: usize) -> SVector<f64, N> {
+        SVector::from_fn(|c, _| self.data[c * self.cap + l])
+    }
+
+    #[inline]
+    pub fn set_lane(&mut self, l: usize, v: &SVector<f64, N>) {
+        for c in 0..N {
+            self.data[c * self.cap + l] = v[c];
+        }
+    }
+
+    #[inline]
+    fn at(&self, c: usize, l: usize) -> f64 {
+        self.data[c * self.cap + l]
+    }
+
+    /// Lane `from`'s values into lane `to`.
+    fn move_lane(&mut self, from: usize, to: usize) {
+        for c in 0..N {
+            self.data[c * self.cap + to] = self.data[c * self.cap + from];
+        }
+    }
+}
+
+/// A right-hand side for every lane at its own time, and for one lane
+/// alone. Both must give the same bits for a lane, whatever the others
+/// (element-wise arithmetic, no fused operations the one-lane form lacks).
+pub trait EnsembleSystem<const N: usize> {
+    /// `dy` = f(t[l], y[l]) for lanes `0..n`.
+    fn rhs(&mut self, n: usize, t: &[f64], y: &Rows<N>, dy: &mut Rows<N>);
+    /// f(t, y) for lane `l`.
+    fn rhs_one(&mut self, l: usize, t: f64, y: &SVector<f64, N>) -> SVector<f64, N>;
+}
+
+/// One lane's step control (the scalar fields of [`Stepper`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct Lane {
+    t: f64,
+    t_old: f64,
+    h_last: f64,
+    h_next: f64,
+    /// The attempt under way: its step, whether it lands on `t_stop`.
+    h: f64,
+    t_stop: f64,
+    landing: bool,
+    rejected_before: bool,
+    nonfinite: bool,
+    /// The last stage holds f at the new state (first same as last).
+    fsal_pending: bool,
+    stats: Stats,
+}
+
+/// What an attempt came to for one lane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Attempt {
+    /// The step is accepted: the lane is at its new time.
+    Accepted,
+    /// Rejected; the next attempt (a shorter step) is set up.
+    Rejected,
+}
+
+/// Up to `cap` cases stepping side by side (see the module's text).
+pub struct Ensemble<const N: usize> {
+    tab: &'static Tableau,
+    settings: Settings,
+    cap: usize,
+    lanes: Vec<Lane>,
+    /// Start and step of every lane's attempt (what the vector pass reads).
+    t_att: super::LineVec,
+    h_att: super::LineVec,
+    t_stage: super::LineVec,
+    y: Rows<N>,
+    y_old: Rows<N>,
+    k: Vec<Rows<N>>,
+    yi: Rows<N>,
+    r5: Rows<N>,
+    r3: Rows<N>,
+    /// Error sums of the last pass, per lane.
+    sa: super::LineVec,
+    sb: super::LineVec,
+}
+
+impl<const N: usize> Ensemble<N> {
+    /// Room for `lanes` lanes (rounded up to whole lines).
+    pub fn new(tab: &'static Tableau, settings: Settings, lanes: usize) -> Ensemble<N> {
+        let cap = lanes.max(1).div_ceil(LINE) * LINE;
+        let vec = || {
+            let mut v = super::LineVec::with_capacity(cap);
+            v.resize(cap, 0.0);
+            v
+        };
+        Ensemble {
+            tab,
+            settings,
+            cap,
+            lanes: vec![Lane::default(); cap],
+            t_att: vec(),
+            h_att: vec(),
+            t_stage: vec(),
+            y: Rows::new(cap),
+            y_old: Rows::new(cap),
+            k: (0..tab.stages()).map(|_| Rows::new(cap)).collect(),
+            yi: Rows::new(cap),
+            r5: Rows::new(cap),
+            r3: Rows::new(cap),
+            sa: vec(),
+            sb: vec(),
+        }
+    }
+
+    /// How many lanes it holds.
+    pub fn capacity(&self) -> usize {
+        self.cap
+    }
+
+    /// Starts lane `l` at `(t, y)` as [`Stepper::restart`] starts a fresh
+    /// stepper: the derivative there and the initial step are the scalar
+    /// stepper's own (so a lane's first step is the case's alone).
+    pub fn start(
+        &mut self,
+        l: usize,
+        f: &mut impl FnMut(f64, &SVector<f64, N>) -> SVector<f64, N>,
+        t: f64,
+        y: SVector<f64, N>,
+        t_bound: f64,
+    ) -> Result<(), IntegratorError> {
+        let mut rk: Stepper<SVector<f64, N>> = Stepper::with_template(self.tab, self.settings, &SVector::zeros());
+        rk.restart(f, t, y, t_bound)?;
+        let k0 = *rk.f();
+        self.lanes[l] = Lane { t, t_old: t, h_next: rk.h_next, stats: rk.stats(), ..Lane::default() };
+        self.y.set_lane(l, &y);
+        self.y_old.set_lane(l, &y);
+        self.k[0].set_lane(l, &k0);
+        Ok(())
+    }
+
+    /// Restarts lane `l` at `(t, y)` with another right-hand side (after an
+    /// event), keeping its step size ([`Stepper::restart`]).
+    pub fn restart(
+        &mut self,
+        l: usize,
+        f: &mut impl EnsembleSystem<N>,
+        t: f64,
+        y: SVector<f64, N>,
+    ) -> Result<(), IntegratorError> {
+        let k0 = f.rhs_one(l, t, &y);
+        let lane = &mut self.lanes[l];
+        lane.t = t;
+        lane.t_old = t;
+        lane.fsal_pending = false;
+        lane.stats.evaluations += 1;
+        self.y.set_lane(l, &y);
+        self.y_old.set_lane(l, &y);
+        self.k[0].set_lane(l, &k0);
+        if !(k0.iter().all(|x| x.is_finite()) && y.iter().all(|x| x.is_finite())) {
+            return Err(IntegratorError::NonFinite { t });
+        }
+        Ok(())
+    }
+
+    /// Sets up lane `l`'s next step towards `t_stop` (the start of
+    /// [`Stepper::step`]); the step is taken by the next [`Ensemble::attempt_all`].
+    pub fn begin_step(&mut self, l: usize, t_stop: f64) -> Result<(), IntegratorError> {
+        let last = self.tab.stages() - 1;
+        let lane = &mut self.lanes[l];
+        if lane.fsal_pending {
+            lane.fsal_pending = false;
+            for c in 0..N {
+                let x = self.k[last].at(c, l);
+                self.k[0].row_mut(c)[l] = x;
+            }
+        }
+        lane.h = lane.h_next.min(self.settings.h_max);
+        lane.t_stop = t_stop;
+        lane.rejected_before = false;
+        lane.nonfinite = false;
+        self.set_attempt(l)
+    }
+
+    /// The top of [`Stepper::step`]'s loop for lane `l`: the step limit,
+    /// landing on the stop, a step too small to advance.
+    fn set_attempt(&mut self, l: usize) -> Result<(), IntegratorError> {
+        let st = self.settings;
+        let lane = &mut self.lanes[l];
+        if lane.stats.accepted + lane.stats.rejected >= st.max_steps {
+            return Err(IntegratorError::TooManySteps { t: lane.t, max_steps: st.max_steps });
+        }
+        let remaining = lane.t_stop - lane.t;
+        lane.landing = lane.h * 1.01 >= remaining;
+        if lane.landing {
+            lane.h = remaining;
+        }
+        if !(lane.h > 0.0) || lane.t + lane.h == lane.t {
+            return Err(if lane.nonfinite {
+                IntegratorError::NonFinite { t: lane.t }
+            } else {
+                IntegratorError::StepSizeUnderflow { t: lane.t, h: lane.h }
+            });
+        }
+        self.t_att[l] = lane.t;
+        self.h_att[l] = lane.h;
+        Ok(())
+    }
+
+    /// Moves lane `from` (set up for its next attempt) into slot `to`.
+    pub fn move_lane(&mut self, from: usize, to: usize) {
+        self.lanes[to] = self.lanes[from];
+        self.t_att[to] = self.t_att[from];
+        self.h_att[to] = self.h_att[from];
+        self.y.move_lane(from, to);
+        self.y_old.move_lane(from, to);
+        self.k[0].move_lane(from, to);
+    }
+
+    /// The attempt of every lane `0..n` (each set up by
+    /// [`Ensemble::begin_step`] or a rejection): all stages and the error
+    /// sums, in one vectorised pass per stage.
+    pub fn attempt_all(&mut self, n: usize, f: &mut impl EnsembleSystem<N>) {
+        let tab = self.tab;
+        let s = tab.stages();
+        let last = s - 1;
+        let n8 = n.div_ceil(LINE) * LINE;
+        for i in 1..s {
+            let (done, rest) = self.k.split_at_mut(i);
+            let mut terms: Vec<(f64, &Rows<N>)> = Vec::with_capacity(i);
+            for (kj, &w) in done.iter().zip(tab.a[i]) {
+                if w != 0.0 {
+                    terms.push((w, kj));
+                }
+            }
+            let h = &self.h_att[..n8];
+            for c in 0..N {
+                let ks: Vec<(f64, &[f64])> = terms.iter().map(|&(w, k)| (w, &k.row(c)[..n8])).collect();
+                stage_kernel(&mut self.yi.row_mut(c)[..n8], &self.y.row(c)[..n8], h, &ks);
+            }
+            if i == last {
+                let super::tableau::ErrorEstimate::Dop853 { e5, e3 } = tab.error;
+                for (out, weights) in [(&mut self.r5, e5), (&mut self.r3, e3)] {
+                    for c in 0..N {
+                        let ks: Vec<(f64, &[f64])> = done
+                            .iter()
+                            .zip(weights)
+                            .filter(|(_, &w)| w != 0.0)
+                            .map(|(k, &w)| (w, &k.row(c)[..n8]))
+                            .collect();
+                        error_kernel(&mut out.row_mut(c)[..n8], &ks);
+                    }
+                }
+            }
+            let ci = tab.c[i];
+            for ((ts, &t), &h) in self.t_stage[..n8].iter_mut().zip(&self.t_att[..n8]).zip(&self.h_att[..n8]) {
+                *ts = t + ci * h;
+            }
+            f.rhs(n, &self.t_stage, &self.yi, &mut rest[0]);
+        }
+        // Error sums over each lane's components in index order.
+        let st = self.settings;
+        self.sa[..n8].fill(0.0);
+        self.sb[..n8].fill(0.0);
+        for c in 0..N {
+            sums_kernel(
+                &mut self.sa[..n8],
+                &mut self.sb[..n8],
+                (&self.y.row(c)[..n8], &self.yi.row(c)[..n8]),
+                (&self.r5.row(c)[..n8], &self.r3.row(c)[..n8]),
+                st.atol,
+                st.rtol,
+            );
+        }
+    }
+
+    /// The outcome of lane `l`'s attempt ([`Stepper::step`]'s test and
+    /// controller): accepted, or rejected with the next attempt set up.
+    pub fn conclude(&mut self, l: usize) -> Result<Attempt, IntegratorError> {
+        let st = self.settings;
+        let expo_inv = self.tab.error_order + 1;
+        let h = self.lanes[l].h;
+        let (err5, err3) = (self.sa[l], self.sb[l]);
+        let deno = {
+            let d = err5 + 0.01 * err3;
+            if d <= 0.0 {
+                1.0
+            } else {
+                d
+            }
+        };
+        let err = h.abs() * err5 * (1.0 / (N as f64 * deno)).sqrt();
+        let yi_finite = (0..N).all(|c| self.yi.at(c, l).is_finite());
+        let lane = &mut self.lanes[l];
+        lane.stats.evaluations += self.tab.stages() as u64 - 1;
+        if !err.is_finite() || !yi_finite {
+            lane.stats.rejected += 1;
+            lane.rejected_before = true;
+            lane.nonfinite = true;
+            lane.h *= 0.25;
+            self.set_attempt(l)?;
+            return Ok(Attempt::Rejected);
+        }
+        let fac = if err == 0.0 { st.fac_max } else { (st.safety / root(err, expo_inv)).clamp(st.fac_min, st.fac_max) };
+        if err <= 1.0 {
+            lane.stats.accepted += 1;
+            lane.t_old = lane.t;
+            lane.t = if lane.landing { lane.t_stop } else { lane.t + h };
+            lane.h_last = h;
+            lane.h_next = if lane.rejected_before { h * fac.min(1.0) } else { h * fac };
+            lane.fsal_pending = true;
+            for c in 0..N {
+                let (y, yi) = (self.y.at(c, l), self.yi.at(c, l));
+                self.y_old.row_mut(c)[l] = y;
+                self.y.row_mut(c)[l] = yi;
+            }
+            return Ok(Attempt::Accepted);
+        }
+        lane.stats.rejected += 1;
+        lane.rejected_before = true;
+        lane.h *= fac.min(1.0);
+        self.set_attempt(l)?;
+        Ok(Attempt::Rejected)
+    }
+
+    pub fn t(&self, l: usize) -> f64 {
+        self.lanes[l].t
+    }
+
+    pub fn t_old(&self, l: usize) -> f64 {
+        self.lanes[l].t_old
+    }
+
+    pub fn y(&self, l: usize) -> SVector<f64, N> {
+        self.y.lane(l)
+    }
+
+    pub fn y_old(&self, l: usize) -> SVector<f64, N> {
+        self.y_old.lane(l)
+    }
+
+    /// f at the start of the last accepted step.
+    pub fn f_old(&self, l: usize) -> SVector<f64, N> {
+        self.k[0].lane(l)
+    }
+
+    /// f at the lane's state ([`Stepper::f`]).
+    pub fn f(&self, l: usize) -> SVector<f64, N> {
+        if self.lanes[l].fsal_pending {
+            self.k[self.tab.stages() - 1].lane(l)
+        } else {
+            self.k[0].lane(l)
+        }
+    }
+
+    pub fn stats(&self, l: usize) -> Stats {
+        self.lanes[l].stats
+    }
+
+    /// Lane `l`'s stage `j` (a main stage of the last step).
+    fn stage(&self, j: usize, l: usize) -> SVector<f64, N> {
+        self.k[j].lane(l)
+    }
+
+    /// Re-takes lane `l`'s last accepted step to end at `t_new`
+    /// ([`Stepper::redo_to`]).
+    pub fn redo_to(&mut self, l: usize, f: &mut impl EnsembleSystem<N>, t_new: f64) -> Result<(), IntegratorError> {
+        debug_assert!(self.lanes[l].fsal_pending, "redo_to must follow an accepted step");
+        let tab = self.tab;
+        let t_old = self.lanes[l].t_old;
+        let h = t_new - t_old;
+        let y0 = self.y_old.lane(l);
+        let mut k: [SVector<f64, N>; MAX_STAGES] = [SVector::zeros(); MAX_STAGES];
+        k[0] = self.stage(0, l);
+        let mut yi = y0;
+        for i in 1..tab.stages() {
+            yi = combine(Some(&y0), &k[..i], tab.a[i], h);
+            k[i] = f.rhs_one(l, t_old + tab.c[i] * h, &yi);
+        }
+        let lane = &mut self.lanes[l];
+        lane.stats.evaluations += tab.stages() as u64 - 1;
+        if !yi.iter().all(|x| x.is_finite()) {
+            return Err(IntegratorError::NonFinite { t: t_old });
+        }
+        lane.t = t_new;
+        lane.h_last = h;
+        self.y.set_lane(l, &yi);
+        for (j, kj) in k.iter().enumerate().take(tab.stages()).skip(1) {
+            self.k[j].set_lane(l, kj);
+        }
+        Ok(())
+    }
+
+    /// The dense output of lane `l`'s last accepted step
+    /// ([`Stepper::prepare_dense`]'s construction, lane by lane).
+    pub fn dense(&mut self, l: usize, f: &mut impl EnsembleSystem<N>) -> Dense<N> {
+        let tab = self.tab;
+        let s = tab.stages();
+        let lane = self.lanes[l];
+        let h = lane.h_last;
+        let (y_old, y) = (self.y_old.lane(l), self.y.lane(l));
+        let mut k: [SVector<f64, N>; MAX_STAGES] = [SVector::zeros(); MAX_STAGES];
+        for (j, kj) in k.iter_mut().enumerate().take(s) {
+            if tab.dense_reads(j) {
+                *kj = self.stage(j, l);
+            }
+        }
+        for (e, (&c, row)) in tab.dense.extra_c.iter().zip(tab.dense.extra_a).enumerate() {
+            let yi = combine(Some(&y_old), &k[..s + e], row, h);
+            k[s + e] = f.rhs_one(l, lane.t_old + c * h, &yi);
+        }
+        self.lanes[l].stats.evaluations += tab.dense.extra_c.len() as u64;
+        let mut d = Interpolant::new(&SVector::<f64, N>::zeros());
+        let (k0, ks) = (k[0], k[s - 1]);
+        for i in 0..N {
+            let dy = y[i] - y_old[i];
+            d.coef[0][i] = dy;
+            d.coef[1][i] = k0[i] * h - dy;
+            d.coef[2][i] = dy * 2.0 - (k0[i] + ks[i]) * h;
+        }
+        for (i, row) in tab.dense.d.iter().enumerate() {
+            d.coef[3 + i] = combine(None, &k, row, h);
+        }
+        d.n_coef = 3 + tab.dense.d.len();
+        d.t0 = lane.t_old;
+        d.h = h;
+        d.y0 = y_old;
+        d
+    }
+}
+
+/// `base + Σ (w_j·scale)·k_j` over non-zero weights in stage order: the
+/// fixed-size state's combination, to the bit.
+#[inline]
+fn combine<const N: usize>(
+    base: Option<&SVector<f64, N>>,
+    ks: &[SVector<f64, N>],
+    weights: &[f64],
+    scale: f64,
+) -> SVector<f64, N> {
+    let mut acc = base.copied().unwrap_or_else(SVector::zeros);
+    for (kj, &w) in ks.iter().zip(weights) {
+        if w != 0.0 {
+            let ws = w * scale;
+            for c in 0..N {
+                acc[c] += ws * kj[c];
+            }
+        }
+    }
+    acc
+}
+
+/// `out[l] = y[l] + Σ_j (w_j·h[l])·k_j[l]`, the terms in order, each sum as
+/// [`combine`] makes it (products, then sums: never fused).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn stage_kernel(out: &mut [f64], y: &[f64], h: &[f64], terms: &[(f64, &[f64])]) {
+    let n = out.len();
+    let (y, h) = (&y[..n], &h[..n]);
+    let mut i = 0;
+    while i + LINE <= n {
+        let mut acc: [f64; LINE] = y[i..i + LINE].try_into().expect("a whole line");
+        let hl: [f64; LINE] = h[i..i + LINE].try_into().expect("a whole line");
+        for &(w, k) in terms {
+            let k = &k[i..i + LINE];
+            for j in 0..LINE {
+                acc[j] += (w * hl[j]) * k[j];
+            }
+        }
+        out[i..i + LINE].copy_from_slice(&acc);
+        i += LINE;
+    }
+}
+
+/// `out[l] = Σ_j (w_j·1)·k_j[l]` from zero, as [`combine`] makes an error
+/// combination.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn error_kernel(out: &mut [f64], terms: &[(f64, &[f64])]) {
+    let n = out.len();
+    let mut i = 0;
+    while i + LINE <= n {
+        let mut acc = [0.0; LINE];
+        for &(w, k) in terms {
+            let ws = w * 1.0;
+            let k = &k[i..i + LINE];
+            for j in 0..LINE {
+                acc[j] += ws * k[j];
+            }
+        }
+        out[i..i + LINE].copy_from_slice(&acc);
+        i += LINE;
+    }
+}
+
+/// Adds one component's squared scaled errors to the lanes' sums: the
+/// weight `1/(atol + rtol·max(|y|, |yi|))` by [`recip::recip`] (the same
+/// bits as the fixed-size stepper's weight), then `sa += (r5·w)²`,
+/// `sb += (r3·w)²`.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn sums_kernel(
+    sa: &mut [f64],
+    sb: &mut [f64],
+    (y, yi): (&[f64], &[f64]),
+    (r5, r3): (&[f64], &[f64]),
+    atol: f64,
+    rtol: f64,
+) {
+    let n = sa.len();
+    let (sb, y, yi, r5, r3) = (&mut sb[..n], &y[..n], &yi[..n], &r5[..n], &r3[..n]);
+    let mut ok = true;
+    for i in 0..n {
+        let s = atol + rtol * y[i].abs().max(yi[i].abs());
+        ok &= recip::fast_ok(s);
+    }
+    if ok {
+        for i in 0..n {
+            let w = recip::recip_fast(atol + rtol * y[i].abs().max(yi[i].abs()));
+            let (x, z) = (r5[i] * w, r3[i] * w);
+            sa[i] += x * x;
+            sb[i] += z * z;
+        }
+    } else {
+        for i in 0..n {
+            let w = recip::recip(atol + rtol * y[i].abs().max(yi[i].abs()));
+            let (x, z) = (r5[i] * w, r3[i] * w);
+            sa[i] += x * x;
+            sb[i] += z * z;
+        }
+    }
+}

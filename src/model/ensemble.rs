@@ -1,0 +1,346 @@
+//! The model of an *ensemble*: cases of one structure (hydraulic or locked
+//! recoil, a linear gear) that share nothing else, each with its own
+//! kinematics, phase and time, side by side in lanes.
+//!
+//! [`LaneModels`] holds every lane's constants as arrays over the lanes and
+//! its phase as flags, and evaluates the single-case [`Model::rhs`] for all
+//! lanes in one vectorised loop: term by term, in its order, with its
+//! operations (products and sums, a true division for 1/J), so a lane's
+//! derivative has exactly the bits of its case's [`Model::rhs`]. The phase
+//! enters as selections, not branches. The bore force of a charge or a
+//! measured pressure is a look-up, made lane by lane before the loop.
+//!
+//! Like the rest of the model this knows nothing of the integrator beyond
+//! the state layout and the lane interface it is handed.
+
+use nalgebra::SVector;
+
+use super::{exp, Bore, Gear, Model, Motion, Phase};
+use crate::gun::{Pressure, Recoil};
+use crate::integrator::ensemble::{EnsembleSystem, Rows};
+use crate::integrator::LineVec;
+
+/// Whether a case can be solved in an ensemble lane: a linear gear (gear
+/// clearance has gear events and a gear moment of its own) and hydraulic or
+/// locked recoil (a tabulated F_R is solved alone).
+pub fn fits(model: &Model) -> bool {
+    fits_gun(&model.gun)
+}
+
+/// [`fits`] for a gun.
+pub fn fits_gun(g: &crate::gun::Gun) -> bool {
+    !(g.clearance_up > 0.0 || g.clearance_down > 0.0) && matches!(g.recoil, Recoil::Hydraulic { .. } | Recoil::Locked)
+}
+
+/// Applies `$m!(fields)` to the per-lane constants.
+macro_rules! constant_fields {
+    ($m:ident) => {
+        $m! {
+            area, f_exit, t_g, b, f_f0, k_f, f_t, k_b, k_cb, big_m_g_sin, d, delta_m, big_m_g_cos, x_p0, kappa_in,
+            kappa_out, d_plus_e, m_over_rho, m_g_cos, x_r0, x_r0_sq, big_m, minus_2m, j_k0, sigma_m, x_p0_sq,
+            sigma_2m, j_out_term, c, k, inv_m_eff, inv_big_m, kv, ft
+        }
+    };
+}
+
+macro_rules! declare {
+    ($($f:ident),*) => {
+        /// Every lane's constants (the [`Model`] fields its right-hand side
+        /// reads, and the phase's recoil coefficients `kv`, `ft`).
+        #[derive(Default)]
+        struct Constants { $($f: LineVec),* }
+        impl Constants {
+            fn new(cap: usize) -> Constants {
+                let z = || { let mut v = LineVec::with_capacity(cap); v.resize(cap, 0.0); v };
+                Constants { $($f: z()),* }
+            }
+            fn move_lane(&mut self, from: usize, to: usize) {
+                $( self.$f[to] = self.$f[from]; )*
+            }
+        }
+    };
+}
+constant_fields!(declare);
+
+/// The lanes' models, constants and phases.
+pub struct LaneModels {
+    cap: usize,
+    models: Vec<Option<(Model, Phase)>>,
+    k: Constants,
+    /// The pressure polynomial's coefficients (zero for a look-up lane).
+    poly: [LineVec; 6],
+    /// Whether the lane's bore force is a look-up (charge, table).
+    lookup: Vec<bool>,
+    bore_in: Vec<bool>,
+    moving: Vec<bool>,
+    /// Scratch: every lane's bore force at its time.
+    force: LineVec,
+}
+
+impl LaneModels {
+    pub fn new(cap: usize) -> LaneModels {
+        let z = || {
+            let mut v = LineVec::with_capacity(cap);
+            v.resize(cap, 0.0);
+            v
+        };
+        LaneModels {
+            cap,
+            models: (0..cap).map(|_| None).collect(),
+            k: Constants::new(cap),
+            poly: std::array::from_fn(|_| z()),
+            lookup: vec![false; cap],
+            bore_in: vec![false; cap],
+            moving: vec![false; cap],
+            force: z(),
+        }
+    }
+
+    /// Puts `model` into lane `l`, in `phase`.
+    pub fn set(&mut self, l: usize, model: Model, phase: Phase) {
+        debug_assert!(fits(&model), "an ensemble lane's case fits its structure");
+        let g = &model.gun;
+        let r = &model.rot;
+        let k = &mut self.k;
+        k.area[l] = g.A;
+        k.f_exit[l] = model.f_exit;
+        k.t_g[l] = g.t_g;
+        k.b[l] = g.b;
+        let (f_f0, k_f, f_t, k_b, k_cb) = match g.recoil {
+            Recoil::Hydraulic { F_f0, k_f, F_T, K_b, K_cb } => (F_f0, k_f, F_T, K_b, K_cb),
+            _ => (0.0, 0.0, 0.0, 0.0, 0.0),
+        };
+        k.f_f0[l] = f_f0;
+        k.k_f[l] = k_f;
+        k.f_t[l] = f_t;
+        k.k_b[l] = k_b;
+        k.k_cb[l] = k_cb;
+        k.big_m_g_sin[l] = model.big_m_g_sin;
+        k.d[l] = g.d;
+        k.delta_m[l] = model.rhs_delta_m;
+        k.big_m_g_cos[l] = model.big_m_g_cos;
+        k.x_p0[l] = g.x_p0;
+        k.kappa_in[l] = r.kappa_in;
+        k.kappa_out[l] = r.kappa_out;
+        k.d_plus_e[l] = r.d_plus_e;
+        k.m_over_rho[l] = r.m_over_rho;
+        k.m_g_cos[l] = model.m_g_cos;
+        k.x_r0[l] = g.x_R0;
+        k.x_r0_sq[l] = g.x_R0 * g.x_R0;
+        k.big_m[l] = g.M;
+        k.minus_2m[l] = -2.0 * g.M;
+        k.j_k0[l] = g.J_k0;
+        k.sigma_m[l] = r.sigma * g.m;
+        k.x_p0_sq[l] = g.x_p0 * g.x_p0;
+        k.sigma_2m[l] = r.sigma * 2.0 * g.m;
+        k.j_out_term[l] = r.j_out_term;
+        k.c[l] = r.c;
+        k.k[l] = g.k;
+        k.inv_m_eff[l] = model.inv_m_eff;
+        k.inv_big_m[l] = model.inv_big_m;
+        match &g.pressure {
+            Pressure::Polynomial(a) => {
+                for (p, &a) in self.poly.iter_mut().zip(a) {
+                    p[l] = a;
+                }
+                self.lookup[l] = false;
+            }
+            _ => {
+                self.poly.iter_mut().for_each(|p| p[l] = 0.0);
+                self.lookup[l] = true;
+            }
+        }
+        self.models[l] = Some((model, phase));
+        self.set_phase(l, phase);
+    }
+
+    /// Lane `l`'s model and phase.
+    pub fn model(&self, l: usize) -> &Model {
+        &self.lane(l).0
+    }
+
+    pub fn phase(&self, l: usize) -> Phase {
+        self.lane(l).1
+    }
+
+    fn lane(&self, l: usize) -> &(Model, Phase) {
+        self.models[l].as_ref().expect("a lane in use holds a case")
+    }
+
+    /// Takes lane `l`'s model out (the lane is free after).
+    pub fn take(&mut self, l: usize) -> Model {
+        self.models[l].take().expect("a lane in use holds a case").0
+    }
+
+    /// Switches lane `l` to `phase` (after an event or at exit).
+    pub fn set_phase(&mut self, l: usize, phase: Phase) {
+        debug_assert!(phase.gear == Gear::Linear, "an ensemble lane's gear is linear");
+        if let Some(m) = self.models[l].as_mut() {
+            m.1 = phase;
+        }
+        self.bore_in[l] = phase.bore == Bore::In;
+        // M·V̇ = F − F_R while moving, F_R = F_f0 + k_f·X ± K·V² ± F_T − M·g·sin φ:
+        // K_b and +F_T rearward, −K_cb and −F_T returning (a sum with a
+        // negated term has the difference's bits).
+        let (moving, kv, ft) = match phase.motion {
+            Motion::Recoil => (true, self.k.k_b[l], self.k.f_t[l]),
+            Motion::CounterRecoil => (true, -self.k.k_cb[l], -self.k.f_t[l]),
+            Motion::Held | Motion::Battery | Motion::Locked => (false, 0.0, 0.0),
+        };
+        self.moving[l] = moving;
+        self.k.kv[l] = kv;
+        self.k.ft[l] = ft;
+    }
+
+    /// Moves lane `from` into the free lane `to`.
+    pub fn move_lane(&mut self, from: usize, to: usize) {
+        self.models[to] = self.models[from].take();
+        self.k.move_lane(from, to);
+        for p in &mut self.poly {
+            p[to] = p[from];
+        }
+        self.lookup[to] = self.lookup[from];
+        self.bore_in[to] = self.bore_in[from];
+        self.moving[to] = self.moving[from];
+    }
+}
+
+impl EnsembleSystem<6> for LaneModels {
+    fn rhs(&mut self, n: usize, t: &[f64], y: &Rows<6>, dy: &mut Rows<6>) {
+        let m = n.div_ceil(8) * 8;
+        debug_assert!(m <= self.cap);
+        force_lanes(&self.k, &self.poly, &self.bore_in, &t[..m], &mut self.force[..m]);
+        for l in 0..n {
+            if self.lookup[l] && self.bore_in[l] {
+                let f = self.lane(l).0.force(Bore::In, t[l]);
+                self.force[l] = f;
+            }
+        }
+        let [g, gd, s, vp, x, v] = [0, 1, 2, 3, 4, 5].map(|c| &y.row(c)[..m]);
+        let [o_g, o_gd, o_s, o_vp, o_x, o_v] = dy.rows_mut();
+        let out = Out { g: o_g, gd: o_gd, s: o_s, vp: o_vp, x: o_x, v: o_v };
+        rhs_lanes(&self.k, &self.bore_in[..m], &self.moving[..m], &self.force[..m], [g, gd, s, vp, x, v], out, m);
+    }
+
+    fn rhs_one(&mut self, l: usize, t: f64, y: &SVector<f64, 6>) -> SVector<f64, 6> {
+        let (model, phase) = self.lane(l);
+        model.rhs(*phase, t, y)
+    }
+}
+
+/// Every lane's bore force at its time: A·p(t) by the polynomial's Horner
+/// form in the bore ([`Pressure::at`]'s), the after-effect law
+/// F_g·e^(−(t − t_g)/b) after exit ([`Model::force`]'s).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn force_lanes(k: &Constants, poly: &[LineVec; 6], bore_in: &[bool], t: &[f64], out: &mut [f64]) {
+    let n = out.len();
+    let (t, bore_in) = (&t[..n], &bore_in[..n]);
+    let (area, f_exit, t_g, b) = (&k.area[..n], &k.f_exit[..n], &k.t_g[..n], &k.b[..n]);
+    let p: [&[f64]; 6] = std::array::from_fn(|j| &poly[j][..n]);
+    for i in 0..n {
+        let ti = t[i];
+        let mut acc = 0.0;
+        for j in (0..6).rev() {
+            acc = acc * ti + p[j][i];
+        }
+        let f_in = area[i] * acc;
+        let f_out = f_exit[i] * exp::exp(-(ti - t_g[i]) / b[i]);
+        out[i] = if bore_in[i] { f_in } else { f_out };
+    }
+}
+
+/// The derivative's rows.
+struct Out<'a> {
+    g: &'a mut [f64],
+    gd: &'a mut [f64],
+    s: &'a mut [f64],
+    vp: &'a mut [f64],
+    x: &'a mut [f64],
+    v: &'a mut [f64],
+}
+
+/// [`Model::rhs`] for every lane, given its bore force.
+fn rhs_lanes(k: &Constants, bore_in: &[bool], moving: &[bool], force: &[f64], y: [&[f64]; 6], out: Out, n: usize) {
+    let Out { g, gd, s, vp, x, v } = out;
+    rhs_kernel(k, bore_in, moving, force, y, g, gd, s, vp, x, v, n)
+}
+
+/// [`rhs_lanes`]' loop, each output a parameter of its own, so the compiler
+/// knows no two alias and vectorises (see the module's text for why each
+/// operation is where it is).
+#[allow(clippy::too_many_arguments)]
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn rhs_kernel(
+    k: &Constants,
+    bore_in: &[bool],
+    moving: &[bool],
+    force: &[f64],
+    y: [&[f64]; 6],
+    o_g: &mut [f64],
+    o_gd: &mut [f64],
+    o_s: &mut [f64],
+    o_vp: &mut [f64],
+    o_x: &mut [f64],
+    o_v: &mut [f64],
+    n: usize,
+) {
+    let (o_g, o_gd, o_s, o_vp, o_x, o_v) =
+        (&mut o_g[..n], &mut o_gd[..n], &mut o_s[..n], &mut o_vp[..n], &mut o_x[..n], &mut o_v[..n]);
+    let [g, gd, s, vp, x, v] = y.map(|r| &r[..n]);
+    let (bore_in, moving, force) = (&bore_in[..n], &moving[..n], &force[..n]);
+    macro_rules! sl {
+        ($($f:ident),*) => { $( let $f = &k.$f[..n]; )* };
+    }
+    sl!(
+        f_f0,
+        k_f,
+        big_m_g_sin,
+        d,
+        delta_m,
+        big_m_g_cos,
+        x_p0,
+        kappa_in,
+        kappa_out,
+        d_plus_e,
+        m_over_rho,
+        m_g_cos,
+        x_r0,
+        x_r0_sq,
+        big_m,
+        minus_2m,
+        j_k0,
+        sigma_m,
+        x_p0_sq,
+        sigma_2m,
+        j_out_term,
+        c,
+        k,
+        inv_m_eff,
+        inv_big_m,
+        kv,
+        ft
+    );
+    for i in 0..n {
+        let f = force[i];
+        let resist = f_f0[i] + k_f[i] * x[i] + kv[i] * v[i] * v[i] + ft[i] - big_m_g_sin[i];
+        let m_vdot = if moving[i] { f - resist } else { 0.0 };
+        let common = -m_vdot * d[i] + delta_m[i] + big_m_g_cos[i] * x[i];
+        let xp = x_p0[i] + s[i];
+        let mo_in = common + kappa_in[i] * f * d_plus_e[i] + m_over_rho[i] * vp[i] * vp[i] * xp - m_g_cos[i] * xp;
+        let mo_out = common + kappa_out[i] * f * d_plus_e[i];
+        let arm = x_r0[i] - x[i];
+        let dj_r = big_m[i] * (arm * arm - x_r0_sq[i]);
+        let jdot_r = minus_2m[i] * arm * v[i];
+        let j_in = j_k0[i] + dj_r + sigma_m[i] * (xp * xp - x_p0_sq[i]);
+        let jdot_in = jdot_r + sigma_2m[i] * xp * vp[i];
+        let j_out = j_k0[i] + dj_r - j_out_term[i];
+        let inside = bore_in[i];
+        let (mo, j, jdot) = if inside { (mo_in, j_in, jdot_in) } else { (mo_out, j_out, jdot_r) };
+        o_g[i] = gd[i];
+        o_gd[i] = (mo - (jdot + c[i]) * gd[i] - k[i] * g[i]) / j;
+        o_s[i] = if inside { vp[i] } else { 0.0 };
+        o_vp[i] = if inside { f * inv_m_eff[i] } else { 0.0 };
+        o_x[i] = v[i];
+        o_v[i] = m_vdot * inv_big_m[i];
+    }
+}

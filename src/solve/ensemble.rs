@@ -1,0 +1,253 @@
+//! The ensemble driver: solves many cases that share nothing but their
+//! structure ([`fits`](crate::model::ensemble::fits)), each in a lane of
+//! its own with its own time, step size, phase, events and stops, their
+//! attempts taken together in vectorised passes ([`Ensemble`]).
+//!
+//! Each lane runs [`run_case`](super::run_case)'s logic for its case, call
+//! for call: the same steps, events located on its own dense output, the
+//! same observer calls in the same order. A lane that finishes takes the
+//! next case at once (refill), so lanes do not idle while others finish;
+//! when no case is left the lanes still running are moved to the front and
+//! the passes shorten. A case's result is its result solved alone, to the
+//! bit, whichever lane and neighbours it had.
+
+use crate::integrator::ensemble::{Attempt, Ensemble};
+use crate::integrator::{IntegratorError, DOP853};
+use crate::model::ensemble::LaneModels;
+use crate::model::{Bore, Model, Phase, State};
+
+use super::{event_possible, first_event, CaseError, Ends, Observer, Run, Segment, Simulation};
+
+/// A lane's case: its observer and where it is in its horizon.
+struct Case<O> {
+    id: usize,
+    obs: O,
+    stops: Vec<f64>,
+    stop_idx: usize,
+    events: u32,
+}
+
+/// The integrator error of a case at `(t, y)`, as [`run_case`](super::run_case) reports it.
+fn fail(model: &Model, e: IntegratorError, phase: Phase, t: f64, y: &State) -> CaseError {
+    let j = model.inertia(phase.bore, y).0;
+    if j <= 1e-9 * model.gun.J_k0 {
+        CaseError::InertiaNotPositive { t, j }
+    } else {
+        CaseError::Integrator { source: e, j }
+    }
+}
+
+/// How a case ended: its id, model, observer and outcome.
+pub type Ended<'a, O> = &'a mut dyn FnMut(usize, Model, O, Result<Run, CaseError>);
+
+/// Solves cases `0..n` in at most `lanes` lanes: `case(i)` gives case `i`'s
+/// model (which must [`fit`](crate::model::ensemble::fits)) and observer,
+/// `ended` receives each back with its outcome as it finishes (in the order
+/// they finish). `sim` must have been validated against every gun.
+pub fn run_ensemble<O: Observer>(
+    sim: &Simulation,
+    lanes: usize,
+    n: usize,
+    case: &mut dyn FnMut(usize) -> (Model, O),
+    ended: Ended<O>,
+) {
+    if n == 0 {
+        return;
+    }
+    let mut ens: Ensemble<6> = Ensemble::new(&DOP853, sim.settings(), lanes.min(n));
+    let cap = ens.capacity().min(lanes.min(n).max(1));
+    let mut models = LaneModels::new(ens.capacity());
+    let mut cases: Vec<Option<Case<O>>> = (0..ens.capacity()).map(|_| None).collect();
+    let mut d = Driver { sim, ens: &mut ens, models: &mut models, cases: &mut cases, ended };
+    let mut next = 0;
+    let mut live = 0;
+    while live < cap && next < n {
+        if d.start(live, next, case) {
+            live += 1;
+        }
+        next += 1;
+    }
+    let mut free: Vec<usize> = Vec::new();
+    while live > 0 {
+        d.ens.attempt_all(live, d.models);
+        for l in 0..live {
+            if !d.advance(l) {
+                free.push(l);
+            }
+        }
+        // Refill the free lanes; with no case left, move the last lanes
+        // still running into them.
+        free.sort_unstable();
+        let mut holes = Vec::new();
+        for &l in &free {
+            let mut filled = false;
+            while !filled && next < n {
+                filled = d.start(l, next, case);
+                next += 1;
+            }
+            if !filled {
+                holes.push(l);
+            }
+        }
+        free.clear();
+        for &h in holes.iter().rev() {
+            // Holes in decreasing order: the last lane is running or a hole
+            // already dropped.
+            live -= 1;
+            if h < live {
+                d.move_lane(live, h);
+            }
+        }
+    }
+}
+
+struct Driver<'a, 'b, O> {
+    sim: &'a Simulation,
+    ens: &'a mut Ensemble<6>,
+    models: &'a mut LaneModels,
+    cases: &'a mut Vec<Option<Case<O>>>,
+    ended: Ended<'b, O>,
+}
+
+impl<O: Observer> Driver<'_, '_, O> {
+    /// Starts case `id` in the free lane `l`; false if it ended at once (its
+    /// outcome reported).
+    fn start(&mut self, l: usize, id: usize, case: &mut dyn FnMut(usize) -> (Model, O)) -> bool {
+        let sim = self.sim;
+        let (model, mut obs) = case(id);
+        let phase = model.initial_phase();
+        let y = model.initial_state();
+        let mut stops: Vec<f64> = model.breakpoints().into_iter().filter(|&b| b > 0.0 && b < sim.t_end).collect();
+        stops.push(sim.t_end);
+        obs.start(&model, phase, 0.0, &y);
+        let started = self.ens.start(l, &mut |t: f64, y: &State| model.rhs(phase, t, y), 0.0, y, sim.t_end);
+        let started = started.and_then(|()| self.ens.begin_step(l, stops[0]));
+        if let Err(e) = started {
+            let err = fail(&model, e, phase, 0.0, &y);
+            (self.ended)(id, model, obs, Err(err));
+            return false;
+        }
+        self.models.set(l, model, phase);
+        self.cases[l] = Some(Case { id, obs, stops, stop_idx: 0, events: 0 });
+        true
+    }
+
+    /// Moves the running lane `from` into the free lane `to`.
+    fn move_lane(&mut self, from: usize, to: usize) {
+        self.ens.move_lane(from, to);
+        self.models.move_lane(from, to);
+        self.cases[to] = self.cases[from].take();
+    }
+
+    /// Ends lane `l`'s case with `outcome`; the lane is free after.
+    fn end(&mut self, l: usize, outcome: Result<Run, CaseError>) -> bool {
+        let c = self.cases[l].take().expect("a running lane holds a case");
+        let model = self.models.take(l);
+        (self.ended)(c.id, model, c.obs, outcome);
+        false
+    }
+
+    /// Lane `l` after the pass: its attempt concluded, and if accepted the
+    /// step handed to its observers, its events and stops, and its next
+    /// step set up. Returns whether the lane is still running.
+    fn advance(&mut self, l: usize) -> bool {
+        match self.ens.conclude(l) {
+            Ok(Attempt::Rejected) => true,
+            Ok(Attempt::Accepted) => match self.accepted(l) {
+                Ok(true) => true,
+                Ok(false) => {
+                    let events = self.cases[l].as_ref().map_or(0, |c| c.events);
+                    let run = Run { stats: self.ens.stats(l), events };
+                    self.end(l, Ok(run))
+                }
+                Err(e) => self.end(l, Err(e)),
+            },
+            Err(e) => {
+                let (t, y) = (self.ens.t(l), self.ens.y(l));
+                let err = fail(self.models.model(l), e, self.models.phase(l), t, &y);
+                self.end(l, Err(err))
+            }
+        }
+    }
+
+    /// [`run_case`](super::run_case)'s loop body after a step of lane `l`:
+    /// Ok(false) when the horizon is reached.
+    fn accepted(&mut self, l: usize) -> Result<bool, CaseError> {
+        let t_end = self.sim.t_end;
+        let mut phase = self.models.phase(l);
+        let (ta, ya, fa) = (self.ens.t_old(l), self.ens.y_old(l), self.ens.f_old(l));
+        let (mut tb, mut yb) = (self.ens.t(l), self.ens.y(l));
+        let mut dense = None;
+        let hit = if event_possible(self.models.model(l), phase, tb, &yb) {
+            let d = self.ens.dense(l, self.models);
+            let hit = first_event(self.models.model(l), phase, (ta, &ya), (tb, &yb), |t| d.eval(t));
+            dense = Some(d);
+            hit
+        } else {
+            None
+        };
+        if let Some((_, te)) = hit {
+            if te < tb {
+                self.ens.redo_to(l, self.models, te).map_err(|e| fail(self.models.model(l), e, phase, ta, &ya))?;
+                tb = te;
+                yb = self.ens.y(l);
+                dense = None;
+            }
+        }
+        let model = self.models.model(l);
+        let (j, _) = model.inertia(phase.bore, &yb);
+        if !(j > 0.0) {
+            return Err(CaseError::InertiaNotPositive { t: tb, j });
+        }
+        let fb = self.ens.f(l);
+        let case = self.cases[l].as_mut().expect("a running lane holds a case");
+        {
+            let ends = Ends { ta, tb, ya: &ya, yb: &yb, fa: &fa, fb: &fb };
+            if case.obs.wants_dense(&ends) && dense.is_none() {
+                dense = Some(self.ens.dense(l, self.models));
+            }
+            let model = self.models.model(l);
+            let seg = Segment { model, phase, ends, dense: dense.as_ref() };
+            case.obs.segment(&seg);
+        }
+        let model = self.models.model(l);
+        let t = tb;
+        let mut y = yb;
+        let mut restart = false;
+        if let Some((ev, _)) = hit {
+            case.events += 1;
+            case.obs.event(ev, t, &y);
+            let (p, y_new) = model.after_event(phase, ev, t, &y);
+            phase = p;
+            y = y_new;
+            restart = true;
+        }
+        if t == case.stops[case.stop_idx] {
+            case.stop_idx += 1;
+            if t == model.gun.t_g && phase.bore == Bore::In {
+                case.obs.exit(t, &y);
+                phase = model.after_exit(phase);
+                let (j, _) = model.inertia(phase.bore, &y);
+                if !(j > 0.0) {
+                    return Err(CaseError::InertiaNotPositive { t, j });
+                }
+            }
+            restart = true;
+        }
+        if restart {
+            self.models.set_phase(l, phase);
+        }
+        if restart && t < t_end {
+            self.ens.restart(l, self.models, t, y).map_err(|e| fail(self.models.model(l), e, phase, t, &y))?;
+        }
+        if !(t < t_end) {
+            case.obs.finish(t, &y);
+            return Ok(false);
+        }
+        let t_stop = case.stops[case.stop_idx];
+        self.ens
+            .begin_step(l, t_stop)
+            .map_err(|e| fail(self.models.model(l), e, phase, self.ens.t(l), &self.ens.y(l)))?;
+        Ok(true)
+    }
+}
