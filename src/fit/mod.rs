@@ -226,6 +226,10 @@ pub fn run(plan: &FitPlan, opts: &FitOptions) -> anyhow::Result<FitReport> {
     let mut warnings = Vec::new();
     let unidentified: Vec<usize> = u.null_directions.iter().flatten().map(|(j, _)| *j).collect();
     for dir in &u.null_directions {
+        // In the plan's order of parameters, whatever the weights' (two
+        // equal weights would otherwise order the names by rounding).
+        let mut dir = dir.clone();
+        dir.sort_by_key(|&(j, _)| j);
         let names: Vec<&str> = dir.iter().map(|(j, _)| plan.params[*j].name.as_str()).collect();
         let msg = match names.as_slice() {
             [one] => format!(

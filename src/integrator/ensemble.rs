@@ -1,6 +1,6 @@
 //! [`Ensemble`]: many independent cases stepped side by side, each with its
 //! own time, step size, error control and state, their stage arithmetic run
-//! in one vectorised pass (the design of ensemble ODE solvers on GPUs).
+//! in vectorised loops over the lanes, as ensemble ODE solvers on GPUs do.
 //!
 //! Every *slot* (lane) holds one case's step as [`Stepper`] holds it for a
 //! fixed-size state, and its arithmetic is the fixed-size stepper's,
@@ -21,7 +21,7 @@
 
 use nalgebra::SVector;
 
-use super::{recip, root, Dense, IntegratorError, Interpolant, Settings, Stats, Stepper, Tableau, MAX_STAGES};
+use super::{recip, Dense, IntegratorError, Interpolant, Settings, Stats, Stepper, Tableau, MAX_STAGES};
 
 /// Values per 64-byte line: a row's length is a multiple of it.
 const LINE: usize = 8;
@@ -95,6 +95,9 @@ impl<const N: usize> Rows<N> {
 pub trait EnsembleSystem<const N: usize> {
     /// `dy` = f(t[l], y[l]) for lanes `0..n`.
     fn rhs(&mut self, n: usize, t: &[f64], y: &Rows<N>, dy: &mut Rows<N>);
+    /// `dy` = f(t[i], y[i]) for rows `0..ids.len()` of `y`, row `i` being
+    /// lane `ids[i]`'s.
+    fn rhs_subset(&mut self, ids: &[usize], t: &[f64], y: &Rows<N>, dy: &mut Rows<N>);
     /// f(t, y) for lane `l`.
     fn rhs_one(&mut self, l: usize, t: f64, y: &SVector<f64, N>) -> SVector<f64, N>;
 }
@@ -142,9 +145,32 @@ pub struct Ensemble<const N: usize> {
     yi: Rows<N>,
     r5: Rows<N>,
     r3: Rows<N>,
-    /// Error sums of the last pass, per lane.
+    /// Error sums of the last pass, per lane, and what the controller
+    /// makes of them: the error, the step-size factor, whether the attempt
+    /// is finite.
     sa: super::LineVec,
     sb: super::LineVec,
+    err: super::LineVec,
+    fac: super::LineVec,
+    finite: Vec<bool>,
+    /// Lanes whose attempt was accepted in the last [`Ensemble::conclude_all`].
+    accepted: Vec<bool>,
+    sub: Subset<N>,
+}
+
+/// Scratch for the dense output of some lanes at once: their rows gathered
+/// to the front, the interpolants made there.
+struct Subset<const N: usize> {
+    ids: Vec<usize>,
+    t: super::LineVec,
+    h: super::LineVec,
+    t_stage: super::LineVec,
+    y_old: Rows<N>,
+    y: Rows<N>,
+    zero: Rows<N>,
+    yi: Rows<N>,
+    k: Vec<Rows<N>>,
+    coef: Vec<Rows<N>>,
 }
 
 impl<const N: usize> Ensemble<N> {
@@ -172,6 +198,22 @@ impl<const N: usize> Ensemble<N> {
             r3: Rows::new(cap),
             sa: vec(),
             sb: vec(),
+            err: vec(),
+            fac: vec(),
+            finite: vec![false; cap],
+            accepted: vec![false; cap],
+            sub: Subset {
+                ids: Vec::with_capacity(cap),
+                t: vec(),
+                h: vec(),
+                t_stage: vec(),
+                y_old: Rows::new(cap),
+                y: Rows::new(cap),
+                zero: Rows::new(cap),
+                yi: Rows::new(cap),
+                k: (0..tab.stages() + tab.dense.extra_c.len()).map(|_| Rows::new(cap)).collect(),
+                coef: (0..3 + tab.dense.d.len()).map(|_| Rows::new(cap)).collect(),
+            },
         }
     }
 
@@ -289,28 +331,17 @@ impl<const N: usize> Ensemble<N> {
         let n8 = n.div_ceil(LINE) * LINE;
         for i in 1..s {
             let (done, rest) = self.k.split_at_mut(i);
-            let mut terms: Vec<(f64, &Rows<N>)> = Vec::with_capacity(i);
-            for (kj, &w) in done.iter().zip(tab.a[i]) {
-                if w != 0.0 {
-                    terms.push((w, kj));
-                }
-            }
             let h = &self.h_att[..n8];
             for c in 0..N {
-                let ks: Vec<(f64, &[f64])> = terms.iter().map(|&(w, k)| (w, &k.row(c)[..n8])).collect();
-                stage_kernel(&mut self.yi.row_mut(c)[..n8], &self.y.row(c)[..n8], h, &ks);
+                let ks = Terms::of(done, tab.a[i], c, n8);
+                stage_kernel(&mut self.yi.row_mut(c)[..n8], &self.y.row(c)[..n8], h, ks.as_slice());
             }
             if i == last {
                 let super::tableau::ErrorEstimate::Dop853 { e5, e3 } = tab.error;
                 for (out, weights) in [(&mut self.r5, e5), (&mut self.r3, e3)] {
                     for c in 0..N {
-                        let ks: Vec<(f64, &[f64])> = done
-                            .iter()
-                            .zip(weights)
-                            .filter(|(_, &w)| w != 0.0)
-                            .map(|(k, &w)| (w, &k.row(c)[..n8]))
-                            .collect();
-                        error_kernel(&mut out.row_mut(c)[..n8], &ks);
+                        let ks = Terms::of(done, weights, c, n8);
+                        error_kernel(&mut out.row_mut(c)[..n8], ks.as_slice());
                     }
                 }
             }
@@ -334,28 +365,26 @@ impl<const N: usize> Ensemble<N> {
                 st.rtol,
             );
         }
+        let yi: [&[f64]; N] = std::array::from_fn(|c| &self.yi.row(c)[..n8]);
+        control_kernel(
+            (&self.sa[..n8], &self.sb[..n8], &self.h_att[..n8]),
+            &yi,
+            &mut self.err[..n8],
+            &mut self.fac[..n8],
+            &mut self.finite[..n8],
+            (st.safety, st.fac_min, st.fac_max),
+        );
     }
 
     /// The outcome of lane `l`'s attempt ([`Stepper::step`]'s test and
     /// controller): accepted, or rejected with the next attempt set up.
-    pub fn conclude(&mut self, l: usize) -> Result<Attempt, IntegratorError> {
-        let st = self.settings;
-        let expo_inv = self.tab.error_order + 1;
+    fn conclude(&mut self, l: usize) -> Result<Attempt, IntegratorError> {
+        debug_assert!(self.tab.error_order + 1 == 8, "the vectorised controller takes the 8th root");
         let h = self.lanes[l].h;
-        let (err5, err3) = (self.sa[l], self.sb[l]);
-        let deno = {
-            let d = err5 + 0.01 * err3;
-            if d <= 0.0 {
-                1.0
-            } else {
-                d
-            }
-        };
-        let err = h.abs() * err5 * (1.0 / (N as f64 * deno)).sqrt();
-        let yi_finite = (0..N).all(|c| self.yi.at(c, l).is_finite());
+        let (err, fac) = (self.err[l], self.fac[l]);
         let lane = &mut self.lanes[l];
         lane.stats.evaluations += self.tab.stages() as u64 - 1;
-        if !err.is_finite() || !yi_finite {
+        if !self.finite[l] {
             lane.stats.rejected += 1;
             lane.rejected_before = true;
             lane.nonfinite = true;
@@ -363,7 +392,6 @@ impl<const N: usize> Ensemble<N> {
             self.set_attempt(l)?;
             return Ok(Attempt::Rejected);
         }
-        let fac = if err == 0.0 { st.fac_max } else { (st.safety / root(err, expo_inv)).clamp(st.fac_min, st.fac_max) };
         if err <= 1.0 {
             lane.stats.accepted += 1;
             lane.t_old = lane.t;
@@ -371,11 +399,6 @@ impl<const N: usize> Ensemble<N> {
             lane.h_last = h;
             lane.h_next = if lane.rejected_before { h * fac.min(1.0) } else { h * fac };
             lane.fsal_pending = true;
-            for c in 0..N {
-                let (y, yi) = (self.y.at(c, l), self.yi.at(c, l));
-                self.y_old.row_mut(c)[l] = y;
-                self.y.row_mut(c)[l] = yi;
-            }
             return Ok(Attempt::Accepted);
         }
         lane.stats.rejected += 1;
@@ -383,6 +406,108 @@ impl<const N: usize> Ensemble<N> {
         lane.h *= fac.min(1.0);
         self.set_attempt(l)?;
         Ok(Attempt::Rejected)
+    }
+
+    /// The outcome of every lane's attempt ([`Stepper::step`]'s test and
+    /// controller) into `out`: accepted (the lane at its new time and state),
+    /// rejected with the next attempt set up, or an error.
+    pub fn conclude_all(&mut self, n: usize, out: &mut Vec<Result<Attempt, IntegratorError>>) {
+        out.clear();
+        for l in 0..n {
+            let r = self.conclude(l);
+            self.accepted[l] = r == Ok(Attempt::Accepted);
+            out.push(r);
+        }
+        let n8 = n.div_ceil(LINE) * LINE;
+        self.accepted[n..n8].fill(false);
+        for c in 0..N {
+            commit_kernel(
+                &self.accepted[..n8],
+                &mut self.y_old.row_mut(c)[..n8],
+                &mut self.y.row_mut(c)[..n8],
+                &self.yi.row(c)[..n8],
+            );
+        }
+    }
+
+    /// The dense output of the last accepted step of each lane of `ids`,
+    /// into `out` in that order: [`Ensemble::dense`]'s numbers, the lanes'
+    /// stages gathered to the front and combined in vectorised passes.
+    pub fn dense_many(&mut self, ids: &[usize], f: &mut impl EnsembleSystem<N>, out: &mut Vec<Dense<N>>) {
+        out.clear();
+        let m = ids.len();
+        if m == 0 {
+            return;
+        }
+        let tab = self.tab;
+        let s = tab.stages();
+        let m8 = m.div_ceil(LINE) * LINE;
+        let sub = &mut self.sub;
+        sub.ids.clear();
+        sub.ids.extend_from_slice(ids);
+        for (i, &l) in ids.iter().enumerate() {
+            debug_assert!(self.lanes[l].fsal_pending, "dense output follows an accepted step");
+            sub.t[i] = self.lanes[l].t_old;
+            sub.h[i] = self.lanes[l].h_last;
+            self.lanes[l].stats.evaluations += tab.dense.extra_c.len() as u64;
+        }
+        // Padding rows repeat the first lane (finite, ignored).
+        for i in m..m8 {
+            sub.t[i] = sub.t[0];
+            sub.h[i] = sub.h[0];
+        }
+        let pick = |i: usize| ids[i.min(m - 1)];
+        for c in 0..N {
+            for i in 0..m8 {
+                let l = pick(i);
+                sub.y_old.row_mut(c)[i] = self.y_old.at(c, l);
+                sub.y.row_mut(c)[i] = self.y.at(c, l);
+            }
+            for j in (0..s).filter(|&j| tab.dense_reads(j)) {
+                let (src, dst) = (&self.k[j], &mut sub.k[j]);
+                for i in 0..m8 {
+                    dst.row_mut(c)[i] = src.at(c, pick(i));
+                }
+            }
+        }
+        for (e, (&ce, row)) in tab.dense.extra_c.iter().zip(tab.dense.extra_a).enumerate() {
+            let (done, rest) = sub.k.split_at_mut(s + e);
+            for c in 0..N {
+                let ks = Terms::of(done, row, c, m8);
+                stage_kernel(&mut sub.yi.row_mut(c)[..m8], &sub.y_old.row(c)[..m8], &sub.h[..m8], ks.as_slice());
+            }
+            for ((ts, &t), &h) in sub.t_stage[..m8].iter_mut().zip(&sub.t[..m8]).zip(&sub.h[..m8]) {
+                *ts = t + ce * h;
+            }
+            f.rhs_subset(&sub.ids, &sub.t_stage, &sub.yi, &mut rest[0]);
+        }
+        for c in 0..N {
+            let (head, tail) = sub.coef.split_at_mut(3);
+            let [c0, c1, c2] = head else { unreachable!("three low coefficients") };
+            low_coefficients_kernel(
+                (&sub.y.row(c)[..m8], &sub.y_old.row(c)[..m8]),
+                (&sub.k[0].row(c)[..m8], &sub.k[s - 1].row(c)[..m8], &sub.h[..m8]),
+                &mut c0.row_mut(c)[..m8],
+                &mut c1.row_mut(c)[..m8],
+                &mut c2.row_mut(c)[..m8],
+            );
+            for (i, row) in tab.dense.d.iter().enumerate() {
+                let ks = Terms::of(&sub.k, row, c, m8);
+                stage_kernel(&mut tail[i].row_mut(c)[..m8], &sub.zero.row(c)[..m8], &sub.h[..m8], ks.as_slice());
+            }
+        }
+        let n_coef = 3 + tab.dense.d.len();
+        for i in 0..m {
+            let mut d = Interpolant::new(&SVector::<f64, N>::zeros());
+            for (j, coef) in sub.coef.iter().enumerate().take(n_coef) {
+                d.coef[j] = coef.lane(i);
+            }
+            d.n_coef = n_coef;
+            d.t0 = sub.t[i];
+            d.h = sub.h[i];
+            d.y0 = sub.y_old.lane(i);
+            out.push(d);
+        }
     }
 
     pub fn t(&self, l: usize) -> f64 {
@@ -491,6 +616,32 @@ impl<const N: usize> Ensemble<N> {
     }
 }
 
+/// The non-zero weights of `weights` (zipped with `ks`, in stage order) with
+/// component `c`'s rows of their stages, first `len` lanes, on the stack.
+struct Terms<'a> {
+    items: [(f64, &'a [f64]); MAX_STAGES],
+    n: usize,
+}
+
+impl<'a> Terms<'a> {
+    #[inline]
+    fn of<const N: usize>(ks: &'a [Rows<N>], weights: &[f64], c: usize, len: usize) -> Terms<'a> {
+        let mut t = Terms { items: [(0.0, &[]); MAX_STAGES], n: 0 };
+        for (k, &w) in ks.iter().zip(weights) {
+            if w != 0.0 {
+                t.items[t.n] = (w, &k.row(c)[..len]);
+                t.n += 1;
+            }
+        }
+        t
+    }
+
+    #[inline]
+    fn as_slice(&self) -> &[(f64, &'a [f64])] {
+        &self.items[..self.n]
+    }
+}
+
 /// `base + Σ (w_j·scale)·k_j` over non-zero weights in stage order: the
 /// fixed-size state's combination, to the bit.
 #[inline]
@@ -587,5 +738,71 @@ fn sums_kernel(
             sa[i] += x * x;
             sb[i] += z * z;
         }
+    }
+}
+
+/// The controller's view of each lane's attempt: the error norm
+/// `|h|·e5²·sqrt(1/(N·(e5² + 0.01·e3²)))` (Hairer's DOP853 norm, the
+/// denominator 1 where it is not positive), the step-size factor
+/// `safety/err^(1/8)` clamped (by three square roots, as the fixed-size
+/// stepper takes it; `fac_max` for a zero error), and whether the error and
+/// the new state are finite.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+#[allow(clippy::too_many_arguments)]
+fn control_kernel<const N: usize>(
+    (sa, sb, h): (&[f64], &[f64], &[f64]),
+    yi: &[&[f64]; N],
+    err: &mut [f64],
+    fac: &mut [f64],
+    finite: &mut [bool],
+    (safety, fac_min, fac_max): (f64, f64, f64),
+) {
+    let n = err.len();
+    let (sa, sb, h, fac, finite) = (&sa[..n], &sb[..n], &h[..n], &mut fac[..n], &mut finite[..n]);
+    for i in 0..n {
+        let (err5, err3) = (sa[i], sb[i]);
+        let d = err5 + 0.01 * err3;
+        let deno = if d <= 0.0 { 1.0 } else { d };
+        let e = h[i].abs() * err5 * (1.0 / (N as f64 * deno)).sqrt();
+        err[i] = e;
+        let f = (safety / e.sqrt().sqrt().sqrt()).clamp(fac_min, fac_max);
+        fac[i] = if e == 0.0 { fac_max } else { f };
+        let mut ok = e.is_finite();
+        for row in yi {
+            ok &= row[i].is_finite();
+        }
+        finite[i] = ok;
+    }
+}
+
+/// `y_old = y`, `y = yi` in the lanes whose attempt was accepted.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn commit_kernel(accepted: &[bool], y_old: &mut [f64], y: &mut [f64], yi: &[f64]) {
+    let n = accepted.len();
+    let (y_old, y, yi) = (&mut y_old[..n], &mut y[..n], &yi[..n]);
+    for i in 0..n {
+        let a = accepted[i];
+        y_old[i] = if a { y[i] } else { y_old[i] };
+        y[i] = if a { yi[i] } else { y[i] };
+    }
+}
+
+/// The dense output's three low coefficients: Δy, h·f0 − Δy and
+/// 2Δy − h·(f0 + f1).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn low_coefficients_kernel(
+    (y, y_old): (&[f64], &[f64]),
+    (k0, ks, h): (&[f64], &[f64], &[f64]),
+    c0: &mut [f64],
+    c1: &mut [f64],
+    c2: &mut [f64],
+) {
+    let n = c0.len();
+    let (y, y_old, k0, ks, h, c1, c2) = (&y[..n], &y_old[..n], &k0[..n], &ks[..n], &h[..n], &mut c1[..n], &mut c2[..n]);
+    for i in 0..n {
+        let dy = y[i] - y_old[i];
+        c0[i] = dy;
+        c1[i] = k0[i] * h[i] - dy;
+        c2[i] = dy * 2.0 - (k0[i] + ks[i]) * h[i];
     }
 }

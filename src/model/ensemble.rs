@@ -57,6 +57,10 @@ macro_rules! declare {
             fn move_lane(&mut self, from: usize, to: usize) {
                 $( self.$f[to] = self.$f[from]; )*
             }
+            /// Lane `ids[i]` of `all` into lane `i`.
+            fn gather(&mut self, all: &Constants, ids: &[usize]) {
+                $( for (i, &l) in ids.iter().enumerate() { self.$f[i] = all.$f[l]; } )*
+            }
         }
     };
 }
@@ -74,6 +78,18 @@ pub struct LaneModels {
     bore_in: Vec<bool>,
     moving: Vec<bool>,
     /// Scratch: every lane's bore force at its time.
+    force: LineVec,
+    /// Scratch: the constants of the last subset of lanes asked for.
+    sub: Box<Gathered>,
+}
+
+/// Some lanes' constants and flags, gathered to the front.
+struct Gathered {
+    ids: Vec<usize>,
+    k: Constants,
+    poly: [LineVec; 6],
+    bore_in: Vec<bool>,
+    moving: Vec<bool>,
     force: LineVec,
 }
 
@@ -93,6 +109,14 @@ impl LaneModels {
             bore_in: vec![false; cap],
             moving: vec![false; cap],
             force: z(),
+            sub: Box::new(Gathered {
+                ids: Vec::with_capacity(cap),
+                k: Constants::new(cap),
+                poly: std::array::from_fn(|_| z()),
+                bore_in: vec![false; cap],
+                moving: vec![false; cap],
+                force: z(),
+            }),
         }
     }
 
@@ -154,6 +178,11 @@ impl LaneModels {
         self.set_phase(l, phase);
     }
 
+    /// Forgets the gathered subset (a lane's constants changed).
+    fn changed(&mut self) {
+        self.sub.ids.clear();
+    }
+
     /// Lane `l`'s model and phase.
     pub fn model(&self, l: usize) -> &Model {
         &self.lane(l).0
@@ -190,6 +219,7 @@ impl LaneModels {
         self.moving[l] = moving;
         self.k.kv[l] = kv;
         self.k.ft[l] = ft;
+        self.changed();
     }
 
     /// Moves lane `from` into the free lane `to`.
@@ -202,6 +232,7 @@ impl LaneModels {
         self.lookup[to] = self.lookup[from];
         self.bore_in[to] = self.bore_in[from];
         self.moving[to] = self.moving[from];
+        self.changed();
     }
 }
 
@@ -220,6 +251,40 @@ impl EnsembleSystem<6> for LaneModels {
         let [o_g, o_gd, o_s, o_vp, o_x, o_v] = dy.rows_mut();
         let out = Out { g: o_g, gd: o_gd, s: o_s, vp: o_vp, x: o_x, v: o_v };
         rhs_lanes(&self.k, &self.bore_in[..m], &self.moving[..m], &self.force[..m], [g, gd, s, vp, x, v], out, m);
+    }
+
+    fn rhs_subset(&mut self, ids: &[usize], t: &[f64], y: &Rows<6>, dy: &mut Rows<6>) {
+        let n = ids.len();
+        let m = n.div_ceil(8) * 8;
+        // Padding rows take the first lane's constants.
+        let pick = |i: usize| ids[i.min(n - 1)];
+        let sub = &mut *self.sub;
+        if sub.ids.len() != m || (0..m).any(|i| sub.ids[i] != pick(i)) {
+            sub.ids.clear();
+            sub.ids.extend((0..m).map(pick));
+            sub.k.gather(&self.k, &sub.ids);
+            for (dst, src) in sub.poly.iter_mut().zip(&self.poly) {
+                for (i, &l) in sub.ids.iter().enumerate() {
+                    dst[i] = src[l];
+                }
+            }
+        }
+        // The phase may have changed since (flags are cheap to take again).
+        for (i, &l) in sub.ids.iter().enumerate() {
+            sub.bore_in[i] = self.bore_in[l];
+            sub.moving[i] = self.moving[l];
+        }
+        force_lanes(&sub.k, &sub.poly, &sub.bore_in, &t[..m], &mut sub.force[..m]);
+        for (i, &l) in ids.iter().enumerate() {
+            if self.lookup[l] && self.bore_in[l] {
+                let f = self.models[l].as_ref().expect("a lane in use holds a case").0.force(Bore::In, t[i]);
+                sub.force[i] = f;
+            }
+        }
+        let [g, gd, s, vp, x, v] = [0, 1, 2, 3, 4, 5].map(|c| &y.row(c)[..m]);
+        let [o_g, o_gd, o_s, o_vp, o_x, o_v] = dy.rows_mut();
+        let out = Out { g: o_g, gd: o_gd, s: o_s, vp: o_vp, x: o_x, v: o_v };
+        rhs_lanes(&sub.k, &sub.bore_in[..m], &sub.moving[..m], &sub.force[..m], [g, gd, s, vp, x, v], out, m);
     }
 
     fn rhs_one(&mut self, l: usize, t: f64, y: &SVector<f64, 6>) -> SVector<f64, 6> {

@@ -12,9 +12,9 @@
 //! bit, whichever lane and neighbours it had.
 
 use crate::integrator::ensemble::{Attempt, Ensemble};
-use crate::integrator::{IntegratorError, DOP853};
+use crate::integrator::{Dense, IntegratorError, DOP853};
 use crate::model::ensemble::LaneModels;
-use crate::model::{Bore, Model, Phase, State};
+use crate::model::{Bore, Event, Model, Phase, State};
 
 use super::{event_possible, first_event, CaseError, Ends, Observer, Run, Segment, Simulation};
 
@@ -68,13 +68,10 @@ pub fn run_ensemble<O: Observer>(
         next += 1;
     }
     let mut free: Vec<usize> = Vec::new();
+    let mut round = Round::default();
     while live > 0 {
         d.ens.attempt_all(live, d.models);
-        for l in 0..live {
-            if !d.advance(l) {
-                free.push(l);
-            }
-        }
+        d.round(live, &mut round, &mut free);
         // Refill the free lanes; with no case left, move the last lanes
         // still running into them.
         free.sort_unstable();
@@ -99,6 +96,42 @@ pub fn run_ensemble<O: Observer>(
             }
         }
     }
+}
+
+/// Which dense output a lane's step has, if any: from the event search or
+/// made for its observers (an index into that batch).
+#[derive(Debug, Clone, Copy)]
+enum DenseAt {
+    None,
+    Events(usize),
+    Observers(usize),
+}
+
+/// A lane's accepted step while its round is processed.
+struct Step {
+    l: usize,
+    phase: Phase,
+    ta: f64,
+    tb: f64,
+    ya: State,
+    yb: State,
+    fa: State,
+    fb: State,
+    hit: Option<(Event, f64)>,
+    dense: DenseAt,
+    /// Why the case ended during the step, if it did.
+    failed: Option<CaseError>,
+}
+
+/// Scratch of a round, kept from one to the next.
+#[derive(Default)]
+struct Round {
+    outcomes: Vec<Result<Attempt, IntegratorError>>,
+    steps: Vec<Step>,
+    ids: Vec<usize>,
+    at: Vec<usize>,
+    dense_events: Vec<Dense<6>>,
+    dense_observers: Vec<Dense<6>>,
 }
 
 struct Driver<'a, 'b, O> {
@@ -147,74 +180,132 @@ impl<O: Observer> Driver<'_, '_, O> {
         false
     }
 
-    /// Lane `l` after the pass: its attempt concluded, and if accepted the
-    /// step handed to its observers, its events and stops, and its next
-    /// step set up. Returns whether the lane is still running.
-    fn advance(&mut self, l: usize) -> bool {
-        match self.ens.conclude(l) {
-            Ok(Attempt::Rejected) => true,
-            Ok(Attempt::Accepted) => match self.accepted(l) {
+    /// Every lane after the pass, as [`run_case`](super::run_case)'s loop body
+    /// after a step, in stages so that the dense outputs the lanes need are
+    /// made together: the attempts concluded; the event search (on the
+    /// dense output of the lanes where an event may lie); the steps re-taken
+    /// to end at their events; the observers' requests for dense output;
+    /// then each lane's segment, events, stops and next step. Lanes that
+    /// end are pushed to `free`.
+    fn round(&mut self, live: usize, r: &mut Round, free: &mut Vec<usize>) {
+        self.ens.conclude_all(live, &mut r.outcomes);
+        r.steps.clear();
+        for l in 0..live {
+            match r.outcomes[l] {
+                Ok(Attempt::Rejected) => {}
+                Ok(Attempt::Accepted) => r.steps.push(Step {
+                    l,
+                    phase: self.models.phase(l),
+                    ta: self.ens.t_old(l),
+                    tb: self.ens.t(l),
+                    ya: self.ens.y_old(l),
+                    yb: self.ens.y(l),
+                    fa: self.ens.f_old(l),
+                    fb: State::zeros(),
+                    hit: None,
+                    dense: DenseAt::None,
+                    failed: None,
+                }),
+                Err(ref e) => {
+                    let (t, y) = (self.ens.t(l), self.ens.y(l));
+                    let err = fail(self.models.model(l), e.clone(), self.models.phase(l), t, &y);
+                    self.end(l, Err(err));
+                    free.push(l);
+                }
+            }
+        }
+        // Events: searched on the dense output where one may lie.
+        r.ids.clear();
+        r.at.clear();
+        for (i, st) in r.steps.iter().enumerate() {
+            if event_possible(self.models.model(st.l), st.phase, st.tb, &st.yb) {
+                r.ids.push(st.l);
+                r.at.push(i);
+            }
+        }
+        self.ens.dense_many(&r.ids, self.models, &mut r.dense_events);
+        for (k, &i) in r.at.iter().enumerate() {
+            let st = &mut r.steps[i];
+            let d = &r.dense_events[k];
+            st.hit = first_event(self.models.model(st.l), st.phase, (st.ta, &st.ya), (st.tb, &st.yb), |t| d.eval(t));
+            st.dense = DenseAt::Events(k);
+        }
+        // Steps re-taken to end at their events, lane by lane; J > 0 at
+        // each step's end; then the observers' requests.
+        r.ids.clear();
+        for st in r.steps.iter_mut() {
+            if let Some((_, te)) = st.hit {
+                if te < st.tb {
+                    match self.ens.redo_to(st.l, self.models, te) {
+                        Ok(()) => {
+                            st.tb = te;
+                            st.yb = self.ens.y(st.l);
+                            st.dense = DenseAt::None;
+                        }
+                        Err(e) => {
+                            st.failed = Some(fail(self.models.model(st.l), e, st.phase, st.ta, &st.ya));
+                            continue;
+                        }
+                    }
+                }
+            }
+            let (j, _) = self.models.model(st.l).inertia(st.phase.bore, &st.yb);
+            if !(j > 0.0) {
+                st.failed = Some(CaseError::InertiaNotPositive { t: st.tb, j });
+                continue;
+            }
+            st.fb = self.ens.f(st.l);
+            let case = self.cases[st.l].as_mut().expect("a running lane holds a case");
+            let ends = Ends { ta: st.ta, tb: st.tb, ya: &st.ya, yb: &st.yb, fa: &st.fa, fb: &st.fb };
+            if case.obs.wants_dense(&ends) && matches!(st.dense, DenseAt::None) {
+                st.dense = DenseAt::Observers(r.ids.len());
+                r.ids.push(st.l);
+            }
+        }
+        self.ens.dense_many(&r.ids, self.models, &mut r.dense_observers);
+        for st in r.steps.iter_mut() {
+            if let Some(e) = st.failed.take() {
+                self.end(st.l, Err(e));
+                free.push(st.l);
+                continue;
+            }
+            let dense = match st.dense {
+                DenseAt::None => None,
+                DenseAt::Events(k) => Some(&r.dense_events[k]),
+                DenseAt::Observers(k) => Some(&r.dense_observers[k]),
+            };
+            let running = match self.finish_step(st, dense) {
                 Ok(true) => true,
                 Ok(false) => {
-                    let events = self.cases[l].as_ref().map_or(0, |c| c.events);
-                    let run = Run { stats: self.ens.stats(l), events };
-                    self.end(l, Ok(run))
+                    let events = self.cases[st.l].as_ref().map_or(0, |c| c.events);
+                    let run = Run { stats: self.ens.stats(st.l), events };
+                    self.end(st.l, Ok(run))
                 }
-                Err(e) => self.end(l, Err(e)),
-            },
-            Err(e) => {
-                let (t, y) = (self.ens.t(l), self.ens.y(l));
-                let err = fail(self.models.model(l), e, self.models.phase(l), t, &y);
-                self.end(l, Err(err))
+                Err(e) => self.end(st.l, Err(e)),
+            };
+            if !running {
+                free.push(st.l);
             }
         }
     }
 
-    /// [`run_case`](super::run_case)'s loop body after a step of lane `l`:
+    /// The rest of the loop body for a lane's step: its segment to the
+    /// observers, its event and stop, a restart, its next step set up.
     /// Ok(false) when the horizon is reached.
-    fn accepted(&mut self, l: usize) -> Result<bool, CaseError> {
+    fn finish_step(&mut self, st: &Step, dense: Option<&Dense<6>>) -> Result<bool, CaseError> {
         let t_end = self.sim.t_end;
-        let mut phase = self.models.phase(l);
-        let (ta, ya, fa) = (self.ens.t_old(l), self.ens.y_old(l), self.ens.f_old(l));
-        let (mut tb, mut yb) = (self.ens.t(l), self.ens.y(l));
-        let mut dense = None;
-        let hit = if event_possible(self.models.model(l), phase, tb, &yb) {
-            let d = self.ens.dense(l, self.models);
-            let hit = first_event(self.models.model(l), phase, (ta, &ya), (tb, &yb), |t| d.eval(t));
-            dense = Some(d);
-            hit
-        } else {
-            None
-        };
-        if let Some((_, te)) = hit {
-            if te < tb {
-                self.ens.redo_to(l, self.models, te).map_err(|e| fail(self.models.model(l), e, phase, ta, &ya))?;
-                tb = te;
-                yb = self.ens.y(l);
-                dense = None;
-            }
-        }
-        let model = self.models.model(l);
-        let (j, _) = model.inertia(phase.bore, &yb);
-        if !(j > 0.0) {
-            return Err(CaseError::InertiaNotPositive { t: tb, j });
-        }
-        let fb = self.ens.f(l);
+        let l = st.l;
+        let mut phase = st.phase;
         let case = self.cases[l].as_mut().expect("a running lane holds a case");
-        {
-            let ends = Ends { ta, tb, ya: &ya, yb: &yb, fa: &fa, fb: &fb };
-            if case.obs.wants_dense(&ends) && dense.is_none() {
-                dense = Some(self.ens.dense(l, self.models));
-            }
-            let model = self.models.model(l);
-            let seg = Segment { model, phase, ends, dense: dense.as_ref() };
-            case.obs.segment(&seg);
-        }
         let model = self.models.model(l);
-        let t = tb;
-        let mut y = yb;
+        {
+            let ends = Ends { ta: st.ta, tb: st.tb, ya: &st.ya, yb: &st.yb, fa: &st.fa, fb: &st.fb };
+            case.obs.segment(&Segment { model, phase, ends, dense });
+        }
+        let t = st.tb;
+        let mut y = st.yb;
         let mut restart = false;
-        if let Some((ev, _)) = hit {
+        if let Some((ev, _)) = st.hit {
             case.events += 1;
             case.obs.event(ev, t, &y);
             let (p, y_new) = model.after_event(phase, ev, t, &y);
