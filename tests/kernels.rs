@@ -5,7 +5,8 @@
 //! runs a probe (this test binary again, `kernel_bits_probe`) on this CPU
 //! and under `qemu-x86_64` emulating a baseline CPU (Nehalem: no AVX, no
 //! FMA) and an AVX2+FMA one (Haswell): each probe solves one case alone and
-//! a study in groups with series (every kernel: stage combinations, γ̈,
+//! a study in groups with series and a sampled study in ensemble lanes
+//! (every kernel: stage combinations, γ̈,
 //! error sums, interpolation, extremum screening, the tables' statistics)
 //! and prints a digest of every bit of the results. The digests must be
 //! equal, and each probe must have seen the features its CPU model has (so
@@ -30,6 +31,27 @@ const STUDY: &str = r#"{
     "bore_moment": ["paper", "gas_momentum"]
   },
   "series": { "dt": 1e-3 },
+  "simulation": { "accuracy": false }
+}"#;
+
+/// Sampled guns, each with its own kinematics: solved in ensemble lanes.
+const SAMPLED: &str = r#"{
+  "name": "sampled",
+  "sample": {
+    "design": "lhs",
+    "n": 96,
+    "seed": 5,
+    "params": {
+      "recoil.K_b": { "uniform": [1500, 3000] },
+      "recoil.F_f0": { "uniform": [1e4, 3e5] },
+      "m": { "uniform": [14.5, 16.5] },
+      "b": { "uniform": [0.006, 0.014] },
+      "k": { "uniform": [1.2e7, 2.4e7] },
+      "zeta": { "uniform": [0.02, 0.3] },
+      "e": { "uniform": [-0.1, 0.1] },
+      "d": { "uniform": [-0.6, 0.6] }
+    }
+  },
   "simulation": { "accuracy": false }
 }"#;
 
@@ -63,6 +85,14 @@ fn kernel_bits_probe() {
     backlash::runner::run(&plan, &backlash::runner::RunOptions::new(out.clone(), 1, false)).unwrap();
     digest_file(&mut h, &out.join("kernels/cases.parquet"));
     digest_file(&mut h, &out.join("kernels/series.parquet"));
+    // A study in ensemble lanes (every kernel of the lanes: stages, error
+    // sums and controller, the lanes' right-hand side with its exponential,
+    // the gathered dense outputs).
+    let sampled = dir.path().join("sampled.json");
+    std::fs::write(&sampled, SAMPLED).unwrap();
+    let plan = backlash::study::Plan::from_file(&sampled).unwrap();
+    backlash::runner::run(&plan, &backlash::runner::RunOptions::new(out.clone(), 1, false)).unwrap();
+    digest_file(&mut h, &out.join("sampled/cases.parquet"));
     println!("\nPROBE {features} bits={:016x}", h.finish());
 }
 
