@@ -12,7 +12,9 @@
 # (the Saltelli and tolerance studies, sensitivity, stats), shards (4 shards
 # + merge against one run), clearance (the gear's free play against the
 # linear gear), charge (the pressure from a charge against the quintic),
-# optimize (the committed optimize_layout at --jobs 2 against --jobs 1). RUNS scales the number of
+# optimize (the committed optimize_layout at --jobs 2 against --jobs 1), ensemble (sampled guns,
+# each its own kinematics, against the same-size grid; the dispersion study; peak RSS at 3x the
+# cases). RUNS scales the number of
 # runs (default 5). Build first (`cargo build --release`); BACKLASH names
 # another binary. A benchmark, not a test: nothing is asserted, CI does not
 # run it. The machine's speed moves by up to 2x within an hour, so quote
@@ -98,7 +100,7 @@ series() {
 # starting with series) renamed NAME and edited by SED, in the work folder.
 variant() {
     local from=studies/bench_1m.json
-    case $1 in series*) from=studies/bench_series.json ;; esac
+    case $1 in series*) from=studies/bench_series.json ;; sampled*) from=studies/bench_sampled.json ;; esac
     sed -e "s/\"name\": \"[a-z_0-9]*\"/\"name\": \"$1\"/" -e "$2" "$from" >"$work/$1.json"
     echo "$work/$1.json"
 }
@@ -240,12 +242,31 @@ charge() {
 ' "one case alone, charge (bench, one thread)" "$(stats <"$work/cs")"
 }
 
+ensemble() {
+    echo "== ensemble: cases with their own kinematics in lanes, against the same-size grid, run by run (2 threads)"
+    : >"$work/s"
+    : >"$work/g"
+    for _ in $(seq "$runs"); do
+        t0=$(date +%s%N); "$bin" run studies/bench_sampled.json -o "$work/o" --quiet --jobs 2 >/dev/null; t1=$(date +%s%N)
+        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/s"
+        t0=$(date +%s%N); "$bin" run studies/bench_200k.json -o "$work/o" --quiet --jobs 2 >/dev/null; t1=$(date +%s%N)
+        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/g"
+    done
+    printf '%-58s wall s %s\n' "bench_sampled (200 000 guns, each its own kinematics)" "$(stats <"$work/s")"
+    printf '%-58s wall s %s\n' "bench_200k (the same number of cases, a grid)" "$(stats <"$work/g")"
+    paste "$work/g" "$work/s" | awk '{ print $1 / $2 }' >"$work/ratio"
+    printf '%-58s ratio %s\n' "cases/s sampled / grid, run by run" "$(stats <"$work/ratio")"
+    run_study "bench_dispersion (50 000 rounds, each its own charge)" "$runs" bench_dispersion 50000 --jobs 2
+    run_study "bench_sampled (200 000 guns)" 3 bench_sampled 200000 --jobs 2
+    run_file "bench_sampled with n × 3 (600 000 guns)" 3 "$(variant sampled_600k 's/"n": 200000/"n": 600000/')" 600000 --jobs 2
+}
+
 areas=("$@")
-[ ${#areas[@]} -gt 0 ] || areas=(solver batched throughput series memory accuracy sampling shards clearance charge optimize)
+[ ${#areas[@]} -gt 0 ] || areas=(solver batched throughput series memory accuracy sampling shards clearance charge optimize ensemble)
 echo "$("$bin" --version), $(nproc) CPUs, $(date -u +%Y-%m-%dT%H:%MZ)"
 for a in "${areas[@]}"; do
     case $a in
-        solver | batched | throughput | series | memory | accuracy | sampling | shards | clearance | charge | optimize) "$a" ;;
+        solver | batched | throughput | series | memory | accuracy | sampling | shards | clearance | charge | optimize | ensemble) "$a" ;;
         *) echo "unknown area $a" >&2; exit 2 ;;
     esac
 done
