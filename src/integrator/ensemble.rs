@@ -63,6 +63,17 @@ impl<const N: usize> Rows<N> {
         })
     }
 
+    /// Every row, one after the other (`cap` values each).
+    #[inline]
+    fn all(&self) -> &[f64] {
+        &self.data[..N * self.cap]
+    }
+
+    #[inline]
+    fn all_mut(&mut self) -> &mut [f64] {
+        &mut self.data[..N * self.cap]
+    }
+
     /// Lane `l`'s components.
     #[inline]
     pub fn lane(&self, l: usize) -> SVector<f64, N> {
@@ -79,6 +90,17 @@ impl<const N: usize> Rows<N> {
     #[inline]
     fn at(&self, c: usize, l: usize) -> f64 {
         self.data[c * self.cap + l]
+    }
+
+    /// Row `i` of every component = lane `ids[i]` of `src`.
+    fn gather(&mut self, src: &Rows<N>, ids: &[usize]) {
+        for c in 0..N {
+            let (dst, src) =
+                (&mut self.data[c * self.cap..(c + 1) * self.cap], &src.data[c * src.cap..(c + 1) * src.cap]);
+            for (d, &l) in dst.iter_mut().zip(ids) {
+                *d = src[l];
+            }
+        }
     }
 
     /// Lane `from`'s values into lane `to`.
@@ -162,6 +184,8 @@ pub struct Ensemble<const N: usize> {
 /// to the front, the interpolants made there.
 struct Subset<const N: usize> {
     ids: Vec<usize>,
+    /// The lane of every gathered row, padding included.
+    pick: Vec<usize>,
     t: super::LineVec,
     h: super::LineVec,
     t_stage: super::LineVec,
@@ -204,6 +228,7 @@ impl<const N: usize> Ensemble<N> {
             accepted: vec![false; cap],
             sub: Subset {
                 ids: Vec::with_capacity(cap),
+                pick: Vec::with_capacity(cap),
                 t: vec(),
                 h: vec(),
                 t_stage: vec(),
@@ -332,17 +357,14 @@ impl<const N: usize> Ensemble<N> {
         for i in 1..s {
             let (done, rest) = self.k.split_at_mut(i);
             let h = &self.h_att[..n8];
-            for c in 0..N {
-                let ks = Terms::of(done, tab.a[i], c, n8);
-                stage_kernel(&mut self.yi.row_mut(c)[..n8], &self.y.row(c)[..n8], h, ks.as_slice());
-            }
+            let cap = self.cap;
+            let ks = Terms::of(done, tab.a[i]);
+            stage_kernel(self.yi.all_mut(), self.y.all(), h, ks.as_slice(), cap);
             if i == last {
                 let super::tableau::ErrorEstimate::Dop853 { e5, e3 } = tab.error;
                 for (out, weights) in [(&mut self.r5, e5), (&mut self.r3, e3)] {
-                    for c in 0..N {
-                        let ks = Terms::of(done, weights, c, n8);
-                        error_kernel(&mut out.row_mut(c)[..n8], ks.as_slice());
-                    }
+                    let ks = Terms::of(done, weights);
+                    error_kernel(out.all_mut(), ks.as_slice(), cap, n8);
                 }
             }
             let ci = tab.c[i];
@@ -451,38 +473,29 @@ impl<const N: usize> Ensemble<N> {
             sub.h[i] = self.lanes[l].h_last;
             self.lanes[l].stats.evaluations += tab.dense.extra_c.len() as u64;
         }
-        // Padding rows repeat the first lane (finite, ignored).
         for i in m..m8 {
             sub.t[i] = sub.t[0];
             sub.h[i] = sub.h[0];
         }
-        let pick = |i: usize| ids[i.min(m - 1)];
-        for c in 0..N {
-            for i in 0..m8 {
-                let l = pick(i);
-                sub.y_old.row_mut(c)[i] = self.y_old.at(c, l);
-                sub.y.row_mut(c)[i] = self.y.at(c, l);
-            }
-            for j in (0..s).filter(|&j| tab.dense_reads(j)) {
-                let (src, dst) = (&self.k[j], &mut sub.k[j]);
-                for i in 0..m8 {
-                    dst.row_mut(c)[i] = src.at(c, pick(i));
-                }
-            }
+        // Padding rows repeat the first lane (finite, ignored).
+        sub.pick.clear();
+        sub.pick.extend((0..m8).map(|i| ids[i.min(m - 1)]));
+        sub.y_old.gather(&self.y_old, &sub.pick);
+        sub.y.gather(&self.y, &sub.pick);
+        for j in (0..s).filter(|&j| tab.dense_reads(j)) {
+            sub.k[j].gather(&self.k[j], &sub.pick);
         }
         for (e, (&ce, row)) in tab.dense.extra_c.iter().zip(tab.dense.extra_a).enumerate() {
             let (done, rest) = sub.k.split_at_mut(s + e);
-            for c in 0..N {
-                let ks = Terms::of(done, row, c, m8);
-                stage_kernel(&mut sub.yi.row_mut(c)[..m8], &sub.y_old.row(c)[..m8], &sub.h[..m8], ks.as_slice());
-            }
+            let ks = Terms::of(done, row);
+            stage_kernel(sub.yi.all_mut(), sub.y_old.all(), &sub.h[..m8], ks.as_slice(), self.cap);
             for ((ts, &t), &h) in sub.t_stage[..m8].iter_mut().zip(&sub.t[..m8]).zip(&sub.h[..m8]) {
                 *ts = t + ce * h;
             }
             f.rhs_subset(&sub.ids, &sub.t_stage, &sub.yi, &mut rest[0]);
         }
         for c in 0..N {
-            let (head, tail) = sub.coef.split_at_mut(3);
+            let (head, _) = sub.coef.split_at_mut(3);
             let [c0, c1, c2] = head else { unreachable!("three low coefficients") };
             low_coefficients_kernel(
                 (&sub.y.row(c)[..m8], &sub.y_old.row(c)[..m8]),
@@ -491,10 +504,10 @@ impl<const N: usize> Ensemble<N> {
                 &mut c1.row_mut(c)[..m8],
                 &mut c2.row_mut(c)[..m8],
             );
-            for (i, row) in tab.dense.d.iter().enumerate() {
-                let ks = Terms::of(&sub.k, row, c, m8);
-                stage_kernel(&mut tail[i].row_mut(c)[..m8], &sub.zero.row(c)[..m8], &sub.h[..m8], ks.as_slice());
-            }
+        }
+        for (i, row) in tab.dense.d.iter().enumerate() {
+            let ks = Terms::of(&sub.k, row);
+            stage_kernel(sub.coef[3 + i].all_mut(), sub.zero.all(), &sub.h[..m8], ks.as_slice(), self.cap);
         }
         let n_coef = 3 + tab.dense.d.len();
         for i in 0..m {
@@ -617,19 +630,21 @@ impl<const N: usize> Ensemble<N> {
 }
 
 /// The non-zero weights of `weights` (zipped with `ks`, in stage order) with
-/// component `c`'s rows of their stages, first `len` lanes, on the stack.
+/// their stages, on the stack.
 struct Terms<'a> {
     items: [(f64, &'a [f64]); MAX_STAGES],
     n: usize,
 }
 
 impl<'a> Terms<'a> {
+    /// The stages' whole data (every component's row), for the kernels
+    /// that run over all components.
     #[inline]
-    fn of<const N: usize>(ks: &'a [Rows<N>], weights: &[f64], c: usize, len: usize) -> Terms<'a> {
+    fn of<const N: usize>(ks: &'a [Rows<N>], weights: &[f64]) -> Terms<'a> {
         let mut t = Terms { items: [(0.0, &[]); MAX_STAGES], n: 0 };
         for (k, &w) in ks.iter().zip(weights) {
             if w != 0.0 {
-                t.items[t.n] = (w, &k.row(c)[..len]);
+                t.items[t.n] = (w, k.all());
                 t.n += 1;
             }
         }
@@ -663,44 +678,53 @@ fn combine<const N: usize>(
     acc
 }
 
-/// `out[l] = y[l] + Σ_j (w_j·h[l])·k_j[l]`, the terms in order, each sum as
+/// `out[l] = y[l] + Σ_j (w_j·h[l])·k_j[l]` for every component's row (rows
+/// `cap` apart, lanes `0..h.len()`), the terms in order, each sum as
 /// [`combine`] makes it (products, then sums: never fused).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn stage_kernel(out: &mut [f64], y: &[f64], h: &[f64], terms: &[(f64, &[f64])]) {
-    let n = out.len();
-    let (y, h) = (&y[..n], &h[..n]);
-    let mut i = 0;
-    while i + LINE <= n {
-        let mut acc: [f64; LINE] = y[i..i + LINE].try_into().expect("a whole line");
-        let hl: [f64; LINE] = h[i..i + LINE].try_into().expect("a whole line");
-        for &(w, k) in terms {
-            let k = &k[i..i + LINE];
-            for j in 0..LINE {
-                acc[j] += (w * hl[j]) * k[j];
+fn stage_kernel(out: &mut [f64], y: &[f64], h: &[f64], terms: &[(f64, &[f64])], cap: usize) {
+    let n = h.len();
+    let rows = out.len() / cap;
+    for c in 0..rows {
+        let off = c * cap;
+        let (out, y) = (&mut out[off..off + n], &y[off..off + n]);
+        let mut i = 0;
+        while i + LINE <= n {
+            let mut acc: [f64; LINE] = y[i..i + LINE].try_into().expect("a whole line");
+            let hl: [f64; LINE] = h[i..i + LINE].try_into().expect("a whole line");
+            for &(w, k) in terms {
+                let k = &k[off + i..off + i + LINE];
+                for j in 0..LINE {
+                    acc[j] += (w * hl[j]) * k[j];
+                }
             }
+            out[i..i + LINE].copy_from_slice(&acc);
+            i += LINE;
         }
-        out[i..i + LINE].copy_from_slice(&acc);
-        i += LINE;
     }
 }
 
-/// `out[l] = Σ_j (w_j·1)·k_j[l]` from zero, as [`combine`] makes an error
-/// combination.
+/// `out[l] = Σ_j (w_j·1)·k_j[l]` from zero for every component's row (lanes
+/// `0..n`), as [`combine`] makes an error combination.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn error_kernel(out: &mut [f64], terms: &[(f64, &[f64])]) {
-    let n = out.len();
-    let mut i = 0;
-    while i + LINE <= n {
-        let mut acc = [0.0; LINE];
-        for &(w, k) in terms {
-            let ws = w * 1.0;
-            let k = &k[i..i + LINE];
-            for j in 0..LINE {
-                acc[j] += ws * k[j];
+fn error_kernel(out: &mut [f64], terms: &[(f64, &[f64])], cap: usize, n: usize) {
+    let rows = out.len() / cap;
+    for c in 0..rows {
+        let off = c * cap;
+        let out = &mut out[off..off + n];
+        let mut i = 0;
+        while i + LINE <= n {
+            let mut acc = [0.0; LINE];
+            for &(w, k) in terms {
+                let ws = w * 1.0;
+                let k = &k[off + i..off + i + LINE];
+                for j in 0..LINE {
+                    acc[j] += ws * k[j];
+                }
             }
+            out[i..i + LINE].copy_from_slice(&acc);
+            i += LINE;
         }
-        out[i..i + LINE].copy_from_slice(&acc);
-        i += LINE;
     }
 }
 
