@@ -20,7 +20,9 @@
 //! kinks z = 1 and z = z_e and the exit s = L located the same way, the
 //! after-effect from the bore force at exit. Over six charges (both
 //! bundled powders, two powders in one charge, cold and hot, a strong
-//! igniter, after_effect_beta) the engine agrees within 1e-7.
+//! igniter, after_effect_beta) the engine agrees within 1e-7. Sampled
+//! guns, each with its own kinematics, agree as well when solved side by
+//! side in ensemble lanes.
 
 mod refmodel;
 
@@ -160,6 +162,55 @@ fn the_engine_agrees_with_the_independent_reference_on_every_option() {
         }
         eprintln!("rtol {:e}: largest relative difference {:.2e} ({})", sim.rtol, worst.0, worst.1);
     }
+}
+
+/// Sampled guns, each with its own kinematics (K_b, F_f0, m, b beside k,
+/// ζ, e, d), solved together in ensemble lanes as `run` solves a sampled
+/// study: every lane agrees with the independent reference as a single
+/// case does (and is that single case's solve to the bit, `ensemble.rs`).
+#[test]
+fn the_engine_agrees_with_the_independent_reference_in_ensemble_lanes() {
+    use backlash::model::Model;
+    use backlash::reductions::Reducer;
+    use backlash::solve::ensemble::run_ensemble;
+    let variants: [&[(&str, &str)]; 6] = [
+        &[("recoil.K_b", "1500"), ("m", "14.8"), ("k", "1.3e7"), ("e", "-0.05"), ("d", "0.4")],
+        // A preload above the early bore force: held in battery at first.
+        &[("recoil.F_f0", "6e5"), ("b", "0.006"), ("zeta", "0.25"), ("bore_moment", "\"gas_momentum\"")],
+        &[("recoil.K_b", "3000"), ("recoil.F_f0", "1.5e4"), ("m", "16.3"), ("d", "-0.5")],
+        &[("b", "0.014"), ("k", "2.3e7"), ("zeta", "0.03"), ("projectile_inertia", "\"rigid_body\"")],
+        &[("recoil.model", "\"locked\""), ("m", "15.1"), ("e", "0.08")],
+        &[("recoil.K_cb", "1e6"), ("recoil.F_f0", "3e4"), ("x_R0", "0.3"), ("delta_M", "150")],
+    ];
+    let sim = Simulation::default();
+    let guns: Vec<Gun> = variants.iter().map(|sets| Gun::from_json(&gun_json(sets)).unwrap()).collect();
+    let mut lanes: Vec<Option<backlash::reductions::Reductions>> = vec![None; guns.len()];
+    let mut case = |i: usize| (Model::new(&guns[i]), Reducer::new(&sim));
+    let mut ended =
+        |i: usize, model: Model, r: Reducer, outcome: Result<backlash::solve::Run, backlash::solve::CaseError>| {
+            outcome.unwrap_or_else(|e| panic!("lane {i}: {e}"));
+            lanes[i] = Some(r.finish_for(&guns[i], &model));
+        };
+    run_ensemble(&sim, 256, guns.len(), &mut case, &mut ended);
+    let mut worst: (f64, String) = (0.0, String::new());
+    for (sets, lane) in variants.iter().zip(&lanes) {
+        let p = P::from_json(&gun_json(sets));
+        let reference = columns(&solve(&p, sim.t_end), &p);
+        let values = lane.as_ref().expect("every lane ends").values();
+        for (name, want) in reference {
+            let got = values.iter().find(|(n, _)| *n == name).unwrap().1;
+            if want.is_nan() {
+                assert!(got.is_nan(), "{sets:?} {name}: lane {got}, reference NaN");
+                continue;
+            }
+            let d = rel(got, want);
+            if d > worst.0 {
+                worst = (d, format!("{sets:?} {name}"));
+            }
+            assert!(d <= 1e-7, "{sets:?} {name}: lane {got}, reference {want}, relative {d:.2e}");
+        }
+    }
+    eprintln!("ensemble lanes: largest relative difference {:.2e} ({})", worst.0, worst.1);
 }
 
 /// The frequency from the maxima above the noise floor alone, as
