@@ -345,7 +345,7 @@ pub fn solve_chunk(
     dt: Option<f64>,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<(CaseRow, SeriesRows)> {
-    let (rows, series) = Prepared::new(plan, chunk, keep).solve(plan, dt, progress);
+    let (rows, series) = Prepared::new(plan, chunk, keep, dt.is_none()).solve(plan, dt, progress);
     rows.into_iter().zip(series).collect()
 }
 
@@ -362,7 +362,10 @@ struct Prepared {
 }
 
 impl Prepared {
-    fn new(plan: &Plan, chunk: std::ops::Range<u64>, keep: std::ops::Range<u64>) -> Prepared {
+    /// The chunk `chunk` of `plan`, to keep the cases `keep`; with
+    /// `ensembles`, the cases of small groups go to ensemble tasks (not for
+    /// series, which the group and single-case paths sample).
+    fn new(plan: &Plan, chunk: std::ops::Range<u64>, keep: std::ops::Range<u64>, ensembles: bool) -> Prepared {
         let first = chunk.start;
         let cases: Vec<Case> = chunk.into_par_iter().map(|id| plan.case(id)).collect();
         let mut p = Prepared { first, keep, cases, pieces: Vec::new(), ensembles: 0 };
@@ -383,9 +386,9 @@ impl Prepared {
         // Cases whose group is small are solved in ensemble lanes, each
         // with its own kinematics; their numbers are their own alone, so
         // only the kept ones are solved.
-        let (shared, own): (Vec<_>, Vec<_>) = pieces
-            .into_iter()
-            .partition(|piece| piece.len() >= ENSEMBLE_BELOW || !piece.iter().all(|&i| ensemble::fits_gun(p.gun(i))));
+        let (shared, own): (Vec<_>, Vec<_>) = pieces.into_iter().partition(|piece| {
+            !ensembles || piece.len() >= ENSEMBLE_BELOW || !piece.iter().all(|&i| ensemble::fits_gun(p.gun(i)))
+        });
         let mut lone: Vec<usize> = own.into_iter().flatten().filter(|&i| p.kept(i)).collect();
         lone.sort_unstable();
         p.ensembles = shared.len();
@@ -422,7 +425,7 @@ impl Prepared {
         let offset = (self.keep.start - self.first) as usize;
         let piece = &self.pieces[j];
         let guns: Vec<&Gun> = piece.iter().map(|&i| self.gun(i)).collect();
-        let solve = if j >= self.ensembles && dt.is_none() { solve_ensemble } else { solve_group };
+        let solve = if j >= self.ensembles { solve_ensemble } else { solve_group };
         solve(&guns, &plan.sim, dt, &mut |l, r| {
             let i = piece[l];
             if self.kept(i) {
@@ -772,7 +775,8 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             }
             Ok((n, sampled))
         });
-        let prepare = |c: &store::Chunk| Prepared::new(plan, c.whole.clone(), c.cases.clone());
+        let prepare =
+            |c: &store::Chunk| Prepared::new(plan, c.whole.clone(), c.cases.clone(), plan.series_dt.is_none());
         // Hands a batch to the writer, or sets `stopped` if the writer has
         // stopped (on an error, reported below). It is called on a worker:
         // a full channel is waited on by running other work of the pool,

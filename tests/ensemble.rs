@@ -184,3 +184,38 @@ fn every_lane_is_its_case_solved_alone_to_the_bit_whatever_its_neighbours() {
         same(a, b).unwrap_or_else(|e| panic!("case {i}, 13 lanes: {e}"));
     }
 }
+
+/// A study the runner puts in ensemble lanes (its cases share no
+/// kinematics), with and without series: every row is the case's own solve
+/// (`solve_case`), its series too, and the rows do not depend on the path.
+#[test]
+fn the_runner_s_rows_of_a_sampled_study_are_each_case_s_own_with_or_without_series() {
+    use backlash::runner::{solve_case, solve_cases};
+    use backlash::study::Plan;
+    let dir = tempfile::tempdir().unwrap();
+    let study = dir.path().join("s.json");
+    std::fs::write(
+        &study,
+        r#"{"name": "s", "sample": {"design": "lhs", "n": 300, "seed": 3, "params": {
+            "recoil.K_b": {"uniform": [1500, 3000]}, "m": {"uniform": [14.5, 16.5]},
+            "k": {"uniform": [1.2e7, 2.4e7]}, "d": {"uniform": [-0.6, 0.6]}}},
+            "simulation": {"accuracy": false}}"#,
+    )
+    .unwrap();
+    let plan = Plan::from_file(&study).unwrap();
+    for dt in [None, Some(1e-3)] {
+        let rows = solve_cases(&plan, 0..300, dt, &|_| {});
+        assert_eq!(rows.len(), 300);
+        for (id, (row, series)) in rows.iter().enumerate() {
+            let (alone, alone_series) = solve_case(&plan, id as u64, dt);
+            let (a, b) = (row.outcome.as_ref().unwrap(), alone.outcome.as_ref().unwrap());
+            // Series studies go through the single-case path; without
+            // series, the ensemble gives the same bits.
+            for ((name, x), (_, y)) in a.values().iter().zip(b.values().iter()) {
+                assert!(x.to_bits() == y.to_bits(), "case {id}, dt {dt:?}, {name}: run {x:e}, alone {y:e}");
+            }
+            assert_eq!(series.t, alone_series.t, "case {id}: series times");
+            assert_eq!(series.gamma, alone_series.gamma, "case {id}: series γ");
+        }
+    }
+}
