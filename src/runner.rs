@@ -231,8 +231,8 @@ fn solve_group(guns: &[&Gun], sim: &Simulation, dt: Option<f64>, emit: &mut dyn 
 pub const ENSEMBLE_BELOW: usize = 32;
 /// Lanes of an ensemble.
 pub const ENSEMBLE_LANES: usize = 256;
-/// Cases of one ensemble task: lanes refill from them, so the lanes idle
-/// only at the task's end.
+/// Most cases of one ensemble task: lanes refill from them, so the lanes
+/// idle only at the task's end.
 const ENSEMBLE_TASK: usize = 2048;
 
 /// Solves cases that fit an ensemble lane ([`ensemble::fits_gun`]) each in
@@ -393,7 +393,10 @@ impl Prepared {
         lone.sort_unstable();
         p.ensembles = shared.len();
         p.pieces = shared;
-        p.pieces.extend(lone.chunks(ENSEMBLE_TASK).map(|c| c.to_vec()));
+        // As many tasks as workers at least (a design's few hundred cases
+        // are shared by both), at most ENSEMBLE_TASK cases each.
+        let per_task = lone.len().div_ceil(rayon::current_num_threads().max(1)).clamp(1, ENSEMBLE_TASK);
+        p.pieces.extend(lone.chunks(per_task).map(|c| c.to_vec()));
         p
     }
 
