@@ -241,16 +241,13 @@ impl EnsembleSystem<6> for LaneModels {
         let m = n.div_ceil(8) * 8;
         debug_assert!(m <= self.cap);
         force_lanes(&self.k, &self.poly, &self.bore_in, &t[..m], &mut self.force[..m]);
-        for l in 0..n {
+        for (l, &tl) in t.iter().enumerate().take(n) {
             if self.lookup[l] && self.bore_in[l] {
-                let f = self.lane(l).0.force(Bore::In, t[l]);
+                let f = self.lane(l).0.force(Bore::In, tl);
                 self.force[l] = f;
             }
         }
-        let [g, gd, s, vp, x, v] = [0, 1, 2, 3, 4, 5].map(|c| &y.row(c)[..m]);
-        let [o_g, o_gd, o_s, o_vp, o_x, o_v] = dy.rows_mut();
-        let out = Out { g: o_g, gd: o_gd, s: o_s, vp: o_vp, x: o_x, v: o_v };
-        rhs_lanes(&self.k, &self.bore_in[..m], &self.moving[..m], &self.force[..m], [g, gd, s, vp, x, v], out, m);
+        rhs_rows(&self.k, (&self.bore_in[..m], &self.moving[..m]), &self.force[..m], y, dy);
     }
 
     fn rhs_subset(&mut self, ids: &[usize], t: &[f64], y: &Rows<6>, dy: &mut Rows<6>) {
@@ -281,10 +278,7 @@ impl EnsembleSystem<6> for LaneModels {
                 sub.force[i] = f;
             }
         }
-        let [g, gd, s, vp, x, v] = [0, 1, 2, 3, 4, 5].map(|c| &y.row(c)[..m]);
-        let [o_g, o_gd, o_s, o_vp, o_x, o_v] = dy.rows_mut();
-        let out = Out { g: o_g, gd: o_gd, s: o_s, vp: o_vp, x: o_x, v: o_v };
-        rhs_lanes(&sub.k, &sub.bore_in[..m], &sub.moving[..m], &sub.force[..m], [g, gd, s, vp, x, v], out, m);
+        rhs_rows(&sub.k, (&sub.bore_in[..m], &sub.moving[..m]), &sub.force[..m], y, dy);
     }
 
     fn rhs_one(&mut self, l: usize, t: f64, y: &SVector<f64, 6>) -> SVector<f64, 6> {
@@ -322,6 +316,15 @@ struct Out<'a> {
     vp: &'a mut [f64],
     x: &'a mut [f64],
     v: &'a mut [f64],
+}
+
+/// [`Model::rhs`] for the first `force.len()` lanes of `y` into `dy`, given
+/// their constants, phase flags and bore force.
+fn rhs_rows(k: &Constants, (bore_in, moving): (&[bool], &[bool]), force: &[f64], y: &Rows<6>, dy: &mut Rows<6>) {
+    let m = force.len();
+    let rows = [0, 1, 2, 3, 4, 5].map(|c| &y.row(c)[..m]);
+    let [g, gd, s, vp, x, v] = dy.rows_mut();
+    rhs_lanes(k, bore_in, moving, force, rows, Out { g, gd, s, vp, x, v }, m);
 }
 
 /// [`Model::rhs`] for every lane, given its bore force.

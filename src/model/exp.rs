@@ -15,8 +15,10 @@
 /// Rounding constant: x + 1.5·2⁵² − 1.5·2⁵² is x rounded to an integer.
 const ROUND: f64 = 6755399441055744.0;
 const INV_LN2: f64 = std::f64::consts::LOG2_E;
-/// ln 2 split so that k·LN2_HI is exact for |k| < 2¹¹.
+/// ln 2 split so that k·LN2_HI is exact for |k| < 2¹¹ (fdlibm's digits).
+#[allow(clippy::excessive_precision)]
 const LN2_HI: f64 = 6.93147180369123816490e-01;
+#[allow(clippy::excessive_precision)]
 const LN2_LO: f64 = 1.90821492927058770002e-10;
 /// Where e^x leaves the normal range (0 below, ∞ above).
 const LOWEST: f64 = -708.0;
