@@ -66,10 +66,9 @@ macro_rules! declare {
 }
 constant_fields!(declare);
 
-/// The lanes' models, constants and phases.
-pub struct LaneModels {
-    cap: usize,
-    models: Vec<Option<(Model, Phase)>>,
+/// Lanes' constants, pressure polynomials and phase flags as arrays over
+/// the lanes: of every lane, or of some gathered to the front.
+struct Arrays {
     k: Constants,
     /// The pressure polynomial's coefficients (zero for a look-up lane).
     poly: [LineVec; 6],
@@ -79,44 +78,92 @@ pub struct LaneModels {
     moving: Vec<bool>,
     /// Scratch: every lane's bore force at its time.
     force: LineVec,
-    /// Scratch: the constants of the last subset of lanes asked for.
-    sub: Box<Gathered>,
 }
 
-/// Some lanes' constants and flags, gathered to the front.
-struct Gathered {
-    ids: Vec<usize>,
-    k: Constants,
-    poly: [LineVec; 6],
-    bore_in: Vec<bool>,
-    moving: Vec<bool>,
-    force: LineVec,
-}
-
-impl LaneModels {
-    pub fn new(cap: usize) -> LaneModels {
+impl Arrays {
+    fn new(cap: usize) -> Arrays {
         let z = || {
             let mut v = LineVec::with_capacity(cap);
             v.resize(cap, 0.0);
             v
         };
-        LaneModels {
-            cap,
-            models: (0..cap).map(|_| None).collect(),
+        Arrays {
             k: Constants::new(cap),
             poly: std::array::from_fn(|_| z()),
             lookup: vec![false; cap],
             bore_in: vec![false; cap],
             moving: vec![false; cap],
             force: z(),
-            sub: Box::new(Gathered {
-                ids: Vec::with_capacity(cap),
-                k: Constants::new(cap),
-                poly: std::array::from_fn(|_| z()),
-                bore_in: vec![false; cap],
-                moving: vec![false; cap],
-                force: z(),
-            }),
+        }
+    }
+
+    /// Lane `from`'s values into lane `to`.
+    fn move_lane(&mut self, from: usize, to: usize) {
+        self.k.move_lane(from, to);
+        for p in &mut self.poly {
+            p[to] = p[from];
+        }
+        self.lookup[to] = self.lookup[from];
+        self.bore_in[to] = self.bore_in[from];
+        self.moving[to] = self.moving[from];
+    }
+
+    /// Lane `ids[i]` of `all` into lane `i`.
+    fn gather(&mut self, all: &Arrays, ids: &[usize]) {
+        self.k.gather(&all.k, ids);
+        for (dst, src) in self.poly.iter_mut().zip(&all.poly) {
+            for (i, &l) in ids.iter().enumerate() {
+                dst[i] = src[l];
+            }
+        }
+        for (i, &l) in ids.iter().enumerate() {
+            self.lookup[i] = all.lookup[l];
+            self.bore_in[i] = all.bore_in[l];
+            self.moving[i] = all.moving[l];
+        }
+    }
+
+    /// [`Model::rhs`] of rows `0..n` of `y` at their times `t` into `dy`,
+    /// row `i` being lane `lane(i)` of `models` (whose force a look-up row
+    /// asks for).
+    fn rhs(
+        &mut self,
+        n: usize,
+        (t, y, dy): (&[f64], &Rows<6>, &mut Rows<6>),
+        models: &[Option<(Model, Phase)>],
+        lane: impl Fn(usize) -> usize,
+    ) {
+        let m = n.div_ceil(8) * 8;
+        force_lanes(&self.k, &self.poly, &self.bore_in, &t[..m], &mut self.force[..m]);
+        for (i, &ti) in t.iter().enumerate().take(n) {
+            if self.lookup[i] && self.bore_in[i] {
+                let model = &models[lane(i)].as_ref().expect("a lane in use holds a case").0;
+                self.force[i] = model.force(Bore::In, ti);
+            }
+        }
+        rhs_rows(&self.k, (&self.bore_in[..m], &self.moving[..m]), &self.force[..m], y, dy);
+    }
+}
+
+/// The lanes' models, constants and phases.
+pub struct LaneModels {
+    cap: usize,
+    models: Vec<Option<(Model, Phase)>>,
+    lanes: Arrays,
+    /// The lanes of the last subset asked for (padding included; empty once
+    /// a lane's values changed), and their arrays.
+    sub_ids: Vec<usize>,
+    sub: Box<Arrays>,
+}
+
+impl LaneModels {
+    pub fn new(cap: usize) -> LaneModels {
+        LaneModels {
+            cap,
+            models: (0..cap).map(|_| None).collect(),
+            lanes: Arrays::new(cap),
+            sub_ids: Vec::with_capacity(cap),
+            sub: Box::new(Arrays::new(cap)),
         }
     }
 
@@ -125,7 +172,7 @@ impl LaneModels {
         debug_assert!(fits(&model), "an ensemble lane's case fits its structure");
         let g = &model.gun;
         let r = &model.rot;
-        let k = &mut self.k;
+        let k = &mut self.lanes.k;
         k.area[l] = g.A;
         k.f_exit[l] = model.f_exit;
         k.t_g[l] = g.t_g;
@@ -162,16 +209,17 @@ impl LaneModels {
         k.k[l] = g.k;
         k.inv_m_eff[l] = model.inv_m_eff;
         k.inv_big_m[l] = model.inv_big_m;
+        let a = &mut self.lanes;
         match &g.pressure {
-            Pressure::Polynomial(a) => {
-                for (p, &a) in self.poly.iter_mut().zip(a) {
-                    p[l] = a;
+            Pressure::Polynomial(coefficients) => {
+                for (p, &c) in a.poly.iter_mut().zip(coefficients) {
+                    p[l] = c;
                 }
-                self.lookup[l] = false;
+                a.lookup[l] = false;
             }
             _ => {
-                self.poly.iter_mut().for_each(|p| p[l] = 0.0);
-                self.lookup[l] = true;
+                a.poly.iter_mut().for_each(|p| p[l] = 0.0);
+                a.lookup[l] = true;
             }
         }
         self.models[l] = Some((model, phase));
@@ -180,7 +228,7 @@ impl LaneModels {
 
     /// Forgets the gathered subset (a lane's constants changed).
     fn changed(&mut self) {
-        self.sub.ids.clear();
+        self.sub_ids.clear();
     }
 
     /// Lane `l`'s model and phase.
@@ -207,78 +255,50 @@ impl LaneModels {
         if let Some(m) = self.models[l].as_mut() {
             m.1 = phase;
         }
-        self.bore_in[l] = phase.bore == Bore::In;
+        let a = &mut self.lanes;
+        a.bore_in[l] = phase.bore == Bore::In;
         // M·V̇ = F − F_R while moving, F_R = F_f0 + k_f·X ± K·V² ± F_T − M·g·sin φ:
         // K_b and +F_T rearward, −K_cb and −F_T returning (a sum with a
         // negated term has the difference's bits).
         let (moving, kv, ft) = match phase.motion {
-            Motion::Recoil => (true, self.k.k_b[l], self.k.f_t[l]),
-            Motion::CounterRecoil => (true, -self.k.k_cb[l], -self.k.f_t[l]),
+            Motion::Recoil => (true, a.k.k_b[l], a.k.f_t[l]),
+            Motion::CounterRecoil => (true, -a.k.k_cb[l], -a.k.f_t[l]),
             Motion::Held | Motion::Battery | Motion::Locked => (false, 0.0, 0.0),
         };
-        self.moving[l] = moving;
-        self.k.kv[l] = kv;
-        self.k.ft[l] = ft;
+        a.moving[l] = moving;
+        a.k.kv[l] = kv;
+        a.k.ft[l] = ft;
         self.changed();
     }
 
     /// Moves lane `from` into the free lane `to`.
     pub fn move_lane(&mut self, from: usize, to: usize) {
         self.models[to] = self.models[from].take();
-        self.k.move_lane(from, to);
-        for p in &mut self.poly {
-            p[to] = p[from];
-        }
-        self.lookup[to] = self.lookup[from];
-        self.bore_in[to] = self.bore_in[from];
-        self.moving[to] = self.moving[from];
+        self.lanes.move_lane(from, to);
         self.changed();
     }
 }
 
 impl EnsembleSystem<6> for LaneModels {
     fn rhs(&mut self, n: usize, t: &[f64], y: &Rows<6>, dy: &mut Rows<6>) {
-        let m = n.div_ceil(8) * 8;
-        debug_assert!(m <= self.cap);
-        force_lanes(&self.k, &self.poly, &self.bore_in, &t[..m], &mut self.force[..m]);
-        for (l, &tl) in t.iter().enumerate().take(n) {
-            if self.lookup[l] && self.bore_in[l] {
-                let f = self.lane(l).0.force(Bore::In, tl);
-                self.force[l] = f;
-            }
-        }
-        rhs_rows(&self.k, (&self.bore_in[..m], &self.moving[..m]), &self.force[..m], y, dy);
+        debug_assert!(n.div_ceil(8) * 8 <= self.cap);
+        self.lanes.rhs(n, (t, y, dy), &self.models, |i| i);
     }
 
     fn rhs_subset(&mut self, ids: &[usize], t: &[f64], y: &Rows<6>, dy: &mut Rows<6>) {
         let n = ids.len();
         let m = n.div_ceil(8) * 8;
-        // Padding rows take the first lane's constants.
+        // Padding rows take the first lane's values.
         let pick = |i: usize| ids[i.min(n - 1)];
-        let sub = &mut *self.sub;
-        if sub.ids.len() != m || (0..m).any(|i| sub.ids[i] != pick(i)) {
-            sub.ids.clear();
-            sub.ids.extend((0..m).map(pick));
-            sub.k.gather(&self.k, &sub.ids);
-            for (dst, src) in sub.poly.iter_mut().zip(&self.poly) {
-                for (i, &l) in sub.ids.iter().enumerate() {
-                    dst[i] = src[l];
-                }
-            }
+        // The dense output asks three times for one subset: gathered once
+        // (a lane's values that change since forget it, `changed`).
+        if self.sub_ids.len() != m || (0..m).any(|i| self.sub_ids[i] != pick(i)) {
+            self.sub_ids.clear();
+            self.sub_ids.extend((0..m).map(pick));
+            self.sub.gather(&self.lanes, &self.sub_ids);
         }
-        // The phase may have changed since (flags are cheap to take again).
-        for (i, &l) in sub.ids.iter().enumerate() {
-            sub.bore_in[i] = self.bore_in[l];
-            sub.moving[i] = self.moving[l];
-        }
-        force_lanes(&sub.k, &sub.poly, &sub.bore_in, &t[..m], &mut sub.force[..m]);
-        for (i, &l) in ids.iter().enumerate() {
-            if self.lookup[l] && self.bore_in[l] {
-                let f = self.models[l].as_ref().expect("a lane in use holds a case").0.force(Bore::In, t[i]);
-                sub.force[i] = f;
-            }
-        }
-        rhs_rows(&sub.k, (&sub.bore_in[..m], &sub.moving[..m]), &sub.force[..m], y, dy);
+        let sub_ids = &self.sub_ids;
+        self.sub.rhs(n, (t, y, dy), &self.models, |i| sub_ids[i]);
     }
 
     fn rhs_one(&mut self, l: usize, t: f64, y: &SVector<f64, 6>) -> SVector<f64, 6> {
