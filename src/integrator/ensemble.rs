@@ -21,7 +21,10 @@
 
 use nalgebra::SVector;
 
-use super::{recip, Dense, IntegratorError, Interpolant, Settings, Stats, Stepper, Tableau, MAX_STAGES};
+use super::{
+    attempt, combine, dop853_norm, next_step, recip, step_factor, Dense, IntegratorError, Interpolant, Settings, Stats,
+    Stepper, Tableau, MAX_STAGES,
+};
 
 /// Values per 64-byte line: a row's length is a multiple of it.
 const LINE: usize = 8;
@@ -314,23 +317,8 @@ impl<const N: usize> Ensemble<N> {
     /// The top of [`Stepper::step`]'s loop for lane `l`: the step limit,
     /// landing on the stop, a step too small to advance.
     fn set_attempt(&mut self, l: usize) -> Result<(), IntegratorError> {
-        let st = self.settings;
         let lane = &mut self.lanes[l];
-        if lane.stats.accepted + lane.stats.rejected >= st.max_steps {
-            return Err(IntegratorError::TooManySteps { t: lane.t, max_steps: st.max_steps });
-        }
-        let remaining = lane.t_stop - lane.t;
-        lane.landing = lane.h * 1.01 >= remaining;
-        if lane.landing {
-            lane.h = remaining;
-        }
-        if !(lane.h > 0.0) || lane.t + lane.h == lane.t {
-            return Err(if lane.nonfinite {
-                IntegratorError::NonFinite { t: lane.t }
-            } else {
-                IntegratorError::StepSizeUnderflow { t: lane.t, h: lane.h }
-            });
-        }
+        (lane.h, lane.landing) = attempt(&self.settings, lane.stats, (lane.t, lane.h, lane.t_stop), lane.nonfinite)?;
         self.t_att[l] = lane.t;
         self.h_att[l] = lane.h;
         Ok(())
@@ -394,7 +382,7 @@ impl<const N: usize> Ensemble<N> {
             &mut self.err[..n8],
             &mut self.fac[..n8],
             &mut self.finite[..n8],
-            (st.safety, st.fac_min, st.fac_max),
+            &st,
         );
     }
 
@@ -419,7 +407,7 @@ impl<const N: usize> Ensemble<N> {
             lane.t_old = lane.t;
             lane.t = if lane.landing { lane.t_stop } else { lane.t + h };
             lane.h_last = h;
-            lane.h_next = if lane.rejected_before { h * fac.min(1.0) } else { h * fac };
+            lane.h_next = next_step(h, fac, lane.rejected_before);
             lane.fsal_pending = true;
             return Ok(Attempt::Accepted);
         }
@@ -453,8 +441,9 @@ impl<const N: usize> Ensemble<N> {
     }
 
     /// The dense output of the last accepted step of each lane of `ids`,
-    /// into `out` in that order: [`Ensemble::dense`]'s numbers, the lanes'
-    /// stages gathered to the front and combined in vectorised passes.
+    /// into `out` in that order: the fixed-size stepper's construction
+    /// (`LastStep::build_dense`), the lanes' stages gathered to the front and
+    /// combined in vectorised passes.
     pub fn dense_many(&mut self, ids: &[usize], f: &mut impl EnsembleSystem<N>, out: &mut Vec<Dense<N>>) {
         out.clear();
         let m = ids.len();
@@ -574,7 +563,7 @@ impl<const N: usize> Ensemble<N> {
         k[0] = self.stage(0, l);
         let mut yi = y0;
         for i in 1..tab.stages() {
-            yi = combine(Some(&y0), &k[..i], tab.a[i], h);
+            combine(&mut yi, Some(y0.as_slice()), &k[..i], tab.a[i], h);
             k[i] = f.rhs_one(l, t_old + tab.c[i] * h, &yi);
         }
         let lane = &mut self.lanes[l];
@@ -589,43 +578,6 @@ impl<const N: usize> Ensemble<N> {
             self.k[j].set_lane(l, kj);
         }
         Ok(())
-    }
-
-    /// The dense output of lane `l`'s last accepted step
-    /// ([`Stepper::prepare_dense`]'s construction, lane by lane).
-    pub fn dense(&mut self, l: usize, f: &mut impl EnsembleSystem<N>) -> Dense<N> {
-        let tab = self.tab;
-        let s = tab.stages();
-        let lane = self.lanes[l];
-        let h = lane.h_last;
-        let (y_old, y) = (self.y_old.lane(l), self.y.lane(l));
-        let mut k: [SVector<f64, N>; MAX_STAGES] = [SVector::zeros(); MAX_STAGES];
-        for (j, kj) in k.iter_mut().enumerate().take(s) {
-            if tab.dense_reads(j) {
-                *kj = self.stage(j, l);
-            }
-        }
-        for (e, (&c, row)) in tab.dense.extra_c.iter().zip(tab.dense.extra_a).enumerate() {
-            let yi = combine(Some(&y_old), &k[..s + e], row, h);
-            k[s + e] = f.rhs_one(l, lane.t_old + c * h, &yi);
-        }
-        self.lanes[l].stats.evaluations += tab.dense.extra_c.len() as u64;
-        let mut d = Interpolant::new(&SVector::<f64, N>::zeros());
-        let (k0, ks) = (k[0], k[s - 1]);
-        for i in 0..N {
-            let dy = y[i] - y_old[i];
-            d.coef[0][i] = dy;
-            d.coef[1][i] = k0[i] * h - dy;
-            d.coef[2][i] = dy * 2.0 - (k0[i] + ks[i]) * h;
-        }
-        for (i, row) in tab.dense.d.iter().enumerate() {
-            d.coef[3 + i] = combine(None, &k, row, h);
-        }
-        d.n_coef = 3 + tab.dense.d.len();
-        d.t0 = lane.t_old;
-        d.h = h;
-        d.y0 = y_old;
-        d
     }
 }
 
@@ -655,27 +607,6 @@ impl<'a> Terms<'a> {
     fn as_slice(&self) -> &[(f64, &'a [f64])] {
         &self.items[..self.n]
     }
-}
-
-/// `base + Σ (w_j·scale)·k_j` over non-zero weights in stage order: the
-/// fixed-size state's combination, to the bit.
-#[inline]
-fn combine<const N: usize>(
-    base: Option<&SVector<f64, N>>,
-    ks: &[SVector<f64, N>],
-    weights: &[f64],
-    scale: f64,
-) -> SVector<f64, N> {
-    let mut acc = base.copied().unwrap_or_else(SVector::zeros);
-    for (kj, &w) in ks.iter().zip(weights) {
-        if w != 0.0 {
-            let ws = w * scale;
-            for c in 0..N {
-                acc[c] += ws * kj[c];
-            }
-        }
-    }
-    acc
 }
 
 /// `out[l] = y[l] + Σ_j (w_j·h[l])·k_j[l]` for every component's row (rows
@@ -772,25 +703,20 @@ fn sums_kernel(
 /// stepper takes it; `fac_max` for a zero error), and whether the error and
 /// the new state are finite.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-#[allow(clippy::too_many_arguments)]
 fn control_kernel<const N: usize>(
     (sa, sb, h): (&[f64], &[f64], &[f64]),
     yi: &[&[f64]; N],
     err: &mut [f64],
     fac: &mut [f64],
     finite: &mut [bool],
-    (safety, fac_min, fac_max): (f64, f64, f64),
+    st: &Settings,
 ) {
     let n = err.len();
     let (sa, sb, h, fac, finite) = (&sa[..n], &sb[..n], &h[..n], &mut fac[..n], &mut finite[..n]);
     for i in 0..n {
-        let (err5, err3) = (sa[i], sb[i]);
-        let d = err5 + 0.01 * err3;
-        let deno = if d <= 0.0 { 1.0 } else { d };
-        let e = h[i].abs() * err5 * (1.0 / (N as f64 * deno)).sqrt();
+        let e = dop853_norm(h[i], sa[i], sb[i], N);
         err[i] = e;
-        let f = (safety / e.sqrt().sqrt().sqrt()).clamp(fac_min, fac_max);
-        fac[i] = if e == 0.0 { fac_max } else { f };
+        fac[i] = step_factor(st, e, 8);
         let mut ok = e.is_finite();
         for row in yi {
             ok &= row[i].is_finite();

@@ -773,18 +773,10 @@ impl<V: StateVec> Stepper<V> {
         Self::weights_into(&mut self.wk, self.y.as_slice(), self.yi.as_slice(), st.atol, st.rtol);
         match self.tab.error {
             tableau::ErrorEstimate::Dop853 { .. } => {
-                let deno = |err5: f64, err3: f64| {
-                    let d = err5 + 0.01 * err3;
-                    if d <= 0.0 {
-                        1.0
-                    } else {
-                        d
-                    }
-                };
                 // err² ∝ err5² / deno: the same order without a root.
-                let rank = |err5: f64, err3: f64| (err5 * err5, deno(err5, err3));
+                let rank = |err5: f64, err3: f64| (err5 * err5, dop853_denominator(err5, err3));
                 V::max_over_cases_ranked(&self.r5, &self.r3, &self.wk, rank, |err5, err3, n| {
-                    h.abs() * err5 * (1.0 / (n as f64 * deno(err5, err3))).sqrt()
+                    dop853_norm(h, err5, err3, n)
                 })
             }
         }
@@ -808,22 +800,8 @@ impl<V: StateVec> Stepper<V> {
         let mut rejected_before = false;
         let mut nonfinite = false;
         loop {
-            if self.stats.accepted + self.stats.rejected >= st.max_steps {
-                return Err(IntegratorError::TooManySteps { t: self.t, max_steps: st.max_steps });
-            }
-            let remaining = t_stop - self.t;
-            // Land on t_stop rather than leave a sliver of a step before it.
-            let landing = h * 1.01 >= remaining;
-            if landing {
-                h = remaining;
-            }
-            if !(h > 0.0) || self.t + h == self.t {
-                return Err(if nonfinite {
-                    IntegratorError::NonFinite { t: self.t }
-                } else {
-                    IntegratorError::StepSizeUnderflow { t: self.t, h }
-                });
-            }
+            let landing;
+            (h, landing) = attempt(&st, self.stats, (self.t, h, t_stop), nonfinite)?;
             self.stages(f, h);
             let err = self.error_norm(h);
             if !err.is_finite() || !finite(self.yi.as_slice()) {
@@ -833,8 +811,7 @@ impl<V: StateVec> Stepper<V> {
                 h *= 0.25;
                 continue;
             }
-            let fac =
-                if err == 0.0 { st.fac_max } else { (st.safety / root(err, expo_inv)).clamp(st.fac_min, st.fac_max) };
+            let fac = step_factor(&st, err, expo_inv);
             if err <= 1.0 {
                 self.stats.accepted += 1;
                 self.t_old = self.t;
@@ -842,8 +819,7 @@ impl<V: StateVec> Stepper<V> {
                 std::mem::swap(&mut self.y, &mut self.yi);
                 self.t = if landing { t_stop } else { self.t + h };
                 self.h_last = h;
-                // Never plan a step that grows right after a rejection.
-                self.h_next = if rejected_before { h * fac.min(1.0) } else { h * fac };
+                self.h_next = next_step(h, fac, rejected_before);
                 self.fsal_pending = true;
                 self.dense_valid = false;
                 return Ok(self.t);
@@ -987,8 +963,78 @@ impl LastStep {
     }
 }
 
+/// The step an attempt from `t` towards `t_stop` takes, from the planned
+/// `h`, and whether it lands on `t_stop` (rather than leave a sliver of a
+/// step before it); an error past the step limit or where the step cannot
+/// advance (`nonfinite`: because earlier attempts were not finite). The
+/// one rule of every stepper, fixed-size or lanes.
+#[inline(always)]
+pub(crate) fn attempt(
+    st: &Settings,
+    stats: Stats,
+    (t, h, t_stop): (f64, f64, f64),
+    nonfinite: bool,
+) -> Result<(f64, bool), IntegratorError> {
+    if stats.accepted + stats.rejected >= st.max_steps {
+        return Err(IntegratorError::TooManySteps { t, max_steps: st.max_steps });
+    }
+    let remaining = t_stop - t;
+    let landing = h * 1.01 >= remaining;
+    let h = if landing { remaining } else { h };
+    if !(h > 0.0) || t + h == t {
+        return Err(if nonfinite {
+            IntegratorError::NonFinite { t }
+        } else {
+            IntegratorError::StepSizeUnderflow { t, h }
+        });
+    }
+    Ok((h, landing))
+}
+
+/// The denominator of Hairer's DOP853 error norm, `err5 + 0.01·err3` (1
+/// where it is not positive).
+#[inline(always)]
+pub(crate) fn dop853_denominator(err5: f64, err3: f64) -> f64 {
+    let d = err5 + 0.01 * err3;
+    if d <= 0.0 {
+        1.0
+    } else {
+        d
+    }
+}
+
+/// Hairer's DOP853 error norm of a step `h` from the sums of squares
+/// `err5`, `err3` of the scaled error combinations over `n` components.
+#[inline(always)]
+pub(crate) fn dop853_norm(h: f64, err5: f64, err3: f64, n: usize) -> f64 {
+    h.abs() * err5 * (1.0 / (n as f64 * dop853_denominator(err5, err3))).sqrt()
+}
+
+/// The step-size factor after an error `err`: `safety / err^(1/expo_inv)`
+/// clamped, the largest for a zero error.
+#[inline(always)]
+pub(crate) fn step_factor(st: &Settings, err: f64, expo_inv: u32) -> f64 {
+    if err == 0.0 {
+        st.fac_max
+    } else {
+        (st.safety / root(err, expo_inv)).clamp(st.fac_min, st.fac_max)
+    }
+}
+
+/// The next step planned after an accepted step `h` with factor `fac`:
+/// never one that grows right after a rejection.
+#[inline(always)]
+pub(crate) fn next_step(h: f64, fac: f64, rejected_before: bool) -> f64 {
+    if rejected_before {
+        h * fac.min(1.0)
+    } else {
+        h * fac
+    }
+}
+
 /// `x^(1/n)`; by square roots when n is a power of two (8 for DOP853),
 /// which is several times cheaper than `powf` on every step.
+#[inline(always)]
 fn root(x: f64, n: u32) -> f64 {
     if n.is_power_of_two() {
         let mut r = x;
