@@ -262,6 +262,76 @@ pub(crate) fn first_event(
     best
 }
 
+/// The error of a case whose integrator stopped at `(t, y)` in `phase`: an
+/// integrator that stalls where J is zero to working precision stalled
+/// because of it.
+pub(crate) fn integrator_failure(model: &Model, e: IntegratorError, phase: Phase, t: f64, y: &State) -> CaseError {
+    let j = model.inertia(phase.bore, y).0;
+    if j <= 1e-9 * model.gun.J_k0 {
+        CaseError::InertiaNotPositive { t, j }
+    } else {
+        CaseError::Integrator { source: e, j }
+    }
+}
+
+/// The observers of one case, told in turn (every one is asked for dense
+/// output).
+impl Observer for [&mut dyn Observer] {
+    fn start(&mut self, model: &Model, phase: Phase, t: f64, y: &State) {
+        self.iter_mut().for_each(|o| o.start(model, phase, t, y));
+    }
+    fn wants_dense(&mut self, ends: &Ends) -> bool {
+        self.iter_mut().fold(false, |want, o| o.wants_dense(ends) | want)
+    }
+    fn segment(&mut self, seg: &Segment) {
+        self.iter_mut().for_each(|o| o.segment(seg));
+    }
+    fn event(&mut self, event: Event, t: f64, y: &State) {
+        self.iter_mut().for_each(|o| o.event(event, t, y));
+    }
+    fn exit(&mut self, t: f64, y: &State) {
+        self.iter_mut().for_each(|o| o.exit(t, y));
+    }
+    fn finish(&mut self, t: f64, y: &State) {
+        self.iter_mut().for_each(|o| o.finish(t, y));
+    }
+}
+
+/// What ends a piece of the solution at its end `(t, y)`: its phase event
+/// `hit` (the state snapped, the next phase), and where the piece ends at a
+/// stop (`at_stop`) that is t_g in the bore, the exit. Updates `phase` and
+/// `y`, tells the observers; returns whether the integrator restarts. One
+/// rule for one case and an ensemble lane.
+pub(crate) fn end_of_piece<O: Observer + ?Sized>(
+    model: &Model,
+    phase: &mut Phase,
+    (t, y): (f64, &mut State),
+    hit: Option<Event>,
+    at_stop: bool,
+    observers: &mut O,
+) -> Result<bool, CaseError> {
+    let mut restart = false;
+    if let Some(ev) = hit {
+        observers.event(ev, t, y);
+        let (p, y_new) = model.after_event(*phase, ev, t, y);
+        *phase = p;
+        *y = y_new;
+        restart = true;
+    }
+    if at_stop {
+        if t == model.gun.t_g && phase.bore == Bore::In {
+            observers.exit(t, y);
+            *phase = model.after_exit(*phase);
+            let (j, _) = model.inertia(phase.bore, y);
+            if !(j > 0.0) {
+                return Err(CaseError::InertiaNotPositive { t, j });
+            }
+        }
+        restart = true;
+    }
+    Ok(restart)
+}
+
 /// Integrates one case from t = 0 to `sim.t_end`, feeding `observers`.
 /// `sim` must have been validated against the gun.
 pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Observer]) -> Result<Run, CaseError> {
@@ -273,21 +343,9 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
     stops.push(sim.t_end);
     let mut stop_idx = 0;
     let mut events = 0u32;
-    let t_g = model.gun.t_g;
-    let fail = |e: IntegratorError, phase: Phase, t: f64, y: &State| {
-        let j = model.inertia(phase.bore, y).0;
-        // An integrator that stalls where J is zero to working precision
-        // stalled because of it.
-        if j <= 1e-9 * model.gun.J_k0 {
-            CaseError::InertiaNotPositive { t, j }
-        } else {
-            CaseError::Integrator { source: e, j }
-        }
-    };
+    let fail = |e: IntegratorError, phase: Phase, t: f64, y: &State| integrator_failure(model, e, phase, t, y);
 
-    for o in observers.iter_mut() {
-        o.start(model, phase, t, &y);
-    }
+    observers.start(model, phase, t, &y);
     rk.restart(&mut |t: f64, y: &State| model.rhs(phase, t, y), t, y, sim.t_end).map_err(|e| fail(e, phase, t, &y))?;
 
     while t < sim.t_end {
@@ -331,51 +389,21 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
         {
             let fb = *rk.f();
             let ends = Ends { ta, tb, ya: &ya, yb: &yb, fa: &fa, fb: &fb };
-            let mut want = false;
-            for o in observers.iter_mut() {
-                want |= o.wants_dense(&ends);
-            }
-            let dense = if want { Some(rk.dense(&mut f)) } else { None };
-            let seg = Segment { model, phase, ends, dense };
-            for o in observers.iter_mut() {
-                o.segment(&seg);
-            }
+            let dense = if observers.wants_dense(&ends) { Some(rk.dense(&mut f)) } else { None };
+            observers.segment(&Segment { model, phase, ends, dense });
         }
         t = tb;
         y = yb;
-        let mut restart = false;
-        if let Some((ev, _)) = hit {
-            events += 1;
-            for o in observers.iter_mut() {
-                o.event(ev, t, &y);
-            }
-            let (p, y_new) = model.after_event(phase, ev, t, &y);
-            phase = p;
-            y = y_new;
-            restart = true;
-        }
-        if t == t_stop {
-            stop_idx += 1;
-            if t == t_g && phase.bore == Bore::In {
-                for o in observers.iter_mut() {
-                    o.exit(t, &y);
-                }
-                phase = model.after_exit(phase);
-                let (j, _) = model.inertia(phase.bore, &y);
-                if !(j > 0.0) {
-                    return Err(CaseError::InertiaNotPositive { t, j });
-                }
-            }
-            restart = true;
-        }
+        let at_stop = t == t_stop;
+        events += u32::from(hit.is_some());
+        stop_idx += usize::from(at_stop);
+        let restart = end_of_piece(model, &mut phase, (t, &mut y), hit.map(|h| h.0), at_stop, observers)?;
         if restart && t < sim.t_end {
             let ph = phase;
             rk.restart(&mut |t: f64, y: &State| model.rhs(ph, t, y), t, y, sim.t_end)
                 .map_err(|e| fail(e, phase, t, &y))?;
         }
     }
-    for o in observers.iter_mut() {
-        o.finish(t, &y);
-    }
+    observers.finish(t, &y);
     Ok(Run { stats: rk.stats(), events })
 }

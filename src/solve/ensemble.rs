@@ -14,9 +14,11 @@
 use crate::integrator::ensemble::{Attempt, Ensemble};
 use crate::integrator::{Dense, IntegratorError, DOP853};
 use crate::model::ensemble::LaneModels;
-use crate::model::{Bore, Event, Model, Phase, State};
+use crate::model::{Event, Model, Phase, State};
 
-use super::{event_possible, first_event, CaseError, Ends, Observer, Run, Segment, Simulation};
+use super::{
+    end_of_piece, event_possible, first_event, integrator_failure, CaseError, Ends, Observer, Run, Segment, Simulation,
+};
 
 /// A lane's case: its observer and where it is in its horizon.
 struct Case<O> {
@@ -25,16 +27,6 @@ struct Case<O> {
     stops: Vec<f64>,
     stop_idx: usize,
     events: u32,
-}
-
-/// The integrator error of a case at `(t, y)`, as [`run_case`](super::run_case) reports it.
-fn fail(model: &Model, e: IntegratorError, phase: Phase, t: f64, y: &State) -> CaseError {
-    let j = model.inertia(phase.bore, y).0;
-    if j <= 1e-9 * model.gun.J_k0 {
-        CaseError::InertiaNotPositive { t, j }
-    } else {
-        CaseError::Integrator { source: e, j }
-    }
 }
 
 /// How a case ended: its id, model, observer and outcome.
@@ -156,7 +148,7 @@ impl<O: Observer> Driver<'_, '_, O> {
         let started = self.ens.start(l, &mut |t: f64, y: &State| model.rhs(phase, t, y), 0.0, y, sim.t_end);
         let started = started.and_then(|()| self.ens.begin_step(l, stops[0]));
         if let Err(e) = started {
-            let err = fail(&model, e, phase, 0.0, &y);
+            let err = integrator_failure(&model, e, phase, 0.0, &y);
             (self.ended)(id, model, obs, Err(err));
             return false;
         }
@@ -208,7 +200,7 @@ impl<O: Observer> Driver<'_, '_, O> {
                 }),
                 Err(ref e) => {
                     let (t, y) = (self.ens.t(l), self.ens.y(l));
-                    let err = fail(self.models.model(l), e.clone(), self.models.phase(l), t, &y);
+                    let err = integrator_failure(self.models.model(l), e.clone(), self.models.phase(l), t, &y);
                     self.end(l, Err(err));
                     free.push(l);
                 }
@@ -243,7 +235,7 @@ impl<O: Observer> Driver<'_, '_, O> {
                             st.dense = DenseAt::None;
                         }
                         Err(e) => {
-                            st.failed = Some(fail(self.models.model(st.l), e, st.phase, st.ta, &st.ya));
+                            st.failed = Some(integrator_failure(self.models.model(st.l), e, st.phase, st.ta, &st.ya));
                             continue;
                         }
                     }
@@ -304,32 +296,17 @@ impl<O: Observer> Driver<'_, '_, O> {
         }
         let t = st.tb;
         let mut y = st.yb;
-        let mut restart = false;
-        if let Some((ev, _)) = st.hit {
-            case.events += 1;
-            case.obs.event(ev, t, &y);
-            let (p, y_new) = model.after_event(phase, ev, t, &y);
-            phase = p;
-            y = y_new;
-            restart = true;
-        }
-        if t == case.stops[case.stop_idx] {
-            case.stop_idx += 1;
-            if t == model.gun.t_g && phase.bore == Bore::In {
-                case.obs.exit(t, &y);
-                phase = model.after_exit(phase);
-                let (j, _) = model.inertia(phase.bore, &y);
-                if !(j > 0.0) {
-                    return Err(CaseError::InertiaNotPositive { t, j });
-                }
-            }
-            restart = true;
-        }
+        let at_stop = t == case.stops[case.stop_idx];
+        case.events += u32::from(st.hit.is_some());
+        case.stop_idx += usize::from(at_stop);
+        let restart = end_of_piece(model, &mut phase, (t, &mut y), st.hit.map(|h| h.0), at_stop, &mut case.obs)?;
         if restart {
             self.models.set_phase(l, phase);
         }
         if restart && t < t_end {
-            self.ens.restart(l, self.models, t, y).map_err(|e| fail(self.models.model(l), e, phase, t, &y))?;
+            self.ens
+                .restart(l, self.models, t, y)
+                .map_err(|e| integrator_failure(self.models.model(l), e, phase, t, &y))?;
         }
         if !(t < t_end) {
             case.obs.finish(t, &y);
@@ -338,7 +315,7 @@ impl<O: Observer> Driver<'_, '_, O> {
         let t_stop = case.stops[case.stop_idx];
         self.ens
             .begin_step(l, t_stop)
-            .map_err(|e| fail(self.models.model(l), e, phase, self.ens.t(l), &self.ens.y(l)))?;
+            .map_err(|e| integrator_failure(self.models.model(l), e, phase, self.ens.t(l), &self.ens.y(l)))?;
         Ok(true)
     }
 }
