@@ -74,6 +74,24 @@ fn gun_columns(r: &Ref, p: &P) -> Vec<(&'static str, f64)> {
     ]
 }
 
+/// Every reference column in the engine's `values` within `bound` relative
+/// (NaN where the reference is NaN), `worst` kept as the largest difference
+/// seen; `what` names the case in a failure.
+fn agree(reference: &[(&str, f64)], values: &[(&str, f64)], bound: f64, what: &str, worst: &mut (f64, String)) {
+    for &(name, want) in reference {
+        let got = values.iter().find(|(n, _)| *n == name).unwrap().1;
+        if want.is_nan() {
+            assert!(got.is_nan(), "{what} {name}: engine {got}, reference NaN");
+            continue;
+        }
+        let d = rel(got, want);
+        if d > worst.0 {
+            *worst = (d, format!("{what} {name}"));
+        }
+        assert!(d <= bound, "{what} {name}: engine {got}, reference {want}, relative {d:.2e}");
+    }
+}
+
 #[test]
 fn the_reference_meets_the_specification_s_sanity_values() {
     let p = P::from_json(&spec::paper());
@@ -133,22 +151,7 @@ fn the_engine_agrees_with_the_independent_reference_on_every_option() {
             let ref_first = reference[4].1;
             let engine = simulate(&Gun::from_json(&v).unwrap(), &sim, &mut []).unwrap().reductions;
             let values = engine.values();
-            for (name, want) in reference.iter().copied() {
-                let got = values.iter().find(|(n, _)| *n == name).unwrap().1;
-                if want.is_nan() {
-                    assert!(got.is_nan(), "{sets:?} {name}: engine {got}, reference NaN");
-                    continue;
-                }
-                let d = rel(got, want);
-                if d > worst.0 {
-                    worst = (d, format!("{sets:?} {name}"));
-                }
-                assert!(
-                    d <= bound,
-                    "rtol {:e}: {sets:?} {name}: engine {got}, reference {want}, relative {d:.2e}",
-                    sim.rtol
-                );
-            }
+            agree(&reference, &values, bound, &format!("rtol {:e}: {sets:?}", sim.rtol), &mut worst);
             let sign = |x: f64| {
                 if x > 0.0 {
                     1
@@ -197,18 +200,7 @@ fn the_engine_agrees_with_the_independent_reference_in_ensemble_lanes() {
         let p = P::from_json(&gun_json(sets));
         let reference = columns(&solve(&p, sim.t_end), &p);
         let values = lane.as_ref().expect("every lane ends").values();
-        for (name, want) in reference {
-            let got = values.iter().find(|(n, _)| *n == name).unwrap().1;
-            if want.is_nan() {
-                assert!(got.is_nan(), "{sets:?} {name}: lane {got}, reference NaN");
-                continue;
-            }
-            let d = rel(got, want);
-            if d > worst.0 {
-                worst = (d, format!("{sets:?} {name}"));
-            }
-            assert!(d <= 1e-7, "{sets:?} {name}: lane {got}, reference {want}, relative {d:.2e}");
-        }
+        agree(&reference, &values, 1e-7, &format!("lane {sets:?}"), &mut worst);
     }
     eprintln!("ensemble lanes: largest relative difference {:.2e} ({})", worst.0, worst.1);
 }

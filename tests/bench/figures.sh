@@ -199,41 +199,42 @@ clearance() {
     printf '%-58s ratio %s\n' "clearance / linear, run by run" "$(stats <"$work/ratio")"
 }
 
+# in_turn LABEL_A CMD_A LABEL_B CMD_B RATIO LABEL_R: CMD_A and CMD_B (shell
+# words, run by eval) in turn, RUNS times each; prints each one's wall s and
+# the ratio RATIO ("a/b" or "b/a" of the walls) run by run.
+in_turn() {
+    local la=$1 a=$2 lb=$3 b=$4 ratio=$5 lr=$6 t0 t1
+    : >"$work/ta"
+    : >"$work/tb"
+    for _ in $(seq "$runs"); do
+        t0=$(date +%s%N); eval "$a" >/dev/null; t1=$(date +%s%N)
+        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/ta"
+        t0=$(date +%s%N); eval "$b" >/dev/null; t1=$(date +%s%N)
+        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/tb"
+    done
+    printf '%-58s wall s %s\n' "$la" "$(stats <"$work/ta")"
+    printf '%-58s wall s %s\n' "$lb" "$(stats <"$work/tb")"
+    case $ratio in
+        a/b) paste "$work/ta" "$work/tb" ;;
+        b/a) paste "$work/tb" "$work/ta" ;;
+    esac | awk '{ print $1 / $2 }' >"$work/ratio"
+    printf '%-58s ratio %s\n' "$lr" "$(stats <"$work/ratio")"
+}
+
 optimize() {
     echo "== optimize: studies/optimize_layout.json at --jobs 2 against --jobs 1, run by run"
-    : >"$work/j2"
-    : >"$work/j1"
-    for _ in $(seq "$runs"); do
-        t0=$(date +%s%N); "$bin" optimize studies/optimize_layout.json -o "$work/o2" --jobs 2 >/dev/null; t1=$(date +%s%N)
-        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/j2"
-        t0=$(date +%s%N); "$bin" optimize studies/optimize_layout.json -o "$work/o1" --jobs 1 >/dev/null; t1=$(date +%s%N)
-        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/j1"
-    done
-    printf '%-58s wall s %s\n' "optimize_layout --jobs 2" "$(stats <"$work/j2")"
-    printf '%-58s wall s %s\n' "optimize_layout --jobs 1" "$(stats <"$work/j1")"
-    paste "$work/j2" "$work/j1" | awk '{ print $1 / $2 }' >"$work/ratio"
-    printf '%-58s ratio %s\n' "--jobs 2 / --jobs 1, run by run" "$(stats <"$work/ratio")"
+    in_turn "optimize_layout --jobs 2" '"$bin" optimize studies/optimize_layout.json -o "$work/o2" --jobs 2' \
+        "optimize_layout --jobs 1" '"$bin" optimize studies/optimize_layout.json -o "$work/o1" --jobs 1' \
+        a/b "--jobs 2 / --jobs 1, run by run"
 }
 
 charge() {
     echo "== charge: the quintic against the pressure from the charge (studies/guns/charge_14_7.json)"
     local ib
     ib=$(python3 -c 'import json; print(json.dumps(json.load(open("studies/guns/charge_14_7.json"))["pressure"]))')
-    : >"$work/q"
-    : >"$work/c"
-    for _ in $(seq "$runs"); do
-        t0=$(date +%s%N); "$bin" run studies/bench_1m.json -o "$work/o" --quiet >/dev/null; t1=$(date +%s%N)
-        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/q"
-        t0=$(date +%s%N); "$bin" run studies/bench_1m_charge.json -o "$work/o" --quiet >/dev/null; t1=$(date +%s%N)
-        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/c"
-    done
-    printf '%-58s wall s %s
-' "bench_1m (quintic)" "$(stats <"$work/q")"
-    printf '%-58s wall s %s
-' "bench_1m_charge" "$(stats <"$work/c")"
-    paste "$work/c" "$work/q" | awk '{ print $1 / $2 }' >"$work/ratio"
-    printf '%-58s ratio %s
-' "charge / quintic, run by run" "$(stats <"$work/ratio")"
+    in_turn "bench_1m (quintic)" '"$bin" run studies/bench_1m.json -o "$work/o" --quiet' \
+        "bench_1m_charge" '"$bin" run studies/bench_1m_charge.json -o "$work/o" --quiet' \
+        b/a "charge / quintic, run by run"
     : >"$work/cs"
     for _ in $(seq "$runs"); do
         "$bin" bench --repeat 9 --set "pressure=$ib" | tail -1 | grep -oE '[0-9.]+ µs' | head -1 | cut -d' ' -f1 >>"$work/cs"
@@ -244,18 +245,10 @@ charge() {
 
 ensemble() {
     echo "== ensemble: cases with their own kinematics in lanes, against the same-size grid, run by run (2 threads)"
-    : >"$work/s"
-    : >"$work/g"
-    for _ in $(seq "$runs"); do
-        t0=$(date +%s%N); "$bin" run studies/bench_sampled.json -o "$work/o" --quiet --jobs 2 >/dev/null; t1=$(date +%s%N)
-        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/s"
-        t0=$(date +%s%N); "$bin" run studies/bench_200k.json -o "$work/o" --quiet --jobs 2 >/dev/null; t1=$(date +%s%N)
-        echo "$t0 $t1" | awk '{ print ($2 - $1) / 1e9 }' >>"$work/g"
-    done
-    printf '%-58s wall s %s\n' "bench_sampled (200 000 guns, each its own kinematics)" "$(stats <"$work/s")"
-    printf '%-58s wall s %s\n' "bench_200k (the same number of cases, a grid)" "$(stats <"$work/g")"
-    paste "$work/g" "$work/s" | awk '{ print $1 / $2 }' >"$work/ratio"
-    printf '%-58s ratio %s\n' "cases/s sampled / grid, run by run" "$(stats <"$work/ratio")"
+    in_turn "bench_sampled (200 000 guns, each its own kinematics)" \
+        '"$bin" run studies/bench_sampled.json -o "$work/o" --quiet --jobs 2' \
+        "bench_200k (the same number of cases, a grid)" '"$bin" run studies/bench_200k.json -o "$work/o" --quiet --jobs 2' \
+        b/a "cases/s sampled / grid, run by run"
     run_study "bench_dispersion (50 000 rounds, each its own charge)" "$runs" bench_dispersion 50000 --jobs 2
     run_study "bench_sampled (200 000 guns)" 3 bench_sampled 200000 --jobs 2
     run_file "bench_sampled with n × 3 (600 000 guns)" 3 "$(variant sampled_600k 's/"n": 200000/"n": 600000/')" 600000 --jobs 2
