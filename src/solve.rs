@@ -75,6 +75,14 @@ impl Simulation {
         Ok(())
     }
 
+    /// Where a solve of `model` must stop: its breakpoints inside the
+    /// horizon (t_g, table nodes), then t_end.
+    pub(crate) fn stops(&self, model: &Model) -> Vec<f64> {
+        let mut stops: Vec<f64> = model.breakpoints().into_iter().filter(|&b| b > 0.0 && b < self.t_end).collect();
+        stops.push(self.t_end);
+        stops
+    }
+
     pub(crate) fn settings(&self) -> Settings {
         Settings {
             rtol: self.rtol,
@@ -339,8 +347,7 @@ pub fn run_case(model: &Model, sim: &Simulation, observers: &mut [&mut dyn Obser
     let mut phase = model.initial_phase();
     let mut y = model.initial_state();
     let mut t = 0.0;
-    let mut stops: Vec<f64> = model.breakpoints().into_iter().filter(|&b| b > 0.0 && b < sim.t_end).collect();
-    stops.push(sim.t_end);
+    let stops = sim.stops(model);
     let mut stop_idx = 0;
     let mut events = 0u32;
     let fail = |e: IntegratorError, phase: Phase, t: f64, y: &State| integrator_failure(model, e, phase, t, y);

@@ -46,8 +46,8 @@ pub fn run_ensemble<O: Observer>(
     if n == 0 {
         return;
     }
-    let mut ens: Ensemble<6> = Ensemble::new(&DOP853, sim.settings(), lanes.min(n));
-    let cap = ens.capacity().min(lanes.min(n).max(1));
+    let cap = lanes.min(n).max(1);
+    let mut ens: Ensemble<6> = Ensemble::new(&DOP853, sim.settings(), cap);
     let mut models = LaneModels::new(ens.capacity());
     let mut cases: Vec<Option<Case<O>>> = (0..ens.capacity()).map(|_| None).collect();
     let mut d = Driver { sim, ens: &mut ens, models: &mut models, cases: &mut cases, ended };
@@ -142,8 +142,7 @@ impl<O: Observer> Driver<'_, '_, O> {
         let (model, mut obs) = case(id);
         let phase = model.initial_phase();
         let y = model.initial_state();
-        let mut stops: Vec<f64> = model.breakpoints().into_iter().filter(|&b| b > 0.0 && b < sim.t_end).collect();
-        stops.push(sim.t_end);
+        let stops = sim.stops(&model);
         obs.start(&model, phase, 0.0, &y);
         let started = self.ens.start(l, &mut |t: f64, y: &State| model.rhs(phase, t, y), 0.0, y, sim.t_end);
         let started = started.and_then(|()| self.ens.begin_step(l, stops[0]));

@@ -121,8 +121,7 @@ pub fn run_group(group: &Group, sim: &Simulation, observers: &mut [&mut dyn Grou
     let mut phase = model.initial_phase();
     let mut y = group.initial_state();
     let mut t = 0.0;
-    let mut stops: Vec<f64> = model.breakpoints().into_iter().filter(|&b| b > 0.0 && b < sim.t_end).collect();
-    stops.push(sim.t_end);
+    let stops = sim.stops(model);
     let mut stop_idx = 0;
     let mut events = 0u32;
     let t_g = model.gun.t_g;
