@@ -327,20 +327,35 @@ impl Constants {
         Gas { p: nf * (energy / cap) / vol, nf, energy, cap, vol, psi, dpsi }
     }
 
-    #[inline]
-    fn rhs(&self, phase: Phase, y: &BState) -> BState {
-        let gas = self.gas(&phase.stages, y);
-        self.rhs_of(phase, y, &gas)
+    /// [`Constants::gas`]'s pressure alone, by the same arithmetic (the
+    /// right-hand side's and a look-up's, kept in registers).
+    #[inline(always)]
+    fn pressure(&self, stages: &[Stage; MAX_POWDERS], y: &BState) -> f64 {
+        let (mut nf, mut energy, mut cap, mut vol) =
+            (self.ig_nf, self.e0 - 0.5 * self.phi_m * y[V] * y[V], self.ig_c, self.w0 + self.area * y[S] - self.ig_cov);
+        for i in 0..self.n {
+            let (q, _) = form(&self.powders[i], stages[i], y[Z + i]);
+            nf += q * self.nf[i];
+            energy += q * self.e[i];
+            cap += q * self.c[i];
+            vol -= self.vol[i] - self.dvol[i] * q;
+        }
+        nf * (energy / cap) / vol
     }
 
     #[inline]
-    fn rhs_of(&self, phase: Phase, y: &BState, gas: &Gas) -> BState {
+    fn rhs(&self, phase: Phase, y: &BState) -> BState {
+        self.rhs_of(phase, y, self.pressure(&phase.stages, y))
+    }
+
+    #[inline]
+    fn rhs_of(&self, phase: Phase, y: &BState, p: f64) -> BState {
         let mut dy = BState::zeros();
         if phase.moving {
             dy[S] = y[V];
-            dy[V] = self.area * gas.p / self.phi_m;
+            dy[V] = self.area * p / self.phi_m;
         }
-        let p = gas.p.max(0.0);
+        let p = p.max(0.0);
         for i in 0..self.n {
             if phase.stages[i] != Stage::Burnt {
                 let nu = self.powders[i].nu;
@@ -353,7 +368,7 @@ impl Constants {
     /// dp/dt at state `y`: p·(Ṅ/N + Ė/E − Ċ/C − V̇/V).
     fn pressure_rate(&self, phase: Phase, y: &BState) -> f64 {
         let gas = self.gas(&phase.stages, y);
-        let dy = self.rhs_of(phase, y, &gas);
+        let dy = self.rhs_of(phase, y, gas.p);
         let (mut dn, mut de, mut dc, mut dv) = (0.0, -self.phi_m * y[V] * dy[V], 0.0, self.area * dy[S]);
         for i in 0..self.n {
             let dq = gas.dpsi[i] * dy[Z + i];
@@ -392,6 +407,11 @@ pub struct Trajectory {
     pub charge: Charge,
     c: Constants,
     pieces: Vec<Piece>,
+    /// Where to start looking for the piece holding a time: `index[b]` is
+    /// the first piece whose end lies in bucket b or later, bucket
+    /// `⌊t·scale⌋` (so every piece before it ends before any t of bucket b).
+    index: Vec<u32>,
+    scale: f64,
     /// The preliminary period's steps, on the clock from ignition.
     preliminary: Vec<Piece>,
     /// The length of the preliminary period (ignition to shot start), s.
@@ -451,7 +471,7 @@ impl Trajectory {
         let mut t = 0.0;
         let mut y = BState::zeros();
         let mut t_ignition = f64::NAN;
-        if c.gas(&phase.stages, &y).p >= c.p0 {
+        if c.pressure(&phase.stages, &y) >= c.p0 {
             // The igniter alone starts the shot.
             phase.moving = true;
             t_ignition = 0.0;
@@ -527,7 +547,7 @@ impl Trajectory {
             }
             t = tb;
             y = yb;
-            let p_now = c.gas(&ph.stages, &y).p;
+            let p_now = c.pressure(&ph.stages, &y);
             if ph.moving && !(p_now > 0.0 && p_now.is_finite()) {
                 return Err(no_exit(format!("the mean pressure fell to {p_now:e} Pa"), t, &y));
             }
@@ -590,10 +610,12 @@ impl Trajectory {
             kinks,
             stats,
             c,
+            index: Vec::new(),
+            scale: 0.0,
             pieces,
             preliminary,
         };
-        Ok(traj)
+        Ok(traj.indexed())
     }
 
     fn add(a: Stats, b: Stats) -> Stats {
@@ -623,7 +645,7 @@ impl Trajectory {
                 Stage::First => 1.0 - y[Z + i],
                 _ => c.powders[i].z_e - y[Z + i],
             },
-            Event::ShotStart => c.p0 - c.gas(&phase.stages, y).p,
+            Event::ShotStart => c.p0 - c.pressure(&phase.stages, y),
             Event::Exit => c.travel - y[S],
         }
     }
@@ -639,7 +661,7 @@ impl Trajectory {
         best: &mut (f64, f64),
     ) {
         let mut consider = |t: f64, y: &BState| {
-            let p = c.gas(&ph.stages, y).p;
+            let p = c.pressure(&ph.stages, y);
             if p > best.0 {
                 *best = (p, t);
             }
@@ -651,11 +673,12 @@ impl Trajectory {
             c.pressure_rate(ph, &y)
         };
         let (mut t_prev, mut r_prev) = (ta, c.pressure_rate(ph, ya));
-        // A step falling at both ends and at its middle holds no maximum of
-        // p inside unless p turns twice within it, which the pressure of a
-        // burning charge, rising to one peak (or to a kink, a step's end)
-        // and falling after, does not.
-        if r_prev <= 0.0 && c.pressure_rate(ph, yb) <= 0.0 && rate(0.5 * (ta + tb)) <= 0.0 {
+        // A step rising at both ends and at its middle, or falling there,
+        // holds no maximum of p inside unless p turns twice within it,
+        // which the pressure of a burning charge, rising to one peak (or to
+        // a kink, a step's end) and falling after, does not.
+        let r_b = c.pressure_rate(ph, yb);
+        if (r_prev > 0.0) == (r_b > 0.0) && (rate(0.5 * (ta + tb)) > 0.0) == (r_b > 0.0) {
             return;
         }
         for k in 1..=SAMPLES {
@@ -664,7 +687,7 @@ impl Trajectory {
             if r_prev > 0.0 && r <= 0.0 {
                 let root = roots::brent(rate, t_prev, r_prev, t, r, ROOT_TOL);
                 let y = if root == tb { *yb } else { dense.eval(root) };
-                let p = c.gas(&ph.stages, &y).p;
+                let p = c.pressure(&ph.stages, &y);
                 if p > best.0 {
                     *best = (p, root);
                 }
@@ -673,12 +696,35 @@ impl Trajectory {
         }
     }
 
-    /// The step of the motion holding `t` (a time on a step's end belongs
-    /// to the step that ends there).
+    /// The trajectory with its piece index: two buckets per piece over
+    /// [0, t_exit].
+    fn indexed(mut self) -> Trajectory {
+        let n = self.pieces.len();
+        self.scale = if self.t_exit > 0.0 { (2 * n) as f64 / self.t_exit } else { 0.0 };
+        let buckets = self.bucket(self.t_exit) + 1;
+        self.index = (0..buckets)
+            .map(|b| self.pieces.partition_point(|p| self.bucket(p.dense.t0 + p.dense.h) < b) as u32)
+            .collect();
+        self
+    }
+
+    /// The bucket of time `t`, 0 ≤ t ≤ t_exit: ⌊t·scale⌋, monotone in t.
+    #[inline]
+    fn bucket(&self, t: f64) -> usize {
+        (t * self.scale) as usize
+    }
+
+    /// The step of the motion holding `t`, 0 ≤ t ≤ t_exit (a time on a
+    /// step's end belongs to the step that ends there): the first piece
+    /// ending at or after t, found from its bucket onwards.
     #[inline]
     fn piece(&self, t: f64) -> &Piece {
-        let i = self.pieces.partition_point(|p| p.dense.t0 + p.dense.h < t);
-        &self.pieces[i.min(self.pieces.len() - 1)]
+        let last = self.pieces.len() - 1;
+        let mut i = self.index.get(self.bucket(t)).map_or(0, |&i| i as usize);
+        while i < last && self.pieces[i].dense.t0 + self.pieces[i].dense.h < t {
+            i += 1;
+        }
+        &self.pieces[i.min(last)]
     }
 
     /// The state at `t` (the charge's own components only: s, v and its
@@ -698,7 +744,7 @@ impl Trajectory {
     #[inline]
     pub fn pressure(&self, t: f64) -> f64 {
         let (y, stages) = self.state(t);
-        self.c.gas(&stages, &y).p
+        self.c.pressure(&stages, &y)
     }
 
     /// The mean pressure p(t) (Pa) and the powders' burnt share ψ(t),
@@ -770,6 +816,23 @@ mod tests {
         let (b, _) = form(&p, Stage::Second, 1.0);
         assert_eq!(a, b);
         assert_eq!(form(&p, Stage::Burnt, 2.0).0, 1.0);
+    }
+
+    #[test]
+    fn the_piece_index_finds_the_piece_a_search_finds() {
+        for powder in ["14/7", "18/1 tr"] {
+            let t = Trajectory::solve(&charge(powder)).unwrap();
+            let mut times: Vec<f64> = t.pieces.iter().flat_map(|p| [p.dense.t0, p.dense.t0 + p.dense.h]).collect();
+            for p in &t.pieces {
+                let end = p.dense.t0 + p.dense.h;
+                times.extend([f64::from_bits(end.to_bits() - 1), f64::from_bits(end.to_bits() + 1)]);
+            }
+            times.extend((0..=10_000).map(|k| t.t_exit * (k as f64 / 10_000.0)));
+            for &x in times.iter().filter(|&&x| (0.0..=t.t_exit).contains(&x)) {
+                let i = t.pieces.partition_point(|p| p.dense.t0 + p.dense.h < x).min(t.pieces.len() - 1);
+                assert!(std::ptr::eq(t.piece(x), &t.pieces[i]), "{powder}: t = {x:e}");
+            }
+        }
     }
 
     #[test]

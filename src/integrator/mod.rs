@@ -242,6 +242,21 @@ impl<V: StateVec> Interpolant<V> {
     #[inline]
     pub fn eval_into(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]) {
         let x = (t - self.t0) / self.h;
+        if range.len() <= SMALL {
+            // A case's few components: the kernel's arithmetic inline, where
+            // its dispatch and slices would cost more than the sums.
+            // Component by component, each sum in registers.
+            let xm = 1.0 - x;
+            let coef = &self.coef[..self.n_coef];
+            for (o, i) in out.iter_mut().zip(range) {
+                let mut acc = 0.0;
+                for (j, f) in coef.iter().rev().enumerate() {
+                    acc = (acc + f.at(i)) * if j % 2 == 0 { x } else { xm };
+                }
+                *o = acc + self.y0.at(i);
+            }
+            return;
+        }
         let mut coefs: [&[f64]; 7] = [&[]; 7];
         for (j, f) in self.coef[..self.n_coef].iter().rev().enumerate() {
             coefs[j] = &f.as_slice()[range.clone()];
@@ -401,6 +416,10 @@ pub(crate) fn newton_step(x: f64, (f, df): (f64, f64), (neg, pos): (f64, f64), x
 pub(crate) fn root_end(t0: f64, h: f64, x: f64, a: f64, b: f64) -> f64 {
     (t0 + x * h).clamp(a.min(b), a.max(b))
 }
+
+/// Components evaluated inline by [`Interpolant::eval_into`] (a case's
+/// state); more go through [`eval_kernel`].
+const SMALL: usize = 8;
 
 /// The vector kernel of [`Interpolant::eval_into`] (see [`combine_kernel`]).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
