@@ -142,9 +142,9 @@ fn search<'a>(plan: &'a Plan, opts: &Options) -> anyhow::Result<Search<'a>> {
     }
     let mut scan: Vec<(f64, usize)> = plan.axes[axis]
         .values
-        .iter()
+        .column(0)
         .enumerate()
-        .map(|(i, v)| match v[0] {
+        .map(|(i, v)| match v {
             FieldValue::Num(x) => (x, i),
             FieldValue::Str(_) => (f64::NAN, i),
         })

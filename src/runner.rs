@@ -405,6 +405,13 @@ impl Prepared {
         self.keep.contains(&(self.first + i as u64))
     }
 
+    /// The study's error for the first invalid case this chunk keeps, when
+    /// the run checks its cases itself ([`Plan::run_check`]).
+    fn first_error(&self, plan: &Plan) -> Option<crate::study::StudyError> {
+        plan.run_check.as_ref()?;
+        (0..self.cases.len()).filter(|&i| self.kept(i)).find_map(|i| plan.case_error(&self.cases[i]))
+    }
+
     /// The gun of case `i`, which is in a piece.
     fn gun(&self, i: usize) -> &Gun {
         self.cases[i].gun.as_ref().expect("a grouped case is valid")
@@ -681,8 +688,12 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
     // written: at most `MAX_IN_FLIGHT`, which bounds the memory whatever the
     // order in which the workers take the pieces.
     let in_flight = AtomicUsize::new(0);
+    // The study's error for the first invalid case, when the run checks its
+    // cases itself and meets one.
+    let invalid: std::sync::Mutex<Option<crate::study::StudyError>> = std::sync::Mutex::new(None);
     let (counts, sampled) = std::thread::scope(|scope| -> anyhow::Result<(Counts, accuracy::Sampled)> {
         let in_flight = &in_flight;
+        let invalid = &invalid;
         let work = &work;
         let meta = &meta;
         let workers = &workers;
@@ -705,10 +716,11 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             let mut in_order = InOrder::default();
             let mut written = 0u64;
             let cancelled = || opts.control.as_ref().is_some_and(|c| c.cancelled());
+            let halted = || cancelled() || invalid.lock().unwrap_or_else(|e| e.into_inner()).is_some();
             for batch in rx {
-                // A cancelled run writes nothing more (a chunk may have
-                // pieces it skipped).
-                if cancelled() {
+                // A cancelled run, or one that met an invalid case, writes
+                // nothing more (a chunk may have pieces it skipped).
+                if halted() {
                     if let Batch::Solved(..) = batch {
                         in_flight.fetch_sub(1, Ordering::AcqRel);
                     }
@@ -765,7 +777,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                     }
                 }
             }
-            if cancelled() {
+            if halted() {
                 // The tables' temporary files go with them; the parts stay.
                 return Err(Cancelled.into());
             }
@@ -778,8 +790,16 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             }
             Ok((n, sampled))
         });
-        let prepare =
-            |c: &store::Chunk| Prepared::new(plan, c.whole.clone(), c.cases.clone(), plan.series_dt.is_none());
+        // A run that checks its cases itself stops at the first chunk
+        // holding an invalid one, with the study's error for it (chunks are
+        // prepared in order, so it is the first invalid case of the run).
+        let prepare = |c: &store::Chunk| {
+            let p = Prepared::new(plan, c.whole.clone(), c.cases.clone(), plan.series_dt.is_none());
+            match p.first_error(plan) {
+                Some(e) => Err(e),
+                None => Ok(p),
+            }
+        };
         // Hands a batch to the writer, or sets `stopped` if the writer has
         // stopped (on an error, reported below). It is called on a worker:
         // a full channel is waited on by running other work of the pool,
@@ -812,11 +832,14 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                 c.done.fetch_add(n, Ordering::Relaxed);
             }
         };
-        let cancelled = || opts.control.as_ref().is_some_and(|c| c.cancelled());
+        let cancelled = || {
+            opts.control.as_ref().is_some_and(|c| c.cancelled())
+                || invalid.lock().unwrap_or_else(|e| e.into_inner()).is_some()
+        };
         workers.install(|| {
             rayon::scope_fifo(|scope| {
                 let (send, stopped, progress) = (&send, &stopped, &progress);
-                let mut ahead: Option<Prepared> = None;
+                let mut ahead: Option<Result<Prepared, crate::study::StudyError>> = None;
                 for (pos, (c, stored)) in chunks.iter().zip(&done).enumerate() {
                     if stopped.load(Ordering::Relaxed) || cancelled() {
                         return;
@@ -825,7 +848,13 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                         send(Batch::Stored(pos, c.index));
                         continue;
                     }
-                    let this = ahead.take().unwrap_or_else(|| prepare(c));
+                    let this = match ahead.take().unwrap_or_else(|| prepare(c)) {
+                        Ok(p) => p,
+                        Err(e) => {
+                            *invalid.lock().unwrap_or_else(|e| e.into_inner()) = Some(e);
+                            return stopped.store(true, Ordering::Relaxed);
+                        }
+                    };
                     // (A writer that stopped on an error writes nothing more.)
                     while in_flight.load(Ordering::Acquire) >= MAX_IN_FLIGHT {
                         if writer.is_finished() || cancelled() {
@@ -863,7 +892,11 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
         });
         let send_failed = stopped.load(Ordering::Relaxed) && !cancelled();
         drop(tx);
-        let done = writer.join().map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
+        let done = writer.join().map_err(|_| anyhow::anyhow!("the writer thread panicked"))?;
+        if let Some(e) = invalid.lock().unwrap_or_else(|e| e.into_inner()).take() {
+            return Err(e.into());
+        }
+        let done = done?;
         anyhow::ensure!(!send_failed, "the writer stopped early");
         Ok(done)
     })?;

@@ -348,3 +348,37 @@ fn a_study_sweeps_and_samples_the_charge_by_its_dotted_paths() {
     assert!(v0[0] < v0[4] && v0[4] < v0[8], "{v0:?}");
     assert!(v0[0] < v0[2], "{v0:?}");
 }
+
+#[test]
+fn a_run_checks_a_sampled_charge_s_rounds_as_it_solves_them_with_the_error_resolving_gives() {
+    // 30 000 rounds whose shot-start pressure is sampled: a few lie above
+    // the pressure the charge burns out at, the first (case 8997) in the
+    // second chunk. A run checks these cases itself, each charge solved
+    // once; it must refuse the study as resolving it does, name the same
+    // first invalid case whatever the threads, and write no table.
+    let dir = tempfile::tempdir().unwrap();
+    let study = dir.path().join("rounds.json");
+    std::fs::write(
+        &study,
+        format!(
+            r#"{{"name": "rounds", "gun": {{"pressure": {C14}}},
+               "sample": {{"design": "lhs", "n": 30000, "seed": 1,
+                 "params": {{"pressure.interior_ballistics.shot_start_pressure": {{"normal": [5.1e8, 0.75e8]}}}}}}}}"#
+        ),
+    )
+    .unwrap();
+    let resolved = backlash::study::Plan::from_file(&study).unwrap_err().to_string();
+    assert!(resolved.contains("case 8997 ") && resolved.contains("never starts"), "{resolved}");
+    for jobs in ["1", "2"] {
+        let out = dir.path().join(format!("out{jobs}"));
+        let o = backlash().args(["run", "--quiet", "--jobs", jobs, "-o"]).arg(&out).arg(&study).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "--jobs {jobs}: {err}");
+        assert_eq!(err.trim(), format!("error: {resolved}"), "--jobs {jobs}");
+        assert!(!out.join("rounds/cases.parquet").exists() && !out.join("rounds/study.json").exists());
+    }
+    // A dry run checks every case first, as resolving does.
+    let o = backlash().args(["run", "--dry-run", "-o"]).arg(dir.path().join("dry")).arg(&study).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(String::from_utf8_lossy(&o.stderr).trim(), format!("error: {resolved}"));
+}

@@ -66,8 +66,8 @@ fn a_sign_on_a_field_not_swept_signs_its_base_value() {
 fn linspace_and_logspace_hit_their_end_points_exactly() {
     let p =
         plan(r#"{"name": "t", "grid": {"k": {"linspace": [1.2e7, 2.4e7, 10]}, "zeta": {"logspace": [0.02, 0.3, 7]}}}"#);
-    let k: Vec<f64> = p.axes[0].values.iter().map(|v| num(&v[0])).collect();
-    let z: Vec<f64> = p.axes[1].values.iter().map(|v| num(&v[0])).collect();
+    let k: Vec<f64> = p.axes[0].values.column(0).map(|v| num(&v)).collect();
+    let z: Vec<f64> = p.axes[1].values.column(0).map(|v| num(&v)).collect();
     assert_eq!(k.len(), 10);
     assert_eq!((k[0], k[9]), (1.2e7, 2.4e7));
     assert!((k[3] - 1.6e7).abs() < 1e-6);
@@ -79,7 +79,7 @@ fn linspace_and_logspace_hit_their_end_points_exactly() {
     }
     let one = plan(r#"{"name": "t", "grid": {"k": {"linspace": [2e7, 3e7, 1]}}}"#);
     assert_eq!(one.n_cases, 1);
-    assert_eq!(num(&one.axes[0].values[0][0]), 2e7);
+    assert_eq!(num(&one.axes[0].values.get(0, 0)), 2e7);
 }
 
 #[test]

@@ -77,7 +77,7 @@ pub fn describe_sample(plan: &Plan) -> String {
         h.extend(s.params.iter().map(|p| p.field.path.clone()));
         h
     }];
-    for (i, row) in values.iter().enumerate().take(SHOWN) {
+    for (i, row) in (0..values.len()).map(|i| (i, values.row(i))).take(SHOWN) {
         let mut r = vec![i.to_string(), s.base[i].to_string()];
         if s.has_roles() {
             r.push(s.role(i));
@@ -177,11 +177,15 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
         )
         .into());
     }
-    // A shard checks its own cases; the other shards check theirs.
-    let plan = match args.shard {
-        Some(s) => Plan::from_file_checking(&args.study, crate::study::Cases::Shard(s))?,
-        None => Plan::from_file(&args.study)?,
+    // A shard checks its own cases; the other shards check theirs. A run
+    // checks the cases of a sampled charge-driven gun as it solves them
+    // (each charge solved once); a dry run checks them all first.
+    let which = match (args.dry_run, args.shard) {
+        (true, Some(s)) => crate::study::Cases::Shard(s),
+        (true, None) => crate::study::Cases::All,
+        (false, s) => crate::study::Cases::Run(s),
     };
+    let plan = Plan::from_file_checking(&args.study, which)?;
     let jobs = jobs(args.jobs)?;
     for w in implausible_values(&plan) {
         eprintln!("warning: {w}");

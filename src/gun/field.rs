@@ -30,6 +30,101 @@ impl std::fmt::Display for FieldValue {
     }
 }
 
+/// An axis's values: at each position one value of each of its fields,
+/// held field by field, a field of numbers as bare numbers (8 bytes a
+/// value: a sample's million rows are its numbers, not a row of tagged
+/// values each).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Values {
+    len: usize,
+    columns: Vec<Column>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Column {
+    Num(Vec<f64>),
+    Any(Vec<FieldValue>),
+}
+
+impl Column {
+    fn new(values: Vec<FieldValue>) -> Column {
+        if values.iter().all(|v| matches!(v, FieldValue::Num(_))) {
+            Column::Num(values.iter().map(|v| if let FieldValue::Num(x) = v { *x } else { f64::NAN }).collect())
+        } else {
+            Column::Any(values)
+        }
+    }
+}
+
+impl Values {
+    /// Each field's values, in position order (every list of the same
+    /// length, `len`).
+    pub fn from_columns(len: usize, columns: Vec<Vec<FieldValue>>) -> Values {
+        debug_assert!(columns.iter().all(|c| c.len() == len));
+        Values { len, columns: columns.into_iter().map(Column::new).collect() }
+    }
+
+    /// No field yet, `len` positions.
+    pub fn new(len: usize) -> Values {
+        Values { len, columns: Vec::new() }
+    }
+
+    /// Adds a field of numbers (one a position).
+    pub fn push_numbers(&mut self, column: Vec<f64>) {
+        assert_eq!(column.len(), self.len, "a column has a value at every position");
+        self.columns.push(Column::Num(column));
+    }
+
+    /// Adds a field (one value a position).
+    pub fn push_values(&mut self, column: Vec<FieldValue>) {
+        assert_eq!(column.len(), self.len, "a column has a value at every position");
+        self.columns.push(Column::new(column));
+    }
+
+    /// One field's values.
+    pub fn single(values: Vec<FieldValue>) -> Values {
+        Values::from_columns(values.len(), vec![values])
+    }
+
+    /// The number of positions.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Field `f`'s value at position `i`.
+    #[inline]
+    pub fn get(&self, i: usize, f: usize) -> FieldValue {
+        match &self.columns[f] {
+            Column::Num(x) => FieldValue::Num(x[i]),
+            Column::Any(v) => v[i].clone(),
+        }
+    }
+
+    /// Field `f`'s values, in position order.
+    pub fn column(&self, f: usize) -> impl Iterator<Item = FieldValue> + '_ {
+        (0..self.len).map(move |i| self.get(i, f))
+    }
+
+    /// Every field's value at position `i`.
+    pub fn row(&self, i: usize) -> Vec<FieldValue> {
+        (0..self.columns.len()).map(|f| self.get(i, f)).collect()
+    }
+
+    /// Replaces field `f`'s values (as many as there are positions).
+    pub fn set_column(&mut self, f: usize, values: Vec<FieldValue>) -> Result<(), String> {
+        if values.len() != self.len {
+            return Err(format!("{} values for {} positions", values.len(), self.len));
+        }
+        let c = self.columns.get_mut(f).ok_or_else(|| format!("no field {f}"))?;
+        *c = Column::new(values);
+        Ok(())
+    }
+}
+
 /// A hashable identity of a value: numbers by their bits (−0 as 0), so rows
 /// can be grouped in one pass.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]

@@ -113,10 +113,10 @@ impl<'a> Designs<'a> {
             .map(|&(axis, field, var)| {
                 let values = p.cases.axes[axis]
                     .values
-                    .iter()
-                    .map(|row| match row[field] {
+                    .column(field)
+                    .map(|v| match v {
                         FieldValue::Num(u) => FieldValue::Num(x[var] * (1.0 + u)),
-                        ref other => other.clone(),
+                        other => other,
                     })
                     .collect();
                 (axis, field, values)
@@ -427,10 +427,7 @@ pub fn study_at(plan: &OptimizePlan, designs: &Designs, x: &[f64]) -> anyhow::Re
         let a = &cases.axes[*axis];
         let mut group = serde_json::Map::new();
         for (f, field) in a.fields.iter().enumerate() {
-            group.insert(
-                field.path.clone(),
-                json!(a.values.iter().map(|row| row[f].clone()).collect::<Vec<FieldValue>>()),
-            );
+            group.insert(field.path.clone(), json!(a.values.column(f).collect::<Vec<FieldValue>>()));
         }
         zip.push(Value::Object(group));
     }

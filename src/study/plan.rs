@@ -14,7 +14,7 @@ use thiserror::Error;
 use super::locate::{locate, KeyPath};
 use super::spec::StudySpec;
 use crate::decimal;
-use crate::gun::field::{Field, FieldValue};
+use crate::gun::field::{Field, FieldValue, Values};
 use crate::gun::{spec as gunspec, Gun, GunError, GunSpec};
 use crate::solve::Simulation;
 
@@ -43,6 +43,21 @@ pub enum Cases {
     All,
     Shard(super::Shard),
     None,
+    /// A run's (of the whole study, or of a shard): as `All` or `Shard`,
+    /// except that a sample over a charge-driven gun, whose every case's
+    /// check solves that case's charge, is checked by the run itself chunk
+    /// by chunk as it builds the cases (each charge is then solved once, not
+    /// twice), with the error resolving would give ([`Plan::case_error`]).
+    Run(Option<super::Shard>),
+}
+
+/// The cases a run checks itself ([`Cases::Run`]), and the study text its
+/// errors are located in.
+#[derive(Debug, Clone)]
+pub struct RunCheck {
+    pub range: std::ops::Range<u64>,
+    file: String,
+    text: String,
 }
 
 /// A bad study: names the file, the key path (with line and column when it
@@ -91,7 +106,7 @@ impl AxisKind {
 pub struct Axis {
     pub kind: AxisKind,
     pub fields: Vec<Field>,
-    pub values: Vec<Vec<FieldValue>>,
+    pub values: Values,
 }
 
 impl Axis {
@@ -206,6 +221,8 @@ pub struct Plan {
     /// The study file made self-contained (its base gun inlined, `set`
     /// folded into it): resolves to the same plan anywhere, for shards.
     pub portable: Value,
+    /// The cases whose guns the run checks itself, when it does.
+    pub run_check: Option<RunCheck>,
 }
 
 pub(super) struct Ctx<'a> {
@@ -439,11 +456,7 @@ impl Plan {
             let field = resolve_field(ctx, &path, key)?;
             let values = checked_values(ctx, &path, &field, v)?;
             swept.push((field.clone(), path));
-            axes.push(Axis {
-                kind: AxisKind::Grid,
-                fields: vec![field],
-                values: values.into_iter().map(|x| vec![x]).collect(),
-            });
+            axes.push(Axis { kind: AxisKind::Grid, fields: vec![field], values: Values::single(values) });
         }
         for (gi, group) in spec.zip.iter().enumerate() {
             let gpath = root().key("zip").index(gi);
@@ -475,8 +488,7 @@ impl Plan {
                 fields.push(field);
                 lists.push(values);
             }
-            let n = lists[0].len();
-            let values = (0..n).map(|i| lists.iter().map(|l| l[i].clone()).collect()).collect();
+            let values = Values::from_columns(lists[0].len(), lists);
             axes.push(Axis { kind: AxisKind::Zip, fields, values });
         }
         let mut sample = None;
@@ -504,7 +516,7 @@ impl Plan {
             axes.push(Axis {
                 kind: AxisKind::Sign,
                 fields: vec![field],
-                values: vec![vec![FieldValue::Num(1.0)], vec![FieldValue::Num(-1.0)]],
+                values: Values::single(vec![FieldValue::Num(1.0), FieldValue::Num(-1.0)]),
             });
         }
 
@@ -673,6 +685,7 @@ impl Plan {
             sample,
             resolved: Value::Null,
             portable: Value::Null,
+            run_check: None,
         };
         let signs: Vec<String> = plan
             .axes
@@ -685,12 +698,16 @@ impl Plan {
         plan.portable = portable(spec, &base_json);
         plan.resolved = plan.resolve_json(spec, base_json);
         let range = match check_cases {
-            Cases::All => Some(0..plan.n_cases),
-            Cases::Shard(s) => Some(s.range(plan.n_cases)),
+            Cases::All | Cases::Run(None) => Some(0..plan.n_cases),
+            Cases::Shard(s) | Cases::Run(Some(s)) => Some(s.range(plan.n_cases)),
             Cases::None => None,
         };
-        if let Some(r) = range {
-            plan.validate_cases(ctx, r)?;
+        match range {
+            Some(range) if matches!(check_cases, Cases::Run(_)) && plan.charge_per_case() => {
+                plan.run_check = Some(RunCheck { range, file: ctx.file.clone(), text: ctx.text.to_string() });
+            }
+            Some(r) => plan.validate_cases(ctx, r)?,
+            None => {}
         }
         Ok(plan)
     }
@@ -715,7 +732,7 @@ impl Plan {
                 }
                 let mut values = Map::new();
                 for (f, field) in a.fields.iter().enumerate() {
-                    values.insert(field.path.clone(), serde_json::to_value(a.values.iter().map(|v| v[f].clone()).collect::<Vec<_>>()).unwrap_or(Value::Null));
+                    values.insert(field.path.clone(), serde_json::to_value(a.values.column(f).collect::<Vec<_>>()).unwrap_or(Value::Null));
                 }
                 json!({"kind": a.kind.name(), "fields": a.fields.iter().map(|f| f.path.clone()).collect::<Vec<_>>(), "values": values})
             })
@@ -758,10 +775,10 @@ impl Plan {
                 .find(|(_, _, f)| **f == field);
             match swept {
                 Some((a, i, _)) => {
-                    for v in &a.values {
-                        if let FieldValue::Str(s) = &v[i] {
-                            if !used.contains(s) {
-                                used.push(s.clone());
+                    for v in a.values.column(i) {
+                        if let FieldValue::Str(s) = v {
+                            if !used.contains(&s) {
+                                used.push(s);
                             }
                         }
                     }
@@ -818,9 +835,7 @@ impl Plan {
             if values.len() != axis.values.len() {
                 return Err(format!("axis {a} has {} positions, not {}", axis.values.len(), values.len()));
             }
-            for (row, v) in axis.values.iter_mut().zip(values) {
-                *row.get_mut(*f).ok_or_else(|| format!("axis {a} has no field {f}"))? = v.clone();
-            }
+            axis.values.set_column(*f, values.clone()).map_err(|e| format!("axis {a}: {e}"))?;
         }
         Ok(p)
     }
@@ -871,7 +886,7 @@ impl Plan {
             ColumnSource::Sign(s) => {
                 let axis =
                     self.axes.iter().zip(idx).filter(|(a, _)| a.kind == AxisKind::Sign).nth(*s).expect("sign axis");
-                axis.0.values[*axis.1][0].clone()
+                axis.0.values.get(*axis.1, 0)
             }
         }
     }
@@ -906,7 +921,7 @@ impl Plan {
                         field.set(&mut g, &over.as_ref().expect("checked").1)
                     }
                     AxisKind::Sign => {
-                        let sign = match a.values[i][0] {
+                        let sign = match a.values.get(i, 0) {
                             FieldValue::Num(s) => s,
                             FieldValue::Str(_) => 1.0,
                         };
@@ -915,7 +930,7 @@ impl Plan {
                             _ => Err(format!("`{}` has no numeric value to sign", field.path)),
                         }
                     }
-                    _ => field.set(&mut g, &a.values[i][f]),
+                    _ => field.set(&mut g, &a.values.get(i, f)),
                 };
                 if let Err(m) = r {
                     set_error.get_or_insert(GunError::Field { path: field.path.clone(), msg: m });
@@ -1024,21 +1039,40 @@ impl Plan {
         if let Some(id) = self.first_invalid(range) {
             let case = self.case(id);
             if let Err(e) = &case.gun {
-                let at = if self.columns.is_empty() { String::new() } else { format!(" ({})", self.describe(&case)) };
-                // A horizon shorter than a case's bore time is the study's
-                // `simulation.t_end`, not a gun field: named there, once.
-                if let GunError::Field { path, msg } = e {
-                    if let Some(name) = path.strip_prefix("simulation.") {
-                        return Err(ctx.err(
-                            &root().key("simulation").key(name),
-                            format!("{msg} (the bore time of case {id}{at}); every case is simulated at least until its projectile leaves the bore"),
-                        ));
-                    }
-                }
-                return Err(ctx.err(&root(), format!("case {id}{at} is invalid: {e}")));
+                return Err(self.invalid(ctx, &case, e));
             }
         }
         Ok(())
+    }
+
+    /// Whether checking the cases solves a charge per case: a sample over
+    /// a gun whose pressure comes from its charge.
+    fn charge_per_case(&self) -> bool {
+        self.sample.is_some() && matches!(self.base.pressure, gunspec::PressureSpec::InteriorBallistics(_))
+    }
+
+    /// The error resolving the study gives when `case` is the first invalid
+    /// one (for a run that checks its cases itself, [`Plan::run_check`]).
+    pub fn case_error(&self, case: &Case) -> Option<StudyError> {
+        let check = self.run_check.as_ref()?;
+        let e = case.gun.as_ref().err()?;
+        Some(self.invalid(&Ctx { file: check.file.clone(), text: &check.text }, case, e))
+    }
+
+    fn invalid(&self, ctx: &Ctx, case: &Case, e: &GunError) -> StudyError {
+        let id = case.id;
+        let at = if self.columns.is_empty() { String::new() } else { format!(" ({})", self.describe(case)) };
+        // A horizon shorter than a case's bore time is the study's
+        // `simulation.t_end`, not a gun field: named there, once.
+        if let GunError::Field { path, msg } = e {
+            if let Some(name) = path.strip_prefix("simulation.") {
+                return ctx.err(
+                    &root().key("simulation").key(name),
+                    format!("{msg} (the bore time of case {id}{at}); every case is simulated at least until its projectile leaves the bore"),
+                );
+            }
+        }
+        ctx.err(&root(), format!("case {id}{at} is invalid: {e}"))
     }
 }
 

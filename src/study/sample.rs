@@ -9,7 +9,7 @@ use super::plan::Ctx;
 use super::spec::SampleSpec;
 use crate::design::dist::{Drawn, Law};
 use crate::design::{self, Kind, Role, Settings};
-use crate::gun::field::{Field, FieldValue};
+use crate::gun::field::{Field, FieldValue, Values};
 use crate::study::StudyError;
 
 /// One sampled field.
@@ -32,7 +32,7 @@ pub struct Sample {
     pub base: Vec<u32>,
     pub roles: Vec<Role>,
     /// Per row, the value of every parameter (moved into the plan's axis).
-    pub values: Vec<Vec<FieldValue>>,
+    pub values: Values,
 }
 
 impl Sample {
@@ -276,17 +276,30 @@ pub(super) fn resolve(
         let key = if m.starts_with("levels") { "levels" } else { "n" };
         ctx.err(&root.clone().key(key), m)
     })?;
-    let values: Vec<Vec<FieldValue>> = (0..unit.rows())
-        .map(|i| {
-            unit.row(i)
-                .iter()
-                .zip(&params)
-                .map(|(&u, p)| match p.law.quantile(u) {
-                    Drawn::Num(x) => FieldValue::Num(x),
-                    Drawn::Index(k) => p.choices[k].clone(),
-                })
-                .collect()
-        })
-        .collect();
+    // Field by field, each column made in its final form at once.
+    let rows = unit.rows();
+    let mut values = Values::new(rows);
+    for (j, p) in params.iter().enumerate() {
+        let drawn = (0..rows).map(|i| p.law.quantile(unit.row(i)[j]));
+        if p.choices.is_empty() {
+            values.push_numbers(
+                drawn
+                    .map(|d| match d {
+                        Drawn::Num(x) => x,
+                        Drawn::Index(_) => unreachable!("only a choice draws an index"),
+                    })
+                    .collect(),
+            );
+        } else {
+            values.push_values(
+                drawn
+                    .map(|d| match d {
+                        Drawn::Num(x) => FieldValue::Num(x),
+                        Drawn::Index(k) => p.choices[k].clone(),
+                    })
+                    .collect(),
+            );
+        }
+    }
     Ok(Sample { settings, params, base: unit.base, roles: unit.roles, values })
 }
