@@ -634,6 +634,22 @@ fn bench_times_the_solver_and_reports_its_accuracy() {
     let line = text.lines().find(|l| l.starts_with("median ")).unwrap_or_else(|| panic!("{text}"));
     let diff = after(line, "largest difference from the single-case path ");
     assert!(diff < 1e-6, "{line}");
+    // The ensemble: its guns solved in lanes (a failed one fails the
+    // command), and the arithmetic's share of a case is its time per lane
+    // attempt times the attempts a case takes alone.
+    let o = ok(backlash().args(["bench", "--repeat", "1", "--ensemble", "--lanes", "64"]));
+    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    assert!(text.contains("2048 guns") && text.contains("64 lanes"), "{text}");
+    let line = text.lines().find(|l| l.starts_with("arithmetic alone: ")).unwrap_or_else(|| panic!("{text}"));
+    let (ns, attempts) = (after(line, "median "), after(line, " × "));
+    let limit = after(line, "attempts per case alone = ");
+    assert!(ns > 0.0 && (60.0..120.0).contains(&attempts), "{line}");
+    assert!((limit - ns * attempts / 1e3).abs() <= 0.01 + 1e-3 * limit, "{line}");
+    let line = text.lines().find(|l| l.starts_with("median ")).unwrap_or_else(|| panic!("{text}"));
+    assert!(after(line, "median ") > 0.0 && line.contains("the arithmetic is "), "{line}");
+    let o = backlash().args(["bench", "--lanes", "8"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--batched or --ensemble"), "{}", stderr(&o));
 }
 
 /// A file refused with exit 2 by `backlash COMMAND FILE`; its stderr.

@@ -6,11 +6,18 @@ use std::time::Instant;
 use clap::Args;
 
 use super::{Outcome, SimArgs};
+use crate::design;
 use crate::gun::{spec, Gun};
+use crate::integrator::ensemble::{Attempt, Ensemble};
+use crate::integrator::DOP853;
+use crate::model::ensemble::LaneModels;
 use crate::model::group::Group;
+use crate::model::Model;
 use crate::reductions::group::simulate_group;
+use crate::reductions::Reducer;
 use crate::reductions::{simulate, Reductions};
 use crate::solve::Simulation;
+use crate::solve::{ensemble, CaseError};
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
@@ -24,9 +31,17 @@ pub struct BenchArgs {
     /// most `--lanes` cases.
     #[arg(long)]
     pub batched: bool,
-    /// Group size of `--batched` (default: the runner's).
-    #[arg(long, value_name = "N", requires = "batched")]
+    /// Group size of `--batched`, lanes of `--ensemble` (default: the
+    /// runner's).
+    #[arg(long, value_name = "N")]
     pub lanes: Option<usize>,
+    /// Time the ensemble solver instead: 2 048 guns each with its own
+    /// kinematics (a Latin hypercube over K_b, F_f0, m, b, k, ζ, e, d: the
+    /// ranges of `studies/bench_sampled.json`) in the runner's lanes, with
+    /// their reductions; and its arithmetic alone, the vectorised attempts
+    /// of as many lanes without events, observers or dense output.
+    #[arg(long, conflicts_with = "batched")]
+    pub ensemble: bool,
     /// Set a field on every case of the set (e.g. `clearance_up=5e-4`);
     /// repeatable.
     #[arg(long = "set", value_name = "KEY=VALUE", value_parser = super::parse_key_value)]
@@ -176,10 +191,138 @@ fn run_batched(args: &BenchArgs, sim: &Simulation) -> anyhow::Result<Outcome> {
     Ok(Outcome::Ok)
 }
 
+/// `--ensemble`'s guns: `n` points of a Latin hypercube (seed 37) over
+/// `bench_sampled`'s ranges.
+pub fn ensemble_variants(n: u32) -> Vec<Gun> {
+    const RANGES: [(&str, f64, f64); 8] = [
+        ("recoil.K_b", 1500.0, 3000.0),
+        ("recoil.F_f0", 15000.0, 25000.0),
+        ("m", 14.5, 16.5),
+        ("b", 0.006, 0.014),
+        ("k", 1.2e7, 2.4e7),
+        ("zeta", 0.02, 0.3),
+        ("e", -0.1, 0.1),
+        ("d", -0.6, 0.6),
+    ];
+    let settings = design::Settings { kind: design::Kind::Lhs, n, dims: RANGES.len(), seed: 37, scramble: false };
+    let unit = design::generate(&settings).expect("the bench design is valid");
+    (0..unit.rows())
+        .map(|i| {
+            let mut v = spec::paper();
+            for (&(key, lo, hi), &u) in RANGES.iter().zip(unit.row(i)) {
+                spec::set_field(&mut v, key, serde_json::json!(lo + u * (hi - lo))).expect("bench fields exist");
+            }
+            Gun::from_json(&v).expect("bench variants are valid")
+        })
+        .collect()
+}
+
+fn run_ensemble(args: &BenchArgs, sim: &Simulation) -> anyhow::Result<Outcome> {
+    const CASES: u32 = 2048;
+    let guns = ensemble_variants(CASES);
+    let lanes = args.lanes.unwrap_or(crate::runner::ENSEMBLE_LANES).max(1);
+    outln!(
+        "backlash bench --ensemble: {} guns (LHS over K_b, F_f0, m, b, k, ζ, e, d), {lanes} lanes, rtol = {:e}, atol = {:e}, t_end = {} s, one thread",
+        guns.len(),
+        sim.rtol,
+        sim.atol,
+        sim.t_end
+    );
+    for g in &guns {
+        sim.validate(g.t_g)?;
+    }
+    // Each case alone: its attempts, for the arithmetic's share of a case.
+    let mut attempts = 0u64;
+    for g in &guns {
+        let r = simulate(g, sim, &mut [])?;
+        attempts += r.run.stats.accepted + r.run.stats.rejected;
+    }
+    let per_case_attempts = attempts as f64 / guns.len() as f64;
+    // The solver as the runner uses it: every lane's reductions.
+    let solve_all = || -> anyhow::Result<f64> {
+        let mut failed: Option<String> = None;
+        let mut sink = 0.0;
+        let mut case = |i: usize| (Model::new(&guns[i]), Reducer::new(sim));
+        let mut ended =
+            |i: usize, model: Model, reducer: Reducer, outcome: Result<crate::solve::Run, CaseError>| match outcome {
+                Ok(_) => sink += reducer.finish_for(&guns[i], &model).gamma_max,
+                Err(e) => failed = Some(format!("case {i}: {e}")),
+            };
+        ensemble::run_ensemble(sim, lanes, guns.len(), &mut case, &mut ended);
+        match failed {
+            Some(e) => anyhow::bail!("the ensemble failed a bench case ({e})"),
+            None => Ok(sink),
+        }
+    };
+    let mut full_us = Vec::with_capacity(args.repeat);
+    let mut lane_ns = Vec::with_capacity(args.repeat);
+    for _ in 0..args.repeat.max(1) {
+        let start = Instant::now();
+        std::hint::black_box(solve_all()?);
+        full_us.push(start.elapsed().as_secs_f64() * 1e6 / guns.len() as f64);
+        lane_ns.push(lane_arithmetic(&guns[..lanes.min(guns.len())], sim)?);
+    }
+    full_us.sort_by(f64::total_cmp);
+    lane_ns.sort_by(f64::total_cmp);
+    let (full, ns) = (full_us[full_us.len() / 2], lane_ns[lane_ns.len() / 2]);
+    let limit = ns * per_case_attempts / 1e3;
+    outln!(
+        "arithmetic alone: median {ns:.1} ns per lane attempt (passes: min {:.1}, max {:.1}) × {per_case_attempts:.1} attempts per case alone = {limit:.2} µs per case",
+        lane_ns[0],
+        lane_ns[lane_ns.len() - 1]
+    );
+    outln!(
+        "median {full:.2} µs per case (passes: min {:.2}, max {:.2}); the arithmetic is {:.0} % of it",
+        full_us[0],
+        full_us[full_us.len() - 1],
+        100.0 * limit / full
+    );
+    Ok(Outcome::Ok)
+}
+
+/// The ensemble's vectorised passes alone: `guns` in lanes from their start,
+/// 60 attempts each (every stage's sums and right-hand side, the error
+/// norm, the controller and the commit), each accepted step followed by the
+/// next towards t_end and nothing else: no events, phases, observers or
+/// dense output. Nanoseconds per lane attempt.
+fn lane_arithmetic(guns: &[Gun], sim: &Simulation) -> anyhow::Result<f64> {
+    const ATTEMPTS: usize = 60;
+    let n = guns.len();
+    let mut ens: Ensemble<6> = Ensemble::new(&DOP853, sim.settings(), n);
+    let mut models = LaneModels::new(ens.capacity());
+    for (l, g) in guns.iter().enumerate() {
+        let model = Model::new(g);
+        let (phase, y) = (model.initial_phase(), model.initial_state());
+        ens.start(l, &mut |t: f64, y: &crate::model::State| model.rhs(phase, t, y), 0.0, y, sim.t_end)?;
+        ens.begin_step(l, sim.t_end)?;
+        models.set(l, model, phase);
+    }
+    let mut out = Vec::with_capacity(n);
+    let start = Instant::now();
+    for _ in 0..ATTEMPTS {
+        ens.attempt_all(n, &mut models);
+        ens.conclude_all(n, &mut out);
+        for (l, o) in out.iter().enumerate() {
+            if matches!(o, Ok(Attempt::Accepted)) {
+                ens.begin_step(l, sim.t_end)?;
+            }
+        }
+    }
+    Ok(start.elapsed().as_secs_f64() * 1e9 / (ATTEMPTS * n) as f64)
+}
+
 pub fn run(args: &BenchArgs) -> anyhow::Result<Outcome> {
     let sim = args.sim.simulation();
+    if args.lanes.is_some() && !(args.batched || args.ensemble) {
+        return Err(
+            super::InputError("--lanes sets the lanes of --batched or --ensemble; give one of them".into()).into()
+        );
+    }
     if args.batched {
         return run_batched(args, &sim);
+    }
+    if args.ensemble {
+        return run_ensemble(args, &sim);
     }
     let cases = variants_with(&args.sets)?;
     if !args.sets.is_empty() {
