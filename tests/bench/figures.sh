@@ -14,7 +14,7 @@
 # linear gear), charge (the pressure from a charge against the quintic),
 # optimize (the committed optimize_layout at --jobs 2 against --jobs 1), ensemble (sampled guns,
 # each its own kinematics, against the same-size grid; the dispersion study; peak RSS at 3x the
-# cases). RUNS scales the number of
+# cases; the lanes' arithmetic alone, bench --ensemble). RUNS scales the number of
 # runs (default 5). Build first (`cargo build --release`); BACKLASH names
 # another binary. A benchmark, not a test: nothing is asserted, CI does not
 # run it. The machine's speed moves by up to 2x within an hour, so quote
@@ -249,9 +249,17 @@ ensemble() {
         '"$bin" run studies/bench_sampled.json -o "$work/o" --quiet --jobs 2' \
         "bench_200k (the same number of cases, a grid)" '"$bin" run studies/bench_200k.json -o "$work/o" --quiet --jobs 2' \
         b/a "cases/s sampled / grid, run by run"
-    run_study "bench_dispersion (50 000 rounds, each its own charge)" "$runs" bench_dispersion 50000 --jobs 2
+    in_turn "bench_dispersion (50 000 rounds, each its own charge)" \
+        '"$bin" run studies/bench_dispersion.json -o "$work/o" --quiet --jobs 2' \
+        "bench_200k (a grid of 4x the cases)" '"$bin" run studies/bench_200k.json -o "$work/o" --quiet --jobs 2' \
+        b/a "wall grid / dispersion, run by run (x 0.25: the cases/s ratio)"
     run_study "bench_sampled (200 000 guns)" 3 bench_sampled 200000 --jobs 2
     run_file "bench_sampled with n × 3 (600 000 guns)" 3 "$(variant sampled_600k 's/"n": 200000/"n": 600000/')" 600000 --jobs 2
+    echo "-- the lanes' arithmetic alone against the whole solve and the grid's groups (one thread, in turn)"
+    for _ in $(seq "$runs"); do
+        "$bin" bench --ensemble --repeat 7 | tail -2
+        "$bin" bench --batched --repeat 15 | tail -1
+    done
 }
 
 areas=("$@")
