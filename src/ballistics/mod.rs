@@ -399,6 +399,55 @@ struct Piece {
     stages: [Stage; MAX_POWDERS],
 }
 
+/// The motion's steps as a trajectory keeps them: per step its start,
+/// length and end, its powders' stages, and the charge's own components of
+/// its dense output packed ([`Interpolant::pack`](crate::integrator::Interpolant::pack):
+/// s, v and the powders' z, not the unused powders' slots), so a look-up
+/// reads a few adjacent cache lines and a trajectory holds about 200 bytes
+/// a step.
+#[derive(Debug, Clone, Default)]
+struct Steps {
+    t0: Vec<f64>,
+    h: Vec<f64>,
+    /// t0 + h, as the dense output's own end.
+    end: Vec<f64>,
+    stages: Vec<[Stage; MAX_POWDERS]>,
+    /// Coefficients a component (every step's: the tableau's).
+    n_coef: usize,
+    /// Components a step.
+    comps: usize,
+    packed: Vec<f64>,
+}
+
+impl Steps {
+    fn new(comps: usize, pieces: &[Piece]) -> Steps {
+        let n_coef = pieces.first().map_or(0, |p| p.dense.n_coef());
+        let mut s = Steps { n_coef, comps, ..Steps::default() };
+        s.packed.reserve(pieces.len() * comps * (1 + n_coef));
+        for p in pieces {
+            debug_assert_eq!(p.dense.n_coef(), n_coef, "one tableau");
+            s.t0.push(p.dense.t0);
+            s.h.push(p.dense.h);
+            s.end.push(p.dense.t0 + p.dense.h);
+            s.stages.push(p.stages);
+            p.dense.pack(0..comps, &mut s.packed);
+        }
+        s
+    }
+
+    fn len(&self) -> usize {
+        self.t0.len()
+    }
+
+    /// Step `i`'s components at `t`, into `out` (`comps` of them).
+    #[inline]
+    fn eval(&self, i: usize, t: f64, out: &mut [f64]) {
+        let stride = self.comps * (1 + self.n_coef);
+        let packed = &self.packed[i * stride..(i + 1) * stride];
+        crate::integrator::eval_packed(self.t0[i], self.h[i], self.n_coef, packed, t, out);
+    }
+}
+
 /// A solved charge: p(t), s(t), v(t) and ψ(t) from the shot start (t = 0)
 /// to the exit, from the integrator's dense output, and the figures of
 /// `docs/model.md` section 11.
@@ -406,8 +455,8 @@ struct Piece {
 pub struct Trajectory {
     pub charge: Charge,
     c: Constants,
-    pieces: Vec<Piece>,
-    /// Where to start looking for the piece holding a time: `index[b]` is
+    steps: Steps,
+    /// Where to start looking for the step holding a time: `index[b]` is
     /// the first piece whose end lies in bucket b or later, bucket
     /// `⌊t·scale⌋` (so every piece before it ends before any t of bucket b).
     index: Vec<u32>,
@@ -592,7 +641,6 @@ impl Trajectory {
             }
         }
         let stats = Self::add(stats, rk.stats());
-        pieces.shrink_to_fit();
         let last = pieces.last().map(|p| p.stages).unwrap_or(phase.stages);
         let gas = c.gas(&last, &y);
         let traj = Trajectory {
@@ -609,10 +657,10 @@ impl Trajectory {
             t_p_max: best.1,
             kinks,
             stats,
+            steps: Steps::new(Z + c.n, &pieces),
             c,
             index: Vec::new(),
             scale: 0.0,
-            pieces,
             preliminary,
         };
         Ok(traj.indexed())
@@ -696,15 +744,13 @@ impl Trajectory {
         }
     }
 
-    /// The trajectory with its piece index: two buckets per piece over
+    /// The trajectory with its step index: two buckets per step over
     /// [0, t_exit].
     fn indexed(mut self) -> Trajectory {
-        let n = self.pieces.len();
+        let n = self.steps.len();
         self.scale = if self.t_exit > 0.0 { (2 * n) as f64 / self.t_exit } else { 0.0 };
         let buckets = self.bucket(self.t_exit) + 1;
-        self.index = (0..buckets)
-            .map(|b| self.pieces.partition_point(|p| self.bucket(p.dense.t0 + p.dense.h) < b) as u32)
-            .collect();
+        self.index = (0..buckets).map(|b| self.steps.end.partition_point(|&e| self.bucket(e) < b) as u32).collect();
         self
     }
 
@@ -715,16 +761,16 @@ impl Trajectory {
     }
 
     /// The step of the motion holding `t`, 0 ≤ t ≤ t_exit (a time on a
-    /// step's end belongs to the step that ends there): the first piece
+    /// step's end belongs to the step that ends there): the first step
     /// ending at or after t, found from its bucket onwards.
     #[inline]
-    fn piece(&self, t: f64) -> &Piece {
-        let last = self.pieces.len() - 1;
+    fn step_at(&self, t: f64) -> usize {
+        let last = self.steps.len() - 1;
         let mut i = self.index.get(self.bucket(t)).map_or(0, |&i| i as usize);
-        while i < last && self.pieces[i].dense.t0 + self.pieces[i].dense.h < t {
+        while i < last && self.steps.end[i] < t {
             i += 1;
         }
-        &self.pieces[i.min(last)]
+        i.min(last)
     }
 
     /// The state at `t` (the charge's own components only: s, v and its
@@ -732,11 +778,10 @@ impl Trajectory {
     #[inline]
     fn state(&self, t: f64) -> (BState, [Stage; MAX_POWDERS]) {
         let t = t.clamp(0.0, self.t_exit);
-        let p = self.piece(t);
+        let i = self.step_at(t);
         let mut y = BState::zeros();
-        let n = Z + self.c.n;
-        p.dense.eval_into(t, 0..n, &mut y.as_mut_slice()[..n]);
-        (y, p.stages)
+        self.steps.eval(i, t, &mut y.as_mut_slice()[..Z + self.c.n]);
+        (y, self.steps.stages[i])
     }
 
     /// The mean pressure p(t), Pa, for 0 ≤ t ≤ t_exit (the end values
@@ -819,18 +864,42 @@ mod tests {
     }
 
     #[test]
-    fn the_piece_index_finds_the_piece_a_search_finds() {
+    fn the_step_index_finds_the_step_a_search_finds() {
         for powder in ["14/7", "18/1 tr"] {
             let t = Trajectory::solve(&charge(powder)).unwrap();
-            let mut times: Vec<f64> = t.pieces.iter().flat_map(|p| [p.dense.t0, p.dense.t0 + p.dense.h]).collect();
-            for p in &t.pieces {
-                let end = p.dense.t0 + p.dense.h;
+            let s = &t.steps;
+            let mut times: Vec<f64> = s.t0.iter().chain(&s.end).copied().collect();
+            for &end in &s.end {
                 times.extend([f64::from_bits(end.to_bits() - 1), f64::from_bits(end.to_bits() + 1)]);
             }
             times.extend((0..=10_000).map(|k| t.t_exit * (k as f64 / 10_000.0)));
             for &x in times.iter().filter(|&&x| (0.0..=t.t_exit).contains(&x)) {
-                let i = t.pieces.partition_point(|p| p.dense.t0 + p.dense.h < x).min(t.pieces.len() - 1);
-                assert!(std::ptr::eq(t.piece(x), &t.pieces[i]), "{powder}: t = {x:e}");
+                let i = s.end.partition_point(|&e| e < x).min(s.len() - 1);
+                assert_eq!(t.step_at(x), i, "{powder}: t = {x:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_packed_step_gives_its_dense_output_s_bits() {
+        let ch = charge("14/7");
+        let c = Constants::new(&ch);
+        let y0 = BState::from_column_slice(&[0.0, 0.0, 0.3, 0.0, 0.0]);
+        let ph = Phase { moving: true, stages: [Stage::First, Stage::Burnt, Stage::Burnt] };
+        let mut rk: Rk<N> = Rk::new(&DOP853, Settings { rtol: RTOL, atol: ATOL, ..Settings::default() });
+        let mut f = |_t: f64, y: &BState| c.rhs(ph, y);
+        rk.restart(&mut f, 0.0, y0, 1.0).unwrap();
+        for _ in 0..5 {
+            rk.step(&mut f, 1.0).unwrap();
+            let dense = *rk.dense(&mut f);
+            let steps = Steps::new(Z + 1, &[Piece { dense, stages: ph.stages }]);
+            for k in 0..=64 {
+                let t = dense.t0 + dense.h * (k as f64 / 64.0);
+                let (full, mut packed) = (dense.eval(t), [0.0; Z + 1]);
+                steps.eval(0, t, &mut packed);
+                for i in 0..Z + 1 {
+                    assert_eq!(packed[i].to_bits(), full[i].to_bits(), "component {i} at {t:e}");
+                }
             }
         }
     }

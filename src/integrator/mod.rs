@@ -246,14 +246,9 @@ impl<V: StateVec> Interpolant<V> {
             // A case's few components: the kernel's arithmetic inline, where
             // its dispatch and slices would cost more than the sums.
             // Component by component, each sum in registers.
-            let xm = 1.0 - x;
             let coef = &self.coef[..self.n_coef];
             for (o, i) in out.iter_mut().zip(range) {
-                let mut acc = 0.0;
-                for (j, f) in coef.iter().rev().enumerate() {
-                    acc = (acc + f.at(i)) * if j % 2 == 0 { x } else { xm };
-                }
-                *o = acc + self.y0.at(i);
+                *o = horner(x, coef.iter().rev().map(|f| f.at(i)), self.y0.at(i));
             }
             return;
         }
@@ -262,6 +257,21 @@ impl<V: StateVec> Interpolant<V> {
             coefs[j] = &f.as_slice()[range.clone()];
         }
         eval_kernel(x, &coefs[..self.n_coef], &self.y0.as_slice()[range], out);
+    }
+
+    /// Components `range` packed for [`eval_packed`]: per component its
+    /// value at the step's start, then its coefficients in evaluation order
+    /// (appended to `out`; `1 + n_coef` values a component).
+    pub fn pack(&self, range: std::ops::Range<usize>, out: &mut Vec<f64>) {
+        for i in range {
+            out.push(self.y0.at(i));
+            out.extend(self.coef[..self.n_coef].iter().rev().map(|f| f.at(i)));
+        }
+    }
+
+    /// The number of coefficients a component has.
+    pub fn n_coef(&self) -> usize {
+        self.n_coef
     }
 
     /// A state of the interpolant's shape (its value at the step's start).
@@ -420,6 +430,30 @@ pub(crate) fn root_end(t0: f64, h: f64, x: f64, a: f64, b: f64) -> f64 {
 /// Components evaluated inline by [`Interpolant::eval_into`] (a case's
 /// state); more go through [`eval_kernel`].
 const SMALL: usize = 8;
+
+/// One component of an interpolant at step coordinate `x`: its
+/// coefficients `c` in evaluation order, then its start value, by
+/// [`eval_kernel`]'s arithmetic.
+#[inline(always)]
+fn horner(x: f64, c: impl Iterator<Item = f64>, y0: f64) -> f64 {
+    let xm = 1.0 - x;
+    let mut acc = 0.0;
+    for (j, c) in c.enumerate() {
+        acc = (acc + c) * if j % 2 == 0 { x } else { xm };
+    }
+    acc + y0
+}
+
+/// The components of a step `[t0, t0 + h]` packed by [`Interpolant::pack`]
+/// (`n_coef` coefficients each) at `t`, into `out` (one a component), with
+/// [`Interpolant::eval_into`]'s arithmetic: the same bits.
+#[inline]
+pub fn eval_packed(t0: f64, h: f64, n_coef: usize, packed: &[f64], t: f64, out: &mut [f64]) {
+    let x = (t - t0) / h;
+    for (o, c) in out.iter_mut().zip(packed.chunks_exact(1 + n_coef)) {
+        *o = horner(x, c[1..].iter().copied(), c[0]);
+    }
+}
 
 /// The vector kernel of [`Interpolant::eval_into`] (see [`combine_kernel`]).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
