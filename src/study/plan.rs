@@ -51,11 +51,11 @@ pub enum Cases {
     Run(Option<super::Shard>),
 }
 
-/// The cases a run checks itself ([`Cases::Run`]), and the study text its
-/// errors are located in.
+/// What a run that checks its cases itself ([`Cases::Run`]) needs for the
+/// errors resolving would give: the study's file and text, where they are
+/// located.
 #[derive(Debug, Clone)]
 pub struct RunCheck {
-    pub range: std::ops::Range<u64>,
     file: String,
     text: String,
 }
@@ -221,7 +221,7 @@ pub struct Plan {
     /// The study file made self-contained (its base gun inlined, `set`
     /// folded into it): resolves to the same plan anywhere, for shards.
     pub portable: Value,
-    /// The cases whose guns the run checks itself, when it does.
+    /// Set when the run checks its cases' guns itself ([`Cases::Run`]).
     pub run_check: Option<RunCheck>,
 }
 
@@ -703,8 +703,8 @@ impl Plan {
             Cases::None => None,
         };
         match range {
-            Some(range) if matches!(check_cases, Cases::Run(_)) && plan.charge_per_case() => {
-                plan.run_check = Some(RunCheck { range, file: ctx.file.clone(), text: ctx.text.to_string() });
+            Some(_) if matches!(check_cases, Cases::Run(_)) && plan.charge_per_case() => {
+                plan.run_check = Some(RunCheck { file: ctx.file.clone(), text: ctx.text.to_string() });
             }
             Some(r) => plan.validate_cases(ctx, r)?,
             None => {}
