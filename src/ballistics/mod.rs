@@ -405,13 +405,9 @@ struct Piece {
 /// s, v and the powders' z, not the unused powders' slots), so a look-up
 /// reads a few adjacent cache lines and a trajectory holds about 200 bytes
 /// a step.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 struct Steps {
-    t0: Vec<f64>,
-    h: Vec<f64>,
-    /// t0 + h, as the dense output's own end.
-    end: Vec<f64>,
-    stages: Vec<[Stage; MAX_POWDERS]>,
+    meta: Vec<StepMeta>,
     /// Coefficients a component (every step's: the tableau's).
     n_coef: usize,
     /// Components a step.
@@ -419,24 +415,44 @@ struct Steps {
     packed: Vec<f64>,
 }
 
+/// A kept step's time span and stages.
+#[derive(Debug, Clone, Copy)]
+struct StepMeta {
+    t0: f64,
+    h: f64,
+    /// t0 + h, as the dense output's own end.
+    end: f64,
+    stages: [Stage; MAX_POWDERS],
+}
+
+/// Room for this many steps at first (the bundled charges take 40-60).
+const STEPS_RESERVED: usize = 64;
+
 impl Steps {
-    fn new(comps: usize, pieces: &[Piece]) -> Steps {
-        let n_coef = pieces.first().map_or(0, |p| p.dense.n_coef());
-        let mut s = Steps { n_coef, comps, ..Steps::default() };
-        s.packed.reserve(pieces.len() * comps * (1 + n_coef));
-        for p in pieces {
-            debug_assert_eq!(p.dense.n_coef(), n_coef, "one tableau");
-            s.t0.push(p.dense.t0);
-            s.h.push(p.dense.h);
-            s.end.push(p.dense.t0 + p.dense.h);
-            s.stages.push(p.stages);
-            p.dense.pack(0..comps, &mut s.packed);
+    fn new(comps: usize) -> Steps {
+        let n_coef = DOP853.dense_coefficients();
+        Steps {
+            meta: Vec::with_capacity(STEPS_RESERVED),
+            n_coef,
+            comps,
+            packed: Vec::with_capacity(STEPS_RESERVED * comps * (1 + n_coef)),
         }
-        s
+    }
+
+    /// Keeps the step of `dense`, integrated in `stages`.
+    fn push(&mut self, dense: &Dense<N>, stages: [Stage; MAX_POWDERS]) {
+        assert_eq!(dense.n_coef(), self.n_coef, "the motion is solved by one tableau");
+        self.meta.push(StepMeta { t0: dense.t0, h: dense.h, end: dense.t0 + dense.h, stages });
+        dense.pack(0..self.comps, &mut self.packed);
+    }
+
+    fn shrink_to_fit(&mut self) {
+        self.meta.shrink_to_fit();
+        self.packed.shrink_to_fit();
     }
 
     fn len(&self) -> usize {
-        self.t0.len()
+        self.meta.len()
     }
 
     /// Step `i`'s components at `t`, into `out` (`comps` of them).
@@ -444,7 +460,8 @@ impl Steps {
     fn eval(&self, i: usize, t: f64, out: &mut [f64]) {
         let stride = self.comps * (1 + self.n_coef);
         let packed = &self.packed[i * stride..(i + 1) * stride];
-        crate::integrator::eval_packed(self.t0[i], self.h[i], self.n_coef, packed, t, out);
+        let m = &self.meta[i];
+        crate::integrator::eval_packed(m.t0, m.h, self.n_coef, packed, t, out);
     }
 }
 
@@ -538,7 +555,7 @@ impl Trajectory {
                 }
             }
         };
-        let mut pieces = Vec::new();
+        let mut steps = Steps::new(Z + c.n);
         let mut preliminary = Vec::new();
         let mut kinks = Vec::new();
         let mut best = (c.p0, 0.0);
@@ -589,7 +606,7 @@ impl Trajectory {
                 let dense = *rk.dense(&mut f);
                 if ph.moving {
                     Self::scan_maximum(&c, ph, &dense, (ta, &ya), (tb, &yb), &mut best);
-                    pieces.push(Piece { dense, stages: ph.stages });
+                    steps.push(&dense, ph.stages);
                 } else if keep_preliminary {
                     preliminary.push(Piece { dense, stages: ph.stages });
                 }
@@ -641,7 +658,8 @@ impl Trajectory {
             }
         }
         let stats = Self::add(stats, rk.stats());
-        let last = pieces.last().map(|p| p.stages).unwrap_or(phase.stages);
+        steps.shrink_to_fit();
+        let last = steps.meta.last().map_or(phase.stages, |m| m.stages);
         let gas = c.gas(&last, &y);
         let traj = Trajectory {
             charge: charge.clone(),
@@ -657,7 +675,7 @@ impl Trajectory {
             t_p_max: best.1,
             kinks,
             stats,
-            steps: Steps::new(Z + c.n, &pieces),
+            steps,
             c,
             index: Vec::new(),
             scale: 0.0,
@@ -750,7 +768,7 @@ impl Trajectory {
         let n = self.steps.len();
         self.scale = if self.t_exit > 0.0 { (2 * n) as f64 / self.t_exit } else { 0.0 };
         let buckets = self.bucket(self.t_exit) + 1;
-        self.index = (0..buckets).map(|b| self.steps.end.partition_point(|&e| self.bucket(e) < b) as u32).collect();
+        self.index = (0..buckets).map(|b| self.steps.meta.partition_point(|m| self.bucket(m.end) < b) as u32).collect();
         self
     }
 
@@ -767,7 +785,7 @@ impl Trajectory {
     fn step_at(&self, t: f64) -> usize {
         let last = self.steps.len() - 1;
         let mut i = self.index.get(self.bucket(t)).map_or(0, |&i| i as usize);
-        while i < last && self.steps.end[i] < t {
+        while i < last && self.steps.meta[i].end < t {
             i += 1;
         }
         i.min(last)
@@ -781,7 +799,7 @@ impl Trajectory {
         let i = self.step_at(t);
         let mut y = BState::zeros();
         self.steps.eval(i, t, &mut y.as_mut_slice()[..Z + self.c.n]);
-        (y, self.steps.stages[i])
+        (y, self.steps.meta[i].stages)
     }
 
     /// The mean pressure p(t), Pa, for 0 ≤ t ≤ t_exit (the end values
@@ -868,13 +886,13 @@ mod tests {
         for powder in ["14/7", "18/1 tr"] {
             let t = Trajectory::solve(&charge(powder)).unwrap();
             let s = &t.steps;
-            let mut times: Vec<f64> = s.t0.iter().chain(&s.end).copied().collect();
-            for &end in &s.end {
-                times.extend([f64::from_bits(end.to_bits() - 1), f64::from_bits(end.to_bits() + 1)]);
+            let mut times: Vec<f64> = s.meta.iter().flat_map(|m| [m.t0, m.end]).collect();
+            for m in &s.meta {
+                times.extend([f64::from_bits(m.end.to_bits() - 1), f64::from_bits(m.end.to_bits() + 1)]);
             }
             times.extend((0..=10_000).map(|k| t.t_exit * (k as f64 / 10_000.0)));
             for &x in times.iter().filter(|&&x| (0.0..=t.t_exit).contains(&x)) {
-                let i = s.end.partition_point(|&e| e < x).min(s.len() - 1);
+                let i = s.meta.partition_point(|m| m.end < x).min(s.len() - 1);
                 assert_eq!(t.step_at(x), i, "{powder}: t = {x:e}");
             }
         }
@@ -892,7 +910,8 @@ mod tests {
         for _ in 0..5 {
             rk.step(&mut f, 1.0).unwrap();
             let dense = *rk.dense(&mut f);
-            let steps = Steps::new(Z + 1, &[Piece { dense, stages: ph.stages }]);
+            let mut steps = Steps::new(Z + 1);
+            steps.push(&dense, ph.stages);
             for k in 0..=64 {
                 let t = dense.t0 + dense.h * (k as f64 / 64.0);
                 let (full, mut packed) = (dense.eval(t), [0.0; Z + 1]);

@@ -498,7 +498,7 @@ impl<const N: usize> Ensemble<N> {
             let ks = Terms::of(&sub.k, row);
             stage_kernel(sub.coef[3 + i].all_mut(), sub.zero.all(), &sub.h[..m8], ks.as_slice(), self.cap);
         }
-        let n_coef = 3 + tab.dense.d.len();
+        let n_coef = tab.dense_coefficients();
         for i in 0..m {
             let mut d = Interpolant::new(&SVector::<f64, N>::zeros());
             for (j, coef) in sub.coef.iter().enumerate().take(n_coef) {

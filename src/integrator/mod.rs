@@ -1009,7 +1009,7 @@ impl LastStep {
                 }
             }
         }
-        dense.n_coef = 3 + tab.dense.d.len();
+        dense.n_coef = tab.dense_coefficients();
         dense.t0 = self.t_old;
         dense.h = h;
         dense.y0.clone_from(y_old);

@@ -51,6 +51,12 @@ pub struct Tableau {
 }
 
 impl Tableau {
+    /// Coefficients a component of its dense output has (the interpolant's
+    /// polynomial pieces: three from the step's ends, one per dense row).
+    pub fn dense_coefficients(&self) -> usize {
+        3 + self.dense.d.len()
+    }
+
     /// Number of stages evaluated per step (the FSAL stage included).
     pub fn stages(&self) -> usize {
         self.c.len()
