@@ -20,15 +20,21 @@ fn err(path: &str, msg: String) -> GunError {
 
 /// `x` finite and above `lo` (or at it, when `inclusive`).
 fn check(path: &str, x: f64, lo: f64, inclusive: bool, what: &str) -> Result<f64, GunError> {
+    check_at(|| path.to_string(), x, lo, inclusive, what)
+}
+
+/// [`check`] with the path made only for an error (a sampled study checks
+/// every case's powders).
+fn check_at(path: impl FnOnce() -> String, x: f64, lo: f64, inclusive: bool, what: &str) -> Result<f64, GunError> {
     if !x.is_finite() {
-        return Err(err(path, format!("must be a finite number, got {x}")));
+        return Err(err(&path(), format!("must be a finite number, got {x}")));
     }
     let ok = if inclusive { x >= lo } else { x > lo };
     if ok {
         Ok(x)
     } else {
         let rel = if inclusive { "≥" } else { ">" };
-        Err(err(path, format!("{what} must be {rel} {lo}, got {x}")))
+        Err(err(&path(), format!("{what} must be {rel} {lo}, got {x}")))
     }
 }
 
@@ -148,24 +154,26 @@ fn powder(i: usize, s: &PowderSpec, t0: f64) -> Result<Powder, GunError> {
         };
     }
     let path = |name: &str| format!("powders.{i}.{name}");
+    let check =
+        |name: &str, x: f64, lo: f64, inclusive: bool, what: &str| check_at(|| path(name), x, lo, inclusive, what);
     let p = Powder {
-        omega: check(&path("omega"), v[0], 0.0, false, "the powder mass ω (kg)")?,
-        f: check(&path("f"), v[1], 0.0, false, "the impetus (J/kg)")?,
-        b: check(&path("b"), v[2], 0.0, true, "the covolume (m³/kg)")?,
-        delta: check(&path("delta"), v[3], 0.0, false, "the powder density δ (kg/m³)")?,
-        k: check(&path("k"), v[4], 1.0, false, "the adiabatic index")?,
-        t_p: check(&path("T_p"), v[5], 0.0, false, "the flame temperature (K)")?,
-        i_e: check(&path("I_e"), v[6], 0.0, false, "the pressure impulse of burning (Pa·s)")?,
-        nu: check(&path("nu"), v[7], 0.0, false, "the burning-law exponent")?,
-        z_e: check(&path("z_e"), v[8], 1.0, true, "the relative thickness at complete burning z_e")?,
-        kappa_1: check(&path("kappa_1"), v[9], 0.0, false, "the form function's κ1")?,
-        lambda_1: check(&path("lambda_1"), v[10], f64::NEG_INFINITY, false, "λ1")?,
-        mu_1: check(&path("mu_1"), v[11], f64::NEG_INFINITY, false, "μ1")?,
-        kappa_2: check(&path("kappa_2"), v[12], f64::NEG_INFINITY, false, "κ2")?,
-        lambda_2: check(&path("lambda_2"), v[13], f64::NEG_INFINITY, false, "λ2")?,
-        mu_2: check(&path("mu_2"), v[14], f64::NEG_INFINITY, false, "μ2")?,
-        k_i: check(&path("k_I"), v[15], f64::NEG_INFINITY, false, "k_I")?,
-        k_f: check(&path("k_f"), v[16], f64::NEG_INFINITY, false, "k_f")?,
+        omega: check("omega", v[0], 0.0, false, "the powder mass ω (kg)")?,
+        f: check("f", v[1], 0.0, false, "the impetus (J/kg)")?,
+        b: check("b", v[2], 0.0, true, "the covolume (m³/kg)")?,
+        delta: check("delta", v[3], 0.0, false, "the powder density δ (kg/m³)")?,
+        k: check("k", v[4], 1.0, false, "the adiabatic index")?,
+        t_p: check("T_p", v[5], 0.0, false, "the flame temperature (K)")?,
+        i_e: check("I_e", v[6], 0.0, false, "the pressure impulse of burning (Pa·s)")?,
+        nu: check("nu", v[7], 0.0, false, "the burning-law exponent")?,
+        z_e: check("z_e", v[8], 1.0, true, "the relative thickness at complete burning z_e")?,
+        kappa_1: check("kappa_1", v[9], 0.0, false, "the form function's κ1")?,
+        lambda_1: check("lambda_1", v[10], f64::NEG_INFINITY, false, "λ1")?,
+        mu_1: check("mu_1", v[11], f64::NEG_INFINITY, false, "μ1")?,
+        kappa_2: check("kappa_2", v[12], f64::NEG_INFINITY, false, "κ2")?,
+        lambda_2: check("lambda_2", v[13], f64::NEG_INFINITY, false, "λ2")?,
+        mu_2: check("mu_2", v[14], f64::NEG_INFINITY, false, "μ2")?,
+        k_i: check("k_I", v[15], f64::NEG_INFINITY, false, "k_I")?,
+        k_f: check("k_f", v[16], f64::NEG_INFINITY, false, "k_f")?,
     };
     let dt = t0 - crate::ballistics::REFERENCE_TEMPERATURE;
     if !(1.0 - p.k_i * dt > 0.0) || !(1.0 + p.k_f * dt > 0.0) {
