@@ -382,3 +382,31 @@ fn a_run_checks_a_sampled_charge_s_rounds_as_it_solves_them_with_the_error_resol
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(String::from_utf8_lossy(&o.stderr).trim(), format!("error: {resolved}"));
 }
+
+#[test]
+fn a_run_that_checks_its_rounds_names_simulation_t_end_where_resolving_does() {
+    // Cold rounds take longer in the bore than the horizon: the error is
+    // the study's `simulation.t_end`, located in its text, as resolving it
+    // gives.
+    let dir = tempfile::tempdir().unwrap();
+    let study = dir.path().join("cold.json");
+    std::fs::write(
+        &study,
+        format!(
+            r#"{{"name": "cold", "gun": {{"pressure": {C14}}},
+               "sample": {{"design": "lhs", "n": 3000, "seed": 4,
+                 "params": {{"pressure.interior_ballistics.charge_temperature": {{"uniform": [233.15, 323.15]}}}}}},
+               "simulation": {{"t_end": 0.0122}}}}"#
+        ),
+    )
+    .unwrap();
+    let resolved = backlash::study::Plan::from_file(&study).unwrap_err().to_string();
+    assert!(
+        resolved.contains("`simulation.t_end` (line 4, column") && resolved.contains("the bore time of case"),
+        "{resolved}"
+    );
+    let o = backlash().args(["run", "--quiet", "-o"]).arg(dir.path().join("out")).arg(&study).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(String::from_utf8_lossy(&o.stderr).trim(), format!("error: {resolved}"));
+    assert!(!dir.path().join("out/cold/cases.parquet").exists());
+}

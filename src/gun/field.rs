@@ -475,3 +475,30 @@ impl Field {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{FieldValue, Values};
+
+    #[test]
+    fn values_keep_each_field_s_values_by_position_numbers_as_numbers() {
+        let num = |x: f64| FieldValue::Num(x);
+        let name = |s: &str| FieldValue::Str(s.into());
+        let mut v =
+            Values::from_columns(3, vec![vec![num(1.0), num(2.0), num(-0.0)], vec![name("a"), num(5.0), name("c")]]);
+        assert_eq!((v.len(), v.is_empty()), (3, false));
+        assert_eq!(v.row(1), vec![num(2.0), num(5.0)]);
+        assert_eq!(v.get(2, 0).key(), num(0.0).key());
+        assert_eq!(v.column(1).collect::<Vec<_>>(), vec![name("a"), num(5.0), name("c")]);
+        // A numeric field given a name, and a field of names made numeric.
+        v.set_column(0, vec![name("x"), num(7.0), num(8.0)]).unwrap();
+        v.set_column(1, vec![num(4.0), num(5.0), num(6.0)]).unwrap();
+        assert_eq!(v.row(0), vec![name("x"), num(4.0)]);
+        assert!(v.set_column(1, vec![num(1.0)]).is_err() && v.set_column(2, vec![num(1.0); 3]).is_err());
+        let mut w = Values::new(2);
+        w.push_numbers(vec![0.5, 1.5]);
+        w.push_values(vec![name("p"), name("q")]);
+        assert_eq!(w.row(1), vec![num(1.5), name("q")]);
+        assert_eq!(Values::single(vec![num(1.0), num(-1.0)]).column(0).count(), 2);
+    }
+}
