@@ -316,14 +316,7 @@ impl Constants {
     /// dψ/dz, `dpsi`), the projectile at travel `s` and velocity `v`.
     #[inline]
     fn gas_of(&self, psi: [f64; MAX_POWDERS], dpsi: [f64; MAX_POWDERS], s: f64, v: f64) -> Gas {
-        let (mut nf, mut energy, mut cap, mut vol) =
-            (self.ig_nf, self.e0 - 0.5 * self.phi_m * v * v, self.ig_c, self.w0 + self.area * s - self.ig_cov);
-        for (i, &q) in psi.iter().enumerate().take(self.n) {
-            nf += q * self.nf[i];
-            energy += q * self.e[i];
-            cap += q * self.c[i];
-            vol -= self.vol[i] - self.dvol[i] * q;
-        }
+        let (nf, energy, cap, vol) = self.sums(|i| psi[i], s, v);
         Gas { p: nf * (energy / cap) / vol, nf, energy, cap, vol, psi, dpsi }
     }
 
@@ -331,16 +324,25 @@ impl Constants {
     /// right-hand side's and a look-up's, kept in registers).
     #[inline(always)]
     fn pressure(&self, stages: &[Stage; MAX_POWDERS], y: &BState) -> f64 {
+        let (nf, energy, cap, vol) = self.sums(|i| form(&self.powders[i], stages[i], y[Z + i]).0, y[S], y[V]);
+        nf * (energy / cap) / vol
+    }
+
+    /// The pressure's numerator terms, energy, heat capacity and free
+    /// volume with powder i's burnt share `psi(i)`, the projectile at
+    /// travel `s` and velocity `v`.
+    #[inline(always)]
+    fn sums(&self, psi: impl Fn(usize) -> f64, s: f64, v: f64) -> (f64, f64, f64, f64) {
         let (mut nf, mut energy, mut cap, mut vol) =
-            (self.ig_nf, self.e0 - 0.5 * self.phi_m * y[V] * y[V], self.ig_c, self.w0 + self.area * y[S] - self.ig_cov);
+            (self.ig_nf, self.e0 - 0.5 * self.phi_m * v * v, self.ig_c, self.w0 + self.area * s - self.ig_cov);
         for i in 0..self.n {
-            let (q, _) = form(&self.powders[i], stages[i], y[Z + i]);
+            let q = psi(i);
             nf += q * self.nf[i];
             energy += q * self.e[i];
             cap += q * self.c[i];
             vol -= self.vol[i] - self.dvol[i] * q;
         }
-        nf * (energy / cap) / vol
+        (nf, energy, cap, vol)
     }
 
     #[inline]
@@ -413,6 +415,12 @@ struct Steps {
     /// Components a step.
     comps: usize,
     packed: Vec<f64>,
+    /// Where to start looking for the step holding a time: `index[b]` is
+    /// the first step whose end lies in bucket b or later, bucket
+    /// `⌊t·scale⌋` (so every step before it ends before any t of bucket b);
+    /// two buckets a step over [0, t_end] ([`Steps::finish`]).
+    index: Vec<u32>,
+    scale: f64,
 }
 
 /// A kept step's time span and stages.
@@ -436,6 +444,8 @@ impl Steps {
             n_coef,
             comps,
             packed: Vec::with_capacity(STEPS_RESERVED * comps * (1 + n_coef)),
+            index: Vec::new(),
+            scale: 0.0,
         }
     }
 
@@ -446,9 +456,33 @@ impl Steps {
         dense.pack(0..self.comps, &mut self.packed);
     }
 
-    fn shrink_to_fit(&mut self) {
+    /// The steps, all kept, to the motion's end `t_end`: trimmed, and
+    /// their index built.
+    fn finish(&mut self, t_end: f64) {
         self.meta.shrink_to_fit();
         self.packed.shrink_to_fit();
+        self.scale = if t_end > 0.0 { (2 * self.len()) as f64 / t_end } else { 0.0 };
+        let buckets = self.bucket(t_end) + 1;
+        self.index = (0..buckets).map(|b| self.meta.partition_point(|m| self.bucket(m.end) < b) as u32).collect();
+    }
+
+    /// The bucket of time `t`, 0 ≤ t ≤ t_end: ⌊t·scale⌋, monotone in t.
+    #[inline]
+    fn bucket(&self, t: f64) -> usize {
+        (t * self.scale) as usize
+    }
+
+    /// The step holding `t`, 0 ≤ t ≤ t_end (a time on a step's end belongs
+    /// to the step that ends there): the first step ending at or after t,
+    /// found from its bucket onwards.
+    #[inline]
+    fn at(&self, t: f64) -> usize {
+        let last = self.len() - 1;
+        let mut i = self.index.get(self.bucket(t)).map_or(0, |&i| i as usize);
+        while i < last && self.meta[i].end < t {
+            i += 1;
+        }
+        i.min(last)
     }
 
     fn len(&self) -> usize {
@@ -473,11 +507,6 @@ pub struct Trajectory {
     pub charge: Charge,
     c: Constants,
     steps: Steps,
-    /// Where to start looking for the step holding a time: `index[b]` is
-    /// the first piece whose end lies in bucket b or later, bucket
-    /// `⌊t·scale⌋` (so every piece before it ends before any t of bucket b).
-    index: Vec<u32>,
-    scale: f64,
     /// The preliminary period's steps, on the clock from ignition.
     preliminary: Vec<Piece>,
     /// The length of the preliminary period (ignition to shot start), s.
@@ -658,7 +687,7 @@ impl Trajectory {
             }
         }
         let stats = Self::add(stats, rk.stats());
-        steps.shrink_to_fit();
+        steps.finish(t);
         let last = steps.meta.last().map_or(phase.stages, |m| m.stages);
         let gas = c.gas(&last, &y);
         let traj = Trajectory {
@@ -677,11 +706,9 @@ impl Trajectory {
             stats,
             steps,
             c,
-            index: Vec::new(),
-            scale: 0.0,
             preliminary,
         };
-        Ok(traj.indexed())
+        Ok(traj)
     }
 
     fn add(a: Stats, b: Stats) -> Stats {
@@ -762,41 +789,12 @@ impl Trajectory {
         }
     }
 
-    /// The trajectory with its step index: two buckets per step over
-    /// [0, t_exit].
-    fn indexed(mut self) -> Trajectory {
-        let n = self.steps.len();
-        self.scale = if self.t_exit > 0.0 { (2 * n) as f64 / self.t_exit } else { 0.0 };
-        let buckets = self.bucket(self.t_exit) + 1;
-        self.index = (0..buckets).map(|b| self.steps.meta.partition_point(|m| self.bucket(m.end) < b) as u32).collect();
-        self
-    }
-
-    /// The bucket of time `t`, 0 ≤ t ≤ t_exit: ⌊t·scale⌋, monotone in t.
-    #[inline]
-    fn bucket(&self, t: f64) -> usize {
-        (t * self.scale) as usize
-    }
-
-    /// The step of the motion holding `t`, 0 ≤ t ≤ t_exit (a time on a
-    /// step's end belongs to the step that ends there): the first step
-    /// ending at or after t, found from its bucket onwards.
-    #[inline]
-    fn step_at(&self, t: f64) -> usize {
-        let last = self.steps.len() - 1;
-        let mut i = self.index.get(self.bucket(t)).map_or(0, |&i| i as usize);
-        while i < last && self.steps.meta[i].end < t {
-            i += 1;
-        }
-        i.min(last)
-    }
-
     /// The state at `t` (the charge's own components only: s, v and its
     /// powders' z, the unused ones left 0).
     #[inline]
     fn state(&self, t: f64) -> (BState, [Stage; MAX_POWDERS]) {
         let t = t.clamp(0.0, self.t_exit);
-        let i = self.step_at(t);
+        let i = self.steps.at(t);
         let mut y = BState::zeros();
         self.steps.eval(i, t, &mut y.as_mut_slice()[..Z + self.c.n]);
         (y, self.steps.meta[i].stages)
@@ -893,7 +891,7 @@ mod tests {
             times.extend((0..=10_000).map(|k| t.t_exit * (k as f64 / 10_000.0)));
             for &x in times.iter().filter(|&&x| (0.0..=t.t_exit).contains(&x)) {
                 let i = s.meta.partition_point(|m| m.end < x).min(s.len() - 1);
-                assert_eq!(t.step_at(x), i, "{powder}: t = {x:e}");
+                assert_eq!(s.at(x), i, "{powder}: t = {x:e}");
             }
         }
     }
