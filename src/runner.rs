@@ -694,6 +694,12 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
     let (counts, sampled) = std::thread::scope(|scope| -> anyhow::Result<(Counts, accuracy::Sampled)> {
         let in_flight = &in_flight;
         let invalid = &invalid;
+        // A cancelled run, or one that met an invalid case, solves and
+        // writes nothing more.
+        let halted = move || {
+            opts.control.as_ref().is_some_and(|c| c.cancelled())
+                || invalid.lock().unwrap_or_else(|e| e.into_inner()).is_some()
+        };
         let work = &work;
         let meta = &meta;
         let workers = &workers;
@@ -715,11 +721,9 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
             // written in order, a chunk that arrives early waiting here.
             let mut in_order = InOrder::default();
             let mut written = 0u64;
-            let cancelled = || opts.control.as_ref().is_some_and(|c| c.cancelled());
-            let halted = || cancelled() || invalid.lock().unwrap_or_else(|e| e.into_inner()).is_some();
             for batch in rx {
-                // A cancelled run, or one that met an invalid case, writes
-                // nothing more (a chunk may have pieces it skipped).
+                // A halted run writes nothing more (a chunk may have pieces
+                // it skipped).
                 if halted() {
                     if let Batch::Solved(..) = batch {
                         in_flight.fetch_sub(1, Ordering::AcqRel);
@@ -832,16 +836,12 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                 c.done.fetch_add(n, Ordering::Relaxed);
             }
         };
-        let cancelled = || {
-            opts.control.as_ref().is_some_and(|c| c.cancelled())
-                || invalid.lock().unwrap_or_else(|e| e.into_inner()).is_some()
-        };
         workers.install(|| {
             rayon::scope_fifo(|scope| {
                 let (send, stopped, progress) = (&send, &stopped, &progress);
                 let mut ahead: Option<Result<Prepared, crate::study::StudyError>> = None;
                 for (pos, (c, stored)) in chunks.iter().zip(&done).enumerate() {
-                    if stopped.load(Ordering::Relaxed) || cancelled() {
+                    if stopped.load(Ordering::Relaxed) || halted() {
                         return;
                     }
                     if *stored {
@@ -857,7 +857,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                     };
                     // (A writer that stopped on an error writes nothing more.)
                     while in_flight.load(Ordering::Acquire) >= MAX_IN_FLIGHT {
-                        if writer.is_finished() || cancelled() {
+                        if writer.is_finished() || halted() {
                             return stopped.store(true, Ordering::Relaxed);
                         }
                         wait_a_little();
@@ -878,7 +878,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                     for j in 0..pieces {
                         let chunk = Arc::clone(&chunk);
                         scope.spawn_fifo(move |_| {
-                            if !cancelled() {
+                            if !halted() {
                                 chunk.prepared.solve_piece(j, plan, plan.series_dt, &chunk.slots, progress);
                             }
                             finish(chunk);
@@ -890,7 +890,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> anyhow::Result<Summary> {
                 }
             });
         });
-        let send_failed = stopped.load(Ordering::Relaxed) && !cancelled();
+        let send_failed = stopped.load(Ordering::Relaxed) && !halted();
         drop(tx);
         let done = writer.join().map_err(|_| anyhow::anyhow!("the writer thread panicked"))?;
         if let Some(e) = invalid.lock().unwrap_or_else(|e| e.into_inner()).take() {
