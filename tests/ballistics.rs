@@ -3,6 +3,7 @@
 //! tight solve, the charge as a study's field, and every bad charge refused
 //! with its field named and nothing written.
 
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use assert_cmd::cargo::CommandCargoExt;
@@ -349,6 +350,29 @@ fn a_study_sweeps_and_samples_the_charge_by_its_dotted_paths() {
     assert!(v0[0] < v0[2], "{v0:?}");
 }
 
+/// A study of `n` rounds of the reference charge with `params` sampled
+/// (an LHS of `seed`) and `extra` keys, written as DIR/NAME.json.
+fn sampled_charge(dir: &Path, name: &str, n: u32, seed: u64, params: &str, extra: &str) -> PathBuf {
+    let study = dir.join(format!("{name}.json"));
+    let text = format!(
+        r#"{{"name": "{name}", "gun": {{"pressure": {C14}}},
+           "sample": {{"design": "lhs", "n": {n}, "seed": {seed}, "params": {{{params}}}}}{extra}}}"#
+    );
+    std::fs::write(&study, text).unwrap();
+    study
+}
+
+/// `backlash run ARGS -o OUT STUDY` exits 2 with exactly `error: ERROR`
+/// and writes no table.
+fn run_refused(study: &Path, out: &Path, args: &[&str], error: &str) {
+    let o = backlash().arg("run").args(args).arg("-o").arg(out).arg(study).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    assert_eq!(err.trim(), format!("error: {error}"), "{args:?}");
+    let name = study.file_stem().unwrap();
+    assert!(!out.join(name).join("cases.parquet").exists() && !out.join(name).join("study.json").exists());
+}
+
 #[test]
 fn a_run_checks_a_sampled_charge_s_rounds_as_it_solves_them_with_the_error_resolving_gives() {
     // 30 000 rounds whose shot-start pressure is sampled: a few lie above
@@ -357,30 +381,15 @@ fn a_run_checks_a_sampled_charge_s_rounds_as_it_solves_them_with_the_error_resol
     // once; it must refuse the study as resolving it does, name the same
     // first invalid case whatever the threads, and write no table.
     let dir = tempfile::tempdir().unwrap();
-    let study = dir.path().join("rounds.json");
-    std::fs::write(
-        &study,
-        format!(
-            r#"{{"name": "rounds", "gun": {{"pressure": {C14}}},
-               "sample": {{"design": "lhs", "n": 30000, "seed": 1,
-                 "params": {{"pressure.interior_ballistics.shot_start_pressure": {{"normal": [5.1e8, 0.75e8]}}}}}}}}"#
-        ),
-    )
-    .unwrap();
+    let params = r#""pressure.interior_ballistics.shot_start_pressure": {"normal": [5.1e8, 0.75e8]}"#;
+    let study = sampled_charge(dir.path(), "rounds", 30000, 1, params, "");
     let resolved = backlash::study::Plan::from_file(&study).unwrap_err().to_string();
     assert!(resolved.contains("case 8997 ") && resolved.contains("never starts"), "{resolved}");
     for jobs in ["1", "2"] {
-        let out = dir.path().join(format!("out{jobs}"));
-        let o = backlash().args(["run", "--quiet", "--jobs", jobs, "-o"]).arg(&out).arg(&study).output().unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "--jobs {jobs}: {err}");
-        assert_eq!(err.trim(), format!("error: {resolved}"), "--jobs {jobs}");
-        assert!(!out.join("rounds/cases.parquet").exists() && !out.join("rounds/study.json").exists());
+        run_refused(&study, &dir.path().join(format!("out{jobs}")), &["--quiet", "--jobs", jobs], &resolved);
     }
     // A dry run checks every case first, as resolving does.
-    let o = backlash().args(["run", "--dry-run", "-o"]).arg(dir.path().join("dry")).arg(&study).output().unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert_eq!(String::from_utf8_lossy(&o.stderr).trim(), format!("error: {resolved}"));
+    run_refused(&study, &dir.path().join("dry"), &["--dry-run"], &resolved);
 }
 
 #[test]
@@ -389,24 +398,12 @@ fn a_run_that_checks_its_rounds_names_simulation_t_end_where_resolving_does() {
     // the study's `simulation.t_end`, located in its text, as resolving it
     // gives.
     let dir = tempfile::tempdir().unwrap();
-    let study = dir.path().join("cold.json");
-    std::fs::write(
-        &study,
-        format!(
-            r#"{{"name": "cold", "gun": {{"pressure": {C14}}},
-               "sample": {{"design": "lhs", "n": 3000, "seed": 4,
-                 "params": {{"pressure.interior_ballistics.charge_temperature": {{"uniform": [233.15, 323.15]}}}}}},
-               "simulation": {{"t_end": 0.0122}}}}"#
-        ),
-    )
-    .unwrap();
+    let params = r#""pressure.interior_ballistics.charge_temperature": {"uniform": [233.15, 323.15]}"#;
+    let study = sampled_charge(dir.path(), "cold", 3000, 4, params, ",\n \"simulation\": {\"t_end\": 0.0122}");
     let resolved = backlash::study::Plan::from_file(&study).unwrap_err().to_string();
     assert!(
-        resolved.contains("`simulation.t_end` (line 4, column") && resolved.contains("the bore time of case"),
+        resolved.contains("`simulation.t_end` (line 3, column") && resolved.contains("the bore time of case"),
         "{resolved}"
     );
-    let o = backlash().args(["run", "--quiet", "-o"]).arg(dir.path().join("out")).arg(&study).output().unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert_eq!(String::from_utf8_lossy(&o.stderr).trim(), format!("error: {resolved}"));
-    assert!(!dir.path().join("out/cold/cases.parquet").exists());
+    run_refused(&study, &dir.path().join("out"), &["--quiet"], &resolved);
 }
