@@ -48,10 +48,16 @@ enum Column {
 
 impl Column {
     fn new(values: Vec<FieldValue>) -> Column {
-        if values.iter().all(|v| matches!(v, FieldValue::Num(_))) {
-            Column::Num(values.iter().map(|v| if let FieldValue::Num(x) = v { *x } else { f64::NAN }).collect())
-        } else {
-            Column::Any(values)
+        let numbers: Option<Vec<f64>> = values
+            .iter()
+            .map(|v| match v {
+                FieldValue::Num(x) => Some(*x),
+                FieldValue::Str(_) => None,
+            })
+            .collect();
+        match numbers {
+            Some(x) => Column::Num(x),
+            None => Column::Any(values),
         }
     }
 }
