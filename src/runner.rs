@@ -367,7 +367,7 @@ impl Prepared {
     /// series, which the group and single-case paths sample).
     fn new(plan: &Plan, chunk: std::ops::Range<u64>, keep: std::ops::Range<u64>, ensembles: bool) -> Prepared {
         let first = chunk.start;
-        let cases: Vec<Case> = chunk.into_par_iter().map(|id| plan.case(id)).collect();
+        let cases = plan.cases(chunk);
         let mut p = Prepared { first, keep, cases, pieces: Vec::new(), ensembles: 0 };
         let cases = &p.cases;
         // A case with gear clearance has gear events of its own: it is

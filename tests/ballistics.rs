@@ -407,3 +407,44 @@ fn a_run_that_checks_its_rounds_names_simulation_t_end_where_resolving_does() {
     );
     run_refused(&study, &dir.path().join("out"), &["--quiet"], &resolved);
 }
+
+#[test]
+fn charges_solved_together_give_every_case_the_gun_it_has_alone() {
+    // 1 500 rounds, each with its own charge (temperature, powder mass,
+    // shot-start pressure, projectile mass), a few of which never start:
+    // the plan builds them in tasks whose charges are solved side by side
+    // in lanes. Each case must be the case built alone, to the bit, and
+    // each invalid one must fail as it does alone.
+    let dir = tempfile::tempdir().unwrap();
+    let params = r#""pressure.interior_ballistics.charge_temperature": {"uniform": [223.15, 343.15]},
+        "pressure.interior_ballistics.powders.0.omega": {"uniform": [4.5, 6.5]},
+        "pressure.interior_ballistics.shot_start_pressure": {"normal": [5.2e8, 1.0e8]},
+        "m": {"uniform": [14, 17]}"#;
+    let study = sampled_charge(dir.path(), "together", 1500, 3, params, "");
+    let plan = backlash::study::Plan::from_file_checking(&study, backlash::study::Cases::None).unwrap();
+    let together = plan.cases(0..plan.n_cases);
+    let (mut ok, mut failed) = (0, 0);
+    for (i, case) in together.iter().enumerate() {
+        let alone = plan.case(i as u64);
+        assert_eq!(case.id, alone.id);
+        match (&case.gun, &alone.gun) {
+            (Ok(a), Ok(b)) => {
+                ok += 1;
+                let (fa, fb) = (a.pressure_figures(), b.pressure_figures());
+                let bits = |f: &backlash::gun::PressureFigures, g: &Gun| {
+                    let mut v =
+                        vec![f.p_max, f.t_p_max, f.p_exit, f.psi_exit, f.t_exit, f.t_ignition, g.t_g, g.omega, g.b];
+                    v.extend((0..=500).map(|k| g.bore_force(g.t_g * (k as f64 / 500.0))));
+                    v.into_iter().map(f64::to_bits).collect::<Vec<_>>()
+                };
+                assert!(bits(&fa, a) == bits(&fb, b), "case {i}: its gun differs from the gun built alone");
+            }
+            (Err(a), Err(b)) => {
+                failed += 1;
+                assert_eq!(a.to_string(), b.to_string(), "case {i}");
+            }
+            (a, b) => panic!("case {i}: {:?} against {:?}", a.as_ref().err(), b.as_ref().err()),
+        }
+    }
+    assert!(ok > 700 && failed > 20, "{ok} valid, {failed} invalid: the sample covers both");
+}

@@ -5,8 +5,9 @@
 //! runs a probe (this test binary again, `kernel_bits_probe`) on this CPU
 //! and under `qemu-x86_64` emulating a baseline CPU (Nehalem: no AVX, no
 //! FMA) and an AVX2+FMA one (Haswell): each probe solves one case alone and
-//! a study in groups with series and a sampled study in ensemble lanes
-//! (every kernel: stage combinations, γ̈,
+//! a study in groups with series, a sampled study in ensemble lanes and
+//! rounds with their own charges, solved in lanes of charges (every kernel:
+//! stage combinations, γ̈, the charge's pressure and burning rates,
 //! error sums, interpolation, extremum screening, the tables' statistics)
 //! and prints a digest of every bit of the results. The digests must be
 //! equal, and each probe must have seen the features its CPU model has (so
@@ -55,6 +56,26 @@ const SAMPLED: &str = r#"{
   "simulation": { "accuracy": false }
 }"#;
 
+/// Rounds of the charge-driven gun, each with its own charge: their
+/// charges solved side by side in lanes (the charge's right-hand side
+/// kernels), then the rounds in ensemble lanes. `GUN` is the committed gun.
+const CHARGES: &str = r#"{
+  "name": "charges",
+  "gun": "GUN",
+  "sample": {
+    "design": "lhs",
+    "n": 24,
+    "seed": 7,
+    "params": {
+      "pressure.interior_ballistics.charge_temperature": { "uniform": [233.15, 333.15] },
+      "pressure.interior_ballistics.powders.0.omega": { "uniform": [5.0, 6.0] },
+      "pressure.interior_ballistics.shot_start_pressure": { "uniform": [2e7, 4e7] },
+      "m": { "uniform": [15, 16.5] }
+    }
+  },
+  "simulation": { "accuracy": false }
+}"#;
+
 fn digest_file(h: &mut std::collections::hash_map::DefaultHasher, path: &Path) {
     std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).hash(h);
 }
@@ -93,6 +114,13 @@ fn kernel_bits_probe() {
     let plan = backlash::study::Plan::from_file(&sampled).unwrap();
     backlash::runner::run(&plan, &backlash::runner::RunOptions::new(out.clone(), 1, false)).unwrap();
     digest_file(&mut h, &out.join("sampled/cases.parquet"));
+    // Rounds with their own charges (the charges' lanes and kernels).
+    let gun = Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/guns/charge_14_7.json");
+    let charges = dir.path().join("charges.json");
+    std::fs::write(&charges, CHARGES.replace("GUN", &gun.display().to_string())).unwrap();
+    let plan = backlash::study::Plan::from_file(&charges).unwrap();
+    backlash::runner::run(&plan, &backlash::runner::RunOptions::new(out.clone(), 1, false)).unwrap();
+    digest_file(&mut h, &out.join("charges/cases.parquet"));
     println!("\nPROBE {features} bits={:016x}", h.finish());
 }
 

@@ -15,6 +15,7 @@ use thiserror::Error;
 
 use crate::integrator::{roots, Dense, IntegratorError, Rk, Settings, Stats, DOP853};
 
+pub mod ensemble;
 pub mod powders;
 
 /// Most powders in one charge.
@@ -218,19 +219,33 @@ struct Phase {
 #[inline]
 fn form(p: &Powder, stage: Stage, z: f64) -> (f64, f64) {
     let (psi, dpsi) = match stage {
-        Stage::First => (
-            p.kappa_1 * z * (1.0 + p.lambda_1 * z + p.mu_1 * z * z),
-            p.kappa_1 * (1.0 + 2.0 * p.lambda_1 * z + 3.0 * p.mu_1 * z * z),
-        ),
-        Stage::Second => {
-            let x = z - 1.0;
-            (
-                p.kappa_1 * (1.0 + p.lambda_1 + p.mu_1) + p.kappa_2 * x * (1.0 + p.lambda_2 * x + p.mu_2 * x * x),
-                p.kappa_2 * (1.0 + 2.0 * p.lambda_2 * x + 3.0 * p.mu_2 * x * x),
-            )
-        }
+        Stage::First => first_piece(p.kappa_1, p.lambda_1, p.mu_1, z),
+        Stage::Second => second_piece([p.kappa_1, p.lambda_1, p.mu_1], [p.kappa_2, p.lambda_2, p.mu_2], z),
         Stage::Burnt => (1.0, 0.0),
     };
+    clip(psi, dpsi)
+}
+
+/// The form function's first piece (z < 1) and its slope: the one
+/// expression the one-charge solve and the lanes' kernel evaluate.
+#[inline(always)]
+fn first_piece(kappa_1: f64, lambda_1: f64, mu_1: f64, z: f64) -> (f64, f64) {
+    (kappa_1 * z * (1.0 + lambda_1 * z + mu_1 * z * z), kappa_1 * (1.0 + 2.0 * lambda_1 * z + 3.0 * mu_1 * z * z))
+}
+
+/// The second piece (1 ≤ z < z_e), continuing the first at z = 1.
+#[inline(always)]
+fn second_piece([kappa_1, lambda_1, mu_1]: [f64; 3], [kappa_2, lambda_2, mu_2]: [f64; 3], z: f64) -> (f64, f64) {
+    let x = z - 1.0;
+    (
+        kappa_1 * (1.0 + lambda_1 + mu_1) + kappa_2 * x * (1.0 + lambda_2 * x + mu_2 * x * x),
+        kappa_2 * (1.0 + 2.0 * lambda_2 * x + 3.0 * mu_2 * x * x),
+    )
+}
+
+/// ψ clipped to [0, 1] (its slope 0 where clipped).
+#[inline(always)]
+fn clip(psi: f64, dpsi: f64) -> (f64, f64) {
     if psi >= 1.0 {
         (1.0, 0.0)
     } else if psi <= 0.0 {
@@ -238,6 +253,13 @@ fn form(p: &Powder, stage: Stage, z: f64) -> (f64, f64) {
     } else {
         (psi, dpsi)
     }
+}
+
+/// The mean pressure N·(E/C)/V of the gas's numerator terms N, energy E,
+/// heat capacity C and free volume V (Résal's equation).
+#[inline(always)]
+fn pressure_of([nf, energy, cap, vol]: [f64; 4]) -> f64 {
+    nf * (energy / cap) / vol
 }
 
 /// The mean pressure and what its rate needs, at one state.
@@ -317,7 +339,7 @@ impl Constants {
     #[inline]
     fn gas_of(&self, psi: [f64; MAX_POWDERS], dpsi: [f64; MAX_POWDERS], s: f64, v: f64) -> Gas {
         let (nf, energy, cap, vol) = self.sums(|i| psi[i], s, v);
-        Gas { p: nf * (energy / cap) / vol, nf, energy, cap, vol, psi, dpsi }
+        Gas { p: pressure_of([nf, energy, cap, vol]), nf, energy, cap, vol, psi, dpsi }
     }
 
     /// [`Constants::gas`]'s pressure alone, by the same arithmetic (the
@@ -325,7 +347,7 @@ impl Constants {
     #[inline(always)]
     fn pressure(&self, stages: &[Stage; MAX_POWDERS], y: &BState) -> f64 {
         let (nf, energy, cap, vol) = self.sums(|i| form(&self.powders[i], stages[i], y[Z + i]).0, y[S], y[V]);
-        nf * (energy / cap) / vol
+        pressure_of([nf, energy, cap, vol])
     }
 
     /// The pressure's numerator terms, energy, heat capacity and free
@@ -459,11 +481,24 @@ impl Steps {
     /// The steps, all kept, to the motion's end `t_end`: trimmed, and
     /// their index built.
     fn finish(&mut self, t_end: f64) {
-        self.meta.shrink_to_fit();
-        self.packed.shrink_to_fit();
+        // Exact copies, the reserved room freed whole (shrunk in place, it
+        // would leave a hole the next trajectory's room does not fit in:
+        // charges solved side by side hold many such rooms at once).
+        self.meta = self.meta.clone();
+        self.packed = self.packed.clone();
         self.scale = if t_end > 0.0 { (2 * self.len()) as f64 / t_end } else { 0.0 };
         let buckets = self.bucket(t_end) + 1;
-        self.index = (0..buckets).map(|b| self.meta.partition_point(|m| self.bucket(m.end) < b) as u32).collect();
+        // index[b] = the first step whose end's bucket is b or later (the
+        // ends' buckets rise with the steps: one walk).
+        let mut index = Vec::with_capacity(buckets);
+        let mut i = 0;
+        for b in 0..buckets {
+            while i < self.len() && self.bucket(self.meta[i].end) < b {
+                i += 1;
+            }
+            index.push(i as u32);
+        }
+        self.index = index;
     }
 
     /// The bucket of time `t`, 0 ≤ t ≤ t_end: ⌊t·scale⌋, monotone in t.
@@ -543,6 +578,236 @@ enum Event {
     Exit,
 }
 
+/// What a charge's solve does after a step ([`Solve::advance`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Next {
+    /// The next step, in the same phase.
+    Step,
+    /// A powder changed its stage: the stepper restarts, keeping its step.
+    Restart,
+    /// The shot started: a fresh stepper on the clock from the shot start.
+    Fresh,
+    /// The projectile is at the muzzle.
+    Exit,
+}
+
+/// A charge's solve under way, everything but its stepper: the phase, the
+/// steps kept, the kinks, the pressure's maximum so far. The one-charge
+/// solve ([`Trajectory::solve_at`]) and the lanes ([`ensemble`]) drive it
+/// call for call, so a charge solved in a lane has its bits alone.
+#[derive(Debug, Clone)]
+struct Solve {
+    phase: Phase,
+    keep_preliminary: bool,
+    steps: Steps,
+    preliminary: Vec<Piece>,
+    kinks: Vec<f64>,
+    best: (f64, f64),
+    /// Steps of the preliminary period's stepper (once the shot starts).
+    stats: Stats,
+    t_ignition: f64,
+}
+
+impl Solve {
+    /// The integrator's settings at relative tolerance `rtol` (the absolute
+    /// one scales with it).
+    fn settings(rtol: f64) -> Settings {
+        Settings { rtol, atol: ATOL * rtol / RTOL, max_steps: 1_000_000, ..Settings::default() }
+    }
+
+    /// At ignition (t = 0, nothing burnt), moving already when the igniter
+    /// alone starts the shot.
+    fn new(c: &Constants, keep_preliminary: bool) -> Solve {
+        let mut stages = [Stage::Burnt; MAX_POWDERS];
+        for s in stages.iter_mut().take(c.n) {
+            *s = Stage::First;
+        }
+        let mut phase = Phase { moving: false, stages };
+        let mut t_ignition = f64::NAN;
+        if c.pressure(&phase.stages, &BState::zeros()) >= c.p0 {
+            phase.moving = true;
+            t_ignition = 0.0;
+        }
+        Solve {
+            phase,
+            keep_preliminary,
+            steps: Steps::new(Z + c.n),
+            preliminary: Vec::new(),
+            kinks: Vec::new(),
+            best: (c.p0, 0.0),
+            stats: Stats::default(),
+            t_ignition,
+        }
+    }
+
+    fn no_exit(c: &Constants, why: String, t: f64, y: &BState) -> BallisticsError {
+        BallisticsError::NoExit { why, s: y[S], travel: c.travel, t }
+    }
+
+    /// The integrator's failure at `(t, y)` in the present phase.
+    fn integ(&self, c: &Constants, e: IntegratorError, t: f64, y: &BState) -> BallisticsError {
+        if self.phase.moving {
+            Self::no_exit(c, format!("the solve stopped ({e})"), t, y)
+        } else {
+            BallisticsError::NoExit {
+                why: format!("the preliminary period's solve stopped ({e})"),
+                s: 0.0,
+                travel: c.travel,
+                t,
+            }
+        }
+    }
+
+    /// Whether finding the event that ends the step from `ya` to `yb` reads
+    /// the step's dense output ([`Solve::hit`]): an event's function > 0 at
+    /// its start and ≤ 0 at its end.
+    fn needs_dense(&self, c: &Constants, ya: &BState, yb: &BState) -> bool {
+        let ph = self.phase;
+        Trajectory::events(c, ph)
+            .into_iter()
+            .flatten()
+            .any(|ev| Trajectory::event_value(c, ph, ev, yb) <= 0.0 && Trajectory::event_value(c, ph, ev, ya) > 0.0)
+    }
+
+    /// The earliest event whose function (positive inside the phase,
+    /// monotone in it) is ≤ 0 at the step's end, and when: located by
+    /// Brent's method on the step's dense output `dense()`.
+    fn hit(
+        &self,
+        c: &Constants,
+        (ta, ya): (f64, &BState),
+        (tb, yb): (f64, &BState),
+        dense: &mut dyn FnMut() -> Dense<N>,
+    ) -> Option<(Event, f64)> {
+        let ph = self.phase;
+        let mut hit: Option<(Event, f64)> = None;
+        for ev in Trajectory::events(c, ph).into_iter().flatten() {
+            let g_b = Trajectory::event_value(c, ph, ev, yb);
+            if g_b > 0.0 {
+                continue;
+            }
+            let g_a = Trajectory::event_value(c, ph, ev, ya);
+            let te = if g_a <= 0.0 {
+                ta
+            } else {
+                let dense = dense();
+                roots::brent(
+                    |t| if t == tb { g_b } else { Trajectory::event_value(c, ph, ev, &dense.eval(t)) },
+                    ta,
+                    g_a,
+                    tb,
+                    g_b,
+                    ROOT_TOL,
+                )
+            };
+            if hit.is_none_or(|(_, t)| te < t) {
+                hit = Some((ev, te));
+            }
+        }
+        hit
+    }
+
+    /// Where the step from `ta` to `tb` is re-taken to end, at its event.
+    fn redo(hit: Option<(Event, f64)>, ta: f64, tb: f64) -> Option<f64> {
+        hit.map(|(_, te)| te).filter(|&te| te < tb && te > ta)
+    }
+
+    /// Keeps the step from `(ta, ya)` to `(tb, yb)`, tb > ta, with its
+    /// dense output: the motion's (and its pressure maximum), or the
+    /// preliminary period's when it is kept.
+    fn record(&mut self, c: &Constants, dense: &Dense<N>, a: (f64, &BState), b: (f64, &BState)) {
+        let ph = self.phase;
+        if ph.moving {
+            Trajectory::scan_maximum(c, ph, dense, a, b, &mut self.best);
+            self.steps.push(dense, ph.stages);
+        } else if self.keep_preliminary {
+            self.preliminary.push(Piece { dense: *dense, stages: ph.stages });
+        }
+    }
+
+    /// After a step to `(t, y)` that ended at `hit`: the pressure checked,
+    /// the phase changed at the event (a powder's next stage, the shot
+    /// start, with the clock set to 0 and the stepper's `stepper` steps
+    /// counted, or the exit), and what the stepper does next.
+    fn advance(
+        &mut self,
+        c: &Constants,
+        hit: Option<(Event, f64)>,
+        t: &mut f64,
+        y: &mut BState,
+        stepper: Stats,
+    ) -> Result<Next, BallisticsError> {
+        let p_now = c.pressure(&self.phase.stages, y);
+        if self.phase.moving && !(p_now > 0.0 && p_now.is_finite()) {
+            return Err(Self::no_exit(c, format!("the mean pressure fell to {p_now:e} Pa"), *t, y));
+        }
+        let mut next = Next::Step;
+        match hit {
+            None => {}
+            Some((Event::Kink(i), _)) => {
+                let pw = &c.powders[i];
+                let (stage, z) = match self.phase.stages[i] {
+                    Stage::First if pw.z_e > 1.0 => (Stage::Second, 1.0),
+                    Stage::First => (Stage::Burnt, 1.0),
+                    _ => (Stage::Burnt, pw.z_e),
+                };
+                self.phase.stages[i] = stage;
+                y[Z + i] = z;
+                if self.phase.moving {
+                    self.kinks.push(*t);
+                }
+                next = Next::Restart;
+            }
+            Some((Event::ShotStart, _)) => {
+                // The clock starts again at the shot start.
+                self.t_ignition = *t;
+                self.phase.moving = true;
+                self.stats = Trajectory::add(self.stats, stepper);
+                *t = 0.0;
+                next = Next::Fresh;
+            }
+            Some((Event::Exit, _)) => {
+                y[S] = c.travel;
+                return Ok(Next::Exit);
+            }
+        }
+        if !self.phase.moving && self.phase.stages.iter().all(|s| *s == Stage::Burnt) {
+            return Err(BallisticsError::NeverStarts { p_burnout: c.gas(&self.phase.stages, y).p, p0: c.p0 });
+        }
+        if *t >= T_MAX {
+            return Err(Self::no_exit(c, format!("no exit within {T_MAX} s"), *t, y));
+        }
+        Ok(next)
+    }
+
+    /// The trajectory of `charge` (constants `c`) at its exit `(t, y)`, the
+    /// motion's stepper having taken `stepper`.
+    fn finish(mut self, charge: &Charge, c: Constants, t: f64, y: &BState, stepper: Stats) -> Trajectory {
+        let stats = Trajectory::add(self.stats, stepper);
+        self.steps.finish(t);
+        let last = self.steps.meta.last().map_or(self.phase.stages, |m| m.stages);
+        let gas = c.gas(&last, y);
+        Trajectory {
+            charge: charge.clone(),
+            omega_ig: c.omega_ig,
+            omega: c.omega,
+            phi: c.phi_m / charge.m,
+            t_ignition: self.t_ignition,
+            t_exit: t,
+            v_exit: y[V],
+            p_exit: gas.p,
+            psi_exit: c.psi_share(&gas),
+            p_max: self.best.0,
+            t_p_max: self.best.1,
+            kinks: self.kinks,
+            stats,
+            steps: self.steps,
+            c,
+            preliminary: self.preliminary,
+        }
+    }
+}
+
 impl Trajectory {
     /// Solves `charge` from ignition to the projectile's exit (at [`RTOL`]).
     pub fn solve(charge: &Charge) -> Result<Trajectory, BallisticsError> {
@@ -556,159 +821,40 @@ impl Trajectory {
     /// study holds a chunk's trajectories at once).
     pub fn solve_at(charge: &Charge, rtol: f64, keep_preliminary: bool) -> Result<Trajectory, BallisticsError> {
         let c = Constants::new(charge);
-        let mut stages = [Stage::Burnt; MAX_POWDERS];
-        for s in stages.iter_mut().take(c.n) {
-            *s = Stage::First;
-        }
-        let mut phase = Phase { moving: false, stages };
-        let settings = Settings { rtol, atol: ATOL * rtol / RTOL, max_steps: 1_000_000, ..Settings::default() };
-        let mut rk: Rk<N> = Rk::new(&DOP853, settings);
-        let mut t = 0.0;
-        let mut y = BState::zeros();
-        let mut t_ignition = f64::NAN;
-        if c.pressure(&phase.stages, &y) >= c.p0 {
-            // The igniter alone starts the shot.
-            phase.moving = true;
-            t_ignition = 0.0;
-        }
-        let no_exit = |why: String, t: f64, y: &BState| BallisticsError::NoExit { why, s: y[S], travel: c.travel, t };
-        let integ = |e: IntegratorError, t: f64, y: &BState, moving: bool| {
-            if moving {
-                no_exit(format!("the solve stopped ({e})"), t, y)
-            } else {
-                BallisticsError::NoExit {
-                    why: format!("the preliminary period's solve stopped ({e})"),
-                    s: 0.0,
-                    travel: c.travel,
-                    t,
-                }
-            }
-        };
-        let mut steps = Steps::new(Z + c.n);
-        let mut preliminary = Vec::new();
-        let mut kinks = Vec::new();
-        let mut best = (c.p0, 0.0);
-        let mut stats = Stats::default();
-        rk.restart(&mut |_t: f64, y: &BState| c.rhs(phase, y), t, y, T_MAX)
-            .map_err(|e| integ(e, t, &y, phase.moving))?;
+        let mut s = Solve::new(&c, keep_preliminary);
+        let mut rk: Rk<N> = Rk::new(&DOP853, Solve::settings(rtol));
+        let (mut t, mut y) = (0.0, BState::zeros());
+        rk.restart(&mut |_t: f64, y: &BState| c.rhs(s.phase, y), t, y, T_MAX).map_err(|e| s.integ(&c, e, t, &y))?;
         loop {
-            let ph = phase;
+            let ph = s.phase;
             let mut f = |_t: f64, y: &BState| c.rhs(ph, y);
-            rk.step(&mut f, T_MAX).map_err(|e| integ(e, rk.t(), rk.y(), ph.moving))?;
+            rk.step(&mut f, T_MAX).map_err(|e| s.integ(&c, e, rk.t(), rk.y()))?;
             let (ta, ya) = (rk.t_old(), *rk.y_old());
             let (mut tb, mut yb) = (rk.t(), *rk.y());
-            // The earliest event whose function (positive inside the phase,
-            // monotone in it) is ≤ 0 at the step's end.
-            let mut hit: Option<(Event, f64)> = None;
-            let events = Self::events(&c, ph);
-            for ev in events.iter().flatten() {
-                let g_b = Self::event_value(&c, ph, *ev, &yb);
-                if g_b > 0.0 {
-                    continue;
-                }
-                let g_a = Self::event_value(&c, ph, *ev, &ya);
-                let te = if g_a <= 0.0 {
-                    ta
-                } else {
-                    let dense = *rk.dense(&mut f);
-                    roots::brent(
-                        |t| if t == tb { g_b } else { Self::event_value(&c, ph, *ev, &dense.eval(t)) },
-                        ta,
-                        g_a,
-                        tb,
-                        g_b,
-                        ROOT_TOL,
-                    )
-                };
-                if hit.is_none_or(|(_, t)| te < t) {
-                    hit = Some((*ev, te));
-                }
-            }
-            if let Some((_, te)) = hit {
-                if te < tb && te > ta {
-                    rk.redo_to(&mut f, te).map_err(|e| integ(e, ta, &ya, ph.moving))?;
-                    tb = te;
-                    yb = *rk.y();
-                }
+            let hit = s.hit(&c, (ta, &ya), (tb, &yb), &mut || *rk.dense(&mut f));
+            if let Some(te) = Solve::redo(hit, ta, tb) {
+                rk.redo_to(&mut f, te).map_err(|e| s.integ(&c, e, ta, &ya))?;
+                tb = te;
+                yb = *rk.y();
             }
             if tb > ta {
                 let dense = *rk.dense(&mut f);
-                if ph.moving {
-                    Self::scan_maximum(&c, ph, &dense, (ta, &ya), (tb, &yb), &mut best);
-                    steps.push(&dense, ph.stages);
-                } else if keep_preliminary {
-                    preliminary.push(Piece { dense, stages: ph.stages });
+                s.record(&c, &dense, (ta, &ya), (tb, &yb));
+            }
+            (t, y) = (tb, yb);
+            match s.advance(&c, hit, &mut t, &mut y, rk.stats())? {
+                Next::Step => {}
+                Next::Restart => rk
+                    .restart(&mut |_t: f64, y: &BState| c.rhs(s.phase, y), t, y, T_MAX)
+                    .map_err(|e| s.integ(&c, e, t, &y))?,
+                Next::Fresh => {
+                    rk = Rk::new(&DOP853, Solve::settings(rtol));
+                    rk.restart(&mut |_t: f64, y: &BState| c.rhs(s.phase, y), t, y, T_MAX)
+                        .map_err(|e| s.integ(&c, e, t, &y))?;
                 }
-            }
-            t = tb;
-            y = yb;
-            let p_now = c.pressure(&ph.stages, &y);
-            if ph.moving && !(p_now > 0.0 && p_now.is_finite()) {
-                return Err(no_exit(format!("the mean pressure fell to {p_now:e} Pa"), t, &y));
-            }
-            match hit {
-                None => {}
-                Some((Event::Kink(i), _)) => {
-                    let pw = &c.powders[i];
-                    let (stage, z) = match phase.stages[i] {
-                        Stage::First if pw.z_e > 1.0 => (Stage::Second, 1.0),
-                        Stage::First => (Stage::Burnt, 1.0),
-                        _ => (Stage::Burnt, pw.z_e),
-                    };
-                    phase.stages[i] = stage;
-                    y[Z + i] = z;
-                    if phase.moving {
-                        kinks.push(t);
-                    }
-                }
-                Some((Event::ShotStart, _)) => {
-                    // The clock starts again at the shot start.
-                    t_ignition = t;
-                    phase.moving = true;
-                    stats = Self::add(stats, rk.stats());
-                    rk = Rk::new(&DOP853, settings);
-                    t = 0.0;
-                }
-                Some((Event::Exit, _)) => {
-                    y[S] = c.travel;
-                    break;
-                }
-            }
-            if !phase.moving && phase.stages.iter().all(|s| *s == Stage::Burnt) {
-                return Err(BallisticsError::NeverStarts { p_burnout: c.gas(&phase.stages, &y).p, p0: c.p0 });
-            }
-            if t >= T_MAX {
-                return Err(no_exit(format!("no exit within {T_MAX} s"), t, &y));
-            }
-            if hit.is_some() {
-                let ph = phase;
-                rk.restart(&mut |_t: f64, y: &BState| c.rhs(ph, y), t, y, T_MAX)
-                    .map_err(|e| integ(e, t, &y, ph.moving))?;
+                Next::Exit => return Ok(s.finish(charge, c, t, &y, rk.stats())),
             }
         }
-        let stats = Self::add(stats, rk.stats());
-        steps.finish(t);
-        let last = steps.meta.last().map_or(phase.stages, |m| m.stages);
-        let gas = c.gas(&last, &y);
-        let traj = Trajectory {
-            charge: charge.clone(),
-            omega_ig: c.omega_ig,
-            omega: c.omega,
-            phi: c.phi_m / charge.m,
-            t_ignition,
-            t_exit: t,
-            v_exit: y[V],
-            p_exit: gas.p,
-            psi_exit: c.psi_share(&gas),
-            p_max: best.0,
-            t_p_max: best.1,
-            kinks,
-            stats,
-            steps,
-            c,
-            preliminary,
-        };
-        Ok(traj)
     }
 
     fn add(a: Stats, b: Stats) -> Stats {

@@ -210,12 +210,60 @@ const CACHE_SIZE: usize = 256;
 
 type Cache = Mutex<HashMap<Vec<u64>, Result<Arc<Trajectory>, BallisticsError>>>;
 
-/// The solved `charge`, from the cache or solved now (the same bits either
+/// Trajectories solved together for the cases this thread is building
+/// ([`with_solved`]), by charge.
+type Solved = HashMap<Vec<u64>, Result<Arc<Trajectory>, BallisticsError>>;
+
+thread_local! {
+    static SOLVED: std::cell::RefCell<Option<Solved>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Lanes of the ensemble that solves the charges of [`with_solved`].
+const LANES: usize = 128;
+
+/// Runs `build` (which builds guns on this thread) with the trajectories
+/// of `charges` solved first, side by side in lanes
+/// ([`solve_many`](crate::ballistics::ensemble::solve_many)): a gun whose
+/// charge is one of them takes its trajectory from there. Each has its
+/// bits solved alone, so a gun is the same either way.
+pub fn with_solved<R>(charges: Vec<Charge>, build: impl FnOnce() -> R) -> R {
+    let mut unique: HashMap<Vec<u64>, usize> = HashMap::with_capacity(charges.len());
+    let mut distinct = Vec::with_capacity(charges.len());
+    for ch in charges {
+        let next = unique.len();
+        if let std::collections::hash_map::Entry::Vacant(v) = unique.entry(ch.key()) {
+            v.insert(next);
+            distinct.push(ch);
+        }
+    }
+    let mut solved: Vec<_> = crate::ballistics::ensemble::solve_many(&distinct, LANES).into_iter().map(Some).collect();
+    let map: Solved = unique
+        .into_iter()
+        .map(|(key, i)| (key, solved[i].take().expect("one trajectory a charge").map(Arc::new)))
+        .collect();
+    let before = SOLVED.with(|s| s.replace(Some(map)));
+    // Put back what was there however `build` ends.
+    struct Restore(Option<Solved>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            let before = self.0.take();
+            SOLVED.with(|s| *s.borrow_mut() = before);
+        }
+    }
+    let _restore = Restore(before);
+    build()
+}
+
+/// The solved `charge`: solved with others for the guns being built
+/// ([`with_solved`]), from the cache, or solved now (the same bits every
 /// way: the solve is deterministic).
 pub fn trajectory(charge: &Charge) -> Result<Arc<Trajectory>, BallisticsError> {
     static CACHE: OnceLock<Cache> = OnceLock::new();
-    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
     let key = charge.key();
+    if let Some(r) = SOLVED.with(|s| s.borrow().as_ref().and_then(|m| m.get(&key).cloned())) {
+        return r;
+    }
+    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
     if let Some(r) = cache.lock().unwrap_or_else(|e| e.into_inner()).get(&key) {
         return r.clone();
     }

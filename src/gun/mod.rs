@@ -267,6 +267,17 @@ impl Gun {
     }
 
     /// Checks the physics of a deserialized gun and resolves its options.
+    /// The charge a gun built from `s` solves, when its pressure comes
+    /// from one and the charge and the fields it reads (m, A, φ1) check
+    /// (otherwise building the gun reports what is wrong).
+    pub fn charge_of(s: &GunSpec) -> Option<crate::ballistics::Charge> {
+        let PressureSpec::InteriorBallistics(ib) = &s.pressure else { return None };
+        let m = positive("m", s.m, "").ok()?;
+        let area = positive("A", s.A, "").ok()?;
+        let phi1 = positive("phi1", s.phi1, "").ok()?;
+        charge::charge(&ib.interior_ballistics, m, area, phi1).ok()
+    }
+
     pub fn from_spec(s: &GunSpec) -> Result<Gun, GunError> {
         let damping = match (s.zeta, s.c) {
             (Some(_), Some(_)) => {

@@ -38,7 +38,7 @@ pub struct Rows<const N: usize> {
 }
 
 impl<const N: usize> Rows<N> {
-    fn new(cap: usize) -> Rows<N> {
+    pub fn new(cap: usize) -> Rows<N> {
         let mut data = super::LineVec::with_capacity(N * cap);
         data.resize(N * cap, 0.0);
         Rows { cap, data }

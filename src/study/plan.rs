@@ -15,7 +15,7 @@ use super::locate::{locate, KeyPath};
 use super::spec::StudySpec;
 use crate::decimal;
 use crate::gun::field::{Field, FieldValue, Values};
-use crate::gun::{spec as gunspec, Gun, GunError, GunSpec};
+use crate::gun::{charge, spec as gunspec, Gun, GunError, GunSpec};
 use crate::solve::Simulation;
 
 /// Most cases one study may expand to.
@@ -177,6 +177,10 @@ pub struct Accuracy {
 
 /// Default bound of the accuracy check.
 pub const ACCURACY_BOUND: f64 = 1e-6;
+
+/// Cases whose charges are solved together ([`Plan::cases`]): enough for
+/// the lanes to refill, few enough that a chunk has a task per worker.
+pub const CHARGE_TASK: usize = 256;
 
 /// The sampled cases of a study of `n` cases: max(16, 0.1 %), at most
 /// 1000 and at most all of them, drawn without replacement from 0..n by a
@@ -866,6 +870,45 @@ impl Plan {
             });
         }
         Case { id, values, gun: self.validated(&g, set_error) }
+    }
+
+    /// The cases `ids`, in order, built in parallel. When they may each
+    /// have a charge of their own ([`Plan::charges_vary`]), the charges of
+    /// every [`CHARGE_TASK`] cases are solved side by side first
+    /// ([`charge::with_solved`]), where the cases built one by one would
+    /// solve them one at a time: the same cases, bit for bit.
+    pub fn cases(&self, ids: std::ops::Range<u64>) -> Vec<Case> {
+        if !self.charges_vary() {
+            return ids.into_par_iter().map(|id| self.case(id)).collect();
+        }
+        let starts: Vec<u64> = ids.clone().step_by(CHARGE_TASK).collect();
+        let tasks: Vec<Vec<Case>> = starts
+            .into_par_iter()
+            .map(|a| {
+                let task = a..(a + CHARGE_TASK as u64).min(ids.end);
+                let charges = task
+                    .clone()
+                    .filter_map(|id| match self.spec_at(&self.indices(id)) {
+                        (g, None) => Gun::charge_of(&g),
+                        (_, Some(_)) => None,
+                    })
+                    .collect();
+                charge::with_solved(charges, || task.map(|id| self.case(id)).collect())
+            })
+            .collect();
+        tasks.into_iter().flatten().collect()
+    }
+
+    /// Whether the cases' guns may differ in their charge: the study's gun
+    /// has one, and an axis sets a field the trajectory reads (the charge's
+    /// own, or the projectile mass m, the bore area A, φ1).
+    fn charges_vary(&self) -> bool {
+        matches!(self.base.pressure, gunspec::PressureSpec::InteriorBallistics(_))
+            && self
+                .axes
+                .iter()
+                .flat_map(|a| &a.fields)
+                .any(|f| matches!(f.path.as_str(), "m" | "A" | "phi1") || f.path.starts_with("pressure."))
     }
 
     /// A column's value at axis positions `idx` for the sources other than

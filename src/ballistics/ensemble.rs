@@ -1,0 +1,692 @@
+//! Many charges solved side by side, each in a lane of an [`Ensemble`] with
+//! its own time, step size, phase and events: the one-charge solve's loop
+//! ([`Trajectory::solve_at`]) for every lane, its steps taken together.
+//!
+//! A charge's solve is a chain of dependent divisions (three in every
+//! right-hand side), so one charge alone leaves the processor waiting on
+//! them; many charges in lanes keep it busy. Each lane runs the one-charge
+//! loop call for call ([`Solve`]): the same steps, events located on its own
+//! dense output, steps re-taken to end at them, the same restarts. A lane
+//! that finishes takes the next charge at once (refill). A charge's
+//! trajectory, or its error, is its own alone, to the bit, whichever lane
+//! and neighbours it had.
+
+use crate::integrator::ensemble::{Attempt, Ensemble, EnsembleSystem, Rows};
+use crate::integrator::{Dense, LineVec, DOP853};
+
+use super::{
+    clip, first_piece, pressure_of, second_piece, BState, BallisticsError, Charge, Constants, Event, Next, Phase,
+    Solve, Stage, Trajectory, MAX_POWDERS, N, RTOL, T_MAX,
+};
+
+/// A lane's charge: its index among those given, constants and solve.
+struct Lane {
+    id: usize,
+    c: Constants,
+    solve: Solve,
+}
+
+/// A powder's constants in every lane (rows over the lanes): [`Constants`]'
+/// ω·f/T_p, f·ω/(k − 1), f·ω/(T_p·(k − 1)), ω/δ, ω·(1/δ − b), 1/I, then the
+/// form function's κ1, λ1, μ1, κ2, λ2, μ2.
+const POWDER_ROWS: usize = 12;
+/// The row of 1/I.
+const INV_I: usize = 5;
+
+/// The lanes' constants and phases as rows over the lanes: what the
+/// vectorised right-hand side reads ([`charge_kernel`]).
+struct Consts {
+    ig_nf: LineVec,
+    e0: LineVec,
+    ig_c: LineVec,
+    w0: LineVec,
+    area: LineVec,
+    ig_cov: LineVec,
+    phi_m: LineVec,
+    powder: [[LineVec; POWDER_ROWS]; MAX_POWDERS],
+    moving: Vec<bool>,
+    /// Per powder: whether the lane's charge has it, whether it burns in
+    /// its form function's first piece, whether it is burnt.
+    used: [Vec<bool>; MAX_POWDERS],
+    first: [Vec<bool>; MAX_POWDERS],
+    burnt: [Vec<bool>; MAX_POWDERS],
+    /// A powder burns by ż ∝ p^ν with ν ≠ 1: the lane's derivative is
+    /// [`Constants::rhs`]'s own, lane by lane (the power is the library's).
+    power: Vec<bool>,
+}
+
+impl Consts {
+    fn new(cap: usize) -> Consts {
+        let row = || {
+            let mut v = LineVec::with_capacity(cap);
+            v.resize(cap, 0.0);
+            v
+        };
+        let flags = || std::array::from_fn(|_| vec![false; cap]);
+        Consts {
+            ig_nf: row(),
+            e0: row(),
+            ig_c: row(),
+            w0: row(),
+            area: row(),
+            ig_cov: row(),
+            phi_m: row(),
+            powder: std::array::from_fn(|_| std::array::from_fn(|_| row())),
+            moving: vec![false; cap],
+            used: flags(),
+            first: flags(),
+            burnt: flags(),
+            power: vec![false; cap],
+        }
+    }
+
+    /// Lane `l` holds a charge of constants `c`.
+    fn set(&mut self, l: usize, c: &Constants, phase: Phase) {
+        self.ig_nf[l] = c.ig_nf;
+        self.e0[l] = c.e0;
+        self.ig_c[l] = c.ig_c;
+        self.w0[l] = c.w0;
+        self.area[l] = c.area;
+        self.ig_cov[l] = c.ig_cov;
+        self.phi_m[l] = c.phi_m;
+        for i in 0..MAX_POWDERS {
+            let p = &c.powders[i];
+            let v = [
+                c.nf[i], c.e[i], c.c[i], c.vol[i], c.dvol[i], c.inv_i[i], p.kappa_1, p.lambda_1, p.mu_1, p.kappa_2,
+                p.lambda_2, p.mu_2,
+            ];
+            for (row, x) in self.powder[i].iter_mut().zip(v) {
+                row[l] = x;
+            }
+            self.used[i][l] = i < c.n;
+        }
+        self.power[l] = c.powders[..c.n].iter().any(|p| p.nu != 1.0);
+        self.set_phase(l, phase);
+    }
+
+    /// Lane `l` is in `phase`.
+    fn set_phase(&mut self, l: usize, phase: Phase) {
+        self.moving[l] = phase.moving;
+        for i in 0..MAX_POWDERS {
+            self.first[i][l] = phase.stages[i] == Stage::First;
+            self.burnt[i][l] = phase.stages[i] == Stage::Burnt;
+        }
+    }
+
+    /// Every row's lane `from` into lane `to` (`to` = `from` of `src`
+    /// when gathering).
+    fn copy(&mut self, src: &Consts, from: usize, to: usize) {
+        for (d, s) in [
+            (&mut self.ig_nf, &src.ig_nf),
+            (&mut self.e0, &src.e0),
+            (&mut self.ig_c, &src.ig_c),
+            (&mut self.w0, &src.w0),
+            (&mut self.area, &src.area),
+            (&mut self.ig_cov, &src.ig_cov),
+            (&mut self.phi_m, &src.phi_m),
+        ] {
+            d[to] = s[from];
+        }
+        for i in 0..MAX_POWDERS {
+            for (d, s) in self.powder[i].iter_mut().zip(&src.powder[i]) {
+                d[to] = s[from];
+            }
+            self.used[i][to] = src.used[i][from];
+            self.first[i][to] = src.first[i][from];
+            self.burnt[i][to] = src.burnt[i][from];
+        }
+        self.moving[to] = src.moving[from];
+        self.power[to] = src.power[from];
+    }
+}
+
+/// The lanes' constants, and scratch: the pressure's sums, and the rows a
+/// subset's states are put back in their lanes in (the dense output's
+/// extra stages are evaluated in the lanes' own rows, where the constants
+/// are: moving a few states costs less than gathering every constant).
+struct LaneConsts {
+    all: Consts,
+    sums: Sums,
+    y: Rows<N>,
+    dy: Rows<N>,
+}
+
+impl LaneConsts {
+    fn new(cap: usize) -> LaneConsts {
+        LaneConsts { all: Consts::new(cap), sums: Sums::new(cap), y: Rows::new(cap), dy: Rows::new(cap) }
+    }
+
+    /// Lane `from`'s values into lane `to`.
+    fn move_lane(&mut self, from: usize, to: usize) {
+        let mut one = Consts::new(1);
+        one.copy(&self.all, from, 0);
+        self.all.copy(&one, 0, to);
+    }
+}
+
+/// The charges' right-hand sides: [`Constants::rhs`] for every lane at
+/// once, element-wise ([`charge_kernel`], the same operations in the same
+/// order, so a lane's derivative has the bits of its charge alone).
+struct Lanes<'a> {
+    slots: &'a [Option<Lane>],
+    k: &'a mut LaneConsts,
+}
+
+impl Lanes<'_> {
+    /// [`Constants::rhs`] of lane `l` itself.
+    #[inline]
+    fn rhs_of(&self, l: usize, y: &BState) -> BState {
+        let lane = self.slots[l].as_ref().expect("a running lane holds a charge");
+        lane.c.rhs(lane.solve.phase, y)
+    }
+}
+
+impl EnsembleSystem<N> for Lanes<'_> {
+    fn rhs(&mut self, n: usize, _t: &[f64], y: &Rows<N>, dy: &mut Rows<N>) {
+        kernel(&self.k.all, &mut self.k.sums, n, y, dy);
+        for l in (0..n).filter(|&l| self.k.all.power[l]) {
+            dy.set_lane(l, &self.rhs_of(l, &y.lane(l)));
+        }
+    }
+
+    fn rhs_subset(&mut self, ids: &[usize], _t: &[f64], y: &Rows<N>, dy: &mut Rows<N>) {
+        let Some(&last) = ids.iter().max() else { return };
+        let k = &mut *self.k;
+        for c in 0..N {
+            let (src, dst) = (y.row(c), k.y.row_mut(c));
+            for (i, &l) in ids.iter().enumerate() {
+                dst[l] = src[i];
+            }
+        }
+        kernel(&k.all, &mut k.sums, last + 1, &k.y, &mut k.dy);
+        for c in 0..N {
+            let (src, dst) = (k.dy.row(c), dy.row_mut(c));
+            for (i, &l) in ids.iter().enumerate() {
+                dst[i] = src[l];
+            }
+        }
+        for (i, &l) in ids.iter().enumerate().filter(|&(_, &l)| self.k.all.power[l]) {
+            dy.set_lane(i, &self.rhs_of(l, &y.lane(i)));
+        }
+    }
+
+    fn rhs_one(&mut self, l: usize, _t: f64, y: &BState) -> BState {
+        self.rhs_of(l, y)
+    }
+}
+
+/// [`Constants::rhs`] (with ν = 1) of rows `0..n` of `y` into `dy`, in
+/// passes over the lanes: the pressure's sums without the powders
+/// ([`base_kernel`]), each powder's terms ([`powder_kernel`]), the pressure
+/// and the rates ([`rate_kernel`]), as [`Constants::sums`] and
+/// [`Constants::rhs_of`] make them. Element-wise, never fused: a lane's
+/// bits are its charge's alone.
+fn kernel(k: &Consts, sums: &mut Sums, n: usize, y: &Rows<N>, dy: &mut Rows<N>) {
+    let Sums { nf, energy, cap, vol } = sums;
+    let (nf, energy, cap, vol) = (&mut nf[..n], &mut energy[..n], &mut cap[..n], &mut vol[..n]);
+    base_kernel(k, &y.row(0)[..n], &y.row(1)[..n], nf, energy, cap, vol);
+    // A powder no lane's charge has adds nothing (and burns at rate 0).
+    let has: [bool; MAX_POWDERS] = std::array::from_fn(|i| k.used[i][..n].contains(&true));
+    for i in (0..MAX_POWDERS).filter(|&i| has[i]) {
+        let pk = PowderLanes {
+            r: std::array::from_fn(|j| &k.powder[i][j][..n]),
+            used: &k.used[i][..n],
+            first: &k.first[i][..n],
+            burnt: &k.burnt[i][..n],
+        };
+        powder_kernel(&pk, &y.row(2 + i)[..n], nf, energy, cap, vol);
+    }
+    let [ds, dv, dz0, dz1, dz2] = dy.rows_mut();
+    let (nf, energy, cap, vol) = (&nf[..], &energy[..], &cap[..], &vol[..]);
+    rate_kernel(k, &y.row(1)[..n], [nf, energy, cap, vol], &mut ds[..n], &mut dv[..n], n);
+    for (i, dz) in [dz0, dz1, dz2].into_iter().enumerate() {
+        if !has[i] {
+            dz[..n].fill(0.0);
+            continue;
+        }
+        let inv_i = &k.powder[i][INV_I][..n];
+        burn_kernel((&k.used[i][..n], &k.burnt[i][..n]), inv_i, [nf, energy, cap, vol], &mut dz[..n]);
+    }
+}
+
+/// Scratch rows: the pressure's sums of every lane.
+struct Sums {
+    nf: LineVec,
+    energy: LineVec,
+    cap: LineVec,
+    vol: LineVec,
+}
+
+impl Sums {
+    fn new(cap: usize) -> Sums {
+        let row = || {
+            let mut v = LineVec::with_capacity(cap);
+            v.resize(cap, 0.0);
+            v
+        };
+        Sums { nf: row(), energy: row(), cap: row(), vol: row() }
+    }
+}
+
+/// One powder's rows over the lanes.
+struct PowderLanes<'a> {
+    r: [&'a [f64]; POWDER_ROWS],
+    used: &'a [bool],
+    first: &'a [bool],
+    burnt: &'a [bool],
+}
+
+/// The sums' igniter terms, energy and free volume ([`Constants::sums`]'s
+/// start).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn base_kernel(k: &Consts, s: &[f64], v: &[f64], nf: &mut [f64], energy: &mut [f64], cap: &mut [f64], vol: &mut [f64]) {
+    let n = nf.len();
+    let (s, v, energy, cap, vol) = (&s[..n], &v[..n], &mut energy[..n], &mut cap[..n], &mut vol[..n]);
+    let (ig_nf, e0, ig_c, w0) = (&k.ig_nf[..n], &k.e0[..n], &k.ig_c[..n], &k.w0[..n]);
+    let (area, ig_cov, phi_m) = (&k.area[..n], &k.ig_cov[..n], &k.phi_m[..n]);
+    for l in 0..n {
+        nf[l] = ig_nf[l];
+        energy[l] = e0[l] - 0.5 * phi_m[l] * v[l] * v[l];
+        cap[l] = ig_c[l];
+        vol[l] = w0[l] + area[l] * s[l] - ig_cov[l];
+    }
+}
+
+/// A powder's terms of the sums at its burnt share ψ(z), the form
+/// function's piece chosen by the lane's stage ([`super::form`]'s).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn powder_kernel(pk: &PowderLanes, z: &[f64], nf: &mut [f64], energy: &mut [f64], cap: &mut [f64], vol: &mut [f64]) {
+    let n = nf.len();
+    let (z, energy, cap, vol) = (&z[..n], &mut energy[..n], &mut cap[..n], &mut vol[..n]);
+    let (used, first, burnt) = (&pk.used[..n], &pk.first[..n], &pk.burnt[..n]);
+    let [r_nf, r_e, r_c, r_vol, r_dvol, _, k1, l1, m1, k2, l2, m2] = pk.r;
+    let (r_nf, r_e, r_c, r_vol, r_dvol) = (&r_nf[..n], &r_e[..n], &r_c[..n], &r_vol[..n], &r_dvol[..n]);
+    let (k1, l1, m1, k2, l2, m2) = (&k1[..n], &l1[..n], &m1[..n], &k2[..n], &l2[..n], &m2[..n]);
+    for l in 0..n {
+        let a = first_piece(k1[l], l1[l], m1[l], z[l]).0;
+        let b = second_piece([k1[l], l1[l], m1[l]], [k2[l], l2[l], m2[l]], z[l]).0;
+        let psi = if first[l] {
+            a
+        } else if burnt[l] {
+            1.0
+        } else {
+            b
+        };
+        let q = clip(psi, 0.0).0;
+        let u = used[l];
+        let (nf_u, e_u) = (nf[l] + q * r_nf[l], energy[l] + q * r_e[l]);
+        let (c_u, v_u) = (cap[l] + q * r_c[l], vol[l] - (r_vol[l] - r_dvol[l] * q));
+        nf[l] = if u { nf_u } else { nf[l] };
+        energy[l] = if u { e_u } else { energy[l] };
+        cap[l] = if u { c_u } else { cap[l] };
+        vol[l] = if u { v_u } else { vol[l] };
+    }
+}
+
+/// ṡ = v and v̇ = A·p/(φ·m) while the projectile moves (0 before).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn rate_kernel(k: &Consts, v: &[f64], sums: [&[f64]; 4], ds: &mut [f64], dv: &mut [f64], n: usize) {
+    let (v, ds, dv) = (&v[..n], &mut ds[..n], &mut dv[..n]);
+    let [nf, energy, cap, vol] = sums.map(|r| &r[..n]);
+    let (area, phi_m, moving) = (&k.area[..n], &k.phi_m[..n], &k.moving[..n]);
+    for l in 0..n {
+        let p = pressure_of([nf[l], energy[l], cap[l], vol[l]]);
+        ds[l] = if moving[l] { v[l] } else { 0.0 };
+        dv[l] = if moving[l] { area[l] * p / phi_m[l] } else { 0.0 };
+    }
+}
+
+/// A powder's ż = max(p, 0)/I while it burns (ν = 1; 0 when burnt or
+/// absent).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn burn_kernel((used, burnt): (&[bool], &[bool]), inv_i: &[f64], sums: [&[f64]; 4], dz: &mut [f64]) {
+    let n = dz.len();
+    let (used, burnt, inv_i) = (&used[..n], &burnt[..n], &inv_i[..n]);
+    let [nf, energy, cap, vol] = sums.map(|r| &r[..n]);
+    for l in 0..n {
+        let p = pressure_of([nf[l], energy[l], cap[l], vol[l]]).max(0.0);
+        dz[l] = if used[l] && !burnt[l] { p * inv_i[l] } else { 0.0 };
+    }
+}
+
+/// A lane's accepted step while its pass is processed.
+struct Step {
+    l: usize,
+    ta: f64,
+    tb: f64,
+    ya: BState,
+    yb: BState,
+    hit: Option<(Event, f64)>,
+    /// The dense output of the step as it ends (an index into the pass's
+    /// batches: the event search's, then the steps' own).
+    dense: Option<(bool, usize)>,
+}
+
+/// Solves every charge of `charges` at [`RTOL`] in at most `lanes` lanes
+/// (the motion's dense output only): each result is
+/// [`Trajectory::solve`]'s for that charge, bit for bit.
+pub fn solve_many(charges: &[Charge], lanes: usize) -> Vec<Result<Trajectory, BallisticsError>> {
+    let n = charges.len();
+    let mut out: Vec<Option<Result<Trajectory, BallisticsError>>> = (0..n).map(|_| None).collect();
+    if n == 0 {
+        return Vec::new();
+    }
+    let cap = lanes.min(n).max(1);
+    let mut ens: Ensemble<N> = Ensemble::new(&DOP853, Solve::settings(RTOL), cap);
+    let mut slots: Vec<Option<Lane>> = (0..ens.capacity()).map(|_| None).collect();
+    let mut consts = LaneConsts::new(ens.capacity());
+    let mut d = Driver { charges, ens: &mut ens, slots: &mut slots, consts: &mut consts, out: &mut out };
+    let (mut next, mut live) = (0, 0);
+    while live < cap && next < n {
+        live += usize::from(d.start(live, next));
+        next += 1;
+    }
+    let mut pass = Pass::default();
+    while live > 0 {
+        d.ens.attempt_all(live, &mut Lanes { slots: d.slots, k: d.consts });
+        d.pass(live, &mut pass);
+        // Refill the freed lanes; with no charge left, move the last lanes
+        // still running into them.
+        pass.free.sort_unstable();
+        let mut holes = Vec::new();
+        for &l in &pass.free {
+            let mut filled = false;
+            while !filled && next < n {
+                filled = d.start(l, next);
+                next += 1;
+            }
+            if !filled {
+                holes.push(l);
+            }
+        }
+        pass.free.clear();
+        for &h in holes.iter().rev() {
+            live -= 1;
+            if h < live {
+                d.ens.move_lane(live, h);
+                d.consts.move_lane(live, h);
+                d.slots[h] = d.slots[live].take();
+            }
+        }
+    }
+    out.into_iter().map(|r| r.expect("every charge is solved")).collect()
+}
+
+/// Scratch of a pass, kept from one to the next.
+#[derive(Default)]
+struct Pass {
+    outcomes: Vec<Result<Attempt, crate::integrator::IntegratorError>>,
+    steps: Vec<Step>,
+    ids: Vec<usize>,
+    at: Vec<usize>,
+    dense_events: Vec<Dense<N>>,
+    dense_steps: Vec<Dense<N>>,
+    free: Vec<usize>,
+}
+
+struct Driver<'a> {
+    charges: &'a [Charge],
+    ens: &'a mut Ensemble<N>,
+    slots: &'a mut Vec<Option<Lane>>,
+    consts: &'a mut LaneConsts,
+    out: &'a mut Vec<Option<Result<Trajectory, BallisticsError>>>,
+}
+
+impl Driver<'_> {
+    /// Starts charge `id` in the free lane `l` as the one-charge solve
+    /// starts; false if it ended at once (its error kept).
+    fn start(&mut self, l: usize, id: usize) -> bool {
+        let c = Constants::new(&self.charges[id]);
+        let solve = Solve::new(&c, false);
+        let y = BState::zeros();
+        let started = self.ens.start(l, &mut |_t: f64, y: &BState| c.rhs(solve.phase, y), 0.0, y, T_MAX);
+        if let Err(e) = started {
+            self.out[id] = Some(Err(solve.integ(&c, e, 0.0, &y)));
+            return false;
+        }
+        self.consts.all.set(l, &c, solve.phase);
+        self.slots[l] = Some(Lane { id, c, solve });
+        match self.begin(l) {
+            Ok(()) => true,
+            Err(e) => {
+                self.slots[l] = None;
+                self.out[id] = Some(Err(e));
+                false
+            }
+        }
+    }
+
+    /// The charge lane `l` holds.
+    fn lane(&self, l: usize) -> &Lane {
+        self.slots[l].as_ref().expect("a running lane holds a charge")
+    }
+
+    /// Sets up lane `l`'s next step (the top of the one-charge solve's
+    /// `step`).
+    fn begin(&mut self, l: usize) -> Result<(), BallisticsError> {
+        let r = self.ens.begin_step(l, T_MAX);
+        r.map_err(|e| self.lane(l).solve.integ(&self.lane(l).c, e, self.ens.t(l), &self.ens.y(l)))
+    }
+
+    /// Ends lane `l`'s charge with `r`; the lane is free after.
+    fn end(&mut self, l: usize, r: Result<Trajectory, BallisticsError>, free: &mut Vec<usize>) {
+        let lane = self.slots[l].take().expect("a running lane holds a charge");
+        self.out[lane.id] = Some(r);
+        free.push(l);
+    }
+
+    /// Every lane after the pass, as the one-charge loop's body after its
+    /// step, in stages so that the dense outputs the lanes need are made
+    /// together: the attempts concluded; the event search on the dense
+    /// output of the lanes where it reads one; the steps re-taken to end at
+    /// their events; the steps' dense output; then each lane's step kept,
+    /// its phase advanced and its next step set up.
+    fn pass(&mut self, live: usize, p: &mut Pass) {
+        self.ens.conclude_all(live, &mut p.outcomes);
+        p.steps.clear();
+        for l in 0..live {
+            match &p.outcomes[l] {
+                Ok(Attempt::Rejected) => {}
+                Ok(Attempt::Accepted) => p.steps.push(Step {
+                    l,
+                    ta: self.ens.t_old(l),
+                    tb: self.ens.t(l),
+                    ya: self.ens.y_old(l),
+                    yb: self.ens.y(l),
+                    hit: None,
+                    dense: None,
+                }),
+                Err(e) => {
+                    let lane = self.slots[l].as_ref().expect("a running lane holds a charge");
+                    let err = lane.solve.integ(&lane.c, e.clone(), self.ens.t(l), &self.ens.y(l));
+                    self.end(l, Err(err), &mut p.free);
+                }
+            }
+        }
+        // Events, searched on the dense output where the search reads it.
+        p.ids.clear();
+        p.at.clear();
+        for (i, st) in p.steps.iter().enumerate() {
+            let lane = self.slots[st.l].as_ref().expect("a running lane holds a charge");
+            if lane.solve.needs_dense(&lane.c, &st.ya, &st.yb) {
+                p.ids.push(st.l);
+                p.at.push(i);
+            }
+        }
+        self.ens.dense_many(&p.ids, &mut Lanes { slots: self.slots, k: self.consts }, &mut p.dense_events);
+        let mut k = 0;
+        for (i, st) in p.steps.iter_mut().enumerate() {
+            let lane = self.slots[st.l].as_ref().expect("a running lane holds a charge");
+            let dense = (p.at.get(k) == Some(&i)).then(|| {
+                k += 1;
+                k - 1
+            });
+            let mut read = || p.dense_events[dense.expect("the search reads the dense output it was given")];
+            st.hit = lane.solve.hit(&lane.c, (st.ta, &st.ya), (st.tb, &st.yb), &mut read);
+            st.dense = dense.map(|k| (true, k));
+        }
+        // Steps re-taken to end at their events, lane by lane; then the
+        // dense output of every step that lacks it.
+        p.ids.clear();
+        let mut failed = Vec::new();
+        for st in p.steps.iter_mut() {
+            if let Some(te) = Solve::redo(st.hit, st.ta, st.tb) {
+                if let Err(e) = self.ens.redo_to(st.l, &mut Lanes { slots: self.slots, k: self.consts }, te) {
+                    let lane = self.slots[st.l].as_ref().expect("a running lane holds a charge");
+                    failed.push((st.l, lane.solve.integ(&lane.c, e, st.ta, &st.ya)));
+                    continue;
+                }
+                st.tb = te;
+                st.yb = self.ens.y(st.l);
+                st.dense = None;
+            }
+            if st.tb > st.ta && st.dense.is_none() {
+                st.dense = Some((false, p.ids.len()));
+                p.ids.push(st.l);
+            }
+        }
+        self.ens.dense_many(&p.ids, &mut Lanes { slots: self.slots, k: self.consts }, &mut p.dense_steps);
+        for (l, e) in failed {
+            self.end(l, Err(e), &mut p.free);
+        }
+        for st in &p.steps {
+            if self.slots[st.l].is_none() {
+                continue;
+            }
+            let dense = st.dense.filter(|_| st.tb > st.ta);
+            let dense = dense.map(|(events, k)| if events { &p.dense_events[k] } else { &p.dense_steps[k] });
+            if let Err(e) = self.finish_step(st, dense) {
+                self.end(st.l, Err(e), &mut p.free);
+            } else if self.slots[st.l].is_none() {
+                p.free.push(st.l);
+            }
+        }
+    }
+
+    /// The rest of the one-charge loop's body for a lane's step: the step
+    /// kept, the phase advanced, the stepper restarted or the next step set
+    /// up; at the exit the trajectory kept and the lane emptied.
+    fn finish_step(&mut self, st: &Step, dense: Option<&Dense<N>>) -> Result<(), BallisticsError> {
+        let l = st.l;
+        let stats = self.ens.stats(l);
+        let lane = self.slots[l].as_mut().expect("a running lane holds a charge");
+        if let Some(dense) = dense {
+            lane.solve.record(&lane.c, dense, (st.ta, &st.ya), (st.tb, &st.yb));
+        }
+        let (mut t, mut y) = (st.tb, st.yb);
+        let next = lane.solve.advance(&lane.c, st.hit, &mut t, &mut y, stats)?;
+        if matches!(next, Next::Restart | Next::Fresh) {
+            self.consts.all.set_phase(l, lane.solve.phase);
+        }
+        let restarted = match next {
+            Next::Step => Ok(()),
+            Next::Restart => self.ens.restart(l, &mut Lanes { slots: self.slots, k: self.consts }, t, y),
+            Next::Fresh => {
+                let lane = self.slots[l].as_ref().expect("a running lane holds a charge");
+                self.ens.start(l, &mut |_t: f64, y: &BState| lane.c.rhs(lane.solve.phase, y), t, y, T_MAX)
+            }
+            Next::Exit => {
+                let lane = self.slots[l].take().expect("a running lane holds a charge");
+                let traj = lane.solve.finish(&self.charges[lane.id], lane.c, t, &y, stats);
+                self.out[lane.id] = Some(Ok(traj));
+                return Ok(());
+            }
+        };
+        restarted.map_err(|e| self.lane(l).solve.integ(&self.lane(l).c, e, t, &y))?;
+        self.begin(l)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{powders, Igniter, Stage};
+    use super::*;
+
+    /// A charge of one to three bundled powders, its fields spread by
+    /// `u` (values in [0, 1)): shot-start pressures from below the
+    /// igniter's (the shot starts at ignition) to above any the charge
+    /// reaches (it never starts), temperatures from −50 to +50 °C.
+    fn charge(u: &[f64; 8]) -> Charge {
+        let n = 1 + (u[0] * 3.0) as usize;
+        let powders = (0..n)
+            .map(|i| {
+                let mut p = powders::BUNDLED[(i + (u[1] * 2.0) as usize) % powders::BUNDLED.len()].powder;
+                p.omega = (1.5 + 4.0 * u[2]) / n as f64;
+                if i == 1 {
+                    p.nu = 0.85;
+                }
+                p
+            })
+            .collect();
+        let p0 = if u[3] < 0.05 {
+            0.5e6
+        } else if u[3] > 0.97 {
+            5e9
+        } else {
+            10e6 + 40e6 * u[3]
+        };
+        Charge {
+            chamber_volume: 0.0125 + 0.004 * u[4],
+            travel: 2.0 + 4.0 * u[5],
+            shot_start_pressure: p0,
+            charge_temperature: 243.15 + 100.0 * u[6],
+            igniter: Igniter { pressure: 1e6, f: 260e3, b: 6e-4, k: 1.22, t: 2427.0 },
+            powders,
+            area: 0.00785,
+            m: 10.0 + 10.0 * u[7],
+            phi1: 1.02,
+        }
+    }
+
+    /// Every figure and the dense output's bits, or the error's text.
+    fn same(a: &Result<Trajectory, BallisticsError>, b: &Result<Trajectory, BallisticsError>, i: usize) {
+        let (a, b) = match (a, b) {
+            (Ok(a), Ok(b)) => (a, b),
+            (Err(a), Err(b)) => return assert_eq!(a.to_string(), b.to_string(), "charge {i}"),
+            _ => panic!("charge {i}: {:?} against {:?}", a.as_ref().err(), b.as_ref().err()),
+        };
+        let figures = |t: &Trajectory| {
+            let mut v = vec![t.t_ignition, t.t_exit, t.v_exit, t.p_exit, t.psi_exit, t.p_max, t.t_p_max];
+            v.extend(&t.kinks);
+            v.extend(&t.steps.packed);
+            v.extend(t.steps.meta.iter().flat_map(|m| [m.t0, m.h, m.end]));
+            v.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        };
+        let (fa, fb) = (figures(a), figures(b));
+        let first = fa.iter().zip(&fb).position(|(x, y)| x != y);
+        assert!(fa.len() == fb.len() && first.is_none(), "charge {i}: figures differ from {first:?} on");
+        assert_eq!(format!("{:?}", a.stats), format!("{:?}", b.stats), "charge {i}");
+        let stages = |t: &Trajectory| t.steps.meta.iter().map(|m| m.stages).collect::<Vec<[Stage; 3]>>();
+        assert_eq!(stages(a), stages(b), "charge {i}");
+        for k in 0..=200 {
+            let t = a.t_exit * (k as f64 / 200.0);
+            assert_eq!(a.pressure(t).to_bits(), b.pressure(t).to_bits(), "charge {i} at {t:e}");
+        }
+    }
+
+    #[test]
+    fn charges_in_lanes_have_their_bits_alone() {
+        // A quasi-random spread (the golden-ratio sequence per field).
+        let g = [0.618034, 0.414214, 0.732051, 0.236068, 0.645751, 0.316625, 0.872983, 0.123106];
+        let charges: Vec<Charge> = (0..300)
+            .map(|i| {
+                let u = std::array::from_fn(|j| (0.5 + i as f64 * g[j]).fract());
+                charge(&u)
+            })
+            .collect();
+        let alone: Vec<_> = charges.iter().map(Trajectory::solve).collect();
+        let (ok, never) = (alone.iter().filter(|r| r.is_ok()).count(), alone.iter().filter(|r| r.is_err()).count());
+        assert!(ok > 200 && never > 3, "{ok} solved, {never} failed: the spread covers both");
+        assert!(alone.iter().flatten().any(|t| t.t_ignition == 0.0), "a shot started by the igniter alone");
+        assert!(alone.iter().flatten().any(|t| t.charge.powders.len() == 3 && t.kinks.len() >= 2));
+        // Lanes fewer than charges (refill), one lane, and more lanes than
+        // charges.
+        for lanes in [64, 1, 512] {
+            let many = solve_many(&charges, lanes);
+            assert_eq!(many.len(), charges.len());
+            for (i, (a, b)) in many.iter().zip(&alone).enumerate() {
+                same(a, b, i);
+            }
+        }
+    }
+}
