@@ -185,6 +185,27 @@ fn every_lane_is_its_case_solved_alone_to_the_bit_whatever_its_neighbours() {
     }
 }
 
+#[test]
+fn lanes_of_charges_each_look_up_their_own_trajectory() {
+    // Every lane's bore force comes from its own charge (looked up for the
+    // lanes together, each lane keeping the trajectory step its last time
+    // lay in): lanes refilled with other charges, moved to the front as
+    // the last ones finish, their stages hopping between the steps of
+    // their trajectories. Each case must still be its case alone.
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    let guns = charged(300, &mut rng);
+    let sim = Simulation::default();
+    let alone: Vec<Outcome> = guns.iter().map(|g| alone(g, &sim).0).collect();
+    let mut order: Vec<usize> = (0..guns.len()).collect();
+    for lanes in [7, 64] {
+        let got = in_ensemble(&guns, &sim, lanes, &order);
+        for (i, (a, b)) in got.iter().zip(&alone).enumerate() {
+            same(a, b).unwrap_or_else(|e| panic!("case {i}, {lanes} lanes: {e}"));
+        }
+        order.reverse();
+    }
+}
+
 /// A study the runner puts in ensemble lanes (its cases share no
 /// kinematics), with and without series: every row is the case's own solve
 /// (`solve_case`), its series too, and the rows do not depend on the path.

@@ -224,18 +224,7 @@ impl EnsembleSystem<N> for Lanes<'_> {
 fn kernel(k: &Consts, sums: &mut Sums, n: usize, y: &Rows<N>, dy: &mut Rows<N>) {
     let Sums { nf, energy, cap, vol } = sums;
     let (nf, energy, cap, vol) = (&mut nf[..n], &mut energy[..n], &mut cap[..n], &mut vol[..n]);
-    base_kernel(k, &y.row(0)[..n], &y.row(1)[..n], nf, energy, cap, vol);
-    // A powder no lane's charge has adds nothing (and burns at rate 0).
-    let has: [bool; MAX_POWDERS] = std::array::from_fn(|i| k.used[i][..n].contains(&true));
-    for i in (0..MAX_POWDERS).filter(|&i| has[i]) {
-        let pk = PowderLanes {
-            r: std::array::from_fn(|j| &k.powder[i][j][..n]),
-            used: &k.used[i][..n],
-            first: &k.first[i][..n],
-            burnt: &k.burnt[i][..n],
-        };
-        powder_kernel(&pk, &y.row(2 + i)[..n], nf, energy, cap, vol);
-    }
+    let has = pressure_sums(k, n, y, [&mut *nf, &mut *energy, &mut *cap, &mut *vol]);
     let [ds, dv, dz0, dz1, dz2] = dy.rows_mut();
     let (nf, energy, cap, vol) = (&nf[..], &energy[..], &cap[..], &vol[..]);
     rate_kernel(k, &y.row(1)[..n], [nf, energy, cap, vol], &mut ds[..n], &mut dv[..n], n);
@@ -247,6 +236,25 @@ fn kernel(k: &Consts, sums: &mut Sums, n: usize, y: &Rows<N>, dy: &mut Rows<N>) 
         let inv_i = &k.powder[i][INV_I][..n];
         burn_kernel((&k.used[i][..n], &k.burnt[i][..n]), inv_i, [nf, energy, cap, vol], &mut dz[..n]);
     }
+}
+
+/// The pressure's sums of rows `0..n` of `y` into `sums`: without the
+/// powders, then each powder's terms (a powder no lane's charge has adds
+/// nothing: skipped). Which powders some lane has.
+fn pressure_sums(k: &Consts, n: usize, y: &Rows<N>, sums: [&mut [f64]; 4]) -> [bool; MAX_POWDERS] {
+    let [nf, energy, cap, vol] = sums;
+    base_kernel(k, &y.row(0)[..n], &y.row(1)[..n], nf, energy, cap, vol);
+    let has: [bool; MAX_POWDERS] = std::array::from_fn(|i| k.used[i][..n].contains(&true));
+    for i in (0..MAX_POWDERS).filter(|&i| has[i]) {
+        let pk = PowderLanes {
+            r: std::array::from_fn(|j| &k.powder[i][j][..n]),
+            used: &k.used[i][..n],
+            first: &k.first[i][..n],
+            burnt: &k.burnt[i][..n],
+        };
+        powder_kernel(&pk, &y.row(2 + i)[..n], nf, energy, cap, vol);
+    }
+    has
 }
 
 /// Scratch rows: the pressure's sums of every lane.
@@ -594,6 +602,198 @@ impl Driver<'_> {
         };
         restarted.map_err(|e| self.lane(l).solve.integ(&self.lane(l).c, e, t, &y))?;
         self.begin(l)
+    }
+}
+
+/// The bore force of many lanes at once, each from its own trajectory at
+/// its own time: [`Trajectory::pressure`] and
+/// [`Trajectory::force_per_pressure`] as a lane's case alone computes them.
+///
+/// A lane keeps the trajectory step its last time lay in (its packed dense
+/// output as rows, its powders' stages); a time in the same step (the one
+/// [`Trajectory::pressure`]'s search would find) is evaluated from there
+/// for every lane together (the dense output's Horner form, the pressure's
+/// sums); a time in another step loads that step first. The caller says
+/// when a lane's trajectory changes ([`ForceLanes::forget`]).
+pub struct ForceLanes {
+    /// The step each lane holds (`NONE`: none) and the times it answers for
+    /// (lo < t ≤ hi), its start and length.
+    step: Vec<usize>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    t0: LineVec,
+    h: LineVec,
+    /// The time each lane is asked at, clamped to its bore time, and where
+    /// it lies in the lane's step, (t − t0)/h.
+    t: LineVec,
+    x: LineVec,
+    /// Component c's coefficient j in row c·(1 + n_coef) + j (0: the value
+    /// at the step's start), the components a lane's charge lacks 0.
+    coef: Vec<LineVec>,
+    n_coef: usize,
+    /// The lane's force per unit pressure and bore time.
+    fpp: LineVec,
+    t_exit: Vec<f64>,
+    k: Consts,
+    sums: Sums,
+    y: Rows<N>,
+    force: LineVec,
+}
+
+const NONE: usize = usize::MAX;
+
+impl ForceLanes {
+    pub fn new(cap: usize) -> ForceLanes {
+        let row = || {
+            let mut v = LineVec::with_capacity(cap);
+            v.resize(cap, 0.0);
+            v
+        };
+        let n_coef = DOP853.dense_coefficients();
+        ForceLanes {
+            step: vec![NONE; cap],
+            lo: vec![0.0; cap],
+            hi: vec![0.0; cap],
+            t0: row(),
+            h: row(),
+            t: row(),
+            x: row(),
+            coef: (0..N * (1 + n_coef)).map(|_| row()).collect(),
+            n_coef,
+            fpp: row(),
+            t_exit: vec![0.0; cap],
+            k: Consts::new(cap),
+            sums: Sums::new(cap),
+            y: Rows::new(cap),
+            force: row(),
+        }
+    }
+
+    /// Lane `l` has another trajectory (or none).
+    pub fn forget(&mut self, l: usize) {
+        self.step[l] = NONE;
+    }
+
+    /// Lane `from`'s step into lane `to` (the lane's case moved).
+    pub fn move_lane(&mut self, from: usize, to: usize) {
+        self.step[to] = self.step[from];
+        self.lo[to] = self.lo[from];
+        self.hi[to] = self.hi[from];
+        self.t0[to] = self.t0[from];
+        self.h[to] = self.h[from];
+        self.fpp[to] = self.fpp[from];
+        self.t_exit[to] = self.t_exit[from];
+        for row in &mut self.coef {
+            row[to] = row[from];
+        }
+        let mut one = Consts::new(1);
+        one.copy(&self.k, from, 0);
+        self.k.copy(&one, 0, to);
+        self.step[from] = NONE;
+    }
+
+    /// Lane `l` holds step `i` of `tr` (and, when it held none, `tr`'s
+    /// constants).
+    fn load(&mut self, l: usize, tr: &Trajectory, i: usize) {
+        let steps = &tr.steps;
+        let last = steps.len() - 1;
+        let m = &steps.meta[i];
+        let phase = Phase { moving: true, stages: m.stages };
+        if self.step[l] == NONE {
+            self.fpp[l] = tr.c.force_per_p;
+            self.t_exit[l] = tr.t_exit;
+            self.k.set(l, &tr.c, phase);
+        } else {
+            self.k.set_phase(l, phase);
+        }
+        self.step[l] = i;
+        self.lo[l] = if i == 0 { f64::NEG_INFINITY } else { steps.meta[i - 1].end };
+        self.hi[l] = if i == last { f64::INFINITY } else { m.end };
+        self.t0[l] = m.t0;
+        self.h[l] = m.h;
+        let stride = 1 + self.n_coef;
+        let packed = &steps.packed[i * steps.comps * stride..(i + 1) * steps.comps * stride];
+        for (row, &x) in self.coef.iter_mut().zip(packed) {
+            row[l] = x;
+        }
+    }
+
+    /// The bore force of lane `l` at `t[l]` from `traj(l)`, for every lane
+    /// `l` of `lanes`, into `out[l]` (each [`Trajectory::force_per_pressure`]
+    /// times [`Trajectory::pressure`], the same bits); rows `0..n` are
+    /// evaluated (`n` above every lane of `lanes`).
+    pub fn forces<'a>(
+        &mut self,
+        n: usize,
+        lanes: &[usize],
+        traj: impl Fn(usize) -> &'a Trajectory,
+        t: &[f64],
+        out: &mut [f64],
+    ) {
+        if lanes.is_empty() {
+            return;
+        }
+        for &l in lanes {
+            if self.step[l] == NONE {
+                // Its constants and bore time first (the components its
+                // charge lacks stay 0 from here on).
+                for row in &mut self.coef {
+                    row[l] = 0.0;
+                }
+                let tr = traj(l);
+                self.load(l, tr, tr.steps.at(t[l].clamp(0.0, tr.t_exit)));
+            }
+            let tc = t[l].clamp(0.0, self.t_exit[l]);
+            self.t[l] = tc;
+            if !(self.lo[l] < tc && tc <= self.hi[l]) {
+                let tr = traj(l);
+                self.load(l, tr, tr.steps.at(tc));
+            }
+        }
+        let stride = 1 + self.n_coef;
+        for l in 0..n {
+            self.x[l] = (self.t[l] - self.t0[l]) / self.h[l];
+        }
+        for c in 0..N {
+            horner_kernel(&self.x[..n], &self.coef[c * stride..(c + 1) * stride], &mut self.y.row_mut(c)[..n]);
+        }
+        let Sums { nf, energy, cap, vol } = &mut self.sums;
+        let (nf, energy, cap, vol) = (&mut nf[..n], &mut energy[..n], &mut cap[..n], &mut vol[..n]);
+        pressure_sums(&self.k, n, &self.y, [nf, energy, cap, vol]);
+        force_kernel(&self.fpp[..n], [&nf[..], &energy[..], &cap[..], &vol[..]], &mut self.force[..n]);
+        for &l in lanes {
+            out[l] = self.force[l];
+        }
+    }
+}
+
+/// The dense output's value at `t` of one component of every lane: its
+/// step's Horner form (`integrator::eval_packed`'s arithmetic).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn horner_kernel(x: &[f64], coef: &[LineVec], out: &mut [f64]) {
+    let n = out.len();
+    let (x, y0) = (&x[..n], &coef[0][..n]);
+    out.fill(0.0);
+    for (j, c) in coef[1..].iter().enumerate() {
+        let c = &c[..n];
+        for l in 0..n {
+            let w = if j % 2 == 0 { x[l] } else { 1.0 - x[l] };
+            out[l] = (out[l] + c[l]) * w;
+        }
+    }
+    for l in 0..n {
+        out[l] += y0[l];
+    }
+}
+
+/// F = (m + ω/2)·A/(φ·m) · p of the sums.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn force_kernel(fpp: &[f64], sums: [&[f64]; 4], out: &mut [f64]) {
+    let n = out.len();
+    let fpp = &fpp[..n];
+    let [nf, energy, cap, vol] = sums.map(|r| &r[..n]);
+    for l in 0..n {
+        out[l] = fpp[l] * pressure_of([nf[l], energy[l], cap[l], vol[l]]);
     }
 }
 

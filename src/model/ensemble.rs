@@ -7,8 +7,10 @@
 //! lanes in one vectorised loop: term by term, in its order, with its
 //! operations (products and sums, a true division for 1/J), so a lane's
 //! derivative has exactly the bits of its case's [`Model::rhs`]. The phase
-//! enters as selections, not branches. The bore force of a charge or a
-//! measured pressure is a look-up, made lane by lane before the loop.
+//! enters as selections, not branches. The bore force of a charge is
+//! looked up for the lanes together ([`ForceLanes`]: each lane's trajectory
+//! step, the same bits as its case's look-up), that of a measured pressure
+//! lane by lane, before the loop.
 //!
 //! Like the rest of the model this knows nothing of the integrator beyond
 //! the state layout and the lane interface it is handed.
@@ -16,6 +18,7 @@
 use nalgebra::SVector;
 
 use super::{exp, Bore, Gear, Model, Motion, Phase};
+use crate::ballistics::ensemble::ForceLanes;
 use crate::gun::{Pressure, Recoil};
 use crate::integrator::ensemble::{EnsembleSystem, Rows};
 use crate::integrator::LineVec;
@@ -72,8 +75,10 @@ struct Arrays {
     k: Constants,
     /// The pressure polynomial's coefficients (zero for a look-up lane).
     poly: [LineVec; 6],
-    /// Whether the lane's bore force is a look-up (charge, table).
+    /// Whether the lane's bore force is a look-up (charge, table), and a
+    /// charge's.
     lookup: Vec<bool>,
+    charge: Vec<bool>,
     bore_in: Vec<bool>,
     moving: Vec<bool>,
     /// Scratch: every lane's bore force at its time.
@@ -91,6 +96,7 @@ impl Arrays {
             k: Constants::new(cap),
             poly: std::array::from_fn(|_| z()),
             lookup: vec![false; cap],
+            charge: vec![false; cap],
             bore_in: vec![false; cap],
             moving: vec![false; cap],
             force: z(),
@@ -104,6 +110,7 @@ impl Arrays {
             p[to] = p[from];
         }
         self.lookup[to] = self.lookup[from];
+        self.charge[to] = self.charge[from];
         self.bore_in[to] = self.bore_in[from];
         self.moving[to] = self.moving[from];
     }
@@ -118,6 +125,7 @@ impl Arrays {
         }
         for (i, &l) in ids.iter().enumerate() {
             self.lookup[i] = all.lookup[l];
+            self.charge[i] = all.charge[l];
             self.bore_in[i] = all.bore_in[l];
             self.moving[i] = all.moving[l];
         }
@@ -125,21 +133,33 @@ impl Arrays {
 
     /// [`Model::rhs`] of rows `0..n` of `y` at their times `t` into `dy`,
     /// row `i` being lane `lane(i)` of `models` (whose force a look-up row
-    /// asks for).
+    /// asks for): with `charges`, the rows' own look-ups of their charges
+    /// (the rows are the lanes), else each made alone.
     fn rhs(
         &mut self,
         n: usize,
         (t, y, dy): (&[f64], &Rows<6>, &mut Rows<6>),
         models: &[Option<(Model, Phase)>],
         lane: impl Fn(usize) -> usize,
+        charges: Option<(&mut ForceLanes, &mut Vec<usize>)>,
     ) {
         let m = n.div_ceil(8) * 8;
         force_lanes(&self.k, &self.poly, &self.bore_in, &t[..m], &mut self.force[..m]);
+        let model = |i: usize| &models[lane(i)].as_ref().expect("a lane in use holds a case").0;
+        let together = charges.is_some();
         for (i, &ti) in t.iter().enumerate().take(n) {
-            if self.lookup[i] && self.bore_in[i] {
-                let model = &models[lane(i)].as_ref().expect("a lane in use holds a case").0;
-                self.force[i] = model.force(Bore::In, ti);
+            if self.lookup[i] && self.bore_in[i] && !(together && self.charge[i]) {
+                self.force[i] = model(i).force(Bore::In, ti);
             }
+        }
+        if let Some((lookups, rows)) = charges {
+            rows.clear();
+            rows.extend((0..n).filter(|&i| self.charge[i] && self.bore_in[i]));
+            let trajectory = |i: usize| match &model(i).gun.pressure {
+                Pressure::Charge(tr) => &**tr,
+                _ => unreachable!("a charge's lane has a charge"),
+            };
+            lookups.forces(n, rows, trajectory, t, &mut self.force);
         }
         rhs_rows(&self.k, (&self.bore_in[..m], &self.moving[..m]), &self.force[..m], y, dy);
     }
@@ -154,6 +174,10 @@ pub struct LaneModels {
     /// a lane's values changed), and their arrays.
     sub_ids: Vec<usize>,
     sub: Box<Arrays>,
+    /// The lanes' look-ups of their charges, and scratch: the rows that
+    /// look one up.
+    charges: Box<ForceLanes>,
+    charge_rows: Vec<usize>,
 }
 
 impl LaneModels {
@@ -164,6 +188,8 @@ impl LaneModels {
             lanes: Arrays::new(cap),
             sub_ids: Vec::with_capacity(cap),
             sub: Box::new(Arrays::new(cap)),
+            charges: Box::new(ForceLanes::new(cap)),
+            charge_rows: Vec::with_capacity(cap),
         }
     }
 
@@ -217,11 +243,16 @@ impl LaneModels {
                 }
                 a.lookup[l] = false;
             }
-            _ => {
+            p => {
                 a.poly.iter_mut().for_each(|p| p[l] = 0.0);
                 a.lookup[l] = true;
+                a.charge[l] = matches!(p, Pressure::Charge(_));
             }
         }
+        if let Pressure::Polynomial(_) = &g.pressure {
+            a.charge[l] = false;
+        }
+        self.charges.forget(l);
         self.models[l] = Some((model, phase));
         self.set_phase(l, phase);
     }
@@ -275,6 +306,7 @@ impl LaneModels {
     pub fn move_lane(&mut self, from: usize, to: usize) {
         self.models[to] = self.models[from].take();
         self.lanes.move_lane(from, to);
+        self.charges.move_lane(from, to);
         self.changed();
     }
 }
@@ -282,7 +314,8 @@ impl LaneModels {
 impl EnsembleSystem<6> for LaneModels {
     fn rhs(&mut self, n: usize, t: &[f64], y: &Rows<6>, dy: &mut Rows<6>) {
         debug_assert!(n.div_ceil(8) * 8 <= self.cap);
-        self.lanes.rhs(n, (t, y, dy), &self.models, |i| i);
+        let charges = Some((&mut *self.charges, &mut self.charge_rows));
+        self.lanes.rhs(n, (t, y, dy), &self.models, |i| i, charges);
     }
 
     fn rhs_subset(&mut self, ids: &[usize], t: &[f64], y: &Rows<6>, dy: &mut Rows<6>) {
@@ -298,7 +331,7 @@ impl EnsembleSystem<6> for LaneModels {
             self.sub.gather(&self.lanes, &self.sub_ids);
         }
         let sub_ids = &self.sub_ids;
-        self.sub.rhs(n, (t, y, dy), &self.models, |i| sub_ids[i]);
+        self.sub.rhs(n, (t, y, dy), &self.models, |i| sub_ids[i], None);
     }
 
     fn rhs_one(&mut self, l: usize, t: f64, y: &SVector<f64, 6>) -> SVector<f64, 6> {
