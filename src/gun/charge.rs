@@ -204,17 +204,29 @@ pub fn powder_field(s: &PowderSpec, j: usize) -> Option<f64> {
 }
 
 /// Trajectories solved so far, by charge: a grid over the elevating part
-/// solves its charge once. Bounded (cleared when full): a sampled study
+/// solves its charge once, and so do the designs of an optimisation that
+/// fire the same rounds. Bounded (cleared when full): a sampled study
 /// whose every case has its own charge gains nothing from keeping them.
 const CACHE_SIZE: usize = 256;
 
-type Cache = Mutex<HashMap<Vec<u64>, Result<Arc<Trajectory>, BallisticsError>>>;
-
-/// Trajectories solved together for the cases this thread is building
-/// ([`with_solved`]), by charge.
 type Solved = HashMap<Vec<u64>, Result<Arc<Trajectory>, BallisticsError>>;
+type Cache = Mutex<Solved>;
+
+fn cache() -> std::sync::MutexGuard<'static, Solved> {
+    static CACHE: OnceLock<Cache> = OnceLock::new();
+    CACHE.get_or_init(|| Mutex::new(HashMap::new())).lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Keeps `r`, the trajectory of the charge `key`, in the cache.
+fn keep(c: &mut Solved, key: Vec<u64>, r: &Result<Arc<Trajectory>, BallisticsError>) {
+    if c.len() >= CACHE_SIZE {
+        c.clear();
+    }
+    c.insert(key, r.clone());
+}
 
 thread_local! {
+    /// Trajectories of the guns this thread is building ([`with_solved`]).
     static SOLVED: std::cell::RefCell<Option<Solved>> = const { std::cell::RefCell::new(None) };
 }
 
@@ -222,25 +234,39 @@ thread_local! {
 const LANES: usize = 128;
 
 /// Runs `build` (which builds guns on this thread) with the trajectories
-/// of `charges` solved first, side by side in lanes
-/// ([`solve_many`](crate::ballistics::ensemble::solve_many)): a gun whose
-/// charge is one of them takes its trajectory from there. Each has its
-/// bits solved alone, so a gun is the same either way.
+/// of `charges` at hand: from the cache, or solved first, side by side in
+/// lanes ([`solve_many`](crate::ballistics::ensemble::solve_many)) and
+/// kept there; a gun whose charge is one of them takes its trajectory from
+/// there. Each has its bits solved alone, so a gun is the same either way.
 pub fn with_solved<R>(charges: Vec<Charge>, build: impl FnOnce() -> R) -> R {
-    let mut unique: HashMap<Vec<u64>, usize> = HashMap::with_capacity(charges.len());
-    let mut distinct = Vec::with_capacity(charges.len());
-    for ch in charges {
-        let next = unique.len();
-        if let std::collections::hash_map::Entry::Vacant(v) = unique.entry(ch.key()) {
-            v.insert(next);
-            distinct.push(ch);
+    let mut map: Solved = HashMap::with_capacity(charges.len());
+    let mut missing: Vec<(Vec<u64>, Charge)> = Vec::new();
+    let mut seen = std::collections::HashSet::with_capacity(charges.len());
+    {
+        let c = cache();
+        for ch in charges {
+            let key = ch.key();
+            if !seen.insert(key.clone()) {
+                continue;
+            }
+            match c.get(&key) {
+                Some(r) => {
+                    map.insert(key, r.clone());
+                }
+                None => missing.push((key, ch)),
+            }
         }
     }
-    let mut solved: Vec<_> = crate::ballistics::ensemble::solve_many(&distinct, LANES).into_iter().map(Some).collect();
-    let map: Solved = unique
-        .into_iter()
-        .map(|(key, i)| (key, solved[i].take().expect("one trajectory a charge").map(Arc::new)))
-        .collect();
+    if !missing.is_empty() {
+        let (keys, distinct): (Vec<_>, Vec<_>) = missing.into_iter().unzip();
+        let solved = crate::ballistics::ensemble::solve_many(&distinct, LANES);
+        let mut c = cache();
+        for (key, r) in keys.into_iter().zip(solved) {
+            let r = r.map(Arc::new);
+            keep(&mut c, key.clone(), &r);
+            map.insert(key, r);
+        }
+    }
     let before = SOLVED.with(|s| s.replace(Some(map)));
     // Put back what was there however `build` ends.
     struct Restore(Option<Solved>);
@@ -254,24 +280,18 @@ pub fn with_solved<R>(charges: Vec<Charge>, build: impl FnOnce() -> R) -> R {
     build()
 }
 
-/// The solved `charge`: solved with others for the guns being built
+/// The solved `charge`: at hand for the guns being built
 /// ([`with_solved`]), from the cache, or solved now (the same bits every
 /// way: the solve is deterministic).
 pub fn trajectory(charge: &Charge) -> Result<Arc<Trajectory>, BallisticsError> {
-    static CACHE: OnceLock<Cache> = OnceLock::new();
     let key = charge.key();
     if let Some(r) = SOLVED.with(|s| s.borrow().as_ref().and_then(|m| m.get(&key).cloned())) {
         return r;
     }
-    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
-    if let Some(r) = cache.lock().unwrap_or_else(|e| e.into_inner()).get(&key) {
+    if let Some(r) = cache().get(&key) {
         return r.clone();
     }
     let r = Trajectory::solve(charge).map(Arc::new);
-    let mut c = cache.lock().unwrap_or_else(|e| e.into_inner());
-    if c.len() >= CACHE_SIZE {
-        c.clear();
-    }
-    c.insert(key, r.clone());
+    keep(&mut cache(), key, &r);
     r
 }

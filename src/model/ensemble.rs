@@ -174,9 +174,9 @@ pub struct LaneModels {
     /// a lane's values changed), and their arrays.
     sub_ids: Vec<usize>,
     sub: Box<Arrays>,
-    /// The lanes' look-ups of their charges, and scratch: the rows that
-    /// look one up.
-    charges: Box<ForceLanes>,
+    /// The lanes' look-ups of their charges (made when a lane first holds
+    /// one), and scratch: the rows that look one up.
+    charges: Option<Box<ForceLanes>>,
     charge_rows: Vec<usize>,
 }
 
@@ -188,7 +188,7 @@ impl LaneModels {
             lanes: Arrays::new(cap),
             sub_ids: Vec::with_capacity(cap),
             sub: Box::new(Arrays::new(cap)),
-            charges: Box::new(ForceLanes::new(cap)),
+            charges: None,
             charge_rows: Vec::with_capacity(cap),
         }
     }
@@ -252,7 +252,12 @@ impl LaneModels {
         if let Pressure::Polynomial(_) = &g.pressure {
             a.charge[l] = false;
         }
-        self.charges.forget(l);
+        if a.charge[l] && self.charges.is_none() {
+            self.charges = Some(Box::new(ForceLanes::new(self.cap)));
+        }
+        if let Some(c) = self.charges.as_mut() {
+            c.forget(l);
+        }
         self.models[l] = Some((model, phase));
         self.set_phase(l, phase);
     }
@@ -306,7 +311,9 @@ impl LaneModels {
     pub fn move_lane(&mut self, from: usize, to: usize) {
         self.models[to] = self.models[from].take();
         self.lanes.move_lane(from, to);
-        self.charges.move_lane(from, to);
+        if let Some(c) = self.charges.as_mut() {
+            c.move_lane(from, to);
+        }
         self.changed();
     }
 }
@@ -314,7 +321,7 @@ impl LaneModels {
 impl EnsembleSystem<6> for LaneModels {
     fn rhs(&mut self, n: usize, t: &[f64], y: &Rows<6>, dy: &mut Rows<6>) {
         debug_assert!(n.div_ceil(8) * 8 <= self.cap);
-        let charges = Some((&mut *self.charges, &mut self.charge_rows));
+        let charges = self.charges.as_deref_mut().map(|c| (c, &mut self.charge_rows));
         self.lanes.rhs(n, (t, y, dy), &self.models, |i| i, charges);
     }
 
