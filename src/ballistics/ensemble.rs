@@ -548,7 +548,8 @@ impl Driver<'_> {
                 st.yb = self.ens.y(st.l);
                 st.dense = None;
             }
-            if st.tb > st.ta && st.dense.is_none() {
+            let keeps = self.lane(st.l).solve.keeps_steps();
+            if st.tb > st.ta && keeps && st.dense.is_none() {
                 st.dense = Some((false, p.ids.len()));
                 p.ids.push(st.l);
             }
@@ -561,7 +562,8 @@ impl Driver<'_> {
             if self.slots[st.l].is_none() {
                 continue;
             }
-            let dense = st.dense.filter(|_| st.tb > st.ta);
+            let keeps = self.lane(st.l).solve.keeps_steps();
+            let dense = st.dense.filter(|_| st.tb > st.ta && keeps);
             let dense = dense.map(|(events, k)| if events { &p.dense_events[k] } else { &p.dense_steps[k] });
             if let Err(e) = self.finish_step(st, dense) {
                 self.end(st.l, Err(e), &mut p.free);
@@ -747,7 +749,7 @@ impl ForceLanes {
             self.t[l] = tc;
             if !(self.lo[l] < tc && tc <= self.hi[l]) {
                 let tr = traj(l);
-                self.load(l, tr, tr.steps.at(tc));
+                self.load(l, tr, tr.steps.at_from(self.step[l], tc));
             }
         }
         let stride = 1 + self.n_coef;

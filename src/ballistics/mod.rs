@@ -520,6 +520,21 @@ impl Steps {
         i.min(last)
     }
 
+    /// [`Steps::at`] walked to from step `from` (a neighbour's time is one
+    /// or two steps away: no index read).
+    #[inline]
+    fn at_from(&self, from: usize, t: f64) -> usize {
+        let last = self.len() - 1;
+        let mut i = from.min(last);
+        while i > 0 && self.meta[i - 1].end >= t {
+            i -= 1;
+        }
+        while i < last && self.meta[i].end < t {
+            i += 1;
+        }
+        i
+    }
+
     fn len(&self) -> usize {
         self.meta.len()
     }
@@ -712,6 +727,12 @@ impl Solve {
         hit.map(|(_, te)| te).filter(|&te| te < tb && te > ta)
     }
 
+    /// Whether the phase's steps are kept (so their dense output is made):
+    /// the motion's, and the preliminary period's when asked for.
+    fn keeps_steps(&self) -> bool {
+        self.phase.moving || self.keep_preliminary
+    }
+
     /// Keeps the step from `(ta, ya)` to `(tb, yb)`, tb > ta, with its
     /// dense output: the motion's (and its pressure maximum), or the
     /// preliminary period's when it is kept.
@@ -837,7 +858,7 @@ impl Trajectory {
                 tb = te;
                 yb = *rk.y();
             }
-            if tb > ta {
+            if tb > ta && s.keeps_steps() {
                 let dense = *rk.dense(&mut f);
                 s.record(&c, &dense, (ta, &ya), (tb, &yb));
             }
@@ -1038,6 +1059,9 @@ mod tests {
             for &x in times.iter().filter(|&&x| (0.0..=t.t_exit).contains(&x)) {
                 let i = s.meta.partition_point(|m| m.end < x).min(s.len() - 1);
                 assert_eq!(s.at(x), i, "{powder}: t = {x:e}");
+                for from in [0, i.saturating_sub(1), i + 1, s.len() - 1] {
+                    assert_eq!(s.at_from(from, x), i, "{powder}: t = {x:e} from step {from}");
+                }
             }
         }
     }
