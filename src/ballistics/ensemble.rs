@@ -2,9 +2,11 @@
 //! its own time, step size, phase and events: the one-charge solve's loop
 //! ([`Trajectory::solve_at`]) for every lane, its steps taken together.
 //!
-//! A charge's solve is a chain of dependent divisions (three in every
-//! right-hand side), so one charge alone leaves the processor waiting on
-//! them; many charges in lanes keep it busy. Each lane runs the one-charge
+//! A charge's right-hand side is a chain of dependent divisions (three in
+//! each), which one charge alone waits on stage after stage; in lanes it is
+//! evaluated for all of them in vector passes (4 096 charges take 0.73×
+//! their time one by one: the rest, each lane's events, pressure maximum
+//! and dense output, is per lane as alone). Each lane runs the one-charge
 //! loop call for call ([`Solve`]): the same steps, events located on its own
 //! dense output, steps re-taken to end at them, the same restarts. A lane
 //! that finishes takes the next charge at once (refill). A charge's
