@@ -13,7 +13,7 @@
 //! trajectory, or its error, is its own alone, to the bit, whichever lane
 //! and neighbours it had.
 
-use crate::integrator::ensemble::{Attempt, Ensemble, EnsembleSystem, Rows};
+use crate::integrator::ensemble::{run_lanes, Attempt, Ensemble, EnsembleSystem, LaneDriver, Rows};
 use crate::integrator::{Dense, LineVec, DOP853};
 
 use super::{
@@ -59,11 +59,7 @@ struct Consts {
 
 impl Consts {
     fn new(cap: usize) -> Consts {
-        let row = || {
-            let mut v = LineVec::with_capacity(cap);
-            v.resize(cap, 0.0);
-            v
-        };
+        let row = || LineVec::zeros(cap);
         let flags = || std::array::from_fn(|_| vec![false; cap]);
         Consts {
             ig_nf: row(),
@@ -269,11 +265,7 @@ struct Sums {
 
 impl Sums {
     fn new(cap: usize) -> Sums {
-        let row = || {
-            let mut v = LineVec::with_capacity(cap);
-            v.resize(cap, 0.0);
-            v
-        };
+        let row = || LineVec::zeros(cap);
         Sums { nf: row(), energy: row(), cap: row(), vol: row() }
     }
 }
@@ -385,40 +377,9 @@ pub fn solve_many(charges: &[Charge], lanes: usize) -> Vec<Result<Trajectory, Ba
     let mut ens: Ensemble<N> = Ensemble::new(&DOP853, Solve::settings(RTOL), cap);
     let mut slots: Vec<Option<Lane>> = (0..ens.capacity()).map(|_| None).collect();
     let mut consts = LaneConsts::new(ens.capacity());
-    let mut d = Driver { charges, ens: &mut ens, slots: &mut slots, consts: &mut consts, out: &mut out };
-    let (mut next, mut live) = (0, 0);
-    while live < cap && next < n {
-        live += usize::from(d.start(live, next));
-        next += 1;
-    }
-    let mut pass = Pass::default();
-    while live > 0 {
-        d.ens.attempt_all(live, &mut Lanes { slots: d.slots, k: d.consts });
-        d.pass(live, &mut pass);
-        // Refill the freed lanes; with no charge left, move the last lanes
-        // still running into them.
-        pass.free.sort_unstable();
-        let mut holes = Vec::new();
-        for &l in &pass.free {
-            let mut filled = false;
-            while !filled && next < n {
-                filled = d.start(l, next);
-                next += 1;
-            }
-            if !filled {
-                holes.push(l);
-            }
-        }
-        pass.free.clear();
-        for &h in holes.iter().rev() {
-            live -= 1;
-            if h < live {
-                d.ens.move_lane(live, h);
-                d.consts.move_lane(live, h);
-                d.slots[h] = d.slots[live].take();
-            }
-        }
-    }
+    let mut d =
+        Driver { charges, ens: &mut ens, slots: &mut slots, consts: &mut consts, out: &mut out, p: Pass::default() };
+    run_lanes(&mut d, cap, n);
     out.into_iter().map(|r| r.expect("every charge is solved")).collect()
 }
 
@@ -431,7 +392,6 @@ struct Pass {
     at: Vec<usize>,
     dense_events: Vec<Dense<N>>,
     dense_steps: Vec<Dense<N>>,
-    free: Vec<usize>,
 }
 
 struct Driver<'a> {
@@ -440,9 +400,10 @@ struct Driver<'a> {
     slots: &'a mut Vec<Option<Lane>>,
     consts: &'a mut LaneConsts,
     out: &'a mut Vec<Option<Result<Trajectory, BallisticsError>>>,
+    p: Pass,
 }
 
-impl Driver<'_> {
+impl LaneDriver for Driver<'_> {
     /// Starts charge `id` in the free lane `l` as the one-charge solve
     /// starts; false if it ended at once (its error kept).
     fn start(&mut self, l: usize, id: usize) -> bool {
@@ -466,6 +427,21 @@ impl Driver<'_> {
         }
     }
 
+    fn pass(&mut self, live: usize, free: &mut Vec<usize>) {
+        self.ens.attempt_all(live, &mut Lanes { slots: self.slots, k: self.consts });
+        let mut p = std::mem::take(&mut self.p);
+        self.conclude(live, &mut p, free);
+        self.p = p;
+    }
+
+    fn move_lane(&mut self, from: usize, to: usize) {
+        self.ens.move_lane(from, to);
+        self.consts.move_lane(from, to);
+        self.slots[to] = self.slots[from].take();
+    }
+}
+
+impl Driver<'_> {
     /// The charge lane `l` holds.
     fn lane(&self, l: usize) -> &Lane {
         self.slots[l].as_ref().expect("a running lane holds a charge")
@@ -491,7 +467,7 @@ impl Driver<'_> {
     /// output of the lanes where it reads one; the steps re-taken to end at
     /// their events; the steps' dense output; then each lane's step kept,
     /// its phase advanced and its next step set up.
-    fn pass(&mut self, live: usize, p: &mut Pass) {
+    fn conclude(&mut self, live: usize, p: &mut Pass, free: &mut Vec<usize>) {
         self.ens.conclude_all(live, &mut p.outcomes);
         p.steps.clear();
         for l in 0..live {
@@ -509,7 +485,7 @@ impl Driver<'_> {
                 Err(e) => {
                     let lane = self.slots[l].as_ref().expect("a running lane holds a charge");
                     let err = lane.solve.integ(&lane.c, e.clone(), self.ens.t(l), &self.ens.y(l));
-                    self.end(l, Err(err), &mut p.free);
+                    self.end(l, Err(err), free);
                 }
             }
         }
@@ -558,7 +534,7 @@ impl Driver<'_> {
         }
         self.ens.dense_many(&p.ids, &mut Lanes { slots: self.slots, k: self.consts }, &mut p.dense_steps);
         for (l, e) in failed {
-            self.end(l, Err(e), &mut p.free);
+            self.end(l, Err(e), free);
         }
         for st in &p.steps {
             if self.slots[st.l].is_none() {
@@ -568,9 +544,9 @@ impl Driver<'_> {
             let dense = st.dense.filter(|_| st.tb > st.ta && keeps);
             let dense = dense.map(|(events, k)| if events { &p.dense_events[k] } else { &p.dense_steps[k] });
             if let Err(e) = self.finish_step(st, dense) {
-                self.end(st.l, Err(e), &mut p.free);
+                self.end(st.l, Err(e), free);
             } else if self.slots[st.l].is_none() {
-                p.free.push(st.l);
+                free.push(st.l);
             }
         }
     }
@@ -648,11 +624,7 @@ const NONE: usize = usize::MAX;
 
 impl ForceLanes {
     pub fn new(cap: usize) -> ForceLanes {
-        let row = || {
-            let mut v = LineVec::with_capacity(cap);
-            v.resize(cap, 0.0);
-            v
-        };
+        let row = || LineVec::zeros(cap);
         let n_coef = DOP853.dense_coefficients();
         ForceLanes {
             step: vec![NONE; cap],

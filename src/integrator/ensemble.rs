@@ -16,8 +16,10 @@
 //! at some steps (the dense output, re-taking a step to end at an event, a
 //! restart) is done lane by lane with the same arithmetic.
 //!
-//! The module owns stepping only: the caller decides when a lane starts, is
-//! restarted, stops, and which case it holds next (refill).
+//! The module owns stepping, and the order lanes take cases in
+//! ([`run_lanes`]: a finished lane takes the next case, with none left the
+//! last lanes move to the front); the caller decides how a lane starts, is
+//! restarted and stops.
 
 use nalgebra::SVector;
 
@@ -39,9 +41,7 @@ pub struct Rows<const N: usize> {
 
 impl<const N: usize> Rows<N> {
     pub fn new(cap: usize) -> Rows<N> {
-        let mut data = super::LineVec::with_capacity(N * cap);
-        data.resize(N * cap, 0.0);
-        Rows { cap, data }
+        Rows { cap, data: super::LineVec::zeros(N * cap) }
     }
 
     /// Component `c` of every lane.
@@ -145,6 +145,55 @@ struct Lane {
     stats: Stats,
 }
 
+/// What [`run_lanes`] asks of an ensemble's driver.
+pub trait LaneDriver {
+    /// Starts case `id` in the free lane `l`; false if it ended at once.
+    fn start(&mut self, l: usize, id: usize) -> bool;
+    /// One attempt of lanes `0..live` and what follows it; the lanes whose
+    /// case ended go to `free`.
+    fn pass(&mut self, live: usize, free: &mut Vec<usize>);
+    /// Moves the running lane `from` into the free lane `to`.
+    fn move_lane(&mut self, from: usize, to: usize);
+}
+
+/// Runs cases `0..n` in at most `cap` lanes of `d`: the first lanes filled
+/// in case order, then after every pass each freed lane (lowest first)
+/// refilled with the next case; with none left the last lanes still running
+/// move into the holes, so the passes shorten.
+pub fn run_lanes(d: &mut impl LaneDriver, cap: usize, n: usize) {
+    let (mut next, mut live) = (0, 0);
+    while live < cap && next < n {
+        live += usize::from(d.start(live, next));
+        next += 1;
+    }
+    let mut free: Vec<usize> = Vec::new();
+    let mut holes: Vec<usize> = Vec::new();
+    while live > 0 {
+        d.pass(live, &mut free);
+        free.sort_unstable();
+        holes.clear();
+        for &l in &free {
+            let mut filled = false;
+            while !filled && next < n {
+                filled = d.start(l, next);
+                next += 1;
+            }
+            if !filled {
+                holes.push(l);
+            }
+        }
+        free.clear();
+        for &h in holes.iter().rev() {
+            // Holes in decreasing order: the last lane is running or a hole
+            // already dropped.
+            live -= 1;
+            if h < live {
+                d.move_lane(live, h);
+            }
+        }
+    }
+}
+
 /// What an attempt came to for one lane.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Attempt {
@@ -204,11 +253,7 @@ impl<const N: usize> Ensemble<N> {
     /// Room for `lanes` lanes (rounded up to whole lines).
     pub fn new(tab: &'static Tableau, settings: Settings, lanes: usize) -> Ensemble<N> {
         let cap = lanes.max(1).div_ceil(LINE) * LINE;
-        let vec = || {
-            let mut v = super::LineVec::with_capacity(cap);
-            v.resize(cap, 0.0);
-            v
-        };
+        let vec = || super::LineVec::zeros(cap);
         Ensemble {
             tab,
             settings,

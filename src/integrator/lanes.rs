@@ -67,6 +67,13 @@ impl LineVec {
         LineVec::aligned(n, &[])
     }
 
+    /// `n` zeros.
+    pub fn zeros(n: usize) -> LineVec {
+        let mut v = LineVec::with_capacity(n);
+        v.resize(n, 0.0);
+        v
+    }
+
     /// A new buffer aligned on a line, with room for `n` values, holding
     /// `values`. Only what is written is initialised: `data` holds the
     /// alignment's padding and `values`, and grows (zero-filled) into its

@@ -54,7 +54,7 @@ macro_rules! declare {
         struct Constants { $($f: LineVec),* }
         impl Constants {
             fn new(cap: usize) -> Constants {
-                let z = || { let mut v = LineVec::with_capacity(cap); v.resize(cap, 0.0); v };
+                let z = || LineVec::zeros(cap);
                 Constants { $($f: z()),* }
             }
             fn move_lane(&mut self, from: usize, to: usize) {
@@ -87,11 +87,7 @@ struct Arrays {
 
 impl Arrays {
     fn new(cap: usize) -> Arrays {
-        let z = || {
-            let mut v = LineVec::with_capacity(cap);
-            v.resize(cap, 0.0);
-            v
-        };
+        let z = || LineVec::zeros(cap);
         Arrays {
             k: Constants::new(cap),
             poly: std::array::from_fn(|_| z()),

@@ -11,7 +11,7 @@
 //! the passes shorten. A case's result is its result solved alone, to the
 //! bit, whichever lane and neighbours it had.
 
-use crate::integrator::ensemble::{Attempt, Ensemble};
+use crate::integrator::ensemble::{run_lanes, Attempt, Ensemble, LaneDriver};
 use crate::integrator::{Dense, IntegratorError, DOP853};
 use crate::model::ensemble::LaneModels;
 use crate::model::{Event, Model, Phase, State};
@@ -50,44 +50,9 @@ pub fn run_ensemble<O: Observer>(
     let mut ens: Ensemble<6> = Ensemble::new(&DOP853, sim.settings(), cap);
     let mut models = LaneModels::new(ens.capacity());
     let mut cases: Vec<Option<Case<O>>> = (0..ens.capacity()).map(|_| None).collect();
-    let mut d = Driver { sim, ens: &mut ens, models: &mut models, cases: &mut cases, ended };
-    let mut next = 0;
-    let mut live = 0;
-    while live < cap && next < n {
-        if d.start(live, next, case) {
-            live += 1;
-        }
-        next += 1;
-    }
-    let mut free: Vec<usize> = Vec::new();
-    let mut round = Round::default();
-    while live > 0 {
-        d.ens.attempt_all(live, d.models);
-        d.round(live, &mut round, &mut free);
-        // Refill the free lanes; with no case left, move the last lanes
-        // still running into them.
-        free.sort_unstable();
-        let mut holes = Vec::new();
-        for &l in &free {
-            let mut filled = false;
-            while !filled && next < n {
-                filled = d.start(l, next, case);
-                next += 1;
-            }
-            if !filled {
-                holes.push(l);
-            }
-        }
-        free.clear();
-        for &h in holes.iter().rev() {
-            // Holes in decreasing order: the last lane is running or a hole
-            // already dropped.
-            live -= 1;
-            if h < live {
-                d.move_lane(live, h);
-            }
-        }
-    }
+    let mut d =
+        Driver { sim, ens: &mut ens, models: &mut models, cases: &mut cases, case, ended, round: Round::default() };
+    run_lanes(&mut d, cap, n);
 }
 
 /// Which dense output a lane's step has, if any: from the event search or
@@ -131,15 +96,17 @@ struct Driver<'a, 'b, O> {
     ens: &'a mut Ensemble<6>,
     models: &'a mut LaneModels,
     cases: &'a mut Vec<Option<Case<O>>>,
+    case: &'b mut dyn FnMut(usize) -> (Model, O),
     ended: Ended<'b, O>,
+    round: Round,
 }
 
-impl<O: Observer> Driver<'_, '_, O> {
+impl<O: Observer> LaneDriver for Driver<'_, '_, O> {
     /// Starts case `id` in the free lane `l`; false if it ended at once (its
     /// outcome reported).
-    fn start(&mut self, l: usize, id: usize, case: &mut dyn FnMut(usize) -> (Model, O)) -> bool {
+    fn start(&mut self, l: usize, id: usize) -> bool {
         let sim = self.sim;
-        let (model, mut obs) = case(id);
+        let (model, mut obs) = (self.case)(id);
         let phase = model.initial_phase();
         let y = model.initial_state();
         let stops = sim.stops(&model);
@@ -163,6 +130,15 @@ impl<O: Observer> Driver<'_, '_, O> {
         self.cases[to] = self.cases[from].take();
     }
 
+    fn pass(&mut self, live: usize, free: &mut Vec<usize>) {
+        self.ens.attempt_all(live, self.models);
+        let mut round = std::mem::take(&mut self.round);
+        self.round(live, &mut round, free);
+        self.round = round;
+    }
+}
+
+impl<O: Observer> Driver<'_, '_, O> {
     /// Ends lane `l`'s case with `outcome`; the lane is free after.
     fn end(&mut self, l: usize, outcome: Result<Run, CaseError>) -> bool {
         let c = self.cases[l].take().expect("a running lane holds a case");
