@@ -272,10 +272,17 @@ impl Gun {
     /// (otherwise building the gun reports what is wrong).
     pub fn charge_of(s: &GunSpec) -> Option<crate::ballistics::Charge> {
         let PressureSpec::InteriorBallistics(ib) = &s.pressure else { return None };
-        let m = positive("m", s.m, "").ok()?;
-        let area = positive("A", s.A, "").ok()?;
-        let phi1 = positive("phi1", s.phi1, "").ok()?;
+        let (m, area, phi1) = Self::projectile(s).ok()?;
         charge::charge(&ib.interior_ballistics, m, area, phi1).ok()
+    }
+
+    /// The projectile mass m, bore area A and φ1, checked.
+    fn projectile(s: &GunSpec) -> Result<(f64, f64, f64), GunError> {
+        Ok((
+            positive("m", s.m, "the projectile mass (kg)")?,
+            positive("A", s.A, "the bore area (m²)")?,
+            positive("phi1", s.phi1, "the secondary-work coefficient")?,
+        ))
     }
 
     pub fn from_spec(s: &GunSpec) -> Result<Gun, GunError> {
@@ -295,9 +302,7 @@ impl Gun {
             (Some(z), None) => Damping::Zeta(non_negative("zeta", z, "the damping ratio")?),
             (None, Some(c)) => Damping::C(non_negative("c", c, "the friction coefficient (N·m·s/rad)")?),
         };
-        let m = positive("m", s.m, "the projectile mass (kg)")?;
-        let area = positive("A", s.A, "the bore area (m²)")?;
-        let phi1 = positive("phi1", s.phi1, "the secondary-work coefficient")?;
+        let (m, area, phi1) = Self::projectile(s)?;
         let (pressure, omega, t_g, b) = match &s.pressure {
             PressureSpec::InteriorBallistics(ib) => {
                 let given: Vec<&str> = spec::COMPUTED_BY_CHARGE

@@ -239,15 +239,12 @@ impl LaneModels {
                 }
                 a.lookup[l] = false;
             }
-            p => {
+            _ => {
                 a.poly.iter_mut().for_each(|p| p[l] = 0.0);
                 a.lookup[l] = true;
-                a.charge[l] = matches!(p, Pressure::Charge(_));
             }
         }
-        if let Pressure::Polynomial(_) = &g.pressure {
-            a.charge[l] = false;
-        }
+        a.charge[l] = matches!(g.pressure, Pressure::Charge(_));
         if a.charge[l] && self.charges.is_none() {
             self.charges = Some(Box::new(ForceLanes::new(self.cap)));
         }

@@ -846,6 +846,14 @@ impl Plan {
 
     /// The concrete case `id`.
     pub fn case(&self, id: u64) -> Case {
+        self.at_indices(id, |idx| {
+            let (g, set_error) = self.spec_at(idx);
+            self.case_of(id, idx, g, set_error)
+        })
+    }
+
+    /// `f` of case `id`'s axis positions.
+    fn at_indices<R>(&self, id: u64, f: impl FnOnce(&[usize]) -> R) -> R {
         // The positions on the stack for the usual number of axes: this
         // runs for every case of a study.
         let mut stack = [0usize; 16];
@@ -858,8 +866,12 @@ impl Plan {
             }
         };
         self.indices_into(id, idx);
-        let idx = &*idx;
-        let (g, set_error) = self.spec_at(idx);
+        f(idx)
+    }
+
+    /// Case `id` at axis positions `idx`, of the gun spec `g` (and the
+    /// first error setting it).
+    fn case_of(&self, id: u64, idx: &[usize], g: GunSpec, set_error: Option<GunError>) -> Case {
         // A field's value read from the spec inline; the other sources in
         // a call of their own (as one closure, the loop called it per value).
         let mut values = CaseValues::new();
@@ -886,14 +898,15 @@ impl Plan {
             .into_par_iter()
             .map(|a| {
                 let task = a..(a + CHARGE_TASK as u64).min(ids.end);
-                let charges = task
-                    .clone()
-                    .filter_map(|id| match self.spec_at(&self.indices(id)) {
-                        (g, None) => Gun::charge_of(&g),
-                        (_, Some(_)) => None,
-                    })
-                    .collect();
-                charge::with_solved(charges, || task.map(|id| self.case(id)).collect())
+                let specs: Vec<_> = task.map(|id| (id, self.at_indices(id, |idx| self.spec_at(idx)))).collect();
+                let charges =
+                    specs.iter().filter(|(_, (_, e))| e.is_none()).filter_map(|(_, (g, _))| Gun::charge_of(g));
+                charge::with_solved(charges.collect(), || {
+                    specs
+                        .into_iter()
+                        .map(|(id, (g, e))| self.at_indices(id, |idx| self.case_of(id, idx, g, e)))
+                        .collect()
+                })
             })
             .collect();
         tasks.into_iter().flatten().collect()
