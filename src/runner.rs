@@ -45,6 +45,12 @@ use store::{Start, Work};
 
 /// Cases per chunk (one Parquet row group) without series.
 const CHUNK: u64 = 8192;
+/// Cases per chunk when the cases' charges differ ([`Plan::charges_vary`]):
+/// each case's gun then holds a trajectory of its own (about 13 kB), and a
+/// chunk's guns live until the chunk is assembled, so the chunks in flight
+/// bound the memory. A quarter of [`CHUNK`] keeps a dispersion study near
+/// a grid's peak; the runs' speed is the same within noise (BENCHMARKS.md).
+const CHARGE_CHUNK: u64 = 2048;
 /// Chunks offered to the workers and not yet written, at most: one being
 /// written, one solved and waiting for the writer, one being solved while
 /// the next one's pieces begin.
@@ -625,10 +631,13 @@ enum Batch {
 }
 
 /// Cases per chunk of a plan: every run and shard of a study cuts the same
-/// chunks, so parts, row groups and a merge line up.
+/// chunks, so parts, row groups and a merge line up, and a group of cases
+/// that share their kinematics is cut the same way in each (so are the
+/// in-memory runs, [`run_in_memory`], and `optimize`'s designs).
 pub fn chunk_size(plan: &Plan) -> u64 {
     match plan.series_dt {
         Some(dt) => (SERIES_ROWS_PER_CHUNK / series_rows_per_case(plan.sim.t_end, dt)).clamp(1, CHUNK),
+        None if plan.charges_vary() => CHARGE_CHUNK,
         None => CHUNK,
     }
 }
@@ -989,9 +998,10 @@ fn completed(plan: &Plan, work: &Work) -> anyhow::Result<Summary> {
 pub fn run_in_memory(plan: &Plan, jobs: usize) -> anyhow::Result<Vec<CaseRow>> {
     let workers = pool(jobs)?;
     let mut rows = Vec::with_capacity(plan.n_cases as usize);
+    let chunk = chunk_size(plan);
     let mut first = 0;
     while first < plan.n_cases {
-        let last = (first + CHUNK).min(plan.n_cases);
+        let last = (first + chunk).min(plan.n_cases);
         rows.extend(workers.install(|| solve_cases(plan, first..last, None, &|_| {})).into_iter().map(|(r, _)| r));
         first = last;
     }

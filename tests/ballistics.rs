@@ -377,7 +377,7 @@ fn run_refused(study: &Path, out: &Path, args: &[&str], error: &str) {
 fn a_run_checks_a_sampled_charge_s_rounds_as_it_solves_them_with_the_error_resolving_gives() {
     // 30 000 rounds whose shot-start pressure is sampled: a few lie above
     // the pressure the charge burns out at, the first (case 8997) in the
-    // second chunk. A run checks these cases itself, each charge solved
+    // fifth chunk. A run checks these cases itself, each charge solved
     // once; it must refuse the study as resolving it does, name the same
     // first invalid case whatever the threads, and write no table.
     let dir = tempfile::tempdir().unwrap();
@@ -447,4 +447,64 @@ fn charges_solved_together_give_every_case_the_gun_it_has_alone() {
         }
     }
     assert!(ok > 700 && failed > 20, "{ok} valid, {failed} invalid: the sample covers both");
+}
+
+#[test]
+fn a_study_whose_charges_differ_is_cut_in_smaller_chunks_and_solved_in_memory_as_it_runs() {
+    // Two charges × 1 100 values of k: 2 200 cases in two groups that share
+    // their charge's kinematics. Their chunks are 2 048 cases (a chunk's
+    // guns hold a trajectory each), so the second group is cut by the first
+    // chunk's end; solving the plan in memory (reproduce's variants,
+    // what-if claims) must cut it the same way and give the run's bits.
+    let dir = tempfile::tempdir().unwrap();
+    let study = dir.path().join("two.json");
+    let text = format!(
+        r#"{{"name": "two", "gun": {{"pressure": {C14}}},
+           "grid": {{"pressure.interior_ballistics.charge_temperature": [253.15, 313.15],
+                     "k": {{"linspace": [1.2e7, 2.4e7, 1100]}}}}}}"#
+    );
+    std::fs::write(&study, text).unwrap();
+    let plan = backlash::study::Plan::from_file(&study).unwrap();
+    assert_eq!(backlash::runner::chunk_size(&plan), 2048);
+    let o = backlash()
+        .args(["run", "--quiet", "--jobs", "2", "-o"])
+        .arg(dir.path().join("out"))
+        .arg(&study)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let t = backlash::output::parquet::read(&dir.path().join("out/two/cases.parquet")).unwrap();
+    let col = |n: &str| t.column(n).unwrap().f64().unwrap().into_no_null_iter().collect::<Vec<f64>>();
+    let (gamma_max, gamma_exit) = (col("gamma_max"), col("gamma_exit"));
+    let reductions = |rows: Vec<backlash::output::parquet::CaseRow>| -> Vec<(f64, f64)> {
+        rows.into_iter().map(|r| r.outcome.map(|x| (x.gamma_max, x.gamma_exit)).unwrap()).collect()
+    };
+    let in_memory = reductions(backlash::runner::run_in_memory(&plan, 2).unwrap());
+    assert_eq!(in_memory.len(), 2200);
+    for (i, &(g, e)) in in_memory.iter().enumerate() {
+        assert_eq!((g.to_bits(), e.to_bits()), (gamma_max[i].to_bits(), gamma_exit[i].to_bits()), "case {i}");
+    }
+    // The cut matters: the cases solved as one chunk have other group
+    // steps, so some bits differ (the check above could fail).
+    let whole: Vec<(f64, f64)> = backlash::runner::solve_cases(&plan, 0..2200, None, &|_| {})
+        .into_iter()
+        .map(|(r, _)| r)
+        .map(|r| {
+            let x = r.outcome.unwrap();
+            (x.gamma_max, x.gamma_exit)
+        })
+        .collect();
+    assert!(whole
+        .iter()
+        .zip(&in_memory)
+        .any(|(a, b)| a.0.to_bits() != b.0.to_bits() || a.1.to_bits() != b.1.to_bits()));
+    // A grid over the mount alone on the same gun keeps the long chunks
+    // (its cases share one charge).
+    let mount = dir.path().join("mount.json");
+    std::fs::write(
+        &mount,
+        format!(r#"{{"name": "mount", "gun": {{"pressure": {C14}}}, "grid": {{"k": [1.6e7, 2e7]}}}}"#),
+    )
+    .unwrap();
+    assert_eq!(backlash::runner::chunk_size(&backlash::study::Plan::from_file(&mount).unwrap()), 8192);
 }

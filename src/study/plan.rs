@@ -915,7 +915,7 @@ impl Plan {
     /// Whether the cases' guns may differ in their charge: the study's gun
     /// has one, and an axis sets a field the trajectory reads (the charge's
     /// own, or the projectile mass m, the bore area A, φ1).
-    fn charges_vary(&self) -> bool {
+    pub fn charges_vary(&self) -> bool {
         matches!(self.base.pressure, gunspec::PressureSpec::InteriorBallistics(_))
             && self
                 .axes
@@ -1070,7 +1070,16 @@ impl Plan {
     /// invalid case (tested against checking every case). A shard's range
     /// is checked case by case only when that case lies before it.
     fn first_invalid(&self, range: std::ops::Range<u64>) -> Option<u64> {
-        let exhaustive = |r: std::ops::Range<u64>| r.into_par_iter().find_first(|&id| self.gun(id).is_err());
+        let exhaustive = |r: std::ops::Range<u64>| {
+            if !self.charges_vary() {
+                return r.into_par_iter().find_first(|&id| self.gun(id).is_err());
+            }
+            let starts: Vec<u64> = r.clone().step_by(CHARGE_TASK).collect();
+            starts.into_par_iter().find_map_first(|a| {
+                let block: Vec<u64> = (a..(a + CHARGE_TASK as u64).min(r.end)).collect();
+                self.first_invalid_of(&block)
+            })
+        };
         if !self.separable() {
             return exhaustive(range);
         }
@@ -1084,11 +1093,27 @@ impl Plan {
             stride *= a.len() as u64;
         }
         ids.sort_unstable();
-        match ids.into_par_iter().find_first(|&id| self.gun(id).is_err()) {
+        let first = match self.charges_vary() {
+            true => ids.par_chunks(CHARGE_TASK).find_map_first(|block| self.first_invalid_of(block)),
+            false => ids.into_par_iter().find_first(|&id| self.gun(id).is_err()),
+        };
+        match first {
             None => None,
             Some(first) if first >= range.start => Some(first).filter(|id| range.contains(id)),
             Some(_) => exhaustive(range),
         }
+    }
+
+    /// The first of the cases `ids` whose gun is invalid, their charges
+    /// (which differ, [`Plan::charges_vary`]) solved side by side first as
+    /// [`Plan::cases`] solves them: the same guns, each charge's trajectory
+    /// its own alone to the bit.
+    fn first_invalid_of(&self, ids: &[u64]) -> Option<u64> {
+        let specs: Vec<_> = ids.iter().map(|&id| self.spec_at(&self.indices(id))).collect();
+        let charges = specs.iter().filter(|(_, e)| e.is_none()).filter_map(|(g, _)| Gun::charge_of(g));
+        charge::with_solved(charges.collect(), || {
+            ids.iter().zip(specs).find(|(_, (g, e))| self.validated(g, e.clone()).is_err()).map(|(&id, _)| id)
+        })
     }
 
     fn validate_cases(&self, ctx: &Ctx, range: std::ops::Range<u64>) -> Result<(), StudyError> {
@@ -1249,5 +1274,35 @@ mod tests {
         assert_eq!(exhaustive(&p), Some(2));
         let p = plan(studies[1].1);
         assert_eq!(exhaustive(&p), Some(6));
+    }
+
+    #[test]
+    fn the_first_invalid_round_is_found_with_the_charges_solved_side_by_side() {
+        // Shot-start pressures above the one the charge burns out at never
+        // start: invalid rounds from the 251st pressure on, checked in
+        // blocks of CHARGE_TASK cases whose charges are solved together.
+        // Against every case built alone, on the separable path (each axis
+        // value), the exhaustive one (a sign axis) and shards' ranges that
+        // start and end inside blocks.
+        let gun = r#""gun": {"pressure": {"interior_ballistics": {"chamber_volume": 0.0125, "travel": 4.5,
+                     "powders": [{"powder": "14/7", "omega": 5.5}]}}}"#;
+        let pressures = r#""pressure.interior_ballistics.shot_start_pressure": {"linspace": [3e7, 9.5e8, 300]}"#;
+        let studies = [
+            (true, format!(r#"{{"name": "t", {gun}, "grid": {{{pressures}, "k": [1.6e7, 2e7]}}}}"#)),
+            (false, format!(r#"{{"name": "t", {gun}, "grid": {{"k": [1.6e7, 2e7], {pressures}}}, "signs": ["e"]}}"#)),
+        ];
+        for (separable, text) in &studies {
+            let p = plan(text);
+            assert!(p.charges_vary() && p.n_cases > 2 * CHARGE_TASK as u64);
+            assert_eq!(p.separable(), *separable, "{text}");
+            let first = exhaustive(&p);
+            assert!(first.is_some_and(|f| f > CHARGE_TASK as u64), "{first:?}");
+            assert_eq!(p.first_invalid(0..p.n_cases), first, "{text}");
+            for (a, b) in [(0, 300), (100, 700), (300, 1100), (1000, 1200), (0, 10)] {
+                let (a, b) = (a.min(p.n_cases), b.min(p.n_cases));
+                let alone = (a..b).find(|&id| p.gun(id).is_err());
+                assert_eq!(p.first_invalid(a..b), alone, "{text}, cases {a}..{b}");
+            }
+        }
     }
 }
