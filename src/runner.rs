@@ -48,8 +48,8 @@ const CHUNK: u64 = 8192;
 /// Cases per chunk when the cases' charges differ ([`Plan::charges_vary`]):
 /// each case's gun then holds a trajectory of its own (about 13 kB), and a
 /// chunk's guns live until the chunk is assembled, so the chunks in flight
-/// bound the memory. A quarter of [`CHUNK`] keeps a dispersion study near
-/// a grid's peak; the runs' speed is the same within noise (BENCHMARKS.md).
+/// bound the memory. A quarter of [`CHUNK`] cuts `bench_dispersion`'s peak
+/// from about 260 to 110 MiB at the same speed, within noise (BENCHMARKS.md).
 const CHARGE_CHUNK: u64 = 2048;
 /// Chunks offered to the workers and not yet written, at most: one being
 /// written, one solved and waiting for the writer, one being solved while
