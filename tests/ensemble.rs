@@ -92,7 +92,51 @@ fn charged(n: usize, rng: &mut ChaCha8Rng) -> Vec<Gun> {
         .collect()
 }
 
-type Outcome = Result<(Reductions, Run), String>;
+/// A case's reductions, steps and the state it ends in.
+type Outcome = Result<(Reductions, Run, End), String>;
+
+/// The time and state a solve ends at, every component (the projectile's
+/// travel and speed, frozen since it left the bore, among them), as bits.
+type End = [u64; 7];
+
+/// Records where a solve ends.
+#[derive(Default)]
+struct Final(End);
+
+impl Observer for Final {
+    fn wants_dense(&mut self, _: &Ends) -> bool {
+        false
+    }
+    fn segment(&mut self, _: &Segment) {}
+    fn finish(&mut self, t: f64, y: &State) {
+        self.0 = std::array::from_fn(|i| if i == 0 { t.to_bits() } else { y[i - 1].to_bits() });
+    }
+}
+
+/// A lane's observers: its reducer, and where it ends.
+struct Lane(Reducer, Final);
+
+impl Observer for Lane {
+    fn start(&mut self, model: &Model, phase: backlash::model::Phase, t: f64, y: &State) {
+        self.0.start(model, phase, t, y);
+    }
+    fn wants_dense(&mut self, ends: &Ends) -> bool {
+        self.0.wants_dense(ends)
+    }
+    fn segment(&mut self, seg: &Segment) {
+        self.0.segment(seg);
+    }
+    fn event(&mut self, event: Event, t: f64, y: &State) {
+        self.0.event(event, t, y);
+    }
+    fn exit(&mut self, t: f64, y: &State) {
+        self.0.exit(t, y);
+    }
+    fn finish(&mut self, t: f64, y: &State) {
+        self.0.finish(t, y);
+        self.1.finish(t, y);
+    }
+}
 
 /// The events of a solve, in order.
 #[derive(Default)]
@@ -110,18 +154,18 @@ impl Observer for Events {
 
 /// The case solved alone, and its events.
 fn alone(g: &Gun, sim: &Simulation) -> (Outcome, Vec<Event>) {
-    let mut events = Events::default();
-    let r = simulate(g, sim, &mut [&mut events]).map(|r| (r.reductions, r.run)).map_err(|e| e.to_string());
-    (r, events.0)
+    let (mut events, mut end) = (Events::default(), Final::default());
+    let r = simulate(g, sim, &mut [&mut events, &mut end]).map(|r| (r.reductions, r.run)).map_err(|e| e.to_string());
+    (r.map(|(x, run)| (x, run, end.0)), events.0)
 }
 
 /// Every case solved in an ensemble of `lanes` lanes, in the order `order`.
 fn in_ensemble(guns: &[Gun], sim: &Simulation, lanes: usize, order: &[usize]) -> Vec<Outcome> {
     let mut out: Vec<Option<Outcome>> = vec![None; guns.len()];
-    let mut case = |i: usize| (Model::new(&guns[order[i]]), Reducer::new(sim));
-    let mut ended = |i: usize, model: Model, r: Reducer, outcome: Result<Run, backlash::solve::CaseError>| {
+    let mut case = |i: usize| (Model::new(&guns[order[i]]), Lane(Reducer::new(sim), Final::default()));
+    let mut ended = |i: usize, model: Model, lane: Lane, outcome: Result<Run, backlash::solve::CaseError>| {
         let g = &guns[order[i]];
-        let o = outcome.map(|run| (r.finish_for(g, &model), run)).map_err(|e| e.to_string());
+        let o = outcome.map(|run| (lane.0.finish_for(g, &model), run, lane.1 .0)).map_err(|e| e.to_string());
         assert!(out[order[i]].replace(o).is_none(), "case {} ended twice", order[i]);
     };
     run_ensemble(sim, lanes, guns.len(), &mut case, &mut ended);
@@ -130,7 +174,7 @@ fn in_ensemble(guns: &[Gun], sim: &Simulation, lanes: usize, order: &[usize]) ->
 
 fn same(a: &Outcome, b: &Outcome) -> Result<(), String> {
     match (a, b) {
-        (Ok((ra, runa)), Ok((rb, runb))) => {
+        (Ok((ra, runa, enda)), Ok((rb, runb, endb))) => {
             for ((name, x), (_, y)) in ra.values().iter().zip(rb.values().iter()) {
                 if x.to_bits() != y.to_bits() {
                     return Err(format!("{name}: ensemble {x:e}, alone {y:e}"));
@@ -138,6 +182,9 @@ fn same(a: &Outcome, b: &Outcome) -> Result<(), String> {
             }
             if runa != runb {
                 return Err(format!("steps: ensemble {runa:?}, alone {runb:?}"));
+            }
+            if enda != endb {
+                return Err(format!("end state: ensemble {enda:x?}, alone {endb:x?}"));
             }
             Ok(())
         }

@@ -125,6 +125,14 @@ pub trait EnsembleSystem<const N: usize> {
     fn rhs_subset(&mut self, ids: &[usize], t: &[f64], y: &Rows<N>, dy: &mut Rows<N>);
     /// f(t, y) for lane `l`.
     fn rhs_one(&mut self, l: usize, t: f64, y: &SVector<f64, N>) -> SVector<f64, N>;
+    /// Components whose derivative is zero in every lane from `.0` on (a
+    /// projectile's travel and speed after it left the bore): the passes
+    /// skip their stage and error sums there, which add zeros, and hold
+    /// them at their values; [`EnsembleSystem::rhs`] must still write
+    /// their zero derivatives. None by default.
+    fn frozen(&self) -> Option<(usize, std::ops::Range<usize>)> {
+        None
+    }
 }
 
 /// One lane's step control (the scalar fields of [`Stepper`]).
@@ -387,17 +395,33 @@ impl<const N: usize> Ensemble<N> {
         let s = tab.stages();
         let last = s - 1;
         let n8 = n.div_ceil(LINE) * LINE;
+        // The frozen rows are summed over the lanes before the line where
+        // they freeze (exactly, as every row is elsewhere), the others over
+        // all lanes.
+        let (b8, frozen) = match f.frozen() {
+            Some((b, rows)) if b < n && !rows.is_empty() => (b.div_ceil(LINE) * LINE, rows),
+            _ => (n8, 0..0),
+        };
+        let lanes_of = |c: usize| if frozen.contains(&c) { b8 } else { n8 };
+        let parts = [(0..frozen.start, n8), (frozen.clone(), b8), (frozen.end.max(frozen.start)..N, n8)];
         for i in 1..s {
             let (done, rest) = self.k.split_at_mut(i);
-            let h = &self.h_att[..n8];
             let cap = self.cap;
             let ks = Terms::of(done, tab.a[i]);
-            stage_kernel(self.yi.all_mut(), self.y.all(), h, ks.as_slice(), cap);
+            for (rows, m) in parts.iter().filter(|(r, _)| !r.is_empty()) {
+                stage_kernel(self.yi.all_mut(), self.y.all(), &self.h_att[..*m], ks.as_slice(), cap, rows.clone());
+            }
             if i == last {
+                // A frozen value is its own stage sum (y + Σ (b·h)·0).
+                for c in frozen.clone() {
+                    self.yi.row_mut(c)[b8..n8].copy_from_slice(&self.y.row(c)[b8..n8]);
+                }
                 let super::tableau::ErrorEstimate::Dop853 { e5, e3 } = tab.error;
                 for (out, weights) in [(&mut self.r5, e5), (&mut self.r3, e3)] {
                     let ks = Terms::of(done, weights);
-                    error_kernel(out.all_mut(), ks.as_slice(), cap, n8);
+                    for (rows, m) in parts.iter().filter(|(r, _)| !r.is_empty()) {
+                        error_kernel(out.all_mut(), ks.as_slice(), cap, *m, rows.clone());
+                    }
                 }
             }
             let ci = tab.c[i];
@@ -411,11 +435,13 @@ impl<const N: usize> Ensemble<N> {
         self.sa[..n8].fill(0.0);
         self.sb[..n8].fill(0.0);
         for c in 0..N {
+            // A frozen row's errors are zeros: (0·w)² adds nothing.
+            let m = lanes_of(c);
             sums_kernel(
-                &mut self.sa[..n8],
-                &mut self.sb[..n8],
-                (&self.y.row(c)[..n8], &self.yi.row(c)[..n8]),
-                (&self.r5.row(c)[..n8], &self.r3.row(c)[..n8]),
+                &mut self.sa[..m],
+                &mut self.sb[..m],
+                (&self.y.row(c)[..m], &self.yi.row(c)[..m]),
+                (&self.r5.row(c)[..m], &self.r3.row(c)[..m]),
                 st.atol,
                 st.rtol,
             );
@@ -522,7 +548,7 @@ impl<const N: usize> Ensemble<N> {
         for (e, (&ce, row)) in tab.dense.extra_c.iter().zip(tab.dense.extra_a).enumerate() {
             let (done, rest) = sub.k.split_at_mut(s + e);
             let ks = Terms::of(done, row);
-            stage_kernel(sub.yi.all_mut(), sub.y_old.all(), &sub.h[..m8], ks.as_slice(), self.cap);
+            stage_kernel(sub.yi.all_mut(), sub.y_old.all(), &sub.h[..m8], ks.as_slice(), self.cap, 0..N);
             for ((ts, &t), &h) in sub.t_stage[..m8].iter_mut().zip(&sub.t[..m8]).zip(&sub.h[..m8]) {
                 *ts = t + ce * h;
             }
@@ -541,7 +567,7 @@ impl<const N: usize> Ensemble<N> {
         }
         for (i, row) in tab.dense.d.iter().enumerate() {
             let ks = Terms::of(&sub.k, row);
-            stage_kernel(sub.coef[3 + i].all_mut(), sub.zero.all(), &sub.h[..m8], ks.as_slice(), self.cap);
+            stage_kernel(sub.coef[3 + i].all_mut(), sub.zero.all(), &sub.h[..m8], ks.as_slice(), self.cap, 0..N);
         }
         let n_coef = tab.dense_coefficients();
         for i in 0..m {
@@ -658,10 +684,16 @@ impl<'a> Terms<'a> {
 /// `cap` apart, lanes `0..h.len()`), the terms in order, each sum as
 /// [`combine`] makes it (products, then sums: never fused).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn stage_kernel(out: &mut [f64], y: &[f64], h: &[f64], terms: &[(f64, &[f64])], cap: usize) {
+fn stage_kernel(
+    out: &mut [f64],
+    y: &[f64],
+    h: &[f64],
+    terms: &[(f64, &[f64])],
+    cap: usize,
+    rows: std::ops::Range<usize>,
+) {
     let n = h.len();
-    let rows = out.len() / cap;
-    for c in 0..rows {
+    for c in rows {
         let off = c * cap;
         let (out, y) = (&mut out[off..off + n], &y[off..off + n]);
         let mut i = 0;
@@ -683,9 +715,8 @@ fn stage_kernel(out: &mut [f64], y: &[f64], h: &[f64], terms: &[(f64, &[f64])], 
 /// `out[l] = Σ_j (w_j·1)·k_j[l]` from zero for every component's row (lanes
 /// `0..n`), as [`combine`] makes an error combination.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn error_kernel(out: &mut [f64], terms: &[(f64, &[f64])], cap: usize, n: usize) {
-    let rows = out.len() / cap;
-    for c in 0..rows {
+fn error_kernel(out: &mut [f64], terms: &[(f64, &[f64])], cap: usize, n: usize, rows: std::ops::Range<usize>) {
+    for c in rows {
         let off = c * cap;
         let out = &mut out[off..off + n];
         let mut i = 0;

@@ -7,7 +7,9 @@
 //! lanes in one vectorised loop: term by term, in its order, with its
 //! operations (products and sums, a true division for 1/J), so a lane's
 //! derivative has exactly the bits of its case's [`Model::rhs`]. The phase
-//! enters as selections, not branches. The bore force of a charge is
+//! enters as selections, not branches; the lanes the driver has put after
+//! all those in the bore ([`LaneModels::set_out_from`]) get the after-exit
+//! arithmetic alone, their travel and speed frozen for the integrator. The bore force of a charge is
 //! looked up for the lanes together ([`ForceLanes`]: each lane's trajectory
 //! step, the same bits as its case's look-up), that of a measured pressure
 //! lane by lane, before the loop.
@@ -17,7 +19,7 @@
 
 use nalgebra::SVector;
 
-use super::{exp, Bore, Gear, Model, Motion, Phase};
+use super::{exp, Bore, Gear, Model, Motion, Phase, S, V_P};
 use crate::ballistics::ensemble::ForceLanes;
 use crate::gun::{Pressure, Recoil};
 use crate::integrator::ensemble::{EnsembleSystem, Rows};
@@ -131,16 +133,22 @@ impl Arrays {
     /// row `i` being lane `lane(i)` of `models` (whose force a look-up row
     /// asks for): with `charges`, the rows' own look-ups of their charges
     /// (the rows are the lanes), else each made alone.
+    /// Rows from `out` on (a multiple of 8) are out of the bore: their
+    /// bore force is the after-effect law's, their derivative
+    /// [`rhs_out_kernel`]'s (the same bits as the rows in mixed lines).
     fn rhs(
         &mut self,
-        n: usize,
+        (n, out): (usize, usize),
         (t, y, dy): (&[f64], &Rows<6>, &mut Rows<6>),
-        models: &[Option<(Model, Phase)>],
+        models: &[Option<Box<(Model, Phase)>>],
         lane: impl Fn(usize) -> usize,
         charges: Option<(&mut ForceLanes, &mut Vec<usize>)>,
     ) {
         let m = n.div_ceil(8) * 8;
-        force_lanes(&self.k, &self.poly, &self.bore_in, &t[..m], &mut self.force[..m]);
+        let out = out.min(m);
+        debug_assert!(out % 8 == 0 && self.bore_in[out..m].iter().all(|&b| !b));
+        force_lanes(&self.k, &self.poly, &self.bore_in, &t[..out], &mut self.force[..out]);
+        after_effect_kernel(&self.k, &t[..m], &mut self.force[..m], out);
         let model = |i: usize| &models[lane(i)].as_ref().expect("a lane in use holds a case").0;
         let together = charges.is_some();
         for (i, &ti) in t.iter().enumerate().take(n) {
@@ -157,14 +165,20 @@ impl Arrays {
             };
             lookups.forces(n, rows, trajectory, t, &mut self.force);
         }
-        rhs_rows(&self.k, (&self.bore_in[..m], &self.moving[..m]), &self.force[..m], y, dy);
+        rhs_rows(&self.k, (&self.bore_in[..out], &self.moving[..out]), &self.force[..out], y, dy);
+        if out < m {
+            let rows = [0, 1, 2, 3, 4, 5].map(|c| &y.row(c)[..m]);
+            let [g, gd, s, vp, x, v] = dy.rows_mut();
+            rhs_out_kernel(&self.k, &self.moving[..m], &self.force[..m], rows, g, gd, s, vp, x, v, (out, m));
+        }
     }
 }
 
 /// The lanes' models, constants and phases.
 pub struct LaneModels {
     cap: usize,
-    models: Vec<Option<(Model, Phase)>>,
+    /// Boxed: a lane's case moves when lanes are partitioned or compacted.
+    models: Vec<Option<Box<(Model, Phase)>>>,
     lanes: Arrays,
     /// The lanes of the last subset asked for (padding included; empty once
     /// a lane's values changed), and their arrays.
@@ -174,6 +188,9 @@ pub struct LaneModels {
     /// one), and scratch: the rows that look one up.
     charges: Option<Box<ForceLanes>>,
     charge_rows: Vec<usize>,
+    /// Every lane from here on is out of the bore (the driver's partition,
+    /// [`LaneModels::set_out_from`]); `cap` when none is said to be.
+    out_from: usize,
 }
 
 impl LaneModels {
@@ -186,7 +203,21 @@ impl LaneModels {
             sub: Box::new(Arrays::new(cap)),
             charges: None,
             charge_rows: Vec::with_capacity(cap),
+            out_from: cap,
         }
+    }
+
+    /// Says that every lane from `l` on (of those the next passes step) is
+    /// out of the bore, until said otherwise: their travel and speed are
+    /// frozen ([`EnsembleSystem::frozen`]) and their right-hand side is the
+    /// after-exit one alone. The caller keeps it true (lanes never return
+    /// to the bore; a lane started or moved there makes it false).
+    pub fn set_out_from(&mut self, l: usize) {
+        debug_assert!(
+            self.models[l.min(self.cap)..].iter().flatten().all(|m| m.1.bore == Bore::Out),
+            "the lanes from {l} on are out of the bore"
+        );
+        self.out_from = l;
     }
 
     /// Puts `model` into lane `l`, in `phase`.
@@ -251,7 +282,7 @@ impl LaneModels {
         if let Some(c) = self.charges.as_mut() {
             c.forget(l);
         }
-        self.models[l] = Some((model, phase));
+        self.models[l] = Some(Box::new((model, phase)));
         self.set_phase(l, phase);
     }
 
@@ -270,12 +301,17 @@ impl LaneModels {
     }
 
     fn lane(&self, l: usize) -> &(Model, Phase) {
-        self.models[l].as_ref().expect("a lane in use holds a case")
+        self.models[l].as_deref().expect("a lane in use holds a case")
     }
 
     /// Takes lane `l`'s model out (the lane is free after).
     pub fn take(&mut self, l: usize) -> Model {
         self.models[l].take().expect("a lane in use holds a case").0
+    }
+
+    /// Whether lane `l` is in the bore.
+    pub fn in_bore(&self, l: usize) -> bool {
+        self.lanes.bore_in[l]
     }
 
     /// Switches lane `l` to `phase` (after an event or at exit).
@@ -315,7 +351,12 @@ impl EnsembleSystem<6> for LaneModels {
     fn rhs(&mut self, n: usize, t: &[f64], y: &Rows<6>, dy: &mut Rows<6>) {
         debug_assert!(n.div_ceil(8) * 8 <= self.cap);
         let charges = self.charges.as_deref_mut().map(|c| (c, &mut self.charge_rows));
-        self.lanes.rhs(n, (t, y, dy), &self.models, |i| i, charges);
+        let out = self.out_from.div_ceil(8) * 8;
+        self.lanes.rhs((n, out), (t, y, dy), &self.models, |i| i, charges);
+    }
+
+    fn frozen(&self) -> Option<(usize, std::ops::Range<usize>)> {
+        (self.out_from < self.cap).then_some((self.out_from, S..V_P + 1))
     }
 
     fn rhs_subset(&mut self, ids: &[usize], t: &[f64], y: &Rows<6>, dy: &mut Rows<6>) {
@@ -331,7 +372,7 @@ impl EnsembleSystem<6> for LaneModels {
             self.sub.gather(&self.lanes, &self.sub_ids);
         }
         let sub_ids = &self.sub_ids;
-        self.sub.rhs(n, (t, y, dy), &self.models, |i| sub_ids[i], None);
+        self.sub.rhs((n, usize::MAX), (t, y, dy), &self.models, |i| sub_ids[i], None);
     }
 
     fn rhs_one(&mut self, l: usize, t: f64, y: &SVector<f64, 6>) -> SVector<f64, 6> {
@@ -358,6 +399,18 @@ fn force_lanes(k: &Constants, poly: &[LineVec; 6], bore_in: &[bool], t: &[f64], 
         let f_in = area[i] * acc;
         let f_out = f_exit[i] * exp::exp(-(ti - t_g[i]) / b[i]);
         out[i] = if bore_in[i] { f_in } else { f_out };
+    }
+}
+
+/// The after-effect law F_g·e^(−(t − t_g)/b) ([`Model::force`]'s) into
+/// `out[l]` for the lanes from `from` on, all out of the bore.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn after_effect_kernel(k: &Constants, t: &[f64], out: &mut [f64], from: usize) {
+    let n = out.len() - from;
+    let out = &mut out[from..][..n];
+    let (t, f_exit, t_g, b) = (&t[from..][..n], &k.f_exit[from..][..n], &k.t_g[from..][..n], &k.b[from..][..n]);
+    for i in 0..n {
+        out[i] = f_exit[i] * exp::exp(-(t[i] - t_g[i]) / b[i]);
     }
 }
 
@@ -461,6 +514,59 @@ fn rhs_kernel(
         o_gd[i] = (mo - (jdot + c[i]) * gd[i] - k[i] * g[i]) / j;
         o_s[i] = if inside { vp[i] } else { 0.0 };
         o_vp[i] = if inside { f * inv_m_eff[i] } else { 0.0 };
+        o_x[i] = v[i];
+        o_v[i] = m_vdot * inv_big_m[i];
+    }
+}
+
+/// [`rhs_kernel`] for lanes `lo..hi`, all out of the bore: its expressions
+/// for such a lane, without the bore's (the same bits); the travel's and
+/// speed's derivatives zero. Each output a parameter of its own, as there.
+#[allow(clippy::too_many_arguments)]
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn rhs_out_kernel(
+    k: &Constants,
+    moving: &[bool],
+    force: &[f64],
+    y: [&[f64]; 6],
+    o_g: &mut [f64],
+    o_gd: &mut [f64],
+    o_s: &mut [f64],
+    o_vp: &mut [f64],
+    o_x: &mut [f64],
+    o_v: &mut [f64],
+    (lo, hi): (usize, usize),
+) {
+    let n = hi - lo;
+    let (o_g, o_gd, o_s, o_vp, o_x, o_v) = (
+        &mut o_g[lo..][..n],
+        &mut o_gd[lo..][..n],
+        &mut o_s[lo..][..n],
+        &mut o_vp[lo..][..n],
+        &mut o_x[lo..][..n],
+        &mut o_v[lo..][..n],
+    );
+    let [g, gd, _, _, x, v] = y.map(|r| &r[lo..][..n]);
+    let (moving, force) = (&moving[lo..][..n], &force[lo..][..n]);
+    macro_rules! sl {
+        ($($f:ident),*) => { $( let $f = &k.$f[lo..][..n]; )* };
+    }
+    sl!(f_f0, k_f, big_m_g_sin, d, delta_m, big_m_g_cos, kappa_out, d_plus_e, x_r0, x_r0_sq, big_m, minus_2m, j_k0);
+    sl!(j_out_term, c, k, inv_big_m, kv, ft);
+    for i in 0..n {
+        let f = force[i];
+        let resist = f_f0[i] + k_f[i] * x[i] + kv[i] * v[i] * v[i] + ft[i] - big_m_g_sin[i];
+        let m_vdot = if moving[i] { f - resist } else { 0.0 };
+        let common = -m_vdot * d[i] + delta_m[i] + big_m_g_cos[i] * x[i];
+        let mo = common + kappa_out[i] * f * d_plus_e[i];
+        let arm = x_r0[i] - x[i];
+        let dj_r = big_m[i] * (arm * arm - x_r0_sq[i]);
+        let jdot = minus_2m[i] * arm * v[i];
+        let j = j_k0[i] + dj_r - j_out_term[i];
+        o_g[i] = gd[i];
+        o_gd[i] = (mo - (jdot + c[i]) * gd[i] - k[i] * g[i]) / j;
+        o_s[i] = 0.0;
+        o_vp[i] = 0.0;
         o_x[i] = v[i];
         o_v[i] = m_vdot * inv_big_m[i];
     }

@@ -47,11 +47,20 @@ pub fn run_ensemble<O: Observer>(
         return;
     }
     let cap = lanes.min(n).max(1);
-    let mut ens: Ensemble<6> = Ensemble::new(&DOP853, sim.settings(), cap);
+    // One lane more than run: the spare a swap passes through.
+    let mut ens: Ensemble<6> = Ensemble::new(&DOP853, sim.settings(), cap + 1);
     let mut models = LaneModels::new(ens.capacity());
-    let mut cases: Vec<Option<Case<O>>> = (0..ens.capacity()).map(|_| None).collect();
-    let mut d =
-        Driver { sim, ens: &mut ens, models: &mut models, cases: &mut cases, case, ended, round: Round::default() };
+    let mut cases: Vec<Option<Box<Case<O>>>> = (0..ens.capacity()).map(|_| None).collect();
+    let mut d = Driver {
+        sim,
+        ens: &mut ens,
+        models: &mut models,
+        cases: &mut cases,
+        case,
+        ended,
+        round: Round::default(),
+        spare: cap,
+    };
     run_lanes(&mut d, cap, n);
 }
 
@@ -95,10 +104,13 @@ struct Driver<'a, 'b, O> {
     sim: &'a Simulation,
     ens: &'a mut Ensemble<6>,
     models: &'a mut LaneModels,
-    cases: &'a mut Vec<Option<Case<O>>>,
+    /// Boxed, as the lanes' models: a case moves with its lane.
+    cases: &'a mut Vec<Option<Box<Case<O>>>>,
     case: &'b mut dyn FnMut(usize) -> (Model, O),
     ended: Ended<'b, O>,
     round: Round,
+    /// A lane no case runs in.
+    spare: usize,
 }
 
 impl<O: Observer> LaneDriver for Driver<'_, '_, O> {
@@ -119,7 +131,7 @@ impl<O: Observer> LaneDriver for Driver<'_, '_, O> {
             return false;
         }
         self.models.set(l, model, phase);
-        self.cases[l] = Some(Case { id, obs, stops, stop_idx: 0, events: 0 });
+        self.cases[l] = Some(Box::new(Case { id, obs, stops, stop_idx: 0, events: 0 }));
         true
     }
 
@@ -131,6 +143,7 @@ impl<O: Observer> LaneDriver for Driver<'_, '_, O> {
     }
 
     fn pass(&mut self, live: usize, free: &mut Vec<usize>) {
+        self.partition(live);
         self.ens.attempt_all(live, self.models);
         let mut round = std::mem::take(&mut self.round);
         self.round(live, &mut round, free);
@@ -139,6 +152,34 @@ impl<O: Observer> LaneDriver for Driver<'_, '_, O> {
 }
 
 impl<O: Observer> Driver<'_, '_, O> {
+    /// Puts the lanes `0..live` in the bore before those out of it, by
+    /// swaps (a lane's numbers are its own wherever it runs), so that the
+    /// passes run the after-exit arithmetic alone on the second part
+    /// ([`LaneModels::set_out_from`]). Lanes leave the bore once and start
+    /// in it, so a pass swaps about as many lanes as started or left.
+    fn partition(&mut self, live: usize) {
+        let inside = |m: &LaneModels, l: usize| m.in_bore(l);
+        let (mut i, mut j) = (0, live);
+        loop {
+            while i < j && inside(self.models, i) {
+                i += 1;
+            }
+            while i < j && !inside(self.models, j - 1) {
+                j -= 1;
+            }
+            if i >= j {
+                break;
+            }
+            let (a, b, spare) = (i, j - 1, self.spare);
+            self.move_lane(a, spare);
+            self.move_lane(b, a);
+            self.move_lane(spare, b);
+            i += 1;
+            j -= 1;
+        }
+        self.models.set_out_from(i);
+    }
+
     /// Ends lane `l`'s case with `outcome`; the lane is free after.
     fn end(&mut self, l: usize, outcome: Result<Run, CaseError>) -> bool {
         let c = self.cases[l].take().expect("a running lane holds a case");
