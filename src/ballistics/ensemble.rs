@@ -111,30 +111,29 @@ impl Consts {
         }
     }
 
-    /// Every row's lane `from` into lane `to` (`to` = `from` of `src`
-    /// when gathering).
-    fn copy(&mut self, src: &Consts, from: usize, to: usize) {
-        for (d, s) in [
-            (&mut self.ig_nf, &src.ig_nf),
-            (&mut self.e0, &src.e0),
-            (&mut self.ig_c, &src.ig_c),
-            (&mut self.w0, &src.w0),
-            (&mut self.area, &src.area),
-            (&mut self.ig_cov, &src.ig_cov),
-            (&mut self.phi_m, &src.phi_m),
+    /// Lane `from`'s values into lane `to` of the same rows.
+    fn move_lane(&mut self, from: usize, to: usize) {
+        for row in [
+            &mut self.ig_nf,
+            &mut self.e0,
+            &mut self.ig_c,
+            &mut self.w0,
+            &mut self.area,
+            &mut self.ig_cov,
+            &mut self.phi_m,
         ] {
-            d[to] = s[from];
+            row[to] = row[from];
         }
         for i in 0..MAX_POWDERS {
-            for (d, s) in self.powder[i].iter_mut().zip(&src.powder[i]) {
-                d[to] = s[from];
+            for row in &mut self.powder[i] {
+                row[to] = row[from];
             }
-            self.used[i][to] = src.used[i][from];
-            self.first[i][to] = src.first[i][from];
-            self.burnt[i][to] = src.burnt[i][from];
+            for flags in [&mut self.used[i], &mut self.first[i], &mut self.burnt[i]] {
+                flags[to] = flags[from];
+            }
         }
-        self.moving[to] = src.moving[from];
-        self.power[to] = src.power[from];
+        self.moving[to] = self.moving[from];
+        self.power[to] = self.power[from];
     }
 }
 
@@ -156,9 +155,7 @@ impl LaneConsts {
 
     /// Lane `from`'s values into lane `to`.
     fn move_lane(&mut self, from: usize, to: usize) {
-        let mut one = Consts::new(1);
-        one.copy(&self.all, from, 0);
-        self.all.copy(&one, 0, to);
+        self.all.move_lane(from, to);
     }
 }
 
@@ -662,9 +659,7 @@ impl ForceLanes {
         for row in &mut self.coef {
             row[to] = row[from];
         }
-        let mut one = Consts::new(1);
-        one.copy(&self.k, from, 0);
-        self.k.copy(&one, 0, to);
+        self.k.move_lane(from, to);
         self.step[from] = NONE;
     }
 
