@@ -640,10 +640,17 @@ fn bench_times_the_solver_and_reports_its_accuracy() {
     let o = ok(backlash().args(["bench", "--repeat", "1", "--ensemble", "--lanes", "64"]));
     let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
     assert!(text.contains("2048 guns") && text.contains("64 lanes"), "{text}");
+    // In the bore and after exit, then weighted by the share of the steps
+    // a case takes in the bore.
+    let line =
+        text.lines().find(|l| l.starts_with("arithmetic alone, in the bore: ")).unwrap_or_else(|| panic!("{text}"));
+    let (inside, outside) = (after(line, "median "), after(line, "after exit: "));
+    assert!(inside > 0.0 && outside > 0.0, "{line}");
     let line = text.lines().find(|l| l.starts_with("arithmetic alone: ")).unwrap_or_else(|| panic!("{text}"));
-    let (ns, attempts) = (after(line, "median "), after(line, " × "));
+    let (share, ns, attempts) = (after(line, "arithmetic alone: ") / 100.0, after(line, ", so "), after(line, " × "));
     let limit = after(line, "attempts per case alone = ");
-    assert!(ns > 0.0 && (60.0..120.0).contains(&attempts), "{line}");
+    assert!(share > 0.05 && share < 0.5 && (60.0..120.0).contains(&attempts), "{line}");
+    assert!((ns - (share * inside + (1.0 - share) * outside)).abs() <= 0.1 + 1e-3 * ns, "{line}");
     assert!((limit - ns * attempts / 1e3).abs() <= 0.01 + 1e-3 * limit, "{line}");
     let line = text.lines().find(|l| l.starts_with("median ")).unwrap_or_else(|| panic!("{text}"));
     assert!(after(line, "median ") > 0.0 && line.contains("the arithmetic is "), "{line}");

@@ -12,7 +12,7 @@ use crate::integrator::ensemble::{Attempt, Ensemble};
 use crate::integrator::DOP853;
 use crate::model::ensemble::LaneModels;
 use crate::model::group::Group;
-use crate::model::Model;
+use crate::model::{Bore, Gear, Model, Motion, Phase};
 use crate::reductions::group::simulate_group;
 use crate::reductions::Reducer;
 use crate::reductions::{simulate, Reductions};
@@ -231,13 +231,21 @@ fn run_ensemble(args: &BenchArgs, sim: &Simulation) -> anyhow::Result<Outcome> {
     for g in &guns {
         sim.validate(g.t_g)?;
     }
-    // Each case alone: its attempts, for the arithmetic's share of a case.
+    // Each case alone: its attempts, for the arithmetic's share of a case,
+    // the share of its steps in the bore, and its state at exit (where the
+    // after-exit arithmetic is measured from).
     let mut attempts = 0u64;
+    let (mut steps, mut in_bore) = (0u64, 0u64);
+    let mut exits = Vec::with_capacity(guns.len());
     for g in &guns {
-        let r = simulate(g, sim, &mut [])?;
+        let mut at_exit = ExitState::default();
+        let r = simulate(g, sim, &mut [&mut at_exit])?;
         attempts += r.run.stats.accepted + r.run.stats.rejected;
+        (steps, in_bore) = (steps + at_exit.steps, in_bore + at_exit.in_bore);
+        exits.push(at_exit.exit.ok_or_else(|| anyhow::anyhow!("a bench case never left the bore"))?);
     }
     let per_case_attempts = attempts as f64 / guns.len() as f64;
+    let bore_share = in_bore as f64 / steps as f64;
     // The solver as the runner uses it: every lane's reductions.
     let solve_all = || -> anyhow::Result<f64> {
         let mut failed: Option<String> = None;
@@ -256,20 +264,31 @@ fn run_ensemble(args: &BenchArgs, sim: &Simulation) -> anyhow::Result<Outcome> {
     };
     let mut full_us = Vec::with_capacity(args.repeat);
     let mut lane_ns = Vec::with_capacity(args.repeat);
+    let mut out_ns = Vec::with_capacity(args.repeat);
+    let probe = lanes.min(guns.len());
     for _ in 0..args.repeat.max(1) {
         let start = Instant::now();
         std::hint::black_box(solve_all()?);
         full_us.push(start.elapsed().as_secs_f64() * 1e6 / guns.len() as f64);
-        lane_ns.push(lane_arithmetic(&guns[..lanes.min(guns.len())], sim)?);
+        lane_ns.push(lane_arithmetic(&guns[..probe], None, sim)?);
+        out_ns.push(lane_arithmetic(&guns[..probe], Some(&exits[..probe]), sim)?);
     }
     full_us.sort_by(f64::total_cmp);
     lane_ns.sort_by(f64::total_cmp);
-    let (full, ns) = (full_us[full_us.len() / 2], lane_ns[lane_ns.len() / 2]);
-    let limit = ns * per_case_attempts / 1e3;
+    out_ns.sort_by(f64::total_cmp);
+    let (full, ns, out) = (full_us[full_us.len() / 2], lane_ns[lane_ns.len() / 2], out_ns[out_ns.len() / 2]);
+    let mixed = bore_share * ns + (1.0 - bore_share) * out;
+    let limit = mixed * per_case_attempts / 1e3;
     outln!(
-        "arithmetic alone: median {ns:.1} ns per lane attempt (passes: min {:.1}, max {:.1}) × {per_case_attempts:.1} attempts per case alone = {limit:.2} µs per case",
+        "arithmetic alone, in the bore: median {ns:.1} ns per lane attempt (passes: min {:.1}, max {:.1}); after exit: {out:.1} (min {:.1}, max {:.1})",
         lane_ns[0],
-        lane_ns[lane_ns.len() - 1]
+        lane_ns[lane_ns.len() - 1],
+        out_ns[0],
+        out_ns[out_ns.len() - 1]
+    );
+    outln!(
+        "arithmetic alone: {:.1} % of the steps in the bore, so {mixed:.1} ns per lane attempt × {per_case_attempts:.1} attempts per case alone = {limit:.2} µs per case",
+        100.0 * bore_share
     );
     outln!(
         "median {full:.2} µs per case (passes: min {:.2}, max {:.2}); the arithmetic is {:.0} % of it",
@@ -280,22 +299,56 @@ fn run_ensemble(args: &BenchArgs, sim: &Simulation) -> anyhow::Result<Outcome> {
     Ok(Outcome::Ok)
 }
 
-/// The ensemble's vectorised passes alone: `guns` in lanes from their start,
-/// 60 attempts each (every stage's sums and right-hand side, the error
-/// norm, the controller and the commit), each accepted step followed by the
-/// next towards t_end and nothing else: no events, phases, observers or
-/// dense output. Nanoseconds per lane attempt.
-fn lane_arithmetic(guns: &[Gun], sim: &Simulation) -> anyhow::Result<f64> {
+/// Where a case alone leaves the bore, and how many of its steps lie in it.
+#[derive(Default)]
+struct ExitState {
+    exit: Option<(f64, crate::model::State)>,
+    steps: u64,
+    in_bore: u64,
+}
+
+impl crate::solve::Observer for ExitState {
+    fn wants_dense(&mut self, _: &crate::solve::Ends) -> bool {
+        false
+    }
+    fn segment(&mut self, seg: &crate::solve::Segment) {
+        self.steps += 1;
+        self.in_bore += u64::from(seg.phase.bore == Bore::In);
+    }
+    fn exit(&mut self, t: f64, y: &crate::model::State) {
+        self.exit = Some((t, *y));
+    }
+}
+
+/// The ensemble's vectorised passes alone: `guns` in lanes from their start
+/// (or, with `exits`, from where each leaves the bore, in recoil, the lanes
+/// partitioned as the driver partitions them), 60 attempts each (every
+/// stage's sums and right-hand side, the error norm, the controller and the
+/// commit), each accepted step followed by the next (towards a stop no lane
+/// reaches in them) and nothing else: no events, phases, observers or dense
+/// output. Nanoseconds per lane attempt.
+fn lane_arithmetic(
+    guns: &[Gun],
+    exits: Option<&[(f64, crate::model::State)]>,
+    sim: &Simulation,
+) -> anyhow::Result<f64> {
     const ATTEMPTS: usize = 60;
+    let t_stop = 1e3 * sim.t_end;
     let n = guns.len();
     let mut ens: Ensemble<6> = Ensemble::new(&DOP853, sim.settings(), n);
     let mut models = LaneModels::new(ens.capacity());
     for (l, g) in guns.iter().enumerate() {
         let model = Model::new(g);
-        let (phase, y) = (model.initial_phase(), model.initial_state());
-        ens.start(l, &mut |t: f64, y: &crate::model::State| model.rhs(phase, t, y), 0.0, y, sim.t_end)?;
-        ens.begin_step(l, sim.t_end)?;
+        let (phase, t, y) = match exits {
+            None => (model.initial_phase(), 0.0, model.initial_state()),
+            Some(e) => (Phase { bore: Bore::Out, motion: Motion::Recoil, gear: Gear::Linear }, e[l].0, e[l].1),
+        };
+        ens.start(l, &mut |t: f64, y: &crate::model::State| model.rhs(phase, t, y), t, y, sim.t_end)?;
+        ens.begin_step(l, t_stop)?;
         models.set(l, model, phase);
+    }
+    if exits.is_some() {
+        models.set_out_from(0);
     }
     let mut out = Vec::with_capacity(n);
     let start = Instant::now();
@@ -304,7 +357,7 @@ fn lane_arithmetic(guns: &[Gun], sim: &Simulation) -> anyhow::Result<f64> {
         ens.conclude_all(n, &mut out);
         for (l, o) in out.iter().enumerate() {
             if matches!(o, Ok(Attempt::Accepted)) {
-                ens.begin_step(l, sim.t_end)?;
+                ens.begin_step(l, t_stop)?;
             }
         }
     }

@@ -9,10 +9,10 @@
 //! derivative has exactly the bits of its case's [`Model::rhs`]. The phase
 //! enters as selections, not branches; the lanes the driver has put after
 //! all those in the bore ([`LaneModels::set_out_from`]) get the after-exit
-//! arithmetic alone, their travel and speed frozen for the integrator. The bore force of a charge is
-//! looked up for the lanes together ([`ForceLanes`]: each lane's trajectory
-//! step, the same bits as its case's look-up), that of a measured pressure
-//! lane by lane, before the loop.
+//! arithmetic alone, their travel and speed frozen for the integrator. The
+//! bore force of a charge is looked up for the lanes together
+//! ([`ForceLanes`]: each lane's trajectory step, the same bits as its case's
+//! look-up), that of a measured pressure lane by lane, before the loop.
 //!
 //! Like the rest of the model this knows nothing of the integrator beyond
 //! the state layout and the lane interface it is handed.

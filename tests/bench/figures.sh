@@ -257,7 +257,7 @@ ensemble() {
     run_file "bench_sampled with n × 3 (600 000 guns)" 3 "$(variant sampled_600k 's/"n": 200000/"n": 600000/')" 600000 --jobs 2
     echo "-- the lanes' arithmetic alone against the whole solve and the grid's groups (one thread, in turn)"
     for _ in $(seq "$runs"); do
-        "$bin" bench --ensemble --repeat 7 | tail -2
+        "$bin" bench --ensemble --repeat 7 | tail -3
         "$bin" bench --batched --repeat 15 | tail -1
     done
 }
