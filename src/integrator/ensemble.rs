@@ -403,7 +403,7 @@ impl<const N: usize> Ensemble<N> {
             _ => (n8, 0..0),
         };
         let lanes_of = |c: usize| if frozen.contains(&c) { b8 } else { n8 };
-        let parts = [(0..frozen.start, n8), (frozen.clone(), b8), (frozen.end.max(frozen.start)..N, n8)];
+        let parts = [(0..frozen.start, n8), (frozen.clone(), b8), (frozen.end..N, n8)];
         for i in 1..s {
             let (done, rest) = self.k.split_at_mut(i);
             let cap = self.cap;

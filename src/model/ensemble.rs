@@ -134,8 +134,8 @@ impl Arrays {
     /// asks for): with `charges`, the rows' own look-ups of their charges
     /// (the rows are the lanes), else each made alone.
     /// Rows from `out` on (a multiple of 8) are out of the bore: their
-    /// bore force is the after-effect law's, their derivative
-    /// [`rhs_out_kernel`]'s (the same bits as the rows in mixed lines).
+    /// force and derivative are taken by the kernels' after-exit forms
+    /// (`OUT`: the same expressions, the bore's left out).
     fn rhs(
         &mut self,
         (n, out): (usize, usize),
@@ -147,8 +147,8 @@ impl Arrays {
         let m = n.div_ceil(8) * 8;
         let out = out.min(m);
         debug_assert!(out % 8 == 0 && self.bore_in[out..m].iter().all(|&b| !b));
-        force_lanes(&self.k, &self.poly, &self.bore_in, &t[..out], &mut self.force[..out]);
-        after_effect_kernel(&self.k, &t[..m], &mut self.force[..m], out);
+        force_lanes::<false>(&self.k, &self.poly, &self.bore_in, t, &mut self.force, (0, out));
+        force_lanes::<true>(&self.k, &self.poly, &self.bore_in, t, &mut self.force, (out, m));
         let model = |i: usize| &models[lane(i)].as_ref().expect("a lane in use holds a case").0;
         let together = charges.is_some();
         for (i, &ti) in t.iter().enumerate().take(n) {
@@ -165,12 +165,9 @@ impl Arrays {
             };
             lookups.forces(n, rows, trajectory, t, &mut self.force);
         }
-        rhs_rows(&self.k, (&self.bore_in[..out], &self.moving[..out]), &self.force[..out], y, dy);
-        if out < m {
-            let rows = [0, 1, 2, 3, 4, 5].map(|c| &y.row(c)[..m]);
-            let [g, gd, s, vp, x, v] = dy.rows_mut();
-            rhs_out_kernel(&self.k, &self.moving[..m], &self.force[..m], rows, g, gd, s, vp, x, v, (out, m));
-        }
+        let flags = (&self.bore_in[..], &self.moving[..]);
+        rhs_rows::<false>(&self.k, flags, &self.force, y, dy, (0, out));
+        rhs_rows::<true>(&self.k, flags, &self.force, y, dy, (out, m));
     }
 }
 
@@ -381,70 +378,64 @@ impl EnsembleSystem<6> for LaneModels {
     }
 }
 
-/// Every lane's bore force at its time: A·p(t) by the polynomial's Horner
+/// The bore force of lanes `lo..hi` at their times: A·p(t) by the polynomial's Horner
 /// form in the bore ([`Pressure::at`]'s), the after-effect law
 /// F_g·e^(−(t − t_g)/b) after exit ([`Model::force`]'s).
+/// With `OUT` the lanes are all out of the bore: the after-effect law
+/// alone.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn force_lanes(k: &Constants, poly: &[LineVec; 6], bore_in: &[bool], t: &[f64], out: &mut [f64]) {
-    let n = out.len();
-    let (t, bore_in) = (&t[..n], &bore_in[..n]);
-    let (area, f_exit, t_g, b) = (&k.area[..n], &k.f_exit[..n], &k.t_g[..n], &k.b[..n]);
-    let p: [&[f64]; 6] = std::array::from_fn(|j| &poly[j][..n]);
+fn force_lanes<const OUT: bool>(
+    k: &Constants,
+    poly: &[LineVec; 6],
+    bore_in: &[bool],
+    t: &[f64],
+    out: &mut [f64],
+    (lo, hi): (usize, usize),
+) {
+    let n = hi - lo;
+    let (t, bore_in, out) = (&t[lo..][..n], &bore_in[lo..][..n], &mut out[lo..][..n]);
+    let (area, f_exit, t_g, b) = (&k.area[lo..][..n], &k.f_exit[lo..][..n], &k.t_g[lo..][..n], &k.b[lo..][..n]);
+    let [p0, p1, p2, p3, p4, p5] = poly;
+    let p = [&p0[lo..][..n], &p1[lo..][..n], &p2[lo..][..n], &p3[lo..][..n], &p4[lo..][..n], &p5[lo..][..n]];
     for i in 0..n {
         let ti = t[i];
+        let f_out = f_exit[i] * exp::exp(-(ti - t_g[i]) / b[i]);
+        if OUT {
+            out[i] = f_out;
+            continue;
+        }
         let mut acc = 0.0;
         for j in (0..6).rev() {
             acc = acc * ti + p[j][i];
         }
         let f_in = area[i] * acc;
-        let f_out = f_exit[i] * exp::exp(-(ti - t_g[i]) / b[i]);
         out[i] = if bore_in[i] { f_in } else { f_out };
     }
 }
 
-/// The after-effect law F_g·e^(−(t − t_g)/b) ([`Model::force`]'s) into
-/// `out[l]` for the lanes from `from` on, all out of the bore.
-#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn after_effect_kernel(k: &Constants, t: &[f64], out: &mut [f64], from: usize) {
-    let n = out.len() - from;
-    let out = &mut out[from..][..n];
-    let (t, f_exit, t_g, b) = (&t[from..][..n], &k.f_exit[from..][..n], &k.t_g[from..][..n], &k.b[from..][..n]);
-    for i in 0..n {
-        out[i] = f_exit[i] * exp::exp(-(t[i] - t_g[i]) / b[i]);
-    }
-}
-
-/// The derivative's rows.
-struct Out<'a> {
-    g: &'a mut [f64],
-    gd: &'a mut [f64],
-    s: &'a mut [f64],
-    vp: &'a mut [f64],
-    x: &'a mut [f64],
-    v: &'a mut [f64],
-}
-
-/// [`Model::rhs`] for the first `force.len()` lanes of `y` into `dy`, given
-/// their constants, phase flags and bore force.
-fn rhs_rows(k: &Constants, (bore_in, moving): (&[bool], &[bool]), force: &[f64], y: &Rows<6>, dy: &mut Rows<6>) {
-    let m = force.len();
-    let rows = [0, 1, 2, 3, 4, 5].map(|c| &y.row(c)[..m]);
+/// [`Model::rhs`] for lanes `lo..hi` of `y` into `dy`, given their
+/// constants, phase flags and bore force (`OUT`: lanes all out of the bore).
+fn rhs_rows<const OUT: bool>(
+    k: &Constants,
+    (bore_in, moving): (&[bool], &[bool]),
+    force: &[f64],
+    y: &Rows<6>,
+    dy: &mut Rows<6>,
+    lanes: (usize, usize),
+) {
+    let rows = [0, 1, 2, 3, 4, 5].map(|c| y.row(c));
     let [g, gd, s, vp, x, v] = dy.rows_mut();
-    rhs_lanes(k, bore_in, moving, force, rows, Out { g, gd, s, vp, x, v }, m);
+    rhs_kernel::<OUT>(k, bore_in, moving, force, rows, g, gd, s, vp, x, v, lanes)
 }
 
-/// [`Model::rhs`] for every lane, given its bore force.
-fn rhs_lanes(k: &Constants, bore_in: &[bool], moving: &[bool], force: &[f64], y: [&[f64]; 6], out: Out, n: usize) {
-    let Out { g, gd, s, vp, x, v } = out;
-    rhs_kernel(k, bore_in, moving, force, y, g, gd, s, vp, x, v, n)
-}
-
-/// [`rhs_lanes`]' loop, each output a parameter of its own, so the compiler
+/// [`rhs_rows`]' loop, each output a parameter of its own, so the compiler
 /// knows no two alias and vectorises (see the module's text for why each
-/// operation is where it is).
+/// operation is where it is). With `OUT` no lane is in the bore: the
+/// selections fold to their after-exit side and the bore's terms drop out
+/// (the same bits for those lanes as in a mixed line).
 #[allow(clippy::too_many_arguments)]
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn rhs_kernel(
+fn rhs_kernel<const OUT: bool>(
     k: &Constants,
     bore_in: &[bool],
     moving: &[bool],
@@ -456,14 +447,23 @@ fn rhs_kernel(
     o_vp: &mut [f64],
     o_x: &mut [f64],
     o_v: &mut [f64],
-    n: usize,
+    (lo, hi): (usize, usize),
 ) {
-    let (o_g, o_gd, o_s, o_vp, o_x, o_v) =
-        (&mut o_g[..n], &mut o_gd[..n], &mut o_s[..n], &mut o_vp[..n], &mut o_x[..n], &mut o_v[..n]);
-    let [g, gd, s, vp, x, v] = y.map(|r| &r[..n]);
-    let (bore_in, moving, force) = (&bore_in[..n], &moving[..n], &force[..n]);
+    let n = hi - lo;
+    let (o_g, o_gd, o_s, o_vp, o_x, o_v) = (
+        &mut o_g[lo..][..n],
+        &mut o_gd[lo..][..n],
+        &mut o_s[lo..][..n],
+        &mut o_vp[lo..][..n],
+        &mut o_x[lo..][..n],
+        &mut o_v[lo..][..n],
+    );
+    let [g, gd, s, vp, x, v] = y;
+    let (g, gd, s, vp, x, v) =
+        (&g[lo..][..n], &gd[lo..][..n], &s[lo..][..n], &vp[lo..][..n], &x[lo..][..n], &v[lo..][..n]);
+    let (bore_in, moving, force) = (&bore_in[lo..][..n], &moving[lo..][..n], &force[lo..][..n]);
     macro_rules! sl {
-        ($($f:ident),*) => { $( let $f = &k.$f[..n]; )* };
+        ($($f:ident),*) => { $( let $f = &k.$f[lo..][..n]; )* };
     }
     sl!(
         f_f0,
@@ -508,65 +508,12 @@ fn rhs_kernel(
         let j_in = j_k0[i] + dj_r + sigma_m[i] * (xp * xp - x_p0_sq[i]);
         let jdot_in = jdot_r + sigma_2m[i] * xp * vp[i];
         let j_out = j_k0[i] + dj_r - j_out_term[i];
-        let inside = bore_in[i];
+        let inside = !OUT && bore_in[i];
         let (mo, j, jdot) = if inside { (mo_in, j_in, jdot_in) } else { (mo_out, j_out, jdot_r) };
         o_g[i] = gd[i];
         o_gd[i] = (mo - (jdot + c[i]) * gd[i] - k[i] * g[i]) / j;
         o_s[i] = if inside { vp[i] } else { 0.0 };
         o_vp[i] = if inside { f * inv_m_eff[i] } else { 0.0 };
-        o_x[i] = v[i];
-        o_v[i] = m_vdot * inv_big_m[i];
-    }
-}
-
-/// [`rhs_kernel`] for lanes `lo..hi`, all out of the bore: its expressions
-/// for such a lane, without the bore's (the same bits); the travel's and
-/// speed's derivatives zero. Each output a parameter of its own, as there.
-#[allow(clippy::too_many_arguments)]
-#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn rhs_out_kernel(
-    k: &Constants,
-    moving: &[bool],
-    force: &[f64],
-    y: [&[f64]; 6],
-    o_g: &mut [f64],
-    o_gd: &mut [f64],
-    o_s: &mut [f64],
-    o_vp: &mut [f64],
-    o_x: &mut [f64],
-    o_v: &mut [f64],
-    (lo, hi): (usize, usize),
-) {
-    let n = hi - lo;
-    let (o_g, o_gd, o_s, o_vp, o_x, o_v) = (
-        &mut o_g[lo..][..n],
-        &mut o_gd[lo..][..n],
-        &mut o_s[lo..][..n],
-        &mut o_vp[lo..][..n],
-        &mut o_x[lo..][..n],
-        &mut o_v[lo..][..n],
-    );
-    let [g, gd, _, _, x, v] = y.map(|r| &r[lo..][..n]);
-    let (moving, force) = (&moving[lo..][..n], &force[lo..][..n]);
-    macro_rules! sl {
-        ($($f:ident),*) => { $( let $f = &k.$f[lo..][..n]; )* };
-    }
-    sl!(f_f0, k_f, big_m_g_sin, d, delta_m, big_m_g_cos, kappa_out, d_plus_e, x_r0, x_r0_sq, big_m, minus_2m, j_k0);
-    sl!(j_out_term, c, k, inv_big_m, kv, ft);
-    for i in 0..n {
-        let f = force[i];
-        let resist = f_f0[i] + k_f[i] * x[i] + kv[i] * v[i] * v[i] + ft[i] - big_m_g_sin[i];
-        let m_vdot = if moving[i] { f - resist } else { 0.0 };
-        let common = -m_vdot * d[i] + delta_m[i] + big_m_g_cos[i] * x[i];
-        let mo = common + kappa_out[i] * f * d_plus_e[i];
-        let arm = x_r0[i] - x[i];
-        let dj_r = big_m[i] * (arm * arm - x_r0_sq[i]);
-        let jdot = minus_2m[i] * arm * v[i];
-        let j = j_k0[i] + dj_r - j_out_term[i];
-        o_g[i] = gd[i];
-        o_gd[i] = (mo - (jdot + c[i]) * gd[i] - k[i] * g[i]) / j;
-        o_s[i] = 0.0;
-        o_vp[i] = 0.0;
         o_x[i] = v[i];
         o_v[i] = m_vdot * inv_big_m[i];
     }
